@@ -1,0 +1,1 @@
+"""hrcdata.calibration: (empty until its issue lands)."""

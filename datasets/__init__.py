@@ -1,0 +1,1 @@
+"""hrcdata.datasets: the trajectory dataset format, building, degradation, observation models."""

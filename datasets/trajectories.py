@@ -1,0 +1,374 @@
+"""The trajectory dataset format: a folder anyone can open with pandas.
+
+    DATASET/
+      dataset.json            format, domain, agents, state factors, actions, counts,
+                              observation model file, provenance
+      steps.parquet           one row per (episode, t, agent)
+      observation_model.npy   optional, [S·A, S·A], row = true (s, a), column = observed
+
+Conventions
+- A flat state index is a mixed-radix number over the state factors with the FIRST
+  factor varying fastest: forest ``x + 4·y``, sorting ``onion + 4·(eef + 4·pred)``.
+- The (s, a) index of the observation model is ``s * A + a``.
+- ``obs_state`` / ``obs_action`` are -1 where the step is occluded; ``gt_state`` /
+  ``gt_action`` are null where the truth is unknown (real recordings).
+
+Writing is atomic: files go to a temporary sibling folder that is renamed into place,
+so a crash never leaves a half-written dataset that looks whole.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from hrcdata.errors import BadInputError
+
+FORMAT = "hrcdata.trajectories/1"
+STEP_COLUMNS = (
+    "episode", "t", "agent", "obs_state", "obs_action", "occluded",
+    "gt_state", "gt_action", "stamp_ns", "confidence",
+)
+OBSERVATION_MODEL_FILE = "observation_model.npy"
+# Rows of an observation model must sum to 1 within this tolerance.
+_ROW_SUM_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class StateFactor:
+    """One discrete factor of the state, with the names of its values."""
+
+    name: str
+    values: tuple[str, ...]
+
+    def __post_init__(self):
+        object.__setattr__(self, "values", tuple(str(v) for v in self.values))
+        if not self.name or len(self.values) == 0:
+            raise ValueError(f"state factor {self.name!r} needs a name and at least one value")
+        if len(set(self.values)) != len(self.values):
+            raise ValueError(f"state factor {self.name!r} has repeated value names")
+
+
+@dataclass(frozen=True)
+class DatasetMeta:
+    """What dataset.json holds (besides the counts, which are derived from the steps)."""
+
+    domain: str
+    agents: tuple[str, ...]
+    state_factors: tuple[StateFactor, ...]
+    action_names: tuple[str, ...]
+    provenance: Mapping[str, Any] = field(default_factory=dict)
+    mdp_path: str | None = None  # for domain == "custom": the .npz it was built from
+
+    def __post_init__(self):
+        object.__setattr__(self, "agents", tuple(self.agents))
+        object.__setattr__(self, "state_factors", tuple(self.state_factors))
+        object.__setattr__(self, "action_names", tuple(str(a) for a in self.action_names))
+        if not self.domain:
+            raise ValueError("a dataset needs a domain name ('custom' for a user MDP)")
+        if self.domain == "custom" and not self.mdp_path:
+            raise ValueError("a 'custom' domain dataset needs mdp_path (the MDP .npz file)")
+        if not self.agents or len(set(self.agents)) != len(self.agents):
+            raise ValueError(f"agents must be distinct and non-empty, got {self.agents}")
+        if not self.state_factors:
+            raise ValueError("a dataset needs at least one state factor")
+        if not self.action_names or len(set(self.action_names)) != len(self.action_names):
+            raise ValueError(f"action names must be distinct and non-empty, got {self.action_names}")
+
+    @property
+    def factor_sizes(self) -> tuple[int, ...]:
+        return tuple(len(f.values) for f in self.state_factors)
+
+    @property
+    def n_states(self) -> int:
+        return int(np.prod(self.factor_sizes))
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.action_names)
+
+    def state_index(self, values: Sequence[int]) -> int:
+        """Flat index of per-factor value indices (first factor fastest)."""
+        index, radix = 0, 1
+        for v, size in zip(values, self.factor_sizes, strict=True):
+            if not 0 <= v < size:
+                raise ValueError(f"factor value {v} outside [0, {size})")
+            index += int(v) * radix
+            radix *= size
+        return index
+
+    def state_values(self, index: int) -> tuple[int, ...]:
+        """Per-factor value indices of a flat state index."""
+        if not 0 <= index < self.n_states:
+            raise ValueError(f"state index {index} outside [0, {self.n_states})")
+        out = []
+        for size in self.factor_sizes:
+            out.append(int(index % size))
+            index //= size
+        return tuple(out)
+
+    def state_name(self, index: int) -> str:
+        """Readable name, e.g. ``(onion=InFront, eef=InFront, pred=Good)``."""
+        parts = [f"{f.name}={f.values[v]}" for f, v in zip(self.state_factors, self.state_values(index))]
+        return "(" + ", ".join(parts) + ")"
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "domain": self.domain,
+            "mdp_path": self.mdp_path,
+            "agents": list(self.agents),
+            "state_factors": [{"name": f.name, "values": list(f.values)} for f in self.state_factors],
+            "action_names": list(self.action_names),
+            "provenance": dict(self.provenance),
+        }
+
+    @classmethod
+    def from_json(cls, doc: Mapping[str, Any]) -> "DatasetMeta":
+        return cls(
+            domain=doc["domain"],
+            agents=tuple(doc["agents"]),
+            state_factors=tuple(StateFactor(f["name"], tuple(f["values"])) for f in doc["state_factors"]),
+            action_names=tuple(doc["action_names"]),
+            provenance=doc.get("provenance", {}),
+            mdp_path=doc.get("mdp_path"),
+        )
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One agent's episode as integer arrays; -1 marks an occluded / unknown entry."""
+
+    obs_state: np.ndarray
+    obs_action: np.ndarray
+    gt_state: np.ndarray
+    gt_action: np.ndarray
+    episode: int = 0
+
+    @property
+    def occluded(self) -> np.ndarray:
+        return self.obs_state < 0
+
+    def __len__(self) -> int:
+        return len(self.obs_state)
+
+
+def _atomic_dir_write(target: Path, write_into) -> None:
+    """Call ``write_into(tmp_dir)`` and rename the folder to ``target`` on success."""
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
+    try:
+        write_into(tmp)
+        if target.exists():
+            # Replace an older dataset: move it aside first so a failure keeps one whole copy.
+            old = target.with_name(f".{target.name}.old-{os.getpid()}")
+            os.replace(target, old)
+            os.replace(tmp, target)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, target)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def validate_observation_model(model: np.ndarray, n_states: int, n_actions: int, where: str = "") -> np.ndarray:
+    """Check shape [S·A, S·A], finite non-negative entries and rows summing to 1."""
+    model = np.asarray(model, dtype=np.float64)
+    n = n_states * n_actions
+    at = f" in {where}" if where else ""
+    if model.shape != (n, n):
+        raise BadInputError(f"observation model{at} has shape {model.shape}, expected ({n}, {n}) = [S·A, S·A]")
+    if not np.isfinite(model).all() or (model < 0).any():
+        raise BadInputError(f"observation model{at} has negative or non-finite entries")
+    bad = np.flatnonzero(np.abs(model.sum(axis=1) - 1.0) > _ROW_SUM_TOL)
+    if bad.size:
+        raise BadInputError(
+            f"observation model{at}: {bad.size} rows do not sum to 1 (first: row {bad[0]}, "
+            f"sum {model[bad[0]].sum():.6g}); rows are true (s, a), columns observed (s, a)"
+        )
+    return model
+
+
+class TrajectoryDataset:
+    """A trajectory dataset in memory: metadata, the steps table and the observation model."""
+
+    def __init__(self, meta: DatasetMeta, steps: pd.DataFrame, observation_model: np.ndarray | None = None):
+        self.meta = meta
+        self.steps = _normalise_steps(steps)
+        _validate_steps(self.steps, meta)
+        self.observation_model = (
+            None if observation_model is None
+            else validate_observation_model(observation_model, meta.n_states, meta.n_actions)
+        )
+
+    # ------------------------------------------------------------------ building
+    @classmethod
+    def from_arrays(
+        cls,
+        meta: DatasetMeta,
+        episodes: Iterable[Mapping[str, Any]],
+        agent: str | None = None,
+        observation_model: np.ndarray | None = None,
+    ) -> "TrajectoryDataset":
+        """Build from per-episode arrays: obs_state, obs_action (-1 occluded) and optionally
+        gt_state, gt_action (-1 unknown), stamp_ns, confidence. Episodes are numbered in
+        order unless an episode mapping carries ``episode``."""
+        agent = agent if agent is not None else meta.agents[0]
+        frames = []
+        for k, ep in enumerate(episodes):
+            obs_s = np.asarray(ep["obs_state"], dtype=np.int64)
+            n = len(obs_s)
+            obs_a = np.asarray(ep["obs_action"], dtype=np.int64)
+            gt_s = np.asarray(ep.get("gt_state", np.full(n, -1)), dtype=np.int64)
+            gt_a = np.asarray(ep.get("gt_action", np.full(n, -1)), dtype=np.int64)
+            if not (len(obs_a) == len(gt_s) == len(gt_a) == n):
+                raise ValueError(f"episode {k}: obs_state, obs_action, gt_state, gt_action differ in length")
+            frames.append(pd.DataFrame({
+                "episode": np.full(n, ep.get("episode", k), dtype=np.int64),
+                "t": np.arange(n, dtype=np.int64),
+                "agent": agent,
+                "obs_state": obs_s,
+                "obs_action": obs_a,
+                "occluded": obs_s < 0,
+                "gt_state": pd.array(np.where(gt_s < 0, None, gt_s), dtype="Int64"),
+                "gt_action": pd.array(np.where(gt_a < 0, None, gt_a), dtype="Int64"),
+                "stamp_ns": np.asarray(ep.get("stamp_ns", np.arange(n)), dtype=np.int64),
+                "confidence": np.asarray(ep.get("confidence", np.where(obs_s < 0, 0.0, 1.0)), dtype=np.float64),
+            }))
+        steps = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=list(STEP_COLUMNS))
+        return cls(meta, steps, observation_model)
+
+    # ------------------------------------------------------------------ access
+    @property
+    def n_episodes(self) -> int:
+        return int(self.steps["episode"].nunique())
+
+    def trajectories(self, agent: str | None = None) -> list[Trajectory]:
+        """One Trajectory per episode for an agent (default: the first agent)."""
+        agent = agent if agent is not None else self.meta.agents[0]
+        if agent not in self.meta.agents:
+            raise BadInputError(f"agent {agent!r} is not in this dataset (agents: {', '.join(self.meta.agents)})")
+        rows = self.steps[self.steps["agent"] == agent].sort_values(["episode", "t"])
+        out = []
+        for episode, ep in rows.groupby("episode", sort=True):
+            out.append(Trajectory(
+                obs_state=ep["obs_state"].to_numpy(np.int64),
+                obs_action=ep["obs_action"].to_numpy(np.int64),
+                gt_state=ep["gt_state"].fillna(-1).to_numpy(np.int64),
+                gt_action=ep["gt_action"].fillna(-1).to_numpy(np.int64),
+                episode=int(episode),
+            ))
+        return out
+
+    def counts(self) -> dict[str, int]:
+        return {
+            "episodes": self.n_episodes,
+            "steps": int(len(self.steps)),
+            "occluded_steps": int(self.steps["occluded"].sum()),
+            "states": self.meta.n_states,
+            "actions": self.meta.n_actions,
+        }
+
+    # ------------------------------------------------------------------ I/O
+    def write(self, path: str | os.PathLike) -> Path:
+        """Write the dataset folder atomically; returns its path."""
+        path = Path(path)
+
+        def write_into(tmp: Path):
+            self.steps.to_parquet(tmp / "steps.parquet", index=False)
+            doc = {"format": FORMAT, **self.meta.to_json(), "counts": self.counts(),
+                   "observation_model": None}
+            if self.observation_model is not None:
+                np.save(tmp / OBSERVATION_MODEL_FILE, self.observation_model)
+                doc["observation_model"] = OBSERVATION_MODEL_FILE
+            (tmp / "dataset.json").write_text(json.dumps(doc, indent=2, sort_keys=False) + "\n")
+
+        _atomic_dir_write(path, write_into)
+        return path
+
+    @classmethod
+    def read(cls, path: str | os.PathLike) -> "TrajectoryDataset":
+        """Read and validate a dataset folder; bad input raises BadInputError (one line)."""
+        path = Path(path)
+        meta_file, steps_file = path / "dataset.json", path / "steps.parquet"
+        if not path.is_dir():
+            raise BadInputError(f"{path}: not a dataset folder (expected dataset.json and steps.parquet)")
+        for f in (meta_file, steps_file):
+            if not f.is_file():
+                raise BadInputError(f"{path}: missing {f.name}; is this an hrcdata trajectory dataset?")
+        try:
+            doc = json.loads(meta_file.read_text())
+        except (OSError, json.JSONDecodeError) as err:
+            raise BadInputError(f"{meta_file}: unreadable JSON ({err})") from None
+        if doc.get("format") != FORMAT:
+            raise BadInputError(f"{meta_file}: format {doc.get('format')!r} is not {FORMAT!r}")
+        try:
+            meta = DatasetMeta.from_json(doc)
+        except (KeyError, TypeError, ValueError) as err:
+            raise BadInputError(f"{meta_file}: bad metadata ({err})") from None
+        try:
+            steps = pd.read_parquet(steps_file)
+        except Exception as err:  # pyarrow raises several types for corrupt files
+            raise BadInputError(f"{steps_file}: unreadable parquet ({type(err).__name__}: {err})") from None
+        model = None
+        if doc.get("observation_model"):
+            model_file = path / doc["observation_model"]
+            try:
+                model = np.load(model_file, allow_pickle=False)
+            except (OSError, ValueError) as err:
+                raise BadInputError(f"{model_file}: unreadable observation model ({err})") from None
+        try:
+            return cls(meta, steps, model)
+        except BadInputError as err:
+            raise BadInputError(f"{path}: {err}") from None
+
+
+def _normalise_steps(steps: pd.DataFrame) -> pd.DataFrame:
+    missing = [c for c in STEP_COLUMNS if c not in steps.columns]
+    if missing:
+        raise BadInputError(f"steps table lacks columns {missing}")
+    steps = steps.loc[:, list(STEP_COLUMNS)].copy()
+    for col in ("episode", "t", "obs_state", "obs_action", "stamp_ns"):
+        steps[col] = steps[col].astype(np.int64)
+    for col in ("gt_state", "gt_action"):
+        steps[col] = steps[col].astype("Int64")
+    steps["occluded"] = steps["occluded"].astype(bool)
+    steps["confidence"] = steps["confidence"].astype(np.float64)
+    steps["agent"] = steps["agent"].astype(str)
+    return steps.reset_index(drop=True)
+
+
+def _validate_steps(steps: pd.DataFrame, meta: DatasetMeta) -> None:
+    S, A = meta.n_states, meta.n_actions
+    if len(steps) == 0:
+        raise BadInputError("dataset has no steps (empty episodes?)")
+    unknown_agents = set(steps["agent"]) - set(meta.agents)
+    if unknown_agents:
+        raise BadInputError(f"steps name agents {sorted(unknown_agents)} not listed in the metadata {list(meta.agents)}")
+
+    def check_range(col: str, n: int, what: str, allow_missing: bool):
+        v = steps[col]
+        v = v.dropna().to_numpy(np.int64) if allow_missing else v.to_numpy(np.int64)
+        lo = -1 if col.startswith("obs_") else 0
+        bad = (v < lo) | (v >= n)
+        if bad.any():
+            raise BadInputError(f"column {col} has {int(bad.sum())} values outside the {n} {what} of domain "
+                                f"{meta.domain!r} (first: {int(v[bad][0])})")
+
+    check_range("obs_state", S, "states", False)
+    check_range("obs_action", A, "actions", False)
+    check_range("gt_state", S, "states", True)
+    check_range("gt_action", A, "actions", True)
+    if (steps["occluded"].to_numpy() != (steps["obs_state"].to_numpy() < 0)).any():
+        raise BadInputError("column occluded disagrees with obs_state (-1 must mean occluded)")
+    if steps.duplicated(["episode", "t", "agent"]).any():
+        raise BadInputError("steps repeat an (episode, t, agent) row")

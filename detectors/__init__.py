@@ -1,0 +1,1 @@
+"""hrcdata.detectors: (empty until its issue lands)."""

@@ -1,0 +1,72 @@
+"""The `hrcdata` command line: one verb per job.
+
+Verbs are imported lazily (each lives in its own module here), so `hrcdata --help`
+starts without importing torch or PyBullet. Every `HrcdataError` raised below a verb
+is printed as one line on stderr and turns into a non-zero exit; anything else is a
+bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import click
+
+from hrcdata import __version__
+from hrcdata.errors import HrcdataError
+
+# verb -> "module:attribute" of its click command; `hrcdata --help` lists them in order.
+VERBS = {
+    "demo": ("hrcdata.cli.demo:demo", "Record a few episodes, extract, train and report, on a small built-in default."),
+    "record": ("hrcdata.cli.record:record", "Simulate a cell and write rosbag2-compatible MCAP recordings."),
+    "train": ("hrcdata.cli.train:train", "Train an IRL learner on a trajectory dataset."),
+    "experiment": ("hrcdata.cli.experiment:experiment", "Reproduce the dissertation's experiments (CSV + PNG)."),
+}
+
+
+class LazyGroup(click.Group):
+    def list_commands(self, ctx):
+        return list(VERBS)
+
+    def get_command(self, ctx, name):
+        if name not in VERBS:
+            return None
+        module_name, attr = VERBS[name][0].split(":")
+        return getattr(importlib.import_module(module_name), attr)
+
+    def format_commands(self, ctx, formatter):
+        # Short help from VERBS, so listing verbs does not import them.
+        with formatter.section("Commands"):
+            formatter.write_dl([(name, help_) for name, (_, help_) in VERBS.items()])
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="hrcdata")
+def cli():
+    """hrcdata: RGB-D recordings of human-robot collaboration in, noisy and occluded
+    state-action trajectory datasets and inverse-RL models out."""
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point: runs the CLI and maps user errors to one line + exit code."""
+    try:
+        # A verb may return an int: its exit code (a batch that skipped bad files).
+        rv = cli.main(args=argv, prog_name="hrcdata", standalone_mode=False)
+    except HrcdataError as err:
+        click.echo(f"hrcdata: error: {err}", err=True)
+        return err.exit_code
+    except click.exceptions.Abort:
+        click.echo("hrcdata: aborted", err=True)
+        return 130
+    except click.ClickException as err:
+        err.show()
+        return err.exit_code
+    except KeyboardInterrupt:
+        click.echo("hrcdata: interrupted", err=True)
+        return 130
+    return rv if isinstance(rv, int) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

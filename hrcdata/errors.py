@@ -1,0 +1,22 @@
+"""User-facing errors.
+
+Anything a user can cause (bad arguments, bad or foreign files) raises `HrcdataError`
+with a one-line message that says what is wrong, where, and what to do. The CLI prints
+that line and exits non-zero; it never shows a traceback for these.
+"""
+
+from __future__ import annotations
+
+
+class HrcdataError(Exception):
+    """A user mistake or bad input, reported as one line."""
+
+    exit_code = 2
+
+    def __init__(self, message: str):
+        # Keep it one line whatever the caller passed.
+        super().__init__(" ".join(str(message).split()))
+
+
+class BadInputError(HrcdataError):
+    """A file or argument that cannot be used (truncated, foreign, missing topics...)."""

@@ -1,0 +1,146 @@
+"""Rigid transforms, pinhole cameras and depth conversions.
+
+Conventions (used everywhere in hrcdata):
+- A transform `T_a_b` is a 4x4 homogeneous matrix mapping points in frame b to frame a
+  (p_a = T_a_b @ p_b). So `T_base_camera` places the camera in the robot base frame.
+- Camera frames follow OpenCV / ROS optical frames: x right, y down, z forward.
+  PyBullet / OpenGL cameras (y up, looking down -z) are converted with
+  `OPENGL_TO_OPENCV`.
+- Quaternions are (x, y, z, w), the ROS and PyBullet order.
+- Depth is metric distance along the optical axis (z), not along the ray.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+# Right-multiplying an OpenGL camera pose by this gives the OpenCV camera pose
+# (flip y and z axes); it is its own inverse.
+OPENGL_TO_OPENCV = np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+# ----------------------------------------------------------------------------- transforms
+def make_transform(rotation: np.ndarray | None = None, translation=None) -> np.ndarray:
+    """4x4 transform from a 3x3 rotation matrix and a translation (defaults: identity)."""
+    T = np.eye(4)
+    if rotation is not None:
+        T[:3, :3] = np.asarray(rotation, dtype=float)
+    if translation is not None:
+        T[:3, 3] = np.asarray(translation, dtype=float)
+    return T
+
+
+def transform_from_pose(position, quaternion_xyzw) -> np.ndarray:
+    """4x4 transform from a position and an (x, y, z, w) quaternion."""
+    return make_transform(Rotation.from_quat(np.asarray(quaternion_xyzw, float)).as_matrix(), position)
+
+
+def pose_from_transform(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(position [3], quaternion xyzw [4]) of a 4x4 transform."""
+    T = np.asarray(T, dtype=float)
+    return T[:3, 3].copy(), Rotation.from_matrix(T[:3, :3]).as_quat()
+
+
+def invert_transform(T: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid 4x4 transform (exact, no general matrix inverse)."""
+    T = np.asarray(T, dtype=float)
+    R, t = T[:3, :3], T[:3, 3]
+    inv = np.eye(4)
+    inv[:3, :3] = R.T
+    inv[:3, 3] = -R.T @ t
+    return inv
+
+
+def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Apply a 4x4 transform to points of shape [..., 3]."""
+    points = np.asarray(points, dtype=float)
+    return points @ np.asarray(T)[:3, :3].T + np.asarray(T)[:3, 3]
+
+
+# ----------------------------------------------------------------------------- cameras
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """Pinhole intrinsics with optional plumb-bob distortion (k1, k2, t1, t2, k3)."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    distortion: tuple[float, ...] = field(default=(0.0, 0.0, 0.0, 0.0, 0.0))
+
+    def __post_init__(self):
+        if self.width <= 0 or self.height <= 0:
+            raise ValueError(f"image size must be positive, got {self.width}x{self.height}")
+        if not (np.isfinite([self.fx, self.fy, self.cx, self.cy]).all() and self.fx > 0 and self.fy > 0):
+            raise ValueError(f"focal lengths must be positive and finite, got fx={self.fx} fy={self.fy}")
+        object.__setattr__(self, "distortion", tuple(float(d) for d in self.distortion))
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def P(self) -> np.ndarray:
+        """3x4 projection matrix of a monocular camera, as in sensor_msgs/CameraInfo."""
+        return np.hstack([self.K, np.zeros((3, 1))])
+
+    @classmethod
+    def from_K(cls, K, width: int, height: int, distortion=None) -> "CameraIntrinsics":
+        K = np.asarray(K, dtype=float).reshape(3, 3)
+        d = (0.0,) * 5 if distortion is None or len(distortion) == 0 else tuple(distortion)
+        return cls(int(width), int(height), K[0, 0], K[1, 1], K[0, 2], K[1, 2], d)
+
+    @classmethod
+    def from_opengl_projection(cls, projection_matrix, width: int, height: int) -> "CameraIntrinsics":
+        """Intrinsics of an OpenGL projection matrix as PyBullet returns it.
+
+        PyBullet gives the 4x4 matrix as 16 floats in column-major order. With image
+        rows counted from the top (OpenCV), fx = P00·W/2, fy = P11·H/2 and the
+        principal point is offset from the centre by the matrix's skew terms.
+        """
+        P = np.asarray(projection_matrix, dtype=float).reshape(4, 4, order="F")
+        fx = P[0, 0] * width / 2.0
+        fy = P[1, 1] * height / 2.0
+        # P[0,2] and P[1,2] shift the principal point in NDC (OpenGL y points up).
+        cx = (1.0 - P[0, 2]) * width / 2.0
+        cy = (1.0 + P[1, 2]) * height / 2.0
+        return cls(int(width), int(height), fx, fy, cx, cy)
+
+    def project(self, points_camera: np.ndarray) -> np.ndarray:
+        """Pixel coordinates [..., 2] of camera-frame points [..., 3] (no distortion)."""
+        p = np.asarray(points_camera, dtype=float)
+        z = p[..., 2]
+        return np.stack([self.fx * p[..., 0] / z + self.cx, self.fy * p[..., 1] / z + self.cy], axis=-1)
+
+    def deproject(self, u, v, depth) -> np.ndarray:
+        """Camera-frame points [..., 3] of pixels (u, v) with metric depth z."""
+        u, v, z = np.broadcast_arrays(np.asarray(u, float), np.asarray(v, float), np.asarray(depth, float))
+        return np.stack([(u - self.cx) * z / self.fx, (v - self.cy) * z / self.fy, z], axis=-1)
+
+
+def opengl_depth_to_metric(depth_buffer: np.ndarray, near: float, far: float) -> np.ndarray:
+    """Metric depth along the optical axis from an OpenGL depth buffer d in [0, 1].
+
+    z = far·near / (far − (far − near)·d); d = 1 (nothing rendered) maps to `far`.
+    """
+    d = np.asarray(depth_buffer, dtype=np.float64)
+    return far * near / (far - (far - near) * d)
+
+
+def depth_m_to_mm_u16(depth_m: np.ndarray) -> np.ndarray:
+    """REP 118 16UC1 millimetres: round to mm, 0 for missing/NaN/out-of-range depth."""
+    d = np.asarray(depth_m, dtype=np.float64)
+    mm = np.where(np.isfinite(d) & (d > 0), np.rint(d * 1000.0), 0.0)
+    return np.clip(mm, 0, 65535).astype(np.uint16)
+
+
+def depth_mm_u16_to_m(depth_mm: np.ndarray) -> np.ndarray:
+    """Metres as float32 from 16UC1 millimetres; 0 (no depth) becomes NaN."""
+    d = np.asarray(depth_mm).astype(np.float32) / 1000.0
+    d[np.asarray(depth_mm) == 0] = np.nan
+    return d

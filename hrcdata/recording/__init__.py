@@ -1,0 +1,1 @@
+"""Recording I/O: rosbag2-compatible MCAP writer and readers."""

@@ -1,0 +1,1 @@
+"""PyBullet work cells with exact ground truth."""

@@ -1,0 +1,1 @@
+"""hrcdata.irl: tabular MDPs and domains, MMAP-BIRL and baselines, Dec-MDP envs, Dec-AIRL, metrics."""

@@ -1,0 +1,1 @@
+"""Registered tabular domains."""

@@ -1,0 +1,1 @@
+"""hrcdata.labelers: (empty until its issue lands)."""
