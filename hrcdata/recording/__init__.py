@@ -1,1 +1,18 @@
-"""Recording I/O: rosbag2-compatible MCAP writer and readers."""
+"""Recording I/O: rosbag2-compatible MCAP writer and readers.
+
+- `EpisodeWriter` / `write_episode`: SimTicks -> one MCAP file (ROS 2 CDR), atomically.
+- `Recording` / `iter_synced_frames`: any ROS 2 MCAP with RGB-D topics -> SyncedFrames,
+  lazily, plus /tf_static, /tf, /joint_states and /groundtruth/* streams.
+- `record_episodes`: a batch of simulated episodes, in parallel, with progress.
+"""
+
+from hrcdata.recording.episodes import BatchResult, EpisodeResult, SortingCellFactory, episode_seeds, record_episodes
+from hrcdata.recording.reader import GroundTruth, JointStates, Recording, TimedTransforms, iter_synced_frames
+from hrcdata.recording.topics import CameraTopics
+from hrcdata.recording.writer import EpisodeWriter, RecordingStats, write_episode
+
+__all__ = [
+    "BatchResult", "CameraTopics", "EpisodeResult", "EpisodeWriter", "GroundTruth", "JointStates", "Recording",
+    "RecordingStats", "SortingCellFactory", "TimedTransforms", "episode_seeds", "iter_synced_frames",
+    "record_episodes", "write_episode",
+]

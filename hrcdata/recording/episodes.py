@@ -1,0 +1,287 @@
+"""Record batches of simulated episodes to MCAP files, in parallel, with progress.
+
+`record_episodes` is what `hrcdata record sorting` and `hrcdata demo` call. Episode k
+of a batch with seed S gets the seed `episode_seeds(S, n)[k]`: numpy's
+`SeedSequence(S).spawn(n)[k].generate_state(1)[0]`, so episodes are independent
+streams, and the same S gives the same files whatever the number of jobs. A failed
+episode does not stop the batch; the result lists it and leaves no file behind.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import multiprocessing
+import os
+import pickle
+import queue as queue_module
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from hrcdata.errors import BadInputError, HrcdataError
+from hrcdata.recording.writer import DEFAULT_COMPRESSION, COMPRESSIONS, RecordingStats, write_episode
+from hrcdata.types import SimTick, Transform
+
+
+class Cell(Protocol):
+    """What the recorder needs of a simulated cell (hrcdata.sim cells provide it)."""
+
+    def static_transforms(self) -> tuple[Transform, ...]: ...
+    def run(self, seconds: float): ...  # iterator of SimTick
+    def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class SortingCellFactory:
+    """Makes the sorting cell for one seed (picklable, so worker processes can use it).
+
+    config: a `hrcdata.sim.sorting_cell.SortingCellConfig`, or None for its defaults.
+    """
+
+    config: Any = None
+    name: str = "sorting"
+
+    def __call__(self, seed: int) -> Cell:
+        from hrcdata.sim.sorting_cell import SortingCell, SortingCellConfig  # PyBullet only in workers
+
+        return SortingCell(self.config if self.config is not None else SortingCellConfig(), seed=seed)
+
+    @property
+    def fps(self) -> float | None:
+        return getattr(self.config, "fps", None)
+
+    def describe(self) -> dict[str, str]:
+        config = dataclasses.asdict(self.config) if dataclasses.is_dataclass(self.config) else {}
+        return {"cell": self.name, "config": json.dumps(config, sort_keys=True, default=str)}
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    index: int
+    seed: int
+    path: Path
+    ticks: int = 0
+    file_bytes: int = 0
+    error: str | None = None  # one line; None when the episode was written
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    out_dir: Path
+    episodes: tuple[EpisodeResult, ...]
+
+    @property
+    def failures(self) -> tuple[EpisodeResult, ...]:
+        return tuple(e for e in self.episodes if not e.ok)
+
+    @property
+    def written(self) -> tuple[Path, ...]:
+        return tuple(e.path for e in self.episodes if e.ok)
+
+
+def episode_seeds(seed: int, episodes: int) -> list[int]:
+    """Independent per-episode seeds (uint32) derived from the batch seed."""
+    return [int(child.generate_state(1)[0]) for child in np.random.SeedSequence(seed).spawn(episodes)]
+
+
+def episode_path(out_dir: Path, cell_name: str, seed: int, index: int) -> Path:
+    """`<out>/<cell>_<batch seed>_<episode index, 3 digits>.mcap`."""
+    return Path(out_dir) / f"{cell_name}_{seed}_{index:03d}.mcap"
+
+
+# ----------------------------------------------------------------------------- one episode
+@dataclass(frozen=True)
+class _EpisodeJob:
+    index: int
+    batch_seed: int
+    seed: int
+    seconds: float
+    path: Path
+    compression: str
+    cell_factory: Callable[[int], Cell]
+
+
+def record_episode(
+    cell_factory: Callable[[int], Cell],
+    seed: int,
+    seconds: float,
+    path: Path,
+    *,
+    compression: str = DEFAULT_COMPRESSION,
+    metadata: dict[str, dict[str, str]] | None = None,
+    on_tick: Callable[[SimTick], None] | None = None,
+) -> RecordingStats:
+    """Simulate one episode of `seconds` and write it to `path`."""
+    cell = cell_factory(seed)
+    try:
+        return write_episode(
+            path, cell.run(seconds=seconds), static_transforms=cell.static_transforms(), metadata=metadata, compression=compression, on_tick=on_tick
+        )
+    finally:
+        cell.close()
+
+
+_progress_queue = None  # set in worker processes
+
+
+def _init_worker(progress_queue) -> None:
+    global _progress_queue
+    _progress_queue = progress_queue
+
+
+def _run_job(job: _EpisodeJob, on_tick: Callable[[SimTick], None] | None = None) -> EpisodeResult:
+    if on_tick is None and _progress_queue is not None:
+        progress_queue = _progress_queue
+
+        def on_tick(_tick):
+            progress_queue.put(1)
+
+    describe = getattr(job.cell_factory, "describe", dict)()
+    metadata = {
+        "hrcdata": {
+            **describe,
+            "batch_seed": str(job.batch_seed),
+            "episode": str(job.index),
+            "seed": str(job.seed),
+            "seconds": repr(float(job.seconds)),
+        }
+    }
+    try:
+        stats = record_episode(job.cell_factory, job.seed, job.seconds, job.path, compression=job.compression, metadata=metadata, on_tick=on_tick)
+    except Exception as err:  # a batch goes on past a failed episode; report it in one line
+        return EpisodeResult(job.index, job.seed, job.path, error=" ".join(f"{type(err).__name__}: {err}".split()))
+    return EpisodeResult(job.index, job.seed, job.path, ticks=stats.ticks, file_bytes=stats.file_bytes)
+
+
+# ----------------------------------------------------------------------------- batches
+def check_output_dir(out_dir: Path) -> Path:
+    """Create `out_dir` if needed and prove it is writable, or raise one clear line."""
+    out_dir = Path(out_dir)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out_dir):
+            pass
+    except OSError as err:
+        raise HrcdataError(f"cannot write to output directory {out_dir} ({err.strerror or err}); pass a writable --out") from None
+    return out_dir
+
+
+def check_batch_arguments(episodes: int, seconds: float, seed: int, jobs: int | None, compression: str) -> int:
+    """Raise one clear line for impossible batch arguments; return the number of jobs."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise BadInputError(f"episodes must be an integer >= 1, got {episodes!r}")
+    if not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and seconds > 0):
+        raise BadInputError(f"seconds must be a positive number, got {seconds!r}")
+    if seed < 0:
+        raise BadInputError(f"seed must be >= 0, got {seed}")
+    if compression not in COMPRESSIONS:
+        raise BadInputError(f"compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}")
+    jobs = min(episodes, os.cpu_count() or 1) if jobs is None else jobs
+    if jobs < 1:
+        raise BadInputError(f"jobs must be >= 1, got {jobs}")
+    return jobs
+
+
+def record_episodes(
+    out_dir: str | os.PathLike,
+    *,
+    episodes: int,
+    seconds: float,
+    seed: int = 0,
+    cell_factory: Callable[[int], Cell] | None = None,
+    jobs: int | None = None,
+    compression: str = DEFAULT_COMPRESSION,
+    progress: bool = True,
+) -> BatchResult:
+    """Record `episodes` episodes of `seconds` each into `out_dir`.
+
+    cell_factory(seed) makes a cell (default: the sorting cell with default config);
+    jobs: worker processes (default min(episodes, CPU count); 1 runs in this process).
+    Progress goes to stderr. Returns every episode's result; failures do not raise.
+    """
+    jobs = check_batch_arguments(episodes, seconds, seed, jobs, compression)
+    cell_factory = cell_factory if cell_factory is not None else SortingCellFactory()
+    out = check_output_dir(Path(out_dir))
+    cell_name = getattr(cell_factory, "name", "episode")
+    work = [
+        _EpisodeJob(k, seed, s, float(seconds), episode_path(out, cell_name, seed, k), compression, cell_factory)
+        for k, s in enumerate(episode_seeds(seed, episodes))
+    ]
+    fps = getattr(cell_factory, "fps", None) or 10.0
+    total_ticks = episodes * max(1, round(seconds * fps))
+    with _Progress(progress, total_ticks, f"recording {episodes} episode{'s' * (episodes > 1)}") as bar:
+        if jobs == 1:
+            results = [_run_job(job, on_tick=lambda _t: bar.advance(1)) for job in work]
+        else:
+            results = _run_parallel(work, jobs, bar)
+    return BatchResult(out, tuple(sorted(results, key=lambda r: r.index)))
+
+
+def _run_parallel(work: list[_EpisodeJob], jobs: int, bar: "_Progress") -> list[EpisodeResult]:
+    try:  # fail once, clearly, rather than once per episode inside the pool
+        pickle.dumps(work[0].cell_factory)
+    except Exception as err:
+        raise TypeError(f"cell_factory must be picklable to run in worker processes (or pass jobs=1): {err}") from None
+    # spawn, not fork: the parent may hold threads (torch, rich) or a PyBullet client.
+    context = multiprocessing.get_context("spawn")
+    progress_queue = context.Queue()
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_init_worker, initargs=(progress_queue,)) as pool:
+        futures = {pool.submit(_run_job, job): job for job in work}
+        pending = set(futures)
+        results = []
+        while pending:
+            try:
+                bar.advance(progress_queue.get(timeout=0.2))
+            except queue_module.Empty:
+                pass
+            for future in [f for f in pending if f.done()]:
+                pending.discard(future)
+                job = futures[future]
+                try:
+                    results.append(future.result())
+                except Exception as err:  # the worker process itself died
+                    results.append(EpisodeResult(job.index, job.seed, job.path, error=f"worker failed: {type(err).__name__}: {err}"))
+    while True:  # ticks reported just before the last episode finished
+        try:
+            bar.advance(progress_queue.get_nowait())
+        except queue_module.Empty:
+            return results
+
+
+class _Progress:
+    """A rich progress bar on stderr, or nothing."""
+
+    def __init__(self, enabled: bool, total: int, description: str):
+        self._progress = None
+        if enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self._progress = Progress(
+                TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("ticks"), TimeRemainingColumn(),
+                console=Console(stderr=True),
+            )
+            self._task = self._progress.add_task(description, total=total)
+
+    def advance(self, n: int) -> None:
+        if self._progress is not None:
+            self._progress.advance(self._task, n)
+
+    def __enter__(self) -> "_Progress":
+        if self._progress is not None:
+            self._progress.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._progress is not None:
+            self._progress.stop()

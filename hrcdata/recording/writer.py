@@ -1,0 +1,305 @@
+"""Write simulator ticks as a rosbag2-compatible MCAP file (ROS 2 CDR messages).
+
+One `EpisodeWriter` per file. Per camera it publishes the colour image (rgb8), the
+depth image registered to colour (16UC1 millimetres, 0 = no depth, REP 118) and the
+camera_info, all in `<cam>_color_optical_frame`; plus /tf_static (once, latched),
+/tf, /joint_states and /groundtruth/<key> (std_msgs/String JSON).
+
+Every time written is the sim clock (header stamp = log time = publish time), never
+the wall clock, and channels are registered in a fixed order, so the same ticks give
+the same bytes. The file is written under a temporary name and renamed when
+complete: a crash leaves no file that looks whole.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+from mcap.writer import CompressionType
+from mcap_ros2.writer import Writer as Ros2Writer
+
+from hrcdata.geometry import CameraIntrinsics
+from hrcdata.recording import msgdefs, topics
+from hrcdata.types import SimTick, Transform
+
+COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+# Chosen by tools/bench_recording.py (see BENCHMARKS.md, "Recording").
+DEFAULT_COMPRESSION = "lz4"
+# Several ticks of 320x240 RGB-D per chunk: bigger chunks compress a little better;
+# a reader holds about one decompressed chunk per concurrently open chunk.
+DEFAULT_CHUNK_SIZE = 4 * 1024 * 1024
+# builtin_interfaces/Time.sec is int32.
+_MAX_STAMP_NS = (2**31 - 1) * 10**9
+
+
+# ----------------------------------------------------------------------------- messages
+def header(stamp_ns: int, frame_id: str) -> dict:
+    sec, nanosec = divmod(int(stamp_ns), 10**9)
+    return {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": frame_id}
+
+
+def image_message(stamp_ns: int, frame_id: str, pixels: np.ndarray, encoding: str) -> dict:
+    """sensor_msgs/Image of a [H, W] or [H, W, C] array, rows packed, little-endian."""
+    height, width = pixels.shape[:2]
+    little_endian = pixels.dtype.newbyteorder("<")
+    data = np.ascontiguousarray(pixels, dtype=little_endian).tobytes()
+    return {
+        "header": header(stamp_ns, frame_id),
+        "height": height,
+        "width": width,
+        "encoding": encoding,
+        "is_bigendian": 0,
+        "step": len(data) // height,
+        "data": data,
+    }
+
+
+def camera_info_message(stamp_ns: int, frame_id: str, intrinsics: CameraIntrinsics) -> dict:
+    """sensor_msgs/CameraInfo of a monocular pinhole camera with plumb-bob distortion."""
+    return {
+        "header": header(stamp_ns, frame_id),
+        "height": intrinsics.height,
+        "width": intrinsics.width,
+        "distortion_model": "plumb_bob",
+        "d": [float(x) for x in intrinsics.distortion],
+        "k": [float(x) for x in intrinsics.K.ravel()],
+        "r": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        "p": [float(x) for x in intrinsics.P.ravel()],
+        "binning_x": 0,
+        "binning_y": 0,
+        "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False},
+    }
+
+
+def quaternion_xyzw(rotation) -> tuple[float, float, float, float]:
+    """Unit quaternion (x, y, z, w), w >= 0, of a 3x3 rotation matrix (Shepperd's method).
+
+    Why not scipy's Rotation.from_matrix: it costs ~0.3 ms per call (an SVD per
+    matrix), which made /tf of a 10-link arm the writer's largest cost after compression.
+    """
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.asarray(rotation, dtype=float)[:3, :3].tolist()
+    trace = m00 + m11 + m22
+    # Divide by the largest of 4w², 4x², 4y², 4z² for accuracy near 180° turns.
+    if trace > 0:
+        s = 2.0 * math.sqrt(trace + 1.0)
+        q = ((m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s)
+    elif m00 > m11 and m00 > m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        q = (0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s)
+    elif m11 > m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        q = ((m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        q = ((m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s)
+    norm = math.sqrt(sum(c * c for c in q))
+    sign = -1.0 if q[3] < 0 else 1.0
+    return tuple(sign * c / norm for c in q)
+
+
+def tf_message(stamp_ns: int, transforms: Iterable[Transform]) -> dict:
+    """tf2_msgs/TFMessage; each Transform maps child-frame points into its parent."""
+    stamped = []
+    for tf in transforms:
+        matrix = np.asarray(tf.matrix, dtype=float)
+        stamped.append(
+            {
+                "header": header(stamp_ns, tf.parent),
+                "child_frame_id": tf.child,
+                "transform": {
+                    "translation": dict(zip("xyz", map(float, matrix[:3, 3]))),
+                    "rotation": dict(zip("xyzw", quaternion_xyzw(matrix))),
+                },
+            }
+        )
+    return {"transforms": stamped}
+
+
+def joint_state_message(tick: SimTick) -> dict:
+    return {
+        "header": header(tick.stamp_ns, ""),
+        "name": list(tick.joint_names),
+        "position": [float(x) for x in tick.joint_positions],
+        "velocity": [float(x) for x in tick.joint_velocities],
+        "effort": [],
+    }
+
+
+def _json_default(value: Any):
+    # numpy values the simulator may leave in its ground truth
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"ground truth value of type {type(value).__name__} is not JSON-serialisable")
+
+
+def groundtruth_json(value: Any) -> str:
+    """Canonical JSON (sorted keys, no spaces) so equal ground truth gives equal bytes."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), default=_json_default, allow_nan=True)
+
+
+# ----------------------------------------------------------------------------- writer
+@dataclass
+class RecordingStats:
+    """What one written file holds: messages and payload bytes per topic, file size."""
+
+    path: Path
+    ticks: int = 0
+    messages: dict[str, int] = field(default_factory=dict)
+    payload_bytes: dict[str, int] = field(default_factory=dict)  # image data bytes per image topic, uncompressed
+    file_bytes: int = 0
+
+
+class _ChannelWriter(Ros2Writer):
+    """mcap_ros2's writer with rosbag2's channel user data (QoS, type hash).
+
+    mcap_ros2 registers a channel on a topic's first message with empty metadata;
+    registering it here first, with the same ids the base class would use, lets
+    `ros2 bag play` re-offer /tf_static as transient local.
+    """
+
+    def register_channel(self, topic: str, schema, metadata: Mapping[str, str]) -> None:
+        # mcap_ros2 0.5-0.6 keep the mcap writer and topic->channel map in these
+        # attributes; write_message() then finds the channel and does not re-register.
+        channel_id = self._writer.register_channel(
+            topic=topic, message_encoding="cdr", schema_id=schema.id, metadata=dict(metadata)
+        )
+        self._channel_ids[topic] = channel_id
+
+
+class EpisodeWriter:
+    """Writes the ticks of one episode to `path` (an .mcap file), atomically.
+
+    Use as a context manager: on a clean exit the file is finished and renamed into
+    place; on an exception the temporary file is removed and nothing appears at `path`.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        *,
+        static_transforms: Iterable[Transform] = (),
+        metadata: Mapping[str, Mapping[str, str]] | None = None,
+        compression: str = DEFAULT_COMPRESSION,
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+    ):
+        if compression not in COMPRESSIONS:
+            raise ValueError(f"compression must be one of {sorted(COMPRESSIONS)}, got {compression!r}")
+        self.path = Path(path)
+        self.stats = RecordingStats(self.path)
+        self._static_transforms = tuple(static_transforms)
+        self._static_written = False
+        self._last_stamp_ns = -1
+        fd, tmp_name = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".partial")
+        self._tmp_path = Path(tmp_name)
+        self._file = os.fdopen(fd, "wb")
+        # No chunk CRCs, as rosbag2's MCAP plugin writes by default (noChunkCRC): they
+        # cost ~0.4 ms per 320x240 RGB-D tick and every reader accepts their absence.
+        self._mcap = _ChannelWriter(self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression], enable_crcs=False)
+        self._schemas = {name: self._mcap.register_msgdef(name, msgdefs.schema_text(name)) for name in msgdefs.RECORDED_TYPES}
+        self._sequence: dict[str, int] = {}
+        # rosbag2 writes this record; `ros2 bag info` shows the distro. The message
+        # definitions and QoS format above are those of Jazzy and later.
+        self._mcap.add_metadata("rosbag2", {"ROS_DISTRO": "jazzy"})
+        for name, data in (metadata or {}).items():
+            self._mcap.add_metadata(name, dict(data))
+
+    # -- writing
+    def _publish(self, topic: str, type_name: str, message: dict, stamp_ns: int, *, latched: bool = False) -> None:
+        if topic not in self._sequence:
+            self._mcap.register_channel(topic, self._schemas[type_name], msgdefs.channel_metadata(type_name, latched=latched))
+            self._sequence[topic] = 0
+        self._mcap.write_message(
+            topic, self._schemas[type_name], message, log_time=stamp_ns, publish_time=stamp_ns, sequence=self._sequence[topic]
+        )
+        self._sequence[topic] += 1
+        self.stats.messages[topic] = self.stats.messages.get(topic, 0) + 1
+
+    def _publish_static(self, stamp_ns: int) -> None:
+        # Once, at the first tick's stamp (or 0 for an episode without ticks).
+        if not self._static_written and self._static_transforms:
+            self._static_written = True
+            self._publish(topics.TF_STATIC, msgdefs.TF_MESSAGE, tf_message(stamp_ns, self._static_transforms), stamp_ns, latched=True)
+
+    def write_tick(self, tick: SimTick) -> None:
+        """Publish everything one tick holds, in a fixed order, at the tick's stamp."""
+        stamp = tick.stamp_ns
+        if stamp <= self._last_stamp_ns:
+            raise ValueError(f"tick stamps must increase: {stamp} after {self._last_stamp_ns}")
+        if stamp > _MAX_STAMP_NS:
+            raise ValueError(f"stamp {stamp} ns does not fit builtin_interfaces/Time (int32 seconds)")
+        self._last_stamp_ns = stamp
+        self._publish_static(stamp)
+        for name, cam in tick.cameras.items():
+            cam_topics = topics.hrcdata_camera_topics(name)
+            frame_id = topics.optical_frame(name)
+            self._publish(cam_topics.camera_info, msgdefs.CAMERA_INFO, camera_info_message(stamp, frame_id, cam.intrinsics), stamp)
+            self._publish_image(cam_topics.color, image_message(stamp, frame_id, cam.color, "rgb8"), stamp)
+            self._publish_image(cam_topics.depth, image_message(stamp, frame_id, cam.depth_mm, "16UC1"), stamp)
+        if tick.tf:
+            self._publish(topics.TF, msgdefs.TF_MESSAGE, tf_message(stamp, tick.tf), stamp)
+        if tick.joint_names:
+            self._publish(topics.JOINT_STATES, msgdefs.JOINT_STATE, joint_state_message(tick), stamp)
+        for key in sorted(tick.groundtruth):
+            self._publish(topics.groundtruth_topic(key), msgdefs.STRING, {"data": groundtruth_json(tick.groundtruth[key])}, stamp)
+        self.stats.ticks += 1
+
+    def _publish_image(self, topic: str, message: dict, stamp_ns: int) -> None:
+        self._publish(topic, msgdefs.IMAGE, message, stamp_ns)
+        self.stats.payload_bytes[topic] = self.stats.payload_bytes.get(topic, 0) + len(message["data"])
+
+    # -- finishing
+    def close(self) -> RecordingStats:
+        """Finish the file, make it durable and move it to `path`."""
+        self._publish_static(0)
+        self._mcap.finish()
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._file.close()
+        # mkstemp made the file private (0600); give it the permissions of a plain open().
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(self._tmp_path, 0o666 & ~umask)
+        os.replace(self._tmp_path, self.path)
+        self.stats.file_bytes = self.path.stat().st_size
+        return self.stats
+
+    def abort(self) -> None:
+        """Drop the partial file."""
+        self._file.close()
+        self._tmp_path.unlink(missing_ok=True)
+
+    def __enter__(self) -> "EpisodeWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def write_episode(
+    path: str | os.PathLike,
+    ticks: Iterable[SimTick],
+    *,
+    static_transforms: Iterable[Transform] = (),
+    metadata: Mapping[str, Mapping[str, str]] | None = None,
+    compression: str = DEFAULT_COMPRESSION,
+    on_tick=None,
+) -> RecordingStats:
+    """Write all `ticks` to `path`; `on_tick(tick)` is called after each (progress)."""
+    with EpisodeWriter(path, static_transforms=static_transforms, metadata=metadata, compression=compression) as writer:
+        for tick in ticks:
+            writer.write_tick(tick)
+            if on_tick is not None:
+                on_tick(tick)
+    return writer.stats
