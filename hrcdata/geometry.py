@@ -102,13 +102,19 @@ class CameraIntrinsics:
         PyBullet gives the 4x4 matrix as 16 floats in column-major order. With image
         rows counted from the top (OpenCV), fx = P00·W/2, fy = P11·H/2 and the
         principal point is offset from the centre by the matrix's skew terms.
+
+        Pixel centres follow OpenCV (pixel i is centred at coordinate i), so a centred
+        projection gives ((W-1)/2, (H-1)/2), what a standard OpenGL rasteriser (EGL)
+        renders. PyBullet's TinyRenderer is off by (+0.5, -0.5) px from that:
+        `hrcdata.sim.camera.tiny_renderer_intrinsics` applies that correction.
         """
         P = np.asarray(projection_matrix, dtype=float).reshape(4, 4, order="F")
         fx = P[0, 0] * width / 2.0
         fy = P[1, 1] * height / 2.0
-        # P[0,2] and P[1,2] shift the principal point in NDC (OpenGL y points up).
-        cx = (1.0 - P[0, 2]) * width / 2.0
-        cy = (1.0 + P[1, 2]) * height / 2.0
+        # P[0,2] and P[1,2] shift the principal point in NDC (OpenGL y points up); NDC -1
+        # is the left/top edge of pixel 0, i.e. OpenCV coordinate -0.5.
+        cx = (1.0 - P[0, 2]) * width / 2.0 - 0.5
+        cy = (1.0 + P[1, 2]) * height / 2.0 - 0.5
         return cls(int(width), int(height), fx, fy, cx, cy)
 
     def project(self, points_camera: np.ndarray) -> np.ndarray:
