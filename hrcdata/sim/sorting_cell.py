@@ -47,11 +47,10 @@ from typing import Callable, Iterator
 
 import cv2
 import numpy as np
-import pybullet
-from pybullet_utils import bullet_client
 from scipy.spatial.transform import Rotation
 
 from hrcdata.geometry import invert_transform
+from hrcdata.sim.bullet import connect_direct, pybullet
 from hrcdata.sim.agents import HumanProxy, PandaArm, quat_to_matrix, smoothstep
 from hrcdata.sim.camera import (CameraModel, CameraSpec, DepthDegrader, DepthSensorModel, LightingSchedule,
                                 make_camera_model)
@@ -311,7 +310,7 @@ class SortingCell:
         self.lighting = LightingSchedule(config.lighting_variation, config.lighting_drift_period_s,
                                          config.lighting_switch_rate_per_min, streams[6])
         self._tmpdir = tempfile.mkdtemp(prefix="hrcdata_sorting_cell_")
-        self.pb = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self.pb = connect_direct()
         self.client = self.pb._client
         self._closed = False
         try:
