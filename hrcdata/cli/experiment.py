@@ -1,0 +1,41 @@
+"""`hrcdata experiment occlusion --domain {forest,sorting} --out DIR`: the seed's
+Fig. 5.3 (forest) and Fig. 5.6 (sorting) as CSV + PNG."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+
+@click.group("experiment")
+def experiment():
+    """Reproduce the dissertation's experiments (CSV + PNG)."""
+
+
+@experiment.command("occlusion")
+@click.option("--domain", type=click.Choice(["forest", "sorting"]), required=True)
+@click.option("--out", "out", type=click.Path(path_type=Path), default=Path("experiments"), show_default=True,
+              help="Folder for the CSVs and PNGs.")
+@click.option("--batches", type=int, default=10, show_default=True, help="Datasets per condition (the seed: 10).")
+@click.option("--jobs", type=int, default=2, show_default=True, help="Worker processes.")
+@click.option("--quick", is_flag=True, help="Two occlusion and two noise levels only.")
+@click.option("--methods", default="mmap-birl,hidden-data-em,map-birl", show_default=True,
+              help="Comma-separated learners.")
+@click.option("--noise-panel/--no-noise-panel", default=None,
+              help="Also run ILE vs noise without occlusion (default: forest only).")
+@click.option("--seed", type=int, default=0, show_default=True)
+def occlusion(domain, out, batches, jobs, quick, methods, noise_panel, seed):
+    """ILE vs occlusion (0% and 30% noise), ILE vs noise, and run time vs occlusion."""
+    from hrcdata.irl.experiments import OcclusionExperiment, run_and_write
+
+    exp = OcclusionExperiment(domain=domain, batches=batches, seed=seed, quick=quick, noise_panel=noise_panel,
+                              methods=tuple(m.strip() for m in methods.split(",") if m.strip()))
+    result = run_and_write(exp, out, jobs=max(1, jobs))
+    for e in result["summary"]:
+        click.echo(f"{e['panel']:9s} {e['method']:15s} occlusion {e['occlusion']:.2f} noise {e['noise']:.2f}: "
+                   f"ILE {e['ile_mean']:.3f} ± {e['ile_std']:.3f}  LBA {e['lba_mean']:.3f}  "
+                   f"time {e['time_s_mean']:.3f}s")
+    for f in result["files"]:
+        click.echo(f"wrote {f}")
+    return 0

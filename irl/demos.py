@@ -1,0 +1,120 @@
+"""Synthetic expert demonstrations in the trajectory-dataset format (DESIGN.md).
+
+``synthesize_dataset("sorting", 12, 135, occlusion=0.2, noise=0.3, seed=0)`` samples
+expert trajectories in a registered domain from its true reward, hides a fraction of
+the steps (at random, or as one contiguous block per trajectory), passes every
+visible (s, a) through the domain's observation model at the given noise level and
+returns a ``TrajectoryDataset`` (ground truth kept in ``gt_state``/``gt_action``,
+the observation model stored with it). Same arguments and seed, same bytes.
+
+The expert is the optimal policy of the true reward (uniform over tied optimal
+actions), as BIRL assumes of a demonstrator; ``expert_beta`` makes it a Boltzmann
+expert over soft Q instead.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hrcdata.datasets.trajectories import TrajectoryDataset
+from hrcdata.errors import BadInputError
+from hrcdata.irl import planning
+from hrcdata.irl.domains import Domain, get_domain
+from hrcdata.irl.mdp import TabularMDP
+
+OCCLUSION_MODES = ("random", "block")
+
+
+def expert_policy(mdp: TabularMDP, weights: np.ndarray, beta: float | None = None) -> np.ndarray:
+    """π_E [S, A]: uniform over the optimal actions of Q*, or softmax(β·Q_soft) if β is given."""
+    if beta is not None:
+        return planning.boltzmann(planning.soft_q(mdp, weights, beta), beta)
+    Q = planning.optimal_q(mdp, weights)
+    best = Q.max(axis=1, keepdims=True)
+    optimal = Q >= best - 1e-9 * (1.0 + np.abs(best))
+    return optimal / optimal.sum(axis=1, keepdims=True)
+
+
+def _sample_rows(probs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One categorical draw per row of probs [N, K] (inverse CDF)."""
+    cdf = np.cumsum(probs, axis=1)
+    u = rng.random(len(probs)) * cdf[:, -1]
+    return np.minimum((cdf < u[:, None]).sum(axis=1), probs.shape[1] - 1)
+
+
+def sample_trajectories(mdp: TabularMDP, policy: np.ndarray, n: int, length: int,
+                        rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """True states and actions [n, length] of n episodes under the policy."""
+    states = np.empty((n, length), dtype=np.int64)
+    actions = np.empty((n, length), dtype=np.int64)
+    s = _sample_rows(np.broadcast_to(mdp.start, (n, mdp.n_states)), rng)
+    for t in range(length):
+        a = _sample_rows(policy[s], rng)
+        states[:, t], actions[:, t] = s, a
+        if t + 1 < length:
+            s = _sample_rows(mdp.T[s, a], rng)
+    return states, actions
+
+
+def occlusion_mask(n: int, length: int, fraction: float, mode: str, rng: np.random.Generator) -> np.ndarray:
+    """[n, length] bool, True = hidden: round(fraction·length) steps per trajectory
+    (at most length − 1, so every trajectory keeps a visible step)."""
+    if not 0.0 <= fraction < 1.0:
+        raise BadInputError(f"occlusion must be in [0, 1), got {fraction}")
+    if mode not in OCCLUSION_MODES:
+        raise BadInputError(f"occlusion mode must be one of {', '.join(OCCLUSION_MODES)}, got {mode!r}")
+    k = min(int(round(fraction * length)), length - 1)
+    mask = np.zeros((n, length), dtype=bool)
+    for i in range(n):
+        if k == 0:
+            continue
+        if mode == "random":
+            mask[i, rng.choice(length, size=k, replace=False)] = True
+        else:
+            first = int(rng.integers(0, length - k + 1))
+            mask[i, first:first + k] = True
+    return mask
+
+
+def corrupt(states: np.ndarray, actions: np.ndarray, observation_model: np.ndarray | None, n_actions: int,
+            rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Observed (s, a) drawn from O[true (s, a), ·]; identity when no model."""
+    if observation_model is None:
+        return states.copy(), actions.copy()
+    true_sa = (states * n_actions + actions).ravel()
+    seen = _sample_rows(observation_model[true_sa], rng).reshape(states.shape)
+    return seen // n_actions, seen % n_actions
+
+
+def synthesize_dataset(domain: str | Domain, n_trajectories: int, length: int, occlusion: float = 0.0,
+                       noise: float | None = None, seed: int = 0, occlusion_mode: str = "random",
+                       expert_beta: float | None = None, mdp_path: str | None = None) -> TrajectoryDataset:
+    """Expert demonstrations in ``domain`` (a registered name, or a Domain), occluded and
+    corrupted; ``noise=None`` uses the domain's default level, 0 means exact observations."""
+    dom = domain if isinstance(domain, Domain) else get_domain(domain, mdp_path)
+    mdp = dom.mdp
+    if mdp.true_weights is None:
+        raise BadInputError(f"domain {dom.name!r} has no true weights to generate an expert from")
+    if n_trajectories < 1 or length < 1:
+        raise BadInputError(f"need at least one trajectory of at least one step, got {n_trajectories} × {length}")
+    noise = dom.default_noise if noise is None else float(noise)
+    if not 0.0 <= noise <= 1.0:
+        raise BadInputError(f"noise must be in [0, 1], got {noise}")
+    rng = np.random.default_rng(seed)
+    states, actions = sample_trajectories(mdp, expert_policy(mdp, mdp.true_weights, expert_beta),
+                                          n_trajectories, length, rng)
+    hidden = occlusion_mask(n_trajectories, length, occlusion, occlusion_mode, rng)
+    O = dom.observation_model(noise) if noise > 0 else None
+    obs_s, obs_a = corrupt(states, actions, O, mdp.n_actions, rng)
+    obs_s[hidden], obs_a[hidden] = -1, -1
+    from hrcdata import __version__
+    provenance = {
+        "generator": "hrcdata.irl.demos.synthesize_dataset", "package_version": __version__,
+        "domain": dom.name, "n_trajectories": n_trajectories, "length": length,
+        "occlusion": occlusion, "occlusion_mode": occlusion_mode, "noise": noise, "seed": seed,
+        "expert": "optimal" if expert_beta is None else f"boltzmann(beta={expert_beta})",
+        "true_weights": [float(w) for w in mdp.true_weights],
+    }
+    episodes = [{"obs_state": obs_s[i], "obs_action": obs_a[i], "gt_state": states[i], "gt_action": actions[i]}
+                for i in range(n_trajectories)]
+    return TrajectoryDataset.from_arrays(dom.dataset_meta(provenance), episodes, agent="expert", observation_model=O)

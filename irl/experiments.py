@@ -1,0 +1,237 @@
+"""The seed's occlusion and noise experiments (chapter 5.4, Fig. 5.3 and 5.6).
+
+For each condition (occlusion fraction, noise level) and batch, a fresh synthetic
+dataset is drawn (``demos.synthesize_dataset``, the batch's seed) and every learner is
+fitted on it; ILE, LBA, wall time and the L1 norm of the seed's softmax weight comparison
+are recorded. Panels:
+
+- ``occlusion``: ILE vs occlusion 10–40 % at 0 % and 30 % noise (Fig. 5.3a; for
+  sorting Fig. 5.6a uses the 30 % row), and run time vs occlusion (Fig. 5.3c / 5.6b);
+- ``noise``: ILE vs noise 20–45 % without occlusion (Fig. 5.3b; forest only by default).
+
+Forest uses 10 trajectories of 15 steps, sorting 12 of 135 (the seed's sizes); the
+seed averages 10 batches. Results: one CSV row per (condition, batch, learner), a
+summary CSV with mean and standard deviation, and PNG plots.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hrcdata.errors import BadInputError
+
+METHODS = ("mmap-birl", "hidden-data-em", "map-birl")
+SIZES = {"forest": (10, 15), "sorting": (12, 135)}
+OCCLUSIONS = (0.1, 0.2, 0.3, 0.4)
+NOISES = (0.2, 0.25, 0.3, 0.35, 0.4, 0.45)
+COLUMNS = ("domain", "panel", "method", "occlusion", "noise", "batch", "seed", "ile", "lba", "ile_boltzmann",
+           "softmax_l1", "time_s", "iterations", "converged", "weights")
+
+
+@dataclass(frozen=True)
+class Condition:
+    panel: str
+    occlusion: float
+    noise: float
+
+
+@dataclass(frozen=True)
+class OcclusionExperiment:
+    """Which conditions to run. ``quick`` keeps two occlusion and two noise levels."""
+
+    domain: str
+    batches: int = 10
+    seed: int = 0
+    methods: tuple[str, ...] = METHODS
+    quick: bool = False
+    noise_panel: bool | None = None  # default: forest only (the seed's Fig. 5.6 has no noise panel)
+    occlusion_noises: tuple[float, ...] | None = None  # default: (0, 0.3) forest, (0.3,) sorting
+    trajectories: tuple[int, int] | None = None  # (n, length); default: the seed's sizes
+    conditions: list[Condition] = field(init=False, default_factory=list)
+
+    def __post_init__(self):
+        if self.domain not in SIZES:
+            raise BadInputError(f"experiment domain must be one of {', '.join(SIZES)}, got {self.domain!r}")
+        unknown = set(self.methods) - set(METHODS)
+        if unknown:
+            raise BadInputError(f"unknown methods {sorted(unknown)}; choose from {', '.join(METHODS)}")
+        if self.batches < 1:
+            raise BadInputError("need at least one batch")
+        occlusions = (0.1, 0.4) if self.quick else OCCLUSIONS
+        noises = (0.2, 0.45) if self.quick else NOISES
+        occ_noises = self.occlusion_noises or ((0.0, 0.3) if self.domain == "forest" else (0.3,))
+        conds = [Condition("occlusion", o, n) for n in occ_noises for o in occlusions]
+        if self.noise_panel if self.noise_panel is not None else self.domain == "forest":
+            conds += [Condition("noise", 0.0, n) for n in noises]
+        object.__setattr__(self, "conditions", conds)
+
+    @property
+    def sizes(self) -> tuple[int, int]:
+        return self.trajectories or SIZES[self.domain]
+
+    def tasks(self) -> list[dict]:
+        n, length = self.sizes
+        out = []
+        for ci, cond in enumerate(self.conditions):
+            for b in range(self.batches):
+                # One dataset per (condition, batch); every learner sees the same one.
+                seed = self.seed + 10_000 * b + 100 * ci
+                for method in self.methods:
+                    out.append(dict(domain=self.domain, panel=cond.panel, method=method, occlusion=cond.occlusion,
+                                    noise=cond.noise, batch=b, seed=seed, n=n, length=length))
+        return out
+
+
+def run_task(task: dict) -> dict:
+    """Fit one learner on one synthetic dataset; returns a CSV row."""
+    from hrcdata.irl.demos import synthesize_dataset
+    from hrcdata.irl.learners import make_learner
+    from hrcdata.irl.metrics import evaluate
+
+    ds = synthesize_dataset(task["domain"], task["n"], task["length"], occlusion=task["occlusion"],
+                            noise=task["noise"], seed=task["seed"])
+    learner = make_learner(task["method"], seed=task["seed"])
+    t0 = time.perf_counter()
+    learner.fit(ds)
+    elapsed = time.perf_counter() - t0
+    m = evaluate(learner.mdp_, learner.weights_, policy=learner.policy_)
+    row = {k: task[k] for k in ("domain", "panel", "method", "occlusion", "noise", "batch", "seed")}
+    row.update(ile=m["ile"], lba=m["lba"], ile_boltzmann=m["ile_boltzmann"],
+               softmax_l1=float(np.abs(m["softmax_difference"]).sum()), time_s=elapsed,
+               iterations=int(learner.n_iter_), converged=bool(learner.converged_),
+               weights=" ".join(f"{w:.6g}" for w in learner.weights_))
+    return row
+
+
+def run(experiment: OcclusionExperiment, jobs: int = 2, progress: bool = True) -> list[dict]:
+    """All tasks, in ``jobs`` processes; rows in task order."""
+    tasks = experiment.tasks()
+    rows: list[dict | None] = [None] * len(tasks)
+    t0 = time.perf_counter()
+
+    def report(i, row, done):
+        if progress:
+            print(f"[{done}/{len(tasks)}] {row['domain']} {row['method']} occlusion {row['occlusion']:.2f} "
+                  f"noise {row['noise']:.2f} batch {row['batch']}: ILE {row['ile']:.3f}, {row['time_s']:.2f}s "
+                  f"({time.perf_counter() - t0:.0f}s elapsed)", file=sys.stderr, flush=True)
+
+    if jobs <= 1:
+        for i, task in enumerate(tasks):
+            rows[i] = run_task(task)
+            report(i, rows[i], i + 1)
+    else:
+        # Each worker is single-threaded numpy work; keep BLAS from oversubscribing the cores.
+        for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            futures = {pool.submit(run_task, task): i for i, task in enumerate(tasks)}
+            for done, fut in enumerate(as_completed(futures), 1):
+                i = futures[fut]
+                rows[i] = fut.result()
+                report(i, rows[i], done)
+    return rows  # type: ignore[return-value]
+
+
+def summarise(rows: list[dict]) -> list[dict]:
+    """Mean and standard deviation over batches per (panel, method, occlusion, noise)."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["domain"], r["panel"], r["method"], r["occlusion"], r["noise"]), []).append(r)
+    out = []
+    for (domain, panel, method, occ, noise), rs in groups.items():
+        entry = dict(domain=domain, panel=panel, method=method, occlusion=occ, noise=noise, batches=len(rs))
+        for key in ("ile", "lba", "ile_boltzmann", "softmax_l1", "time_s"):
+            v = np.array([r[key] for r in rs], dtype=float)
+            entry[f"{key}_mean"] = float(v.mean())
+            entry[f"{key}_std"] = float(v.std(ddof=1)) if len(v) > 1 else 0.0
+        entry["converged_share"] = float(np.mean([r["converged"] for r in rs]))
+        out.append(entry)
+    return out
+
+
+def _write_csv(path: Path, rows: list[dict], columns) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(columns))
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in r.items() if k in columns})
+    os.replace(tmp, path)
+
+
+def plot(summary: list[dict], domain: str, out_dir: Path) -> list[Path]:
+    """PNG plots of the summary: ILE vs occlusion, ILE vs noise, time vs occlusion."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    styles = {"mmap-birl": ("tab:blue", "o"), "hidden-data-em": ("tab:orange", "s"), "map-birl": ("tab:green", "^")}
+    written = []
+
+    def series(panel, key, fixed, x_key):
+        for method in METHODS:
+            pts = sorted((e[x_key], e[f"{key}_mean"], e[f"{key}_std"]) for e in summary
+                         if e["panel"] == panel and e["method"] == method and fixed(e))
+            if pts:
+                yield method, np.array(pts)
+
+    def save(fig, name):
+        path = out_dir / name
+        fig.tight_layout()
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        written.append(path)
+
+    occ_noises = sorted({e["noise"] for e in summary if e["panel"] == "occlusion"})
+    for key, label in (("ile", "ILE (optimal policy of the learned reward)"),
+                       ("ile_boltzmann", "ILE (learner's Boltzmann policy)")):
+        if occ_noises:
+            fig, axes = plt.subplots(1, len(occ_noises), figsize=(5 * len(occ_noises), 4), squeeze=False)
+            for ax, noise in zip(axes[0], occ_noises):
+                for method, pts in series("occlusion", key, lambda e, n=noise: e["noise"] == n, "occlusion"):
+                    c, m = styles[method]
+                    ax.errorbar(100 * pts[:, 0], pts[:, 1], yerr=pts[:, 2], color=c, marker=m, capsize=3, label=method)
+                ax.set(xlabel="occlusion (%)", ylabel=label, title=f"{domain}: {100 * noise:.0f}% noise")
+                ax.legend()
+            save(fig, f"{domain}_{key}_vs_occlusion.png")
+        if any(e["panel"] == "noise" for e in summary):
+            fig, ax = plt.subplots(figsize=(5, 4))
+            for method, pts in series("noise", key, lambda e: True, "noise"):
+                c, m = styles[method]
+                ax.errorbar(100 * pts[:, 0], pts[:, 1], yerr=pts[:, 2], color=c, marker=m, capsize=3, label=method)
+            ax.set(xlabel="observation noise (%)", ylabel=label, title=f"{domain}: no occlusion")
+            ax.legend()
+            save(fig, f"{domain}_{key}_vs_noise.png")
+    if occ_noises:
+        noise = 0.3 if 0.3 in occ_noises else occ_noises[-1]
+        fig, ax = plt.subplots(figsize=(5, 4))
+        for method, pts in series("occlusion", "time_s", lambda e: e["noise"] == noise, "occlusion"):
+            c, m = styles[method]
+            ax.errorbar(100 * pts[:, 0], pts[:, 1], yerr=pts[:, 2], color=c, marker=m, capsize=3, label=method)
+        ax.set(xlabel="occlusion (%)", ylabel="wall time per fit (s)", title=f"{domain}: {100 * noise:.0f}% noise",
+               yscale="log")
+        ax.legend()
+        save(fig, f"{domain}_time_vs_occlusion.png")
+    return written
+
+
+def run_and_write(experiment: OcclusionExperiment, out_dir: str | Path, jobs: int = 2, progress: bool = True) -> dict:
+    """Run, then write ``occlusion_<domain>.csv``, ``occlusion_<domain>_summary.csv`` and the PNGs."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = run(experiment, jobs=jobs, progress=progress)
+    summary = summarise(rows)
+    raw = out_dir / f"occlusion_{experiment.domain}.csv"
+    summ = out_dir / f"occlusion_{experiment.domain}_summary.csv"
+    _write_csv(raw, rows, COLUMNS)
+    _write_csv(summ, summary, list(summary[0].keys()))
+    pngs = plot(summary, experiment.domain, out_dir)
+    return {"rows": rows, "summary": summary, "files": [raw, summ, *pngs]}

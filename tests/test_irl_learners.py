@@ -1,0 +1,191 @@
+"""Learners, domains, demos and metrics against analytic or independent references."""
+
+import numpy as np
+import pytest
+
+from hrcdata.datasets.trajectories import TrajectoryDataset
+from hrcdata.errors import BadInputError
+from hrcdata.irl import planning
+from hrcdata.irl.common import observed_trajectories
+from hrcdata.irl.demos import synthesize_dataset
+from hrcdata.irl.domains import get_domain
+from hrcdata.irl.hidden_data_em import HiddenDataEM, finite_horizon_policies
+from hrcdata.irl.inference import forward_backward
+from hrcdata.irl.map_birl import MAPBIRL
+from hrcdata.irl.metrics import evaluate, inverse_learning_error, learned_behavior_accuracy, softmax_weight_difference
+from hrcdata.irl.mmap_birl import MMAPBIRL
+
+
+def test_domains_are_documented_shapes_and_stochastic():
+    forest, sorting = get_domain("forest"), get_domain("sorting")
+    assert (forest.mdp.n_states, forest.mdp.n_actions, forest.mdp.n_features) == (16, 4, 3)
+    assert (sorting.mdp.n_states, sorting.mdp.n_actions, sorting.mdp.n_features) == (48, 5, 6)
+    # Forest: intended move 0.9, each other move 1/30; from (1, 1) N reaches (1, 2) = 9.
+    assert forest.mdp.T[5, 0, 9] == pytest.approx(0.9)
+    assert forest.mdp.T[5, 0, 6] == pytest.approx(0.1 / 3)
+    # Goal seen at (2, 3) with the noise probability, nothing else confused.
+    O = forest.observation_model(0.3)
+    assert O[15 * 4 + 1, 14 * 4 + 1] == pytest.approx(0.3) and O[3 * 4 + 2, 3 * 4 + 2] == 1.0
+    # Sorting: the flat index is onion + 4·(eef + 4·pred), and pick from the start state.
+    from hrcdata.irl.domains import sorting as srt
+    assert sorting.mdp.state_names[srt.START] == "(onion=OnConveyor, eef=AtHome, pred=Unknown)"
+    assert sorting.mdp.T[srt.START, srt.PICK, srt.index(srt.PICKED, srt.AT_HOME, srt.UNKNOWN)] == pytest.approx(0.95)
+    Os = sorting.observation_model(0.3)
+    good = srt.index(srt.IN_FRONT, srt.IN_FRONT, srt.GOOD)
+    bad = srt.index(srt.IN_FRONT, srt.IN_FRONT, srt.BAD)
+    assert Os[good * 5 + 1, bad * 5 + 1] == pytest.approx(0.3)
+    # The expert sorts: bad onions in the bin, good ones back on the conveyor.
+    Q = planning.optimal_q(sorting.mdp, sorting.mdp.true_weights)
+    assert Q[bad].argmax() == srt.PLACE_BIN and Q[good].argmax() == srt.PLACE_CONVEYOR
+
+
+def test_synthetic_dataset_round_trips_and_is_reproducible(tmp_path):
+    ds = synthesize_dataset("sorting", 3, 20, occlusion=0.25, noise=0.3, seed=5)
+    assert ds.steps["occluded"].sum() == 3 * 5
+    path = ds.write(tmp_path / "d")
+    back = TrajectoryDataset.read(path)
+    for a, b in zip(ds.trajectories(), back.trajectories()):
+        np.testing.assert_array_equal(a.obs_state, b.obs_state)
+        np.testing.assert_array_equal(a.gt_action, b.gt_action)
+    np.testing.assert_array_equal(back.observation_model, get_domain("sorting").observation_model(0.3))
+    again = synthesize_dataset("sorting", 3, 20, occlusion=0.25, noise=0.3, seed=5).write(tmp_path / "e")
+    assert (path / "steps.parquet").read_bytes() == (again / "steps.parquet").read_bytes()
+    block = synthesize_dataset("forest", 2, 10, occlusion=0.3, noise=0, seed=1, occlusion_mode="block")
+    for t in block.trajectories():
+        hidden = np.flatnonzero(t.occluded)
+        assert len(hidden) == 3 and np.all(np.diff(hidden) == 1)
+
+
+def test_mmap_and_map_agree_on_full_noise_free_data():
+    ds = synthesize_dataset("forest", 10, 15, occlusion=0.0, noise=0.0, seed=0)
+    mmap, map_ = MMAPBIRL().fit(ds), MAPBIRL().fit(ds)
+    # The marginal likelihood differs from MAP-BIRL's only by θ-free start/transition terms.
+    np.testing.assert_allclose(mmap.weights_, map_.weights_, atol=1e-8)
+    assert mmap.converged_ and map_.converged_
+
+
+def test_forest_learned_reward_makes_the_expert_policy_optimal():
+    # A near-deterministic demonstrator model (β = 3): full, noise-free data must give LBA = 1.
+    ds = synthesize_dataset("forest", 30, 15, occlusion=0.0, noise=0.0, seed=0)
+    model = MMAPBIRL(beta=3.0).fit(ds)
+    metrics = evaluate(model.mdp_, model.weights_, policy=model.policy_)
+    assert metrics["lba"] == 1.0
+    assert metrics["ile"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_mmap_log_posterior_is_prior_plus_exact_marginal():
+    ds = synthesize_dataset("sorting", 2, 30, occlusion=0.3, noise=0.3, seed=2)
+    learner = MMAPBIRL()
+    mdp = get_domain("sorting").mdp
+    observed = observed_trajectories(ds, mdp)
+    theta = np.array([1.0, -1.0, -0.5, 1.0, 1.0, 0.5])
+    value, grad = learner.log_posterior(theta, mdp, observed)
+    pm = planning.policy_model(mdp, theta, 0.3, "soft")
+    ref = forward_backward(mdp, pm.policy, observed).log_likelihood.sum()
+    ref += np.sum(-0.5 * ((theta + 1.0) / np.sqrt(0.5)) ** 2 - np.log(np.sqrt(2 * np.pi * 0.5)))
+    assert value == pytest.approx(ref, abs=1e-9)
+    eps = 1e-4  # Q is exact to ~1e-11 on values of ~100: a smaller step only adds noise
+    fd = [(learner.log_posterior(theta + eps * e, mdp, observed, False)[0]
+           - learner.log_posterior(theta - eps * e, mdp, observed, False)[0]) / (2 * eps) for e in np.eye(6)]
+    np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-6)
+
+
+def test_mmap_is_not_fooled_by_noise_where_map_is():
+    # At 30% noise MAP-BIRL takes flipped predictions as true and learns a positive weight
+    # for putting good onions in the bin; the marginal over the noise keeps it negative.
+    ds = synthesize_dataset("sorting", 12, 135, occlusion=0.1, noise=0.3, seed=0)
+    mmap, map_ = MMAPBIRL().fit(ds), MAPBIRL().fit(ds)
+    good_in_bin = 2
+    assert mmap.weights_[good_in_bin] < 0 < map_.weights_[good_in_bin]
+
+
+def test_restarts_escape_the_swapped_mode_at_high_noise():
+    # At 45% noise good and bad are nearly unidentifiable and the posterior has a
+    # swapped mode; more ascents from the prior keep the higher one.
+    ds = synthesize_dataset("sorting", 12, 135, occlusion=0.0, noise=0.45, seed=1)
+    one, four = MMAPBIRL(seed=1).fit(ds), MMAPBIRL(seed=1, n_starts=4).fit(ds)
+    assert four.log_posterior_ >= one.log_posterior_
+    assert evaluate(four.mdp_, four.weights_)["ile"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_region_cache_changes_nothing_but_the_work():
+    ds = synthesize_dataset("forest", 10, 15, occlusion=0.2, noise=0.3, seed=3)
+    plain = MMAPBIRL(q="optimal").fit(ds)
+    cached = MMAPBIRL(q="optimal", cache_regions=True).fit(ds)
+    np.testing.assert_allclose(plain.weights_, cached.weights_, atol=1e-9)
+    assert cached.cache_.hits > 0
+
+
+def test_hidden_data_em_m_step_gradient_and_finite_horizon_policy():
+    mdp = get_domain("forest").mdp
+    pis, V = finite_horizon_policies(mdp, mdp.true_weights, 0.3, 3)
+    # One step to go: V = (1/β)·logsumexp(β·R).
+    R = mdp.reward(mdp.true_weights)
+    np.testing.assert_allclose(V[1], np.log(np.exp(0.3 * R).sum(axis=1)) / 0.3)
+    ds = synthesize_dataset("forest", 5, 8, occlusion=0.25, noise=0.3, seed=1)
+    em = HiddenDataEM(max_em_iter=3)
+    observed = observed_trajectories(ds, mdp)
+    from hrcdata.irl.hidden_data_em import _by_length
+    groups = _by_length(observed)
+    phi_hat, starts, _ = em._e_step(mdp, mdp.true_weights, groups)
+    # M-step objective gradient against finite differences (reach in through minimize's callable).
+    captured = {}
+    import scipy.optimize
+
+    def fake_minimize(fun, x0, jac, method, options):
+        captured["f"] = fun
+        return scipy.optimize.OptimizeResult(x=x0, nfev=0)
+
+    orig = scipy.optimize.minimize
+    import hrcdata.irl.hidden_data_em as hde
+    hde.minimize = fake_minimize
+    try:
+        em._m_step(mdp, mdp.true_weights, phi_hat, starts)
+    finally:
+        hde.minimize = orig
+    f = captured["f"]
+    theta = np.array([-0.3, -0.7, 0.4])
+    _, g = f(theta)
+    eps = 1e-6
+    fd = [(f(theta + eps * e)[0] - f(theta - eps * e)[0]) / (2 * eps) for e in np.eye(3)]
+    np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-7)
+    model = HiddenDataEM().fit(ds)
+    assert model.weights_.shape == (3,) and np.isfinite(model.log_likelihood_)
+
+
+def test_metrics_analytic_cases():
+    mdp = get_domain("forest").mdp
+    w = mdp.true_weights
+    assert evaluate(mdp, 2.5 * w)["ile"] == pytest.approx(0.0, abs=1e-9)  # scale does not matter
+    assert learned_behavior_accuracy(mdp, planning.greedy(planning.optimal_q(mdp, w)), w) == 1.0
+    bad = evaluate(mdp, -w)
+    assert bad["ile"] > 1.0 and bad["lba"] < 0.5
+    # ILE of a uniform policy = Σ_s (V* − V^uniform).
+    uniform = np.full((16, 4), 0.25)
+    v_star = planning.optimal_q(mdp, w).max(axis=1)
+    v_unif = planning.policy_value(mdp, uniform, mdp.reward(w))
+    assert inverse_learning_error(mdp, uniform, w) == pytest.approx(float((v_star - v_unif).sum()))
+    np.testing.assert_allclose(softmax_weight_difference(np.zeros(3), np.zeros(3)), 0.0)
+    d = softmax_weight_difference(np.array([0.0, 0.0]), np.array([np.log(3.0), 0.0]))
+    np.testing.assert_allclose(d, [0.25, -0.25])
+
+
+def test_bad_inputs_raise_one_line_errors(tmp_path):
+    from hrcdata.irl.mdp import TabularMDP
+    T = np.full((2, 1, 2), 0.5)
+    with pytest.raises(BadInputError, match="rows of T do not sum to 1"):
+        TabularMDP(T=T * 1.2, features=np.zeros((2, 1, 1)), gamma=0.9, start=np.array([1.0, 0.0]))
+    with pytest.raises(BadInputError, match="features have shape"):
+        TabularMDP(T=T, features=np.zeros((2, 2, 1)), gamma=0.9, start=np.array([1.0, 0.0]))
+    with pytest.raises(BadInputError, match="NaN"):
+        TabularMDP(T=T, features=np.full((2, 1, 1), np.nan), gamma=0.9, start=np.array([1.0, 0.0]))
+    ds = synthesize_dataset("forest", 2, 5, seed=0, noise=0)
+    with pytest.raises(BadInputError, match="fall outside the MDP"):
+        MMAPBIRL().fit(ds, get_domain("sorting").mdp)
+    steps = ds.steps.copy()
+    steps.loc[steps["episode"] == 1, ["obs_state", "obs_action"]] = -1
+    steps["occluded"] = steps["obs_state"] < 0
+    hidden = TrajectoryDataset(ds.meta, steps)
+    for learner in (MMAPBIRL(), MAPBIRL(), HiddenDataEM()):
+        with pytest.raises(BadInputError, match="occluded at every step"):
+            learner.fit(hidden)
