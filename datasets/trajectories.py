@@ -21,9 +21,7 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -31,6 +29,7 @@ import numpy as np
 import pandas as pd
 
 from hrcdata.errors import BadInputError
+from hrcdata.fileio import write_dir_atomically
 
 FORMAT = "hrcdata.trajectories/1"
 STEP_COLUMNS = (
@@ -160,26 +159,6 @@ class Trajectory:
         return len(self.obs_state)
 
 
-def _atomic_dir_write(target: Path, write_into) -> None:
-    """Call ``write_into(tmp_dir)`` and rename the folder to ``target`` on success."""
-    target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
-    try:
-        write_into(tmp)
-        if target.exists():
-            # Replace an older dataset: move it aside first so a failure keeps one whole copy.
-            old = target.with_name(f".{target.name}.old-{os.getpid()}")
-            os.replace(target, old)
-            os.replace(tmp, target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, target)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-
-
 def validate_observation_model(model: np.ndarray, n_states: int, n_actions: int, where: str = "") -> np.ndarray:
     """Check shape [S·A, S·A], finite non-negative entries and rows summing to 1."""
     model = np.asarray(model, dtype=np.float64)
@@ -292,8 +271,7 @@ class TrajectoryDataset:
                 doc["observation_model"] = OBSERVATION_MODEL_FILE
             (tmp / "dataset.json").write_text(json.dumps(doc, indent=2, sort_keys=False) + "\n")
 
-        _atomic_dir_write(path, write_into)
-        return path
+        return write_dir_atomically(path, write_into)
 
     @classmethod
     def read(cls, path: str | os.PathLike) -> "TrajectoryDataset":

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from hrcdata.errors import BadInputError
+from hrcdata.fileio import atomic_output_file
 
 METHODS = ("mmap-birl", "hidden-data-em", "map-birl")
 SIZES = {"forest": (10, 15), "sorting": (12, 135)}
@@ -158,13 +159,11 @@ def summarise(rows: list[dict]) -> list[dict]:
 
 
 def _write_csv(path: Path, rows: list[dict], columns) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="") as f:
+    with atomic_output_file(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(columns))
         w.writeheader()
         for r in rows:
             w.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in r.items() if k in columns})
-    os.replace(tmp, path)
 
 
 def plot(summary: list[dict], domain: str, out_dir: Path) -> list[Path]:
@@ -186,7 +185,8 @@ def plot(summary: list[dict], domain: str, out_dir: Path) -> list[Path]:
     def save(fig, name):
         path = out_dir / name
         fig.tight_layout()
-        fig.savefig(path, dpi=120)
+        with atomic_output_file(path, "wb") as f:
+            fig.savefig(f, format="png", dpi=120)
         plt.close(fig)
         written.append(path)
 

@@ -11,13 +11,13 @@ malformed model. ``load_npz`` reads the custom ``.npz`` format of DESIGN.md
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from hrcdata.errors import BadInputError
+from hrcdata.fileio import atomic_output_file
 
 # Rows of T and the start distribution must sum to 1 within this tolerance.
 STOCHASTIC_TOL = 1e-6
@@ -113,15 +113,8 @@ class TabularMDP:
             arrays["state_names"] = np.array(self.state_names)
         if self.action_names is not None:
             arrays["action_names"] = np.array(self.action_names)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".npz", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez(f, **arrays)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_output_file(path, "wb") as f:
+            np.savez(f, **arrays)
         return path
 
 

@@ -5,7 +5,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 
 from hrcdata.cli import VERBS, main
 from hrcdata.errors import HrcdataError

@@ -105,3 +105,16 @@ def test_read_rejects_non_dataset(tmp_path):
     (tmp_path / "d" / "steps.parquet").write_bytes(b"PAR1garbage")
     with pytest.raises(BadInputError, match="is not 'hrcdata.trajectories/1'"):
         TrajectoryDataset.read(tmp_path / "d")
+
+
+def test_atomic_output_file_keeps_old_file_on_error(tmp_path):
+    from hrcdata.fileio import atomic_output_file, write_text_atomically
+
+    target = write_text_atomically(tmp_path / "report.json", "old\n")
+    with pytest.raises(ZeroDivisionError):
+        with atomic_output_file(target, "w") as f:
+            f.write("half")
+            1 / 0
+    assert target.read_text() == "old\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report.json"]
+    assert (target.stat().st_mode & 0o777) != 0o600  # not mkstemp's private mode

@@ -99,10 +99,9 @@ def demo(out, episodes, seconds, width, height, trajectories, length, occlusion,
                    f"({doc['iterations']} iterations, {doc['fit_time_s']:.1f} s) -> {out / 'models' / learner}")
 
     # 5. report
-    report_path = out / "report.json"
-    tmp = report_path.with_name(f".{report_path.name}.tmp")
-    tmp.write_text(json.dumps(report, indent=2) + "\n")
-    tmp.replace(report_path)
+    from hrcdata.fileio import write_text_atomically
+
+    report_path = write_text_atomically(out / "report.json", json.dumps(report, indent=2) + "\n")
     click.echo(f"[5/5] report: {report_path}")
     click.echo("      ILE: value lost by acting optimally for the learned reward; weight error: "
                "Σ|softmax(true) − softmax(learned)| (the seed's comparison). Lower is better.")

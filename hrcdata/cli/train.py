@@ -19,7 +19,7 @@ MODEL_FORMAT = "hrcdata.irl-model/1"
 
 def write_model(out: Path, doc: dict, meta, policy) -> None:
     """model.json + policy.csv into a temporary folder renamed to ``out``."""
-    from hrcdata.datasets.trajectories import _atomic_dir_write
+    from hrcdata.fileio import write_dir_atomically
 
     def write_into(tmp: Path):
         (tmp / "model.json").write_text(json.dumps(doc, indent=2) + "\n")
@@ -30,7 +30,7 @@ def write_model(out: Path, doc: dict, meta, policy) -> None:
                 for a in range(policy.shape[1]):
                     w.writerow([meta.state_name(s), meta.action_names[a], f"{policy[s, a]:.10g}"])
 
-    _atomic_dir_write(out, write_into)
+    write_dir_atomically(out, write_into)
 
 
 def fit_and_write(learner: str, dataset, out: Path, dataset_path: Path | str | None = None, mdp_path=None,

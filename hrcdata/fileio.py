@@ -1,0 +1,62 @@
+"""Atomic outputs: write under a temporary sibling name, rename into place on success.
+
+A crash or an error mid-write never leaves a file or folder at the real path that looks
+whole; an older output at that path stays intact until the new one is complete.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Callable, Iterator, IO
+
+
+@contextlib.contextmanager
+def atomic_output_file(path: str | os.PathLike, mode: str = "w", **open_kwargs) -> Iterator[IO]:
+    """``with atomic_output_file(p, "wb") as f: ...`` writes ``p`` atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+    try:
+        with os.fdopen(fd, mode, **open_kwargs) as f:
+            yield f
+        # mkstemp creates 0600; give the file the permissions a plain open() would.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_text_atomically(path: str | os.PathLike, text: str) -> Path:
+    with atomic_output_file(path, "w") as f:
+        f.write(text)
+    return Path(path)
+
+
+def write_dir_atomically(target: str | os.PathLike, write_into: Callable[[Path], None]) -> Path:
+    """Call ``write_into(tmp_dir)`` and rename the folder to ``target`` on success.
+
+    An existing ``target`` is moved aside first and removed only once the new folder
+    is in place, so a failure keeps one whole copy."""
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
+    try:
+        write_into(tmp)
+        if target.exists():
+            old = target.with_name(f".{target.name}.old-{os.getpid()}")
+            os.replace(target, old)
+            os.replace(tmp, target)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, target)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return target
