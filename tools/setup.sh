@@ -10,11 +10,14 @@ cd "$(dirname "$0")/.."
 extras=""
 [ "${1:-}" = "--dev" ] && extras="[dev]"
 
-# open3d imports only with these present (see shared NOTES).
+# open3d imports only with these present (see shared NOTES). ldconfig's list is read
+# once: `ldconfig -p | grep -q` under pipefail fails at random (grep exits early,
+# ldconfig gets SIGPIPE) and would report a present library as missing.
+libs=$(ldconfig -p)
 missing=()
-ldconfig -p | grep -q 'libusb-1.0.so.0' || missing+=(libusb-1.0-0)
-ldconfig -p | grep -q 'libGL.so.1'      || missing+=(libgl1)
-ldconfig -p | grep -q 'libgomp.so.1'    || missing+=(libgomp1)
+grep -q 'libusb-1.0.so.0' <<<"$libs" || missing+=(libusb-1.0-0)
+grep -q 'libGL.so.1'      <<<"$libs" || missing+=(libgl1)
+grep -q 'libgomp.so.1'    <<<"$libs" || missing+=(libgomp1)
 if [ ${#missing[@]} -gt 0 ]; then
     echo "setup: installing system libraries: ${missing[*]}"
     SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
@@ -25,7 +28,12 @@ fi
 PY="${PYTHON:-python3}"
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
-# torch first, pinned: a bare `torch` would resolve a multi-GB CUDA build.
-.venv/bin/python -c "import torch" 2>/dev/null || .venv/bin/python -m pip install -q "torch==2.13.0"
+# torch first, and only a CPU build: a bare `torch` from PyPI is a multi-GB CUDA build.
+# `+cpu` names the CPU wheel exactly; it comes from a local wheel folder where the
+# machine has one (pip's find-links), else from PyTorch's CPU index.
+if ! .venv/bin/python -c "import torch" 2>/dev/null; then
+    .venv/bin/python -m pip install -q "torch==2.13.0+cpu" 2>/dev/null \
+        || .venv/bin/python -m pip install -q "torch==2.13.0" --index-url https://download.pytorch.org/whl/cpu
+fi
 .venv/bin/python -m pip install -q -e ".${extras}"
 echo "setup: ready (.venv, hrcdata $(.venv/bin/python -c 'import hrcdata; print(hrcdata.__version__)'))"
