@@ -316,13 +316,28 @@ def _normalise_steps(steps: pd.DataFrame) -> pd.DataFrame:
         raise BadInputError(f"steps table lacks columns {missing}")
     steps = steps.loc[:, list(STEP_COLUMNS)].copy()
     for col in ("episode", "t", "obs_state", "obs_action", "stamp_ns"):
-        steps[col] = steps[col].astype(np.int64)
+        steps[col] = _whole_numbers(steps[col], col, allow_missing=False).astype(np.int64)
     for col in ("gt_state", "gt_action"):
-        steps[col] = steps[col].astype("Int64")
+        steps[col] = _whole_numbers(steps[col], col, allow_missing=True).astype("Int64")
     steps["occluded"] = steps["occluded"].astype(bool)
     steps["confidence"] = steps["confidence"].astype(np.float64)
     steps["agent"] = steps["agent"].astype(str)
     return steps.reset_index(drop=True)
+
+
+def _whole_numbers(column: pd.Series, name: str, allow_missing: bool) -> pd.Series:
+    """The column unchanged if it holds whole numbers (nulls only where allowed); a
+    float column with 2.7 or NaN would otherwise be truncated or crash the cast."""
+    if pd.api.types.is_integer_dtype(column.dtype):
+        return column
+    if column.isna().any() and not allow_missing:
+        raise BadInputError(f"column {name} has {int(column.isna().sum())} missing values; "
+                            f"use -1 for an occluded observation")
+    values = pd.to_numeric(column.dropna(), errors="coerce")
+    bad = values.isna() | ~np.isfinite(values.astype(float)) | (values.astype(float) % 1 != 0)
+    if bad.any():
+        raise BadInputError(f"column {name} must hold whole numbers, found {column.dropna()[bad].iloc[0]!r}")
+    return column
 
 
 def _validate_steps(steps: pd.DataFrame, meta: DatasetMeta) -> None:
@@ -350,3 +365,11 @@ def _validate_steps(steps: pd.DataFrame, meta: DatasetMeta) -> None:
         raise BadInputError("column occluded disagrees with obs_state (-1 must mean occluded)")
     if steps.duplicated(["episode", "t", "agent"]).any():
         raise BadInputError("steps repeat an (episode, t, agent) row")
+    # Learners treat consecutive rows as consecutive steps: a gap in t would be read as
+    # one transition. An unseen step is a row with obs_state = -1, not a missing row.
+    per_episode = steps.groupby(["episode", "agent"])["t"].agg(["min", "max", "count"])
+    gaps = per_episode[(per_episode["min"] != 0) | (per_episode["max"] != per_episode["count"] - 1)]
+    if len(gaps):
+        (episode, agent), row = next(iter(gaps.iterrows()))
+        raise BadInputError(f"episode {episode} of agent {agent!r}: t must run 0..{row['count'] - 1} without gaps "
+                            f"(found {row['min']}..{row['max']}); mark unseen steps with obs_state = -1")

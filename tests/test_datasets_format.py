@@ -78,6 +78,9 @@ def test_write_is_atomic_and_replaces_old(tmp_path, monkeypatch):
     (lambda s: s.assign(agent="ghost"), "not listed"),
     (lambda s: s.iloc[0:0], "no steps"),
     (lambda s: s.drop(columns=["gt_state"]), "lacks columns"),
+    (lambda s: s.assign(obs_state=s["obs_state"].astype(float).where(s["t"] != 1, float("nan"))), "missing values"),
+    (lambda s: s.assign(obs_state=s["obs_state"].astype(float).where(s["t"] != 1, 2.7)), "whole numbers"),
+    (lambda s: s.assign(t=s["t"].where(s["t"] < 2, s["t"] + 10)), "without gaps"),
 ])
 def test_bad_steps_are_one_line_errors(tmp_path, mutate, message):
     ds = small_dataset()
