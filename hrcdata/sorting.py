@@ -7,6 +7,8 @@ chapter 6.2.2):
     eef          {InBin, OnConveyor, InFront, AtHome}     where the hand / gripper is
     prediction   {Unknown, Bad, Good}                     the agent's belief about it
     interaction  {0, 1}                                   both agents contend for the belt
+                                                           (`is_interaction`; deviates from
+                                                           the public code, see there)
 
 4 * 4 * 3 * 2 = 96 local states, and six actions {Noop, Detect, Pick, Inspect,
 PlaceOnConveyor, PlaceInBin}. Value and action orders are those of the dissertation's
@@ -154,19 +156,31 @@ def action_index(name: str) -> int:
         raise ValueError(f"unknown sorting action {name!r}; expected one of {ACTIONS}") from None
 
 
-def is_interaction(robot: LocalState, human: LocalState) -> bool:
-    """The public code's check_interaction, on both agents' (onion, eef, prediction).
+def contends_for_belt(state: LocalState) -> bool:
+    """Whether the agent's next move (or the one under way) takes its hand into the belt.
 
-    Interaction when both agents (a) hold a Good onion in front (both about to place it
-    back on the belt), (b) have no onion in focus (both about to reach for a new one), or
-    (c) target onions on the belt with a known prediction (both about to pick).
+    An onion in focus on the belt with a known prediction is about to be picked (or is
+    being picked); a Good onion in front is about to be put back on the belt.
     """
-    if robot.onion == human.onion == Onion.InFront and robot.prediction == human.prediction == Prediction.Good:
-        return True
-    if robot.onion == human.onion == Onion.Unknown and robot.prediction == human.prediction == Prediction.Unknown:
-        return True
-    return (robot.onion == human.onion == Onion.OnConveyor
-            and robot.prediction != Prediction.Unknown and human.prediction != Prediction.Unknown)
+    if state.onion == Onion.OnConveyor:
+        return state.prediction != Prediction.Unknown
+    return state.onion == Onion.InFront and state.prediction == Prediction.Good
+
+
+def is_interaction(robot: LocalState, human: LocalState) -> bool:
+    """Both agents contend for the belt (`contends_for_belt` holds for both).
+
+    This keeps the public code's check_interaction cases (a) both hold a Good onion in
+    front (both about to place it back) and (c) both target onions on the belt with a
+    known prediction (both about to pick), and adds the mixed case (one about to pick,
+    the other about to place back), which contends for the belt just as much.
+
+    Deviation: the public code's case (b), "both have no onion in focus", is dropped.
+    An agent with nothing in focus is detecting (looking from home), not reaching, so
+    it contends for nothing; with (b) a human that found no reachable onion for a long
+    time kept the robot in Noop all along, while onions passed through its own reach.
+    """
+    return contends_for_belt(robot) and contends_for_belt(human)
 
 
 def with_interaction(robot: LocalState, human: LocalState) -> tuple[LocalState, LocalState]:
@@ -217,8 +231,9 @@ def expert_policy(state: LocalState, agent: str) -> int:
     Detect a new onion when none is in focus; pick the one in focus; discard an onion
     whose first look showed a blemish (Bad at home) without inspecting; inspect the
     others; after inspection put Good onions back on the belt and Bad ones in the bin.
-    The human has priority in the shared belt region: in an interaction state the robot
-    waits (Noop) while the human acts, as in the dissertation's expert.
+    The human has priority at the belt: in an interaction state (both contend for the
+    belt, `is_interaction`) the robot waits (Noop) while the human acts, as in the
+    dissertation's expert.
     """
     if agent not in AGENTS:
         raise ValueError(f"agent must be one of {AGENTS}, got {agent!r}")

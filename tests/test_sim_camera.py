@@ -82,6 +82,34 @@ def test_no_depth_beyond_range_or_where_nothing_rendered():
     assert (out[:2] == 0).all() and (out[2:] == 1000).all()
 
 
+def test_noise_never_reports_depth_beyond_range():
+    """Depth just inside the range plus noise: nothing published past max_range_m."""
+    model = DepthSensorModel(noise_at_1m_m=0.01, max_range_m=4.0, **NO_HOLES)  # ~16 cm std at 4 m
+    degrader = DepthDegrader(model, H, W, seed=3)
+    frames = np.stack([degrader(plane(3.98), GREY) for _ in range(5)])
+    assert frames.max() <= 4000
+    valid = frames[frames > 0]
+    assert valid.min() < 3900                  # the noise is there (and is kept below the limit)
+    assert 0.3 < (frames == 0).mean() < 0.7    # about half of the noisy measurements lie beyond 4 m
+
+
+def test_hole_causes_are_independent():
+    """Dark, edge and speckle holes come from separate draws: P(dark and edge) = P(dark)·P(edge)."""
+    color = np.full((H, W, 3), 5, np.uint8)    # all dark
+    z = plane(1.0)
+    z[:, 1::2] = 2.0                           # every pixel on a depth edge
+    only = dict(noise_at_1m_m=0.0, edge_hole_probability=0.0, dark_hole_probability=0.0, speckle_hole_fraction=0.0)
+    p_edge, p_dark = 0.5, 0.5
+    both = DepthSensorModel(**{**only, "edge_hole_probability": p_edge, "dark_hole_probability": p_dark})
+    holes = np.concatenate([(DepthDegrader(both, H, W, seed=s)(z, color) == 0).ravel() for s in range(4)])
+    # Independent: 1 - (1 - 0.5)² = 0.75. With the old single shared draw (edge: u < 0.5,
+    # dark: u >= 0.5) the two never overlapped and every pixel was a hole.
+    assert 0.70 < holes.mean() < 0.80
+    speckle = DepthSensorModel(**{**only, "dark_hole_probability": 0.5, "speckle_hole_fraction": 0.2})
+    holes = np.concatenate([(DepthDegrader(speckle, H, W, seed=s)(plane(1.0), color) == 0).ravel() for s in range(4)])
+    assert 0.55 < holes.mean() < 0.65          # 1 - 0.5·0.8 = 0.6 (the shared draw gave 0.5)
+
+
 def test_speckle_fraction():
     model = DepthSensorModel(noise_at_1m_m=0.0, edge_hole_probability=0.0, dark_hole_probability=0.0,
                              speckle_hole_fraction=0.05)

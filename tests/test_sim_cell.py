@@ -11,7 +11,10 @@ import pytest
 
 from hrcdata import sorting as S
 from hrcdata.sim.camera import DepthSensorModel
-from hrcdata.sim.sorting_cell import SortingCell, SortingCellConfig
+from scipy.spatial.transform import Rotation
+
+from hrcdata.sim.sorting_cell import (BELT_TOP, BELT_X, BELT_Y, HUMAN_LAYOUT, ROBOT_LAYOUT, SortingCell,
+                                      SortingCellConfig)
 from hrcdata.types import RenderedCamera, SimTick
 
 TINY = dict(width=16, height=12)
@@ -19,15 +22,15 @@ TINY = dict(width=16, height=12)
 
 @pytest.fixture(scope="module")
 def episode():
-    """One 60 s expert episode (tiny images): the ticks and the onion shapes."""
+    """One 120 s expert episode's task ground truth (no rendering) and the onion shapes."""
     with SortingCell(SortingCellConfig(**TINY), seed=0) as cell:
-        ticks = list(cell.run(60.0))
+        truths = list(cell.run_task(120.0))
         blemished = {o.id: o.shape.blemished for o in cell.onions}
-    return ticks, blemished
+    return truths, blemished
 
 
-def _state(tick: SimTick, agent: str) -> S.LocalState:
-    return S.LocalState.from_names(tick.groundtruth["agents"][agent]["state"])
+def _state(truth: dict, agent: str, key: str = "state") -> S.LocalState:
+    return S.LocalState.from_names(truth["agents"][agent][key])
 
 
 # ----------------------------------------------------------------------------- config
@@ -113,25 +116,84 @@ def test_same_seed_same_bytes_different_seed_differs():
 
 
 # ----------------------------------------------------------------------------- expert ground truth
-def test_decisions_follow_the_expert_policy(episode):
-    ticks, _ = episode
-    for agent in ("robot", "human"):
-        decisions = [(k, _state(t, agent), t.groundtruth["agents"][agent]["action_index"])
-                     for k, t in enumerate(ticks) if t.groundtruth["agents"][agent]["decision"]]
-        assert len(decisions) >= 15, agent
-        for k, state, action in decisions:
-            assert action == S.expert_policy(state, agent), (agent, k, state.names())
+# Facts checked here come from the simulator's object ground truth and from geometry,
+# not from re-running the expert policy on the published states.
+SEEDS = (0, 1, 2)
+LONG_S = 120.0
+
+
+@pytest.fixture(scope="module")
+def episodes(episode):
+    """Long task-only episodes on a few seeds: {seed: (truths, blemished)}."""
+    out = {0: episode}
+    for seed in SEEDS[1:]:
+        with SortingCell(SortingCellConfig(**TINY), seed=seed) as cell:
+            out[seed] = (list(cell.run_task(LONG_S)), {o.id: o.shape.blemished for o in cell.onions})
+    return out
+
+
+def _hand_over_belt(hand, layout, y_range=BELT_Y) -> bool:
+    return (BELT_X[0] <= hand[0] <= BELT_X[1] and y_range[0] <= hand[1] <= y_range[1]
+            and hand[2] < BELT_TOP + layout.belt_region_height)
+
+
+def _handlings(truths: list[dict]) -> list[dict]:
+    """Each stretch of frames in which an agent had one onion in focus, with what it did
+    and what became of the onion right after (None: the episode ended first)."""
+    out = []
+    for agent in S.AGENTS:
+        start = None
+        for k, truth in enumerate(truths + [None]):
+            focus = truth["agents"][agent]["focus_onion"] if truth else None
+            prev = truths[k - 1]["agents"][agent]["focus_onion"] if k > 0 else None
+            if prev is not None and focus != prev:
+                status = {o["id"]: o["status"] for o in truth["objects"]}[prev] if truth else None
+                actions = {truths[j]["agents"][agent]["action"] for j in range(start, k)}
+                out.append(dict(agent=agent, onion=prev, start=start, actions=actions, outcome=status))
+            if focus is not None and focus != prev:
+                start = k
+    return out
+
+
+def _blemish_facing(truth: dict, onion_id: str, eye) -> float | None:
+    """Cosine between the blemish's direction and the direction to `eye` (None: unblemished)."""
+    o = next(o for o in truth["objects"] if o["id"] == onion_id)
+    if o["blemish_direction"] is None:
+        return None
+    d = Rotation.from_quat(o["orientation_xyzw"]).apply(o["blemish_direction"])
+    to_eye = np.subtract(eye, o["position"])
+    return float(d @ to_eye / np.linalg.norm(to_eye))
+
+
+def test_every_frame_is_a_valid_mdp_step(episodes):
+    """(state, action) per frame is a valid pair; state is held between decisions."""
+    for truths, _ in episodes.values():
+        for k, truth in enumerate(truths):
+            flags = set()
+            for agent in S.AGENTS:
+                a = truth["agents"][agent]
+                state, observed = _state(truth, agent), _state(truth, agent, "observed_state")
+                assert state.index == a["state_index"] and observed.index == a["observed_state_index"]
+                assert S.is_valid_action(state, a["action_index"]), (k, agent, state.names(), a["action"])
+                assert state.is_consistent() and observed.is_consistent(), (k, agent)
+                flags.add(observed.interaction)
+                if a["decision"]:
+                    assert state == observed  # a decision is taken on what is observed now
+                elif k > 0:
+                    assert a["state_index"] == truths[k - 1]["agents"][agent]["state_index"], (k, agent)
+                    assert a["action_index"] == truths[k - 1]["agents"][agent]["action_index"], (k, agent)
+            assert len(flags) == 1  # one interaction flag for both agents in the observed state
 
 
 def test_state_transitions_between_decisions_are_legal(episode):
-    ticks, _ = episode
-    for agent in ("robot", "human"):
-        decisions = [k for k, t in enumerate(ticks) if t.groundtruth["agents"][agent]["decision"]]
+    truths, _ = episode
+    for agent in S.AGENTS:
+        decisions = [k for k, t in enumerate(truths) if t["agents"][agent]["decision"]]
+        assert len(decisions) >= 25, agent
         for k0, k1 in zip(decisions, decisions[1:]):
-            s0, s1 = _state(ticks[k0], agent), _state(ticks[k1], agent)
-            a0 = ticks[k0].groundtruth["agents"][agent]["action_index"]
-            interrupted = ticks[k1].groundtruth["agents"][agent]["interrupted"]
-            if interrupted:
+            s0, s1 = _state(truths[k0], agent), _state(truths[k1], agent)
+            a0 = truths[k0]["agents"][agent]["action_index"]
+            if truths[k1]["agents"][agent]["interrupted"]:
                 # Only the robot yields, and only in an interaction; cut short, its onion and
                 # belief stay, unless the action had already done its effect (e.g. the onion
                 # was released and only the gripper's pause was left).
@@ -144,49 +206,148 @@ def test_state_transitions_between_decisions_are_legal(episode):
                 assert s1.with_interaction(0) in S.next_states(s0, a0), (agent, k0, s0.names(), S.ACTIONS[a0], s1.names())
 
 
-def test_every_frame_is_consistent_and_the_robot_yields(episode):
-    ticks, _ = episode
+def test_the_robot_yields_in_interactions(episode):
+    truths, _ = episode
     actions_seen = set()
-    for tick in ticks:
-        robot, human = _state(tick, "robot"), _state(tick, "human")
-        assert robot.is_consistent() and human.is_consistent()
-        assert robot.interaction == human.interaction == int(S.is_interaction(robot, human))
-        robot_action = tick.groundtruth["agents"]["robot"]["action"]
+    for truth in truths:
+        robot = _state(truth, "robot", "observed_state")
+        robot_action = truth["agents"]["robot"]["action"]
         mid_grasp = robot.onion == S.Onion.OnConveyor and robot.eef == S.Eef.OnConveyor
-        if robot.interaction and not mid_grasp:
+        if robot.interaction and not mid_grasp and robot_action == "Pick":
+            # Only a Pick whose onion is already off the belt goes on.
+            focus = truth["agents"]["robot"]["focus_onion"]
+            assert {o["id"]: o["status"] for o in truth["objects"]}[focus] == "held_by_robot"
+        elif robot.interaction and not mid_grasp:
             assert robot_action == "Noop"
-        actions_seen |= {robot_action, tick.groundtruth["agents"]["human"]["action"]}
+        actions_seen |= {robot_action, truth["agents"]["human"]["action"]}
     assert actions_seen == set(S.ACTIONS)
-    assert any(_state(t, "robot").interaction for t in ticks)
+    assert any(_state(t, "robot").interaction for t in truths)
 
 
-def test_blemished_onions_go_to_bins_and_good_ones_back(episode):
-    ticks, blemished = episode
-    binned, returned = set(), set()
-    for before, after in zip(ticks, ticks[1:]):
-        prev = {o["id"]: o["status"] for o in before.groundtruth["objects"]}
-        for o in after.groundtruth["objects"]:
-            if prev[o["id"]].startswith("held_by_") and o["status"] != prev[o["id"]]:
-                (binned if o["status"].endswith("_bin") else returned).add(o["id"])
-                assert o["status"] in ("in_robot_bin", "in_human_bin", "returned_to_belt")
-    assert binned and returned
-    assert all(blemished[i] for i in binned)
-    assert not any(blemished[i] for i in returned)
-    # A picked onion is carried by the hand that holds it.
-    for tick in ticks:
-        for o in tick.groundtruth["objects"]:
+def test_robot_does_not_idle_while_it_could_sort(episodes):
+    """No long robot Noop while an onion it could reach passes; both agents sort onions.
+
+    (Before: "both agents have no onion in focus" was an interaction, so a human that
+    found nothing reachable kept the robot in Noop for 35 s, seed 1.)
+    """
+    longest_s = 4.0
+    for seed, (truths, _) in episodes.items():
+        run = 0
+        for k, truth in enumerate(truths):
+            human_focus = truth["agents"]["human"]["focus_onion"]
+            reachable = [o for o in truth["objects"] if o["status"] == "on_belt" and o["id"] != human_focus
+                         and ROBOT_LAYOUT.zone_y[0] <= o["position"][1] <= ROBOT_LAYOUT.zone_y[1]
+                         and ROBOT_LAYOUT.pick_x[0] <= o["position"][0] <= ROBOT_LAYOUT.pick_x[1]]
+            run = run + 1 if truth["agents"]["robot"]["action"] == "Noop" and reachable else 0
+            assert run <= longest_s * 10, (seed, k)
+        for agent in S.AGENTS:
+            sorted_ = [h for h in _handlings(truths) if h["agent"] == agent
+                       and h["outcome"] in ("returned_to_belt", f"in_{agent}_bin")]
+            assert len(sorted_) >= 3, (seed, agent, len(sorted_))
+
+
+def test_sorting_outcomes_match_the_onions(episodes):
+    """Bins hold only blemished onions; a blemish seen at detection goes straight to the
+    bin, a hidden one is found on inspection; good onions go back to the belt."""
+    counts = dict(straight=0, inspected_bad=0, good=0)
+    for truths, blemished in episodes.values():
+        for h in _handlings(truths):
+            if h["outcome"] is None or h["outcome"] == "on_belt":
+                continue  # the episode ended, or the belt carried it out of reach
+            binned = h["outcome"].endswith("_bin")
+            assert binned == blemished[h["onion"]], h
+            eye = (ROBOT_LAYOUT if h["agent"] == "robot" else HUMAN_LAYOUT).eye
+            facing = _blemish_facing(truths[h["start"]], h["onion"], eye)
+            if facing is None:
+                assert "Inspect" in h["actions"] and h["outcome"] == "returned_to_belt", h
+                counts["good"] += 1
+            elif facing > 0.5:  # plainly in view when it was detected
+                assert "Inspect" not in h["actions"] and binned, h
+                counts["straight"] += 1
+            elif facing < 0.1:  # facing away: only inspection can reveal it
+                assert "Inspect" in h["actions"] and binned, h
+                counts["inspected_bad"] += 1
+    assert min(counts.values()) >= 2, counts
+
+
+def _one_onion_actions(blemished: bool, y: float, blemish_up: bool) -> dict[str, list[str]]:
+    """Each agent's action sequence (repeats collapsed) with one onion placed by hand."""
+    cfg = SortingCellConfig(**TINY, n_onions=1, blemished_fraction=float(blemished), timing_jitter=0.0,
+                            passerby_rate_per_min=0.0)
+    with SortingCell(cfg, seed=0) as cell:
+        onion = cell.onions[0]
+        if blemished:
+            up = np.array([0.0, 0.0, 1.0 if blemish_up else -1.0])
+            rotation, _ = Rotation.align_vectors([up], [onion.shape.blemish_direction])
+            onion.orientation = rotation.as_quat()
+        onion.position[:] = (-0.15, y, 0.0)
+        onion.position[2] = BELT_TOP + onion.rest_height()
+        cell._apply_onion(onion)
+        truths = list(cell.run_task(15.0))
+    out = {}
+    for agent in S.AGENTS:
+        seq = [t["agents"][agent]["action"] for t in truths]
+        out[agent] = [a for k, a in enumerate(seq) if k == 0 or a != seq[k - 1]]
+    return out
+
+
+@pytest.mark.parametrize("blemished,y,blemish_up,robot,human", [
+    # Blemish on the underside, in the robot's half: only inspection shows it.
+    (True, -0.10, False, ["Detect", "Pick", "Inspect", "PlaceInBin", "Detect"], ["Detect"]),
+    # Blemish on top: seen at detection, binned without inspection.
+    (True, -0.10, True, ["Detect", "Pick", "PlaceInBin", "Detect"], ["Detect"]),
+    # A good onion in the human's half: the human inspects it and puts it back.
+    (False, 0.10, False, ["Detect"], ["Detect", "Pick", "Inspect", "PlaceOnConveyor", "Detect"]),
+])
+def test_one_onion_hand_written_action_sequences(blemished, y, blemish_up, robot, human):
+    assert _one_onion_actions(blemished, y, blemish_up) == {"robot": robot, "human": human}
+
+
+def test_robot_keeps_off_the_belt_while_the_human_reaches_into_the_shared_region(episodes):
+    """Where the two zones overlap, the human has priority: while its hand is down there,
+    the robot's hand is not on the belt and the robot is not on its way to it."""
+    shared_y = (HUMAN_LAYOUT.zone_y[0], ROBOT_LAYOUT.zone_y[1])
+    frames = 0
+    for seed, (truths, _) in episodes.items():
+        for k, truth in enumerate(truths):
+            if not _hand_over_belt(truth["agents"]["human"]["hand_position"], HUMAN_LAYOUT, shared_y):
+                continue
+            frames += 1
+            robot = truth["agents"]["robot"]
+            held = robot["focus_onion"] is not None and {o["id"]: o["status"] for o in truth["objects"]}[
+                robot["focus_onion"]] == "held_by_robot"
+            headed = (robot["action"] == "Pick" and not held) or (robot["action"] == "PlaceOnConveyor" and held)
+            assert not headed and not _hand_over_belt(robot["hand_position"], ROBOT_LAYOUT), (seed, k, robot["action"])
+    assert frames >= 5
+
+
+def test_run_task_is_run_without_rendering():
+    cfg = SortingCellConfig(**TINY)
+    with SortingCell(cfg, seed=3) as cell:
+        rendered = [{key: t.groundtruth[key] for key in ("agents", "objects", "time_s")} for t in cell.run(3.0)]
+    with SortingCell(cfg, seed=3) as cell:
+        assert json.dumps(list(cell.run_task(3.0))) == json.dumps(rendered)
+
+
+def test_a_picked_onion_is_carried_by_the_hand_that_holds_it(episode):
+    truths, _ = episode
+    carried = 0
+    for truth in truths:
+        for o in truth["objects"]:
             if o["status"].startswith("held_by_"):
-                hand = tick.groundtruth["agents"][o["status"][len("held_by_"):]]["hand_position"]
+                hand = truth["agents"][o["status"][len("held_by_"):]]["hand_position"]
                 assert np.linalg.norm(np.subtract(o["position"], hand)) < 0.15
+                carried += 1
+    assert carried > 100
 
 
 def test_blemish_can_hide_on_the_belt(episode):
     """Some blemished onion looked Good when detected and was found Bad on inspection."""
-    ticks, blemished = episode
+    truths, blemished = episode
     found = False
-    for agent in ("robot", "human"):
-        for k, tick in enumerate(ticks):
-            a = tick.groundtruth["agents"][agent]
+    for agent in S.AGENTS:
+        for truth in truths:
+            a = truth["agents"][agent]
             if a["decision"] and a["action"] == "Inspect" and blemished[a["focus_onion"]]:
                 assert a["state"]["prediction"] == "Good"  # otherwise the expert would have binned it
                 found = True
@@ -232,8 +393,63 @@ def test_hands_track_the_motion_primitives():
     """Panda IK within 1 cm of every commanded pose; the human's two-link arm exact."""
     with SortingCell(SortingCellConfig(**TINY), seed=4) as cell:
         errors = {"robot": [], "human": []}
-        for _ in cell.run(30.0):
+        for _ in cell.run_task(30.0):
             for sorter in (cell.robot, cell.human):
                 errors[sorter.name].append(np.linalg.norm(sorter.body.tcp_position() - sorter.pose[:3]))
     assert max(errors["robot"]) < 0.01
     assert max(errors["human"]) < 1e-6
+
+
+def _segmentation(cell, name: str) -> np.ndarray:
+    cam = cell.cameras[name]
+    seg = cell.pb.getCameraImage(cam.width, cam.height, cam.view_matrix, cam.projection_matrix,
+                                 renderer=cell.pb.ER_TINY_RENDERER)[4]
+    return np.asarray(seg).reshape(cam.height, cam.width)
+
+
+def test_each_agent_camera_sees_the_other_agent_over_the_shoulder():
+    """cam_human looks past the human at the robot, cam_robot past the robot at the human:
+    the observed agent is large in view and not hidden by the one in front."""
+    with SortingCell(SortingCellConfig(width=80, height=60, passerby_rate_per_min=0.0), seed=0) as cell:
+        for _ in range(3):
+            for _ in cell.run_task(7.0):
+                pass
+            truth = next(cell.run(0.1)).groundtruth["cameras"]
+            for name, agent, least in (("cam_human", cell.robot, 0.025), ("cam_robot", cell.human, 0.06)):
+                share = np.isin(_segmentation(cell, name), agent.body.body_ids).mean()
+                assert share > least, (name, share)   # was 0.017 (cam_human) and 0.05 (cam_robot)
+                assert truth[name]["occlusion_by_agent"][agent.name] <= 0.35, name
+            onion_px = [np.count_nonzero(_segmentation(cell, "cam_overhead") == o.uid) for o in cell.onions]
+            assert np.median([p for p in onion_px if p]) >= 5  # ~12 px across at 320x240
+
+
+def test_onions_are_textured():
+    """The onion skin varies within the onion's silhouette, unlike a flat-coloured copy.
+
+    Shading varies smoothly over both; the measure is the fine detail left after
+    subtracting a 5x5 blur, inside the silhouette shrunk by 3 px (no edge effects).
+    """
+    import cv2
+
+    from hrcdata.sim.camera import NEUTRAL_LIGHTING
+
+    with SortingCell(SortingCellConfig(**TINY, n_onions=1, blemished_fraction=0.0), seed=5) as cell:
+        pb, onion = cell.pb, cell.onions[0]
+        flat = pb.createMultiBody(0, -1, pb.createVisualShape(pb.GEOM_MESH, fileName=onion.shape.mesh_path,
+                                                              rgbaColor=onion.shape.color), [0, 0, -5])
+        stds = {}
+        for uid in (onion.uid, flat):
+            # Both bodies at the same pose in turn, seen from 20 cm, neutral light.
+            for other in {onion.uid, flat} - {uid}:
+                pb.resetBasePositionAndOrientation(other, [0, 0, -5], [0, 0, 0, 1])
+            pb.resetBasePositionAndOrientation(uid, [0, 0, 1.5], onion.orientation.tolist())
+            view = pb.computeViewMatrix([0, -0.2, 1.55], [0, 0, 1.5], [0, 0, 1])
+            proj = pb.computeProjectionMatrixFOV(40, 4 / 3, 0.05, 2.0)
+            _, _, rgba, _, seg = pb.getCameraImage(64, 48, view, proj, renderer=pb.ER_TINY_RENDERER,
+                                                   **NEUTRAL_LIGHTING.kwargs())
+            mask = cv2.erode((np.asarray(seg).reshape(48, 64) == uid).astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
+            grey = np.asarray(rgba, np.uint8).reshape(48, 64, 4)[..., :3].astype(np.float32).mean(axis=2)
+            detail = grey - cv2.GaussianBlur(grey, (5, 5), 0)
+            assert mask.sum() > 100
+            stds[uid] = float(detail[mask].std())
+    assert stds[onion.uid] > 5.0 and stds[onion.uid] > 2.0 * stds[flat], stds  # measured ~7.7 vs ~2.6

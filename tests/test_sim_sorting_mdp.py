@@ -61,11 +61,26 @@ def test_interaction_rule():
     held = LocalState(Onion.AtHome, Eef.AtHome, Prediction.Good)
     assert S.is_interaction(infront_good, infront_good)      # both about to put back
     assert not S.is_interaction(infront_good, infront_bad)   # one goes to its bin
-    assert S.is_interaction(nothing, nothing)                # both about to detect
     assert S.is_interaction(on_belt, on_belt.with_interaction(0))  # both about to pick
+    assert S.is_interaction(on_belt, infront_good) and S.is_interaction(infront_good, on_belt)  # pick vs put back
     assert not S.is_interaction(on_belt, held)
-    r, h = S.with_interaction(nothing, nothing)
+    # Deviation from the public code: detecting (nothing in focus) contends for nothing,
+    # so an agent that finds no onion does not hold the other one up.
+    assert not S.is_interaction(nothing, nothing)
+    assert not S.is_interaction(nothing, on_belt) and not S.is_interaction(on_belt, nothing)
+    r, h = S.with_interaction(on_belt, infront_good)
     assert r.interaction == h.interaction == 1
+    r, h = S.with_interaction(nothing, nothing)
+    assert r.interaction == h.interaction == 0
+
+
+def test_contends_for_belt_is_about_to_pick_or_put_back():
+    """Exactly the consistent states whose expert action takes the hand into the belt."""
+    belt_actions = {Action.Pick, Action.PlaceOnConveyor}
+    for index in range(48):
+        state = S.decode_state(index)
+        if state.is_consistent() and state.eef != Eef.OnConveyor:
+            assert S.contends_for_belt(state) == (S.expert_policy(state, "human") in belt_actions), state.names()
 
 
 def test_transitions_follow_the_public_code():

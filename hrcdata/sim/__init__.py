@@ -5,7 +5,7 @@
 - `hrcdata.sim.camera`: camera models (TinyRenderer intrinsics, OpenCV poses), the
   depth-sensor degradation and the lighting schedule.
 - `hrcdata.sim.agents`: the Franka Panda (IK) and the kinematic human proxy.
-- `hrcdata.sim.onions`: irregular onion meshes with one-sided blemishes.
+- `hrcdata.sim.onions`: irregular, textured onion meshes with one-sided blemishes.
 
 Modules are imported on demand: importing `hrcdata.sim` does not start PyBullet.
 """

@@ -82,7 +82,9 @@ class DepthSensorModel:
 
     noise_at_1m_m: std of the Gaussian depth error at 1 m; it grows with z² (stereo
     sensors: error ∝ z²/(f·baseline)). 0 gives exact depth rounded to millimetres.
-    max_range_m: farther depth (and the background) reads 0 = no depth.
+    max_range_m: the sensor reports no depth beyond it: farther surfaces (and the
+    background) read 0 = no depth, and so does a measurement that the noise pushes
+    past it, so no published depth exceeds max_range_m.
     edge_threshold_m / edge_grazing_tan / edge_hole_probability: pixels whose 3x3
     neighbourhood spans more depth than max(edge_threshold_m, 2·edge_grazing_tan·z/fx)
     lose their depth with that probability (stereo matching fails at depth
@@ -92,6 +94,7 @@ class DepthSensorModel:
     dark_luminance / dark_hole_probability: pixels darker than this luminance (0-255)
     lose their depth with that probability (little texture / IR return).
     speckle_hole_fraction: share of pixels that drop out at random.
+    The three hole causes are independent random events (separate draws).
     """
 
     noise_at_1m_m: float = 0.002
@@ -146,12 +149,14 @@ class DepthDegrader:
         n = height * width
         # Noise in millimetres per (metre of depth)², ready to multiply by z².
         self._noise_bank = self.rng.standard_normal(2 * n, dtype=np.float32) * np.float32(model.noise_at_1m_m * 1000.0)
-        uniform = self.rng.random(2 * n, dtype=np.float32)
-        # Disjoint slices of one uniform draw, so the three hole causes are independent
-        # events of the given probabilities (they may overlap only where both happen).
-        self._edge_bank = uniform < np.float32(model.edge_hole_probability)
-        self._dark_bank = uniform >= np.float32(1.0 - model.dark_hole_probability)
-        self._speckle_bank = np.abs(uniform - np.float32(0.5)) < np.float32(model.speckle_hole_fraction / 2)
+        # One uniform draw per hole cause, so the three causes are independent events of
+        # their own probabilities (a pixel can lose its depth to several at once).
+        def bank(probability: float) -> np.ndarray:
+            return self.rng.random(2 * n, dtype=np.float32) < np.float32(probability)
+
+        self._edge_bank = bank(model.edge_hole_probability)
+        self._dark_bank = bank(model.dark_hole_probability)
+        self._speckle_bank = bank(model.speckle_hole_fraction)
         self._kernel = np.ones((3, 3), np.uint8)
 
     def __call__(self, depth_m: np.ndarray, color: np.ndarray) -> np.ndarray:
@@ -170,7 +175,11 @@ class DepthDegrader:
             noise = z0 * z0
             noise *= self._noise_bank[k_noise:k_noise + n].reshape(h, w)
             mm += noise
+        # The range check also applies to the measurement: noise must not report depth
+        # beyond max_range_m (compared after rounding to the published millimetres).
+        np.rint(mm, out=mm)
         holes = ~valid
+        holes |= mm > np.float32(np.floor(model.max_range_m * 1000.0))
         if model.speckle_hole_fraction > 0:
             holes |= self._speckle_bank[k_holes:k_holes + n].reshape(h, w)
         if model.edge_hole_probability > 0:
@@ -184,7 +193,6 @@ class DepthDegrader:
         if model.dark_hole_probability > 0:
             luminance = cv2.cvtColor(np.ascontiguousarray(color), cv2.COLOR_RGB2GRAY)
             holes |= (luminance < np.float32(model.dark_luminance)) & self._dark_bank[k_holes:k_holes + n].reshape(h, w)
-        np.rint(mm, out=mm)
         np.clip(mm, 0, 65535, out=mm)
         out = mm.astype(np.uint16)
         out *= ~holes  # 0 = no depth; cheaper than boolean-mask assignment

@@ -4,16 +4,25 @@ A conveyor carries onions along +x between a Franka Panda (y < 0, facing +y) and
 kinematic human proxy (y > 0, facing -y), each with a bin for blemished onions at its
 side. Both follow the scripted expert of `hrcdata.sorting` through one motion
 primitive per abstract action (Noop, Detect, Pick, Inspect, PlaceOnConveyor,
-PlaceInBin). Three RGB-D cameras: `cam_robot` behind the robot looking at the human,
-`cam_human` behind the human looking at the robot, `cam_overhead` above the belt.
+PlaceInBin). Three RGB-D cameras: `cam_robot` behind the robot looking past it at the
+human, `cam_human` behind the human looking over its shoulder at the robot,
+`cam_overhead` above the belt. Onions are textured meshes (`hrcdata.sim.onions`).
 
 Ground truth is derived from the simulator state every frame, never replayed from a
-script: the end-effector location is the last named region the hand was in (belt,
-own bin, in front of the face/camera, home; hands in transit keep the last one), the
-onion location is where the onion in focus is (on the belt, or carried: in front /
-at home with the hand), the prediction is the agent's current belief (set by what
-it saw on detection and on inspection), and the interaction flag is the rule of
-`hrcdata.sorting.is_interaction` on both agents' states.
+script. An agent's observed local state: the end-effector location is the last named
+region the hand was in (belt, own bin, in front of the face/camera, home; hands in
+transit keep the last one), the onion location is where the onion in focus is (on
+the belt, or carried: in front / at home with the hand), the prediction is the
+agent's current belief (set by what it saw on detection and on inspection), and the
+interaction flag says that both agents contend for the belt
+(`hrcdata.sorting.is_interaction`): each agent is judged by where it is headed, an
+agent between actions by its observed state (`contends_for_belt`), an agent in an
+action by that action (a Pick until its onion is grasped and lifted off the belt, a
+PlaceOnConveyor until the release). In an interaction the robot yields (Noop) unless
+it is already at the belt finishing a grasp; the human's hand then waits above the
+belt until the robot's has left (at most HUMAN_GATE_MAX_S), so the two hands never
+reach into the belt together. An agent that finds no reachable onion keeps detecting
+(looking from home); that contends for nothing, so the other agent works on.
 
 Frames: world z up, metres. /tf_static: world -> panda_link0 (robot base) and world ->
 <cam>_color_optical_frame (OpenCV). /tf: panda_link0 -> each Panda link.
@@ -25,15 +34,25 @@ Ground truth of a tick (`SimTick.groundtruth`, JSON-serialisable):
   cam_overhead: both), "occlusion": share of those agents' keypoints hidden by
   something nearer (passer-by, the other agent, ...), "occlusion_by_agent":
   {agent: share or None when out of view}, "passerby_pixel_fraction"}.
-- "objects": per onion {"id", "class": "onion", "blemished", "position",
-  "orientation_xyzw", "status"}; status is on_belt | held_by_robot | held_by_human |
-  returned_to_belt (inspected Good, put back) | in_robot_bin | in_human_bin.
-- "agents": "robot" / "human" -> {"state": {factor: value name}, "state_index",
-  "action", "action_index" (hrcdata.sorting order), "decision": a new primitive
-  started at this tick (its action = expert_policy(state)), "interrupted": the robot
-  cut its previous primitive short to yield, "decision_id", "focus_onion",
-  "hand_position"}. The action at a tick is the primitive being executed; the state
-  is observed before this tick's motion.
+- "objects": per onion {"id", "class": "onion", "blemished", "blemish_direction" (unit
+  vector in the onion's frame towards the middle of its blemish, the side it faces;
+  None when unblemished), "position", "orientation_xyzw", "status"}; status is on_belt
+  | held_by_robot | held_by_human | returned_to_belt (inspected Good, put back) |
+  in_robot_bin | in_human_bin.
+- "agents": "robot" / "human" -> per frame the MDP step it is in:
+  "state" / "state_index": the decision state, i.e. the observed local state at the
+  tick its current action started, held unchanged until its next decision (so every
+  frame's (state, action) is a valid pair, `hrcdata.sorting.is_valid_action`, and the
+  states of consecutive decisions are legal transitions, `next_states`);
+  "action" / "action_index" (hrcdata.sorting order): the action being executed;
+  "observed_state" / "observed_state_index": the instantaneous local state of this
+  frame (regions as the simulator sees them before this tick's motion, and the
+  interaction flag now), which changes part-way through an action; "decision": a new
+  action started at this tick (its action = expert_policy(state)); "interrupted": the
+  robot cut its previous action short to yield; "decision_id", "focus_onion",
+  "hand_position". Each agent's decision state carries the interaction flag of its
+  own decision tick, so the two agents' "state" flags can differ in a frame; their
+  "observed_state" flags never do.
 - "lighting": the getCameraImage light of this tick; "time_s".
 """
 
@@ -55,8 +74,8 @@ from hrcdata.sim.agents import HumanProxy, PandaArm, quat_to_matrix, smoothstep
 from hrcdata.sim.camera import (CameraModel, CameraSpec, DepthDegrader, DepthSensorModel, LightingSchedule,
                                 make_camera_model)
 from hrcdata.sim.onions import OnionShape, create_onion_body, make_onion_shape
-from hrcdata.sorting import (ACTIONS, Action, Eef, LocalState, Onion, Prediction, expert_policy,
-                             with_interaction)
+from hrcdata.sorting import (ACTIONS, Action, Eef, LocalState, Onion, Prediction, contends_for_belt,
+                             expert_policy)
 from hrcdata.types import RenderedCamera, SimTick, Transform
 
 CAMERA_NAMES = ("cam_robot", "cam_human", "cam_overhead")
@@ -68,13 +87,18 @@ BELT_TOP = 0.80
 ROBOT_BASE = (0.0, -0.62, 0.72)
 HUMAN_FEET = (0.0, 0.50, 0.0)
 REGION_RADIUS = 0.07  # metres around the home / in-front poses
+HUMAN_GATE_MAX_S = 5.0  # longest the human's hand waits above the belt for the robot's to leave
 CAMERA_NEAR_M, CAMERA_FAR_M = 0.1, 6.0
-# Behind (and beside, so the agent does not fill the view) each agent, looking at the
-# other one; and straight down on the belt (image x along the belt).
+# Behind each agent, high and beside it, looking over its shoulder at the other agent
+# and the belt in front of that one (seed Fig. 6.4): cam_human over the human's left
+# shoulder (its right hand works the belt), cam_robot past the robot's base; and
+# straight down on the belt (image x along the belt). With the 48° default field of
+# view an onion is ~12 px across at 320x240 (~9 px at the former 58°), and both
+# agents stay in view.
 CAMERA_SPECS = (
-    CameraSpec("cam_robot", (-0.65, -1.45, 1.85), (0.0, 0.35, 1.05), near=CAMERA_NEAR_M, far=CAMERA_FAR_M),
-    CameraSpec("cam_human", (0.80, 1.40, 1.95), (0.0, -0.50, 1.00), near=CAMERA_NEAR_M, far=CAMERA_FAR_M),
-    CameraSpec("cam_overhead", (0.0, 0.0, 2.45), (0.0, 0.0, BELT_TOP), up=(0.0, 1.0, 0.0), near=CAMERA_NEAR_M,
+    CameraSpec("cam_robot", (-0.95, -1.20, 2.05), (0.0, 0.30, 1.00), near=CAMERA_NEAR_M, far=CAMERA_FAR_M),
+    CameraSpec("cam_human", (0.95, 0.95, 2.15), (-0.05, -0.40, 1.00), near=CAMERA_NEAR_M, far=CAMERA_FAR_M),
+    CameraSpec("cam_overhead", (0.0, 0.0, 2.70), (0.0, 0.0, BELT_TOP), up=(0.0, 1.0, 0.0), near=CAMERA_NEAR_M,
                far=CAMERA_FAR_M),
 )
 
@@ -133,7 +157,9 @@ class SortingCellConfig:
         switched (ambient steps) `lighting_switch_rate_per_min` times a minute.
     passerby_rate_per_min: how often a person walks between a camera in
         `passerby_cameras` and the agents (0 = never).
-    vertical_fov_deg: camera field of view. shadows: TinyRenderer shadows (slower).
+    vertical_fov_deg: camera field of view (all three cameras). A narrower view renders
+        more pixels of geometry, so a frame costs a little more (48° vs 58°: ~+15%).
+    shadows: TinyRenderer shadows (slower).
     """
 
     width: int = 320
@@ -150,7 +176,7 @@ class SortingCellConfig:
     lighting_switch_rate_per_min: float = 0.5
     passerby_rate_per_min: float = 2.0
     passerby_cameras: tuple[str, ...] = ("cam_robot", "cam_human")
-    vertical_fov_deg: float = 58.0
+    vertical_fov_deg: float = 48.0
     shadows: bool = False
 
     def __post_init__(self):
@@ -217,6 +243,7 @@ class Segment:
     target: Callable[[], np.ndarray] | np.ndarray
     on_end: Callable[[], None] | None = None
     release_into: int | None = None  # Eef region: release the held onion on entering it
+    hold_while: Callable[[], bool] | None = None  # not started while this holds (the hand waits)
     start: np.ndarray | None = None
     tick: int = 0
 
@@ -249,6 +276,8 @@ class Sorter:
         self.pose = np.array([*layout.home, 0.0, 0.0, 0.0])
         self.primitive: Primitive | None = None
         self.decisions = 0
+        # The local state at the start of the current action (the MDP's decision state).
+        self.decision_state = LocalState(int(Onion.Unknown), self.eef_region, int(Prediction.Unknown), 0)
         self.decided_this_tick = False
         self.interrupted_this_tick = False
 
@@ -261,6 +290,12 @@ class Sorter:
         else:
             onion = Onion.OnConveyor
         return LocalState(int(onion), self.eef_region, self.prediction, 0)
+
+    def hand_over_belt(self) -> bool:
+        """The hand is physically in the belt region now (not the last-region memory)."""
+        p = self.body.tcp_position()
+        return (BELT_X[0] <= p[0] <= BELT_X[1] and BELT_Y[0] <= p[1] <= BELT_Y[1]
+                and p[2] < BELT_TOP + self.layout.belt_region_height)
 
     def update_region(self):
         lay = self.layout
@@ -463,10 +498,27 @@ class SortingCell:
 
     def run(self, seconds: float) -> Iterator[SimTick]:
         """Yield ticks at cfg.fps for `seconds` of simulated time (continues the episode)."""
+        return self._repeat(seconds, self.step)
+
+    def run_task(self, seconds: float) -> Iterator[dict]:
+        """Like `run`, without rendering: yields each tick's {"agents", "objects", "time_s"}
+        ground truth only (the same episode `run` would give: rendering draws nothing
+        random). For policy studies and tests, ~10x faster than rendering tiny images."""
+        return self._repeat(seconds, self._step_task)
+
+    def _repeat(self, seconds: float, step: Callable[[], object]) -> Iterator:
         if not seconds >= 0:
             raise ValueError(f"seconds must be >= 0, got {seconds}")
-        for _ in range(int(round(seconds * self.config.fps))):
-            yield self.step()
+        n = int(round(seconds * self.config.fps))
+        return (step() for _ in range(n))
+
+    def _step_task(self) -> dict:
+        self._decide()
+        if self.tick_index == 0:
+            self._place_passerby(0.0)
+        truth = self._task_truth()
+        self._advance()
+        return truth
 
     def render_reference(self) -> dict[str, tuple]:
         """One bare getCameraImage per camera with this cell's size, renderer, flags,
@@ -486,23 +538,49 @@ class SortingCell:
         return tick
 
     def local_states(self) -> tuple[LocalState, LocalState]:
-        """(robot, human) local states with the interaction flag, from the sim state."""
-        return with_interaction(self.robot.local_state(), self.human.local_state())
+        """(robot, human) observed local states now, with the current interaction flag."""
+        flag = self._interaction()
+        return self.robot.local_state().with_interaction(flag), self.human.local_state().with_interaction(flag)
+
+    @staticmethod
+    def _contends(s: Sorter) -> bool:
+        """Whether the agent is headed into the belt (`hrcdata.sorting.contends_for_belt`).
+
+        Between actions (and while yielding in Noop) that is read from its observed state.
+        During an action it is the action that says where the hand goes: a Pick contends
+        until the onion is grasped and lifted off the belt, a PlaceOnConveyor until the
+        onion is released; Detect, Inspect and PlaceInBin never do. (The observed state
+        alone would mislead: a hand carrying a Good onion to the front for inspection is
+        observed InFront/Good, yet is not about to put it back.)
+        """
+        prim = s.primitive
+        if prim is None or prim.done or prim.action == Action.Noop:
+            return contends_for_belt(s.local_state())
+        if prim.action == Action.Pick:
+            return not s.held or s.hand_over_belt()
+        if prim.action == Action.PlaceOnConveyor:
+            return s.held
+        return False
+
+    def _interaction(self) -> int:
+        return int(self._contends(self.robot) and self._contends(self.human))
 
     def _decide(self):
-        robot_state, human_state = self.local_states()
-        for sorter, state in ((self.human, human_state), (self.robot, robot_state)):
+        # The human first: it has priority, and its new action is what the robot yields to.
+        for sorter in (self.human, self.robot):
             sorter.decided_this_tick = False
             current = sorter.primitive
+            state = sorter.local_state().with_interaction(self._interaction())
             # The robot yields to the human: an interaction cuts its primitive short, except
             # mid-grasp at the belt (onion and gripper on the conveyor), where finishing the
-            # pick is what clears the shared region.
+            # pick is what clears the shared region (the human's hand waits, `_belt_gate`).
             mid_grasp = state.onion == Onion.OnConveyor and state.eef == Eef.OnConveyor
             preempt = (sorter is self.robot and state.interaction and current is not None and not current.done
                        and current.action != Action.Noop and not mid_grasp)
             sorter.interrupted_this_tick = bool(preempt)
             if current is None or current.done or preempt:
                 action = expert_policy(state, sorter.name)
+                sorter.decision_state = state
                 sorter.primitive = self._make_primitive(sorter, action)
                 sorter.decided_this_tick = True
 
@@ -534,7 +612,8 @@ class SortingCell:
                 return onion.position + [0.0, 0.0, above]
 
             segs.append(Segment(T("above"), lambda: np.array([*(lead() + [0, 0, 0.15]), 0, 0, lay.reach_lean])))
-            segs.append(Segment(T("down"), lambda: np.array([*lead(), 0, 0, lay.reach_lean])))
+            segs.append(Segment(T("down"), lambda: np.array([*lead(), 0, 0, lay.reach_lean]),
+                                hold_while=self._belt_gate(s)))
             segs.append(Segment(T("grasp"), lambda: np.array([*lead(), 0, 0, lay.reach_lean]), on_end=lambda: self._grasp(s)))
             segs.append(Segment(T("up"), lambda: np.array([*(s.pose[:3] * [1, 1, 0] + [0, 0, BELT_TOP + 0.25]), 0, 0, lay.reach_lean / 2])))
             segs.append(Segment(T("home"), home))
@@ -554,7 +633,7 @@ class SortingCell:
 
             segs.append(Segment(T("place_above"), lambda: np.array([spot[0], spot[1], place_height() + 0.15, 0, 0, lay.reach_lean])))
             segs.append(Segment(T("place_down"), lambda: np.array([spot[0], spot[1], place_height(), 0, 0, lay.reach_lean]),
-                                release_into=int(Eef.OnConveyor)))
+                                release_into=int(Eef.OnConveyor), hold_while=self._belt_gate(s)))
             segs.append(Segment(T("release"), lambda: s.pose.copy(), on_end=lambda: self._release(s, "belt")))
         elif action == Action.PlaceInBin:
             bx, by = lay.bin_centre
@@ -565,6 +644,25 @@ class SortingCell:
         else:
             raise ValueError(f"unknown action {action}")
         return Primitive(int(action), segs, s.decisions)
+
+    def _belt_gate(self, s: Sorter) -> Callable[[], bool] | None:
+        """The human's hand waits above the belt while the robot's hand is down on it.
+
+        The robot yields to the human in an interaction, except when it is already at
+        the belt finishing a grasp (see `_decide`); the human then waits for the robot's
+        hand to leave, so the two never reach into the belt at once. The wait is capped
+        (HUMAN_GATE_MAX_S) so that no state can hold the human forever.
+        """
+        if s is not self.human:
+            return None
+        waited = [0]
+        limit = int(round(HUMAN_GATE_MAX_S * self.config.fps))
+
+        def robot_at_belt() -> bool:
+            waited[0] += 1
+            return waited[0] <= limit and self.robot.hand_over_belt()
+
+        return robot_at_belt
 
     # -- events
     def _finish_detect(self, s: Sorter):
@@ -690,6 +788,8 @@ class SortingCell:
             return
         seg = prim.segments[prim.segment]
         if seg.start is None:
+            if seg.hold_while is not None and seg.hold_while():
+                return
             seg.start = s.pose.copy()
         seg.tick += 1
         w = smoothstep(seg.tick / seg.n_ticks)
@@ -757,19 +857,6 @@ class SortingCell:
                 "occlusion_by_agent": by_agent, "observes": list(observes[name]),
                 "passerby_pixel_fraction": passerby_px / float(cam.width * cam.height),
             }
-        robot_state, human_state = self.local_states()
-        agents = {}
-        for s, state in ((self.robot, robot_state), (self.human, human_state)):
-            action = s.primitive.action if s.primitive is not None else int(Action.Noop)
-            agents[s.name] = {
-                "state": state.names(), "state_index": state.index, "action": ACTIONS[action], "action_index": action,
-                "decision": bool(s.decided_this_tick), "interrupted": bool(s.interrupted_this_tick),
-                "decision_id": s.primitive.decision_id if s.primitive else 0,
-                "focus_onion": s.focus.id if s.focus is not None else None,
-                "hand_position": s.body.tcp_position().tolist(),
-            }
-        objects = [{"id": o.id, "class": "onion", "blemished": bool(o.shape.blemished), "position": o.position.tolist(),
-                    "orientation_xyzw": o.orientation.tolist(), "status": o.status} for o in self.onions]
         robot = self.robot.body
         base_inv = invert_transform(robot.T_world_base)
         tf = tuple(Transform(PandaArm.BASE_FRAME, link, base_inv @ T) for link, T in robot.link_transforms().items())
@@ -777,9 +864,29 @@ class SortingCell:
             stamp_ns=int(round(self.tick_index * 1e9 / self.config.fps)),
             cameras=cameras, tf=tf, joint_names=PandaArm.JOINT_NAMES,
             joint_positions=tuple(float(q) for q in robot.q), joint_velocities=tuple(float(v) for v in self._robot_velocity),
-            groundtruth={"cameras": cam_truth, "objects": objects, "agents": agents,
-                         "lighting": dataclasses.asdict(lighting), "time_s": self.time_s},
+            groundtruth={"cameras": cam_truth, **self._task_truth(), "lighting": dataclasses.asdict(lighting)},
         )
+
+    def _task_truth(self) -> dict:
+        """The "agents" and "objects" ground truth of this tick, and "time_s"."""
+        robot_state, human_state = self.local_states()
+        agents = {}
+        for s, observed in ((self.robot, robot_state), (self.human, human_state)):
+            action = s.primitive.action if s.primitive is not None else int(Action.Noop)
+            state = s.decision_state
+            agents[s.name] = {
+                "state": state.names(), "state_index": state.index, "action": ACTIONS[action], "action_index": action,
+                "observed_state": observed.names(), "observed_state_index": observed.index,
+                "decision": bool(s.decided_this_tick), "interrupted": bool(s.interrupted_this_tick),
+                "decision_id": s.primitive.decision_id if s.primitive else 0,
+                "focus_onion": s.focus.id if s.focus is not None else None,
+                "hand_position": s.body.tcp_position().tolist(),
+            }
+        objects = [{"id": o.id, "class": "onion", "blemished": bool(o.shape.blemished),
+                    "blemish_direction": list(o.shape.blemish_direction) if o.shape.blemished else None,
+                    "position": o.position.tolist(), "orientation_xyzw": o.orientation.tolist(), "status": o.status}
+                   for o in self.onions]
+        return {"agents": agents, "objects": objects, "time_s": self.time_s}
 
     @staticmethod
     def _occluded_fraction(cam: CameraModel, z: np.ndarray, seg: np.ndarray, points: np.ndarray,
