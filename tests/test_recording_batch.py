@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import signal
+import subprocess
+import sys
+import time
+
 import numpy as np
 import pytest
 
 from hrcdata.cli import main
 from hrcdata.recording import Recording, episode_seeds, record_episodes
-from hrcdata.recording.episodes import SortingCellFactory
+from hrcdata.interrupts import EXIT_SIGTERM
+from hrcdata.recording.episodes import MAX_EPISODES, SortingCellFactory, episode_seed
 from test_recording_support import CAMERAS, FakeCellFactory
 
 
@@ -17,6 +23,27 @@ def test_episode_seeds_are_deterministic_distinct_and_prefix_stable():
     assert len(set(seeds)) == 4
     assert episode_seeds(7, 2) == seeds[:2]
     assert episode_seeds(8, 4) != seeds
+
+
+def test_episode_seed_is_that_of_the_spawned_sequence_without_spawning():
+    spawned = np.random.SeedSequence(7).spawn(3000)
+    assert episode_seed(7, 2999) == int(spawned[2999].generate_state(1)[0])
+
+
+class _Started(BaseException):
+    """Raised by the first cell made: the batch has started its first episode."""
+
+
+def _stop_at_first_cell(seed):
+    raise _Started(seed)
+
+
+def test_the_largest_batch_starts_its_first_episode_at_once(tmp_path):
+    # Seeds were derived for the whole batch up front: 1e8 episodes never started.
+    start = time.perf_counter()
+    with pytest.raises(_Started):
+        record_episodes(tmp_path, episodes=MAX_EPISODES, seconds=1.0, cell_factory=_stop_at_first_cell, jobs=1, progress=False)
+    assert time.perf_counter() - start < 1.0
 
 
 def test_batch_goes_on_past_a_failed_episode(tmp_path):
@@ -91,3 +118,27 @@ def test_record_sorting_end_to_end_with_the_simulator(tmp_path, capsys):
     assert main([*args, "--out", str(tmp_path / "b"), "--jobs", "1", "--no-progress"]) == 0
     for f in files:
         assert f.read_bytes() == (tmp_path / "b" / f.name).read_bytes()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_sigterm_leaves_no_partial_file(tmp_path, jobs):
+    pytest.importorskip("hrcdata.sim.sorting_cell")
+    out = tmp_path / "out"
+    command = "import sys; from hrcdata.cli import main; sys.exit(main(sys.argv[1:]))"
+    args = ["record", "sorting", "--episodes", str(jobs), "--jobs", str(jobs), "--seconds", "600", "--width", "32", "--height", "24",
+            "--out", str(out), "--no-progress"]
+    process = subprocess.Popen([sys.executable, "-c", command, *args], stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(out.glob(".*.partial"))) < jobs:  # every worker is writing
+            assert process.poll() is None and time.monotonic() < deadline, "no partial file appeared"
+            time.sleep(0.05)
+        time.sleep(0.3)
+        process.send_signal(signal.SIGTERM)
+        _, err = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    assert process.returncode == EXIT_SIGTERM, err
+    assert "Traceback" not in err and "terminated" in err
+    assert list(out.iterdir()) == []  # neither a .partial nor an .mcap

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import lz4.frame
 import numpy as np
 import pytest
+import zstandard
+from mcap.reader import SeekingReader
 
 from hrcdata.cli import main
 from hrcdata.errors import BadInputError
@@ -48,6 +51,66 @@ def test_truncated_file(good_recording, tmp_path, capsys, keep):
     assert_info_fails(cut, capsys, "truncated", "re-record")
 
 
+def test_file_of_only_start_and_end_magic(tmp_path, capsys):
+    path = tmp_path / "magic_only.mcap"
+    path.write_bytes(b"\x89MCAP0\r\n" * 2)
+    assert_info_fails(path, capsys, "truncated", "16 bytes")
+
+
+# ----------------------------------------------------------------------------- corrupt chunks
+@pytest.fixture(scope="module", params=["lz4", "zstd"])
+def chunked(request, tmp_path_factory):
+    """(file bytes, offset and size of its chunk's compressed data, decompressor) of a one-chunk recording."""
+    path = tmp_path_factory.mktemp("chunked") / f"episode_{request.param}.mcap"
+    write_episode(path, synthetic_ticks(6, width=32, height=24), static_transforms=STATIC_TRANSFORMS, compression=request.param)
+    with open(path, "rb") as f:
+        (chunk,) = SeekingReader(f).get_summary().chunk_indexes
+    # opcode, record length, start/end time, uncompressed size and CRC, compression, data length
+    data_start = chunk.chunk_start_offset + 1 + 8 + 8 + 8 + 8 + 4 + 4 + len(chunk.compression) + 8
+    codec = {"lz4": lz4.frame.decompress, "zstd": zstandard.ZstdDecompressor().decompress}[request.param]
+    return path.read_bytes(), data_start, chunk.compressed_size, codec
+
+
+def corrupt(chunked, tmp_path, how):
+    data, start, size, _ = chunked
+    data = bytearray(data)
+    middle = start + size // 2
+    if how == "flipped":  # 20 bytes flipped, spread over the middle of the compressed data
+        for i in range(20):
+            data[middle + 7 * i] ^= 0xFF
+    else:  # a 4 KB block zeroed
+        data[middle - 2048 : middle + 2048] = bytes(4096)
+    path = tmp_path / f"{how}.mcap"
+    path.write_bytes(data)
+    return path
+
+
+@pytest.mark.parametrize("how", ["flipped", "zeroed"])
+def test_corrupt_chunk_is_one_line(chunked, tmp_path, capsys, how):
+    assert_info_fails(corrupt(chunked, tmp_path, how), capsys, "cannot read the chunk at byte", "corrupt", "re-record")
+
+
+def test_corruption_that_still_decompresses_fails_the_chunk_crc(chunked, tmp_path, capsys):
+    data, start, size, codec = chunked
+    original = codec(data[start : start + size])
+    # A one-bit flip in the compressed data that still decompresses (a stored pixel):
+    # wrong pixels that only the chunk CRC reveals.
+    data = bytearray(data)
+    for at in range(start + size // 2, start + size):
+        data[at] ^= 0x01
+        try:
+            if codec(bytes(data[start : start + size])) != original:
+                break
+        except Exception:
+            pass
+        data[at] ^= 0x01
+    else:
+        pytest.fail("no flip that still decompresses")
+    path = tmp_path / "one_pixel.mcap"
+    path.write_bytes(data)
+    assert_info_fails(path, capsys, "CRC mismatch")
+
+
 def test_foreign_file_that_is_not_mcap(tmp_path, capsys):
     path = tmp_path / "notes.mcap"
     path.write_text("just some text, long enough to have a head and a tail\n")
@@ -82,7 +145,11 @@ def write_two_cameras(path, *, drop_topic=None, color_encoding="rgb8", color_byt
 
 @pytest.mark.parametrize(
     "drop_topic, fragments",
-    [("/b/depth/image_raw", ("camera 'b'", "no depth")), ("/b/color/camera_info", ("camera 'b'", "/b/color/camera_info"))],
+    [
+        ("/b/depth/image_raw", ("camera 'b'", "no depth")),
+        ("/b/color/camera_info", ("camera 'b'", "/b/color/camera_info")),
+        ("/b/color/image_raw", ("camera 'b'", "no colour image /b/color/image_raw")),  # was dropped quietly
+    ],
 )
 def test_file_missing_one_cameras_topic(tmp_path, capsys, drop_topic, fragments):
     path = tmp_path / "missing.mcap"
@@ -129,6 +196,10 @@ def test_reader_raises_bad_input_error_for_an_unknown_reference_camera(good_reco
         (["--onions", "99"], "n_onions"),
         (["--depth-noise", "-1"], "noise_at_1m_m"),
         (["--jobs", "0"], "jobs must be"),
+        (["--belt-speed", "5"], "belt_speed_m_s"),
+        (["--episodes", "100001"], "episodes must be an integer in [1, 100000]"),
+        (["--seconds", "0.01"], "holds no frame"),  # round(0.01 s * 10 fps) = 0 ticks
+        (["--seconds", "0.04", "--fps", "10"], "use --seconds >= 0.1"),
     ],
 )
 def test_record_rejects_impossible_arguments(tmp_path, capsys, args, fragment):

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import tracemalloc
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 
 from hrcdata.geometry import depth_mm_u16_to_m
 from hrcdata.recording import CameraTopics, Recording, iter_synced_frames, write_episode
@@ -70,8 +73,6 @@ def test_robot_and_groundtruth_streams(recorded, ticks):
 
 
 def eval_json(value):
-    import json
-
     return json.loads(groundtruth_json(value))
 
 
@@ -159,6 +160,52 @@ def test_explicit_topic_names(tmp_path):
     with Recording(tmp_path / "custom.mcap", cameras=topics) as rec:  # a camera-only file: empty robot streams
         assert rec.static_transforms() == () and list(rec.transforms()) == [] and list(rec.joint_states()) == []
         assert rec.groundtruth_keys() == () and list(rec.groundtruth()) == []
+
+
+def test_azure_kinect_layout_at_the_root(tmp_path):
+    k, k_depth = intrinsics(4, 3), intrinsics(6, 5)
+    rgb = np.full((3, 4, 3), 40, np.uint8)
+    registered = np.full((3, 4), 1500, np.uint16)
+    with ForeignWriter(tmp_path / "k4a.mcap") as w:
+        w.write("/rgb/camera_info", w.info, camera_info_msg(5, "rgb_camera_link", k), 5)
+        w.write("/rgb/image_raw", w.image, image_msg(5, "rgb_camera_link", 3, 4, "bgra8", np.dstack([rgb, rgb[:, :, :1]]).tobytes(), 16), 5)
+        w.write("/depth_to_rgb/image_raw", w.image, image_msg(5, "rgb_camera_link", 3, 4, "16UC1", registered.tobytes(), 8), 5)
+        # The driver's depth in the depth camera's own frame and size: not registered, not used.
+        w.write("/depth/camera_info", w.info, camera_info_msg(5, "depth_camera_link", k_depth), 5)
+        w.write("/depth/image_raw", w.image, image_msg(5, "depth_camera_link", 5, 6, "16UC1", bytes(60), 12), 5)
+    with Recording(tmp_path / "k4a.mcap") as rec:
+        assert rec.cameras == (CameraTopics("camera", "/rgb/image_raw", "/depth_to_rgb/image_raw", "/rgb/camera_info"),)
+        (synced,) = rec.frames()
+    np.testing.assert_array_equal(synced["camera"].color, rgb)
+    np.testing.assert_array_equal(synced["camera"].depth_m, np.full((3, 4), 1.5, np.float32))
+
+
+def test_intrinsics_fall_back_to_p_when_k_is_all_zeros(tmp_path):
+    k = intrinsics(4, 3)
+    info = camera_info_msg(5, "f", k)
+    info["k"] = [0.0] * 9
+    with ForeignWriter(tmp_path / "p_only.mcap") as w:
+        w.write("/cam/color/camera_info", w.info, info, 5)
+        w.write("/cam/color/image_raw", w.image, image_msg(5, "f", 3, 4, "rgb8", bytes(36), 12), 5)
+        w.write("/cam/depth/image_raw", w.image, image_msg(5, "f", 3, 4, "16UC1", bytes(24), 8), 5)
+    with Recording(tmp_path / "p_only.mcap") as rec:
+        got = rec.intrinsics["cam"]
+    assert (got.fx, got.fy, got.cx, got.cy) == (k.fx, k.fy, k.cx, k.cy)
+
+
+def test_groundtruth_json_has_no_nan(tmp_path):
+    value = {"a": float("nan"), "b": np.array([1.0, np.inf]), "c": np.float32("-inf"), "d": [{"e": (2, float("nan"))}], "f": np.int64(3)}
+    assert groundtruth_json(value) == '{"a":null,"b":[1.0,null],"c":null,"d":[{"e":[2,null]}],"f":3}'
+    (tick,) = synthetic_ticks(1)
+    tick.groundtruth["agents"]["robot"]["confidence"] = float("nan")
+    write_episode(tmp_path / "nan.mcap", [tick])
+
+    def strict(token):
+        raise ValueError(f"non-standard JSON token {token}")
+
+    with open(tmp_path / "nan.mcap", "rb") as f:
+        (raw,) = [m.decoded_message.data for m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(["/groundtruth/agents"])]
+    assert json.loads(raw, parse_constant=strict)["robot"]["confidence"] is None
 
 
 # ----------------------------------------------------------------------------- sync

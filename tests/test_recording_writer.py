@@ -147,6 +147,19 @@ def test_a_crash_while_writing_leaves_no_file(tmp_path, ticks):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("stage", ["open", "finish"])
+def test_an_interrupt_while_opening_or_finishing_leaves_no_file(tmp_path, ticks, monkeypatch, stage):
+    from hrcdata.recording import writer as writer_module
+
+    def interrupted(*args, **kwargs):
+        raise SystemExit(143)  # what SIGTERM raises under `hrcdata record`
+
+    monkeypatch.setattr(writer_module._ChannelWriter, "add_metadata" if stage == "open" else "finish", interrupted, raising=False)
+    with pytest.raises(SystemExit):
+        write_episode(tmp_path / "episode.mcap", ticks[:2], static_transforms=STATIC_TRANSFORMS)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_writer_rejects_stamps_that_do_not_increase(tmp_path, ticks):
     with pytest.raises(ValueError, match="increase"):
         with EpisodeWriter(tmp_path / "e.mcap") as writer:

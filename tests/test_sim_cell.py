@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from hrcdata.sim.sorting_cell import (BELT_TOP, BELT_X, BELT_Y, HUMAN_LAYOUT, ROBOT_LAYOUT, SortingCell,
                                       SortingCellConfig)
-from hrcdata.types import RenderedCamera, SimTick
+from hrcdata.types import RenderedCamera
 
 TINY = dict(width=16, height=12)
 

@@ -13,7 +13,8 @@ so load changes on a shared machine hit both sides alike:
 overhead = median over repeats of t_record / t_render - 1 (budget: <= 0.25); step and
 write milliseconds per tick say which side the overhead comes from.
 Bytes: per camera frame, colour and depth separately (raw, and compressed as the
-writer's chunks would be), and file bytes / (frames * cameras). Prints one JSON line.
+writer's chunks would be), and file bytes / (frames * cameras); crc_ms_per_tick is the
+part of the writer's time spent on chunk CRCs. Prints one JSON line.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import statistics
 import sys
 import tempfile
 import time
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -97,6 +99,19 @@ def image_bytes(path: Path, compression: str) -> dict[str, float]:
     return out
 
 
+def crc_ms_per_tick(path: Path, ticks: int) -> float:
+    """Milliseconds per tick of the chunk CRCs (crc32 over the uncompressed message
+    bytes, as the writer computes them), median of 5."""
+    with open(path, "rb") as f:
+        blob = b"".join(message.data for _, _, message in make_reader(f).iter_messages())
+    runs = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        zlib.crc32(blob)
+        runs.append(time.perf_counter() - t0)
+    return 1000 * statistics.median(runs) / ticks
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--width", type=int, default=320)
@@ -132,6 +147,7 @@ def main() -> int:
         every = [t for c in compressions for t in timings[c]]
         result["render_ms_per_tick"] = round(1000 * statistics.median(t.render_s for t in every) / ticks, 2)
         result["step_ms_per_tick"] = round(1000 * statistics.median(t.step_s for t in every) / ticks, 2)
+        result["crc_ms_per_tick"] = round(crc_ms_per_tick(Path(tmp) / f"{compressions[0]}.mcap", ticks), 2)
         if args.profile:
             profiler = cProfile.Profile()
             profiler.enable()

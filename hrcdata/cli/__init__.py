@@ -9,12 +9,14 @@ bug and keeps its traceback.
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
 
 import click
 
 from hrcdata import __version__
 from hrcdata.errors import HrcdataError
+from hrcdata.interrupts import EXIT_SIGTERM, exit_on_sigterm
 
 # verb -> "module:attribute" of its click command; `hrcdata --help` lists them in order.
 VERBS = {
@@ -49,7 +51,11 @@ def cli():
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Console entry point: runs the CLI and maps user errors to one line + exit code."""
+    """Console entry point: runs the CLI and maps user errors to one line + exit code.
+
+    SIGTERM and Ctrl-C unwind normally, so atomic writers remove their temporary
+    files: nothing half-written is left behind (exit 143 / 130)."""
+    previous_sigterm = exit_on_sigterm()
     try:
         # A verb may return an int: its exit code (a batch that skipped bad files).
         rv = cli.main(args=argv, prog_name="hrcdata", standalone_mode=False)
@@ -63,8 +69,16 @@ def main(argv: list[str] | None = None) -> int:
         err.show()
         return err.exit_code
     except KeyboardInterrupt:
-        click.echo("hrcdata: interrupted", err=True)
+        click.echo("hrcdata: interrupted; outputs being written were removed", err=True)
         return 130
+    except SystemExit as stop:
+        if stop.code != EXIT_SIGTERM:
+            raise
+        click.echo("hrcdata: terminated (SIGTERM); outputs being written were removed", err=True)
+        return EXIT_SIGTERM
+    finally:
+        if previous_sigterm is not None:
+            signal.signal(signal.SIGTERM, previous_sigterm)
     return rv if isinstance(rv, int) else 0
 
 

@@ -9,6 +9,7 @@ failed episodes (or unreadable files for `info`) writes what it can and exits 1.
 
 from __future__ import annotations
 
+
 import click
 
 from hrcdata.errors import BadInputError
@@ -39,7 +40,7 @@ def _sorting_config(depth_noise_at_1m_m=None, **knobs):
 
 
 @record.command("sorting")
-@click.option("--episodes", type=int, default=1, show_default=True, help="Number of episodes (one MCAP file each).")
+@click.option("--episodes", type=int, default=1, show_default=True, help="Number of episodes (one MCAP file each), at most 100000.")
 @click.option("--seconds", type=float, default=10.0, show_default=True, help="Simulated length of each episode.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Batch seed; episode k uses SeedSequence(seed).spawn(n)[k].")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True, help="Output directory (created if missing).")
@@ -51,6 +52,7 @@ def _sorting_config(depth_noise_at_1m_m=None, **knobs):
 @click.option("--onions", type=int, default=None, help="Onions on the belt [default: the cell's].")
 @click.option("--blemished-fraction", type=float, default=None, help="Share of blemished onions.")
 @click.option("--lighting-variation", type=float, default=None, help="0 = fixed light, 1 = full seeded variation.")
+@click.option("--belt-speed", type=float, default=None, help="Conveyor belt speed in m/s.")
 @click.option("--passerby-rate", type=float, default=None, help="People walking past cam_robot/cam_human per minute.")
 @click.option("--depth-noise", type=float, default=None, help="Depth noise std at 1 m in metres (grows with z^2).")
 @click.option("--shadows/--no-shadows", default=None, help="TinyRenderer shadows (slower).")
@@ -58,20 +60,23 @@ def _sorting_config(depth_noise_at_1m_m=None, **knobs):
 @click.option("--compression", type=click.Choice(["lz4", "zstd", "none"]), default="lz4", show_default=True, help="MCAP chunk compression.")
 @click.option("--no-progress", is_flag=True, help="Do not show the progress bar.")
 def sorting(episodes, seconds, seed, out_dir, width, height, fps, onions, blemished_fraction, lighting_variation,
-            passerby_rate, depth_noise, shadows, jobs, compression, no_progress):
+            belt_speed, passerby_rate, depth_noise, shadows, jobs, compression, no_progress):
     """Record onion-sorting episodes (three RGB-D cameras).
 
     Writes OUT/sorting_<seed>_<k>.mcap for k = 0..episodes-1; episode k is simulated
     with the seed SeedSequence(seed).spawn(episodes)[k] (see hrcdata.recording.episodes).
+    SIGTERM or Ctrl-C stops every worker and leaves no partial file (exit 143 / 130).
     """
     from hrcdata.recording.episodes import SortingCellFactory, check_batch_arguments, record_episodes
 
-    check_batch_arguments(episodes, seconds, seed, jobs, compression)
+    check_batch_arguments(episodes, seconds, seed, jobs, compression, fps=fps)
     config = _sorting_config(
         width=width, height=height, fps=fps, n_onions=onions, blemished_fraction=blemished_fraction,
-        lighting_variation=lighting_variation, passerby_rate_per_min=passerby_rate, shadows=shadows,
-        depth_noise_at_1m_m=depth_noise,
+        lighting_variation=lighting_variation, belt_speed_m_s=belt_speed, passerby_rate_per_min=passerby_rate,
+        shadows=shadows, depth_noise_at_1m_m=depth_noise,
     )
+    # SIGTERM / Ctrl-C: hrcdata.cli.main turns them into a clean exit (143 / 130); the
+    # batch stops its workers, which remove the episodes they were writing.
     result = record_episodes(
         out_dir, episodes=episodes, seconds=seconds, seed=seed, cell_factory=SortingCellFactory(config),
         jobs=jobs, compression=compression, progress=not no_progress,

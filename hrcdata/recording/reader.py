@@ -2,15 +2,18 @@
 
 `Recording(path)` finds the cameras from the topics (hrcdata's layout
 `/<cam>/color/image_raw` + `/<cam>/depth/image_raw` + `/<cam>/color/camera_info`, the
-RealSense driver's `/camera/aligned_depth_to_color/image_raw`, or topics you pass as
-`CameraTopics`), and `Recording.frames()` yields `SyncedFrames`: for every frame of a
+RealSense driver's `/camera/aligned_depth_to_color/image_raw`, the Azure Kinect
+driver's `/rgb/image_raw` + `/depth_to_rgb/image_raw` + `/rgb/camera_info`, or topics
+you pass as `CameraTopics`), and `Recording.frames()` yields `SyncedFrames`: for every frame of a
 reference camera, each camera's colour and registered depth nearest in header stamp
 within a tolerance (default half a frame period). Messages stream in log-time order
 through a small buffer, so memory stays flat whatever the file's length.
 
 Colour: rgb8, bgr8, rgba8, bgra8, mono8 -> uint8 RGB. Depth: 16UC1 / mono16
 (millimetres, 0 = none) and 32FC1 (metres) -> float32 metres, NaN where no depth.
-Row padding (`step`) and `is_bigendian` are honoured. Anything unusable raises
+Row padding (`step`) and `is_bigendian` are honoured. Intrinsics come from the
+camera_info's K, or from P where a driver leaves K all zeros. Chunk CRCs are checked
+where the file has them. Anything unusable (a corrupt chunk included) raises
 `BadInputError` with one line naming the file and what to do.
 """
 
@@ -19,17 +22,15 @@ from __future__ import annotations
 import io
 import json
 import os
-import struct
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Sequence
 
 import numpy as np
-from mcap.exceptions import DecoderNotFoundError, McapError
-from mcap.reader import SeekingReader
+from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Channel, Schema
-from mcap.stream_reader import StreamReader
+from mcap.stream_reader import CRCValidationError, StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
 from hrcdata.errors import BadInputError
@@ -39,6 +40,9 @@ from hrcdata.recording.topics import CameraTopics
 from hrcdata.types import CameraFrame, SyncedFrames, Transform
 
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
+# The smallest file a reader can look into: magic, footer record (opcode, length,
+# summary start, summary offset start, CRC), magic.
+_MIN_MCAP_BYTES = len(_MCAP_MAGIC) + (1 + 8 + 8 + 8 + 4) + len(_MCAP_MAGIC)
 # A stream that has not caught up this far behind the newest image is taken as
 # stalled (a camera that stopped), so the others are not held back for ever.
 _MAX_STREAM_LAG_NS = 2 * 10**9
@@ -145,32 +149,53 @@ def decode_depth_m(msg, where: str) -> np.ndarray:
 
 
 def intrinsics_from_camera_info(msg) -> CameraIntrinsics:
-    return CameraIntrinsics.from_K(list(msg.k), int(msg.width), int(msg.height), list(msg.d))
+    """Intrinsics from K, or from P's left 3x3 where K is all zeros (some drivers fill only P)."""
+    k = [float(x) for x in msg.k]
+    p = [float(x) for x in msg.p]
+    if not any(k) and len(p) == 12 and any(p):
+        k = p[0:3] + p[4:7] + p[8:11]
+    return CameraIntrinsics.from_K(k, int(msg.width), int(msg.height), list(msg.d))
 
 
 # ----------------------------------------------------------------------------- discovery
 def discover_cameras(image_topics: Iterable[str], info_topics: Iterable[str]) -> list[CameraTopics]:
     """Cameras whose colour, registered depth and camera_info topics are all present.
 
-    A colour topic without a depth topic or camera_info raises BadInputError naming
-    what is missing (the caller adds the file name). The camera of `/<ns>/color/...`
-    is `<ns>` without its leading slash (`/camera` -> `camera`).
+    Topics are grouped by camera prefix over every suffix of every known layout
+    (`topics.CAMERA_LAYOUTS`: hrcdata / RealSense / openni, Azure Kinect), so a camera
+    with any of its three topics missing raises BadInputError naming the camera and
+    the missing topic (the caller adds the file name); it is never dropped quietly.
+    The camera of `/<ns>/color/...` is `<ns>` without its leading slash (`/camera` ->
+    `camera`); topics at the root make the camera `topics.ROOT_CAMERA_NAME`.
     """
     images, infos = set(image_topics), set(info_topics)
+    # prefix -> layout index -> role -> topics present, in the layout's order of preference
+    groups: dict[str, dict[int, dict[str, list[str]]]] = {}
+    for index, layout in enumerate(topics.CAMERA_LAYOUTS):
+        for role, suffix in layout.suffixes():
+            for topic in sorted(infos if role == "camera_info" else images):
+                if topic.endswith(suffix):
+                    roles = groups.setdefault(topic[: -len(suffix)], {}).setdefault(index, {})
+                    roles.setdefault(role, []).append(topic)
     cameras = []
-    for color in sorted(t for t in images if t.endswith(topics.COLOR_SUFFIX)):
-        prefix = color[: -len(topics.COLOR_SUFFIX)]
-        name = prefix.lstrip("/")
-        if not name:
+    for prefix in sorted(groups):
+        name = prefix.lstrip("/") or topics.ROOT_CAMERA_NAME
+        by_layout = groups[prefix]
+        complete = [i for i in sorted(by_layout) if len(by_layout[i]) == 3]
+        if complete:
+            roles = by_layout[complete[0]]
+            cameras.append(CameraTopics(name, roles["color"][0], roles["depth"][0], roles["camera_info"][0]))
             continue
-        depth = next((prefix + s for s in topics.REGISTERED_DEPTH_SUFFIXES if prefix + s in images), None)
-        if depth is None:
-            wanted = " or ".join(prefix + s for s in topics.REGISTERED_DEPTH_SUFFIXES)
-            raise BadInputError(f"camera {name!r} has {color} but no depth registered to colour ({wanted})")
-        info = prefix + topics.CAMERA_INFO_SUFFIX
-        if info not in infos:
-            raise BadInputError(f"camera {name!r} has {color} but no {info} (sensor_msgs/msg/CameraInfo)")
-        cameras.append(CameraTopics(name, color, depth, info))
+        # The layout this camera follows most closely says what is missing.
+        index = max(sorted(by_layout), key=lambda i: len(by_layout[i]))
+        layout, roles = topics.CAMERA_LAYOUTS[index], by_layout[index]
+        present = ", ".join(t for role in ("color", "depth", "camera_info") for t in roles.get(role, [])[:1])
+        if "color" not in roles:
+            raise BadInputError(f"camera {name!r} has {present} but no colour image {prefix + layout.color} (sensor_msgs/msg/Image)")
+        if "depth" not in roles:
+            wanted = " or ".join(prefix + s for s in layout.depths)
+            raise BadInputError(f"camera {name!r} has {present} but no depth registered to colour ({wanted})")
+        raise BadInputError(f"camera {name!r} has {present} but no {prefix + layout.camera_info} (sensor_msgs/msg/CameraInfo)")
     return cameras
 
 
@@ -192,7 +217,9 @@ class Recording:
         self.path = Path(path)
         self._file = self._open_checked()
         try:
-            self._reader = SeekingReader(self._file, decoder_factories=[DecoderFactory()])
+            self._reader = SeekingReader(self._file, validate_crcs=True)
+            self._decoder_factory = DecoderFactory()
+            self._has_summary = True
             self._channels, self._schemas, counts = self._read_channels()
             self._message_counts = counts
             self.cameras = self._resolve_cameras(cameras)
@@ -222,31 +249,38 @@ class Recording:
         if head != _MCAP_MAGIC:
             f.close()
             raise self._fail("not an MCAP file (bad magic bytes); hrcdata reads ROS 2 recordings in MCAP (`ros2 bag record -s mcap`)")
-        f.seek(size - len(_MCAP_MAGIC))
+        f.seek(max(0, size - len(_MCAP_MAGIC)))
         tail = f.read(len(_MCAP_MAGIC))
         f.seek(0)
-        if size < 2 * len(_MCAP_MAGIC) or tail != _MCAP_MAGIC:
+        if size < _MIN_MCAP_BYTES or tail != _MCAP_MAGIC:
             f.close()
-            raise self._fail(f"MCAP file is truncated (no end magic; the recorder stopped before finishing it); {_RECOVER_HINT}")
+            why = f"{size} bytes, less than magic + footer + magic" if size < _MIN_MCAP_BYTES else "no end magic"
+            raise self._fail(f"MCAP file is truncated ({why}; the recorder stopped before finishing it); {_RECOVER_HINT}")
         return f
 
     def _read_channels(self) -> tuple[dict[int, Channel], dict[int, Schema], dict[int, int] | None]:
         try:
             summary = self._reader.get_summary()
+            self._has_summary = summary is not None
             if summary is not None:
                 counts = dict(summary.statistics.channel_message_counts) if summary.statistics else None
                 return dict(summary.channels), dict(summary.schemas), counts
             # A valid MCAP without summary: one pass over the records to list channels.
             self._file.seek(0)
             channels, schemas = {}, {}
-            for record in StreamReader(self._file).records:
+            for record in StreamReader(self._file, validate_crcs=True).records:
                 if isinstance(record, Channel):
                     channels[record.id] = record
                 elif isinstance(record, Schema):
                     schemas[record.id] = record
             return channels, schemas, None
-        except (McapError, EOFError, struct.error, ValueError) as err:
-            raise self._fail(f"MCAP file is corrupt ({type(err).__name__}: {err}); {_RECOVER_HINT}") from None
+        except Exception as err:  # whatever a corrupt file makes mcap raise (OSError of a seek included)
+            raise self._corrupt("cannot read the summary", err) from None
+
+    def _corrupt(self, what: str, err: Exception) -> BadInputError:
+        if isinstance(err, CRCValidationError):
+            return self._fail(f"{what}: CRC mismatch, the data is corrupt ({err}); {_RECOVER_HINT}")
+        return self._fail(f"{what}: the file is corrupt ({type(err).__name__}: {' '.join(str(err).split())}); {_RECOVER_HINT}")
 
     def topic_types(self) -> dict[str, str]:
         """topic -> message type of every channel in the file."""
@@ -274,8 +308,9 @@ class Recording:
             if not found:
                 raise self._fail(
                     "no camera topics (expected /<cam>/color/image_raw with /<cam>/depth/image_raw and "
-                    "/<cam>/color/camera_info, or the RealSense layout /camera/color/image_raw + "
-                    "/camera/aligned_depth_to_color/image_raw); pass the topics explicitly if they are named otherwise"
+                    "/<cam>/color/camera_info, the RealSense layout /camera/color/image_raw + "
+                    "/camera/aligned_depth_to_color/image_raw, or the Azure Kinect layout /rgb/image_raw + "
+                    "/depth_to_rgb/image_raw + /rgb/camera_info); pass the topics explicitly if they are named otherwise"
                 )
             cameras = found
         if len({c.camera for c in cameras}) != len(cameras):
@@ -295,20 +330,66 @@ class Recording:
         return tuple(c.camera for c in self.cameras)
 
     # -- decoding
+    def _messages(self, wanted: list[str]) -> Iterator[tuple[Schema | None, Channel, Any]]:
+        if self._has_summary:
+            return self._reader.iter_messages(topics=wanted, log_time_order=True)
+        # mcap's own fall-back for files without a summary does not check chunk CRCs.
+        self._file.seek(0)
+        return NonSeekingReader(self._file, validate_crcs=True).iter_messages(topics=wanted, log_time_order=True)
+
+    def _decoder(self, schema: Schema | None, channel: Channel):
+        try:
+            decoder = self._decoder_factory.decoder_for(channel.message_encoding, schema)
+        except Exception as err:
+            raise self._fail(f"{channel.topic}: cannot parse its schema {schema.name!r} ({type(err).__name__}: {err})") from None
+        if decoder is None:
+            raise self._fail(
+                f"{channel.topic}: no decoder for {channel.message_encoding!r} messages with "
+                f"{schema.encoding if schema else 'no'} schema; only ros2msg schemas with CDR messages are supported"
+            )
+        return decoder
+
     def _decoded(self, topic_names: Iterable[str]) -> Iterator[tuple[str, int, Any]]:
-        """(topic, log_time, decoded message) in log-time order; errors as BadInputError."""
+        """(topic, log_time, decoded message) in log-time order.
+
+        Any error of mcap, of the decompressors (lz4's RuntimeError, zstandard's
+        ZstdError) or of the CDR decoder becomes a BadInputError naming the file and
+        the message (or, for a chunk, the last message read before it).
+        """
         wanted = list(topic_names)
         if not wanted:  # mcap would read every chunk to filter out every message
             return
+        decoders: dict[int, Any] = {}
+        last = None
         try:
-            for _schema, channel, message, decoded in self._reader.iter_decoded_messages(topics=wanted, log_time_order=True):
+            for schema, channel, message in self._messages(wanted):
+                last = (channel.topic, message.log_time)
+                if channel.id not in decoders:
+                    decoders[channel.id] = self._decoder(schema, channel)
+                try:
+                    decoded = decoders[channel.id](message.data)
+                except Exception as err:
+                    raise self._corrupt(f"cannot decode {channel.topic} at log time {message.log_time} ns", err) from None
                 yield channel.topic, message.log_time, decoded
         except BadInputError:
             raise
-        except DecoderNotFoundError as err:
-            raise self._fail(f"no ROS 2 .msg schema to decode a message with ({err}); only ros2msg schemas with CDR messages are supported") from None
-        except (McapError, EOFError, struct.error, ValueError, IndexError) as err:
-            raise self._fail(f"cannot decode messages ({type(err).__name__}: {err}); the file is corrupt; {_RECOVER_HINT}") from None
+        except Exception as err:  # KeyboardInterrupt / SystemExit go through
+            where = self._chunk_near(self._file.tell())
+            if last:
+                where += f" after {last[0]} at log time {last[1]} ns"
+            raise self._corrupt(f"cannot read the chunk{where}", err) from None
+
+    def _chunk_near(self, position: int) -> str:
+        """' at byte N' of the chunk that ends at `position` (where mcap stops after
+        reading a chunk it then fails to decompress or check), else ''."""
+        try:
+            summary = self._reader.get_summary() if self._has_summary else None
+            for index in summary.chunk_indexes if summary else ():
+                if index.chunk_start_offset < position <= index.chunk_start_offset + index.chunk_length:
+                    return f" at byte {index.chunk_start_offset}"
+        except Exception:  # only for the message; the original error is the one to report
+            pass
+        return ""
 
     def _scan_start(self) -> tuple[dict[str, CameraIntrinsics], int]:
         """First camera_info of each camera and the reference camera's frame period."""

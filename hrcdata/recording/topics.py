@@ -1,7 +1,8 @@
 """Topic and frame names of hrcdata recordings (DESIGN.md, "Recordings").
 
 The writer publishes under these names and the reader looks for them first; the
-reader also knows the RealSense driver's layout so real bags open without options.
+reader also knows the RealSense and Azure Kinect drivers' layouts (CAMERA_LAYOUTS),
+so real bags open without options.
 """
 
 from __future__ import annotations
@@ -60,3 +61,26 @@ CAMERA_INFO_SUFFIX = "/color/camera_info"
 # driver's aligned depth, hrcdata's, and openni/depth_image_proc's registered depth.
 # (`depth/image_rect_raw` is in the depth sensor's own frame, so it is not accepted.)
 REGISTERED_DEPTH_SUFFIXES = ("/aligned_depth_to_color/image_raw", "/depth/image_raw", "/depth_registered/image_raw")
+
+
+@dataclass(frozen=True)
+class CameraLayout:
+    """Topic suffixes of one driver family's RGB-D camera under a namespace prefix."""
+
+    name: str
+    color: str
+    depths: tuple[str, ...]  # registered to colour, most specific first
+    camera_info: str
+
+    def suffixes(self) -> tuple[tuple[str, str], ...]:
+        """(role, suffix) of every topic the layout knows."""
+        return (("color", self.color), *(("depth", d) for d in self.depths), ("camera_info", self.camera_info))
+
+
+CAMERA_LAYOUTS = (
+    CameraLayout("hrcdata / RealSense / openni", COLOR_SUFFIX, REGISTERED_DEPTH_SUFFIXES, CAMERA_INFO_SUFFIX),
+    # Azure Kinect ROS driver (at the root by default): depth transformed to the colour camera.
+    CameraLayout("Azure Kinect", "/rgb/image_raw", ("/depth_to_rgb/image_raw",), "/rgb/camera_info"),
+)
+# Name of a camera whose topics sit at the root (the Azure Kinect driver's default).
+ROOT_CAMERA_NAME = "camera"

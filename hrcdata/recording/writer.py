@@ -132,18 +132,33 @@ def joint_state_message(tick: SimTick) -> dict:
     }
 
 
-def _json_default(value: Any):
-    # numpy values the simulator may leave in its ground truth
+def _finite(value: Any):
+    """`value` with numpy values made plain and NaN / ±inf floats made None (JSON null).
+
+    JSON has no NaN: Python's json would write the non-standard `NaN` token, which
+    strict parsers (JavaScript, jq, Foxglove's) reject.
+    """
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
     if isinstance(value, np.ndarray):
-        return value.tolist()
+        return _finite(value.tolist())
     if isinstance(value, np.generic):
-        return value.item()
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _json_default(value: Any):
     raise TypeError(f"ground truth value of type {type(value).__name__} is not JSON-serialisable")
 
 
 def groundtruth_json(value: Any) -> str:
-    """Canonical JSON (sorted keys, no spaces) so equal ground truth gives equal bytes."""
-    return json.dumps(value, sort_keys=True, separators=(",", ":"), default=_json_default, allow_nan=True)
+    """Canonical JSON (sorted keys, no spaces) so equal ground truth gives equal bytes;
+    non-finite floats become null (strict JSON has no NaN)."""
+    return json.dumps(_finite(value), sort_keys=True, separators=(",", ":"), default=_json_default, allow_nan=False)
 
 
 # ----------------------------------------------------------------------------- writer
@@ -201,16 +216,20 @@ class EpisodeWriter:
         fd, tmp_name = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".partial")
         self._tmp_path = Path(tmp_name)
         self._file = os.fdopen(fd, "wb")
-        # No chunk CRCs, as rosbag2's MCAP plugin writes by default (noChunkCRC): they
-        # cost ~0.4 ms per 320x240 RGB-D tick and every reader accepts their absence.
-        self._mcap = _ChannelWriter(self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression], enable_crcs=False)
-        self._schemas = {name: self._mcap.register_msgdef(name, msgdefs.schema_text(name)) for name in msgdefs.RECORDED_TYPES}
-        self._sequence: dict[str, int] = {}
-        # rosbag2 writes this record; `ros2 bag info` shows the distro. The message
-        # definitions and QoS format above are those of Jazzy and later.
-        self._mcap.add_metadata("rosbag2", {"ROS_DISTRO": "jazzy"})
-        for name, data in (metadata or {}).items():
-            self._mcap.add_metadata(name, dict(data))
+        try:  # a failure (or SIGTERM) from here on must not leave the partial file behind
+            # Chunk CRCs on, as libmcap writes by default: readers then detect corruption
+            # that still decompresses (~0.4 ms per 320x240 RGB-D tick; BENCHMARKS.md).
+            self._mcap = _ChannelWriter(self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression], enable_crcs=True)
+            self._schemas = {name: self._mcap.register_msgdef(name, msgdefs.schema_text(name)) for name in msgdefs.RECORDED_TYPES}
+            self._sequence: dict[str, int] = {}
+            # rosbag2 writes this record; `ros2 bag info` shows the distro. The message
+            # definitions and QoS format above are those of Jazzy and later.
+            self._mcap.add_metadata("rosbag2", {"ROS_DISTRO": "jazzy"})
+            for name, data in (metadata or {}).items():
+                self._mcap.add_metadata(name, dict(data))
+        except BaseException:
+            self.abort()
+            raise
 
     # -- writing
     def _publish(self, topic: str, type_name: str, message: dict, stamp_ns: int, *, latched: bool = False) -> None:
@@ -259,23 +278,31 @@ class EpisodeWriter:
     # -- finishing
     def close(self) -> RecordingStats:
         """Finish the file, make it durable and move it to `path`."""
-        self._publish_static(0)
-        self._mcap.finish()
-        self._file.flush()
-        os.fsync(self._file.fileno())
-        self._file.close()
-        # mkstemp made the file private (0600); give it the permissions of a plain open().
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(self._tmp_path, 0o666 & ~umask)
-        os.replace(self._tmp_path, self.path)
+        try:
+            self._publish_static(0)
+            self._mcap.finish()
+            self._file.flush()
+            os.fsync(self._file.fileno())
+            self._file.close()
+            # mkstemp made the file private (0600); give it the permissions of a plain open().
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(self._tmp_path, 0o666 & ~umask)
+            os.replace(self._tmp_path, self.path)
+        except BaseException:  # a full disk, or SIGTERM while finishing
+            self.abort()
+            raise
         self.stats.file_bytes = self.path.stat().st_size
         return self.stats
 
     def abort(self) -> None:
         """Drop the partial file."""
-        self._file.close()
-        self._tmp_path.unlink(missing_ok=True)
+        try:
+            self._file.close()
+        except OSError:  # unflushed bytes on a full disk: the file goes anyway
+            pass
+        finally:
+            self._tmp_path.unlink(missing_ok=True)
 
     def __enter__(self) -> "EpisodeWriter":
         return self
