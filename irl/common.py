@@ -31,10 +31,13 @@ def resolve_mdp(dataset: TrajectoryDataset, mdp: TabularMDP | None) -> TabularMD
         from hrcdata.irl.domains import get_domain
         mdp = get_domain(dataset.meta.domain, dataset.meta.mdp_path).mdp
     meta = dataset.meta
-    if (meta.n_states, meta.n_actions) != (mdp.n_states, mdp.n_actions):
+    mismatched = [f"{what}: dataset {mine}, MDP {theirs}"
+                  for what, mine, theirs in (("states", meta.n_states, mdp.n_states),
+                                             ("actions", meta.n_actions, mdp.n_actions)) if mine != theirs]
+    if mismatched:
         raise BadInputError(
-            f"dataset (domain {meta.domain!r}) has {meta.n_states} states and {meta.n_actions} actions but the MDP "
-            f"{mdp.name!r} has {mdp.n_states} and {mdp.n_actions}; states or actions fall outside the MDP")
+            f"dataset (domain {meta.domain!r}) and MDP {mdp.name!r} disagree in the number of "
+            f"{'; '.join(mismatched)}; the MDP must have exactly the dataset's states and actions")
     return mdp
 
 

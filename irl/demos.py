@@ -2,10 +2,27 @@
 
 ``synthesize_dataset("sorting", 12, 135, occlusion=0.2, noise=0.3, seed=0)`` samples
 expert trajectories in a registered domain from its true reward, hides a fraction of
-the steps (at random, or as one contiguous block per trajectory), passes every
-visible (s, a) through the domain's observation model at the given noise level and
-returns a ``TrajectoryDataset`` (ground truth kept in ``gt_state``/``gt_action``,
-the observation model stored with it). Same arguments and seed, same bytes.
+the steps, passes every visible (s, a) through the domain's observation model at the
+given noise level and returns a ``TrajectoryDataset`` (ground truth kept in
+``gt_state``/``gt_action``, the observation model stored with it). Same arguments and
+seed, same bytes.
+
+Occlusion modes (``occlusion_mask``); k = min(floor(fraction·L + 0.5), L − 1) steps
+of a trajectory of length L are hidden (round half up, not Python's banker's ``round``;
+at least one step stays visible):
+- ``random``: k steps chosen uniformly at random;
+- ``block``: one contiguous block of k steps at a uniformly random position;
+- ``cover``: state-dependent occlusion. Only steps whose TRUE state lies in the
+  domain's ``cover_states`` can be hidden; min(k, number of such steps) of them are
+  chosen uniformly at random, so a trajectory that spends fewer than k steps under cover
+  is hidden there only and its realised fraction falls short (the dataset's
+  ``occluded`` column gives the realised fraction).
+
+Random draws come from three independent streams spawned from ``seed``: the expert
+trajectories, the occlusion masks and the observation noise. So datasets that differ
+only in ``occlusion`` (or ``occlusion_mode``) share the same expert trajectories and
+the same noisy observation of every step (paired designs), and random/cover masks
+are nested: the steps hidden at 20 % are among those hidden at 30 %.
 
 The expert is the optimal policy of the true reward (uniform over tied optimal
 actions), as BIRL assumes of a demonstrator; ``expert_beta`` makes it a Boltzmann
@@ -22,7 +39,7 @@ from hrcdata.irl import planning
 from hrcdata.irl.domains import Domain, get_domain
 from hrcdata.irl.mdp import TabularMDP
 
-OCCLUSION_MODES = ("random", "block")
+OCCLUSION_MODES = ("random", "block", "cover")
 
 
 def expert_policy(mdp: TabularMDP, weights: np.ndarray, beta: float | None = None) -> np.ndarray:
@@ -56,23 +73,35 @@ def sample_trajectories(mdp: TabularMDP, policy: np.ndarray, n: int, length: int
     return states, actions
 
 
-def occlusion_mask(n: int, length: int, fraction: float, mode: str, rng: np.random.Generator) -> np.ndarray:
-    """[n, length] bool, True = hidden: round(fraction·length) steps per trajectory
-    (at most length − 1, so every trajectory keeps a visible step)."""
+def hidden_count(fraction: float, length: int) -> int:
+    """Steps to hide in a trajectory: floor(fraction·length + 0.5), at most length − 1."""
+    return min(int(np.floor(fraction * length + 0.5)), length - 1)
+
+
+def occlusion_mask(n: int, length: int, fraction: float, mode: str, rng: np.random.Generator,
+                   states: np.ndarray | None = None, cover_states=None) -> np.ndarray:
+    """[n, length] bool, True = hidden, by the module's rules (``states`` [n, length] and
+    ``cover_states`` are needed by mode ``cover``)."""
     if not 0.0 <= fraction < 1.0:
         raise BadInputError(f"occlusion must be in [0, 1), got {fraction}")
     if mode not in OCCLUSION_MODES:
         raise BadInputError(f"occlusion mode must be one of {', '.join(OCCLUSION_MODES)}, got {mode!r}")
-    k = min(int(round(fraction * length)), length - 1)
+    if mode == "cover" and (states is None or cover_states is None):
+        raise BadInputError("occlusion mode 'cover' needs the true states and the domain's cover states")
+    k = hidden_count(fraction, length)
     mask = np.zeros((n, length), dtype=bool)
     for i in range(n):
-        if k == 0:
-            continue
+        # One draw per trajectory whatever k is, so masks at different fractions are nested.
         if mode == "random":
-            mask[i, rng.choice(length, size=k, replace=False)] = True
-        else:
-            first = int(rng.integers(0, length - k + 1))
+            mask[i, rng.permutation(length)[:k]] = True
+        elif mode == "block":
+            u = rng.random()
+            first = min(int(u * (length - k + 1)), length - k)
             mask[i, first:first + k] = True
+        else:
+            order = rng.permutation(length)
+            under_cover = order[np.isin(states[i, order], cover_states)]
+            mask[i, under_cover[:k]] = True
     return mask
 
 
@@ -88,9 +117,11 @@ def corrupt(states: np.ndarray, actions: np.ndarray, observation_model: np.ndarr
 
 def synthesize_dataset(domain: str | Domain, n_trajectories: int, length: int, occlusion: float = 0.0,
                        noise: float | None = None, seed: int = 0, occlusion_mode: str = "random",
-                       expert_beta: float | None = None, mdp_path: str | None = None) -> TrajectoryDataset:
+                       expert_beta: float | None = None, mdp_path: str | None = None,
+                       cover_states=None) -> TrajectoryDataset:
     """Expert demonstrations in ``domain`` (a registered name, or a Domain), occluded and
-    corrupted; ``noise=None`` uses the domain's default level, 0 means exact observations."""
+    corrupted; ``noise=None`` uses the domain's default level, 0 means exact observations.
+    ``cover_states`` overrides the domain's cover states for ``occlusion_mode="cover"``."""
     dom = domain if isinstance(domain, Domain) else get_domain(domain, mdp_path)
     mdp = dom.mdp
     if mdp.true_weights is None:
@@ -100,21 +131,28 @@ def synthesize_dataset(domain: str | Domain, n_trajectories: int, length: int, o
     noise = dom.default_noise if noise is None else float(noise)
     if not 0.0 <= noise <= 1.0:
         raise BadInputError(f"noise must be in [0, 1], got {noise}")
-    rng = np.random.default_rng(seed)
+    streams = np.random.SeedSequence(seed).spawn(3)
+    trajectory_rng, occlusion_rng, noise_rng = (np.random.default_rng(s) for s in streams)
     states, actions = sample_trajectories(mdp, expert_policy(mdp, mdp.true_weights, expert_beta),
-                                          n_trajectories, length, rng)
-    hidden = occlusion_mask(n_trajectories, length, occlusion, occlusion_mode, rng)
+                                          n_trajectories, length, trajectory_rng)
+    cover = dom.cover_states if cover_states is None else tuple(int(s) for s in cover_states)
+    if occlusion_mode == "cover" and not cover:
+        raise BadInputError(f"domain {dom.name!r} has no cover states; pass cover_states for occlusion mode 'cover'")
+    hidden = occlusion_mask(n_trajectories, length, occlusion, occlusion_mode, occlusion_rng, states, cover)
     O = dom.observation_model(noise) if noise > 0 else None
-    obs_s, obs_a = corrupt(states, actions, O, mdp.n_actions, rng)
+    obs_s, obs_a = corrupt(states, actions, O, mdp.n_actions, noise_rng)
     obs_s[hidden], obs_a[hidden] = -1, -1
     from hrcdata import __version__
     provenance = {
         "generator": "hrcdata.irl.demos.synthesize_dataset", "package_version": __version__,
         "domain": dom.name, "n_trajectories": n_trajectories, "length": length,
         "occlusion": occlusion, "occlusion_mode": occlusion_mode, "noise": noise, "seed": seed,
+        "occluded_share": float(hidden.mean()),
         "expert": "optimal" if expert_beta is None else f"boltzmann(beta={expert_beta})",
         "true_weights": [float(w) for w in mdp.true_weights],
     }
     episodes = [{"obs_state": obs_s[i], "obs_action": obs_a[i], "gt_state": states[i], "gt_action": actions[i]}
                 for i in range(n_trajectories)]
+    if occlusion_mode == "cover":
+        provenance["cover_states"] = list(cover)
     return TrajectoryDataset.from_arrays(dom.dataset_meta(provenance), episodes, agent="expert", observation_model=O)

@@ -1,9 +1,15 @@
 """The seed's occlusion and noise experiments (chapter 5.4, Fig. 5.3 and 5.6).
 
-For each condition (occlusion fraction, noise level) and batch, a fresh synthetic
-dataset is drawn (``demos.synthesize_dataset``, the batch's seed) and every learner is
-fitted on it; ILE, LBA, wall time and the L1 norm of the seed's softmax weight comparison
-are recorded. Panels:
+For each condition (occlusion fraction, noise level) and batch, a synthetic dataset is
+drawn (``demos.synthesize_dataset``) and every learner is fitted on it; ILE, LBA, wall
+time, the realised occluded share and the L1 norm of the seed's softmax weight
+comparison are recorded. The design is paired: every condition of a batch uses the
+batch's seed (``seed + 10000·batch``), so within a batch all occlusion and noise levels
+share the same expert trajectories, the same occlusion draws (random and cover masks
+are nested across levels) and the same noise draws, and each learner starts from the
+same initial weights; conditions differ only in what they hide and corrupt.
+``occlusion_mode`` is ``random``, ``block`` or ``cover`` (``demos``: state-dependent,
+the domain's cover states). Panels:
 
 - ``occlusion``: ILE vs occlusion 10–40 % at 0 % and 30 % noise (Fig. 5.3a; for
   sorting Fig. 5.6a uses the 30 % row), and run time vs occlusion (Fig. 5.3c / 5.6b);
@@ -33,8 +39,8 @@ METHODS = ("mmap-birl", "hidden-data-em", "map-birl")
 SIZES = {"forest": (10, 15), "sorting": (12, 135)}
 OCCLUSIONS = (0.1, 0.2, 0.3, 0.4)
 NOISES = (0.2, 0.25, 0.3, 0.35, 0.4, 0.45)
-COLUMNS = ("domain", "panel", "method", "occlusion", "noise", "batch", "seed", "ile", "lba", "ile_boltzmann",
-           "softmax_l1", "time_s", "iterations", "converged", "weights")
+COLUMNS = ("domain", "panel", "method", "occlusion_mode", "occlusion", "noise", "batch", "seed", "occluded_share",
+           "ile", "lba", "ile_boltzmann", "softmax_l1", "time_s", "iterations", "converged", "weights")
 
 
 @dataclass(frozen=True)
@@ -56,6 +62,7 @@ class OcclusionExperiment:
     noise_panel: bool | None = None  # default: forest only (the seed's Fig. 5.6 has no noise panel)
     occlusion_noises: tuple[float, ...] | None = None  # default: (0, 0.3) forest, (0.3,) sorting
     trajectories: tuple[int, int] | None = None  # (n, length); default: the seed's sizes
+    occlusion_mode: str = "random"
     conditions: list[Condition] = field(init=False, default_factory=list)
 
     def __post_init__(self):
@@ -66,6 +73,10 @@ class OcclusionExperiment:
             raise BadInputError(f"unknown methods {sorted(unknown)}; choose from {', '.join(METHODS)}")
         if self.batches < 1:
             raise BadInputError("need at least one batch")
+        from hrcdata.irl.demos import OCCLUSION_MODES
+        if self.occlusion_mode not in OCCLUSION_MODES:
+            raise BadInputError(f"occlusion mode must be one of {', '.join(OCCLUSION_MODES)}, "
+                                f"got {self.occlusion_mode!r}")
         occlusions = (0.1, 0.4) if self.quick else OCCLUSIONS
         noises = (0.2, 0.45) if self.quick else NOISES
         occ_noises = self.occlusion_noises or ((0.0, 0.3) if self.domain == "forest" else (0.3,))
@@ -75,18 +86,25 @@ class OcclusionExperiment:
         object.__setattr__(self, "conditions", conds)
 
     @property
+    def stem(self) -> str:
+        """Output file stem: ``forest``, ``forest_block``, ``sorting_cover``, ..."""
+        return self.domain if self.occlusion_mode == "random" else f"{self.domain}_{self.occlusion_mode}"
+
+    @property
     def sizes(self) -> tuple[int, int]:
         return self.trajectories or SIZES[self.domain]
 
     def tasks(self) -> list[dict]:
         n, length = self.sizes
         out = []
-        for ci, cond in enumerate(self.conditions):
+        for cond in self.conditions:
             for b in range(self.batches):
-                # One dataset per (condition, batch); every learner sees the same one.
-                seed = self.seed + 10_000 * b + 100 * ci
+                # Paired: one seed per batch for every condition (module docstring); every
+                # learner sees the same dataset.
+                seed = self.seed + 10_000 * b
                 for method in self.methods:
-                    out.append(dict(domain=self.domain, panel=cond.panel, method=method, occlusion=cond.occlusion,
+                    out.append(dict(domain=self.domain, panel=cond.panel, method=method,
+                                    occlusion_mode=self.occlusion_mode, occlusion=cond.occlusion,
                                     noise=cond.noise, batch=b, seed=seed, n=n, length=length))
         return out
 
@@ -98,15 +116,16 @@ def run_task(task: dict) -> dict:
     from hrcdata.irl.metrics import evaluate
 
     ds = synthesize_dataset(task["domain"], task["n"], task["length"], occlusion=task["occlusion"],
-                            noise=task["noise"], seed=task["seed"])
+                            noise=task["noise"], seed=task["seed"], occlusion_mode=task["occlusion_mode"])
     learner = make_learner(task["method"], seed=task["seed"])
     t0 = time.perf_counter()
     learner.fit(ds)
     elapsed = time.perf_counter() - t0
     m = evaluate(learner.mdp_, learner.weights_, policy=learner.policy_)
-    row = {k: task[k] for k in ("domain", "panel", "method", "occlusion", "noise", "batch", "seed")}
-    row.update(ile=m["ile"], lba=m["lba"], ile_boltzmann=m["ile_boltzmann"],
-               softmax_l1=float(np.abs(m["softmax_difference"]).sum()), time_s=elapsed,
+    row = {k: task[k] for k in ("domain", "panel", "method", "occlusion_mode", "occlusion", "noise", "batch", "seed")}
+    row.update(occluded_share=float(ds.steps["occluded"].mean()), ile=m["ile"], lba=m["lba"],
+               ile_boltzmann=m["ile_boltzmann"], softmax_l1=float(np.abs(m["softmax_difference"]).sum()),
+               time_s=elapsed,
                iterations=int(learner.n_iter_), converged=bool(learner.converged_),
                weights=" ".join(f"{w:.6g}" for w in learner.weights_))
     return row
@@ -120,7 +139,8 @@ def run(experiment: OcclusionExperiment, jobs: int = 2, progress: bool = True) -
 
     def report(i, row, done):
         if progress:
-            print(f"[{done}/{len(tasks)}] {row['domain']} {row['method']} occlusion {row['occlusion']:.2f} "
+            print(f"[{done}/{len(tasks)}] {row['domain']} {row['method']} {row['occlusion_mode']} occlusion "
+                  f"{row['occlusion']:.2f} "
                   f"noise {row['noise']:.2f} batch {row['batch']}: ILE {row['ile']:.3f}, {row['time_s']:.2f}s "
                   f"({time.perf_counter() - t0:.0f}s elapsed)", file=sys.stderr, flush=True)
 
@@ -145,11 +165,13 @@ def summarise(rows: list[dict]) -> list[dict]:
     """Mean and standard deviation over batches per (panel, method, occlusion, noise)."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
-        groups.setdefault((r["domain"], r["panel"], r["method"], r["occlusion"], r["noise"]), []).append(r)
+        key = (r["domain"], r["panel"], r["method"], r["occlusion_mode"], r["occlusion"], r["noise"])
+        groups.setdefault(key, []).append(r)
     out = []
-    for (domain, panel, method, occ, noise), rs in groups.items():
-        entry = dict(domain=domain, panel=panel, method=method, occlusion=occ, noise=noise, batches=len(rs))
-        for key in ("ile", "lba", "ile_boltzmann", "softmax_l1", "time_s"):
+    for (domain, panel, method, mode, occ, noise), rs in groups.items():
+        entry = dict(domain=domain, panel=panel, method=method, occlusion_mode=mode, occlusion=occ, noise=noise,
+                     batches=len(rs))
+        for key in ("occluded_share", "ile", "lba", "ile_boltzmann", "softmax_l1", "time_s"):
             v = np.array([r[key] for r in rs], dtype=float)
             entry[f"{key}_mean"] = float(v.mean())
             entry[f"{key}_std"] = float(v.std(ddof=1)) if len(v) > 1 else 0.0
@@ -166,8 +188,9 @@ def _write_csv(path: Path, rows: list[dict], columns) -> None:
             w.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in r.items() if k in columns})
 
 
-def plot(summary: list[dict], domain: str, out_dir: Path) -> list[Path]:
-    """PNG plots of the summary: ILE vs occlusion, ILE vs noise, time vs occlusion."""
+def plot(summary: list[dict], stem: str, out_dir: Path) -> list[Path]:
+    """PNG plots of the summary: ILE vs occlusion, ILE vs noise, time vs occlusion;
+    ``stem`` (``OcclusionExperiment.stem``) names the files and titles."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -199,39 +222,41 @@ def plot(summary: list[dict], domain: str, out_dir: Path) -> list[Path]:
                 for method, pts in series("occlusion", key, lambda e, n=noise: e["noise"] == n, "occlusion"):
                     c, m = styles[method]
                     ax.errorbar(100 * pts[:, 0], pts[:, 1], yerr=pts[:, 2], color=c, marker=m, capsize=3, label=method)
-                ax.set(xlabel="occlusion (%)", ylabel=label, title=f"{domain}: {100 * noise:.0f}% noise")
+                ax.set(xlabel="occlusion (%)", ylabel=label, title=f"{stem}: {100 * noise:.0f}% noise")
                 ax.legend()
-            save(fig, f"{domain}_{key}_vs_occlusion.png")
+            save(fig, f"{stem}_{key}_vs_occlusion.png")
         if any(e["panel"] == "noise" for e in summary):
             fig, ax = plt.subplots(figsize=(5, 4))
             for method, pts in series("noise", key, lambda e: True, "noise"):
                 c, m = styles[method]
                 ax.errorbar(100 * pts[:, 0], pts[:, 1], yerr=pts[:, 2], color=c, marker=m, capsize=3, label=method)
-            ax.set(xlabel="observation noise (%)", ylabel=label, title=f"{domain}: no occlusion")
+            ax.set(xlabel="observation noise (%)", ylabel=label, title=f"{stem}: no occlusion")
             ax.legend()
-            save(fig, f"{domain}_{key}_vs_noise.png")
+            save(fig, f"{stem}_{key}_vs_noise.png")
     if occ_noises:
         noise = 0.3 if 0.3 in occ_noises else occ_noises[-1]
         fig, ax = plt.subplots(figsize=(5, 4))
         for method, pts in series("occlusion", "time_s", lambda e: e["noise"] == noise, "occlusion"):
             c, m = styles[method]
             ax.errorbar(100 * pts[:, 0], pts[:, 1], yerr=pts[:, 2], color=c, marker=m, capsize=3, label=method)
-        ax.set(xlabel="occlusion (%)", ylabel="wall time per fit (s)", title=f"{domain}: {100 * noise:.0f}% noise",
+        ax.set(xlabel="occlusion (%)", ylabel="wall time per fit (s)", title=f"{stem}: {100 * noise:.0f}% noise",
                yscale="log")
         ax.legend()
-        save(fig, f"{domain}_time_vs_occlusion.png")
+        save(fig, f"{stem}_time_vs_occlusion.png")
     return written
 
 
 def run_and_write(experiment: OcclusionExperiment, out_dir: str | Path, jobs: int = 2, progress: bool = True) -> dict:
-    """Run, then write ``occlusion_<domain>.csv``, ``occlusion_<domain>_summary.csv`` and the PNGs."""
+    """Run, then write ``occlusion_<stem>.csv``, ``occlusion_<stem>_summary.csv`` and the
+    PNGs ``<stem>_*.png``; the stem is the domain, with ``_<mode>`` for block or cover occlusion."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = run(experiment, jobs=jobs, progress=progress)
     summary = summarise(rows)
-    raw = out_dir / f"occlusion_{experiment.domain}.csv"
-    summ = out_dir / f"occlusion_{experiment.domain}_summary.csv"
+    stem = experiment.stem
+    raw = out_dir / f"occlusion_{stem}.csv"
+    summ = out_dir / f"occlusion_{stem}_summary.csv"
     _write_csv(raw, rows, COLUMNS)
     _write_csv(summ, summary, list(summary[0].keys()))
-    pngs = plot(summary, experiment.domain, out_dir)
+    pngs = plot(summary, stem, out_dir)
     return {"rows": rows, "summary": summary, "files": [raw, summ, *pngs]}

@@ -1,22 +1,51 @@
 """HiddenDataEM (Bogert, Lin, Doshi & Kulić 2016), generalised with an observation
-model as the seed's chapter 5.4 did: expectation–maximisation over the hidden steps
-with maximum-(causal-)entropy IRL as the M-step.
+model as the seed's chapter 5.4 did, with the Bayesian learners' Gaussian prior: a
+(generalised, MAP) expectation–maximisation over the expert's hidden steps.
 
 Model. The expert follows the finite-horizon maximum-causal-entropy policy of
-R_θ = Φ·θ: for a trajectory of length T, π_t(a|s) = softmax(β·Q_t(s, a)) with
-Q_t = R + γ·T·V_{t+1}, V_t(s) = (1/β)·logsumexp(β·Q_t(s, ·)), V_T = 0.
+R_θ = Φ·θ. In a trajectory of length T_n, step t has h = T_n − t steps to go and
 
-E-step. With θ fixed, the posterior P(s_t, a_t | o, θ) of every step (occluded steps
-emit 1, visible ones O(o | s, a)) comes from the same exact forward–backward pass as
-MMAP-BIRL (time-indexed policy). It gives the expected discounted feature counts
-φ̂ = Σ_n Σ_t γ^t E[φ(s_t, a_t) | o_n] and the expected start distributions D_n.
+    π_t(a|s; θ) = π^{(h)}(a|s) = softmax(β·Q^{(h)}(s, ·)),   Q^{(h)} = R + γ·T·V^{(h−1)},
+    V^{(h)}(s) = (1/β)·logsumexp(β·Q^{(h)}(s, ·)),           V^{(0)} = 0.
 
-M-step. MaxEnt IRL on those expectations: maximise the concave dual
-    g(θ) = θ·φ̂ − Σ_n Σ_s D_n(s)·V_0^{(T_n)}(s) − (l2/2)·|θ|²
-whose gradient φ̂ − E_π[Σ_t γ^t φ] − l2·θ (feature matching) is exact, by L-BFGS.
-A small ``l2`` keeps weights finite when a feature is never (or always) shown.
+"Generalised with the observation model" means: Bogert et al. treat only the occluded
+steps as hidden and take the visible ones as the expert's true (s, a); here every
+step's true (s_t, a_t) is hidden and the observation o_t is evidence about it through
+P(o_t | s_t, a_t) = O[(s_t, a_t), o_t] (an occluded step emits 1; a step whose state
+was seen but not its action emits Σ_{a'} O[(s, a), (s_obs, a')], and symmetrically for
+an action seen without its state). With the identity O this is Bogert et al.'s model.
+The complete-data log-likelihood is
 
-EM stops when no weight moves by more than ``tol`` between iterations.
+    log P(τ, o | θ) = log start(s_0) + Σ_t [log π_t(a_t|s_t; θ) + log T(s_t, a_t, s_{t+1})
+                      + log O(o_t | s_t, a_t)],
+
+and only the policy terms depend on θ.
+
+E-step. With θ_old fixed, P_t(s, a | o_n, θ_old) for every step by the exact
+forward–backward pass of MMAP-BIRL with the time-indexed policy
+(``inference.forward_backward``); the marginals depend on t only through h, so they
+are summed into counts C_h(s, a) = Σ_n Σ_{t: T_n − t = h} P_t(s, a | o_n, θ_old).
+
+M-step. Maximise the expected complete-data log-likelihood plus the log prior,
+
+    M(θ) = Σ_h Σ_{s,a} C_h(s, a)·log π^{(h)}(a|s; θ) + log N(θ; μ, σ²),
+
+by L-BFGS with its exact gradient: ∇ log π^{(h)}(a|s) = β·(dQ^{(h)}(s, a) −
+Σ_{a'} π^{(h)}(a'|s)·dQ^{(h)}(s, a')), dQ^{(h)} = Φ + γ·T·dV^{(h−1)},
+dV^{(h)} = Σ_a π^{(h)}·dQ^{(h)}, dV^{(0)} = 0 (the backward recursion in time).
+
+Bogert et al. state their M-step as MaxEnt IRL (feature matching) on the E-step's
+expected feature counts. For a finite-horizon causal MaxEnt policy with stochastic
+transitions that dual is not M(θ) (an earlier version here maximised a discounted
+dual, and the likelihood fell between iterations), so the M-step maximises M itself.
+
+Guarantee. By Jensen, log P(o | θ) + log N(θ) rises by at least M(θ_new) − M(θ_old);
+an M-step that does not raise M is not taken (a generalised EM), so the log posterior
+``history_`` records is non-decreasing. The prior is the one MMAP-BIRL and MAP-BIRL use
+(seed: N(−1, 0.5)), so a comparison separates the method from the regularisation.
+
+EM stops when no weight moves by more than ``tol`` or the log posterior rises by less
+than ``rel_tol``·(1 + |log posterior|) in an iteration.
 """
 
 from __future__ import annotations
@@ -33,48 +62,72 @@ from hrcdata.datasets.trajectories import TrajectoryDataset
 from hrcdata.errors import BadInputError
 from hrcdata.irl.common import FittedLearnerMixin, GaussianPrior, observed_trajectories, resolve_mdp
 from hrcdata.irl.inference import ObservedTrajectories, forward_backward
-from hrcdata.irl.planning import logsumexp_rows
 from hrcdata.irl.mdp import TabularMDP
+from hrcdata.irl.planning import logsumexp_rows
 
 
 @dataclass(frozen=True)
 class HiddenDataEMConfig:
-    """β as the seed's learners; EM and M-step tolerances; initial weights drawn from
-    N(init_mean, init_std²) like the Bayesian learners' prior samples."""
+    """β and the Gaussian prior N(prior_mean, prior_std²) as the seed's Bayesian learners
+    (the initial weights are a draw from it, like theirs); EM and M-step tolerances."""
 
     beta: float = 0.3
-    l2: float = 0.01
-    max_em_iter: int = 100
+    prior_mean: float = -1.0
+    prior_std: float = math.sqrt(0.5)
+    max_em_iter: int = 200
     tol: float = 1e-4
+    rel_tol: float = 1e-10
     m_step_max_iter: int = 200
-    init_mean: float = -1.0
-    init_std: float = math.sqrt(0.5)
     seed: int = 0
     q: str = "soft"  # the MaxEnt policy is soft by construction; kept for a uniform learner interface
     verbose: bool = False
 
     def __post_init__(self):
-        if not self.beta > 0:
-            raise BadInputError(f"beta must be positive, got {self.beta}")
-        if self.l2 < 0:
-            raise BadInputError(f"l2 must be non-negative, got {self.l2}")
+        for name in ("beta", "prior_std", "tol"):
+            if not getattr(self, name) > 0:
+                raise BadInputError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.max_em_iter < 1 or self.m_step_max_iter < 1:
+            raise BadInputError("max_em_iter and m_step_max_iter must be at least 1")
         if self.q != "soft":
             raise BadInputError("HiddenDataEM's maximum-entropy model is soft; q='optimal' does not apply")
 
+    @property
+    def prior(self) -> GaussianPrior:
+        return GaussianPrior(self.prior_mean, self.prior_std)
 
-def finite_horizon_policies(mdp: TabularMDP, weights: np.ndarray, beta: float, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+
+def finite_horizon_policies(mdp: TabularMDP, weights: np.ndarray, beta: float,
+                            horizon: int) -> tuple[np.ndarray, np.ndarray]:
     """π^{(h)} [horizon + 1, S, A] and V^{(h)} [horizon + 1, S] for h steps to go (h = 0 unused)."""
+    log_pis, V, _ = finite_horizon_model(mdp, weights, beta, horizon, with_gradient=False)
+    pis = np.exp(log_pis)
+    pis[0] = 0.0
+    return pis, V
+
+
+def finite_horizon_model(mdp: TabularMDP, weights: np.ndarray, beta: float, horizon: int,
+                         with_gradient: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """log π^{(h)} [H + 1, S, A], V^{(h)} [H + 1, S] and (optionally) ∇_θ log π^{(h)}
+    [H + 1, S, A, K] for h = 0..H steps to go (row 0 is unused: log π = 0, gradient 0)."""
     R = mdp.reward(weights)
-    S, A = R.shape
-    pis = np.zeros((horizon + 1, S, A))
+    S, A, K = mdp.features.shape
+    T_flat = mdp.T.reshape(S * A, S)
+    log_pis = np.zeros((horizon + 1, S, A))
     V = np.zeros((horizon + 1, S))
+    grads = np.zeros((horizon + 1, S, A, K)) if with_gradient else None
+    dV = np.zeros((S, K))
     for h in range(1, horizon + 1):
         Q = R + mdp.gamma * (mdp.T @ V[h - 1])
         z = beta * Q
         lse = logsumexp_rows(z)
         V[h] = lse / beta
-        pis[h] = np.exp(z - lse[:, None])
-    return pis, V
+        log_pis[h] = z - lse[:, None]
+        if with_gradient:
+            pi = np.exp(log_pis[h])
+            dQ = mdp.features + mdp.gamma * (T_flat @ dV).reshape(S, A, K)
+            dV = np.einsum("sa,sak->sk", pi, dQ)
+            grads[h] = beta * (dQ - dV[:, None, :])
+    return log_pis, V, grads
 
 
 def _by_length(observed: ObservedTrajectories) -> dict[int, ObservedTrajectories]:
@@ -89,80 +142,84 @@ class HiddenDataEM(FittedLearnerMixin):
     """``HiddenDataEM(...).fit(dataset)`` sets ``weights_``, ``policy_`` (stationary
     Boltzmann policy over soft Q at the learned weights, for comparison with the other
     learners), ``log_likelihood_`` (log marginal likelihood of the observations under the
-    MaxEnt model), ``n_iter_``, ``converged_``, ``fit_time_``."""
+    finite-horizon MaxEnt model), ``log_posterior_`` (that plus the log prior),
+    ``history_`` (the log posterior at every E-step), ``n_iter_``, ``converged_``, ``fit_time_``."""
 
     name = "hidden-data-em"
 
     def __init__(self, **hyperparameters):
         self.config = HiddenDataEMConfig(**hyperparameters)
 
-    def _e_step(self, mdp, theta, groups):
-        """Expected discounted feature counts, start distribution per length, log-likelihood."""
-        cfg = self.config
+    def e_step(self, mdp: TabularMDP, theta: np.ndarray, groups: dict[int, ObservedTrajectories]
+               ) -> tuple[float, np.ndarray]:
+        """(log marginal likelihood at θ, posterior counts C_h [H + 1, S, A])."""
         horizon = max(groups)
-        pis, _ = finite_horizon_policies(mdp, theta, cfg.beta, horizon)
-        phi_hat = np.zeros(mdp.n_features)
-        starts = {}
+        log_pis, _, _ = finite_horizon_model(mdp, theta, self.config.beta, horizon, with_gradient=False)
+        pis = np.exp(log_pis)
+        counts = np.zeros_like(pis)
         loglik = 0.0
         for T, obs in groups.items():
-            policy_t = pis[T - np.arange(T)]  # π_t = π^{(T − t)}
-            post = forward_backward(mdp, policy_t, obs, discount=mdp.gamma)
-            phi_hat += np.einsum("nsa,sak->k", post.discounted_counts, mdp.features)
-            starts[T] = post.start.sum(axis=0)
+            h = T - np.arange(T)  # π_t = π^{(T − t)}
+            post = forward_backward(mdp, pis[h], obs, keep_marginals=True)
+            counts[h] += post.marginals.sum(axis=0)
             loglik += float(post.log_likelihood.sum())
-        return phi_hat, starts, loglik
+        return loglik, counts
 
-    def _m_step(self, mdp, theta0, phi_hat, starts):
-        cfg = self.config
-        horizon = max(starts)
-        gamma_t = mdp.gamma ** np.arange(horizon)
+    def m_step_objective(self, mdp: TabularMDP, theta: np.ndarray, counts: np.ndarray,
+                         with_gradient: bool = True) -> tuple[float, np.ndarray | None]:
+        """M(θ) = Σ_h Σ_{s,a} C_h·log π^{(h)}(a|s; θ) + log prior(θ), and its gradient."""
+        prior = self.config.prior
+        log_pis, _, grads = finite_horizon_model(mdp, theta, self.config.beta, counts.shape[0] - 1, with_gradient)
+        value = float(np.sum(counts * log_pis)) + prior.log_density(theta)
+        if not with_gradient:
+            return value, None
+        return value, np.einsum("hsa,hsak->k", counts, grads) + prior.gradient(theta)
 
-        def negative_dual(theta):
-            pis, V = finite_horizon_policies(mdp, theta, cfg.beta, horizon)
-            value = float(theta @ phi_hat) - 0.5 * cfg.l2 * float(theta @ theta)
-            expected = np.zeros(mdp.n_features)
-            for T, D in starts.items():
-                value -= float(D @ V[T])
-                # Expected discounted features of the time-indexed policy from D.
-                d = D
-                for t in range(T):
-                    sa = d[:, None] * pis[T - t]
-                    expected += gamma_t[t] * np.einsum("sa,sak->k", sa, mdp.features)
-                    d = sa.reshape(-1) @ mdp.T.reshape(-1, mdp.n_states)
-            grad = phi_hat - expected - cfg.l2 * theta
+    def _m_step(self, mdp, theta_old, counts) -> tuple[np.ndarray, int]:
+        old_value, _ = self.m_step_objective(mdp, theta_old, counts, with_gradient=False)
+
+        def negative(theta):
+            value, grad = self.m_step_objective(mdp, theta, counts)
             return -value, -grad
 
-        res = minimize(negative_dual, theta0, jac=True, method="L-BFGS-B",
-                       options={"maxiter": cfg.m_step_max_iter, "gtol": 1e-8})
-        return res.x, int(res.nfev)
+        res = minimize(negative, theta_old, jac=True, method="L-BFGS-B",
+                       options={"maxiter": self.config.m_step_max_iter, "gtol": 1e-9, "ftol": 1e-15})
+        # Generalised EM: take the step only if it raises M (L-BFGS never returns worse
+        # than its start, but a non-finite evaluation must not slip through).
+        if np.isfinite(res.fun) and -float(res.fun) >= old_value:
+            return np.asarray(res.x, dtype=np.float64), int(res.nfev)
+        return theta_old, int(res.nfev)
 
     def fit(self, dataset: TrajectoryDataset, mdp: TabularMDP | None = None) -> "HiddenDataEM":
         t0 = time.perf_counter()
         cfg = self.config
         mdp = resolve_mdp(dataset, mdp)
         groups = _by_length(observed_trajectories(dataset, mdp))
-        theta = GaussianPrior(cfg.init_mean, cfg.init_std).sample(mdp.n_features, np.random.default_rng(cfg.seed))
+        theta = cfg.prior.sample(mdp.n_features, np.random.default_rng(cfg.seed))
+        loglik, counts = self.e_step(mdp, theta, groups)
+        value = loglik + cfg.prior.log_density(theta)
+        history = [value]
         converged = False
-        history = []
         evaluations = 0
         it = 0
         for it in range(1, cfg.max_em_iter + 1):
-            phi_hat, starts, loglik = self._e_step(mdp, theta, groups)
-            history.append(loglik)
-            new_theta, nfev = self._m_step(mdp, theta, phi_hat, starts)
+            new_theta, nfev = self._m_step(mdp, theta, counts)
             evaluations += nfev
             moved = float(np.max(np.abs(new_theta - theta)))
             theta = new_theta
+            loglik, counts = self.e_step(mdp, theta, groups)
+            new_value = loglik + cfg.prior.log_density(theta)
+            gain, value = new_value - value, new_value
+            history.append(value)
             if cfg.verbose:
-                print(f"{self.name} EM iteration {it}: log likelihood {loglik:.6f}, moved {moved:.3g}, "
+                print(f"{self.name} EM iteration {it}: log posterior {value:.6f}, moved {moved:.3g}, "
                       f"{time.perf_counter() - t0:.1f}s", file=sys.stderr)
-            if moved < cfg.tol:
+            if moved < cfg.tol or gain <= cfg.rel_tol * (1.0 + abs(value)):
                 converged = True
                 break
-        _, _, loglik = self._e_step(mdp, theta, groups)
         self._set_policy(mdp, theta, cfg.beta, "soft")
         self.log_likelihood_ = loglik
-        self.log_posterior_ = loglik  # no prior: the objective reported is the likelihood
+        self.log_posterior_ = value
         self.n_iter_ = it
         self.n_evaluations_ = evaluations
         self.converged_ = converged

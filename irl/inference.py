@@ -232,17 +232,33 @@ def _forward_backward_batch(mdp, policy, observed, rows, with_posterior, keep_ma
 # --------------------------------------------------------------------------- references
 
 
-def _step_emission(observed: ObservedTrajectories, n: int, t: int) -> np.ndarray:
-    return observed.emissions[observed.codes[n, t]]
-
-
 def brute_force_marginal(mdp: TabularMDP, policy: np.ndarray, grad_log_policy: np.ndarray | None,
-                         observed: ObservedTrajectories, n: int = 0) -> tuple[float, np.ndarray | None]:
-    """log P(o | θ) and its gradient for trajectory ``n`` by enumerating every hidden
-    (s, a) sequence: Σ_τ P(τ)·Π_t e_t(s_t, a_t), gradient Σ_τ w_τ·Σ_t ∇log π(a_t|s_t) / Σ_τ w_τ.
-    Cost (S·A)^L: tiny MDPs only."""
+                         obs_states: np.ndarray, obs_actions: np.ndarray,
+                         observation_model: np.ndarray | None = None) -> tuple[float, np.ndarray | None]:
+    """log P(o | θ) and its gradient for one trajectory of raw observations (-1 = unseen)
+    by enumerating every hidden (s, a) sequence: Σ_τ P(τ)·Π_t P(o_t | s_t, a_t), gradient
+    Σ_τ w_τ·Σ_t ∇log π(a_t|s_t) / Σ_τ w_τ. Cost (S·A)^L: tiny MDPs only.
+
+    The emission is computed here from the observation model O (identity when None),
+    independently of ``encode_observations``: both seen, O[(s, a), (s_obs, a_obs)]; state
+    only, Σ_{a'} O[(s, a), (s_obs, a')]; action only, Σ_{s'} O[(s, a), (s', a_obs)];
+    neither, 1."""
     S, A = mdp.n_states, mdp.n_actions
-    L = int(observed.lengths[n])
+    O = np.eye(S * A) if observation_model is None else np.asarray(observation_model, dtype=np.float64)
+    O4 = O.reshape(S, A, S, A)  # [true s, true a, observed s, observed a]
+    obs_states, obs_actions = np.asarray(obs_states), np.asarray(obs_actions)
+    L = len(obs_states)
+
+    def emission(t: int, s: int, a: int) -> float:
+        so, ao = int(obs_states[t]), int(obs_actions[t])
+        if so >= 0 and ao >= 0:
+            return float(O4[s, a, so, ao])
+        if so >= 0:
+            return float(O4[s, a, so, :].sum())
+        if ao >= 0:
+            return float(O4[s, a, :, ao].sum())
+        return 1.0
+
     total = 0.0
     grad = None if grad_log_policy is None else np.zeros(grad_log_policy.shape[-1])
     for seq in itertools.product(range(S * A), repeat=L):
@@ -252,7 +268,7 @@ def brute_force_marginal(mdp: TabularMDP, policy: np.ndarray, grad_log_policy: n
         for t in range(L):
             if t > 0:
                 w *= mdp.T[s[t - 1], a[t - 1], s[t]]
-            w *= policy[s[t], a[t]] * _step_emission(observed, n, t)[s[t], a[t]]
+            w *= policy[s[t], a[t]] * emission(t, s[t], a[t])
             if w == 0.0:
                 break
         if w == 0.0:

@@ -25,9 +25,16 @@ import numpy as np
 from hrcdata.irl.mdp import TabularMDP
 
 Q_MODES = ("soft", "optimal")
-# Policy iteration stops when Q moves less than this (relative to its scale).
+# Policy iteration stops when Q moves less than this (relative to its scale), or once it
+# moves less than _ROUNDOFF_TOL and no longer shrinks (it has reached round-off: with
+# γ = 0.99 and large weights the exact solve is only good to ~1e-11 relative).
 _Q_TOL = 1e-12
+_ROUNDOFF_TOL = 1e-9
 _MAX_SWEEPS = 200
+
+
+class PlanningNotConverged(RuntimeError):
+    """Policy iteration hit its sweep limit; the message gives the Bellman residual."""
 
 
 def logsumexp_rows(z: np.ndarray) -> np.ndarray:
@@ -74,34 +81,49 @@ def _backup(mdp: TabularMDP, reward: np.ndarray, V: np.ndarray) -> np.ndarray:
     return reward + mdp.gamma * (mdp.T @ V)
 
 
-def _converged(Q: np.ndarray, Q_old: np.ndarray) -> bool:
-    return float(np.max(np.abs(Q - Q_old))) <= _Q_TOL * (1.0 + float(np.max(np.abs(Q))))
+def _step(Q: np.ndarray, Q_old: np.ndarray) -> float:
+    """How far a sweep moved Q, relative to its scale."""
+    return float(np.max(np.abs(Q - Q_old))) / (1.0 + float(np.max(np.abs(Q))))
 
 
-def soft_q(mdp: TabularMDP, weights: np.ndarray, beta: float, warm_q: np.ndarray | None = None) -> np.ndarray:
+def _not_converged(what: str, mdp: TabularMDP, sweeps: int, residual: float, scale: float) -> PlanningNotConverged:
+    return PlanningNotConverged(
+        f"{what} on MDP {mdp.name!r} did not converge in {sweeps} policy-iteration sweeps "
+        f"(Bellman residual {residual:.3g} on Q of scale {scale:.3g}); the weights may be extreme")
+
+
+def soft_q(mdp: TabularMDP, weights: np.ndarray, beta: float, warm_q: np.ndarray | None = None,
+           max_sweeps: int = _MAX_SWEEPS) -> np.ndarray:
     """Soft Q-values by soft policy iteration (evaluate the entropy-regularised value of
-    the current Boltzmann policy exactly, then improve)."""
+    the current Boltzmann policy exactly, then improve). Raises PlanningNotConverged
+    after ``max_sweeps`` sweeps."""
     R = mdp.reward(weights)
     Q = R.copy() if warm_q is None else np.asarray(warm_q, dtype=np.float64)
-    for _ in range(_MAX_SWEEPS):
+    last_step = np.inf
+    for _ in range(max_sweeps):
         log_pi = log_boltzmann(Q, beta)
         pi = np.exp(log_pi)
         # Soft value of π: E_π[R] + (1/β)·H(π) + γ·E[V(s')].
         entropy_bonus = -np.einsum("sa,sa->s", pi, log_pi) / beta
         V = policy_value(mdp, pi, R, bonus=entropy_bonus)
         Q_new = _backup(mdp, R, V)
-        if _converged(Q_new, Q):
+        step = _step(Q_new, Q)
+        if step <= _Q_TOL or (step <= _ROUNDOFF_TOL and step >= last_step):
             return Q_new
-        Q = Q_new
-    return Q
+        Q, last_step = Q_new, step
+    V = logsumexp_rows(beta * Q) / beta
+    residual = float(np.max(np.abs(_backup(mdp, R, V) - Q)))
+    raise _not_converged("soft Q", mdp, max_sweeps, residual, float(np.max(np.abs(Q))))
 
 
-def optimal_q(mdp: TabularMDP, weights: np.ndarray, warm_policy: np.ndarray | None = None) -> np.ndarray:
-    """Hard Q* by policy iteration (exact once the greedy policy is stable)."""
+def optimal_q(mdp: TabularMDP, weights: np.ndarray, warm_policy: np.ndarray | None = None,
+              max_sweeps: int = _MAX_SWEEPS) -> np.ndarray:
+    """Hard Q* by policy iteration (exact once the greedy policy is stable). Raises
+    PlanningNotConverged after ``max_sweeps`` sweeps."""
     R = mdp.reward(weights)
     actions = R.argmax(axis=1) if warm_policy is None else np.asarray(warm_policy).argmax(axis=1)
     rows = np.arange(mdp.n_states)
-    for _ in range(_MAX_SWEEPS):
+    for _ in range(max_sweeps):
         pi = np.zeros_like(R)
         pi[rows, actions] = 1.0
         Q = _backup(mdp, R, policy_value(mdp, pi, R))
@@ -112,7 +134,8 @@ def optimal_q(mdp: TabularMDP, weights: np.ndarray, warm_policy: np.ndarray | No
         if np.array_equal(new_actions, actions):
             return Q
         actions = new_actions
-    return Q
+    residual = float(np.max(np.abs(_backup(mdp, R, Q.max(axis=1)) - Q)))
+    raise _not_converged("hard Q*", mdp, max_sweeps, residual, float(np.max(np.abs(Q))))
 
 
 def q_values(mdp: TabularMDP, weights: np.ndarray, beta: float, q: str = "soft", warm_q: np.ndarray | None = None) -> np.ndarray:

@@ -74,7 +74,7 @@ def test_dataset_outside_the_mdp_is_one_line(tmp_path, forest_dataset, capsys):
     tiny.save_npz(tmp_path / "tiny.npz")
     rc = main(["train", "map-birl", str(forest_dataset), "--mdp", str(tmp_path / "tiny.npz"), "--out",
                str(tmp_path / "m")])
-    assert rc == 2 and "outside the MDP" in _error_line(capsys)
+    assert rc == 2 and "states: dataset 16, MDP 4; the MDP must have exactly" in _error_line(capsys)
 
 
 def test_bad_observation_model_and_all_occluded_are_one_line(tmp_path, capsys):
@@ -104,3 +104,14 @@ def test_experiment_quick_writes_csv_and_plots(tmp_path, capsys):
     assert len(summary) == (2 * 2 + 2) * 2 and all(r["batches"] == "2" for r in summary)
     for name in ("forest_ile_vs_occlusion.png", "forest_ile_vs_noise.png", "forest_time_vs_occlusion.png"):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_experiment_occlusion_mode_cover_names_its_outputs(tmp_path):
+    rc = main(["experiment", "occlusion", "--domain", "forest", "--quick", "--batches", "1", "--jobs", "1",
+               "--methods", "map-birl", "--occlusion-mode", "cover", "--no-noise-panel", "--out", str(tmp_path)])
+    assert rc == 0
+    rows = list(csv.DictReader(open(tmp_path / "occlusion_forest_cover.csv")))
+    assert {r["occlusion_mode"] for r in rows} == {"cover"}
+    # The realised share is recorded: 0.1 × 15 = 1.5 rounds half up to 2 of 15 steps.
+    assert {round(float(r["occluded_share"]), 4) for r in rows if r["occlusion"] == "0.1"} == {round(2 / 15, 4)}
+    assert (tmp_path / "forest_cover_ile_vs_occlusion.png").exists()

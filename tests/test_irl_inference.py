@@ -20,16 +20,16 @@ def random_mdp(rng, S=3, A=2, K=2, gamma=0.9, sparse=False):
 
 
 def random_observations(rng, S, A, lengths, p_hidden=0.4):
+    """Raw observations with every kind of step: both seen, state seen but not the action,
+    action seen but not the state, and fully occluded (each present in every trajectory)."""
     states, actions = [], []
     for L in lengths:
         s = rng.integers(0, S, L)
         a = rng.integers(0, A, L)
-        hide = rng.random(L) < p_hidden
-        a_only_hidden = rng.random(L) < 0.2  # a few steps with the state seen but not the action
-        a = np.where(hide | a_only_hidden, -1, a)
-        s = np.where(hide, -1, s)
-        if (s < 0).all() and (a < 0).all():
-            s[0] = 0
+        kind = rng.choice(4, size=L, p=[1 - p_hidden - 0.3, 0.15, 0.15, p_hidden])
+        kind[:4] = rng.permutation(4)  # 0 both seen, 1 state only, 2 action only, 3 occluded
+        a = np.where((kind == 1) | (kind == 3), -1, a)
+        s = np.where((kind == 2) | (kind == 3), -1, s)
         states.append(s)
         actions.append(a)
     return states, actions
@@ -45,13 +45,14 @@ def test_forward_backward_equals_brute_force(q, noisy, seed):
     theta = rng.normal(size=mdp.n_features)
     pm = planning.policy_model(mdp, theta, beta=0.7, q=q)
     O = rng.dirichlet(np.full(S * A, 0.5), size=S * A) if noisy else None
-    states, actions = random_observations(rng, S, A, lengths=[4, 3, 5])
+    states, actions = random_observations(rng, S, A, lengths=[4, 5, 5])
+    assert all(((s >= 0) & (a < 0)).any() and ((s < 0) & (a >= 0)).any() for s, a in zip(states, actions))
     observed = encode_observations(states, actions, S, A, O)
     post = forward_backward(mdp, pm.policy, observed, keep_marginals=True)
     grad = np.einsum("sa,sak->k", post.counts, pm.grad_log_policy)
     ref_grad = np.zeros_like(grad)
     for n in range(3):
-        ref, g = brute_force_marginal(mdp, pm.policy, pm.grad_log_policy, observed, n)
+        ref, g = brute_force_marginal(mdp, pm.policy, pm.grad_log_policy, states[n], actions[n], O)
         assert post.log_likelihood[n] == pytest.approx(ref, abs=1e-9)
         ref_grad += g
         # Posterior marginals are distributions at every real step.
@@ -136,3 +137,31 @@ def test_block_enumeration_matches_forward_backward_on_a_noise_free_trajectory()
     ref = brute_force_block_marginal(mdp, pm.policy, s, a)
     post = forward_backward(mdp, pm.policy, encode_observations([s], [a], mdp.n_states, mdp.n_actions))
     assert post.log_likelihood[0] == pytest.approx(ref, abs=1e-9)
+
+
+def test_planning_raises_with_the_residual_when_not_converged():
+    rng = np.random.default_rng(6)
+    mdp = random_mdp(rng, S=6, A=3, K=3, gamma=0.95)
+    theta = 3.0 * rng.normal(size=3)
+    # One sweep from Q = R is not the fixed point: before, the unconverged Q came back silently.
+    with pytest.raises(planning.PlanningNotConverged, match="Bellman residual"):
+        planning.soft_q(mdp, theta, 0.7, max_sweeps=1)
+    R = mdp.reward(theta)
+    worst = planning.greedy(-R)  # a start policy that one sweep of improvement cannot fix
+    with pytest.raises(planning.PlanningNotConverged, match="did not converge in 1"):
+        planning.optimal_q(mdp, theta, warm_policy=worst, max_sweeps=1)
+    # Enough sweeps: the same calls converge.
+    np.testing.assert_allclose(planning.optimal_q(mdp, theta, warm_policy=worst), planning.optimal_q(mdp, theta))
+
+
+def test_soft_q_stops_at_round_off_for_large_weights():
+    # With Q of scale ~1800 the exact solves are good to ~1e-13 relative, not the 1e-12
+    # step the strict rule asks for: Q stops moving at round-off and is accepted there
+    # (the strict rule alone would sweep 200 times and raise).
+    from hrcdata.irl.domains import get_domain
+    mdp = get_domain("forest").mdp
+    theta = np.array([5.245, -26.783, 18.08])
+    Q = planning.soft_q(mdp, theta, 0.3)
+    V = planning.logsumexp_rows(0.3 * Q) / 0.3
+    residual = np.abs(mdp.reward(theta) + mdp.gamma * mdp.T @ V - Q).max()
+    assert residual < 1e-9 * np.abs(Q).max()

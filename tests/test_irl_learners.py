@@ -9,7 +9,7 @@ from hrcdata.irl import planning
 from hrcdata.irl.common import observed_trajectories
 from hrcdata.irl.demos import synthesize_dataset
 from hrcdata.irl.domains import get_domain
-from hrcdata.irl.hidden_data_em import HiddenDataEM, finite_horizon_policies
+from hrcdata.irl.hidden_data_em import HiddenDataEM, _by_length, finite_horizon_model, finite_horizon_policies
 from hrcdata.irl.inference import forward_backward
 from hrcdata.irl.map_birl import MAPBIRL
 from hrcdata.irl.metrics import evaluate, inverse_learning_error, learned_behavior_accuracy, softmax_weight_difference
@@ -56,6 +56,34 @@ def test_synthetic_dataset_round_trips_and_is_reproducible(tmp_path):
         assert len(hidden) == 3 and np.all(np.diff(hidden) == 1)
 
 
+def test_occlusion_modes_round_half_up_and_are_paired():
+    # floor(x·L + 0.5): 0.3 × 15 = 4.5 hides 5 steps (Python's round gives 4).
+    levels = {occ: synthesize_dataset("forest", 6, 15, occlusion=occ, noise=0.3, seed=4) for occ in (0.1, 0.3, 0.4)}
+    assert all(len(np.flatnonzero(t.occluded)) == 5 for t in levels[0.3].trajectories())
+    # Paired: the same expert trajectories and noisy observations at every level; nested masks.
+    base = levels[0.1].trajectories()
+    for occ in (0.3, 0.4):
+        for t0, t in zip(base, levels[occ].trajectories()):
+            np.testing.assert_array_equal(t0.gt_state, t.gt_state)
+            seen = ~t.occluded
+            np.testing.assert_array_equal(t0.obs_state[seen], t.obs_state[seen])
+            assert np.all(t.occluded[t0.occluded])
+    # Cover: only steps whose true state is under cover are hidden, as many as asked if possible.
+    from hrcdata.irl.domains import forest, sorting
+    for name, cover, n, length in (("forest", forest.COVER, 6, 15), ("sorting", sorting.COVER, 2, 135)):
+        ds = synthesize_dataset(name, n, length, occlusion=0.3, noise=0.0, seed=2, occlusion_mode="cover")
+        for t in ds.trajectories():
+            assert np.isin(t.gt_state[t.occluded], cover).all()
+            assert t.occluded.sum() == min(int(np.floor(0.3 * length + 0.5)), np.isin(t.gt_state, cover).sum())
+    seeded = synthesize_dataset("forest", 6, 15, occlusion=0.3, seed=2, occlusion_mode="cover", cover_states=(3, 4, 11))
+    assert all(np.isin(t.gt_state[t.occluded], (3, 4, 11)).all() for t in seeded.trajectories())
+    from hrcdata.irl.experiments import OcclusionExperiment
+    tasks = OcclusionExperiment("forest", batches=2, occlusion_mode="block").tasks()
+    # Every condition of a batch uses the batch's seed (before: seed + 100·condition).
+    assert {(t["batch"], t["seed"]) for t in tasks} == {(0, 0), (1, 10_000)}
+    assert {t["occlusion_mode"] for t in tasks} == {"block"}
+
+
 def test_mmap_and_map_agree_on_full_noise_free_data():
     ds = synthesize_dataset("forest", 10, 15, occlusion=0.0, noise=0.0, seed=0)
     mmap, map_ = MMAPBIRL().fit(ds), MAPBIRL().fit(ds)
@@ -65,12 +93,35 @@ def test_mmap_and_map_agree_on_full_noise_free_data():
 
 
 def test_forest_learned_reward_makes_the_expert_policy_optimal():
-    # A near-deterministic demonstrator model (β = 3): full, noise-free data must give LBA = 1.
+    """Full, noise-free data with a near-deterministic demonstrator model (β = 3) gives
+    LBA = 1 and ILE = 0. β = 3, not the seed's 0.3, because two states are nearly tied
+    under the true reward: at (0, 2) and (1, 2) the best two actions' Q* differ by only
+    0.014 and 0.002. At β = 3 the likelihood of the expert's choices there is sharp enough
+    to outweigh the prior; at β = 0.3 it is not and the MAP reward prefers the other
+    action in those two states (next test)."""
     ds = synthesize_dataset("forest", 30, 15, occlusion=0.0, noise=0.0, seed=0)
     model = MMAPBIRL(beta=3.0).fit(ds)
     metrics = evaluate(model.mdp_, model.weights_, policy=model.policy_)
     assert metrics["lba"] == 1.0
     assert metrics["ile"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_forest_at_the_seeds_beta_misses_only_near_tied_states():
+    # At β = 0.3 (full, noise-free data) MMAP-BIRL's LBA is 14/16: the learned reward's
+    # optimal action is the expert's in every state whose best two true Q* values differ
+    # by more than 0.02, and the value lost in the two near-tied states is small.
+    ds = synthesize_dataset("forest", 10, 15, occlusion=0.0, noise=0.0, seed=0)
+    model = MMAPBIRL(beta=0.3).fit(ds)
+    mdp = model.mdp_
+    Q = planning.optimal_q(mdp, mdp.true_weights)
+    top2 = np.sort(Q, axis=1)[:, -2:]
+    clear = top2[:, 1] - top2[:, 0] > 0.02
+    assert clear.sum() == 13  # all but (0, 2), (1, 2) and the goal, where every action ties
+    chosen = planning.optimal_q(mdp, model.weights_).argmax(axis=1)
+    agrees = Q[np.arange(mdp.n_states), chosen] >= Q.max(axis=1) - 1e-9
+    assert agrees[clear].all()
+    metrics = evaluate(mdp, model.weights_)
+    assert metrics["lba"] >= 14 / 16 and metrics["ile"] < 0.1
 
 
 def test_mmap_log_posterior_is_prior_plus_exact_marginal():
@@ -116,41 +167,49 @@ def test_region_cache_changes_nothing_but_the_work():
     assert cached.cache_.hits > 0
 
 
-def test_hidden_data_em_m_step_gradient_and_finite_horizon_policy():
+def test_hidden_data_em_finite_horizon_policy_and_m_step_gradient():
     mdp = get_domain("forest").mdp
     pis, V = finite_horizon_policies(mdp, mdp.true_weights, 0.3, 3)
     # One step to go: V = (1/β)·logsumexp(β·R).
     R = mdp.reward(mdp.true_weights)
     np.testing.assert_allclose(V[1], np.log(np.exp(0.3 * R).sum(axis=1)) / 0.3)
+    np.testing.assert_allclose(pis[1:].sum(axis=2), 1.0)
     ds = synthesize_dataset("forest", 5, 8, occlusion=0.25, noise=0.3, seed=1)
-    em = HiddenDataEM(max_em_iter=3)
-    observed = observed_trajectories(ds, mdp)
-    from hrcdata.irl.hidden_data_em import _by_length
-    groups = _by_length(observed)
-    phi_hat, starts, _ = em._e_step(mdp, mdp.true_weights, groups)
-    # M-step objective gradient against finite differences (reach in through minimize's callable).
-    captured = {}
-    import scipy.optimize
-
-    def fake_minimize(fun, x0, jac, method, options):
-        captured["f"] = fun
-        return scipy.optimize.OptimizeResult(x=x0, nfev=0)
-
-    orig = scipy.optimize.minimize
-    import hrcdata.irl.hidden_data_em as hde
-    hde.minimize = fake_minimize
-    try:
-        em._m_step(mdp, mdp.true_weights, phi_hat, starts)
-    finally:
-        hde.minimize = orig
-    f = captured["f"]
+    em = HiddenDataEM()
+    groups = _by_length(observed_trajectories(ds, mdp))
+    _, counts = em.e_step(mdp, mdp.true_weights, groups)
+    # Posterior counts: one unit of mass per real step, indexed by steps to go.
+    assert counts.sum() == pytest.approx(5 * 8) and counts[0].sum() == 0
     theta = np.array([-0.3, -0.7, 0.4])
-    _, g = f(theta)
+    value, grad = em.m_step_objective(mdp, theta, counts)
+    log_pis, _, _ = finite_horizon_model(mdp, theta, 0.3, 8, with_gradient=False)
+    assert value == pytest.approx(float((counts * log_pis).sum()) + em.config.prior.log_density(theta), abs=1e-10)
     eps = 1e-6
-    fd = [(f(theta + eps * e)[0] - f(theta - eps * e)[0]) / (2 * eps) for e in np.eye(3)]
-    np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-7)
-    model = HiddenDataEM().fit(ds)
-    assert model.weights_.shape == (3,) and np.isfinite(model.log_likelihood_)
+    fd = [(em.m_step_objective(mdp, theta + eps * e, counts, False)[0]
+           - em.m_step_objective(mdp, theta - eps * e, counts, False)[0]) / (2 * eps) for e in np.eye(3)]
+    np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-7)
+
+
+@pytest.mark.parametrize("domain, n, length, occlusion_mode", [("forest", 10, 15, "random"),
+                                                                ("sorting", 4, 60, "block")])
+def test_hidden_data_em_is_an_em_on_the_log_posterior(domain, n, length, occlusion_mode):
+    # Before, the M-step maximised a discounted MaxEnt dual that is not the E-step's
+    # expected complete-data log-likelihood, and the log-likelihood fell between iterations.
+    ds = synthesize_dataset(domain, n, length, occlusion=0.3, noise=0.3, seed=100, occlusion_mode=occlusion_mode)
+    model = HiddenDataEM(seed=100).fit(ds)
+    history = np.array(model.history_)
+    assert len(history) >= 3
+    assert np.all(np.diff(history) >= -1e-9 * np.abs(history[1:]))
+    assert history[-1] > history[0]
+    # log_posterior_ is the log marginal likelihood of the finite-horizon model plus the log prior.
+    mdp = model.mdp_
+    pis, _ = finite_horizon_policies(mdp, model.weights_, 0.3, length)
+    observed = observed_trajectories(ds, mdp)
+    loglik = forward_backward(mdp, pis[length - np.arange(length)], observed, with_posterior=False).log_likelihood.sum()
+    prior = model.config.prior.log_density(model.weights_)
+    assert model.log_likelihood_ == pytest.approx(loglik, abs=1e-9)
+    assert model.log_posterior_ == pytest.approx(loglik + prior, abs=1e-9)
+    assert np.abs(model.weights_).max() < 50  # the prior keeps the weights finite
 
 
 def test_metrics_analytic_cases():
@@ -180,7 +239,7 @@ def test_bad_inputs_raise_one_line_errors(tmp_path):
     with pytest.raises(BadInputError, match="NaN"):
         TabularMDP(T=T, features=np.full((2, 1, 1), np.nan), gamma=0.9, start=np.array([1.0, 0.0]))
     ds = synthesize_dataset("forest", 2, 5, seed=0, noise=0)
-    with pytest.raises(BadInputError, match="fall outside the MDP"):
+    with pytest.raises(BadInputError, match="states: dataset 16, MDP 48; actions: dataset 4, MDP 5"):
         MMAPBIRL().fit(ds, get_domain("sorting").mdp)
     steps = ds.steps.copy()
     steps.loc[steps["episode"] == 1, ["obs_state", "obs_action"]] = -1

@@ -1,5 +1,5 @@
-"""`hrcdata experiment occlusion --domain {forest,sorting} --out DIR`: the seed's
-Fig. 5.3 (forest) and Fig. 5.6 (sorting) as CSV + PNG."""
+"""`hrcdata experiment occlusion --domain {forest,sorting} [--occlusion-mode {random,block,cover}] --out DIR`:
+the seed's Fig. 5.3 (forest) and Fig. 5.6 (sorting) as CSV + PNG."""
 
 from __future__ import annotations
 
@@ -24,16 +24,21 @@ def experiment():
               help="Comma-separated learners.")
 @click.option("--noise-panel/--no-noise-panel", default=None,
               help="Also run ILE vs noise without occlusion (default: forest only).")
+@click.option("--occlusion-mode", type=click.Choice(["random", "block", "cover"]), default="random",
+              show_default=True,
+              help="random steps, one contiguous block per trajectory, or state-dependent (the domain's cover states).")
 @click.option("--seed", type=int, default=0, show_default=True)
-def occlusion(domain, out, batches, jobs, quick, methods, noise_panel, seed):
+def occlusion(domain, out, batches, jobs, quick, methods, noise_panel, occlusion_mode, seed):
     """ILE vs occlusion (0% and 30% noise), ILE vs noise, and run time vs occlusion."""
     from hrcdata.irl.experiments import OcclusionExperiment, run_and_write
 
     exp = OcclusionExperiment(domain=domain, batches=batches, seed=seed, quick=quick, noise_panel=noise_panel,
-                              methods=tuple(m.strip() for m in methods.split(",") if m.strip()))
+                              methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
+                              occlusion_mode=occlusion_mode)
     result = run_and_write(exp, out, jobs=max(1, jobs))
     for e in result["summary"]:
-        click.echo(f"{e['panel']:9s} {e['method']:15s} occlusion {e['occlusion']:.2f} noise {e['noise']:.2f}: "
+        click.echo(f"{e['panel']:9s} {e['method']:15s} {e['occlusion_mode']} occlusion {e['occlusion']:.2f} "
+                   f"(realised {e['occluded_share_mean']:.2f}) noise {e['noise']:.2f}: "
                    f"ILE {e['ile_mean']:.3f} ± {e['ile_std']:.3f}  LBA {e['lba_mean']:.3f}  "
                    f"time {e['time_s_mean']:.3f}s")
     for f in result["files"]:

@@ -44,13 +44,13 @@ def fit_and_write(learner: str, dataset, out: Path, dataset_path: Path | str | N
     from hrcdata.irl.learners import make_learner
     from hrcdata.irl.metrics import evaluate
 
+    # Every learner takes the same Gaussian prior N(prior_mean, prior_std²).
+    hp = dict(beta=beta, prior_mean=prior_mean, prior_std=prior_std, q=q, seed=seed, verbose=verbose)
     if learner == "hidden-data-em":
-        hp = dict(beta=beta, init_mean=prior_mean, init_std=prior_std, q=q, seed=seed, verbose=verbose)
         if max_iter is not None:
             hp["max_em_iter"] = max_iter
     else:
-        hp = dict(beta=beta, prior_mean=prior_mean, prior_std=prior_std, q=q, seed=seed, verbose=verbose,
-                  n_starts=n_starts)
+        hp["n_starts"] = n_starts
         if max_iter is not None:
             hp["max_iter"] = max_iter
     model = make_learner(learner, **hp)
@@ -91,9 +91,9 @@ def fit_and_write(learner: str, dataset, out: Path, dataset_path: Path | str | N
               help="Custom MDP .npz (default: the dataset's registered domain).")
 @click.option("--beta", type=float, default=0.3, show_default=True, help="Boltzmann temperature β.")
 @click.option("--prior-mean", type=float, default=-1.0, show_default=True,
-              help="Gaussian prior mean (HiddenDataEM: mean of its initial weights).")
+              help="Gaussian prior mean, every learner (initial weights are a draw from the prior).")
 @click.option("--prior-std", type=float, default=0.5 ** 0.5, show_default=True,
-              help="Gaussian prior std (HiddenDataEM: std of its initial weights).")
+              help="Gaussian prior std, every learner.")
 @click.option("--q", "q_mode", type=click.Choice(["soft", "optimal"]), default="soft", show_default=True,
               help="Soft Bellman Q or hard Q* (BIRL learners).")
 @click.option("--max-iter", type=int, default=None, help="Cap on gradient evaluations (EM iterations).")

@@ -28,7 +28,9 @@ class Domain:
     """A tabular domain: its MDP, how its flat states decompose, and its observer noise.
 
     ``observation_model(noise)`` gives the [S·A, S·A] model (row true (s, a), column
-    observed (s, a)) at a noise level in [0, 1]; ``default_noise`` is the seed's level."""
+    observed (s, a)) at a noise level in [0, 1]; ``default_noise`` is the seed's level;
+    ``cover_states`` are the states in which the expert can be hidden by state-dependent
+    occlusion (``demos``, occlusion mode ``cover``; empty where the domain defines none)."""
 
     name: str
     mdp: TabularMDP
@@ -36,6 +38,7 @@ class Domain:
     observation_model: Callable[[float], np.ndarray]
     default_noise: float
     mdp_path: str | None = None
+    cover_states: tuple[int, ...] = ()
 
     def dataset_meta(self, provenance: dict | None = None) -> DatasetMeta:
         return DatasetMeta(domain=self.name, agents=("expert",), state_factors=self.state_factors,

@@ -11,6 +11,13 @@
 - Observation model: a hidden tunnel from (2, 3) makes the goal ambiguous — a fugitive
   at the goal (3, 3) is seen at (2, 3) = state 14 with probability ``noise`` (0.3 in the
   seed); everything else is seen as it is.
+- Forest cover (state-dependent occlusion, ``demos`` mode ``cover``): the seed's
+  fugitive "is not always visible due to forest cover in some sectors". Cover here is
+  the north-east quadrant x, y ≥ 2, states 10, 11, 14, 15 (the army sector, the tunnel
+  entrance and the safe sector: the goal is safe because it is covered). The seed's
+  code comments out ``forest_cover = [3, 4, 11]``, but an expert spends only ~5 % of
+  its steps there (71 % at the goal), so that set cannot realise 10–40 % occlusion;
+  pass ``cover_states=(3, 4, 11)`` to ``synthesize_dataset`` to use it anyway.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ SIZE = 4
 ACTIONS = ("N", "E", "W", "S")
 MOVES = ((0, 1), (1, 0), (-1, 0), (0, -1))  # (dx, dy) per action
 RIVER, ARMY, GOAL, GOAL_SEEN_AS = 5, 11, 15, 14
+COVER = (10, 11, 14, 15)
 TRUE_WEIGHTS = (-0.5, -1.0, 1.0)
 SLIP = 0.1
 GAMMA = 0.99
@@ -58,4 +66,4 @@ def make() -> Domain:
     mdp = TabularMDP(T=transitions(), features=phi, gamma=GAMMA, start=start / start.sum(),
                      true_weights=np.array(TRUE_WEIGHTS), state_names=state_names(factors),
                      action_names=ACTIONS, name="forest")
-    return Domain("forest", mdp, factors, observation_model, DEFAULT_NOISE)
+    return Domain("forest", mdp, factors, observation_model, DEFAULT_NOISE, cover_states=COVER)

@@ -18,6 +18,12 @@
   none is in focus), pick if unknown. True weights [1, −1, −1, 1, 1.5, 0.5].
 - Observation model: a known prediction (Bad/Good) is seen flipped with probability
   ``noise`` (0.3, the seed's estimate; its code uses 0.285); the rest is seen as it is.
+- Cover (state-dependent occlusion, ``demos`` mode ``cover``): the states in which the
+  sorter holds the onion up, (Picked, AtHome, ·) and (InFront, InFront, ·). The seed's
+  occluded frame (Fig. 5.4e) is one of these, a passer-by blocking the camera while
+  "the expert could be placing the onion back on the conveyor or in the bin": the
+  decision the features reward is hidden exactly where it is made. About half of an
+  expert's steps are in these states.
 """
 
 from __future__ import annotations
@@ -51,6 +57,7 @@ def index(onion: int, eef: int, pred: int) -> int:
 
 
 START = index(ON_CONVEYOR, AT_HOME, UNKNOWN)
+COVER = tuple(sorted(index(o, e, p) for (o, e) in ((PICKED, AT_HOME), (IN_FRONT, IN_FRONT)) for p in range(3)))
 
 
 def _holding(onion: int, eef: int) -> bool:
@@ -127,4 +134,4 @@ def make() -> Domain:
     mdp = TabularMDP(T=transitions(), features=features(), gamma=GAMMA, start=start,
                      true_weights=np.array(TRUE_WEIGHTS), state_names=state_names(factors),
                      action_names=ACTIONS, name="sorting")
-    return Domain("sorting", mdp, factors, observation_model, DEFAULT_NOISE)
+    return Domain("sorting", mdp, factors, observation_model, DEFAULT_NOISE, cover_states=COVER)
