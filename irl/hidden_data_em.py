@@ -154,8 +154,7 @@ class HiddenDataEM(FittedLearnerMixin):
                ) -> tuple[float, np.ndarray]:
         """(log marginal likelihood at θ, posterior counts C_h [H + 1, S, A])."""
         horizon = max(groups)
-        log_pis, _, _ = finite_horizon_model(mdp, theta, self.config.beta, horizon, with_gradient=False)
-        pis = np.exp(log_pis)
+        pis, _ = finite_horizon_policies(mdp, theta, self.config.beta, horizon)
         counts = np.zeros_like(pis)
         loglik = 0.0
         for T, obs in groups.items():

@@ -133,9 +133,7 @@ class Posterior:
 
     log_likelihood: np.ndarray  # [N]
     counts: np.ndarray  # [S, A]: Σ_n Σ_t P(s_t = s, a_t = a | o_n)
-    start: np.ndarray  # [N, S]: P(s_0 = s | o_n)
     marginals: np.ndarray | None = None  # [N, L, S, A] when asked for
-    discounted_counts: np.ndarray | None = None  # [N, S, A]: Σ_t γ^t P(s_t, a_t | o_n), when asked for
 
 
 def forward_backward(
@@ -144,12 +142,11 @@ def forward_backward(
     observed: ObservedTrajectories,
     with_posterior: bool = True,
     keep_marginals: bool = False,
-    discount: float | None = None,
 ) -> Posterior:
     """Exact log P(o | θ) per trajectory and the posterior over hidden (s, a).
 
     ``policy`` is π(a|s) [S, A], or a time-indexed [L, S, A] (π_t) covering the longest
-    trajectory. ``discount`` also returns Σ_t discount^t·P(s_t, a_t | o) per trajectory.
+    trajectory.
     """
     N = observed.n_trajectories
     L = observed.codes.shape[1]
@@ -157,7 +154,7 @@ def forward_backward(
     batch = max(1, _MAX_BATCH_ELEMENTS // max(1, L * S * A))
     parts = [
         _forward_backward_batch(mdp, policy, observed, np.arange(i, min(N, i + batch)),
-                                with_posterior, keep_marginals, discount)
+                                with_posterior, keep_marginals)
         for i in range(0, N, batch)
     ]
     if len(parts) == 1:
@@ -165,13 +162,11 @@ def forward_backward(
     return Posterior(
         log_likelihood=np.concatenate([p.log_likelihood for p in parts]),
         counts=sum(p.counts for p in parts),
-        start=np.concatenate([p.start for p in parts]),
         marginals=np.concatenate([p.marginals for p in parts]) if keep_marginals else None,
-        discounted_counts=np.concatenate([p.discounted_counts for p in parts]) if discount is not None else None,
     )
 
 
-def _forward_backward_batch(mdp, policy, observed, rows, with_posterior, keep_marginals, discount) -> Posterior:
+def _forward_backward_batch(mdp, policy, observed, rows, with_posterior, keep_marginals) -> Posterior:
     S, A = mdp.n_states, mdp.n_actions
     SA = S * A
     codes = observed.codes[rows]
@@ -206,7 +201,7 @@ def _forward_backward_batch(mdp, policy, observed, rows, with_posterior, keep_ma
     log_c = np.log(c)
     log_likelihood = log_c.sum(axis=0)
     if not with_posterior:
-        return Posterior(log_likelihood, counts=np.zeros((S, A)), start=np.zeros((n, S)))
+        return Posterior(log_likelihood, counts=np.zeros((S, A)))
 
     c_inv = np.exp(-log_c)
     # β_t(s, a) = Σ_{s'} T(s, a, s')·Σ_{a'} w_{t+1}(s', a')·β_{t+1}(s', a') / c_{t+1}; stored in place of α
@@ -221,12 +216,8 @@ def _forward_backward_batch(mdp, policy, observed, rows, with_posterior, keep_ma
     valid = np.arange(L)[:, None] < lengths[None, :]  # [L, n]
     post *= valid[:, :, None]
     counts = post.sum(axis=(0, 1)).reshape(S, A)
-    disc = None
-    if discount is not None:
-        disc = np.einsum("t,tnk->nk", discount ** np.arange(L, dtype=np.float64), post).reshape(n, S, A)
-    start = post[0].reshape(n, S, A).sum(axis=2)
     marginals = post.transpose(1, 0, 2).reshape(n, L, S, A) if keep_marginals else None
-    return Posterior(log_likelihood, counts, start, marginals, disc)
+    return Posterior(log_likelihood, counts, marginals)
 
 
 # --------------------------------------------------------------------------- references

@@ -158,11 +158,6 @@ def q_jacobian(mdp: TabularMDP, policy: np.ndarray) -> np.ndarray:
     return phi + mdp.gamma * np.einsum("sat,tk->sak", mdp.T, dV)
 
 
-def policy_for_jacobian(Q: np.ndarray, beta: float, q: str) -> np.ndarray:
-    """The policy in P_π of ∂Q/∂θ: Boltzmann for soft Q, greedy for hard Q*."""
-    return boltzmann(Q, beta) if q == "soft" else greedy(Q)
-
-
 def grad_log_policy(policy: np.ndarray, dQ: np.ndarray, beta: float) -> np.ndarray:
     """∇_θ log π(a|s) [S, A, K] = β·(dQ(s, a) − Σ_a' π(a'|s)·dQ(s, a'))."""
     return beta * (dQ - np.einsum("sa,sak->sk", policy, dQ)[:, None, :])
@@ -190,7 +185,7 @@ def policy_model(mdp: TabularMDP, weights: np.ndarray, beta: float, q: str = "so
     grad = None
     if with_gradient:
         if dQ is None:
-            dQ = q_jacobian(mdp, pi if q == "soft" else greedy(Q))
+            dQ = q_jacobian(mdp, pi if q == "soft" else greedy(Q))  # P_π: Boltzmann for soft Q, greedy for Q*
         grad = grad_log_policy(pi, dQ, beta)
     return PolicyModel(Q=Q, log_policy=log_pi, policy=pi, grad_log_policy=grad)
 

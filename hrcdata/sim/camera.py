@@ -122,14 +122,6 @@ class DepthSensorModel:
                 raise ValueError(f"DepthSensorModel.{name} out of range: {getattr(self, name)!r}")
 
 
-def metric_depth(depth_buffer: np.ndarray, near: float, far: float) -> np.ndarray:
-    """float32 metres along the optical axis; NaN where nothing was rendered (d = 1)."""
-    d = np.asarray(depth_buffer, dtype=np.float32)
-    z = (far * near / (far - (far - near) * d)).astype(np.float32)
-    z[d >= 1.0] = np.nan
-    return z
-
-
 class DepthDegrader:
     """Turns exact metric depth into REP 118 uint16 millimetres (0 = no depth), cheaply.
 

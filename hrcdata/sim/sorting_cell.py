@@ -69,6 +69,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from hrcdata.geometry import invert_transform
+from hrcdata.recording.topics import optical_frame  # the frame_id the recorder gives the images
 from hrcdata.sim.bullet import connect_direct, pybullet
 from hrcdata.sim.agents import HumanProxy, PandaArm, quat_to_matrix, smoothstep
 from hrcdata.sim.camera import (CameraModel, CameraSpec, DepthDegrader, DepthSensorModel, LightingSchedule,
@@ -493,7 +494,7 @@ class SortingCell:
     def static_transforms(self) -> tuple[Transform, ...]:
         out = [Transform("world", PandaArm.BASE_FRAME, self.robot.body.T_world_base.copy())]
         for name, cam in self.cameras.items():
-            out.append(Transform("world", f"{name}_color_optical_frame", cam.T_world_camera.copy()))
+            out.append(Transform("world", optical_frame(name), cam.T_world_camera.copy()))
         return tuple(out)
 
     def run(self, seconds: float) -> Iterator[SimTick]:
