@@ -12,10 +12,10 @@ Conventions (used everywhere in hrcdata):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 # Right-multiplying an OpenGL camera pose by this gives the OpenCV camera pose
 # (flip y and z axes); it is its own inverse.
@@ -33,15 +33,52 @@ def make_transform(rotation: np.ndarray | None = None, translation=None) -> np.n
     return T
 
 
+def quat_to_matrix(q) -> np.ndarray:
+    """3x3 rotation of a unit (x, y, z, w) quaternion (closed form, no normalisation:
+    scipy's Rotation costs more than the whole conversion in the simulator's hot path)."""
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def matrix_to_quat(rotation) -> tuple[float, float, float, float]:
+    """Unit quaternion (x, y, z, w), w >= 0, of a 3x3 rotation matrix (Shepperd's method).
+
+    Why not scipy's Rotation.from_matrix: it costs ~0.3 ms per call (an SVD per
+    matrix), which made /tf of a 10-link arm the recorder's largest cost after compression.
+    """
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.asarray(rotation, dtype=float)[:3, :3].tolist()
+    trace = m00 + m11 + m22
+    # Divide by the largest of 4w², 4x², 4y², 4z² for accuracy near 180° turns.
+    if trace > 0:
+        s = 2.0 * math.sqrt(trace + 1.0)
+        q = ((m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s)
+    elif m00 > m11 and m00 > m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        q = (0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s)
+    elif m11 > m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        q = ((m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        q = ((m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s)
+    norm = math.sqrt(sum(c * c for c in q))
+    sign = -1.0 if q[3] < 0 else 1.0
+    return tuple(sign * c / norm for c in q)
+
+
 def transform_from_pose(position, quaternion_xyzw) -> np.ndarray:
-    """4x4 transform from a position and an (x, y, z, w) quaternion."""
-    return make_transform(Rotation.from_quat(np.asarray(quaternion_xyzw, float)).as_matrix(), position)
+    """4x4 transform from a position and an (x, y, z, w) quaternion (normalised first,
+    as recordings from other tools may carry slightly non-unit ones)."""
+    q = np.asarray(quaternion_xyzw, dtype=float)
+    return make_transform(quat_to_matrix(q / np.linalg.norm(q)), position)
 
 
 def pose_from_transform(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(position [3], quaternion xyzw [4]) of a 4x4 transform."""
+    """(position [3], quaternion xyzw [4], w >= 0) of a 4x4 transform."""
     T = np.asarray(T, dtype=float)
-    return T[:3, 3].copy(), Rotation.from_matrix(T[:3, :3]).as_quat()
+    return T[:3, 3].copy(), np.array(matrix_to_quat(T[:3, :3]))
 
 
 def invert_transform(T: np.ndarray) -> np.ndarray:

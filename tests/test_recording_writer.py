@@ -18,9 +18,9 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 from scipy.spatial.transform import Rotation
 
-from hrcdata.geometry import pose_from_transform
+from hrcdata.geometry import matrix_to_quat, pose_from_transform
 from hrcdata.recording import msgdefs
-from hrcdata.recording.writer import EpisodeWriter, groundtruth_json, quaternion_xyzw, write_episode
+from hrcdata.recording.writer import EpisodeWriter, groundtruth_json, write_episode
 from test_recording_support import CAMERAS, STATIC_TRANSFORMS, synthetic_ticks
 
 N_TICKS = 4
@@ -173,7 +173,7 @@ def test_quaternion_of_rotation_matrices_matches_scipy_up_to_sign():
     # and the awkward ones: identity, half turns about each axis and a diagonal
     special = Rotation.from_rotvec(np.pi * np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0.6, 0.8, 0]]))
     for rotation in [*rotations, *special]:
-        q = np.array(quaternion_xyzw(rotation.as_matrix()))
+        q = np.array(matrix_to_quat(rotation.as_matrix()))
         want = rotation.as_quat()
         assert q[3] >= 0 and np.isclose(np.linalg.norm(q), 1.0)
         assert np.allclose(q, want, atol=1e-9) or np.allclose(q, -want, atol=1e-9)

@@ -25,7 +25,7 @@ import numpy as np
 from mcap.writer import CompressionType
 from mcap_ros2.writer import Writer as Ros2Writer
 
-from hrcdata.geometry import CameraIntrinsics
+from hrcdata.geometry import CameraIntrinsics, matrix_to_quat
 from hrcdata.recording import msgdefs, topics
 from hrcdata.types import SimTick, Transform
 
@@ -78,32 +78,6 @@ def camera_info_message(stamp_ns: int, frame_id: str, intrinsics: CameraIntrinsi
     }
 
 
-def quaternion_xyzw(rotation) -> tuple[float, float, float, float]:
-    """Unit quaternion (x, y, z, w), w >= 0, of a 3x3 rotation matrix (Shepperd's method).
-
-    Why not scipy's Rotation.from_matrix: it costs ~0.3 ms per call (an SVD per
-    matrix), which made /tf of a 10-link arm the writer's largest cost after compression.
-    """
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.asarray(rotation, dtype=float)[:3, :3].tolist()
-    trace = m00 + m11 + m22
-    # Divide by the largest of 4w², 4x², 4y², 4z² for accuracy near 180° turns.
-    if trace > 0:
-        s = 2.0 * math.sqrt(trace + 1.0)
-        q = ((m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s)
-    elif m00 > m11 and m00 > m22:
-        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
-        q = (0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s)
-    elif m11 > m22:
-        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
-        q = ((m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s)
-    else:
-        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
-        q = ((m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s)
-    norm = math.sqrt(sum(c * c for c in q))
-    sign = -1.0 if q[3] < 0 else 1.0
-    return tuple(sign * c / norm for c in q)
-
-
 def tf_message(stamp_ns: int, transforms: Iterable[Transform]) -> dict:
     """tf2_msgs/TFMessage; each Transform maps child-frame points into its parent."""
     stamped = []
@@ -115,7 +89,7 @@ def tf_message(stamp_ns: int, transforms: Iterable[Transform]) -> dict:
                 "child_frame_id": tf.child,
                 "transform": {
                     "translation": dict(zip("xyz", map(float, matrix[:3, 3]))),
-                    "rotation": dict(zip("xyzw", quaternion_xyzw(matrix))),
+                    "rotation": dict(zip("xyzw", matrix_to_quat(matrix))),
                 },
             }
         )

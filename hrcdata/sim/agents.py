@@ -18,6 +18,8 @@ import os
 import numpy as np
 import pybullet_data
 
+from hrcdata.geometry import quat_to_matrix, transform_from_pose
+
 
 POSE_SIZE = 6  # x, y, z, twist, tilt, lean
 
@@ -37,20 +39,6 @@ def quat_about(axis: int, angle: float) -> np.ndarray:
     q[axis] = np.sin(angle / 2)
     q[3] = np.cos(angle / 2)
     return q
-
-
-def quat_to_matrix(q) -> np.ndarray:
-    x, y, z, w = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
-def pose_to_matrix(position, quaternion) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = quat_to_matrix(quaternion)
-    T[:3, 3] = position
-    return T
 
 
 def smoothstep(s: float) -> float:
@@ -84,7 +72,7 @@ class PandaArm:
         self.body_ids = (self.uid,)
         self.q = np.array(list(self.REST) + [self.FINGER_OPEN] * 2)
         self._apply_joints()
-        self.T_world_base = pose_to_matrix(self.base_position, self.base_orientation)
+        self.T_world_base = transform_from_pose(self.base_position, self.base_orientation)
 
     def _apply_joints(self):
         for j, q in zip(self.ARM_JOINTS + self.FINGER_JOINTS, self.q):
@@ -111,7 +99,7 @@ class PandaArm:
 
     def hand_transform(self) -> np.ndarray:
         s = self.pb.getLinkState(self.uid, self.TCP_LINK, computeForwardKinematics=True, physicsClientId=self.client)
-        return pose_to_matrix(s[4], s[5])
+        return transform_from_pose(s[4], s[5])
 
     def hand_pose(self) -> tuple:
         s = self.pb.getLinkState(self.uid, self.TCP_LINK, computeForwardKinematics=True, physicsClientId=self.client)
@@ -124,7 +112,7 @@ class PandaArm:
         """World transforms of the named links (for /tf and occlusion keypoints)."""
         links = list(self.LINK_NAMES)
         states = self.pb.getLinkStates(self.uid, links, computeForwardKinematics=True, physicsClientId=self.client)
-        return {self.LINK_NAMES[j]: pose_to_matrix(s[4], s[5]) for j, s in zip(links, states)}
+        return {self.LINK_NAMES[j]: transform_from_pose(s[4], s[5]) for j, s in zip(links, states)}
 
     def keypoints(self) -> np.ndarray:
         return np.array([T[:3, 3] for T in self.link_transforms().values()])
@@ -241,7 +229,7 @@ class HumanProxy:
             pb.resetBasePositionAndOrientation(uid, ((a + b) / 2).tolist(), _capsule_orientation(a, b), physicsClientId=c)
         hand_q = quat_multiply(_capsule_orientation(elbow, wrist), quat_about(2, twist))
         pb.resetBasePositionAndOrientation(self.glove, palm.tolist(), tuple(hand_q), physicsClientId=c)
-        self._hand_T = pose_to_matrix(palm, hand_q)
+        self._hand_T = transform_from_pose(palm, hand_q)
         self._hand_pose = (tuple(palm), tuple(hand_q))
 
         # Left arm hangs along the torso.
