@@ -14,22 +14,38 @@ from pathlib import Path
 from typing import Callable, Iterator, IO
 
 
-@contextlib.contextmanager
-def atomic_output_file(path: str | os.PathLike, mode: str = "w", **open_kwargs) -> Iterator[IO]:
-    """``with atomic_output_file(p, "wb") as f: ...`` writes ``p`` atomically."""
+def open_partial(path: str | os.PathLike, mode: str = "wb", **open_kwargs) -> tuple[IO, Path]:
+    """A new temporary sibling of ``path`` (``.<name>.<random>.partial``) open for
+    writing, and its path: the first half of an atomic write, for streaming writers."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+    return os.fdopen(fd, mode, **open_kwargs), Path(tmp)
+
+
+def commit_partial(file: IO, tmp: str | os.PathLike, path: str | os.PathLike) -> Path:
+    """Make the partial file durable (flush, fsync), close it and rename it to ``path``."""
+    file.flush()
+    os.fsync(file.fileno())
+    file.close()
+    # mkstemp creates 0600; give the file the permissions a plain open() would.
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    os.replace(tmp, path)
+    return Path(path)
+
+
+@contextlib.contextmanager
+def atomic_output_file(path: str | os.PathLike, mode: str = "w", **open_kwargs) -> Iterator[IO]:
+    """``with atomic_output_file(p, "wb") as f: ...`` writes ``p`` atomically."""
+    f, tmp = open_partial(path, mode, **open_kwargs)
     try:
-        with os.fdopen(fd, mode, **open_kwargs) as f:
+        with f:
             yield f
-        # mkstemp creates 0600; give the file the permissions a plain open() would.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
+            commit_partial(f, tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 

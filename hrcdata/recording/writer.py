@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -25,6 +24,7 @@ import numpy as np
 from mcap.writer import CompressionType
 from mcap_ros2.writer import Writer as Ros2Writer
 
+from hrcdata.fileio import commit_partial, open_partial
 from hrcdata.geometry import CameraIntrinsics, matrix_to_quat
 from hrcdata.recording import msgdefs, topics
 from hrcdata.types import SimTick, Transform
@@ -187,9 +187,7 @@ class EpisodeWriter:
         self._static_transforms = tuple(static_transforms)
         self._static_written = False
         self._last_stamp_ns = -1
-        fd, tmp_name = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".partial")
-        self._tmp_path = Path(tmp_name)
-        self._file = os.fdopen(fd, "wb")
+        self._file, self._tmp_path = open_partial(self.path, "wb")
         try:  # a failure (or SIGTERM) from here on must not leave the partial file behind
             # Chunk CRCs on, as libmcap writes by default: readers then detect corruption
             # that still decompresses (~0.4 ms per 320x240 RGB-D tick; BENCHMARKS.md).
@@ -255,14 +253,7 @@ class EpisodeWriter:
         try:
             self._publish_static(0)
             self._mcap.finish()
-            self._file.flush()
-            os.fsync(self._file.fileno())
-            self._file.close()
-            # mkstemp made the file private (0600); give it the permissions of a plain open().
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(self._tmp_path, 0o666 & ~umask)
-            os.replace(self._tmp_path, self.path)
+            commit_partial(self._file, self._tmp_path, self.path)
         except BaseException:  # a full disk, or SIGTERM while finishing
             self.abort()
             raise
