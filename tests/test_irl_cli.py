@@ -115,3 +115,12 @@ def test_experiment_occlusion_mode_cover_names_its_outputs(tmp_path):
     # The realised share is recorded: 0.1 × 15 = 1.5 rounds half up to 2 of 15 steps.
     assert {round(float(r["occluded_share"]), 4) for r in rows if r["occlusion"] == "0.1"} == {round(2 / 15, 4)}
     assert (tmp_path / "forest_cover_ile_vs_occlusion.png").exists()
+
+
+def test_train_refuses_options_a_learner_does_not_take(tmp_path, forest_dataset, capsys):
+    # hidden-data-em runs one EM; --starts must not be silently ignored
+    out = tmp_path / "m"
+    assert main(["train", "hidden-data-em", str(forest_dataset), "--starts", "3", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("hrcdata: error: --starts applies to") and err.count("\n") == 1
+    assert not out.exists()

@@ -41,12 +41,16 @@ def fit_and_write(learner: str, dataset, out: Path, dataset_path: Path | str | N
     iterations, fit_time_s, metrics — ILE/LBA when the domain has true weights, else None)."""
     import numpy as np
 
+    from hrcdata.errors import BadInputError
     from hrcdata.irl.learners import make_learner
     from hrcdata.irl.metrics import evaluate
 
     # Every learner takes the same Gaussian prior N(prior_mean, prior_std²).
     hp = dict(beta=beta, prior_mean=prior_mean, prior_std=prior_std, q=q, seed=seed, verbose=verbose)
     if learner == "hidden-data-em":
+        if n_starts != 1:  # one EM from a prior draw; say so rather than ignore the option
+            raise BadInputError("--starts applies to mmap-birl and map-birl; hidden-data-em runs one EM "
+                                "from a draw of the prior (vary --seed instead)")
         if max_iter is not None:
             hp["max_em_iter"] = max_iter
     else:
