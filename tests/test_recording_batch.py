@@ -38,12 +38,17 @@ def _stop_at_first_cell(seed):
     raise _Started(seed)
 
 
-def test_the_largest_batch_starts_its_first_episode_at_once(tmp_path):
+def test_the_largest_batch_starts_its_first_episode_at_once(tmp_path, monkeypatch):
     # Seeds were derived for the whole batch up front: 1e8 episodes never started.
-    start = time.perf_counter()
+    # Count the seeds derived before the first cell is made (no wall-clock bound).
+    import hrcdata.recording.episodes as episodes_module
+
+    derived = []
+    real_episode_seed = episodes_module.episode_seed
+    monkeypatch.setattr(episodes_module, "episode_seed", lambda s, k: derived.append(k) or real_episode_seed(s, k))
     with pytest.raises(_Started):
         record_episodes(tmp_path, episodes=MAX_EPISODES, seconds=1.0, cell_factory=_stop_at_first_cell, jobs=1, progress=False)
-    assert time.perf_counter() - start < 1.0
+    assert len(derived) < 10, f"{len(derived)} episode seeds derived before the first episode started"
 
 
 def test_batch_goes_on_past_a_failed_episode(tmp_path):
