@@ -44,17 +44,20 @@ def expert_values(mdp: TabularMDP, true_weights: np.ndarray | None = None) -> tu
     return Q, Q.max(axis=1)
 
 
-def inverse_learning_error(mdp: TabularMDP, policy: np.ndarray, true_weights: np.ndarray | None = None) -> float:
-    """Σ_s |V*(s) − V^π(s)| of a policy π [S, A] under the true reward."""
+def inverse_learning_error(mdp: TabularMDP, policy: np.ndarray, true_weights: np.ndarray | None = None,
+                           expert: tuple[np.ndarray, np.ndarray] | None = None) -> float:
+    """Σ_s |V*(s) − V^π(s)| of a policy π [S, A] under the true reward (``expert``: the
+    true weights' (Q*, V*) when already planned)."""
     w = _true(mdp, true_weights)
-    _, v_expert = expert_values(mdp, w)
+    _, v_expert = expert or expert_values(mdp, w)
     v_learned = planning.policy_value(mdp, policy, mdp.reward(w))
     return float(np.abs(v_expert - v_learned).sum())
 
 
-def learned_behavior_accuracy(mdp: TabularMDP, policy: np.ndarray, true_weights: np.ndarray | None = None) -> float:
+def learned_behavior_accuracy(mdp: TabularMDP, policy: np.ndarray, true_weights: np.ndarray | None = None,
+                              expert: tuple[np.ndarray, np.ndarray] | None = None) -> float:
     """Share of states whose argmax action under π is optimal for the true reward."""
-    Q, best = expert_values(mdp, true_weights)
+    Q, best = expert or expert_values(mdp, true_weights)
     chosen = np.asarray(policy).argmax(axis=1)
     agree = Q[np.arange(mdp.n_states), chosen] >= best - _TIE * (1.0 + np.abs(best))
     return float(agree.mean())
@@ -79,9 +82,10 @@ def evaluate(mdp: TabularMDP, learned_weights: np.ndarray, true_weights: np.ndar
     reward_policy = optimal_policy(mdp, learned)
     if policy is None:
         policy = planning.boltzmann(planning.q_values(mdp, learned, beta, q), beta)
+    expert = expert_values(mdp, w)
     return {
-        "ile": inverse_learning_error(mdp, reward_policy, w),
-        "lba": learned_behavior_accuracy(mdp, reward_policy, w),
-        "ile_boltzmann": inverse_learning_error(mdp, policy, w),
+        "ile": inverse_learning_error(mdp, reward_policy, w, expert),
+        "lba": learned_behavior_accuracy(mdp, reward_policy, w, expert),
+        "ile_boltzmann": inverse_learning_error(mdp, policy, w, expert),
         "softmax_difference": softmax_weight_difference(learned, w).tolist(),
     }
