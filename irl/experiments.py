@@ -9,7 +9,8 @@ share the same expert trajectories, the same occlusion draws (random and cover m
 are nested across levels) and the same noise draws, and each learner starts from the
 same initial weights; conditions differ only in what they hide and corrupt.
 ``occlusion_mode`` is ``random``, ``block`` or ``cover`` (``demos``: state-dependent,
-the domain's cover states). Panels:
+the domain's cover states). ``true_weights`` replaces the demonstrator's reward
+(``Domain.with_true_weights``; every learner is scored against it). Panels:
 
 - ``occlusion``: ILE vs occlusion 10–40 % at 0 % and 30 % noise (Fig. 5.3a; for
   sorting Fig. 5.6a uses the 30 % row), and run time vs occlusion (Fig. 5.3c / 5.6b);
@@ -40,7 +41,8 @@ SIZES = {"forest": (10, 15), "sorting": (12, 135)}
 OCCLUSIONS = (0.1, 0.2, 0.3, 0.4)
 NOISES = (0.2, 0.25, 0.3, 0.35, 0.4, 0.45)
 COLUMNS = ("domain", "panel", "method", "occlusion_mode", "occlusion", "noise", "batch", "seed", "occluded_share",
-           "ile", "lba", "ile_boltzmann", "softmax_l1", "time_s", "iterations", "converged", "weights")
+           "ile", "lba", "ile_boltzmann", "softmax_l1", "time_s", "iterations", "converged", "weights",
+           "true_weights")
 
 
 @dataclass(frozen=True)
@@ -63,6 +65,7 @@ class OcclusionExperiment:
     occlusion_noises: tuple[float, ...] | None = None  # default: (0, 0.3) forest, (0.3,) sorting
     trajectories: tuple[int, int] | None = None  # (n, length); default: the seed's sizes
     occlusion_mode: str = "random"
+    true_weights: tuple[float, ...] | None = None  # default: the domain's (demonstrator's) weights
     conditions: list[Condition] = field(init=False, default_factory=list)
 
     def __post_init__(self):
@@ -71,6 +74,9 @@ class OcclusionExperiment:
         unknown = set(self.methods) - set(METHODS)
         if unknown:
             raise BadInputError(f"unknown methods {sorted(unknown)}; choose from {', '.join(METHODS)}")
+        if self.true_weights is not None:
+            from hrcdata.irl.domains import get_domain
+            get_domain(self.domain).with_true_weights(self.true_weights)  # checked before any worker starts
         if self.batches < 1:
             raise BadInputError("need at least one batch")
         from hrcdata.irl.demos import OCCLUSION_MODES
@@ -105,29 +111,35 @@ class OcclusionExperiment:
                 for method in self.methods:
                     out.append(dict(domain=self.domain, panel=cond.panel, method=method,
                                     occlusion_mode=self.occlusion_mode, occlusion=cond.occlusion,
-                                    noise=cond.noise, batch=b, seed=seed, n=n, length=length))
+                                    noise=cond.noise, batch=b, seed=seed, n=n, length=length,
+                                    true_weights=self.true_weights))
         return out
 
 
 def run_task(task: dict) -> dict:
     """Fit one learner on one synthetic dataset; returns a CSV row."""
     from hrcdata.irl.demos import synthesize_dataset
+    from hrcdata.irl.domains import get_domain
     from hrcdata.irl.learners import make_learner
     from hrcdata.irl.metrics import evaluate
 
-    ds = synthesize_dataset(task["domain"], task["n"], task["length"], occlusion=task["occlusion"],
+    domain = get_domain(task["domain"])
+    if task.get("true_weights") is not None:
+        domain = domain.with_true_weights(task["true_weights"])
+    ds = synthesize_dataset(domain, task["n"], task["length"], occlusion=task["occlusion"],
                             noise=task["noise"], seed=task["seed"], occlusion_mode=task["occlusion_mode"])
     learner = make_learner(task["method"], seed=task["seed"])
     t0 = time.perf_counter()
-    learner.fit(ds)
+    learner.fit(ds, domain.mdp)
     elapsed = time.perf_counter() - t0
-    m = evaluate(learner.mdp_, learner.weights_, policy=learner.policy_)
+    m = evaluate(domain.mdp, learner.weights_, policy=learner.policy_)
     row = {k: task[k] for k in ("domain", "panel", "method", "occlusion_mode", "occlusion", "noise", "batch", "seed")}
     row.update(occluded_share=float(ds.steps["occluded"].mean()), ile=m["ile"], lba=m["lba"],
                ile_boltzmann=m["ile_boltzmann"], softmax_l1=float(np.abs(m["softmax_difference"]).sum()),
                time_s=elapsed,
                iterations=int(learner.n_iter_), converged=bool(learner.converged_),
-               weights=" ".join(f"{w:.6g}" for w in learner.weights_))
+               weights=" ".join(f"{w:.6g}" for w in learner.weights_),
+               true_weights=" ".join(f"{w:.6g}" for w in domain.mdp.true_weights))
     return row
 
 
@@ -198,12 +210,16 @@ def plot(summary: list[dict], stem: str, out_dir: Path) -> list[Path]:
     styles = {"mmap-birl": ("tab:blue", "o"), "hidden-data-em": ("tab:orange", "s"), "map-birl": ("tab:green", "^")}
     written = []
 
-    def series(panel, key, fixed, x_key):
+    def draw(ax, panel, key, fixed, x_key):
+        """One error-bar line per learner: mean ± std of ``key`` against ``x_key`` (in %)."""
         for method in METHODS:
             pts = sorted((e[x_key], e[f"{key}_mean"], e[f"{key}_std"]) for e in summary
                          if e["panel"] == panel and e["method"] == method and fixed(e))
             if pts:
-                yield method, np.array(pts)
+                pts = np.array(pts)
+                c, m = styles[method]
+                ax.errorbar(100 * pts[:, 0], pts[:, 1], yerr=pts[:, 2], color=c, marker=m, capsize=3, label=method)
+        ax.legend()
 
     def save(fig, name):
         path = out_dir / name
@@ -219,29 +235,20 @@ def plot(summary: list[dict], stem: str, out_dir: Path) -> list[Path]:
         if occ_noises:
             fig, axes = plt.subplots(1, len(occ_noises), figsize=(5 * len(occ_noises), 4), squeeze=False)
             for ax, noise in zip(axes[0], occ_noises):
-                for method, pts in series("occlusion", key, lambda e, n=noise: e["noise"] == n, "occlusion"):
-                    c, m = styles[method]
-                    ax.errorbar(100 * pts[:, 0], pts[:, 1], yerr=pts[:, 2], color=c, marker=m, capsize=3, label=method)
+                draw(ax, "occlusion", key, lambda e, n=noise: e["noise"] == n, "occlusion")
                 ax.set(xlabel="occlusion (%)", ylabel=label, title=f"{stem}: {100 * noise:.0f}% noise")
-                ax.legend()
             save(fig, f"{stem}_{key}_vs_occlusion.png")
         if any(e["panel"] == "noise" for e in summary):
             fig, ax = plt.subplots(figsize=(5, 4))
-            for method, pts in series("noise", key, lambda e: True, "noise"):
-                c, m = styles[method]
-                ax.errorbar(100 * pts[:, 0], pts[:, 1], yerr=pts[:, 2], color=c, marker=m, capsize=3, label=method)
+            draw(ax, "noise", key, lambda e: True, "noise")
             ax.set(xlabel="observation noise (%)", ylabel=label, title=f"{stem}: no occlusion")
-            ax.legend()
             save(fig, f"{stem}_{key}_vs_noise.png")
     if occ_noises:
         noise = 0.3 if 0.3 in occ_noises else occ_noises[-1]
         fig, ax = plt.subplots(figsize=(5, 4))
-        for method, pts in series("occlusion", "time_s", lambda e: e["noise"] == noise, "occlusion"):
-            c, m = styles[method]
-            ax.errorbar(100 * pts[:, 0], pts[:, 1], yerr=pts[:, 2], color=c, marker=m, capsize=3, label=method)
+        draw(ax, "occlusion", "time_s", lambda e: e["noise"] == noise, "occlusion")
         ax.set(xlabel="occlusion (%)", ylabel="wall time per fit (s)", title=f"{stem}: {100 * noise:.0f}% noise",
                yscale="log")
-        ax.legend()
         save(fig, f"{stem}_time_vs_occlusion.png")
     return written
 

@@ -124,3 +124,28 @@ def test_train_refuses_options_a_learner_does_not_take(tmp_path, forest_dataset,
     err = capsys.readouterr().err
     assert err.startswith("hrcdata: error: --starts applies to") and err.count("\n") == 1
     assert not out.exists()
+
+
+def test_experiment_true_weights_replace_the_demonstrator(tmp_path, capsys):
+    rc = main(["experiment", "occlusion", "--domain", "forest", "--quick", "--batches", "1", "--jobs", "1",
+               "--methods", "map-birl", "--no-noise-panel", "--true-weights=-0.5,-1,0.1", "--out", str(tmp_path)])
+    assert rc == 0
+    rows = list(csv.DictReader(open(tmp_path / "occlusion_forest.csv")))
+    assert {r["true_weights"] for r in rows} == {"-0.5 -1 0.1"}
+    # Each row is scored against the given weights: recompute one from its learned weights.
+    from hrcdata.irl.metrics import evaluate
+    mdp = get_domain("forest").with_true_weights([-0.5, -1.0, 0.1]).mdp
+    r = rows[0]
+    ile = evaluate(mdp, np.array([float(w) for w in r["weights"].split()]))["ile"]
+    assert float(r["ile"]) == pytest.approx(ile, rel=1e-6)
+    assert float(r["ile"]) > 1.0  # the text's weights make the goal cheap: the learned reward's policy differs
+    capsys.readouterr()
+
+    for bad, says in (("-0.5,-1", "has 3 features (2 true weights given)"),
+                      ("a,b,c", "--true-weights must be comma-separated numbers"),
+                      ("nan,1,1", "true_weights")):
+        assert main(["experiment", "occlusion", "--domain", "forest", "--quick", "--batches", "1", "--jobs", "1",
+                     f"--true-weights={bad}", "--out", str(tmp_path / "bad")]) == 2
+        err = capsys.readouterr().err
+        assert says in err and err.count("\n") == 1
+    assert not (tmp_path / "bad").exists()

@@ -27,14 +27,25 @@ def experiment():
 @click.option("--occlusion-mode", type=click.Choice(["random", "block", "cover"]), default="random",
               show_default=True,
               help="random steps, one contiguous block per trajectory, or state-dependent (the domain's cover states).")
+@click.option("--true-weights", default=None, metavar="W1,W2,...",
+              help="The demonstrator's reward weights instead of the domain's (a sensitivity study), "
+                   "e.g. forest -0.5,-1,0.1 as the seed's text gives them.")
 @click.option("--seed", type=int, default=0, show_default=True)
-def occlusion(domain, out, batches, jobs, quick, methods, noise_panel, occlusion_mode, seed):
+def occlusion(domain, out, batches, jobs, quick, methods, noise_panel, occlusion_mode, true_weights, seed):
     """ILE vs occlusion (0% and 30% noise), ILE vs noise, and run time vs occlusion."""
+    from hrcdata.errors import BadInputError
     from hrcdata.irl.experiments import OcclusionExperiment, run_and_write
+
+    weights = None
+    if true_weights is not None:
+        try:
+            weights = tuple(float(w) for w in true_weights.split(","))
+        except ValueError:
+            raise BadInputError(f"--true-weights must be comma-separated numbers, got {true_weights!r}") from None
 
     exp = OcclusionExperiment(domain=domain, batches=batches, seed=seed, quick=quick, noise_panel=noise_panel,
                               methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
-                              occlusion_mode=occlusion_mode)
+                              occlusion_mode=occlusion_mode, true_weights=weights)
     result = run_and_write(exp, out, jobs=max(1, jobs))
     for e in result["summary"]:
         click.echo(f"{e['panel']:9s} {e['method']:15s} {e['occlusion_mode']} occlusion {e['occlusion']:.2f} "

@@ -13,7 +13,7 @@ Each module documents its state indexing, action names, features and true weight
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -39,6 +39,15 @@ class Domain:
     default_noise: float
     mdp_path: str | None = None
     cover_states: tuple[int, ...] = ()
+
+    def with_true_weights(self, weights) -> "Domain":
+        """The same domain with another demonstrator reward (a sensitivity study); the
+        weights must match the domain's features."""
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != (self.mdp.n_features,):
+            raise BadInputError(f"domain {self.name!r} has {self.mdp.n_features} features "
+                                f"({len(w)} true weights given)")
+        return replace(self, mdp=replace(self.mdp, true_weights=w))
 
     def dataset_meta(self, provenance: dict | None = None) -> DatasetMeta:
         return DatasetMeta(domain=self.name, agents=("expert",), state_factors=self.state_factors,
