@@ -1,0 +1,163 @@
+"""Why the seed's ordering ILE(MMAP-BIRL) ≤ ILE(HiddenDataEM) < ILE(MAP-BIRL) does not
+reproduce with exact learners (issue 3): the measurements behind BENCHMARKS.md.
+
+    .venv/bin/python tools/diagnose_irl_ordering.py --batches 10 --jobs 2
+
+Settings, each at 30 % noise with random occlusion 10–40 %, the seed's sizes and the
+paired batches of ``hrcdata experiment occlusion`` (same datasets, same metrics):
+``forest`` (the domain's weights, the seed's code: [−0.5, −1, 1]), ``forest-text`` (the
+weights the seed's text gives: [−0.5, −1, 0.1]) and ``sorting``.
+
+Per (setting, occlusion, learner), over the batches:
+- ILE (optimal policy of the learned reward, as ``irl.metrics``) and ILE / Σ_s |V*(s)|;
+- "wrong states": states where the learned reward's optimal action is not optimal for
+  the true reward, and the largest true Q* gap over them (how near-tied they are);
+- the mean learned weights, and how many of them have the sign of the true weight
+  (what the seed calls "maintaining the general trend of the rewards");
+- in how many batches the ordering holds, and MMAP ≤ HDEM and HDEM < MAP separately
+  (ties within 1e-9 count for ≤, not for <).
+
+Forest, the goal-weight sweep: the ILE of the rewards [w_river, w_army, g] with the
+river and army weights fixed at MMAP-BIRL's mean (30 % occlusion) and g from 2.5 to 4.0,
+which locates the goal weight below which the near-tied states flip back to the
+expert's action.
+
+Sorting, data level: at every decision state where the sorter holds an inspected onion,
+the share of the steps OBSERVED there whose action is optimal in the observed state.
+That is the evidence MAP-BIRL takes as true; with symmetric noise p it is 1 − p in
+expectation at every such state, so below p = 0.5 the majority of what MAP-BIRL sees
+is still the expert's decision.
+
+Prints a table and, last, one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import defaultdict
+
+import numpy as np
+
+from hrcdata.irl import experiments, planning
+from hrcdata.irl.demos import synthesize_dataset
+from hrcdata.irl.domains import get_domain
+from hrcdata.irl.metrics import optimal_policy
+
+SETTINGS = {"forest": ("forest", None), "forest-text": ("forest", (-0.5, -1.0, 0.1)), "sorting": ("sorting", None)}
+NOISE = 0.3
+TIE = 1e-9
+
+
+def wrong_states(mdp, weights: np.ndarray, q_true: np.ndarray) -> tuple[int, float]:
+    """(number of states whose learned optimal action is not optimal for the true reward,
+    the largest true Q* gap at them)."""
+    chosen = optimal_policy(mdp, weights).argmax(axis=1)
+    best = q_true.max(axis=1)
+    gap = best - q_true[np.arange(mdp.n_states), chosen]
+    wrong = gap > TIE * (1.0 + np.abs(best))
+    return int(wrong.sum()), float(gap[wrong].max()) if wrong.any() else 0.0
+
+
+GOAL_SWEEP = (2.5, 2.75, 3.0, 3.25, 3.5, 3.75, 4.0)
+
+
+def goal_weight_sweep(mdp, penalties: np.ndarray) -> list[list[float]]:
+    """[[g, ILE of [penalties..., g]], ...]: forest's last feature is the goal."""
+    from hrcdata.irl.metrics import evaluate
+    return [[g, round(evaluate(mdp, np.append(penalties, g))["ile"], 4)] for g in GOAL_SWEEP]
+
+
+def observed_decision_agreement(batches: int, seed: int) -> dict:
+    """Sorting: share of observed steps at held, inspected decision states whose action is
+    optimal in the OBSERVED state, per observed state, pooled over the batches (no occlusion)."""
+    from hrcdata.irl.domains import sorting
+    dom = get_domain("sorting")
+    q_true = planning.optimal_q(dom.mdp, dom.mdp.true_weights)
+    optimal = q_true >= q_true.max(axis=1, keepdims=True) - TIE
+    n, length = experiments.SIZES["sorting"]
+    decision = [sorting.index(o, e, p) for (o, e) in ((sorting.PICKED, sorting.AT_HOME),
+                                                      (sorting.IN_FRONT, sorting.IN_FRONT))
+                for p in (sorting.BAD, sorting.GOOD)]
+    hits, seen = defaultdict(int), defaultdict(int)
+    for b in range(batches):
+        ds = synthesize_dataset("sorting", n, length, occlusion=0.0, noise=NOISE, seed=seed + 10_000 * b)
+        for traj in ds.trajectories():
+            for s, a in zip(traj.obs_state, traj.obs_action):
+                if s in decision:
+                    seen[int(s)] += 1
+                    hits[int(s)] += bool(optimal[s, a])
+    return {dom.mdp.state_names[s]: {"steps": seen[s], "optimal_share": round(hits[s] / seen[s], 4)}
+            for s in decision if seen[s]}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--batches", type=int, default=10)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--settings", default=",".join(SETTINGS))
+    args = ap.parse_args(argv)
+
+    result = {"benchmark": "irl_ordering", "noise": NOISE, "batches": args.batches, "settings": {}}
+    for name in args.settings.split(","):
+        domain_name, weights = SETTINGS[name]
+        exp = experiments.OcclusionExperiment(domain_name, batches=args.batches, seed=args.seed,
+                                              occlusion_noises=(NOISE,), noise_panel=False, true_weights=weights)
+        rows = experiments.run(exp, jobs=args.jobs, progress=False)
+        dom = get_domain(domain_name)
+        if weights is not None:
+            dom = dom.with_true_weights(weights)
+        q_true = planning.optimal_q(dom.mdp, dom.mdp.true_weights)
+        v_scale = float(np.abs(q_true.max(axis=1)).sum())
+        by = defaultdict(dict)  # (occlusion, batch) -> method -> row
+        for r in rows:
+            w = np.array([float(x) for x in r["weights"].split()])
+            r["wrong_states"], r["wrong_max_gap"] = wrong_states(dom.mdp, w, q_true)
+            r["w"] = w
+            by[(r["occlusion"], r["batch"])][r["method"]] = r
+        table = {}
+        for occ in sorted({k[0] for k in by}):
+            cells = [by[k] for k in sorted(by) if k[0] == occ]
+            entry = {}
+            for method in experiments.METHODS:
+                rs = [c[method] for c in cells]
+                entry[method] = {
+                    "ile": round(float(np.mean([r["ile"] for r in rs])), 4),
+                    "ile_relative": float(f"{np.mean([r['ile'] for r in rs]) / v_scale:.3g}"),
+                    "wrong_states": round(float(np.mean([r["wrong_states"] for r in rs])), 2),
+                    "wrong_max_gap": round(float(max(r["wrong_max_gap"] for r in rs)), 4),
+                    "weights": np.round(np.mean([r["w"] for r in rs], axis=0), 2).tolist(),
+                    "signs_right": round(float(np.mean([(np.sign(r["w"]) == np.sign(dom.mdp.true_weights)).sum()
+                                                        for r in rs])), 2),
+                }
+            ile = np.array([[c[m]["ile"] for m in experiments.METHODS] for c in cells])
+            m_le_h = ile[:, 0] <= ile[:, 1] + TIE
+            h_lt_p = ile[:, 1] < ile[:, 2] - TIE
+            entry["batches_ordering"] = int((m_le_h & h_lt_p).sum())
+            entry["batches_mmap_le_hdem"] = int(m_le_h.sum())
+            entry["batches_hdem_lt_map"] = int(h_lt_p.sum())
+            table[f"{occ:.1f}"] = entry
+            print(f"{name:12s} occlusion {occ:.1f}: ordering {entry['batches_ordering']}/{len(cells)} "
+                  f"(M<=H {entry['batches_mmap_le_hdem']}, H<P {entry['batches_hdem_lt_map']})  " +
+                  "  ".join(f"{m}: ILE {e['ile']:.3f} ({e['ile_relative']:.1e} of sum V*), "
+                            f"{e['wrong_states']:.1f} wrong states, max gap {e['wrong_max_gap']:.3f}, "
+                            f"w {e['weights']} ({e['signs_right']:.1f} signs right)" for m, e in ((m, entry[m]) for m in experiments.METHODS)),
+                  file=sys.stderr, flush=True)
+        result["settings"][name] = {"true_weights": dom.mdp.true_weights.tolist(), "sum_abs_v_star": round(v_scale, 3),
+                                    "occlusion": table}
+        if domain_name == "forest":
+            penalties = np.array(table["0.3"]["mmap-birl"]["weights"][:-1])
+            sweep = goal_weight_sweep(dom.mdp, penalties)
+            result["settings"][name]["goal_weight_sweep"] = {"penalties": penalties.tolist(), "ile": sweep}
+            print(f"{name:12s} goal-weight sweep at penalties {penalties.tolist()}: {sweep}", file=sys.stderr)
+    if "sorting" in args.settings.split(","):
+        result["sorting_observed_decisions"] = observed_decision_agreement(args.batches, args.seed)
+        print(f"sorting, observed decisions: {result['sorting_observed_decisions']}", file=sys.stderr)
+    print(json.dumps(result, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
