@@ -248,3 +248,37 @@ def test_bad_inputs_raise_one_line_errors(tmp_path):
     for learner in (MMAPBIRL(), MAPBIRL(), HiddenDataEM()):
         with pytest.raises(BadInputError, match="occluded at every step"):
             learner.fit(hidden)
+
+
+def test_sorting_noise_flips_map_birl_signs_but_not_its_policy():
+    # 30 % of the decisions MAP-BIRL sees are flipped and it takes them as true, so it
+    # rewards the two wrong placements (bad onion on the conveyor, good one in the bin);
+    # MMAP-BIRL models the noise and keeps every sign. The right placements still
+    # outweigh the wrong ones in MAP-BIRL's reward, so both rewards' optimal policies are
+    # the expert's (BENCHMARKS.md, "Why the seed's ILE ordering does not reproduce").
+    ds = synthesize_dataset("sorting", 12, 135, occlusion=0.2, noise=0.3, seed=0)
+    mmap, map_ = MMAPBIRL().fit(ds), MAPBIRL().fit(ds)
+    truth = np.sign(mmap.mdp_.true_weights)
+    assert (np.sign(mmap.weights_) == truth).all()
+    wrong_placements = [1, 2]  # bad_on_conveyor, good_in_bin: true weight −1
+    assert (map_.weights_[wrong_placements] > 0).all()
+    assert (np.sign(np.delete(map_.weights_, wrong_placements)) == np.delete(truth, wrong_placements)).all()
+    for model in (mmap, map_):
+        assert evaluate(model.mdp_, model.weights_)["ile"] == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("domain, n, length", [("forest", 10, 15), ("sorting", 4, 60)])
+def test_seed_ascent_reaches_the_posterior_mode_lbfgs_finds(domain, n, length):
+    # The comparison with HiddenDataEM (L-BFGS M-steps) is fair only if the seed's
+    # step-decay ascent really stops at the mode: an independent optimiser from another
+    # start must find the same weights.
+    from scipy.optimize import minimize
+    ds = synthesize_dataset(domain, n, length, occlusion=0.3, noise=0.3, seed=3)
+    model = MMAPBIRL().fit(ds)
+    assert model.converged_
+    observed = observed_trajectories(ds, model.mdp_)
+    res = minimize(lambda th: tuple(-x for x in model.log_posterior(th, model.mdp_, observed)),
+                   np.zeros(model.mdp_.n_features), jac=True, method="L-BFGS-B",
+                   options={"gtol": 1e-9, "ftol": 1e-15, "maxiter": 1000})
+    assert model.log_posterior_ == pytest.approx(-res.fun, abs=1e-6)
+    np.testing.assert_allclose(model.weights_, res.x, atol=2e-3)
