@@ -28,6 +28,11 @@ That is the evidence MAP-BIRL takes as true; with symmetric noise p it is 1 − 
 expectation at every such state, so below p = 0.5 the majority of what MAP-BIRL sees
 is still the expert's decision.
 
+Forest with a Boltzmann demonstrator (``--no-boltzmann`` skips it): the expert samples
+softmax(β·Q_soft) of the true weights at the learners' β = 0.3, the model BIRL assumes,
+and the ILE compares each learner's own Boltzmann policy with that expert policy (0 at
+the true weights, so it no longer favours large weights).
+
 Prints a table and, last, one JSON line.
 """
 
@@ -69,6 +74,32 @@ def goal_weight_sweep(mdp, penalties: np.ndarray) -> list[list[float]]:
     return [[g, round(evaluate(mdp, np.append(penalties, g))["ile"], 4)] for g in GOAL_SWEEP]
 
 
+def boltzmann_expert_forest(batches: int, seed: int, beta: float = 0.3) -> dict:
+    """Forest, 30 % noise, random occlusion, demonstrator softmax(β·Q_soft(θ_true)):
+    Σ_s |V^πE − V^πL| with πL each learner's Boltzmann policy, over paired batches."""
+    from hrcdata.irl.demos import expert_policy
+    from hrcdata.irl.learners import make_learner
+    dom = get_domain("forest")
+    mdp = dom.mdp
+    reward = mdp.reward(mdp.true_weights)
+    v_expert = planning.policy_value(mdp, expert_policy(mdp, mdp.true_weights, beta), reward)
+    n, length = experiments.SIZES["forest"]
+    out = {}
+    for occ in experiments.OCCLUSIONS:
+        ile = np.array([[np.abs(v_expert - planning.policy_value(
+            mdp, make_learner(m, seed=seed + 10_000 * b).fit(ds, mdp).policy_, reward)).sum()
+            for m in experiments.METHODS]
+            for b in range(batches)
+            for ds in [synthesize_dataset(dom, n, length, occlusion=occ, noise=NOISE, seed=seed + 10_000 * b,
+                                          expert_beta=beta)]])
+        m_le_h, h_lt_p = ile[:, 0] <= ile[:, 1] + TIE, ile[:, 1] < ile[:, 2] - TIE
+        out[f"{occ:.1f}"] = {"batches_mmap_le_hdem": int(m_le_h.sum()), "batches_hdem_lt_map": int(h_lt_p.sum()),"ile": dict(zip(experiments.METHODS, np.round(ile.mean(axis=0), 2).tolist())),
+                             "ile_std": dict(zip(experiments.METHODS, np.round(ile.std(axis=0, ddof=1), 2).tolist())),
+                             "batches_ordering": int((m_le_h & h_lt_p).sum())}
+        print(f"forest, Boltzmann expert, occlusion {occ:.1f}: {out[f'{occ:.1f}']}", file=sys.stderr, flush=True)
+    return out
+
+
 def observed_decision_agreement(batches: int, seed: int) -> dict:
     """Sorting: share of observed steps at held, inspected decision states whose action is
     optimal in the OBSERVED state, per observed state, pooled over the batches (no occlusion)."""
@@ -98,6 +129,7 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--settings", default=",".join(SETTINGS))
+    ap.add_argument("--no-boltzmann", action="store_true", help="skip the Boltzmann-demonstrator forest run")
     args = ap.parse_args(argv)
 
     result = {"benchmark": "irl_ordering", "noise": NOISE, "batches": args.batches, "settings": {}}
@@ -155,6 +187,8 @@ def main(argv=None) -> int:
     if "sorting" in args.settings.split(","):
         result["sorting_observed_decisions"] = observed_decision_agreement(args.batches, args.seed)
         print(f"sorting, observed decisions: {result['sorting_observed_decisions']}", file=sys.stderr)
+    if not args.no_boltzmann:
+        result["forest_boltzmann_expert"] = boltzmann_expert_forest(args.batches, args.seed)
     print(json.dumps(result, sort_keys=True))
     return 0
 
