@@ -76,7 +76,9 @@ class OcclusionExperiment:
             raise BadInputError(f"unknown methods {sorted(unknown)}; choose from {', '.join(METHODS)}")
         if self.true_weights is not None:
             from hrcdata.irl.domains import get_domain
-            get_domain(self.domain).with_true_weights(self.true_weights)  # checked before any worker starts
+            # Checked (and normalised to floats) before any worker starts.
+            checked = get_domain(self.domain).with_true_weights(self.true_weights)
+            object.__setattr__(self, "true_weights", tuple(float(w) for w in checked.mdp.true_weights))
         if self.batches < 1:
             raise BadInputError("need at least one batch")
         from hrcdata.irl.demos import OCCLUSION_MODES
@@ -93,8 +95,12 @@ class OcclusionExperiment:
 
     @property
     def stem(self) -> str:
-        """Output file stem: ``forest``, ``forest_block``, ``sorting_cover``, ..."""
-        return self.domain if self.occlusion_mode == "random" else f"{self.domain}_{self.occlusion_mode}"
+        """Output file stem: ``forest``, ``forest_block``, ``sorting_cover``, ..., with
+        ``_w<weights>`` when the demonstrator's weights are replaced (``forest_w-0.5_-1_0.1``)."""
+        stem = self.domain if self.occlusion_mode == "random" else f"{self.domain}_{self.occlusion_mode}"
+        if self.true_weights is not None:
+            stem += "_w" + "_".join(f"{w:g}" for w in self.true_weights)
+        return stem
 
     @property
     def sizes(self) -> tuple[int, int]:
@@ -188,6 +194,7 @@ def summarise(rows: list[dict]) -> list[dict]:
             entry[f"{key}_mean"] = float(v.mean())
             entry[f"{key}_std"] = float(v.std(ddof=1)) if len(v) > 1 else 0.0
         entry["converged_share"] = float(np.mean([r["converged"] for r in rs]))
+        entry["true_weights"] = rs[0]["true_weights"]
         out.append(entry)
     return out
 

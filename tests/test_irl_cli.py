@@ -130,8 +130,13 @@ def test_experiment_true_weights_replace_the_demonstrator(tmp_path, capsys):
     rc = main(["experiment", "occlusion", "--domain", "forest", "--quick", "--batches", "1", "--jobs", "1",
                "--methods", "map-birl", "--no-noise-panel", "--true-weights=-0.5,-1,0.1", "--out", str(tmp_path)])
     assert rc == 0
-    rows = list(csv.DictReader(open(tmp_path / "occlusion_forest.csv")))
+    # Named apart from a default run, so one OUT holds both.
+    rows = list(csv.DictReader(open(tmp_path / "occlusion_forest_w-0.5_-1_0.1.csv")))
     assert {r["true_weights"] for r in rows} == {"-0.5 -1 0.1"}
+    summary = list(csv.DictReader(open(tmp_path / "occlusion_forest_w-0.5_-1_0.1_summary.csv")))
+    assert {r["true_weights"] for r in summary} == {"-0.5 -1 0.1"}
+    assert (tmp_path / "forest_w-0.5_-1_0.1_ile_vs_occlusion.png").exists()
+    assert not (tmp_path / "occlusion_forest.csv").exists()
     # Each row is scored against the given weights: recompute one from its learned weights.
     from hrcdata.irl.metrics import evaluate
     mdp = get_domain("forest").with_true_weights([-0.5, -1.0, 0.1]).mdp
@@ -143,7 +148,8 @@ def test_experiment_true_weights_replace_the_demonstrator(tmp_path, capsys):
 
     for bad, says in (("-0.5,-1", "has 3 features (2 true weights given)"),
                       ("a,b,c", "--true-weights must be comma-separated numbers"),
-                      ("nan,1,1", "true_weights")):
+                      ("nan,1,1", "true weights must be finite"),
+                      ("5", "has 3 features (1 true weight given)")):
         assert main(["experiment", "occlusion", "--domain", "forest", "--quick", "--batches", "1", "--jobs", "1",
                      f"--true-weights={bad}", "--out", str(tmp_path / "bad")]) == 2
         err = capsys.readouterr().err

@@ -282,3 +282,13 @@ def test_seed_ascent_reaches_the_posterior_mode_lbfgs_finds(domain, n, length):
                    options={"gtol": 1e-9, "ftol": 1e-15, "maxiter": 1000})
     assert model.log_posterior_ == pytest.approx(-res.fun, abs=1e-6)
     np.testing.assert_allclose(model.weights_, res.x, atol=2e-3)
+
+
+@pytest.mark.parametrize("weights, says", [(1.0, "1 true weight given"), (["a", "b", "c"], "must be numbers"),
+                                           ([1.0, np.inf, 0.0], "must be finite")])
+def test_domain_with_true_weights_rejects_bad_weights(weights, says):
+    from hrcdata.irl.experiments import OcclusionExperiment
+    with pytest.raises(BadInputError, match=says):
+        get_domain("forest").with_true_weights(weights)
+    with pytest.raises(BadInputError, match=says):
+        OcclusionExperiment("forest", true_weights=weights)

@@ -43,10 +43,16 @@ class Domain:
     def with_true_weights(self, weights) -> "Domain":
         """The same domain with another demonstrator reward (a sensitivity study); the
         weights must match the domain's features."""
-        w = np.asarray(weights, dtype=np.float64)
-        if w.shape != (self.mdp.n_features,):
-            raise BadInputError(f"domain {self.name!r} has {self.mdp.n_features} features "
-                                f"({len(w)} true weights given)")
+        try:
+            w = np.asarray(weights, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise BadInputError(f"true weights must be numbers, got {weights!r}") from None
+        k = self.mdp.n_features
+        if w.size != k:
+            raise BadInputError(f"domain {self.name!r} has {k} features ({w.size} true "
+                                f"weight{'s' if w.size != 1 else ''} given)")
+        if not np.isfinite(w).all():
+            raise BadInputError(f"true weights must be finite, got {w.tolist()}")
         return replace(self, mdp=replace(self.mdp, true_weights=w))
 
     def dataset_meta(self, provenance: dict | None = None) -> DatasetMeta:
