@@ -33,6 +33,14 @@ softmax(β·Q_soft) of the true weights at the learners' β = 0.3, the model BIR
 and the ILE compares each learner's own Boltzmann policy with that expert policy (0 at
 the true weights, so it no longer favours large weights).
 
+Two ablations test the mechanisms named in BENCHMARKS.md:
+- sorting, MAP-BIRL at noise 0.3–0.48 (20 % occlusion): in how many batches its
+  reward's optimal policy leaves the expert's, and the smallest margin by which the
+  right placement's weight beats the wrong one's;
+- forest (30 % noise, 30 % occlusion), HiddenDataEM with m fully occluded steps
+  appended to every trajectory: the evidence is the same, only the finite horizon of
+  its maximum-entropy model moves away from the observed steps.
+
 Prints a table and, last, one JSON line.
 """
 
@@ -97,6 +105,59 @@ def boltzmann_expert_forest(batches: int, seed: int, beta: float = 0.3) -> dict:
                              "ile_std": dict(zip(experiments.METHODS, np.round(ile.std(axis=0, ddof=1), 2).tolist())),
                              "batches_ordering": int((m_le_h & h_lt_p).sum())}
         print(f"forest, Boltzmann expert, occlusion {occ:.1f}: {out[f'{occ:.1f}']}", file=sys.stderr, flush=True)
+    return out
+
+
+MAP_NOISES = (0.3, 0.4, 0.45, 0.48)
+APPENDED = (0, 1, 5, 20)
+
+
+def map_birl_noise_sweep(batches: int, seed: int) -> dict:
+    """Sorting, MAP-BIRL, 20 % occlusion: policy flips and weight margins per noise level."""
+    from hrcdata.irl.learners import make_learner
+    from hrcdata.irl.metrics import evaluate
+    n, length = experiments.SIZES["sorting"]
+    out = {}
+    for noise in MAP_NOISES:
+        iles, weights = [], []
+        for b in range(batches):
+            ds = synthesize_dataset("sorting", n, length, occlusion=0.2, noise=noise, seed=seed + 10_000 * b)
+            model = make_learner("map-birl", seed=seed + 10_000 * b).fit(ds)
+            iles.append(evaluate(model.mdp_, model.weights_)["ile"])
+            weights.append(model.weights_)
+        w = np.array(weights)  # features: good/bad on conveyor, good/bad in bin, claim, pick
+        out[f"{noise:.2f}"] = {"batches_policy_not_expert": int(sum(i > TIE for i in iles)),
+                               "max_ile": round(float(max(iles)), 3),
+                               "min_margin_good": round(float((w[:, 0] - w[:, 2]).min()), 3),
+                               "min_margin_bad": round(float((w[:, 3] - w[:, 1]).min()), 3)}
+        print(f"sorting MAP-BIRL, noise {noise:.2f}: {out[f'{noise:.2f}']}", file=sys.stderr, flush=True)
+    return out
+
+
+def with_hidden_tail(ds, m: int):
+    """The dataset with m occluded steps (state and action unknown) after every trajectory."""
+    from hrcdata.datasets.trajectories import TrajectoryDataset
+    tail = np.full(m, -1, dtype=np.int64)
+    episodes = [{key: np.concatenate([getattr(t, key), tail]) for key in ("obs_state", "obs_action", "gt_state", "gt_action")}
+                for t in ds.trajectories()]
+    return TrajectoryDataset.from_arrays(ds.meta, episodes, agent="expert", observation_model=ds.observation_model)
+
+
+def hdem_horizon_ablation(batches: int, seed: int) -> dict:
+    """Forest, 30 % noise, 30 % occlusion: mean learned weights of HiddenDataEM with m
+    hidden steps appended, against MMAP-BIRL's (whose stationary model does not change)."""
+    from hrcdata.irl.learners import make_learner
+    dom = get_domain("forest")
+    n, length = experiments.SIZES["forest"]
+    datasets = [synthesize_dataset(dom, n, length, occlusion=0.3, noise=NOISE, seed=seed + 10_000 * b)
+                for b in range(batches)]
+    out = {"mmap-birl": np.round(np.mean([make_learner("mmap-birl", seed=seed + 10_000 * b).fit(ds).weights_
+                                          for b, ds in enumerate(datasets)], axis=0), 2).tolist()}
+    for m in APPENDED:
+        out[f"hidden-data-em+{m}"] = np.round(np.mean(
+            [make_learner("hidden-data-em", seed=seed + 10_000 * b).fit(with_hidden_tail(ds, m), dom.mdp).weights_
+             for b, ds in enumerate(datasets)], axis=0), 2).tolist()
+    print(f"forest HiddenDataEM with m hidden steps appended (mean weights): {out}", file=sys.stderr, flush=True)
     return out
 
 
@@ -180,6 +241,11 @@ def main(argv=None) -> int:
         result["settings"][name] = {"true_weights": dom.mdp.true_weights.tolist(), "sum_abs_v_star": round(v_scale, 3),
                                     "occlusion": table}
         if domain_name == "forest":
+            from hrcdata.irl.domains.forest import GOAL
+            n, length = exp.sizes
+            shares = [np.mean(np.concatenate([t.gt_state for t in synthesize_dataset(
+                dom, n, length, seed=args.seed + 10_000 * b).trajectories()]) == GOAL) for b in range(args.batches)]
+            result["settings"][name]["expert_share_at_goal"] = round(float(np.mean(shares)), 3)
             penalties = np.array(table["0.3"]["mmap-birl"]["weights"][:-1])
             sweep = goal_weight_sweep(dom.mdp, penalties)
             result["settings"][name]["goal_weight_sweep"] = {"penalties": penalties.tolist(), "ile": sweep}
@@ -187,6 +253,8 @@ def main(argv=None) -> int:
     if "sorting" in args.settings.split(","):
         result["sorting_observed_decisions"] = observed_decision_agreement(args.batches, args.seed)
         print(f"sorting, observed decisions: {result['sorting_observed_decisions']}", file=sys.stderr)
+    result["sorting_map_birl_noise_sweep"] = map_birl_noise_sweep(args.batches, args.seed)
+    result["forest_hdem_hidden_tail"] = hdem_horizon_ablation(args.batches, args.seed)
     if not args.no_boltzmann:
         result["forest_boltzmann_expert"] = boltzmann_expert_forest(args.batches, args.seed)
     print(json.dumps(result, sort_keys=True))

@@ -16,7 +16,7 @@
   the north-east quadrant x, y ≥ 2, states 10, 11, 14, 15 (the army sector, the tunnel
   entrance and the safe sector: the goal is safe because it is covered). The seed's
   code comments out ``forest_cover = [3, 4, 11]``, but an expert spends only ~5 % of
-  its steps there (71 % at the goal), so that set cannot realise 10–40 % occlusion;
+  its steps there (about 69 % at the goal), so that set cannot realise 10–40 % occlusion;
   pass ``cover_states=(3, 4, 11)`` to ``synthesize_dataset`` to use it anyway.
 """
 
