@@ -19,8 +19,8 @@ Per (setting, occlusion, learner), over the batches:
 
 Forest, the goal-weight sweep: the ILE of the rewards [w_river, w_army, g] with the
 river and army weights fixed at MMAP-BIRL's mean (30 % occlusion) and g from 2.5 to 4.0,
-which locates the goal weight below which the near-tied states flip back to the
-expert's action.
+which locates, at those penalties, the goal weight below which the near-tied states
+flip back to the expert's action (per batch the penalties move it).
 
 Sorting, data level: at every decision state where the sorter holds an inspected onion,
 the share of the steps OBSERVED there whose action is optimal in the observed state.
@@ -28,12 +28,12 @@ That is the evidence MAP-BIRL takes as true; with symmetric noise p it is 1 − 
 expectation at every such state, so below p = 0.5 the majority of what MAP-BIRL sees
 is still the expert's decision.
 
-Forest with a Boltzmann demonstrator (``--no-boltzmann`` skips it): the expert samples
+Forest with a Boltzmann demonstrator (with setting ``forest``; ``--no-boltzmann`` skips it): the expert samples
 softmax(β·Q_soft) of the true weights at the learners' β = 0.3, the model BIRL assumes,
 and the ILE compares each learner's own Boltzmann policy with that expert policy (0 at
 the true weights, so it no longer favours large weights).
 
-Two ablations test the mechanisms named in BENCHMARKS.md:
+Two ablations test the mechanisms named in BENCHMARKS.md (each with its domain's setting):
 - sorting, MAP-BIRL at noise 0.3–0.48 (20 % occlusion): in how many batches its
   reward's optimal policy leaves the expert's, and the smallest margin by which the
   right placement's weight beats the wrong one's;
@@ -101,9 +101,11 @@ def boltzmann_expert_forest(batches: int, seed: int, beta: float = 0.3) -> dict:
             for ds in [synthesize_dataset(dom, n, length, occlusion=occ, noise=NOISE, seed=seed + 10_000 * b,
                                           expert_beta=beta)]])
         m_le_h, h_lt_p = ile[:, 0] <= ile[:, 1] + TIE, ile[:, 1] < ile[:, 2] - TIE
-        out[f"{occ:.1f}"] = {"batches_mmap_le_hdem": int(m_le_h.sum()), "batches_hdem_lt_map": int(h_lt_p.sum()),"ile": dict(zip(experiments.METHODS, np.round(ile.mean(axis=0), 2).tolist())),
-                             "ile_std": dict(zip(experiments.METHODS, np.round(ile.std(axis=0, ddof=1), 2).tolist())),
-                             "batches_ordering": int((m_le_h & h_lt_p).sum())}
+        out[f"{occ:.1f}"] = {
+            "ile": dict(zip(experiments.METHODS, np.round(ile.mean(axis=0), 2).tolist())),
+            "ile_std": dict(zip(experiments.METHODS, np.round(ile.std(axis=0, ddof=1), 2).tolist())),
+            "batches_mmap_le_hdem": int(m_le_h.sum()), "batches_hdem_lt_map": int(h_lt_p.sum()),
+            "batches_ordering": int((m_le_h & h_lt_p).sum())}
         print(f"forest, Boltzmann expert, occlusion {occ:.1f}: {out[f'{occ:.1f}']}", file=sys.stderr, flush=True)
     return out
 
@@ -250,13 +252,15 @@ def main(argv=None) -> int:
             sweep = goal_weight_sweep(dom.mdp, penalties)
             result["settings"][name]["goal_weight_sweep"] = {"penalties": penalties.tolist(), "ile": sweep}
             print(f"{name:12s} goal-weight sweep at penalties {penalties.tolist()}: {sweep}", file=sys.stderr)
-    if "sorting" in args.settings.split(","):
+    settings = args.settings.split(",")
+    if "sorting" in settings:
         result["sorting_observed_decisions"] = observed_decision_agreement(args.batches, args.seed)
         print(f"sorting, observed decisions: {result['sorting_observed_decisions']}", file=sys.stderr)
-    result["sorting_map_birl_noise_sweep"] = map_birl_noise_sweep(args.batches, args.seed)
-    result["forest_hdem_hidden_tail"] = hdem_horizon_ablation(args.batches, args.seed)
-    if not args.no_boltzmann:
-        result["forest_boltzmann_expert"] = boltzmann_expert_forest(args.batches, args.seed)
+        result["sorting_map_birl_noise_sweep"] = map_birl_noise_sweep(args.batches, args.seed)
+    if "forest" in settings:
+        result["forest_hdem_hidden_tail"] = hdem_horizon_ablation(args.batches, args.seed)
+        if not args.no_boltzmann:
+            result["forest_boltzmann_expert"] = boltzmann_expert_forest(args.batches, args.seed)
     print(json.dumps(result, sort_keys=True))
     return 0
 
