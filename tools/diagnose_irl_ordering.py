@@ -53,10 +53,12 @@ from collections import defaultdict
 
 import numpy as np
 
+from hrcdata.datasets.trajectories import TrajectoryDataset
 from hrcdata.irl import experiments, planning
-from hrcdata.irl.demos import synthesize_dataset
-from hrcdata.irl.domains import get_domain
-from hrcdata.irl.metrics import optimal_policy
+from hrcdata.irl.demos import expert_policy, synthesize_dataset
+from hrcdata.irl.domains import forest, get_domain, sorting
+from hrcdata.irl.learners import make_learner
+from hrcdata.irl.metrics import evaluate, optimal_policy
 
 SETTINGS = {"forest": ("forest", None), "forest-text": ("forest", (-0.5, -1.0, 0.1)), "sorting": ("sorting", None)}
 NOISE = 0.3
@@ -78,15 +80,12 @@ GOAL_SWEEP = (2.5, 2.75, 3.0, 3.25, 3.5, 3.75, 4.0)
 
 def goal_weight_sweep(mdp, penalties: np.ndarray) -> list[list[float]]:
     """[[g, ILE of [penalties..., g]], ...]: forest's last feature is the goal."""
-    from hrcdata.irl.metrics import evaluate
     return [[g, round(evaluate(mdp, np.append(penalties, g))["ile"], 4)] for g in GOAL_SWEEP]
 
 
 def boltzmann_expert_forest(batches: int, seed: int, beta: float = 0.3) -> dict:
     """Forest, 30 % noise, random occlusion, demonstrator softmax(β·Q_soft(θ_true)):
     Σ_s |V^πE − V^πL| with πL each learner's Boltzmann policy, over paired batches."""
-    from hrcdata.irl.demos import expert_policy
-    from hrcdata.irl.learners import make_learner
     dom = get_domain("forest")
     mdp = dom.mdp
     reward = mdp.reward(mdp.true_weights)
@@ -116,8 +115,6 @@ APPENDED = (0, 1, 5, 20)
 
 def map_birl_noise_sweep(batches: int, seed: int) -> dict:
     """Sorting, MAP-BIRL, 20 % occlusion: policy flips and weight margins per noise level."""
-    from hrcdata.irl.learners import make_learner
-    from hrcdata.irl.metrics import evaluate
     n, length = experiments.SIZES["sorting"]
     out = {}
     for noise in MAP_NOISES:
@@ -138,7 +135,6 @@ def map_birl_noise_sweep(batches: int, seed: int) -> dict:
 
 def with_hidden_tail(ds, m: int):
     """The dataset with m occluded steps (state and action unknown) after every trajectory."""
-    from hrcdata.datasets.trajectories import TrajectoryDataset
     tail = np.full(m, -1, dtype=np.int64)
     episodes = [{key: np.concatenate([getattr(t, key), tail]) for key in ("obs_state", "obs_action", "gt_state", "gt_action")}
                 for t in ds.trajectories()]
@@ -148,7 +144,6 @@ def with_hidden_tail(ds, m: int):
 def hdem_horizon_ablation(batches: int, seed: int) -> dict:
     """Forest, 30 % noise, 30 % occlusion: mean learned weights of HiddenDataEM with m
     hidden steps appended, against MMAP-BIRL's (whose stationary model does not change)."""
-    from hrcdata.irl.learners import make_learner
     dom = get_domain("forest")
     n, length = experiments.SIZES["forest"]
     datasets = [synthesize_dataset(dom, n, length, occlusion=0.3, noise=NOISE, seed=seed + 10_000 * b)
@@ -166,7 +161,6 @@ def hdem_horizon_ablation(batches: int, seed: int) -> dict:
 def observed_decision_agreement(batches: int, seed: int) -> dict:
     """Sorting: share of observed steps at held, inspected decision states whose action is
     optimal in the OBSERVED state, per observed state, pooled over the batches (no occlusion)."""
-    from hrcdata.irl.domains import sorting
     dom = get_domain("sorting")
     q_true = planning.optimal_q(dom.mdp, dom.mdp.true_weights)
     optimal = q_true >= q_true.max(axis=1, keepdims=True) - TIE
@@ -243,10 +237,9 @@ def main(argv=None) -> int:
         result["settings"][name] = {"true_weights": dom.mdp.true_weights.tolist(), "sum_abs_v_star": round(v_scale, 3),
                                     "occlusion": table}
         if domain_name == "forest":
-            from hrcdata.irl.domains.forest import GOAL
             n, length = exp.sizes
             shares = [np.mean(np.concatenate([t.gt_state for t in synthesize_dataset(
-                dom, n, length, seed=args.seed + 10_000 * b).trajectories()]) == GOAL) for b in range(args.batches)]
+                dom, n, length, seed=args.seed + 10_000 * b).trajectories()]) == forest.GOAL) for b in range(args.batches)]
             result["settings"][name]["expert_share_at_goal"] = round(float(np.mean(shares)), 3)
             penalties = np.array(table["0.3"]["mmap-birl"]["weights"][:-1])
             sweep = goal_weight_sweep(dom.mdp, penalties)
