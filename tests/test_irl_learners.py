@@ -27,7 +27,7 @@ def test_domains_are_documented_shapes_and_stochastic():
     O = forest.observation_model(0.3)
     assert O[15 * 4 + 1, 14 * 4 + 1] == pytest.approx(0.3) and O[3 * 4 + 2, 3 * 4 + 2] == 1.0
     # Sorting: the flat index is onion + 4·(eef + 4·pred), and pick from the start state.
-    from hrcdata.irl.domains import sorting as srt
+    from hrcdata.irl.domains import sorting_single as srt
     assert sorting.mdp.state_names[srt.START] == "(onion=OnConveyor, eef=AtHome, pred=Unknown)"
     assert sorting.mdp.T[srt.START, srt.PICK, srt.index(srt.PICKED, srt.AT_HOME, srt.UNKNOWN)] == pytest.approx(0.95)
     Os = sorting.observation_model(0.3)
@@ -69,7 +69,8 @@ def test_occlusion_modes_round_half_up_and_are_paired():
             np.testing.assert_array_equal(t0.obs_state[seen], t.obs_state[seen])
             assert np.all(t.occluded[t0.occluded])
     # Cover: only steps whose true state is under cover are hidden, as many as asked if possible.
-    from hrcdata.irl.domains import forest, sorting
+    from hrcdata.irl.domains import forest
+    from hrcdata.irl.domains import sorting_single as sorting
     for name, cover, n, length in (("forest", forest.COVER, 6, 15), ("sorting", sorting.COVER, 2, 135)):
         ds = synthesize_dataset(name, n, length, occlusion=0.3, noise=0.0, seed=2, occlusion_mode="cover")
         for t in ds.trajectories():

@@ -9,7 +9,7 @@ import os
 import numpy as np
 import pytest
 
-from hrcdata import sorting as S
+from hrcdata.tasks import sorting as S
 from hrcdata.sim.camera import DepthSensorModel
 from scipy.spatial.transform import Rotation
 

@@ -1,4 +1,4 @@
-"""hrcdata.sorting: the Dec-MDP's local state index, interaction rule and scripted expert."""
+"""hrcdata.tasks.sorting: the Dec-MDP's local state index, interaction rule and scripted expert."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import itertools
 
 import pytest
 
-from hrcdata import sorting as S
-from hrcdata.sorting import Action, Eef, LocalState, Onion, Prediction
+from hrcdata.tasks import sorting as S
+from hrcdata.tasks.sorting import Action, Eef, LocalState, Onion, Prediction
 
 
 def test_sizes_and_names():
@@ -135,3 +135,23 @@ def test_expert_rollout_sorts_one_onion_each_way():
             if state.onion == Onion.Unknown:
                 break
         assert state == final, actions
+
+
+def test_transition_probabilities_follow_the_public_code_and_next_states():
+    for s in range(S.N_LOCAL_STATES):
+        state = S.decode_state(s)
+        for a in range(S.N_ACTIONS):
+            if not S.is_valid_action(state, a):
+                with pytest.raises(ValueError):
+                    S.transition(state, a)
+                continue
+            outcomes = S.transition(state, a)
+            assert tuple(nxt for nxt, _ in outcomes) == S.next_states(state, a)
+            assert sum(p for _, p in outcomes) == pytest.approx(1.0)
+    detect = dict(S.transition(LocalState(Onion.Unknown, Eef.AtHome, Prediction.Unknown), Action.Detect))
+    assert detect[LocalState(Onion.OnConveyor, Eef.AtHome, Prediction.Bad)] == pytest.approx(0.4)
+    good_home = LocalState(Onion.AtHome, Eef.AtHome, Prediction.Good)
+    bad_home = LocalState(Onion.AtHome, Eef.AtHome, Prediction.Bad)
+    front_bad = LocalState(Onion.InFront, Eef.InFront, Prediction.Bad)
+    assert dict(S.transition(good_home, Action.Inspect))[front_bad] == pytest.approx(0.3)
+    assert dict(S.transition(bad_home, Action.Inspect))[front_bad] == pytest.approx(0.9)

@@ -56,7 +56,8 @@ import numpy as np
 from hrcdata.datasets.trajectories import TrajectoryDataset
 from hrcdata.irl import experiments, planning
 from hrcdata.irl.demos import expert_policy, synthesize_dataset
-from hrcdata.irl.domains import forest, get_domain, sorting
+from hrcdata.irl.domains import forest, get_domain
+from hrcdata.irl.domains import sorting_single as sorting
 from hrcdata.irl.learners import make_learner
 from hrcdata.irl.metrics import evaluate, optimal_policy
 

@@ -8,7 +8,7 @@
 
 from hrcdata.recording.episodes import BatchResult, EpisodeResult, SortingCellFactory, episode_seeds, record_episodes
 from hrcdata.recording.reader import GroundTruth, JointStates, Recording, TimedTransforms, iter_synced_frames
-from hrcdata.recording.topics import CameraTopics
+from hrcdata.frames import CameraTopics
 from hrcdata.recording.writer import EpisodeWriter, RecordingStats, write_episode
 
 __all__ = [

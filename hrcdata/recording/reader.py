@@ -36,7 +36,7 @@ from mcap_ros2.decoder import DecoderFactory
 from hrcdata.errors import BadInputError
 from hrcdata.geometry import CameraIntrinsics, transform_from_pose
 from hrcdata.recording import msgdefs, topics
-from hrcdata.recording.topics import CameraTopics
+from hrcdata.frames import GROUNDTRUTH_PREFIX, JOINT_STATES, TF, TF_STATIC, CameraTopics, groundtruth_topic
 from hrcdata.types import CameraFrame, SyncedFrames, Transform
 
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -497,7 +497,7 @@ class Recording:
 
     def transforms(self, static: bool = False) -> Iterator[TimedTransforms]:
         """/tf messages (or /tf_static with static=True), in log-time order."""
-        topic = topics.TF_STATIC if static else topics.TF
+        topic = TF_STATIC if static else TF
         for _, log_time, msg in self._decoded(self._topics_present([topic])):
             tfs = _transforms(msg)
             yield TimedTransforms(stamp_ns(msg.transforms[0].header) if msg.transforms else log_time, tfs)
@@ -510,21 +510,21 @@ class Recording:
                 by_child[tf.child] = tf
         return tuple(by_child.values())
 
-    def joint_states(self, topic: str = topics.JOINT_STATES) -> Iterator[JointStates]:
+    def joint_states(self, topic: str = JOINT_STATES) -> Iterator[JointStates]:
         for _, _, msg in self._decoded(self._topics_present([topic])):
             yield JointStates(
                 stamp_ns(msg.header), tuple(msg.name), tuple(msg.position), tuple(msg.velocity), tuple(msg.effort)
             )
 
     def groundtruth_keys(self) -> tuple[str, ...]:
-        prefix = topics.GROUNDTRUTH_PREFIX
+        prefix = GROUNDTRUTH_PREFIX
         return tuple(sorted(t[len(prefix):] for t in self.topic_types() if t.startswith(prefix)))
 
     def groundtruth(self, keys: Iterable[str] | None = None) -> Iterator[GroundTruth]:
         """/groundtruth/<key> messages (JSON parsed), in log-time order."""
         keys = self.groundtruth_keys() if keys is None else tuple(keys)
-        wanted = self._topics_present(topics.groundtruth_topic(k) for k in keys)
-        prefix_len = len(topics.GROUNDTRUTH_PREFIX)
+        wanted = self._topics_present(groundtruth_topic(k) for k in keys)
+        prefix_len = len(GROUNDTRUTH_PREFIX)
         for topic, log_time, msg in self._decoded(wanted):
             try:
                 data = json.loads(msg.data)

@@ -1,59 +1,15 @@
-"""Topic and frame names of hrcdata recordings (DESIGN.md, "Recordings").
+"""Topic layouts the reader discovers cameras by.
 
-The writer publishes under these names and the reader looks for them first; the
-reader also knows the RealSense and Azure Kinect drivers' layouts (CAMERA_LAYOUTS),
-so real bags open without options.
+hrcdata's own names (`hrcdata.frames`) come first; the reader also knows the
+RealSense and Azure Kinect drivers' layouts (CAMERA_LAYOUTS), so real bags open
+without options.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-TF_STATIC = "/tf_static"
-TF = "/tf"
-JOINT_STATES = "/joint_states"
-GROUNDTRUTH_PREFIX = "/groundtruth/"
-
-
-@dataclass(frozen=True)
-class CameraTopics:
-    """The three topics of one RGB-D camera whose depth is registered to colour."""
-
-    camera: str
-    color: str
-    depth: str
-    camera_info: str
-
-    def __post_init__(self):
-        if not self.camera:
-            raise ValueError("camera name must not be empty")
-        topics = (self.color, self.depth, self.camera_info)
-        if len(set(topics)) != 3 or not all(topics):
-            raise ValueError(f"{self.camera}: colour, depth and camera_info topics must be three distinct names")
-
-    @property
-    def topics(self) -> tuple[str, str, str]:
-        return (self.color, self.depth, self.camera_info)
-
-
-def hrcdata_camera_topics(camera: str) -> CameraTopics:
-    """Topics the recorder writes for `camera` (depth registered to colour)."""
-    return CameraTopics(
-        camera=camera,
-        color=f"/{camera}/color/image_raw",
-        depth=f"/{camera}/depth/image_raw",
-        camera_info=f"/{camera}/color/camera_info",
-    )
-
-
-def optical_frame(camera: str) -> str:
-    """frame_id of the colour images, the registered depth and the camera_info."""
-    return f"{camera}_color_optical_frame"
-
-
-def groundtruth_topic(key: str) -> str:
-    return GROUNDTRUTH_PREFIX + key
-
+from hrcdata.frames import CameraTopics  # noqa: F401  (part of this module's API)
 
 COLOR_SUFFIX = "/color/image_raw"
 CAMERA_INFO_SUFFIX = "/color/camera_info"

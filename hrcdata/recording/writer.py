@@ -26,7 +26,8 @@ from mcap_ros2.writer import Writer as Ros2Writer
 
 from hrcdata.fileio import commit_partial, open_partial
 from hrcdata.geometry import CameraIntrinsics, matrix_to_quat
-from hrcdata.recording import msgdefs, topics
+from hrcdata import frames
+from hrcdata.recording import msgdefs
 from hrcdata.types import SimTick, Transform
 
 COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
@@ -218,7 +219,7 @@ class EpisodeWriter:
         # Once, at the first tick's stamp (or 0 for an episode without ticks).
         if not self._static_written and self._static_transforms:
             self._static_written = True
-            self._publish(topics.TF_STATIC, msgdefs.TF_MESSAGE, tf_message(stamp_ns, self._static_transforms), stamp_ns, latched=True)
+            self._publish(frames.TF_STATIC, msgdefs.TF_MESSAGE, tf_message(stamp_ns, self._static_transforms), stamp_ns, latched=True)
 
     def write_tick(self, tick: SimTick) -> None:
         """Publish everything one tick holds, in a fixed order, at the tick's stamp."""
@@ -230,17 +231,17 @@ class EpisodeWriter:
         self._last_stamp_ns = stamp
         self._publish_static(stamp)
         for name, cam in tick.cameras.items():
-            cam_topics = topics.hrcdata_camera_topics(name)
-            frame_id = topics.optical_frame(name)
+            cam_topics = frames.hrcdata_camera_topics(name)
+            frame_id = frames.optical_frame(name)
             self._publish(cam_topics.camera_info, msgdefs.CAMERA_INFO, camera_info_message(stamp, frame_id, cam.intrinsics), stamp)
             self._publish_image(cam_topics.color, image_message(stamp, frame_id, cam.color, "rgb8"), stamp)
             self._publish_image(cam_topics.depth, image_message(stamp, frame_id, cam.depth_mm, "16UC1"), stamp)
         if tick.tf:
-            self._publish(topics.TF, msgdefs.TF_MESSAGE, tf_message(stamp, tick.tf), stamp)
+            self._publish(frames.TF, msgdefs.TF_MESSAGE, tf_message(stamp, tick.tf), stamp)
         if tick.joint_names:
-            self._publish(topics.JOINT_STATES, msgdefs.JOINT_STATE, joint_state_message(tick), stamp)
+            self._publish(frames.JOINT_STATES, msgdefs.JOINT_STATE, joint_state_message(tick), stamp)
         for key in sorted(tick.groundtruth):
-            self._publish(topics.groundtruth_topic(key), msgdefs.STRING, {"data": groundtruth_json(tick.groundtruth[key])}, stamp)
+            self._publish(frames.groundtruth_topic(key), msgdefs.STRING, {"data": groundtruth_json(tick.groundtruth[key])}, stamp)
         self.stats.ticks += 1
 
     def _publish_image(self, topic: str, message: dict, stamp_ns: int) -> None:

@@ -69,13 +69,13 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from hrcdata.geometry import invert_transform, quat_to_matrix
-from hrcdata.recording.topics import optical_frame  # the frame_id the recorder gives the images
+from hrcdata.frames import optical_frame  # the frame_id the recorder gives the images
 from hrcdata.sim.bullet import connect_direct, pybullet
 from hrcdata.sim.agents import HumanProxy, PandaArm, smoothstep
 from hrcdata.sim.camera import (CameraModel, CameraSpec, DepthDegrader, DepthSensorModel, LightingSchedule,
                                 make_camera_model)
 from hrcdata.sim.onions import OnionShape, create_onion_body, make_onion_shape
-from hrcdata.sorting import (ACTIONS, Action, Eef, LocalState, Onion, Prediction, contends_for_belt,
+from hrcdata.tasks.sorting import (ACTIONS, Action, Eef, LocalState, Onion, Prediction, contends_for_belt,
                              expert_policy)
 from hrcdata.types import RenderedCamera, SimTick, Transform
 

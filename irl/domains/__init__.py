@@ -1,14 +1,19 @@
 """Registered tabular domains: a name -> a `Domain` (MDP, state factors, observation model).
 
-=========  ======  =======  ==========================================================
-name       states  actions  what
-=========  ======  =======  ==========================================================
-forest     16      4        4×4 Forest world of the seed's chapter 5.4.1 (`forest.py`)
-sorting    48      5        single-agent onion sorting, chapter 5.4.2 (`sorting.py`)
-custom     any     any      a user `.npz` MDP (DESIGN.md "Custom tabular MDPs"; `custom.py`)
-=========  ======  =======  ==========================================================
+==============  ======  =======  =====================================================
+name            states  actions  what
+==============  ======  =======  =====================================================
+forest          16      4        4×4 Forest world of the thesis's chapter 5.4.1 (`forest.py`)
+sorting-single  48      5        single-agent onion sorting, chapter 5.4.2
+                                 (`sorting_single.py`; alias ``sorting``)
+sorting-team    96      6        one agent's local view of the cell's team Dec-MDP,
+                                 chapter 6.2.2 (`sorting_team.py`, `hrcdata.tasks.sorting`)
+custom          any     any      a user `.npz` MDP (DESIGN.md "Custom tabular MDPs"; `custom.py`)
+==============  ======  =======  =====================================================
 
 Each module documents its state indexing, action names, features and true weights.
+`DOMAINS` is the one registry (CLI choices and error messages are read from it);
+`ALIASES` keeps older names working for datasets written under them.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ class Domain:
     """A tabular domain: its MDP, how its flat states decompose, and its observer noise.
 
     ``observation_model(noise)`` gives the [S·A, S·A] model (row true (s, a), column
-    observed (s, a)) at a noise level in [0, 1]; ``default_noise`` is the seed's level;
+    observed (s, a)) at a noise level in [0, 1]; ``default_noise`` is the thesis's level;
     ``cover_states`` are the states in which the expert can be hidden by state-dependent
     occlusion (``demos``, occlusion mode ``cover``; empty where the domain defines none)."""
 
@@ -39,6 +44,20 @@ class Domain:
     default_noise: float
     mdp_path: str | None = None
     cover_states: tuple[int, ...] = ()
+    # Multi-agent domains (sorting-team): the dataset's agents, whose view ``mdp`` is,
+    # and how to make another agent's view (``for_agent``).
+    agents: tuple[str, ...] = ("expert",)
+    agent: str = "expert"
+    make_for_agent: Callable[[str], "Domain"] | None = None
+
+    def for_agent(self, agent: str | None) -> "Domain":
+        """The domain as ``agent`` sees it (its MDP and true weights); single-agent
+        domains have one view, whatever the dataset calls its agent."""
+        if agent is None or agent == self.agent or self.make_for_agent is None:
+            return self
+        if agent not in self.agents:
+            raise BadInputError(f"domain {self.name!r} has agents {', '.join(self.agents)}, not {agent!r}")
+        return self.make_for_agent(agent)
 
     def with_true_weights(self, weights) -> "Domain":
         """The same domain with another demonstrator reward (a sensitivity study); the
@@ -56,7 +75,7 @@ class Domain:
         return replace(self, mdp=replace(self.mdp, true_weights=w))
 
     def dataset_meta(self, provenance: dict | None = None) -> DatasetMeta:
-        return DatasetMeta(domain=self.name, agents=("expert",), state_factors=self.state_factors,
+        return DatasetMeta(domain=self.name, agents=self.agents, state_factors=self.state_factors,
                            action_names=self.mdp.action_names, provenance=dict(provenance or {}),
                            mdp_path=self.mdp_path)
 
@@ -82,21 +101,40 @@ def state_noise_model(n_states: int, n_actions: int, confusions: dict[int, dict[
     return np.clip(O, 0.0, 1.0)
 
 
-DOMAIN_NAMES = ("forest", "sorting", "custom")
+@dataclass(frozen=True)
+class DomainEntry:
+    """A registered domain: its module (with a ``make()``) and a one-line summary."""
+
+    module: str
+    summary: str
+
+
+DOMAINS: dict[str, DomainEntry] = {
+    "forest": DomainEntry("hrcdata.irl.domains.forest", "4x4 Forest world (thesis 5.4.1)"),
+    "sorting-single": DomainEntry("hrcdata.irl.domains.sorting_single", "single-agent onion sorting (thesis 5.4.2)"),
+    "sorting-team": DomainEntry("hrcdata.irl.domains.sorting_team",
+                                "one agent's local view of the sorting cell's team Dec-MDP (thesis 6.2.2)"),
+    "custom": DomainEntry("hrcdata.irl.domains.custom", "your own MDP from an .npz (--mdp FILE.npz)"),
+}
+ALIASES = {"sorting": "sorting-single"}
+DOMAIN_NAMES = (*DOMAINS, *ALIASES)
+
+
+def canonical_name(name: str) -> str:
+    """The registered name behind ``name`` (an alias resolves to its domain)."""
+    return ALIASES.get(name, name)
 
 
 def get_domain(name: str, mdp_path: str | None = None) -> Domain:
     """The registered domain ``name``; ``custom`` (or any name with ``mdp_path``) loads an .npz."""
+    import importlib
+
     if mdp_path is not None or name == "custom":
         if mdp_path is None:
             raise BadInputError("domain 'custom' needs an MDP file: pass --mdp FILE.npz")
-        from hrcdata.irl.domains import custom
-        return custom.make(mdp_path)
-    if name == "forest":
-        from hrcdata.irl.domains import forest
-        return forest.make()
-    if name == "sorting":
-        from hrcdata.irl.domains import sorting
-        return sorting.make()
-    raise BadInputError(f"unknown domain {name!r}; registered: {', '.join(DOMAIN_NAMES)} "
-                        f"(or pass --mdp FILE.npz for your own MDP)")
+        return importlib.import_module(DOMAINS["custom"].module).make(mdp_path)
+    entry = DOMAINS.get(canonical_name(name))
+    if entry is None:
+        raise BadInputError(f"unknown domain {name!r}; registered: {', '.join(DOMAIN_NAMES)} "
+                            f"(or pass --mdp FILE.npz for your own MDP)")
+    return importlib.import_module(entry.module).make()

@@ -1,6 +1,6 @@
-"""The collaborative onion-sorting Dec-MDP: local states, actions and the expert.
+"""The collaborative onion-sorting Dec-MDP: local states, actions, dynamics and the expert.
 
-Each agent (robot, human) has a factored local state of four variables (seed,
+Each agent (robot, human) has a factored local state of four variables (thesis,
 chapter 6.2.2):
 
     onion        {Unknown, OnConveyor, InFront, AtHome}   where the onion in focus is
@@ -11,7 +11,7 @@ chapter 6.2.2):
                                                            the public code, see there)
 
 4 * 4 * 3 * 2 = 96 local states, and six actions {Noop, Detect, Pick, Inspect,
-PlaceOnConveyor, PlaceInBin}. Value and action orders are those of the dissertation's
+PlaceOnConveyor, PlaceInBin}. Value and action orders are those of the thesis's
 public Dec-MDP code (prasuchit/ma-gym, DecHuRoSorting), so indices are comparable.
 
 Flat index (mixed radix, first factor fastest):
@@ -21,13 +21,52 @@ Flat index (mixed radix, first factor fastest):
 so onion = index % 4, eef = (index // 4) % 4, prediction = (index // 16) % 3,
 interaction = index // 48. The dataset layer's (s, a) index is s * 6 + a.
 
-Pure Python + numpy: used by the simulator, the labelers and the Dec-MDP learners.
+Dynamics (`transition`): Noop keeps the state; Detect finds an onion on the belt and
+sees a blemish with probability DETECT_BAD (0.4, else Good); Pick brings it home;
+Inspect shows it in front, where a Bad onion stays Bad with INSPECT_BAD_STAYS_BAD
+(0.9) and a Good one turns out Bad with INSPECT_GOOD_TURNS_BAD (0.3), as in the
+public code; PlaceOnConveyor and PlaceInBin leave the hand at the belt / the bin with
+nothing in focus. The interaction factor of a next state is set from both agents'
+next states (`with_interaction`).
+
+Pure Python: used by the simulator, the labelers and the Dec-MDP learners.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum
+
+__all__ = [
+    "ONION_LOCATIONS",
+    "EEF_LOCATIONS",
+    "PREDICTIONS",
+    "INTERACTIONS",
+    "ACTIONS",
+    "AGENTS",
+    "STATE_FACTORS",
+    "N_LOCAL_STATES",
+    "N_ACTIONS",
+    "Onion",
+    "Eef",
+    "Prediction",
+    "Action",
+    "LocalState",
+    "encode_state",
+    "decode_state",
+    "action_index",
+    "contends_for_belt",
+    "is_interaction",
+    "with_interaction",
+    "is_valid_action",
+    "next_states",
+    "DETECT_BAD",
+    "INSPECT_BAD_STAYS_BAD",
+    "INSPECT_GOOD_TURNS_BAD",
+    "transition",
+    "expert_policy",
+    "expert_policy_table",
+]
 
 ONION_LOCATIONS: tuple[str, ...] = ("Unknown", "OnConveyor", "InFront", "AtHome")
 EEF_LOCATIONS: tuple[str, ...] = ("InBin", "OnConveyor", "InFront", "AtHome")
@@ -225,6 +264,27 @@ def next_states(state: LocalState, action: int) -> tuple[LocalState, ...]:
     return (LocalState(Onion.Unknown, Eef.InBin, Prediction.Unknown),)
 
 
+# Outcome probabilities of the stochastic actions (the public Dec-MDP code's values).
+DETECT_BAD = 0.4              # Detect: the onion found looks blemished
+INSPECT_BAD_STAYS_BAD = 0.9   # Inspect of an onion predicted Bad: still Bad
+INSPECT_GOOD_TURNS_BAD = 0.3  # Inspect of an onion predicted Good: a blemish shows
+
+
+def transition(state: LocalState, action: int) -> tuple[tuple[LocalState, float], ...]:
+    """(next local state, probability) pairs of a valid action, interaction 0 (set it
+    with `with_interaction` once both agents' next states are known). The states are
+    those of `next_states`. Raises ValueError for an invalid action."""
+    outcomes = next_states(state, action)
+    if len(outcomes) == 1:
+        return ((outcomes[0], 1.0),)
+    bad, good = outcomes  # Detect and Inspect list (Bad, Good)
+    if Action(action) == Action.Detect:
+        p_bad = DETECT_BAD
+    else:
+        p_bad = INSPECT_BAD_STAYS_BAD if state.prediction == Prediction.Bad else INSPECT_GOOD_TURNS_BAD
+    return ((bad, p_bad), (good, 1.0 - p_bad))
+
+
 def expert_policy(state: LocalState, agent: str) -> int:
     """The scripted expert's action index for `agent` ("robot" or "human") in `state`.
 
@@ -233,7 +293,7 @@ def expert_policy(state: LocalState, agent: str) -> int:
     others; after inspection put Good onions back on the belt and Bad ones in the bin.
     The human has priority at the belt: in an interaction state (both contend for the
     belt, `is_interaction`) the robot waits (Noop) while the human acts, as in the
-    dissertation's expert.
+    thesis's expert.
     """
     if agent not in AGENTS:
         raise ValueError(f"agent must be one of {AGENTS}, got {agent!r}")

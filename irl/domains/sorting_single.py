@@ -1,25 +1,28 @@
-"""Single-agent onion sorting (seed, chapter 5.4.2): a human sorts onions off a conveyor.
+"""Single-agent onion sorting (thesis, chapter 5.4.2), domain ``sorting-single`` (alias
+``sorting``): a human sorts onions off a conveyor. Not the team Dec-MDP of the cell
+(``sorting-team``, ``hrcdata.tasks.sorting``): other states, actions and value order.
+
 
 - States: 48 = onion × eef × pred, flat index ``onion + 4·(eef + 4·pred)``:
   onion ∈ {OnConveyor, InFront, InBin, Picked}, eef (end effector) ∈ {OnConveyor,
   InFront, InBin, AtHome}, pred ∈ {Bad, Good, Unknown} (the blemish prediction).
 - Actions: InspectAfterPicking, PlaceOnConveyor, PlaceInBin, Pick, ClaimNewOnion.
-- Dynamics (as the seed's code): Pick an onion on the conveyor → (Picked, AtHome, pred);
+- Dynamics (as the thesis's code): Pick an onion on the conveyor → (Picked, AtHome, pred);
   Inspect a held onion → (InFront, InFront, ·) with an unknown prediction becoming Bad
   or Good with probability 0.5 each; PlaceOnConveyor → (OnConveyor, OnConveyor,
   Unknown); PlaceInBin → (InBin, InBin, Unknown); ClaimNewOnion after placing →
   (OnConveyor, AtHome, Unknown). A valid action fails (the state stays) with
   probability 0.05. An action that is not possible in a state leaves the state
-  unchanged (the seed's code sends it to an absorbing sink instead, which a Boltzmann
+  unchanged (the thesis's code sends it to an absorbing sink instead, which a Boltzmann
   expert at β = 0.3 falls into within a few steps).
 - Start: (OnConveyor, AtHome, Unknown) = state 44. γ = 0.99.
 - Features (Boolean, on (s, a)): good onion placed on conveyor, bad onion placed on
   conveyor, good onion placed in bin, bad onion placed in bin, claim new onion (when
   none is in focus), pick if unknown. True weights [1, −1, −1, 1, 1.5, 0.5].
 - Observation model: a known prediction (Bad/Good) is seen flipped with probability
-  ``noise`` (0.3, the seed's estimate; its code uses 0.285); the rest is seen as it is.
+  ``noise`` (0.3, the thesis's estimate; its code uses 0.285); the rest is seen as it is.
 - Cover (state-dependent occlusion, ``demos`` mode ``cover``): the states in which the
-  sorter holds the onion up, (Picked, AtHome, ·) and (InFront, InFront, ·). The seed's
+  sorter holds the onion up, (Picked, AtHome, ·) and (InFront, InFront, ·). The thesis's
   occluded frame (Fig. 5.4e) is one of these, a passer-by blocking the camera while
   "the expert could be placing the onion back on the conveyor or in the bin": the
   decision the features reward is hidden exactly where it is made. About half of an
@@ -49,6 +52,7 @@ TRUE_WEIGHTS = (1.0, -1.0, -1.0, 1.0, 1.5, 0.5)
 FAIL = 0.05
 GAMMA = 0.99
 DEFAULT_NOISE = 0.3
+NAME = "sorting-single"
 N_STATES = len(ONION) * len(EEF) * len(PRED)
 
 
@@ -133,5 +137,5 @@ def make() -> Domain:
     start[START] = 1.0
     mdp = TabularMDP(T=transitions(), features=features(), gamma=GAMMA, start=start,
                      true_weights=np.array(TRUE_WEIGHTS), state_names=state_names(factors),
-                     action_names=ACTIONS, name="sorting")
-    return Domain("sorting", mdp, factors, observation_model, DEFAULT_NOISE, cover_states=COVER)
+                     action_names=ACTIONS, name=NAME)
+    return Domain(NAME, mdp, factors, observation_model, DEFAULT_NOISE, cover_states=COVER)

@@ -1,0 +1,59 @@
+"""The sorting-team tabular domain: one agent's view of the team Dec-MDP."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from hrcdata.irl import planning
+from hrcdata.irl.domains import get_domain
+from hrcdata.irl.domains import sorting_team as st
+from hrcdata.tasks import sorting as S
+
+
+@pytest.mark.parametrize("agent", S.AGENTS)
+def test_each_expert_is_optimal_for_its_true_weights(agent):
+    mdp = get_domain("sorting-team").for_agent(agent).mdp
+    assert (mdp.n_states, mdp.n_actions, mdp.n_features) == (96, 6, len(st.FEATURES))
+    np.testing.assert_array_equal(mdp.true_weights, st.TRUE_WEIGHTS[agent])
+    Q = planning.optimal_q(mdp, mdp.true_weights)
+    policy = S.expert_policy_table(agent)
+    for s in st.consistent_states():
+        assert Q[s, policy[s]] >= Q[s].max() - 1e-9, (agent, S.decode_state(s).names())
+
+
+def test_robot_waits_in_interaction_the_human_does_not():
+    robot = get_domain("sorting-team").for_agent("robot").mdp
+    human = get_domain("sorting-team").for_agent("human").mdp
+    pick_state = S.LocalState(S.Onion.OnConveyor, S.Eef.AtHome, S.Prediction.Good, 1).index
+    assert planning.optimal_q(robot, robot.true_weights)[pick_state].argmax() == S.Action.Noop
+    assert planning.optimal_q(human, human.true_weights)[pick_state].argmax() == S.Action.Pick
+
+
+def test_interaction_flag_is_folded_by_the_other_agents_contention():
+    q = st.interaction_probabilities()
+    assert set(q) == set(S.AGENTS) and all(0.0 < p < 1.0 for p in q.values())
+    T = st.transitions(0.25)
+    home = S.LocalState(S.Onion.Unknown, S.Eef.AtHome, S.Prediction.Unknown).index
+    after_detect = {S.LocalState(S.Onion.OnConveyor, S.Eef.AtHome, p, i).index: w
+                    for p, w in ((S.Prediction.Bad, 0.4), (S.Prediction.Good, 0.6)) for i in (0, 1)}
+    for s_next, w in after_detect.items():
+        flag = S.decode_state(s_next).interaction
+        assert T[home, S.Action.Detect, s_next] == pytest.approx(w * (0.25 if flag else 0.75))
+    # Nothing in focus contends for nothing: no interaction after a placement.
+    front_good = S.LocalState(S.Onion.InFront, S.Eef.InFront, S.Prediction.Good).index
+    placed = S.LocalState(S.Onion.Unknown, S.Eef.OnConveyor, S.Prediction.Unknown).index
+    assert T[front_good, S.Action.PlaceOnConveyor, placed] == 1.0
+    # Invalid actions keep the local state.
+    assert T[home, S.Action.PlaceInBin, home] == 1.0
+
+
+def test_features_only_on_valid_actions_and_alias_resolves():
+    phi = st.features()
+    for s, a in itertools.product(range(96), range(6)):
+        if not S.is_valid_action(S.decode_state(s), a):
+            assert not phi[s, a].any()
+    assert get_domain("sorting").name == "sorting-single"
+    assert get_domain("sorting").mdp.n_states == 48
