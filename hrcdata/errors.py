@@ -20,3 +20,8 @@ class HrcdataError(Exception):
 
 class BadInputError(HrcdataError):
     """A file or argument that cannot be used (truncated, foreign, missing topics...)."""
+
+
+# Exit code of a batch that finished but lost some of its inputs or outputs (a bad
+# file, a failed episode); 2 is a usage or input error that stopped the whole run.
+EXIT_PARTIAL_FAILURE = 1
