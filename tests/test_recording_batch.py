@@ -13,7 +13,8 @@ import pytest
 from hrcdata.cli import main
 from hrcdata.recording import Recording, episode_seeds, record_episodes
 from hrcdata.interrupts import EXIT_SIGTERM
-from hrcdata.recording.episodes import MAX_EPISODES, SortingCellFactory, episode_seed
+from hrcdata.recording.batch import MAX_EPISODES, episode_seed
+from hrcdata.sim.cells import CellFactory
 from test_recording_support import CAMERAS, FakeCellFactory
 
 
@@ -41,7 +42,7 @@ def _stop_at_first_cell(seed):
 def test_the_largest_batch_starts_its_first_episode_at_once(tmp_path, monkeypatch):
     # Seeds were derived for the whole batch up front: 1e8 episodes never started.
     # Count the seeds derived before the first cell is made (no wall-clock bound).
-    import hrcdata.recording.episodes as episodes_module
+    import hrcdata.recording.batch as episodes_module
 
     derived = []
     real_episode_seed = episodes_module.episode_seed
@@ -76,8 +77,7 @@ def test_parallel_workers_write_the_same_bytes_as_one_process(tmp_path):
 def test_cli_reports_failed_episodes_and_exits_non_zero(tmp_path, capsys, monkeypatch):
     failing = episode_seeds(0, 2)[0]
     fake = FakeCellFactory(frozenset({failing}))
-    monkeypatch.setattr(SortingCellFactory, "__call__", lambda self, seed: fake(seed))
-    monkeypatch.setattr("hrcdata.cli.record._sorting_config", lambda **knobs: None)
+    monkeypatch.setattr(CellFactory, "__call__", lambda self, seed: fake(seed))
     code = main(["record", "sorting", "--episodes", "2", "--seconds", "0.2", "--out", str(tmp_path), "--jobs", "1", "--no-progress"])
     captured = capsys.readouterr()
     assert code == 1
@@ -90,7 +90,7 @@ def test_cli_reports_failed_episodes_and_exits_non_zero(tmp_path, capsys, monkey
 # ----------------------------------------------------------------------------- real simulator
 @pytest.mark.slow
 def test_record_sorting_end_to_end_with_the_simulator(tmp_path, capsys):
-    pytest.importorskip("hrcdata.sim.sorting_cell")
+    pytest.importorskip("hrcdata.sim.cells.sorting.cell")
     args = ["record", "sorting", "--episodes", "2", "--seconds", "0.3", "--seed", "11", "--width", "32", "--height", "24", "--fps", "10"]
     assert main([*args, "--out", str(tmp_path / "a"), "--jobs", "2"]) == 0
     out = capsys.readouterr().out
@@ -99,7 +99,7 @@ def test_record_sorting_end_to_end_with_the_simulator(tmp_path, capsys):
     assert all(str(f) in out for f in files)
 
     from hrcdata.geometry import depth_mm_u16_to_m
-    from hrcdata.sim.sorting_cell import SortingCell, SortingCellConfig
+    from hrcdata.sim.cells.sorting.cell import SortingCell, SortingCellConfig
 
     # The file holds exactly what the cell renders for that episode's seed.
     with SortingCell(SortingCellConfig(width=32, height=24, fps=10.0), seed=episode_seeds(11, 2)[0]) as cell:
@@ -128,7 +128,7 @@ def test_record_sorting_end_to_end_with_the_simulator(tmp_path, capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_sigterm_leaves_no_partial_file(tmp_path, jobs):
-    pytest.importorskip("hrcdata.sim.sorting_cell")
+    pytest.importorskip("hrcdata.sim.cells.sorting.cell")
     out = tmp_path / "out"
     command = "import sys; from hrcdata.cli import main; sys.exit(main(sys.argv[1:]))"
     args = ["record", "sorting", "--episodes", str(jobs), "--jobs", str(jobs), "--seconds", "600", "--width", "32", "--height", "24",

@@ -13,8 +13,10 @@ from hrcdata.tasks import sorting as S
 from hrcdata.sim.camera import DepthSensorModel
 from scipy.spatial.transform import Rotation
 
-from hrcdata.sim.sorting_cell import (BELT_TOP, BELT_X, BELT_Y, HUMAN_LAYOUT, ROBOT_LAYOUT, SortingCell,
-                                      SortingCellConfig)
+from hrcdata.sim.cells.sorting.cell import SortingCell, SortingCellConfig
+from hrcdata.tasks.sorting.regions import BELT_TOP, BELT_X, BELT_Y
+from hrcdata.tasks.sorting.regions import HUMAN_REGIONS as HUMAN_LAYOUT
+from hrcdata.tasks.sorting.regions import ROBOT_REGIONS as ROBOT_LAYOUT
 from hrcdata.types import RenderedCamera
 
 TINY = dict(width=16, height=12)

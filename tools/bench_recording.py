@@ -35,7 +35,8 @@ import lz4.frame
 import zstandard
 from mcap.reader import make_reader
 
-from hrcdata.recording.episodes import SortingCellFactory, record_episode
+from hrcdata.recording.batch import record_episode
+from hrcdata.sim.cells import CellFactory
 from hrcdata.recording.writer import DEFAULT_CHUNK_SIZE, EpisodeWriter
 
 COMPRESSORS = {"lz4": lz4.frame.compress, "zstd": zstandard.compress}
@@ -54,7 +55,7 @@ class Timing:
         return (self.step_s + self.write_s) / self.render_s - 1
 
 
-def time_interleaved(factory: SortingCellFactory, seed: int, ticks: int, path: Path, compression: str) -> tuple[Timing, int]:
+def time_interleaved(factory: CellFactory, seed: int, ticks: int, path: Path, compression: str) -> tuple[Timing, int]:
     """Record `ticks` ticks, rendering the reference right after each one (same scene,
     same moment, so load changes on a shared machine hit both sides alike)."""
     timing = Timing()
@@ -124,9 +125,9 @@ def main() -> int:
     parser.add_argument("--profile", action="store_true", help="cProfile one lz4 recording; top functions to stderr")
     args = parser.parse_args()
 
-    from hrcdata.sim.sorting_cell import SortingCellConfig
+    from hrcdata.sim.cells.sorting.config import SortingCellConfig
 
-    factory = SortingCellFactory(SortingCellConfig(width=args.width, height=args.height, fps=args.fps))
+    factory = CellFactory("sorting", SortingCellConfig(width=args.width, height=args.height, fps=args.fps))
     compressions = args.compression.split(",")
     ticks = int(round(args.seconds * args.fps))
     timings: dict[str, list[Timing]] = {c: [] for c in compressions}

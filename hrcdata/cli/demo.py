@@ -41,8 +41,9 @@ import click
 def demo(out, episodes, seconds, width, height, trajectories, length, occlusion, seed, jobs, no_progress):
     """Record a few episodes, read them back, build a dataset, train MMAP-BIRL, report."""
     from hrcdata.errors import HrcdataError
-    from hrcdata.recording import SortingCellFactory, record_episodes
-    from hrcdata.sim.sorting_cell import SortingCellConfig
+    from hrcdata.recording import record_episodes
+    from hrcdata.sim.cells import CellFactory
+    from hrcdata.sim.cells.sorting.config import SortingCellConfig
 
     try:
         config = SortingCellConfig(width=width, height=height)
@@ -55,7 +56,7 @@ def demo(out, episodes, seconds, width, height, trajectories, length, occlusion,
     click.echo(f"[1/5] recording {episodes} sorting episode(s) of {seconds:g} s at {width}x{height} ...")
     t0 = time.perf_counter()
     batch = record_episodes(out / "recordings", episodes=episodes, seconds=seconds, seed=seed,
-                            cell_factory=SortingCellFactory(config), jobs=jobs, progress=not no_progress)
+                            cell_factory=CellFactory("sorting", config), jobs=jobs, progress=not no_progress)
     report["record"] = {"files": [str(p) for p in batch.written], "seconds": round(time.perf_counter() - t0, 2),
                         "failures": [f"{r.path}: {r.error}" for r in batch.failures]}
     for failure in batch.failures:

@@ -41,11 +41,6 @@ def quat_about(axis: int, angle: float) -> np.ndarray:
     return q
 
 
-def smoothstep(s: float) -> float:
-    s = min(max(s, 0.0), 1.0)
-    return s * s * (3.0 - 2.0 * s)
-
-
 class PandaArm:
     """Franka Panda from pybullet_data on a pedestal; TCP = panda_grasptarget."""
 

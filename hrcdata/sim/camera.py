@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hrcdata.config import Range, check_knobs, knob, positive
 from hrcdata.geometry import OPENGL_TO_OPENCV, CameraIntrinsics, invert_transform
 
 # (du, dv) to add to the OpenGL principal point for TinyRenderer (see module docstring).
@@ -21,7 +22,8 @@ TINY_RENDERER_PRINCIPAL_POINT_OFFSET = (0.5, -0.5)
 
 @dataclass(frozen=True)
 class CameraSpec:
-    """A pinhole camera placed by eye / target / up (world frame, metres)."""
+    """A pinhole camera placed by eye / target / up (world frame, metres); `observes`
+    names the agents it is mounted to see (its occlusion ground truth is about them)."""
 
     name: str
     eye: tuple[float, float, float]
@@ -30,6 +32,7 @@ class CameraSpec:
     vertical_fov_deg: float = 58.0
     near: float = 0.1
     far: float = 6.0
+    observes: tuple[str, ...] = ()
 
     def __post_init__(self):
         if not 1.0 < self.vertical_fov_deg < 170.0:
@@ -97,29 +100,18 @@ class DepthSensorModel:
     The three hole causes are independent random events (separate draws).
     """
 
-    noise_at_1m_m: float = 0.002
-    max_range_m: float = 4.0
-    edge_threshold_m: float = 0.04
-    edge_grazing_tan: float = 6.0
-    edge_hole_probability: float = 0.8
-    dark_luminance: float = 28.0
-    dark_hole_probability: float = 0.6
-    speckle_hole_fraction: float = 0.002
+    noise_at_1m_m: float = knob(0.002, "depth noise std at 1 m (grows with z²)", Range(0.0), unit="m",
+                                cli="--depth-noise")
+    max_range_m: float = knob(4.0, "no depth beyond this range", positive(), unit="m")
+    edge_threshold_m: float = knob(0.04, "depth step that counts as an edge", positive(), unit="m")
+    edge_grazing_tan: float = knob(6.0, "tan of the grazing angle past which stereo fails", Range(0.0))
+    edge_hole_probability: float = knob(0.8, "chance an edge pixel loses its depth", Range(0.0, 1.0))
+    dark_luminance: float = knob(28.0, "luminance (0-255) below which a pixel is dark", Range(0.0, 255.0))
+    dark_hole_probability: float = knob(0.6, "chance a dark pixel loses its depth", Range(0.0, 1.0))
+    speckle_hole_fraction: float = knob(0.002, "share of pixels dropping out at random", Range(0.0, 1.0))
 
     def __post_init__(self):
-        checks = {
-            "noise_at_1m_m": self.noise_at_1m_m >= 0,
-            "max_range_m": self.max_range_m > 0,
-            "edge_threshold_m": self.edge_threshold_m > 0,
-            "edge_grazing_tan": self.edge_grazing_tan >= 0,
-            "edge_hole_probability": 0 <= self.edge_hole_probability <= 1,
-            "dark_luminance": 0 <= self.dark_luminance <= 255,
-            "dark_hole_probability": 0 <= self.dark_hole_probability <= 1,
-            "speckle_hole_fraction": 0 <= self.speckle_hole_fraction <= 1,
-        }
-        for name, ok in checks.items():
-            if not ok:
-                raise ValueError(f"DepthSensorModel.{name} out of range: {getattr(self, name)!r}")
+        check_knobs(self)
 
 
 class DepthDegrader:

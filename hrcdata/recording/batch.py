@@ -15,8 +15,6 @@ interrupt the parent terminates its workers, which clean up the same way.
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import math
 import multiprocessing
 import os
@@ -24,50 +22,20 @@ import pickle
 import queue as queue_module
 import signal
 import tempfile
+import traceback
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from itertools import chain, islice
 from pathlib import Path
-from typing import Any, Callable, Iterator, Protocol
+from typing import Callable, Iterator
 
 import numpy as np
 
 from hrcdata.errors import BadInputError, HrcdataError
 from hrcdata.interrupts import exit_on_sigterm
 from hrcdata.recording.writer import DEFAULT_COMPRESSION, COMPRESSIONS, RecordingStats, write_episode
-from hrcdata.types import SimTick, Transform
-
-
-class Cell(Protocol):
-    """What the recorder needs of a simulated cell (hrcdata.sim cells provide it)."""
-
-    def static_transforms(self) -> tuple[Transform, ...]: ...
-    def run(self, seconds: float): ...  # iterator of SimTick
-    def close(self) -> None: ...
-
-
-@dataclass(frozen=True)
-class SortingCellFactory:
-    """Makes the sorting cell for one seed (picklable, so worker processes can use it).
-
-    config: a `hrcdata.sim.sorting_cell.SortingCellConfig`, or None for its defaults.
-    """
-
-    config: Any = None
-    name: str = "sorting"
-
-    def __call__(self, seed: int) -> Cell:
-        from hrcdata.sim.sorting_cell import SortingCell, SortingCellConfig  # PyBullet only in workers
-
-        return SortingCell(self.config if self.config is not None else SortingCellConfig(), seed=seed)
-
-    @property
-    def fps(self) -> float | None:
-        return getattr(self.config, "fps", None)
-
-    def describe(self) -> dict[str, str]:
-        config = dataclasses.asdict(self.config) if dataclasses.is_dataclass(self.config) else {}
-        return {"cell": self.name, "config": json.dumps(config, sort_keys=True, default=str)}
+from hrcdata.sim.cells import Cell, CellFactory
+from hrcdata.types import SimTick
 
 
 @dataclass(frozen=True)
@@ -78,6 +46,7 @@ class EpisodeResult:
     ticks: int = 0
     file_bytes: int = 0
     error: str | None = None  # one line; None when the episode was written
+    traceback: str | None = None  # for an unexpected exception (a bug), where it happened
 
     @property
     def ok(self) -> bool:
@@ -182,8 +151,11 @@ def _run_job(job: _EpisodeJob, on_tick: Callable[[SimTick], None] | None = None)
     }
     try:
         stats = record_episode(job.cell_factory, job.seed, job.seconds, job.path, compression=job.compression, metadata=metadata, on_tick=on_tick)
-    except Exception as err:  # a batch goes on past a failed episode; report it in one line
+    except (HrcdataError, OSError) as err:  # bad input or a full disk: one line, the batch goes on
         return EpisodeResult(job.index, job.seed, job.path, error=" ".join(f"{type(err).__name__}: {err}".split()))
+    except Exception as err:  # a bug: the batch goes on, and the result keeps the traceback
+        return EpisodeResult(job.index, job.seed, job.path, error=" ".join(f"{type(err).__name__}: {err}".split()),
+                             traceback=traceback.format_exc())
     except (KeyboardInterrupt, SystemExit) as stop:
         # The writer has removed its partial file by now. A worker process must end here:
         # the pool would catch this and hand the worker its next episode.
@@ -246,11 +218,12 @@ def record_episodes(
 ) -> BatchResult:
     """Record `episodes` episodes of `seconds` each into `out_dir`.
 
-    cell_factory(seed) makes a cell (default: the sorting cell with default config);
+    cell_factory(seed) makes a cell (default: `CellFactory("sorting")`, the sorting cell
+    with its default config; any callable returning a `hrcdata.sim.cells.Cell`);
     jobs: worker processes (default min(episodes, CPU count); 1 runs in this process).
     Progress goes to stderr. Returns every episode's result; failures do not raise.
     """
-    cell_factory = cell_factory if cell_factory is not None else SortingCellFactory()
+    cell_factory = cell_factory if cell_factory is not None else CellFactory("sorting")
     fps = getattr(cell_factory, "fps", None)
     jobs = check_batch_arguments(episodes, seconds, seed, jobs, compression, fps=fps)
     out = check_output_dir(Path(out_dir))

@@ -1,0 +1,72 @@
+"""CLI options derived from config dataclasses (`hrcdata.config.knob`), so a setting's
+default, range and help are written once, in the config.
+
+    @knob_options(SortingCellConfig, ("width", "height", "belt_speed_m_s"))
+    def sorting(**values): config = build_config(SortingCellConfig, values)
+
+Each option defaults to None (= the config's default, shown in --help with its range
+and unit); `build_config` drops the Nones, builds the config and turns its range
+errors into one line in the CLI's language (`--belt-speed must be in [0, 0.1] m/s`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, Sequence
+
+import click
+
+from hrcdata.config import KnobError, cli_flag, describe_default
+from hrcdata.errors import BadInputError
+
+
+def _field(config_cls, name: str) -> dataclasses.Field:
+    for f in dataclasses.fields(config_cls):
+        if f.name == name:
+            return f
+    raise KeyError(f"{config_cls.__name__} has no field {name!r}")
+
+
+def option_help(f: dataclasses.Field) -> str:
+    parts = []
+    default = describe_default(f)
+    if default != "":
+        parts.append(f"default: {default}{(' ' + f.metadata['unit']) if f.metadata.get('unit') else ''}")
+    if f.metadata.get("range") is not None:
+        parts.append(str(f.metadata["range"]))
+    if f.metadata.get("choices") is not None:
+        parts.append("one of " + ", ".join(map(str, f.metadata["choices"])))
+    extra = f" [{'; '.join(parts)}]" if parts else ""
+    text = f.metadata.get("help", "")
+    return f"{text[:1].upper()}{text[1:]}{extra}".strip()
+
+
+def knob_option(config_cls, name: str, dest: str | None = None) -> Callable:
+    """One click option for the knob `name` of `config_cls` (default None)."""
+    f = _field(config_cls, name)
+    flag = cli_flag(f)
+    dest = dest or name
+    if isinstance(f.default, bool):
+        negative = "--no-" + flag[2:]
+        return click.option(f"{flag}/{negative}", dest, default=None, help=option_help(f))
+    choices = f.metadata.get("choices")
+    kind: Any = click.Choice([str(c) for c in choices]) if choices else type(f.default) if f.default is not None else str
+    return click.option(flag, dest, type=kind, default=None, help=option_help(f))
+
+
+def knob_options(config_cls, names: Sequence[str]) -> Callable:
+    """A decorator adding `knob_option` for each name, in the order given."""
+    def decorate(command):
+        for name in reversed(tuple(names)):
+            command = knob_option(config_cls, name)(command)
+        return command
+    return decorate
+
+
+def build_config(config_cls, values: dict, **fixed):
+    """config_cls(**fixed, **values without the Nones); range errors become one line."""
+    kwargs = {**fixed, **{k: v for k, v in values.items() if v is not None}}
+    try:
+        return config_cls(**kwargs)
+    except KnobError as err:
+        raise BadInputError(err.for_cli()) from None

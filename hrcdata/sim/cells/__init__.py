@@ -1,0 +1,94 @@
+"""The registry of simulated work cells, and what the recorder needs of a cell.
+
+A cell is registered by name with the import paths of its class and its config
+dataclass, so listing cells or making a factory imports neither PyBullet nor the
+cell: `CellFactory("sorting", config)` is picklable and builds the cell in whichever
+process calls it (the recorder's workers).
+
+    factory = CellFactory("sorting", SortingCellConfig(width=160, height=120))
+    with factory(seed=3) as cell: ...
+
+A cell provides the `Cell` protocol: `static_transforms()`, `run(seconds)` (SimTicks),
+`close()`, and `camera_names`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import json
+from dataclasses import dataclass
+from typing import Any, Iterator, Protocol
+
+from hrcdata.types import SimTick, Transform
+
+
+class Cell(Protocol):
+    """What the recorder needs of a simulated cell."""
+
+    camera_names: tuple[str, ...]
+
+    def static_transforms(self) -> tuple[Transform, ...]: ...
+    def run(self, seconds: float) -> Iterator[SimTick]: ...
+    def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class CellEntry:
+    """A registered cell: "module:Class" of the cell and of its config, and a summary."""
+
+    cell: str
+    config: str
+    summary: str
+
+
+CELLS: dict[str, CellEntry] = {
+    "sorting": CellEntry("hrcdata.sim.cells.sorting.cell:SortingCell", "hrcdata.sim.cells.sorting.config:SortingCellConfig",
+                         "human-robot onion sorting on a conveyor, three RGB-D cameras (thesis 6.2.2)"),
+}
+
+
+def _load(path: str):
+    module, attr = path.split(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def _entry(name: str) -> CellEntry:
+    if name not in CELLS:
+        raise KeyError(f"unknown cell {name!r}; registered: {', '.join(CELLS)}")
+    return CELLS[name]
+
+
+def cell_class(name: str):
+    return _load(_entry(name).cell)
+
+
+def config_class(name: str):
+    return _load(_entry(name).config)
+
+
+@dataclass(frozen=True)
+class CellFactory:
+    """Makes the registered cell `name` for one seed (picklable, so worker processes can use it).
+
+    config: an instance of the cell's config dataclass, or None for its defaults.
+    """
+
+    name: str = "sorting"
+    config: Any = None
+
+    def __post_init__(self):
+        _entry(self.name)
+
+    def __call__(self, seed: int) -> Cell:
+        config = self.config if self.config is not None else config_class(self.name)()
+        return cell_class(self.name)(config, seed=seed)
+
+    @property
+    def fps(self) -> float | None:
+        return getattr(self.config, "fps", None)
+
+    def describe(self) -> dict[str, str]:
+        """The recording metadata that says which cell and settings made it."""
+        config = dataclasses.asdict(self.config) if dataclasses.is_dataclass(self.config) else {}
+        return {"cell": self.name, "config": json.dumps(config, sort_keys=True, default=str)}

@@ -1,0 +1,191 @@
+"""The six sorting actions as motion primitives, and the events they end in.
+
+`SortingActions` is the part of `SortingCell` that turns an abstract action of a
+sorter into hand segments (`hrcdata.sim.primitives`) and carries out what the action
+does to the world: Detect picks the onion to work on and reads its blemish from the
+agent's eye, Pick grasps it, Inspect turns it in front of the agent's face and gives a
+verdict, the two placements release it on the belt or into the bin.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from hrcdata.geometry import quat_to_matrix
+from hrcdata.sim.cells.sorting.sorter import OnionBody, Sorter
+from hrcdata.sim.primitives import Primitive, Segment
+from hrcdata.tasks.sorting import protocol
+from hrcdata.tasks.sorting.mdp import Action, Eef, Prediction
+from hrcdata.tasks.sorting.regions import BELT_TOP
+
+
+class SortingActions:
+    """Mixin of SortingCell: needs `config`, `onions`, `robot`, `human`, `pb`,
+    `_inspect_rng` and `_apply_onion`."""
+
+    def _make_primitive(self, s: Sorter, action: int) -> Primitive:
+        cfg = self.config
+        fps, j = cfg.fps, cfg.timing_jitter
+        lay, mot = s.regions, s.motion
+        s.decisions += 1
+        T = lambda key: s.ticks(key, fps, j)  # noqa: E731
+        here = s.pose.copy()
+        segs: list[Segment] = []
+        home = np.array([*lay.home, 0.0, 0.0, 0.0])
+        low = s.eef_region in (Eef.OnConveyor, Eef.InBin)
+
+        if action == Action.Noop:
+            segs.append(Segment(T("noop"), here))
+        elif action == Action.Detect:
+            if low:
+                segs.append(Segment(T("lift"), here + [0, 0, 0.15, 0, 0, 0]))
+            segs.append(Segment(T("home"), home))
+            segs.append(Segment(T("look"), home, on_end=lambda: self._finish_detect(s)))
+        elif action == Action.Pick:
+            onion = s.focus
+
+            def lead():
+                # Where the hand grasps: the robot's TCP at the onion's centre; the human's
+                # palm on top of it. Re-evaluated every tick, so the hand follows the belt.
+                above = onion.extent_above_centre() + mot.hand_above_onion if mot.hand_above_onion > 0 else 0.0
+                return onion.position + [0.0, 0.0, above]
+
+            segs.append(Segment(T("above"), lambda: np.array([*(lead() + [0, 0, 0.15]), 0, 0, mot.reach_lean])))
+            segs.append(Segment(T("down"), lambda: np.array([*lead(), 0, 0, mot.reach_lean]),
+                                hold_while=self._belt_gate(s)))
+            segs.append(Segment(T("grasp"), lambda: np.array([*lead(), 0, 0, mot.reach_lean]),
+                                on_end=lambda: self._grasp(s)))
+            segs.append(Segment(T("up"), lambda: np.array([*(s.pose[:3] * [1, 1, 0] + [0, 0, BELT_TOP + 0.25]), 0, 0,
+                                                             mot.reach_lean / 2])))
+            segs.append(Segment(T("home"), home))
+        elif action == Action.Inspect:
+            front = np.array([*lay.in_front, 0.0, 0.0, 0.0])
+            segs.append(Segment(T("to_front"), front))
+            n_rot = T("rotate")
+            sign = float(self._inspect_rng.choice([-1.0, 1.0]))
+            segs.append(Segment(max(1, n_rot // 2), front + [0, 0, 0, sign * 2.0, 0.7, 0]))
+            segs.append(Segment(max(1, n_rot - n_rot // 2), front, on_end=lambda: self._finish_inspect(s)))
+        elif action == Action.PlaceOnConveyor:
+            x = float(np.clip(s.pose[0], lay.pick_x[0] + 0.08, lay.pick_x[1] - 0.08))
+            spot = np.array([x, lay.place_y, 0.0])
+
+            def place_height():
+                return BELT_TOP + self._held_centre_to_bottom(s) + 0.003 + self._hand_above_held(s)
+
+            segs.append(Segment(T("place_above"),
+                                lambda: np.array([spot[0], spot[1], place_height() + 0.15, 0, 0, mot.reach_lean])))
+            segs.append(Segment(T("place_down"),
+                                lambda: np.array([spot[0], spot[1], place_height(), 0, 0, mot.reach_lean]),
+                                on_tick=self._release_on_entering(s, Eef.OnConveyor, "belt"),
+                                hold_while=self._belt_gate(s)))
+            segs.append(Segment(T("release"), lambda: s.pose.copy(), on_end=lambda: self._release(s, "belt")))
+        elif action == Action.PlaceInBin:
+            bx, by = lay.bin_centre
+            drop = lay.bin_top + lay.bin_region_height - 0.04
+            segs.append(Segment(T("place_above"), np.array([bx, by, drop + 0.2, 0, 0, mot.bin_lean])))
+            segs.append(Segment(T("place_down"), np.array([bx, by, drop, 0, 0, mot.bin_lean]),
+                                on_tick=self._release_on_entering(s, Eef.InBin, "bin")))
+            segs.append(Segment(T("release"), lambda: s.pose.copy(), on_end=lambda: self._release(s, "bin")))
+        else:
+            raise ValueError(f"unknown action {action}")
+        return Primitive(int(action), segs, s.decisions)
+
+    def _release_on_entering(self, s: Sorter, region: int, where: str) -> Callable[[], None]:
+        """Release the held onion as soon as the hand enters `region`."""
+        def check():
+            if s.held and s.eef_region == region:
+                self._release(s, where)
+        return check
+
+    def _belt_gate(self, s: Sorter) -> Callable[[], bool] | None:
+        """The human's hand waits above the belt while the robot's hand is down on it
+        (`protocol`: the robot yields to the human except mid-grasp; the wait is capped
+        at HUMAN_GATE_MAX_S)."""
+        if s is not self.human:
+            return None
+        waited = [0]
+        limit = int(round(protocol.HUMAN_GATE_MAX_S * self.config.fps))
+
+        def robot_at_belt() -> bool:
+            waited[0] += 1
+            return waited[0] <= limit and self.robot.hand_over_belt()
+
+        return robot_at_belt
+
+    # -- events
+    def _finish_detect(self, s: Sorter):
+        onion = self._choose_onion(s)
+        if onion is None:
+            # Nothing reachable yet: keep looking (the action stays Detect).
+            s.primitive.append(Segment(s.ticks("wait", self.config.fps, 0.0), s.pose.copy(),
+                                       on_end=lambda: self._finish_detect(s)))
+            return
+        s.focus = onion
+        s.prediction = int(Prediction.Bad if self._blemish_visible(onion, s.regions.eye) else Prediction.Good)
+
+    def _choose_onion(self, s: Sorter) -> OnionBody | None:
+        lay, v = s.regions, self.config.belt_speed_m_s
+        other = self.human if s is self.robot else self.robot
+        reach_time = (s.timing["above"] + s.timing["down"]) * (1 + self.config.timing_jitter)
+        best = None
+        for o in self.onions:
+            if o.status != "on_belt" or o is other.focus:
+                continue
+            if not lay.zone_y[0] <= o.position[1] <= lay.zone_y[1]:
+                continue
+            x_at_grasp = o.position[0] + v * reach_time
+            latest = o.position[0] + v * (reach_time + 2.5)  # and time to wait out an interaction
+            if x_at_grasp < lay.pick_x[0] or latest > lay.pick_x[1]:
+                continue
+            if best is None or o.position[0] > best.position[0]:
+                best = o
+        return best
+
+    def _blemish_visible(self, onion: OnionBody, eye) -> bool:
+        if not onion.shape.blemished:
+            return False
+        d = quat_to_matrix(onion.orientation) @ np.asarray(onion.shape.blemish_direction)
+        to_eye = np.asarray(eye) - onion.position
+        return float(d @ (to_eye / np.linalg.norm(to_eye))) > 0.3
+
+    def _finish_inspect(self, s: Sorter):
+        truth = s.focus.shape.blemished
+        if self.config.inspection_error_rate > 0 and self._inspect_rng.random() < self.config.inspection_error_rate:
+            truth = not truth
+        s.prediction = int(Prediction.Bad if truth else Prediction.Good)
+
+    def _grasp(self, s: Sorter):
+        onion = s.focus
+        s.body.set_gripper(True)
+        s.held = True
+        onion.status = f"held_by_{s.name}"
+        inv_position, inv_orientation = self.pb.invertTransform(*s.body.hand_pose())
+        s.hand_to_onion = self.pb.multiplyTransforms(inv_position, inv_orientation, onion.position.tolist(),
+                                                     onion.orientation.tolist())
+
+    def _held_centre_to_bottom(self, s: Sorter) -> float:
+        return s.focus.rest_height() if s.focus is not None else 0.04
+
+    def _hand_above_held(self, s: Sorter) -> float:
+        if s.focus is None or not s.held:
+            return 0.0
+        return float(s.body.hand_transform()[2, 3] - s.focus.position[2])
+
+    def _release(self, s: Sorter, where: str):
+        if not s.held:
+            return
+        onion = s.focus
+        s.held = False
+        s.body.set_gripper(False)
+        if where == "belt":
+            onion.status = "returned_to_belt"
+            onion.position[2] = BELT_TOP + onion.rest_height()
+        else:
+            onion.status = f"in_{s.name}_bin"
+            onion.fall_floor = s.regions.bin_floor + onion.rest_height()
+            onion.fall_velocity = 0.0
+        self._apply_onion(onion)
+        s.focus = None
+        s.prediction = int(Prediction.Unknown)
