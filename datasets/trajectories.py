@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 
 from hrcdata.errors import BadInputError
+from hrcdata.datasets.observation_models import validate_observation_model
 from hrcdata.fileio import write_dir_atomically
 
 FORMAT = "hrcdata.trajectories/1"
@@ -37,8 +38,6 @@ STEP_COLUMNS = (
     "gt_state", "gt_action", "stamp_ns", "confidence",
 )
 OBSERVATION_MODEL_FILE = "observation_model.npy"
-# Rows of an observation model must sum to 1 within this tolerance.
-_ROW_SUM_TOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -157,24 +156,6 @@ class Trajectory:
 
     def __len__(self) -> int:
         return len(self.obs_state)
-
-
-def validate_observation_model(model: np.ndarray, n_states: int, n_actions: int, where: str = "") -> np.ndarray:
-    """Check shape [S·A, S·A], finite non-negative entries and rows summing to 1."""
-    model = np.asarray(model, dtype=np.float64)
-    n = n_states * n_actions
-    at = f" in {where}" if where else ""
-    if model.shape != (n, n):
-        raise BadInputError(f"observation model{at} has shape {model.shape}, expected ({n}, {n}) = [S·A, S·A]")
-    if not np.isfinite(model).all() or (model < 0).any():
-        raise BadInputError(f"observation model{at} has negative or non-finite entries")
-    bad = np.flatnonzero(np.abs(model.sum(axis=1) - 1.0) > _ROW_SUM_TOL)
-    if bad.size:
-        raise BadInputError(
-            f"observation model{at}: {bad.size} rows do not sum to 1 (first: row {bad[0]}, "
-            f"sum {model[bad[0]].sum():.6g}); rows are true (s, a), columns observed (s, a)"
-        )
-    return model
 
 
 class TrajectoryDataset:

@@ -21,6 +21,8 @@ import numbers
 from dataclasses import dataclass
 from typing import Any
 
+from hrcdata.errors import BadInputError
+
 
 @dataclass(frozen=True)
 class Range:
@@ -75,14 +77,14 @@ def cli_flag(f: dataclasses.Field) -> str:
     return f.metadata.get("cli") or "--" + f.name.replace("_", "-")
 
 
-class KnobError(ValueError):
-    """A config value outside its range or choices."""
+class KnobError(BadInputError, ValueError):
+    """A config value outside its range or choices (bad input: one line, exit 2)."""
 
     def __init__(self, config: str, f: dataclasses.Field, value, requirement: str):
         self.config, self.field, self.value, self.requirement = config, f, value, requirement
         unit = f" {f.metadata['unit']}" if f.metadata.get("unit") else ""
         self.unit = unit
-        super().__init__(f"{config}: {f.name} must be {requirement}{unit}, got {value!r}")
+        BadInputError.__init__(self, f"{config}: {f.name} must be {requirement}{unit}, got {value!r}")
 
     def for_cli(self) -> str:
         return f"{cli_flag(self.field)} must be {self.requirement}{self.unit}, got {self.value!r}"

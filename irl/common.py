@@ -1,5 +1,5 @@
 """What the tabular learners share: dataset ↔ MDP checks, the Gaussian prior, the
-seed's gradient ascent, the reward-optimality-region cache and the fitted result.
+thesis's gradient ascent, the reward-optimality-region cache and the fitted result.
 
 The learners themselves (``map_birl``, ``mmap_birl``, ``hidden_data_em``) each read
 top to bottom in their own file and call into this one.
@@ -16,6 +16,7 @@ from typing import Callable
 import numpy as np
 
 from hrcdata.datasets.trajectories import TrajectoryDataset
+from hrcdata.config import Range, check_knobs, knob, positive
 from hrcdata.errors import BadInputError
 from hrcdata.irl import planning
 from hrcdata.irl.inference import ObservedTrajectories, encode_observations
@@ -25,11 +26,13 @@ from hrcdata.irl.mdp import TabularMDP
 # --------------------------------------------------------------------------- data
 
 
-def resolve_mdp(dataset: TrajectoryDataset, mdp: TabularMDP | None) -> TabularMDP:
-    """The MDP to learn in: the one given, else the dataset's registered domain."""
+def resolve_mdp(dataset: TrajectoryDataset, mdp: TabularMDP | None, agent: str | None = None) -> TabularMDP:
+    """The MDP to learn in: the one given, else the dataset's registered domain as
+    `agent` sees it (multi-agent domains; default the dataset's first agent)."""
     if mdp is None:
         from hrcdata.irl.domains import get_domain
-        mdp = get_domain(dataset.meta.domain, dataset.meta.mdp_path).mdp
+        agent = learning_agent(dataset, agent)
+        mdp = get_domain(dataset.meta.domain, dataset.meta.mdp_path).for_agent(agent).mdp
     meta = dataset.meta
     mismatched = [f"{what}: dataset {mine}, MDP {theirs}"
                   for what, mine, theirs in (("states", meta.n_states, mdp.n_states),
@@ -39,6 +42,18 @@ def resolve_mdp(dataset: TrajectoryDataset, mdp: TabularMDP | None) -> TabularMD
             f"dataset (domain {meta.domain!r}) and MDP {mdp.name!r} disagree in the number of "
             f"{'; '.join(mismatched)}; the MDP must have exactly the dataset's states and actions")
     return mdp
+
+
+def learning_agent(dataset: TrajectoryDataset, agent: str | None) -> str:
+    """The agent whose trajectories a learner fits: `agent`, else the dataset's only one."""
+    agents = dataset.meta.agents
+    if agent is None:
+        if len(agents) > 1:
+            raise BadInputError(f"the dataset has agents {', '.join(agents)}: say which one to learn from (--agent)")
+        return agents[0]
+    if agent not in agents:
+        raise BadInputError(f"agent {agent!r} is not in this dataset (agents: {', '.join(agents)})")
+    return agent
 
 
 def observed_trajectories(dataset: TrajectoryDataset, mdp: TabularMDP, use_noise_model: bool = True,
@@ -55,7 +70,7 @@ def observed_trajectories(dataset: TrajectoryDataset, mdp: TabularMDP, use_noise
 
 @dataclass(frozen=True)
 class GaussianPrior:
-    """Independent N(mean, std²) over each weight (seed eq. 5.4)."""
+    """Independent N(mean, std²) over each weight (thesis eq. 5.4)."""
 
     mean: float | np.ndarray
     std: float | np.ndarray
@@ -86,51 +101,55 @@ def posterior_value_and_gradient(prior: GaussianPrior, theta: np.ndarray, log_li
 
 
 @dataclass(frozen=True)
-class BIRLConfig:
-    """Hyperparameters of the Bayesian learners, defaults from the seed's chapter 5.4:
-    β = 0.3, step δ = 0.01, step decay 0.95, Gaussian prior μ = −1, σ² = 0.5; the
-    ascent stops once an accepted step moves no weight by more than ε·(1 − γ)/γ
-    (appendix B, Algorithm 1) or after ``max_iter`` gradient evaluations."""
+class BoltzmannPriorConfig:
+    """What every tabular learner shares, defaults from the thesis's chapter 5.4: the
+    expert's Boltzmann temperature β = 0.3 and the Gaussian prior N(μ = −1, σ² = 0.5)
+    over each weight (initial weights are a draw from it)."""
 
-    beta: float = 0.3
-    step_size: float = 0.01
-    decay: float = 0.95
-    prior_mean: float = -1.0
-    prior_std: float = math.sqrt(0.5)
-    q: str = "soft"
-    epsilon: float = 0.01
-    max_iter: int = 2000
-    seed: int = 0
-    # Choi & Kim's reward-optimality-region cache (appendix B); q="optimal" only.
-    cache_regions: bool = False
-    # Ascents from this many prior samples, keeping the best log posterior (Algorithm 1
-    # uses one; at high noise the posterior can be bimodal, e.g. good/bad swapped).
-    n_starts: int = 1
+    beta: float = knob(0.3, "Boltzmann temperature β of the expert's policy", positive())
+    prior_mean: float = knob(-1.0, "Gaussian prior mean of every weight (initial weights are a draw from the prior)",
+                             Range())
+    prior_std: float = knob(math.sqrt(0.5), "Gaussian prior std of every weight", positive())
+    seed: int = knob(0, "seed of the initial weights", Range(0, integer=True))
     verbose: bool = False
 
     def __post_init__(self):
-        if self.q not in planning.Q_MODES:
-            raise BadInputError(f"q must be one of {', '.join(planning.Q_MODES)}, got {self.q!r}")
-        for name in ("beta", "step_size", "prior_std", "epsilon"):
-            if not getattr(self, name) > 0:
-                raise BadInputError(f"{name} must be positive, got {getattr(self, name)}")
-        if not 0 < self.decay <= 1:
-            raise BadInputError(f"decay must be in (0, 1], got {self.decay}")
-        if self.n_starts < 1 or self.max_iter < 1:
-            raise BadInputError("n_starts and max_iter must be at least 1")
-        if self.cache_regions and self.q != "optimal":
-            raise BadInputError("cache_regions needs q='optimal' (soft Q has no reward-optimality regions)")
+        check_knobs(self)
 
     @property
     def prior(self) -> GaussianPrior:
         return GaussianPrior(self.prior_mean, self.prior_std)
 
 
+@dataclass(frozen=True)
+class BIRLConfig(BoltzmannPriorConfig):
+    """Hyperparameters of the Bayesian learners (thesis 5.4, appendix B Algorithm 1):
+    step δ = 0.01 with decay 0.95; the ascent stops once an accepted step moves no
+    weight by more than ε·(1 − γ)/γ or after ``max_iter`` gradient evaluations."""
+
+    step_size: float = knob(0.01, "initial gradient step δ", positive())
+    decay: float = knob(0.95, "step decay after a rejected step", Range(0.0, 1.0, lo_open=True))
+    q: str = knob("soft", "soft Bellman Q or hard Q*", choices=planning.Q_MODES)
+    epsilon: float = knob(0.01, "stopping threshold ε (a step below ε·(1 − γ)/γ ends the ascent)", positive())
+    max_iter: int = knob(2000, "cap on gradient evaluations", Range(1, None, integer=True))
+    # Choi & Kim's reward-optimality-region cache (appendix B); q="optimal" only.
+    cache_regions: bool = knob(False, "reuse Q* inside reward-optimality regions (q=optimal only)")
+    # Ascents from this many prior samples, keeping the best log posterior (Algorithm 1
+    # uses one; at high noise the posterior can be bimodal, e.g. good/bad swapped).
+    n_starts: int = knob(1, "ascents from this many prior samples, best kept", Range(1, None, integer=True),
+                         cli="--starts")
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.cache_regions and self.q != "optimal":
+            raise BadInputError("cache_regions needs q='optimal' (soft Q has no reward-optimality regions)")
+
+
 # --------------------------------------------------------------------------- Q cache
 
 
 class RewardRegionCache:
-    """Choi & Kim's reward-optimality regions for hard Q* (seed eq. 2.12, appendix B).
+    """Choi & Kim's reward-optimality regions for hard Q* (thesis eq. 2.12, appendix B).
 
     Within the region of weights where a deterministic policy π stays optimal, Q* = G·θ
     with G = (I − γ·P_π)⁻¹·Φ fixed, so Q* and ∂Q*/∂θ can be reused without planning.
@@ -203,9 +222,9 @@ class AscentResult:
 
 def gradient_ascent(objective: Callable[[np.ndarray], tuple[float, np.ndarray]], theta0: np.ndarray,
                     config: BIRLConfig, gamma: float, label: str = "") -> AscentResult:
-    """The seed's ascent θ ← θ + δ·∇ with step decay, made monotone.
+    """The thesis's ascent θ ← θ + δ·∇ with step decay, made monotone.
 
-    A step that lowers the objective is rejected and δ shrinks by ``decay`` (the seed
+    A step that lowers the objective is rejected and δ shrinks by ``decay`` (the thesis
     shrinks δ every iteration whether or not the step helped, which can stop short of
     the optimum or overshoot); an accepted step lets δ grow back by 1/decay. Stops when
     an accepted step moves every weight by less than ε·(1 − γ)/γ (Algorithm 1, line 10).
@@ -268,7 +287,7 @@ class FittedLearnerMixin:
         self.policy_ = planning.boltzmann(self.q_values_, beta)
 
     def _fit_by_ascent(self, mdp: TabularMDP, objective, t0: float, cache=None) -> None:
-        """Run the seed's ascent from a prior sample and store the fitted attributes."""
+        """Run the thesis's ascent from a prior sample and store the fitted attributes."""
         cfg = self.config  # type: ignore[attr-defined]
         rng = np.random.default_rng(cfg.seed)
         result = None

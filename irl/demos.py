@@ -7,16 +7,9 @@ given noise level and returns a ``TrajectoryDataset`` (ground truth kept in
 ``gt_state``/``gt_action``, the observation model stored with it). Same arguments and
 seed, same bytes.
 
-Occlusion modes (``occlusion_mask``); k = min(floor(fraction·L + 0.5), L − 1) steps
-of a trajectory of length L are hidden (round half up, not Python's banker's ``round``;
-at least one step stays visible):
-- ``random``: k steps chosen uniformly at random;
-- ``block``: one contiguous block of k steps at a uniformly random position;
-- ``cover``: state-dependent occlusion. Only steps whose TRUE state lies in the
-  domain's ``cover_states`` can be hidden; min(k, number of such steps) of them are
-  chosen uniformly at random, so a trajectory that spends fewer than k steps under cover
-  is hidden there only and its realised fraction falls short (the dataset's
-  ``occluded`` column gives the realised fraction).
+Occlusion modes are those of ``hrcdata.datasets.degrade.occlusion_mask`` (``random``,
+``block``, ``cover``); ``cover`` hides only steps whose true state is one of the
+domain's ``cover_states`` (the dataset's ``occluded`` column gives the realised share).
 
 Random draws come from three independent streams spawned from ``seed``: the expert
 trajectories, the occlusion masks and the observation noise. So datasets that differ
@@ -33,14 +26,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from hrcdata.datasets.degrade import corrupt, occlusion_mask, sample_rows
 from hrcdata.datasets.trajectories import TrajectoryDataset
 from hrcdata.errors import BadInputError
 from hrcdata.irl import planning
 from hrcdata.irl.domains import Domain, get_domain
 from hrcdata.irl.mdp import TabularMDP
-
-OCCLUSION_MODES = ("random", "block", "cover")
-
 
 def expert_policy(mdp: TabularMDP, weights: np.ndarray, beta: float | None = None) -> np.ndarray:
     """π_E [S, A]: uniform over the optimal actions of Q*, or softmax(β·Q_soft) if β is given."""
@@ -52,67 +43,18 @@ def expert_policy(mdp: TabularMDP, weights: np.ndarray, beta: float | None = Non
     return optimal / optimal.sum(axis=1, keepdims=True)
 
 
-def _sample_rows(probs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """One categorical draw per row of probs [N, K] (inverse CDF)."""
-    cdf = np.cumsum(probs, axis=1)
-    u = rng.random(len(probs)) * cdf[:, -1]
-    return np.minimum((cdf < u[:, None]).sum(axis=1), probs.shape[1] - 1)
-
-
 def sample_trajectories(mdp: TabularMDP, policy: np.ndarray, n: int, length: int,
                         rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """True states and actions [n, length] of n episodes under the policy."""
     states = np.empty((n, length), dtype=np.int64)
     actions = np.empty((n, length), dtype=np.int64)
-    s = _sample_rows(np.broadcast_to(mdp.start, (n, mdp.n_states)), rng)
+    s = sample_rows(np.broadcast_to(mdp.start, (n, mdp.n_states)), rng)
     for t in range(length):
-        a = _sample_rows(policy[s], rng)
+        a = sample_rows(policy[s], rng)
         states[:, t], actions[:, t] = s, a
         if t + 1 < length:
-            s = _sample_rows(mdp.T[s, a], rng)
+            s = sample_rows(mdp.T[s, a], rng)
     return states, actions
-
-
-def hidden_count(fraction: float, length: int) -> int:
-    """Steps to hide in a trajectory: floor(fraction·length + 0.5), at most length − 1."""
-    return min(int(np.floor(fraction * length + 0.5)), length - 1)
-
-
-def occlusion_mask(n: int, length: int, fraction: float, mode: str, rng: np.random.Generator,
-                   states: np.ndarray | None = None, cover_states=None) -> np.ndarray:
-    """[n, length] bool, True = hidden, by the module's rules (``states`` [n, length] and
-    ``cover_states`` are needed by mode ``cover``)."""
-    if not 0.0 <= fraction < 1.0:
-        raise BadInputError(f"occlusion must be in [0, 1), got {fraction}")
-    if mode not in OCCLUSION_MODES:
-        raise BadInputError(f"occlusion mode must be one of {', '.join(OCCLUSION_MODES)}, got {mode!r}")
-    if mode == "cover" and (states is None or cover_states is None):
-        raise BadInputError("occlusion mode 'cover' needs the true states and the domain's cover states")
-    k = hidden_count(fraction, length)
-    mask = np.zeros((n, length), dtype=bool)
-    for i in range(n):
-        # One draw per trajectory whatever k is, so masks at different fractions are nested.
-        if mode == "random":
-            mask[i, rng.permutation(length)[:k]] = True
-        elif mode == "block":
-            u = rng.random()
-            first = min(int(u * (length - k + 1)), length - k)
-            mask[i, first:first + k] = True
-        else:
-            order = rng.permutation(length)
-            under_cover = order[np.isin(states[i, order], cover_states)]
-            mask[i, under_cover[:k]] = True
-    return mask
-
-
-def corrupt(states: np.ndarray, actions: np.ndarray, observation_model: np.ndarray | None, n_actions: int,
-            rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Observed (s, a) drawn from O[true (s, a), ·]; identity when no model."""
-    if observation_model is None:
-        return states.copy(), actions.copy()
-    true_sa = (states * n_actions + actions).ravel()
-    seen = _sample_rows(observation_model[true_sa], rng).reshape(states.shape)
-    return seen // n_actions, seen % n_actions
 
 
 def synthesize_dataset(domain: str | Domain, n_trajectories: int, length: int, occlusion: float = 0.0,

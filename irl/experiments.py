@@ -1,8 +1,8 @@
-"""The seed's occlusion and noise experiments (chapter 5.4, Fig. 5.3 and 5.6).
+"""The thesis's occlusion and noise experiments (chapter 5.4, Fig. 5.3 and 5.6).
 
 For each condition (occlusion fraction, noise level) and batch, a synthetic dataset is
 drawn (``demos.synthesize_dataset``) and every learner is fitted on it; ILE, LBA, wall
-time, the realised occluded share and the L1 norm of the seed's softmax weight
+time, the realised occluded share and the L1 norm of the thesis's softmax weight
 comparison are recorded. The design is paired: every condition of a batch uses the
 batch's seed (``seed + 10000·batch``), so within a batch all occlusion and noise levels
 share the same expert trajectories, the same occlusion draws (random and cover masks
@@ -16,7 +16,7 @@ the domain's cover states). ``true_weights`` replaces the demonstrator's reward
   sorting Fig. 5.6a uses the 30 % row), and run time vs occlusion (Fig. 5.3c / 5.6b);
 - ``noise``: ILE vs noise 20–45 % without occlusion (Fig. 5.3b; forest only by default).
 
-Forest uses 10 trajectories of 15 steps, sorting 12 of 135 (the seed's sizes); the
+Forest uses 10 trajectories of 15 steps, sorting 12 of 135 (the thesis's sizes); the
 seed averages 10 batches. Results: one CSV row per (condition, batch, learner), a
 summary CSV with mean and standard deviation, and PNG plots.
 """
@@ -35,9 +35,17 @@ import numpy as np
 
 from hrcdata.errors import BadInputError
 from hrcdata.fileio import atomic_output_file
+from hrcdata.irl.learners import TABULAR_LEARNERS
 
-METHODS = ("mmap-birl", "hidden-data-em", "map-birl")
-SIZES = {"forest": (10, 15), "sorting": (12, 135)}
+METHODS = TABULAR_LEARNERS
+# The thesis's sizes (trajectories, steps) per domain; the names (and their aliases)
+# are the domains an experiment can run on.
+SIZES = {"forest": (10, 15), "sorting-single": (12, 135)}
+
+
+def experiment_domains() -> tuple[str, ...]:
+    from hrcdata.irl.domains import ALIASES
+    return (*SIZES, *(alias for alias, name in ALIASES.items() if name in SIZES))
 OCCLUSIONS = (0.1, 0.2, 0.3, 0.4)
 NOISES = (0.2, 0.25, 0.3, 0.35, 0.4, 0.45)
 COLUMNS = ("domain", "panel", "method", "occlusion_mode", "occlusion", "noise", "batch", "seed", "occluded_share",
@@ -61,16 +69,17 @@ class OcclusionExperiment:
     seed: int = 0
     methods: tuple[str, ...] = METHODS
     quick: bool = False
-    noise_panel: bool | None = None  # default: forest only (the seed's Fig. 5.6 has no noise panel)
+    noise_panel: bool | None = None  # default: forest only (the thesis's Fig. 5.6 has no noise panel)
     occlusion_noises: tuple[float, ...] | None = None  # default: (0, 0.3) forest, (0.3,) sorting
-    trajectories: tuple[int, int] | None = None  # (n, length); default: the seed's sizes
+    trajectories: tuple[int, int] | None = None  # (n, length); default: the thesis's sizes
     occlusion_mode: str = "random"
     true_weights: tuple[float, ...] | None = None  # default: the domain's (demonstrator's) weights
     conditions: list[Condition] = field(init=False, default_factory=list)
 
     def __post_init__(self):
-        if self.domain not in SIZES:
-            raise BadInputError(f"experiment domain must be one of {', '.join(SIZES)}, got {self.domain!r}")
+        if self.domain not in experiment_domains():
+            raise BadInputError(f"experiment domain must be one of {', '.join(experiment_domains())}, "
+                                f"got {self.domain!r}")
         unknown = set(self.methods) - set(METHODS)
         if unknown:
             raise BadInputError(f"unknown methods {sorted(unknown)}; choose from {', '.join(METHODS)}")
@@ -81,7 +90,7 @@ class OcclusionExperiment:
             object.__setattr__(self, "true_weights", tuple(float(w) for w in checked.mdp.true_weights))
         if self.batches < 1:
             raise BadInputError("need at least one batch")
-        from hrcdata.irl.demos import OCCLUSION_MODES
+        from hrcdata.datasets.degrade import OCCLUSION_MODES
         if self.occlusion_mode not in OCCLUSION_MODES:
             raise BadInputError(f"occlusion mode must be one of {', '.join(OCCLUSION_MODES)}, "
                                 f"got {self.occlusion_mode!r}")
@@ -104,7 +113,8 @@ class OcclusionExperiment:
 
     @property
     def sizes(self) -> tuple[int, int]:
-        return self.trajectories or SIZES[self.domain]
+        from hrcdata.irl.domains import canonical_name
+        return self.trajectories or SIZES[canonical_name(self.domain)]
 
     def tasks(self) -> list[dict]:
         n, length = self.sizes

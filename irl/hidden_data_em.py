@@ -1,5 +1,5 @@
 """HiddenDataEM (Bogert, Lin, Doshi & Kulić 2016), generalised with an observation
-model as the seed's chapter 5.4 did, with the Bayesian learners' Gaussian prior: a
+model as the thesis's chapter 5.4 did, with the Bayesian learners' Gaussian prior: a
 (generalised, MAP) expectation–maximisation over the expert's hidden steps.
 
 Model. The expert follows the finite-horizon maximum-causal-entropy policy of
@@ -42,7 +42,7 @@ dual, and the likelihood fell between iterations), so the M-step maximises M its
 Guarantee. By Jensen, log P(o | θ) + log N(θ) rises by at least M(θ_new) − M(θ_old);
 an M-step that does not raise M is not taken (a generalised EM), so the log posterior
 ``history_`` records is non-decreasing. The prior is the one MMAP-BIRL and MAP-BIRL use
-(seed: N(−1, 0.5)), so a comparison separates the method from the regularisation.
+(thesis: N(−1, 0.5)), so a comparison separates the method from the regularisation.
 
 EM stops when no weight moves by more than ``tol`` or the log posterior rises by less
 than ``rel_tol``·(1 + |log posterior|) in an iteration.
@@ -50,7 +50,6 @@ than ``rel_tol``·(1 + |log posterior|) in an iteration.
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from dataclasses import dataclass
@@ -60,40 +59,30 @@ from scipy.optimize import minimize
 
 from hrcdata.datasets.trajectories import TrajectoryDataset
 from hrcdata.errors import BadInputError
-from hrcdata.irl.common import FittedLearnerMixin, GaussianPrior, observed_trajectories, resolve_mdp
+from hrcdata.config import Range, knob, positive
+from hrcdata.irl.common import (BoltzmannPriorConfig, FittedLearnerMixin, learning_agent, observed_trajectories,
+                                resolve_mdp)
 from hrcdata.irl.inference import ObservedTrajectories, forward_backward
 from hrcdata.irl.mdp import TabularMDP
 from hrcdata.irl.planning import logsumexp_rows
 
 
 @dataclass(frozen=True)
-class HiddenDataEMConfig:
-    """β and the Gaussian prior N(prior_mean, prior_std²) as the seed's Bayesian learners
-    (the initial weights are a draw from it, like theirs); EM and M-step tolerances."""
+class HiddenDataEMConfig(BoltzmannPriorConfig):
+    """β and the Gaussian prior of the thesis's Bayesian learners (the initial weights
+    are a draw from it, like theirs); EM and M-step tolerances."""
 
-    beta: float = 0.3
-    prior_mean: float = -1.0
-    prior_std: float = math.sqrt(0.5)
-    max_em_iter: int = 200
-    tol: float = 1e-4
-    rel_tol: float = 1e-10
-    m_step_max_iter: int = 200
-    seed: int = 0
-    q: str = "soft"  # the MaxEnt policy is soft by construction; kept for a uniform learner interface
-    verbose: bool = False
+    max_em_iter: int = knob(200, "cap on EM iterations", Range(1, None, integer=True), cli="--max-iter")
+    tol: float = knob(1e-4, "EM stops when no weight moves by more than this", positive())
+    rel_tol: float = knob(1e-10, "... or the log posterior rises by less than this × (1 + |log posterior|)", Range(0.0))
+    m_step_max_iter: int = knob(200, "cap on L-BFGS iterations per M-step", Range(1, None, integer=True))
+    # The MaxEnt policy is soft by construction; kept for a uniform learner interface.
+    q: str = "soft"
 
     def __post_init__(self):
-        for name in ("beta", "prior_std", "tol"):
-            if not getattr(self, name) > 0:
-                raise BadInputError(f"{name} must be positive, got {getattr(self, name)}")
-        if self.max_em_iter < 1 or self.m_step_max_iter < 1:
-            raise BadInputError("max_em_iter and m_step_max_iter must be at least 1")
+        super().__post_init__()
         if self.q != "soft":
             raise BadInputError("HiddenDataEM's maximum-entropy model is soft; q='optimal' does not apply")
-
-    @property
-    def prior(self) -> GaussianPrior:
-        return GaussianPrior(self.prior_mean, self.prior_std)
 
 
 def finite_horizon_policies(mdp: TabularMDP, weights: np.ndarray, beta: float,
@@ -189,11 +178,12 @@ class HiddenDataEM(FittedLearnerMixin):
             return np.asarray(res.x, dtype=np.float64), int(res.nfev)
         return theta_old, int(res.nfev)
 
-    def fit(self, dataset: TrajectoryDataset, mdp: TabularMDP | None = None) -> "HiddenDataEM":
+    def fit(self, dataset: TrajectoryDataset, mdp: TabularMDP | None = None, agent: str | None = None) -> "HiddenDataEM":
+        """Learn from `agent`'s trajectories (default: the dataset's only agent)."""
         t0 = time.perf_counter()
         cfg = self.config
-        mdp = resolve_mdp(dataset, mdp)
-        groups = _by_length(observed_trajectories(dataset, mdp))
+        mdp = resolve_mdp(dataset, mdp, agent)
+        groups = _by_length(observed_trajectories(dataset, mdp, agent=learning_agent(dataset, agent)))
         theta = cfg.prior.sample(mdp.n_features, np.random.default_rng(cfg.seed))
         loglik, counts = self.e_step(mdp, theta, groups)
         value = loglik + cfg.prior.log_density(theta)

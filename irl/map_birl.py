@@ -1,4 +1,4 @@
-"""MAP-BIRL (seed, chapter 2.3; Choi & Kim 2011): MAP inference of the reward from the
+"""MAP-BIRL (thesis, chapter 2.3; Choi & Kim 2011): MAP inference of the reward from the
 observed steps only, with the observations taken as true.
 
     θ* = argmax log Pr(θ) + Σ_{observed (s, a)} log π(a | s; θ)
@@ -19,20 +19,20 @@ import numpy as np
 
 from hrcdata.datasets.trajectories import TrajectoryDataset
 from hrcdata.errors import BadInputError
-from hrcdata.irl.common import (BIRLConfig, FittedLearnerMixin, make_policy_model_fn, posterior_value_and_gradient,
-                                resolve_mdp)
+from hrcdata.irl.common import (BIRLConfig, FittedLearnerMixin, learning_agent, make_policy_model_fn,
+                                posterior_value_and_gradient, resolve_mdp)
 from hrcdata.irl.mdp import TabularMDP
 
 
 @dataclass(frozen=True)
 class MAPBIRLConfig(BIRLConfig):
-    """MAP-BIRL hyperparameters (see BIRLConfig for the seed's defaults)."""
+    """MAP-BIRL hyperparameters (see BIRLConfig for the thesis's defaults)."""
 
 
-def observed_counts(dataset: TrajectoryDataset, mdp: TabularMDP) -> np.ndarray:
-    """N[s, a]: how often each (s, a) was observed (both state and action seen)."""
+def observed_counts(dataset: TrajectoryDataset, mdp: TabularMDP, agent: str | None = None) -> np.ndarray:
+    """N[s, a]: how often each (s, a) of `agent` was observed (both state and action seen)."""
     counts = np.zeros((mdp.n_states, mdp.n_actions))
-    for i, traj in enumerate(dataset.trajectories()):
+    for i, traj in enumerate(dataset.trajectories(agent)):
         s, a = traj.obs_state, traj.obs_action
         if ((s < 0) & (a < 0)).all():
             raise BadInputError(f"trajectory {i} is occluded at every step: nothing to learn from; drop it")
@@ -54,11 +54,12 @@ class MAPBIRL(FittedLearnerMixin):
     def __init__(self, **hyperparameters):
         self.config = MAPBIRLConfig(**hyperparameters)
 
-    def fit(self, dataset: TrajectoryDataset, mdp: TabularMDP | None = None) -> "MAPBIRL":
+    def fit(self, dataset: TrajectoryDataset, mdp: TabularMDP | None = None, agent: str | None = None) -> "MAPBIRL":
+        """Learn from `agent`'s trajectories (default: the dataset's only agent)."""
         t0 = time.perf_counter()
         cfg = self.config
-        mdp = resolve_mdp(dataset, mdp)
-        counts = observed_counts(dataset, mdp)
+        mdp = resolve_mdp(dataset, mdp, agent)
+        counts = observed_counts(dataset, mdp, learning_agent(dataset, agent))
         model = make_policy_model_fn(mdp, cfg)
 
         def objective(theta):

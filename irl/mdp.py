@@ -5,7 +5,7 @@
 construction (shapes, finite numbers, stochastic rows), so a learner never sees a
 malformed model. ``load_npz`` reads the custom ``.npz`` format of DESIGN.md
 ("Custom tabular MDPs"): ``T``, ``features``, ``gamma``, ``start`` and optionally
-``true_weights``, ``state_names``, ``action_names``.
+``true_weights``, ``state_names``, ``action_names``, ``feature_names``.
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ class TabularMDP:
     state_names: tuple[str, ...] | None = None
     action_names: tuple[str, ...] | None = None
     name: str = "custom"
+    feature_names: tuple[str, ...] | None = None
 
     def __post_init__(self):
         where = f"MDP {self.name!r}"
@@ -67,7 +68,8 @@ class TabularMDP:
             weights = _finite_array(self.true_weights, "true_weights", where)
             if weights.shape != (K,):
                 raise BadInputError(f"{where}: true_weights have shape {weights.shape}, expected [{K}]")
-        for attr, n, what in (("state_names", S, "states"), ("action_names", A, "actions")):
+        for attr, n, what in (("state_names", S, "states"), ("action_names", A, "actions"),
+                              ("feature_names", K, "features")):
             names = getattr(self, attr)
             if names is not None:
                 names = tuple(str(x) for x in names)
@@ -113,6 +115,8 @@ class TabularMDP:
             arrays["state_names"] = np.array(self.state_names)
         if self.action_names is not None:
             arrays["action_names"] = np.array(self.action_names)
+        if self.feature_names is not None:
+            arrays["feature_names"] = np.array(self.feature_names)
         with atomic_output_file(path, "wb") as f:
             np.savez(f, **arrays)
         return path
@@ -145,7 +149,8 @@ def load_npz(path: str | os.PathLike) -> TabularMDP:
         gamma = float(np.asarray(data["gamma"]).reshape(()))
     except (TypeError, ValueError):
         raise BadInputError(f"{path}: gamma must be one number") from None
-    names = {k: tuple(str(x) for x in data[k].tolist()) for k in ("state_names", "action_names") if k in data}
+    names = {k: tuple(str(x) for x in data[k].tolist()) for k in ("state_names", "action_names", "feature_names")
+             if k in data}
     try:
         return TabularMDP(T=data["T"], features=data["features"], gamma=gamma, start=data["start"],
                           true_weights=data.get("true_weights"), name=path.name, **names)

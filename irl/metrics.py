@@ -1,4 +1,4 @@
-"""How well a learned reward explains the expert (DESIGN.md "Learners", seed 5.4).
+"""How well a learned reward explains the expert (DESIGN.md "Learners", thesis 5.4).
 
 πE is the expert BIRL assumes: the optimal policy of the TRUE weights (hard Q* by
 policy iteration; its value V* does not depend on how ties are broken).
@@ -12,7 +12,7 @@ policy iteration; its value V* does not depend on how ties are broken).
 - LBA = share of states where πL's action (first maximiser of the learned Q*) is one
   of πE's optimal actions (ties count as agreement).
 
-``softmax_weight_difference`` is the seed's scale-free comparison of weight vectors:
+``softmax_weight_difference`` is the thesis's scale-free comparison of weight vectors:
 softmax(true) − softmax(learned), positive where the learned reward is lower.
 """
 

@@ -1,4 +1,4 @@
-"""MMAP-BIRL (seed, chapter 5.3; appendix B): marginal-MAP Bayesian IRL under occlusion
+"""MMAP-BIRL (thesis, chapter 5.3; appendix B): marginal-MAP Bayesian IRL under occlusion
 and observer noise.
 
 Maximise over θ
@@ -12,11 +12,11 @@ forward–backward recursion (``inference.forward_backward``), and so is its gra
     ∇ log Σ_τ P(o, τ | θ) = Σ_t E[∇ log π(a_t | s_t) | o, θ] = Σ_{s,a} N(s, a)·∇ log π(a|s)
 
 with N the posterior expected visit counts (start and transition terms do not depend
-on θ). The prior adds −(θ − μ)/σ². The ascent is the seed's (β = 0.3, δ = 0.01, decay
+on θ). The prior adds −(θ − μ)/σ². The ascent is the thesis's (β = 0.3, δ = 0.01, decay
 0.95, γ of the MDP, stop at ε·(1 − γ)/γ), see ``common.gradient_ascent``; with
 q="optimal" the reward-optimality-region cache of Choi & Kim can skip planning.
 
-Unlike the dissertation's public code (which adds log-likelihoods of single-step
+Unlike the thesis's public code (which adds log-likelihoods of single-step
 completions and samples noisy observations by Monte Carlo), nothing here is
 approximated, and the cost is linear in trajectory length for any occlusion pattern.
 """
@@ -29,15 +29,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from hrcdata.datasets.trajectories import TrajectoryDataset
-from hrcdata.irl.common import (BIRLConfig, FittedLearnerMixin, make_policy_model_fn, observed_trajectories,
-                                posterior_value_and_gradient, resolve_mdp)
+from hrcdata.irl.common import (BIRLConfig, FittedLearnerMixin, learning_agent, make_policy_model_fn,
+                                observed_trajectories, posterior_value_and_gradient, resolve_mdp)
 from hrcdata.irl.inference import forward_backward
 from hrcdata.irl.mdp import TabularMDP
 
 
 @dataclass(frozen=True)
 class MMAPBIRLConfig(BIRLConfig):
-    """MMAP-BIRL hyperparameters (see BIRLConfig for the seed's defaults)."""
+    """MMAP-BIRL hyperparameters (see BIRLConfig for the thesis's defaults)."""
 
 
 class MMAPBIRL(FittedLearnerMixin):
@@ -60,11 +60,12 @@ class MMAPBIRL(FittedLearnerMixin):
         return posterior_value_and_gradient(cfg.prior, theta, post.log_likelihood.sum(), post.counts,
                                             pm if with_gradient else None)
 
-    def fit(self, dataset: TrajectoryDataset, mdp: TabularMDP | None = None) -> "MMAPBIRL":
+    def fit(self, dataset: TrajectoryDataset, mdp: TabularMDP | None = None, agent: str | None = None) -> "MMAPBIRL":
+        """Learn from `agent`'s trajectories (default: the dataset's only agent)."""
         t0 = time.perf_counter()
         cfg = self.config
-        mdp = resolve_mdp(dataset, mdp)
-        observed = observed_trajectories(dataset, mdp)
+        mdp = resolve_mdp(dataset, mdp, agent)
+        observed = observed_trajectories(dataset, mdp, agent=learning_agent(dataset, agent))
         model = make_policy_model_fn(mdp, cfg)
         self._fit_by_ascent(mdp, lambda th: self.log_posterior(th, mdp, observed, model=model), t0,
                             cache=getattr(model, "cache", None))

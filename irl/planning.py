@@ -4,7 +4,7 @@ Meanings (DESIGN.md, "Learners"):
 - π(a|s) = softmax(β·Q(s, a)).
 - ``q="soft"``: the soft Bellman fixed point Q = R + γ·T·V with
   V(s) = (1/β)·logsumexp(β·Q(s, ·)). It is smooth in θ.
-- ``q="optimal"``: the hard Q* (as in the dissertation's code); piecewise linear in θ.
+- ``q="optimal"``: the hard Q* (as in the thesis's code); piecewise linear in θ.
 - ∂Q/∂θ solves (I − γ·P_π)·dQ = Φ, with P_π the state-action transition under the
   Boltzmann policy (soft) or the greedy policy (optimal).
 

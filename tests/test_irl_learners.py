@@ -95,7 +95,7 @@ def test_mmap_and_map_agree_on_full_noise_free_data():
 
 def test_forest_learned_reward_makes_the_expert_policy_optimal():
     """Full, noise-free data with a near-deterministic demonstrator model (β = 3) gives
-    LBA = 1 and ILE = 0. β = 3, not the seed's 0.3, because two states are nearly tied
+    LBA = 1 and ILE = 0. β = 3, not the thesis's 0.3, because two states are nearly tied
     under the true reward: at (0, 2) and (1, 2) the best two actions' Q* differ by only
     0.014 and 0.002. At β = 3 the likelihood of the expert's choices there is sharp enough
     to outweigh the prior; at β = 0.3 it is not and the MAP reward prefers the other
@@ -256,7 +256,7 @@ def test_sorting_noise_flips_map_birl_signs_but_not_its_policy():
     # rewards the two wrong placements (bad onion on the conveyor, good one in the bin);
     # MMAP-BIRL models the noise and keeps every sign. The right placements still
     # outweigh the wrong ones in MAP-BIRL's reward, so both rewards' optimal policies are
-    # the expert's (BENCHMARKS.md, "Why the seed's ILE ordering does not reproduce").
+    # the expert's (BENCHMARKS.md, "Why the thesis's ILE ordering does not reproduce").
     ds = synthesize_dataset("sorting", 12, 135, occlusion=0.2, noise=0.3, seed=0)
     mmap, map_ = MMAPBIRL().fit(ds), MAPBIRL().fit(ds)
     truth = np.sign(mmap.mdp_.true_weights)
@@ -270,7 +270,7 @@ def test_sorting_noise_flips_map_birl_signs_but_not_its_policy():
 
 @pytest.mark.parametrize("domain, n, length", [("forest", 10, 15), ("sorting", 4, 60)])
 def test_seed_ascent_reaches_the_posterior_mode_lbfgs_finds(domain, n, length):
-    # The comparison with HiddenDataEM (L-BFGS M-steps) is fair only if the seed's
+    # The comparison with HiddenDataEM (L-BFGS M-steps) is fair only if the thesis's
     # step-decay ascent really stops at the mode: an independent optimiser from another
     # start must find the same weights.
     from scipy.optimize import minimize

@@ -1,19 +1,19 @@
-"""Why the seed's ordering ILE(MMAP-BIRL) ≤ ILE(HiddenDataEM) < ILE(MAP-BIRL) does not
+"""Why the thesis's ordering ILE(MMAP-BIRL) ≤ ILE(HiddenDataEM) < ILE(MAP-BIRL) does not
 reproduce with exact learners (issue 3): the measurements behind BENCHMARKS.md.
 
     .venv/bin/python tools/diagnose_irl_ordering.py --batches 10 --jobs 2
 
-Settings, each at 30 % noise with random occlusion 10–40 %, the seed's sizes and the
+Settings, each at 30 % noise with random occlusion 10–40 %, the thesis's sizes and the
 paired batches of ``hrcdata experiment occlusion`` (same datasets, same metrics):
-``forest`` (the domain's weights, the seed's code: [−0.5, −1, 1]), ``forest-text`` (the
-weights the seed's text gives: [−0.5, −1, 0.1]) and ``sorting``.
+``forest`` (the domain's weights, the thesis's code: [−0.5, −1, 1]), ``forest-text`` (the
+weights the thesis's text gives: [−0.5, −1, 0.1]) and ``sorting``.
 
 Per (setting, occlusion, learner), over the batches:
 - ILE (optimal policy of the learned reward, as ``irl.metrics``) and ILE / Σ_s |V*(s)|;
 - "wrong states": states where the learned reward's optimal action is not optimal for
   the true reward, and the largest true Q* gap over them (how near-tied they are);
 - the mean learned weights, and how many of them have the sign of the true weight
-  (what the seed calls "maintaining the general trend of the rewards");
+  (what the thesis calls "maintaining the general trend of the rewards");
 - in how many batches the ordering holds, and MMAP ≤ HDEM and HDEM < MAP separately
   (ties within 1e-9 count for ≤, not for <).
 

@@ -4,7 +4,7 @@
 2. inspect  read them back with the recording reader (synced RGB-D frames, the
             ground-truth actions of both agents), as the extraction stage will;
 3. dataset  a noisy, occluded trajectory dataset of the single-agent sorting MDP
-            (seed, chapter 5.4.2: 30% prediction noise, 20% occlusion);
+            (thesis, chapter 5.4.2: 30% prediction noise, 20% occlusion);
 4. train    MMAP-BIRL and MAP-BIRL on it, compared by ILE and LBA;
 5. report   DEMO_DIR/report.json and a summary on stdout.
 
@@ -31,9 +31,9 @@ import click
 @click.option("--width", type=int, default=320, show_default=True, help="Camera image width.")
 @click.option("--height", type=int, default=240, show_default=True, help="Camera image height.")
 @click.option("--trajectories", type=int, default=12, show_default=True,
-              help="Trajectories in the training dataset (the seed's 12).")
+              help="Trajectories in the training dataset (the thesis's 12).")
 @click.option("--length", type=int, default=135, show_default=True,
-              help="Steps per trajectory (the seed's 135).")
+              help="Steps per trajectory (the thesis's 135).")
 @click.option("--occlusion", type=float, default=0.2, show_default=True, help="Fraction of occluded steps.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of everything random.")
 @click.option("--jobs", type=int, default=None, help="Recording processes (default: one per core).")
@@ -86,13 +86,13 @@ def demo(out, episodes, seconds, width, height, trajectories, length, occlusion,
     click.echo(f"      wrote {dataset_dir} ({dataset.counts()['occluded_steps']} occluded steps)")
 
     # 4. train
-    from hrcdata.cli.train import fit_and_write
+    from hrcdata.irl.models import fit_and_write
 
     report["models"] = {}
     for learner in ("mmap-birl", "map-birl"):
         click.echo(f"[4/5] training {learner} ...")
         doc = fit_and_write(learner, dataset, out / "models" / learner, dataset_path=dataset_dir,
-                            seed=seed, verbose=not no_progress)
+                            hyperparameters={"seed": seed, "verbose": not no_progress})
         report["models"][learner] = {k: doc[k] for k in ("weights", "iterations", "fit_time_s", "metrics")}
         m = doc["metrics"]
         click.echo(f"      ILE {m['ile']:.3f}  LBA {m['lba']:.3f}  ILE of its Boltzmann policy "
@@ -105,7 +105,7 @@ def demo(out, episodes, seconds, width, height, trajectories, length, occlusion,
     report_path = write_text_atomically(out / "report.json", json.dumps(report, indent=2) + "\n")
     click.echo(f"[5/5] report: {report_path}")
     click.echo("      ILE: value lost by acting optimally for the learned reward; weight error: "
-               "Σ|softmax(true) − softmax(learned)| (the seed's comparison). Lower is better.")
+               "Σ|softmax(true) − softmax(learned)| (the thesis's comparison). Lower is better.")
     return 1 if batch.failures else 0
 
 

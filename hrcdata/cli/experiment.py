@@ -1,5 +1,5 @@
 """`hrcdata experiment occlusion --domain {forest,sorting} [--occlusion-mode {random,block,cover}] --out DIR`:
-the seed's Fig. 5.3 (forest) and Fig. 5.6 (sorting) as CSV + PNG."""
+the thesis's Fig. 5.3 (forest) and Fig. 5.6 (sorting) as CSV + PNG."""
 
 from __future__ import annotations
 
@@ -7,17 +7,20 @@ from pathlib import Path
 
 import click
 
+from hrcdata.irl.experiments import experiment_domains
+
 
 @click.group("experiment")
 def experiment():
-    """Reproduce the dissertation's experiments (CSV + PNG)."""
+    """Reproduce the thesis's experiments (CSV + PNG)."""
 
 
 @experiment.command("occlusion")
-@click.option("--domain", type=click.Choice(["forest", "sorting"]), required=True)
+@click.option("--domain", type=click.Choice(experiment_domains()), required=True,
+              help="forest (thesis 5.4.1) or the single-agent sorting MDP (5.4.2; sorting is its alias).")
 @click.option("--out", "out", type=click.Path(path_type=Path), default=Path("experiments"), show_default=True,
               help="Folder for the CSVs and PNGs.")
-@click.option("--batches", type=int, default=10, show_default=True, help="Datasets per condition (the seed: 10).")
+@click.option("--batches", type=int, default=10, show_default=True, help="Datasets per condition (the thesis: 10).")
 @click.option("--jobs", type=int, default=2, show_default=True, help="Worker processes.")
 @click.option("--quick", is_flag=True, help="Two occlusion and two noise levels only.")
 @click.option("--methods", default="mmap-birl,hidden-data-em,map-birl", show_default=True,
@@ -29,7 +32,7 @@ def experiment():
               help="random steps, one contiguous block per trajectory, or state-dependent (the domain's cover states).")
 @click.option("--true-weights", default=None, metavar="W1,W2,...",
               help="The demonstrator's reward weights instead of the domain's (a sensitivity study), "
-                   "e.g. forest -0.5,-1,0.1 as the seed's text gives them.")
+                   "e.g. forest -0.5,-1,0.1 as the thesis's text gives them.")
 @click.option("--seed", type=int, default=0, show_default=True)
 def occlusion(domain, out, batches, jobs, quick, methods, noise_panel, occlusion_mode, true_weights, seed):
     """ILE vs occlusion (0% and 30% noise), ILE vs noise, and run time vs occlusion."""

@@ -1,124 +1,110 @@
-"""`hrcdata train LEARNER DATASET --out MODEL_DIR`: fit a tabular IRL learner.
+"""`hrcdata train LEARNER DATASET --out MODEL_DIR`: fit a learner on a trajectory dataset.
 
-Writes MODEL_DIR/model.json (weights, log posterior, hyperparameters, iterations,
-time, metrics when the domain has true weights) and MODEL_DIR/policy.csv (state
-name, action name, probability of the learned Boltzmann policy), atomically.
+One subcommand per registered learner (`hrcdata.irl.learners.LEARNERS`); its options
+are its config dataclass's knobs, so `hrcdata train mmap-birl --help` shows every
+hyperparameter with the thesis's default and its range. The model folder is
+`hrcdata.irl.models` (model.json + policy.csv), written atomically.
 """
 
 from __future__ import annotations
 
-import csv
-import json
-import time
+import dataclasses
 from pathlib import Path
 
 import click
 
-MODEL_FORMAT = "hrcdata.irl-model/1"
+from hrcdata.cli.options import build_config, knob_option
+from hrcdata.config import cli_flag, is_knob
+from hrcdata.errors import BadInputError
+from hrcdata.irl.learners import LEARNERS, config_class
+
+# Fields of a learner config that are not options (set from other flags).
+_NOT_OPTIONS = ("verbose",)
 
 
-def write_model(out: Path, doc: dict, meta, policy) -> None:
-    """model.json + policy.csv into a temporary folder renamed to ``out``."""
-    from hrcdata.fileio import write_dir_atomically
-
-    def write_into(tmp: Path):
-        (tmp / "model.json").write_text(json.dumps(doc, indent=2) + "\n")
-        with open(tmp / "policy.csv", "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(["state", "action", "probability"])
-            for s in range(policy.shape[0]):
-                for a in range(policy.shape[1]):
-                    w.writerow([meta.state_name(s), meta.action_names[a], f"{policy[s, a]:.10g}"])
-
-    write_dir_atomically(out, write_into)
+def _knob_fields(learner: str) -> list[dataclasses.Field]:
+    return [f for f in dataclasses.fields(config_class(learner)) if is_knob(f) and f.name not in _NOT_OPTIONS]
 
 
-def fit_and_write(learner: str, dataset, out: Path, dataset_path: Path | str | None = None, mdp_path=None,
-                  beta: float = 0.3, prior_mean: float = -1.0, prior_std: float = 0.5 ** 0.5, q: str = "soft",
-                  max_iter: int | None = None, seed: int = 0, verbose: bool = False, n_starts: int = 1) -> dict:
-    """Fit ``learner`` (a CLI name) on a TrajectoryDataset, write ``out``/model.json and
-    policy.csv, and return the model document (weights, log_posterior, hyperparameters,
-    iterations, fit_time_s, metrics — ILE/LBA when the domain has true weights, else None)."""
-    import numpy as np
-
-    from hrcdata.errors import BadInputError
-    from hrcdata.irl.learners import make_learner
-    from hrcdata.irl.metrics import evaluate
-
-    # Every learner takes the same Gaussian prior N(prior_mean, prior_std²).
-    hp = dict(beta=beta, prior_mean=prior_mean, prior_std=prior_std, q=q, seed=seed, verbose=verbose)
-    if learner == "hidden-data-em":
-        if n_starts != 1:  # one EM from a prior draw; say so rather than ignore the option
-            raise BadInputError("--starts applies to mmap-birl and map-birl; hidden-data-em runs one EM "
-                                "from a draw of the prior (vary --seed instead)")
-        if max_iter is not None:
-            hp["max_em_iter"] = max_iter
-    else:
-        hp["n_starts"] = n_starts
-        if max_iter is not None:
-            hp["max_iter"] = max_iter
-    model = make_learner(learner, **hp)
-    mdp = None
-    if mdp_path is not None:
-        from hrcdata.irl.mdp import load_npz
-        mdp = load_npz(mdp_path)
-    started = time.time()
-    model.fit(dataset, mdp)
-    fitted_mdp = model.mdp_
-    doc = {
-        "format": MODEL_FORMAT,
-        "learner": learner,
-        "dataset": None if dataset_path is None else str(dataset_path),
-        "domain": dataset.meta.domain,
-        "mdp_path": str(mdp_path) if mdp_path else dataset.meta.mdp_path,
-        "weights": [float(w) for w in model.weights_],
-        "log_posterior": float(model.log_posterior_),
-        "hyperparameters": model.hyperparameters,
-        "iterations": int(model.n_iter_),
-        "evaluations": int(model.n_evaluations_),
-        "converged": bool(model.converged_),
-        "fit_time_s": round(float(model.fit_time_), 6),
-        "started_unix": started,
-        "metrics": None,
-    }
-    if fitted_mdp.true_weights is not None:
-        doc["true_weights"] = [float(w) for w in fitted_mdp.true_weights]
-        doc["metrics"] = evaluate(fitted_mdp, model.weights_, policy=model.policy_)
-    write_model(Path(out), doc, dataset.meta, np.asarray(model.policy_))
-    return doc
+def summarise_weights(doc: dict) -> str:
+    names = doc.get("feature_names") or [f"w{k}" for k in range(len(doc["weights"]))]
+    return ", ".join(f"{n} {w:.4f}" for n, w in zip(names, doc["weights"]))
 
 
-@click.command("train")
-@click.argument("learner", type=click.Choice(["mmap-birl", "map-birl", "hidden-data-em"]))
-@click.argument("dataset", type=click.Path(path_type=Path))
-@click.option("--mdp", "mdp_path", type=click.Path(path_type=Path), default=None,
-              help="Custom MDP .npz (default: the dataset's registered domain).")
-@click.option("--beta", type=float, default=0.3, show_default=True, help="Boltzmann temperature β.")
-@click.option("--prior-mean", type=float, default=-1.0, show_default=True,
-              help="Gaussian prior mean, every learner (initial weights are a draw from the prior).")
-@click.option("--prior-std", type=float, default=0.5 ** 0.5, show_default=True,
-              help="Gaussian prior std, every learner.")
-@click.option("--q", "q_mode", type=click.Choice(["soft", "optimal"]), default="soft", show_default=True,
-              help="Soft Bellman Q or hard Q* (BIRL learners).")
-@click.option("--max-iter", type=int, default=None, help="Cap on gradient evaluations (EM iterations).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the initial weights.")
-@click.option("--starts", "n_starts", type=int, default=1, show_default=True,
-              help="BIRL learners: ascents from this many prior samples, best kept.")
-@click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Model folder to write.")
-@click.option("--quiet", is_flag=True, help="No progress on stderr.")
-def train(learner, dataset, mdp_path, beta, prior_mean, prior_std, q_mode, max_iter, seed, n_starts, out, quiet):
-    """Train LEARNER (mmap-birl, map-birl, hidden-data-em) on a trajectory DATASET."""
-    from hrcdata.datasets.trajectories import TrajectoryDataset
+class LearnerCommand(click.Command):
+    """A learner's train command; an option that only other learners take is refused in
+    one line that says which learners take it."""
 
-    ds = TrajectoryDataset.read(dataset)
-    doc = fit_and_write(learner, ds, out, dataset_path=dataset, mdp_path=mdp_path, beta=beta, prior_mean=prior_mean,
-                        prior_std=prior_std, q=q_mode, max_iter=max_iter, seed=seed, verbose=not quiet,
-                        n_starts=n_starts)
-    weights = ", ".join(f"{w:.4f}" for w in doc["weights"])
-    click.echo(f"{learner}: weights [{weights}], log posterior {doc['log_posterior']:.4f}, "
-               f"{doc['iterations']} iterations, {doc['fit_time_s']:.2f}s -> {out}")
-    if doc["metrics"] is not None:
-        m = doc["metrics"]
-        click.echo(f"ILE {m['ile']:.4f}  LBA {m['lba']:.4f}  (ILE of the learned Boltzmann policy "
-                   f"{m['ile_boltzmann']:.4f})")
-    return 0
+    def parse_args(self, ctx, args):
+        try:
+            return super().parse_args(ctx, args)
+        except click.NoSuchOption as err:
+            takers = [name for name in LEARNERS if name != self.name
+                      and err.option_name in {cli_flag(f) for f in _knob_fields(name)}]
+            if takers:
+                raise BadInputError(f"{err.option_name} applies to {' and '.join(takers)}, not {self.name} "
+                                    f"(see `hrcdata train {self.name} --help`)") from None
+            raise
+
+
+def make_train_command(learner: str) -> click.Command:
+    knobs = _knob_fields(learner)
+
+    def run(dataset, out, mdp_path, agent, quiet, **values):
+        from hrcdata.datasets.trajectories import TrajectoryDataset
+        from hrcdata.irl.models import fit_and_write
+
+        config = build_config(config_class(learner), values)
+        hyperparameters = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
+        hyperparameters["verbose"] = not quiet
+        ds = TrajectoryDataset.read(dataset)
+        doc = fit_and_write(learner, ds, out, hyperparameters=hyperparameters, dataset_path=dataset,
+                            mdp_path=mdp_path, agent=agent)
+        click.echo(f"{learner} ({doc['agent']}): weights [{summarise_weights(doc)}], log posterior "
+                   f"{doc['log_posterior']:.4f}, {doc['iterations']} iterations, {doc['fit_time_s']:.2f}s -> {out}")
+        if doc["metrics"] is not None:
+            m = doc["metrics"]
+            click.echo(f"ILE {m['ile']:.4f}  LBA {m['lba']:.4f}  (ILE of the learned Boltzmann policy "
+                       f"{m['ile_boltzmann']:.4f}); ILE = Σ_s |V*(s) − V^πL(s)| under the true reward, LBA = share "
+                       f"of states where πL acts optimally")
+        return 0
+
+    decorators = [
+        click.argument("dataset", type=click.Path(path_type=Path)),
+        click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Model folder to write."),
+        click.option("--agent", default=None,
+                     help="Whose trajectories to learn from (datasets with several agents, e.g. human)."),
+        click.option("--mdp", "mdp_path", type=click.Path(path_type=Path), default=None,
+                     help="Custom MDP .npz (default: the dataset's registered domain)."),
+        *(knob_option(config_class(learner), f.name) for f in knobs),
+        click.option("--quiet", is_flag=True, help="No progress on stderr."),
+    ]
+    command = run
+    for decorate in reversed(decorators):
+        command = decorate(command)
+    params = list(reversed(command.__click_params__))
+    doc = (f"Train {learner} on a trajectory DATASET: {LEARNERS[learner].summary}.\n\n"
+           "ILE = Σ_s |V*(s) − V^πL(s)|, the value the learned reward's optimal policy πL loses "
+           "under the true reward; LBA = the share of states where πL's action is optimal for the "
+           "true reward (both need a domain with true weights).")
+    return LearnerCommand(learner, callback=run, params=params, help=doc)
+
+
+class TrainGroup(click.Group):
+    """Subcommands made on demand from the learner registry (no learner is imported to
+    list them)."""
+
+    def list_commands(self, ctx):
+        return list(LEARNERS)
+
+    def get_command(self, ctx, name):
+        return make_train_command(name) if name in LEARNERS else None
+
+    def format_commands(self, ctx, formatter):
+        with formatter.section("Learners"):
+            formatter.write_dl([(name, entry.summary) for name, entry in LEARNERS.items()])
+
+
+@click.group("train", cls=TrainGroup)
+def train():
+    """Train an IRL learner on a trajectory dataset: hrcdata train LEARNER DATASET --out MODEL_DIR."""

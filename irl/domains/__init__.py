@@ -86,21 +86,6 @@ def state_names(factors: tuple[StateFactor, ...]) -> tuple[str, ...]:
     return tuple(meta.state_name(s) for s in range(meta.n_states))
 
 
-def state_noise_model(n_states: int, n_actions: int, confusions: dict[int, dict[int, float]]) -> np.ndarray:
-    """Observation model that only confuses states: true (s, a) is seen as (s', a) with
-    probability confusions[s][s'] (the rest of the mass stays on (s, a)); actions are seen as done."""
-    S, A = n_states, n_actions
-    O = np.eye(S * A)
-    for s, row in confusions.items():
-        for s_seen, p in row.items():
-            for a in range(A):
-                O[s * A + a, s * A + a] -= p
-                O[s * A + a, s_seen * A + a] += p
-    if (O < -1e-12).any():
-        raise ValueError("confusion probabilities of a state exceed 1")
-    return np.clip(O, 0.0, 1.0)
-
-
 @dataclass(frozen=True)
 class DomainEntry:
     """A registered domain: its module (with a ``make()``) and a one-line summary."""

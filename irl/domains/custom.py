@@ -33,6 +33,6 @@ def make(path: str | Path) -> Domain:
     actions = mdp.action_names or tuple(str(a) for a in range(A))
     mdp = TabularMDP(T=mdp.T, features=mdp.features, gamma=mdp.gamma, start=mdp.start,
                      true_weights=mdp.true_weights, state_names=tuple(f"(state={n})" for n in names),
-                     action_names=actions, name=mdp.name)
+                     action_names=actions, name=mdp.name, feature_names=mdp.feature_names)
     return Domain("custom", mdp, (StateFactor("state", names),),
                   lambda noise: uniform_state_noise(S, A, noise), 0.0, mdp_path=str(path))

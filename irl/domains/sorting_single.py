@@ -35,8 +35,9 @@ import itertools
 
 import numpy as np
 
+from hrcdata.datasets.observation_models import state_noise_model
 from hrcdata.datasets.trajectories import StateFactor
-from hrcdata.irl.domains import Domain, state_names, state_noise_model
+from hrcdata.irl.domains import Domain, state_names
 from hrcdata.irl.mdp import TabularMDP
 
 ONION = ("OnConveyor", "InFront", "InBin", "Picked")
@@ -137,5 +138,5 @@ def make() -> Domain:
     start[START] = 1.0
     mdp = TabularMDP(T=transitions(), features=features(), gamma=GAMMA, start=start,
                      true_weights=np.array(TRUE_WEIGHTS), state_names=state_names(factors),
-                     action_names=ACTIONS, name=NAME)
+                     action_names=ACTIONS, name=NAME, feature_names=FEATURES)
     return Domain(NAME, mdp, factors, observation_model, DEFAULT_NOISE, cover_states=COVER)

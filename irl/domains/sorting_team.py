@@ -50,8 +50,9 @@ import itertools
 import numpy as np
 from scipy import sparse
 
+from hrcdata.datasets.observation_models import state_noise_model
 from hrcdata.datasets.trajectories import StateFactor
-from hrcdata.irl.domains import Domain, state_names, state_noise_model
+from hrcdata.irl.domains import Domain, state_names
 from hrcdata.irl.mdp import TabularMDP
 from hrcdata.tasks import sorting as S
 
@@ -172,7 +173,8 @@ def make_mdp(agent: str) -> TabularMDP:
     start[START_STATE] = 1.0
     return TabularMDP(T=transitions(interaction_probabilities()[agent]), features=features(), gamma=GAMMA,
                       start=start, true_weights=np.array(TRUE_WEIGHTS[agent]),
-                      state_names=state_names(state_factors()), action_names=S.ACTIONS, name=f"{NAME}:{agent}")
+                      state_names=state_names(state_factors()), action_names=S.ACTIONS, name=f"{NAME}:{agent}",
+                      feature_names=FEATURES)
 
 
 def make(agent: str = DEFAULT_AGENT) -> Domain:
