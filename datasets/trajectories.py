@@ -12,6 +12,8 @@ Conventions
 - The (s, a) index of the observation model is ``s * A + a``.
 - ``obs_state`` / ``obs_action`` are -1 where the step is occluded; ``gt_state`` /
   ``gt_action`` are null where the truth is unknown (real recordings).
+- ``stamp_ns`` is the stamp (ns since the Unix epoch) of a frame inside the step in
+  its recording, -1 where the step comes from no recording (sampled from an MDP).
 
 Writing is atomic: files go to a temporary sibling folder that is renamed into place,
 so a crash never leaves a half-written dataset that looks whole.
@@ -201,7 +203,9 @@ class TrajectoryDataset:
                 "occluded": obs_s < 0,
                 "gt_state": pd.array(np.where(gt_s < 0, None, gt_s), dtype="Int64"),
                 "gt_action": pd.array(np.where(gt_a < 0, None, gt_a), dtype="Int64"),
-                "stamp_ns": np.asarray(ep.get("stamp_ns", np.arange(n)), dtype=np.int64),
+                # A frame of the step in its recording (ns since the Unix epoch); -1 for a
+                # step that comes from no recording (sampled from an MDP).
+                "stamp_ns": np.asarray(ep.get("stamp_ns", np.full(n, -1)), dtype=np.int64),
                 "confidence": np.asarray(ep.get("confidence", np.where(obs_s < 0, 0.0, 1.0)), dtype=np.float64),
             }))
         steps = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=list(STEP_COLUMNS))

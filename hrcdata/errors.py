@@ -25,3 +25,12 @@ class BadInputError(HrcdataError):
 # Exit code of a batch that finished but lost some of its inputs or outputs (a bad
 # file, a failed episode); 2 is a usage or input error that stopped the whole run.
 EXIT_PARTIAL_FAILURE = 1
+
+
+class Interrupted(HrcdataError):
+    """A run stopped by Ctrl-C or SIGTERM after keeping what it finished; the message
+    says what was kept, `exit_code` is 130 (SIGINT) or 143 (SIGTERM)."""
+
+    def __init__(self, exit_code: int, message: str):
+        super().__init__(message)
+        self.exit_code = exit_code

@@ -14,6 +14,21 @@ from pathlib import Path
 from typing import Callable, Iterator, IO
 
 
+def current_umask() -> int:
+    """The process umask (read from /proc where it can be, since setting it to read it
+    back is not thread-safe)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except OSError:
+        pass
+    umask = os.umask(0o022)
+    os.umask(umask)
+    return umask
+
+
 def open_partial(path: str | os.PathLike, mode: str = "wb", **open_kwargs) -> tuple[IO, Path]:
     """A new temporary sibling of ``path`` (``.<name>.<random>.partial``) open for
     writing, and its path: the first half of an atomic write, for streaming writers."""
@@ -29,9 +44,7 @@ def commit_partial(file: IO, tmp: str | os.PathLike, path: str | os.PathLike) ->
     os.fsync(file.fileno())
     file.close()
     # mkstemp creates 0600; give the file the permissions a plain open() would.
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
+    os.chmod(tmp, 0o666 & ~current_umask())
     os.replace(tmp, path)
     return Path(path)
 
@@ -64,6 +77,8 @@ def write_dir_atomically(target: str | os.PathLike, write_into: Callable[[Path],
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
     try:
+        # mkdtemp creates 0700; give the folder the permissions a plain mkdir would.
+        os.chmod(tmp, 0o777 & ~current_umask())
         write_into(tmp)
         if target.exists():
             old = target.with_name(f".{target.name}.old-{os.getpid()}")

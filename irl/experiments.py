@@ -27,15 +27,16 @@ import csv
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from hrcdata.errors import BadInputError
+from hrcdata.errors import BadInputError, Interrupted
+from hrcdata.interrupts import EXIT_SIGTERM
 from hrcdata.fileio import atomic_output_file
 from hrcdata.irl.learners import TABULAR_LEARNERS
+from hrcdata.parallel import WorkerDied, run_pool
 
 METHODS = TABULAR_LEARNERS
 # The thesis's sizes (trajectories, steps) per domain; the names (and their aliases)
@@ -159,34 +160,35 @@ def run_task(task: dict) -> dict:
     return row
 
 
-def run(experiment: OcclusionExperiment, jobs: int = 2, progress: bool = True) -> list[dict]:
-    """All tasks, in ``jobs`` processes; rows in task order."""
+def run(experiment: OcclusionExperiment, jobs: int = 2, progress: bool = True,
+        rows: list | None = None) -> list[dict]:
+    """All tasks, in ``jobs`` processes; rows in task order. ``rows`` (a list of
+    ``len(tasks)`` Nones) receives each row as its fit finishes, so an interrupted run
+    keeps the finished ones (``hrcdata.parallel.run_pool`` stops the workers)."""
     tasks = experiment.tasks()
-    rows: list[dict | None] = [None] * len(tasks)
+    rows = [None] * len(tasks) if rows is None else rows
     t0 = time.perf_counter()
+    done = [0]
 
-    def report(i, row, done):
+    def keep(i: int, row) -> None:
+        if isinstance(row, WorkerDied):
+            raise RuntimeError(f"fit {i} ({tasks[i]['method']}): {row.error}")
+        rows[i] = row
+        done[0] += 1
         if progress:
-            print(f"[{done}/{len(tasks)}] {row['domain']} {row['method']} {row['occlusion_mode']} occlusion "
-                  f"{row['occlusion']:.2f} "
-                  f"noise {row['noise']:.2f} batch {row['batch']}: ILE {row['ile']:.3f}, {row['time_s']:.2f}s "
-                  f"({time.perf_counter() - t0:.0f}s elapsed)", file=sys.stderr, flush=True)
+            print(f"[{done[0]}/{len(tasks)}] {row['domain']} {row['method']} {row['occlusion_mode']} occlusion "
+                  f"{row['occlusion']:.2f} noise {row['noise']:.2f} batch {row['batch']}: ILE {row['ile']:.3f}, "
+                  f"{row['time_s']:.2f}s ({time.perf_counter() - t0:.0f}s elapsed)", file=sys.stderr, flush=True)
 
-    if jobs <= 1:
-        for i, task in enumerate(tasks):
-            rows[i] = run_task(task)
-            report(i, rows[i], i + 1)
-    else:
-        # Each worker is single-threaded numpy work; keep BLAS from oversubscribing the cores.
-        for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-            os.environ.setdefault(var, "1")
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(run_task, task): i for i, task in enumerate(tasks)}
-            for done, fut in enumerate(as_completed(futures), 1):
-                i = futures[fut]
-                rows[i] = fut.result()
-                report(i, rows[i], done)
+    # Each worker is single-threaded numpy work; keep BLAS from oversubscribing the cores.
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    run_pool(_run_indexed, list(enumerate(tasks)), jobs, on_result=lambda item, row: keep(item[0], row))
     return rows  # type: ignore[return-value]
+
+
+def _run_indexed(item: tuple[int, dict]) -> dict:
+    return run_task(item[1])
 
 
 def summarise(rows: list[dict]) -> list[dict]:
@@ -219,33 +221,46 @@ def _write_csv(path: Path, rows: list[dict], columns) -> None:
 
 def plot(summary: list[dict], stem: str, out_dir: Path) -> list[Path]:
     """PNG plots of the summary: ILE vs occlusion, ILE vs noise, time vs occlusion;
-    ``stem`` (``OcclusionExperiment.stem``) names the files and titles."""
+    ``stem`` (``OcclusionExperiment.stem``) names the files and titles.
+
+    Each point is the mean over batches with an error bar of ± one standard deviation,
+    cut at zero (every metric here is non-negative); learners are offset a little
+    along x and drawn with their own markers, so coinciding lines stay visible; the
+    legend sits outside the axes."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    styles = {"mmap-birl": ("tab:blue", "o"), "hidden-data-em": ("tab:orange", "s"), "map-birl": ("tab:green", "^")}
+    styles = {"mmap-birl": ("tab:blue", "o", "-"), "hidden-data-em": ("tab:orange", "s", "--"),
+              "map-birl": ("tab:green", "^", ":")}
     written = []
+    batches = max((e["batches"] for e in summary), default=0)
 
     def draw(ax, panel, key, fixed, x_key):
         """One error-bar line per learner: mean ± std of ``key`` against ``x_key`` (in %)."""
-        for method in METHODS:
+        present = [m for m in METHODS if any(e["panel"] == panel and e["method"] == m and fixed(e) for e in summary)]
+        for k, method in enumerate(present):
             pts = sorted((e[x_key], e[f"{key}_mean"], e[f"{key}_std"]) for e in summary
                          if e["panel"] == panel and e["method"] == method and fixed(e))
-            if pts:
-                pts = np.array(pts)
-                c, m = styles[method]
-                ax.errorbar(100 * pts[:, 0], pts[:, 1], yerr=pts[:, 2], color=c, marker=m, capsize=3, label=method)
-        ax.legend()
+            pts = np.array(pts)
+            offset = 0.6 * (k - (len(present) - 1) / 2)  # percentage points
+            mean, std = pts[:, 1], pts[:, 2]
+            lower = np.minimum(std, np.maximum(mean, 0.0))  # a non-negative metric's bar stops at 0
+            c, m, ls = styles.get(method, ("tab:gray", "x", "-"))
+            ax.errorbar(100 * pts[:, 0] + offset, mean, yerr=[lower, std], color=c, marker=m, linestyle=ls,
+                        capsize=3, markersize=5, label=method)
 
-    def save(fig, name):
-        path = out_dir / name
+    def save(fig, axes, name):
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="center left", bbox_to_anchor=(1.0, 0.5), frameon=False)
         fig.tight_layout()
+        path = out_dir / name
         with atomic_output_file(path, "wb") as f:
-            fig.savefig(f, format="png", dpi=120)
+            fig.savefig(f, format="png", dpi=120, bbox_inches="tight")
         plt.close(fig)
         written.append(path)
 
+    bars = f"mean ± std over {batches} batch{'es' * (batches != 1)}"
     occ_noises = sorted({e["noise"] for e in summary if e["panel"] == "occlusion"})
     for key, label in (("ile", "ILE (optimal policy of the learned reward)"),
                        ("ile_boltzmann", "ILE (learner's Boltzmann policy)")):
@@ -253,31 +268,58 @@ def plot(summary: list[dict], stem: str, out_dir: Path) -> list[Path]:
             fig, axes = plt.subplots(1, len(occ_noises), figsize=(5 * len(occ_noises), 4), squeeze=False)
             for ax, noise in zip(axes[0], occ_noises):
                 draw(ax, "occlusion", key, lambda e, n=noise: e["noise"] == n, "occlusion")
-                ax.set(xlabel="occlusion (%)", ylabel=label, title=f"{stem}: {100 * noise:.0f}% noise")
-            save(fig, f"{stem}_{key}_vs_occlusion.png")
+                ax.set(xlabel="occlusion (%)", ylabel=f"{label}\n{bars}", title=f"{stem}: {100 * noise:.0f}% noise")
+                ax.set_ylim(bottom=0)
+            save(fig, axes[0], f"{stem}_{key}_vs_occlusion.png")
         if any(e["panel"] == "noise" for e in summary):
             fig, ax = plt.subplots(figsize=(5, 4))
             draw(ax, "noise", key, lambda e: True, "noise")
-            ax.set(xlabel="observation noise (%)", ylabel=label, title=f"{stem}: no occlusion")
-            save(fig, f"{stem}_{key}_vs_noise.png")
+            ax.set(xlabel="observation noise (%)", ylabel=f"{label}\n{bars}", title=f"{stem}: no occlusion")
+            ax.set_ylim(bottom=0)
+            save(fig, [ax], f"{stem}_{key}_vs_noise.png")
     if occ_noises:
         noise = 0.3 if 0.3 in occ_noises else occ_noises[-1]
         fig, ax = plt.subplots(figsize=(5, 4))
         draw(ax, "occlusion", "time_s", lambda e: e["noise"] == noise, "occlusion")
-        ax.set(xlabel="occlusion (%)", ylabel="wall time per fit (s)", title=f"{stem}: {100 * noise:.0f}% noise",
+        ax.set(xlabel="occlusion (%)", ylabel=f"wall time per fit (s)\n{bars}", title=f"{stem}: {100 * noise:.0f}% noise",
                yscale="log")
-        save(fig, f"{stem}_time_vs_occlusion.png")
+        save(fig, [ax], f"{stem}_time_vs_occlusion.png")
     return written
+
+
+def output_names(experiment: OcclusionExperiment) -> list[str]:
+    """The files a run writes into its folder (CSVs; PNGs named ``<stem>_*.png``)."""
+    stem = experiment.stem
+    names = [f"occlusion_{stem}.csv", f"occlusion_{stem}_summary.csv", f"occlusion_{stem}_incomplete.csv"]
+    keys = ("ile", "ile_boltzmann")
+    names += [f"{stem}_{k}_vs_occlusion.png" for k in keys] + [f"{stem}_{k}_vs_noise.png" for k in keys]
+    return names + [f"{stem}_time_vs_occlusion.png"]
 
 
 def run_and_write(experiment: OcclusionExperiment, out_dir: str | Path, jobs: int = 2, progress: bool = True) -> dict:
     """Run, then write ``occlusion_<stem>.csv``, ``occlusion_<stem>_summary.csv`` and the
-    PNGs ``<stem>_*.png``; the stem is the domain, with ``_<mode>`` for block or cover occlusion."""
+    PNGs ``<stem>_*.png``; the stem is the domain, with ``_<mode>`` for block or cover occlusion.
+
+    Interrupted (Ctrl-C, SIGTERM), the rows of the fits that finished are written to
+    ``occlusion_<stem>_incomplete.csv`` and ``Interrupted`` says how many of how many."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    rows = run(experiment, jobs=jobs, progress=progress)
-    summary = summarise(rows)
     stem = experiment.stem
+    rows: list = [None] * len(experiment.tasks())
+    try:
+        run(experiment, jobs=jobs, progress=progress, rows=rows)
+    except (KeyboardInterrupt, SystemExit) as stop:
+        if isinstance(stop, SystemExit) and stop.code != EXIT_SIGTERM:
+            raise
+        finished = [r for r in rows if r is not None]
+        partial = out_dir / f"occlusion_{stem}_incomplete.csv"
+        if finished:
+            _write_csv(partial, finished, COLUMNS)
+        kept = f"; the {len(finished)} finished rows are in {partial}" if finished else ""
+        raise Interrupted(EXIT_SIGTERM if isinstance(stop, SystemExit) else 130,
+                          f"interrupted after {len(finished)}/{len(rows)} fits{kept}") from None
+    (out_dir / f"occlusion_{stem}_incomplete.csv").unlink(missing_ok=True)  # from an earlier, interrupted run
+    summary = summarise(rows)
     raw = out_dir / f"occlusion_{stem}.csv"
     summ = out_dir / f"occlusion_{stem}_summary.csv"
     _write_csv(raw, rows, COLUMNS)

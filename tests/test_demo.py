@@ -13,7 +13,7 @@ from hrcdata.recording import Recording
 def test_demo_writes_recordings_dataset_models_and_report(tmp_path, capsys):
     out = tmp_path / "demo"
     rc = main(["demo", "--out", str(out), "--episodes", "2", "--seconds", "1", "--width", "64", "--height", "48",
-               "--trajectories", "3", "--length", "30", "--jobs", "1", "--no-progress"])
+               "--trajectories", "3", "--length", "30", "--jobs", "1", "--quiet"])
     assert rc == 0, capsys.readouterr().err
     report = json.loads((out / "report.json").read_text())
     assert len(report["record"]["files"]) == 2 and not report["record"]["failures"]
@@ -36,7 +36,7 @@ def test_demo_writes_recordings_dataset_models_and_report(tmp_path, capsys):
 
 
 def test_demo_rejects_impossible_sizes_in_one_line(tmp_path, capsys):
-    rc = main(["demo", "--out", str(tmp_path / "d"), "--width", "0", "--no-progress"])
+    rc = main(["demo", "--out", str(tmp_path / "d"), "--width", "0", "--quiet"])
     err = capsys.readouterr().err
     assert rc != 0 and err.startswith("hrcdata: error:") and err.count("\n") == 1
     assert not (tmp_path / "d").exists()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import sys
@@ -13,7 +14,7 @@ import pytest
 from hrcdata.cli import main
 from hrcdata.recording import Recording, episode_seeds, record_episodes
 from hrcdata.interrupts import EXIT_SIGTERM
-from hrcdata.recording.batch import MAX_EPISODES, episode_seed
+from hrcdata.recording.batch import DEFAULT_START_NS, MAX_EPISODES, episode_seed
 from hrcdata.sim.cells import CellFactory
 from test_recording_support import CAMERAS, FakeCellFactory
 
@@ -60,7 +61,10 @@ def test_batch_goes_on_past_a_failed_episode(tmp_path):
     assert [e.ok for e in result.episodes] == [True, False, True]
     (failure,) = result.failures
     assert failure.seed == failing and "simulated crash" in failure.error and "\n" not in failure.error
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["fake_3_000.mcap", "fake_3_002.mcap"]  # no partial file
+    # no partial file; the manifest lists the two written
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fake_3_000.mcap", "fake_3_002.mcap", "manifest.json"]
+    (run,) = json.loads((tmp_path / "manifest.json").read_text())["runs"]
+    assert [f["name"] for f in run["files"]] == ["fake_3_000.mcap", "fake_3_002.mcap"] and run["complete"]
     with Recording(result.written[0]) as rec:
         assert set(rec.camera_names) == set(CAMERAS) and sum(1 for _ in rec.frames()) == 4
 
@@ -78,7 +82,7 @@ def test_cli_reports_failed_episodes_and_exits_non_zero(tmp_path, capsys, monkey
     failing = episode_seeds(0, 2)[0]
     fake = FakeCellFactory(frozenset({failing}))
     monkeypatch.setattr(CellFactory, "__call__", lambda self, seed: fake(seed))
-    code = main(["record", "sorting", "--episodes", "2", "--seconds", "0.2", "--out", str(tmp_path), "--jobs", "1", "--no-progress"])
+    code = main(["record", "sorting", "--episodes", "2", "--seconds", "0.2", "--out", str(tmp_path), "--jobs", "1", "--quiet"])
     captured = capsys.readouterr()
     assert code == 1
     assert f"episode 0 (seed {failing}) failed: RuntimeError: simulated crash" in captured.err
@@ -110,7 +114,7 @@ def test_record_sorting_end_to_end_with_the_simulator(tmp_path, capsys):
         assert set(rec.camera_names) == set(camera_names)
         assert len(frames) == len(ticks) == 3 and rec.unmatched_frames == 0
         for synced, tick in zip(frames, ticks):
-            assert synced.stamp_ns == tick.stamp_ns
+            assert synced.stamp_ns == DEFAULT_START_NS + tick.stamp_ns  # the recording starts at a wall-clock epoch
             for name in camera_names:
                 np.testing.assert_array_equal(synced[name].color, tick.cameras[name].color)
                 np.testing.assert_array_equal(synced[name].depth_m, depth_mm_u16_to_m(tick.cameras[name].depth_mm))
@@ -120,7 +124,7 @@ def test_record_sorting_end_to_end_with_the_simulator(tmp_path, capsys):
         assert rec.static_transforms()
 
     # Same seed, one process: the same bytes.
-    assert main([*args, "--out", str(tmp_path / "b"), "--jobs", "1", "--no-progress"]) == 0
+    assert main([*args, "--out", str(tmp_path / "b"), "--jobs", "1", "--quiet"]) == 0
     for f in files:
         assert f.read_bytes() == (tmp_path / "b" / f.name).read_bytes()
 
@@ -132,7 +136,7 @@ def test_sigterm_leaves_no_partial_file(tmp_path, jobs):
     out = tmp_path / "out"
     command = "import sys; from hrcdata.cli import main; sys.exit(main(sys.argv[1:]))"
     args = ["record", "sorting", "--episodes", str(jobs), "--jobs", str(jobs), "--seconds", "600", "--width", "32", "--height", "24",
-            "--out", str(out), "--no-progress"]
+            "--out", str(out), "--quiet"]
     process = subprocess.Popen([sys.executable, "-c", command, *args], stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 60

@@ -1,9 +1,11 @@
 """`record` with a given seed writes the same bytes, release after release.
 
-The digests below were taken from the code before the layout change of issue 8 (the
-monolithic sorting cell): splitting the cell into shared modules must not change a
-byte. A change that means to alter recordings (a new sensor model, a new body)
-updates them and says so in its commit.
+History of the digests below (a change that means to alter recordings - a new sensor
+model, a new body - updates them and says so in its commit):
+- issue 8 (the cell split into shared modules) kept the bytes of the monolithic cell
+  (94fb75ce… / 2a29b5b4…);
+- issue 13 starts recordings at a wall-clock epoch (2026-01-01T00:00:00Z by default)
+  instead of 0 and records it in the metadata ("start_ns").
 """
 
 from __future__ import annotations
@@ -17,8 +19,8 @@ from hrcdata.sim.cells import CellFactory
 from hrcdata.sim.cells.sorting.config import SortingCellConfig
 
 DIGESTS = {
-    "sorting_7_000.mcap": "94fb75cef2dcdea390886d9d2766d1b88f048ffe99ac545161355beb4fd1fddb",
-    "sorting_7_001.mcap": "2a29b5b4cb40d803bbec7c934f2407ae82e0d30d15316330eb62d2b8c4179e94",
+    "sorting_7_000.mcap": "489e3da76875753cf969a1849fe58956221f74bc69439ffb474ee1a5f908d226",
+    "sorting_7_001.mcap": "afb4fa570626a1a6d455a794929e9131c7df8581b304659ce6be54584fb70cc2",
 }
 
 

@@ -214,4 +214,4 @@ def test_record_rejects_an_unwritable_output_directory(tmp_path, capsys):
     code = main(["record", "sorting", "--out", str(blocker / "sub"), "--episodes", "1", "--seconds", "0.1", "--width", "16", "--height", "12"])
     assert code == 2
     line = one_error_line(capsys)
-    assert "cannot write to output directory" in line and "--out" in line
+    assert "cannot write there" in line and "--out" in line

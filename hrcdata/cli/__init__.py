@@ -15,7 +15,7 @@ import sys
 import click
 
 from hrcdata import __version__
-from hrcdata.errors import HrcdataError
+from hrcdata.errors import HrcdataError, Interrupted
 from hrcdata.interrupts import EXIT_SIGTERM, exit_on_sigterm
 
 # verb -> "module:attribute" of its click command; `hrcdata --help` lists them in order.
@@ -59,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         # A verb may return an int: its exit code (a batch that skipped bad files).
         rv = cli.main(args=argv, prog_name="hrcdata", standalone_mode=False)
+    except Interrupted as stop:
+        click.echo(f"hrcdata: {stop}", err=True)
+        return stop.exit_code
     except HrcdataError as err:
         click.echo(f"hrcdata: error: {err}", err=True)
         return err.exit_code

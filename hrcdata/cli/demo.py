@@ -11,6 +11,9 @@
 The perception stage that turns recordings into trajectories (detection, tracking,
 calibration, depth ROI, labelling) is not built yet; until it is, step 3 samples its
 trajectories from the sorting MDP's expert instead of extracting them from step 1.
+
+Every argument is checked before step 1; the demo folder is built under a temporary
+name and takes the place of OUT only when complete (an existing OUT needs --overwrite).
 """
 
 from __future__ import annotations
@@ -18,95 +21,123 @@ from __future__ import annotations
 import json
 import time
 from collections import Counter
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import click
+
+from hrcdata.cli.options import (build_config, jobs_option, knob_options, overwrite_option, quiet_option,
+                                 resolve_jobs_for_cli)
+from hrcdata.config import Range, check_knobs, knob
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """The demo's sizes (the thesis's 12 × 135 steps, 20 % occlusion by default)."""
+
+    episodes: int = knob(2, "sorting episodes to record", Range(1, 100, integer=True))
+    seconds: float = knob(6.0, "length of each episode", Range(0.1, 600.0), unit="s")
+    width: int = knob(320, "camera image width", Range(8, 4096, integer=True), unit="px")
+    height: int = knob(240, "camera image height", Range(8, 4096, integer=True), unit="px")
+    trajectories: int = knob(12, "trajectories in the training dataset (the thesis's 12)", Range(1, 10_000, integer=True))
+    length: int = knob(135, "steps per trajectory (the thesis's 135)", Range(1, 100_000, integer=True))
+    occlusion: float = knob(0.2, "share of occluded steps", Range(0.0, 1.0, hi_open=True))
+    seed: int = knob(0, "seed of everything random", Range(0, integer=True))
+
+    def __post_init__(self):
+        check_knobs(self)
 
 
 @click.command("demo")
 @click.option("--out", "out", type=click.Path(path_type=Path), default=Path("hrcdata-demo"), show_default=True,
               help="Folder for recordings, dataset, models and report.")
-@click.option("--episodes", type=int, default=2, show_default=True, help="Sorting episodes to record.")
-@click.option("--seconds", type=float, default=6.0, show_default=True, help="Length of each episode.")
-@click.option("--width", type=int, default=320, show_default=True, help="Camera image width.")
-@click.option("--height", type=int, default=240, show_default=True, help="Camera image height.")
-@click.option("--trajectories", type=int, default=12, show_default=True,
-              help="Trajectories in the training dataset (the thesis's 12).")
-@click.option("--length", type=int, default=135, show_default=True,
-              help="Steps per trajectory (the thesis's 135).")
-@click.option("--occlusion", type=float, default=0.2, show_default=True, help="Fraction of occluded steps.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of everything random.")
-@click.option("--jobs", type=int, default=None, help="Recording processes (default: one per core).")
-@click.option("--no-progress", is_flag=True, help="No progress bars on stderr.")
-def demo(out, episodes, seconds, width, height, trajectories, length, occlusion, seed, jobs, no_progress):
+@overwrite_option("an existing demo folder, all of it")
+@knob_options(DemoConfig, [f.name for f in fields(DemoConfig)])
+@jobs_option
+@quiet_option
+def demo(out, overwrite, jobs, quiet, **values):
     """Record a few episodes, read them back, build a dataset, train MMAP-BIRL, report."""
-    from hrcdata.errors import HrcdataError
-    from hrcdata.recording import record_episodes
-    from hrcdata.sim.cells import CellFactory
+    from hrcdata.fileio import write_dir_atomically
+    from hrcdata.outputs import check_output, output_lock
     from hrcdata.sim.cells.sorting.config import SortingCellConfig
 
-    try:
-        config = SortingCellConfig(width=width, height=height)
-    except ValueError as err:
-        raise HrcdataError(f"demo: {err}") from None
-    out.mkdir(parents=True, exist_ok=True)
-    report: dict = {"seed": seed}
+    cfg = build_config(DemoConfig, values)
+    cell_config = build_config(SortingCellConfig, {"width": cfg.width, "height": cfg.height})
+    jobs = resolve_jobs_for_cli(jobs, cfg.episodes)
+    out = check_output(out, kind="dir", overwrite=overwrite)
+    failures: list = []
+    with output_lock(out):
+        write_dir_atomically(out, lambda tmp: failures.extend(_run(tmp, out, cfg, cell_config, jobs, quiet)))
+    click.echo(f"next: `hrcdata record info {out / 'recordings'}/*.mcap`, `rerun {out / 'recordings'}/<file>.mcap`, "
+               f"`hrcdata train mmap-birl {out / 'dataset'} --out MODEL`")
+    return 1 if failures else 0
 
-    # 1. record
-    click.echo(f"[1/5] recording {episodes} sorting episode(s) of {seconds:g} s at {width}x{height} ...")
+
+def _run(tmp: Path, out: Path, cfg: DemoConfig, cell_config, jobs: int, quiet: bool) -> list:
+    """The five steps into `tmp`; paths in the report and on stdout are those under `out`."""
+    from hrcdata.errors import HrcdataError
+    from hrcdata.fileio import write_text_atomically
+    from hrcdata.irl.demos import synthesize_dataset
+    from hrcdata.irl.models import fit_and_write
+    from hrcdata.recording import record_episodes
+    from hrcdata.sim.cells import CellFactory
+
+    def final(path: Path) -> Path:
+        return out / Path(path).relative_to(tmp)
+
+    report: dict = {"seed": cfg.seed}
+    click.echo(f"[1/5] recording {cfg.episodes} sorting episode(s) of {cfg.seconds:g} s at {cfg.width}x{cfg.height} ...")
     t0 = time.perf_counter()
-    batch = record_episodes(out / "recordings", episodes=episodes, seconds=seconds, seed=seed,
-                            cell_factory=CellFactory("sorting", config), jobs=jobs, progress=not no_progress)
-    report["record"] = {"files": [str(p) for p in batch.written], "seconds": round(time.perf_counter() - t0, 2),
-                        "failures": [f"{r.path}: {r.error}" for r in batch.failures]}
+    batch = record_episodes(tmp / "recordings", episodes=cfg.episodes, seconds=cfg.seconds, seed=cfg.seed,
+                            cell_factory=CellFactory("sorting", cell_config), jobs=jobs, progress=not quiet)
+    report["record"] = {"files": [str(final(p)) for p in batch.written], "seconds": round(time.perf_counter() - t0, 2),
+                        "failures": [f"{final(r.path)}: {r.error}" for r in batch.failures]}
     for failure in batch.failures:
-        click.echo(f"      failed: {failure.path}: {failure.error}", err=True)
+        click.echo(f"      failed: {final(failure.path)}: {failure.error}", err=True)
     if not batch.written:
         raise HrcdataError("demo: no episode could be recorded (see the errors above)")
     for path in batch.written:
-        click.echo(f"      wrote {path}")
+        click.echo(f"      wrote {final(path)}")
 
-    # 2. inspect
     click.echo("[2/5] reading the recordings back (synced RGB-D frames, ground-truth actions) ...")
-    report["recordings"] = [summarise_recording(path) for path in batch.written]
-    for rec in report["recordings"]:
+    report["recordings"] = []
+    for path in batch.written:
+        rec = summarise_recording(path)
+        rec["path"] = str(final(path))
+        report["recordings"].append(rec)
         actions = ", ".join(f"{agent}: {' '.join(acts)}" for agent, acts in rec["actions"].items())
-        click.echo(f"      {Path(rec['path']).name}: {rec['synced_frames']} synced frames x "
-                   f"{len(rec['cameras'])} cameras; actions {actions}")
+        click.echo(f"      {path.name}: {rec['synced_frames']} synced frames x {len(rec['cameras'])} cameras; "
+                   f"actions {actions}")
 
-    # 3. dataset
-    click.echo(f"[3/5] sorting dataset: {trajectories} trajectories x {length} steps, 30% noise, "
-               f"{occlusion:.0%} occlusion (sampled from the sorting MDP; extraction from the "
+    click.echo(f"[3/5] sorting dataset: {cfg.trajectories} trajectories x {cfg.length} steps, 30% noise, "
+               f"{cfg.occlusion:.0%} occlusion (sampled from the sorting MDP; extraction from the "
                f"recordings arrives with the perception pipeline) ...")
-    from hrcdata.irl.demos import synthesize_dataset
-
-    dataset = synthesize_dataset("sorting", trajectories, length, occlusion=occlusion, seed=seed)
-    dataset_dir = dataset.write(out / "dataset")
-    report["dataset"] = {"path": str(dataset_dir), **dataset.counts()}
-    click.echo(f"      wrote {dataset_dir} ({dataset.counts()['occluded_steps']} occluded steps)")
-
-    # 4. train
-    from hrcdata.irl.models import fit_and_write
+    dataset = synthesize_dataset("sorting-single", cfg.trajectories, cfg.length, occlusion=cfg.occlusion, seed=cfg.seed)
+    dataset_dir = dataset.write(tmp / "dataset")
+    report["dataset"] = {"path": str(final(dataset_dir)), **dataset.counts()}
+    click.echo(f"      wrote {final(dataset_dir)} ({dataset.counts()['occluded_steps']} occluded steps)")
 
     report["models"] = {}
     for learner in ("mmap-birl", "map-birl"):
         click.echo(f"[4/5] training {learner} ...")
-        doc = fit_and_write(learner, dataset, out / "models" / learner, dataset_path=dataset_dir,
-                            hyperparameters={"seed": seed, "verbose": not no_progress})
-        report["models"][learner] = {k: doc[k] for k in ("weights", "iterations", "fit_time_s", "metrics")}
+        model_dir = tmp / "models" / learner
+        doc = fit_and_write(learner, dataset, model_dir, dataset_path=final(dataset_dir),
+                            hyperparameters={"seed": cfg.seed, "verbose": not quiet})
+        report["models"][learner] = {k: doc[k] for k in ("feature_names", "weights", "iterations", "fit_time_s",
+                                                          "metrics")}
         m = doc["metrics"]
+        weights = ", ".join(f"{n} {w:+.2f}" for n, w in zip(doc["feature_names"], doc["weights"]))
         click.echo(f"      ILE {m['ile']:.3f}  LBA {m['lba']:.3f}  ILE of its Boltzmann policy "
                    f"{m['ile_boltzmann']:.1f}  weight error {weight_error(m):.3f}  "
-                   f"({doc['iterations']} iterations, {doc['fit_time_s']:.1f} s) -> {out / 'models' / learner}")
+                   f"({doc['iterations']} iterations, {doc['fit_time_s']:.1f} s) -> {final(model_dir)}")
+        click.echo(f"      weights: {weights}")
 
-    # 5. report
-    from hrcdata.fileio import write_text_atomically
-
-    report_path = write_text_atomically(out / "report.json", json.dumps(report, indent=2) + "\n")
-    click.echo(f"[5/5] report: {report_path}")
-    click.echo("      ILE: value lost by acting optimally for the learned reward; weight error: "
-               "Σ|softmax(true) − softmax(learned)| (the thesis's comparison). Lower is better.")
-    return 1 if batch.failures else 0
+    write_text_atomically(tmp / "report.json", json.dumps(report, indent=2) + "\n")
+    click.echo(f"[5/5] report: {out / 'report.json'}")
+    click.echo("      ILE = Σ_s |V*(s) − V^πL(s)|: value lost under the true reward by acting optimally for the "
+               "learned one; LBA = share of states where that policy acts optimally; weight error = "
+               "Σ|softmax(true) − softmax(learned)| (the thesis's comparison). ILE and weight error: lower is better.")
+    return list(batch.failures)
 
 
 def weight_error(metrics: dict) -> float:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from hrcdata.cli.options import jobs_option, overwrite_option, quiet_option, resolve_jobs_for_cli
 from hrcdata.irl.experiments import experiment_domains
 
 
@@ -19,9 +20,11 @@ def experiment():
 @click.option("--domain", type=click.Choice(experiment_domains()), required=True,
               help="forest (thesis 5.4.1) or the single-agent sorting MDP (5.4.2; sorting is its alias).")
 @click.option("--out", "out", type=click.Path(path_type=Path), default=Path("experiments"), show_default=True,
-              help="Folder for the CSVs and PNGs.")
+              help="Folder for the CSVs and PNGs (it may hold other results; this run's files are refused "
+                   "unless --overwrite).")
+@overwrite_option("this run's result files in --out")
 @click.option("--batches", type=int, default=10, show_default=True, help="Datasets per condition (the thesis: 10).")
-@click.option("--jobs", type=int, default=2, show_default=True, help="Worker processes.")
+@jobs_option
 @click.option("--quick", is_flag=True, help="Two occlusion and two noise levels only.")
 @click.option("--methods", default="mmap-birl,hidden-data-em,map-birl", show_default=True,
               help="Comma-separated learners.")
@@ -34,10 +37,19 @@ def experiment():
               help="The demonstrator's reward weights instead of the domain's (a sensitivity study), "
                    "e.g. forest -0.5,-1,0.1 as the thesis's text gives them.")
 @click.option("--seed", type=int, default=0, show_default=True)
-def occlusion(domain, out, batches, jobs, quick, methods, noise_panel, occlusion_mode, true_weights, seed):
-    """ILE vs occlusion (0% and 30% noise), ILE vs noise, and run time vs occlusion."""
+@quiet_option
+def occlusion(domain, out, overwrite, batches, jobs, quick, methods, noise_panel, occlusion_mode, true_weights, seed,
+              quiet):
+    """ILE vs occlusion (0% and 30% noise), ILE vs noise, and run time vs occlusion.
+
+    ILE = Σ_s |V*(s) − V^πL(s)| under the true reward, πL the optimal policy of the
+    learned reward (lower is better); LBA = the share of states where πL acts optimally.
+    Error bars are the standard deviation over batches. Ctrl-C or SIGTERM stops at once
+    and keeps the finished fits in occlusion_<stem>_incomplete.csv (exit 130 / 143).
+    """
     from hrcdata.errors import BadInputError
-    from hrcdata.irl.experiments import OcclusionExperiment, run_and_write
+    from hrcdata.irl.experiments import OcclusionExperiment, output_names, run_and_write
+    from hrcdata.outputs import claim_output
 
     weights = None
     if true_weights is not None:
@@ -49,7 +61,9 @@ def occlusion(domain, out, batches, jobs, quick, methods, noise_panel, occlusion
     exp = OcclusionExperiment(domain=domain, batches=batches, seed=seed, quick=quick, noise_panel=noise_panel,
                               methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
                               occlusion_mode=occlusion_mode, true_weights=weights)
-    result = run_and_write(exp, out, jobs=max(1, jobs))
+    jobs = resolve_jobs_for_cli(jobs, len(exp.tasks()))
+    with claim_output(out, kind="files", names=output_names(exp), overwrite=overwrite):
+        result = run_and_write(exp, out, jobs=jobs, progress=not quiet)
     for e in result["summary"]:
         click.echo(f"{e['panel']:9s} {e['method']:15s} {e['occlusion_mode']} occlusion {e['occlusion']:.2f} "
                    f"(realised {e['occluded_share_mean']:.2f}) noise {e['noise']:.2f}: "

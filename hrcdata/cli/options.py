@@ -70,3 +70,30 @@ def build_config(config_cls, values: dict, **fixed):
         return config_cls(**kwargs)
     except KnobError as err:
         raise BadInputError(err.for_cli()) from None
+
+
+# ----------------------------------------------------------------------------- shared flags
+def quiet_option(command):
+    """`--quiet`: no progress on stderr (the one progress flag of every verb)."""
+    return click.option("--quiet", is_flag=True, help="No progress bars or progress lines on stderr.")(command)
+
+
+def overwrite_option(what: str = "an existing --out"):
+    return click.option("--overwrite", is_flag=True,
+                        help=f"Replace {what} (the new output takes its place only once complete).")
+
+
+def jobs_option(command):
+    """`--jobs`: worker processes (hrcdata.parallel.resolve_jobs: default = available cores)."""
+    return click.option("--jobs", type=int, default=None,
+                        help="Worker processes [default: the available cores; more are clamped to them].")(command)
+
+
+def resolve_jobs_for_cli(jobs: int | None, items: int | None = None) -> int:
+    """The --jobs rule, with its note (if any) on stderr."""
+    from hrcdata.parallel import resolve_jobs
+
+    jobs, note = resolve_jobs(jobs, items)
+    if note:
+        click.echo(f"hrcdata: note: {note}", err=True)
+    return jobs

@@ -9,12 +9,15 @@ failed episodes (or unreadable files for `info`) writes what it can and exits 1.
 
 from __future__ import annotations
 
+import time
+from pathlib import Path
 
 import click
 
-from hrcdata.cli.options import build_config, knob_option, knob_options
+from hrcdata.cli.options import (build_config, jobs_option, knob_option, knob_options, overwrite_option, quiet_option,
+                                 resolve_jobs_for_cli)
 from hrcdata.cli.record_info import info
-from hrcdata.errors import EXIT_PARTIAL_FAILURE
+from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
 from hrcdata.sim.camera import DepthSensorModel
 from hrcdata.sim.cells.sorting.config import SortingCellConfig
 
@@ -34,40 +37,93 @@ SORTING_KNOBS = ("width", "height", "fps", "n_onions", "blemished_fraction", "li
 @click.option("--episodes", type=int, default=1, show_default=True, help="Number of episodes (one MCAP file each), at most 100000.")
 @click.option("--seconds", type=float, default=10.0, show_default=True, help="Simulated length of each episode.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Batch seed; episode k uses SeedSequence(seed).spawn(n)[k].")
-@click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True, help="Output directory (created if missing).")
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True,
+              help="Output folder (created if missing; OUT/manifest.json says which run wrote which file).")
+@overwrite_option("an existing OUT folder, all of it")
+@click.option("--append", is_flag=True, help="Add this run's episodes to an existing OUT (use another --seed).")
 @knob_options(SortingCellConfig, SORTING_KNOBS)
 @knob_option(DepthSensorModel, "noise_at_1m_m", dest="depth_noise")
-@click.option("--jobs", type=int, default=None, help="Worker processes [default: min(episodes, CPU count)].")
+@click.option("--start-time", default=None, metavar="ISO|now",
+              help="Wall-clock time of each episode's first frame, ISO 8601 (UTC unless it says) or 'now' "
+                   "[default: 2026-01-01T00:00:00Z: fixed, so that a seed gives the same bytes].")
+@jobs_option
 @click.option("--compression", type=click.Choice(["lz4", "zstd", "none"]), default="lz4", show_default=True, help="MCAP chunk compression.")
-@click.option("--no-progress", is_flag=True, help="Do not show the progress bar.")
-def sorting(episodes, seconds, seed, out_dir, depth_noise, jobs, compression, no_progress, **knobs):
+@quiet_option
+def sorting(episodes, seconds, seed, out_dir, overwrite, append, depth_noise, start_time, jobs, compression, quiet,
+            **knobs):
     """Record onion-sorting episodes (three RGB-D cameras).
 
     Writes OUT/sorting_<seed>_<k>.mcap for k = 0..episodes-1; episode k is simulated
     with the seed SeedSequence(seed).spawn(episodes)[k] (see hrcdata.recording.batch).
-    SIGTERM or Ctrl-C stops every worker and leaves no partial file (exit 143 / 130).
+    An existing OUT is refused unless --overwrite or --append. SIGTERM or Ctrl-C stops
+    every worker and leaves no partial file (exit 143 / 130).
     """
-    from hrcdata.recording.batch import check_batch_arguments, record_episodes
+    from hrcdata.fileio import write_dir_atomically
+    from hrcdata.outputs import check_output, output_lock
+    from hrcdata.recording.batch import (check_batch_arguments, check_disk, estimate_batch, format_bytes,
+                                         format_duration, record_episodes)
     from hrcdata.sim.cells import CellFactory
 
+    if overwrite and append:
+        raise BadInputError("--overwrite replaces OUT and --append adds to it: pass one of them")
     fixed = {} if depth_noise is None else {"depth": build_config(DepthSensorModel, {"noise_at_1m_m": depth_noise})}
     config = build_config(SortingCellConfig, knobs, **fixed)
+    jobs = resolve_jobs_for_cli(jobs, episodes)
     check_batch_arguments(episodes, seconds, seed, jobs, compression, fps=config.fps)
+    start_ns = parse_start_time(start_time)
+    factory = CellFactory("sorting", config)
+    out = check_output(out_dir, kind="dir", overwrite=overwrite, append=append, can_append=True)
+    estimate = estimate_batch(factory, episodes, seconds, compression, jobs)
+    check_disk(out, estimate)
+    if estimate.wall_seconds > 60 and not quiet:
+        click.echo(f"hrcdata: this batch takes about {format_duration(estimate.wall_seconds)} on {jobs} "
+                   f"core{'s' * (jobs > 1)} and {format_bytes(estimate.bytes)} of disk", err=True)
+    batch = dict(episodes=episodes, seconds=seconds, seed=seed, cell_factory=factory, jobs=jobs,
+                 compression=compression, progress=not quiet, start_ns=start_ns)
     # SIGTERM / Ctrl-C: hrcdata.cli.main turns them into a clean exit (143 / 130); the
     # batch stops its workers, which remove the episodes they were writing.
-    result = record_episodes(
-        out_dir, episodes=episodes, seconds=seconds, seed=seed, cell_factory=CellFactory("sorting", config),
-        jobs=jobs, compression=compression, progress=not no_progress,
-    )
+    with output_lock(out):
+        if overwrite and out.is_dir() and any(out.iterdir()):
+            results = []  # the new folder takes the old one's place only once it is complete
+            write_dir_atomically(out, lambda tmp: results.append(record_episodes(tmp, **batch)))
+            result = results[0].moved_to(out)
+        else:
+            result = record_episodes(out, **batch)
     return _report_batch(result)
+
+
+def parse_start_time(text: str | None) -> int:
+    """ns since the Unix epoch of --start-time (None: the fixed default)."""
+    import datetime
+
+    from hrcdata.recording.batch import DEFAULT_START_NS
+
+    if text is None:
+        return DEFAULT_START_NS
+    if text == "now":
+        return time.time_ns()
+    try:
+        when = datetime.datetime.fromisoformat(text.replace("Z", "+00:00"))
+    except ValueError:
+        raise BadInputError(f"--start-time must be an ISO 8601 time (e.g. 2026-03-01T09:30:00Z) or 'now', "
+                            f"got {text!r}") from None
+    if when.tzinfo is None:
+        when = when.replace(tzinfo=datetime.timezone.utc)
+    ns = int(when.timestamp() * 1e9)
+    if not 0 <= ns < (2**31 - 1) * 10**9:
+        raise BadInputError(f"--start-time must lie between 1970 and 2038 (ROS 2 time is int32 seconds), got {text!r}")
+    return ns
 
 
 def _report_batch(result) -> int:
     written = result.written
     if written:
-        click.echo(f"wrote {len(written)} recording{'s' * (len(written) != 1)} to {result.out_dir}:")
+        click.echo(f"wrote {len(written)} recording{'s' * (len(written) != 1)} to {result.out_dir} "
+                   f"(listed in {result.out_dir / 'manifest.json'}):")
         for path in written:
             click.echo(f"  {path}")
+        click.echo(f"next: `hrcdata record info {written[0]}` summarises a recording; `rerun {written[0]}` "
+                   f"(or Foxglove) opens it in a viewer")
     for failed in result.failures:
         if failed.traceback:  # a bug, not bad input: keep where it happened
             click.echo(failed.traceback.rstrip(), err=True)

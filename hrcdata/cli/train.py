@@ -13,7 +13,7 @@ from pathlib import Path
 
 import click
 
-from hrcdata.cli.options import build_config, knob_option
+from hrcdata.cli.options import build_config, knob_option, overwrite_option
 from hrcdata.config import cli_flag, is_knob
 from hrcdata.errors import BadInputError
 from hrcdata.irl.learners import LEARNERS, config_class
@@ -50,16 +50,19 @@ class LearnerCommand(click.Command):
 def make_train_command(learner: str) -> click.Command:
     knobs = _knob_fields(learner)
 
-    def run(dataset, out, mdp_path, agent, quiet, **values):
+    def run(dataset, out, overwrite, mdp_path, agent, quiet, **values):
         from hrcdata.datasets.trajectories import TrajectoryDataset
         from hrcdata.irl.models import fit_and_write
+        from hrcdata.outputs import claim_output
 
         config = build_config(config_class(learner), values)
         hyperparameters = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
         hyperparameters["verbose"] = not quiet
-        ds = TrajectoryDataset.read(dataset)
-        doc = fit_and_write(learner, ds, out, hyperparameters=hyperparameters, dataset_path=dataset,
-                            mdp_path=mdp_path, agent=agent)
+        inputs = [dataset] + ([mdp_path] if mdp_path else [])
+        with claim_output(out, kind="dir", inputs=inputs, overwrite=overwrite):
+            ds = TrajectoryDataset.read(dataset)
+            doc = fit_and_write(learner, ds, out, hyperparameters=hyperparameters, dataset_path=dataset,
+                                mdp_path=mdp_path, agent=agent)
         click.echo(f"{learner} ({doc['agent']}): weights [{summarise_weights(doc)}], log posterior "
                    f"{doc['log_posterior']:.4f}, {doc['iterations']} iterations, {doc['fit_time_s']:.2f}s -> {out}")
         if doc["metrics"] is not None:
@@ -72,6 +75,7 @@ def make_train_command(learner: str) -> click.Command:
     decorators = [
         click.argument("dataset", type=click.Path(path_type=Path)),
         click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Model folder to write."),
+        overwrite_option("an existing model folder"),
         click.option("--agent", default=None,
                      help="Whose trajectories to learn from (datasets with several agents, e.g. human)."),
         click.option("--mdp", "mdp_path", type=click.Path(path_type=Path), default=None,

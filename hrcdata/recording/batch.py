@@ -15,24 +15,22 @@ interrupt the parent terminates its workers, which clean up the same way.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import math
-import multiprocessing
 import os
-import pickle
-import queue as queue_module
-import signal
+import shutil
 import tempfile
 import traceback
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from itertools import chain, islice
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Callable
 
 import numpy as np
 
 from hrcdata.errors import BadInputError, HrcdataError
-from hrcdata.interrupts import exit_on_sigterm
+from hrcdata.parallel import WorkerDied, report_progress, resolve_jobs, run_pool
+from hrcdata.recording.manifest import owner_of, read_manifest, write_manifest
 from hrcdata.recording.writer import DEFAULT_COMPRESSION, COMPRESSIONS, RecordingStats, write_episode
 from hrcdata.sim.cells import Cell, CellFactory
 from hrcdata.types import SimTick
@@ -45,6 +43,7 @@ class EpisodeResult:
     path: Path
     ticks: int = 0
     file_bytes: int = 0
+    sha256: str | None = None
     error: str | None = None  # one line; None when the episode was written
     traceback: str | None = None  # for an unexpected exception (a bug), where it happened
 
@@ -66,10 +65,18 @@ class BatchResult:
     def written(self) -> tuple[Path, ...]:
         return tuple(e.path for e in self.episodes if e.ok)
 
+    def moved_to(self, out_dir: Path) -> "BatchResult":
+        """The same batch after its folder was renamed to `out_dir`."""
+        return BatchResult(Path(out_dir), tuple(dataclasses.replace(e, path=Path(out_dir) / e.path.name)
+                                                for e in self.episodes))
+
 
 # Upper bound of --episodes: ~a week of 10 s episodes back to back on one core, and
 # few enough that the batch's bookkeeping (one result per episode) stays small.
 MAX_EPISODES = 100_000
+# Recordings start at this wall-clock time unless told otherwise (2026-01-01T00:00:00Z):
+# a real epoch for the tools that show dates, fixed so that a seed gives the same bytes.
+DEFAULT_START_NS = 1_767_225_600 * 10**9
 
 
 def episode_seed(seed: int, index: int) -> int:
@@ -98,6 +105,7 @@ class _EpisodeJob:
     path: Path
     compression: str
     cell_factory: Callable[[int], Cell]
+    start_ns: int = DEFAULT_START_NS
 
 
 def record_episode(
@@ -109,36 +117,18 @@ def record_episode(
     compression: str = DEFAULT_COMPRESSION,
     metadata: dict[str, dict[str, str]] | None = None,
     on_tick: Callable[[SimTick], None] | None = None,
+    start_ns: int = DEFAULT_START_NS,
 ) -> RecordingStats:
-    """Simulate one episode of `seconds` and write it to `path`."""
+    """Simulate one episode of `seconds` and write it to `path`, its first frame at `start_ns`."""
     cell = cell_factory(seed)
     try:
-        return write_episode(
-            path, cell.run(seconds=seconds), static_transforms=cell.static_transforms(), metadata=metadata, compression=compression, on_tick=on_tick
-        )
+        return write_episode(path, cell.run(seconds=seconds), static_transforms=cell.static_transforms(),
+                             metadata=metadata, compression=compression, on_tick=on_tick, start_ns=start_ns)
     finally:
         cell.close()
 
 
-_progress_queue = None  # set in worker processes
-
-
-def _init_worker(progress_queue) -> None:
-    global _progress_queue
-    _progress_queue = progress_queue
-    exit_on_sigterm()
-    # Ctrl-C reaches the whole process group: the parent then terminates the workers
-    # (SIGTERM above), rather than each printing its own KeyboardInterrupt traceback.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _run_job(job: _EpisodeJob, on_tick: Callable[[SimTick], None] | None = None) -> EpisodeResult:
-    if on_tick is None and _progress_queue is not None:
-        progress_queue = _progress_queue
-
-        def on_tick(_tick):
-            progress_queue.put(1)
-
+def _run_job(job: _EpisodeJob) -> EpisodeResult:
     describe = getattr(job.cell_factory, "describe", dict)()
     metadata = {
         "hrcdata": {
@@ -147,22 +137,27 @@ def _run_job(job: _EpisodeJob, on_tick: Callable[[SimTick], None] | None = None)
             "episode": str(job.index),
             "seed": str(job.seed),
             "seconds": repr(float(job.seconds)),
+            "start_ns": str(job.start_ns),
         }
     }
     try:
-        stats = record_episode(job.cell_factory, job.seed, job.seconds, job.path, compression=job.compression, metadata=metadata, on_tick=on_tick)
+        stats = record_episode(job.cell_factory, job.seed, job.seconds, job.path, compression=job.compression,
+                               metadata=metadata, on_tick=lambda _tick: report_progress(1), start_ns=job.start_ns)
+        digest = sha256_of(job.path)
     except (HrcdataError, OSError) as err:  # bad input or a full disk: one line, the batch goes on
         return EpisodeResult(job.index, job.seed, job.path, error=" ".join(f"{type(err).__name__}: {err}".split()))
     except Exception as err:  # a bug: the batch goes on, and the result keeps the traceback
         return EpisodeResult(job.index, job.seed, job.path, error=" ".join(f"{type(err).__name__}: {err}".split()),
                              traceback=traceback.format_exc())
-    except (KeyboardInterrupt, SystemExit) as stop:
-        # The writer has removed its partial file by now. A worker process must end here:
-        # the pool would catch this and hand the worker its next episode.
-        if _progress_queue is not None:
-            os._exit(stop.code if isinstance(stop, SystemExit) and isinstance(stop.code, int) else 130)
-        raise
-    return EpisodeResult(job.index, job.seed, job.path, ticks=stats.ticks, file_bytes=stats.file_bytes)
+    return EpisodeResult(job.index, job.seed, job.path, ticks=stats.ticks, file_bytes=stats.file_bytes, sha256=digest)
+
+
+def sha256_of(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 # ----------------------------------------------------------------------------- batches
@@ -176,6 +171,60 @@ def check_output_dir(out_dir: Path) -> Path:
     except OSError as err:
         raise HrcdataError(f"cannot write to output directory {out_dir} ({err.strerror or err}); pass a writable --out") from None
     return out_dir
+
+
+# Measured on the development machine (BENCHMARKS.md, "Recording"): file bytes per raw
+# RGB-D byte by compression, and TinyRenderer seconds per camera frame ~ a + b·pixels.
+_COMPRESSED_SHARE = {"lz4": 0.37, "zstd": 0.25, "none": 1.0}
+_RENDER_S = (0.006, 3.0e-7)
+
+
+@dataclass(frozen=True)
+class BatchEstimate:
+    ticks: int
+    bytes: int
+    cpu_seconds: float
+    wall_seconds: float
+
+
+def estimate_batch(cell_factory, episodes: int, seconds: float, compression: str, jobs: int) -> BatchEstimate:
+    """Rough size and time of a batch, from the cell's image size, rate and cameras."""
+    config = getattr(cell_factory, "config", None)
+    width, height = getattr(config, "width", 320), getattr(config, "height", 240)
+    fps, cameras = getattr(config, "fps", 10.0), getattr(config, "n_cameras", 1)
+    ticks = episodes * max(1, round(seconds * fps))
+    raw = width * height * 5 + 4_000  # rgb8 + 16UC1 + camera_info and a share of /tf and ground truth
+    size = int(ticks * cameras * raw * _COMPRESSED_SHARE.get(compression, 1.0))
+    cpu = ticks * cameras * (_RENDER_S[0] + _RENDER_S[1] * width * height)
+    return BatchEstimate(ticks, size, cpu, cpu / max(1, min(jobs, episodes)))
+
+
+def check_disk(out_dir: Path, estimate: BatchEstimate) -> None:
+    """Refuse a batch the disk under `out_dir` cannot hold."""
+    probe = Path(out_dir)
+    while not probe.exists():
+        probe = probe.parent
+    free = shutil.disk_usage(probe).free
+    if estimate.bytes > 0.95 * free:
+        raise BadInputError(f"this batch needs about {format_bytes(estimate.bytes)} but {probe} has "
+                            f"{format_bytes(free)} free; record fewer or shorter episodes, smaller images, "
+                            f"or use --compression zstd")
+
+
+def format_bytes(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB"):
+        if n < 1000 or unit == "TB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1000.0
+    return f"{n:.1f} TB"
+
+
+def format_duration(s: float) -> str:
+    if s < 120:
+        return f"{s:.0f} s"
+    if s < 7200:
+        return f"{s / 60:.0f} min"
+    return f"{s / 3600:.1f} h"
 
 
 def check_batch_arguments(
@@ -199,10 +248,7 @@ def check_batch_arguments(
         raise BadInputError(f"seed must be >= 0, got {seed}")
     if compression not in COMPRESSIONS:
         raise BadInputError(f"compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}")
-    jobs = min(episodes, os.cpu_count() or 1) if jobs is None else jobs
-    if jobs < 1:
-        raise BadInputError(f"jobs must be >= 1, got {jobs}")
-    return jobs
+    return resolve_jobs(jobs, episodes)[0]
 
 
 def record_episodes(
@@ -215,12 +261,16 @@ def record_episodes(
     jobs: int | None = None,
     compression: str = DEFAULT_COMPRESSION,
     progress: bool = True,
+    start_ns: int = DEFAULT_START_NS,
 ) -> BatchResult:
-    """Record `episodes` episodes of `seconds` each into `out_dir`.
+    """Record `episodes` episodes of `seconds` each into `out_dir`, and add the run to
+    the folder's manifest (`hrcdata.recording.manifest`).
 
     cell_factory(seed) makes a cell (default: `CellFactory("sorting")`, the sorting cell
     with its default config; any callable returning a `hrcdata.sim.cells.Cell`);
-    jobs: worker processes (default min(episodes, CPU count); 1 runs in this process).
+    jobs: worker processes (default: the available cores, at most one per episode;
+    1 runs in this process). start_ns: wall-clock time of each episode's first frame.
+    A file the batch would write that already exists is refused before any work.
     Progress goes to stderr. Returns every episode's result; failures do not raise.
     """
     cell_factory = cell_factory if cell_factory is not None else CellFactory("sorting")
@@ -228,82 +278,55 @@ def record_episodes(
     jobs = check_batch_arguments(episodes, seconds, seed, jobs, compression, fps=fps)
     out = check_output_dir(Path(out_dir))
     cell_name = getattr(cell_factory, "name", "episode")
+    manifest = read_manifest(out)
+    for k in range(episodes):
+        path = episode_path(out, cell_name, seed, k)
+        if path.exists():
+            run = owner_of(manifest, path.name)
+            raise BadInputError(f"{path} exists ({f'written by run {run}' if run else 'not in the manifest'}); "
+                                f"record with another --seed, or into another folder")
     # Made as they are needed, so a large batch starts its first episode at once.
     work = (
-        _EpisodeJob(k, seed, episode_seed(seed, k), float(seconds), episode_path(out, cell_name, seed, k), compression, cell_factory)
+        _EpisodeJob(k, seed, episode_seed(seed, k), float(seconds), episode_path(out, cell_name, seed, k), compression,
+                    cell_factory, start_ns)
         for k in range(episodes)
     )
     total_ticks = episodes * max(1, round(seconds * (fps or 10.0)))
-    with _Progress(progress, total_ticks, f"recording {episodes} episode{'s' * (episodes > 1)}") as bar:
-        if jobs == 1:
-            results = [_run_job(job, on_tick=lambda _t: bar.advance(1)) for job in work]
-        else:
-            results = _run_parallel(work, jobs, bar)
+    results: list[EpisodeResult] = []
+
+    def keep(job: _EpisodeJob, result) -> None:
+        if isinstance(result, WorkerDied):
+            result = EpisodeResult(job.index, job.seed, job.path, error=result.error)
+        results.append(result)
+
+    run = {"run": 1 + max((r["run"] for r in manifest["runs"]), default=0), "started_utc": _utc_now(),
+           **getattr(cell_factory, "describe", dict)(), "seed": seed, "episodes": episodes, "seconds": float(seconds),
+           "compression": compression, "start_ns": int(start_ns), "hrcdata_version": _version()}
+    complete = False
+    try:
+        with _Progress(progress, total_ticks, f"recording {episodes} episode{'s' * (episodes > 1)}") as bar:
+            # Ctrl-C / SIGTERM: run_pool stops the workers, which remove the episodes they were writing.
+            run_pool(_run_job, work, jobs, on_result=keep, on_progress=bar.advance)
+        complete = True
+    finally:  # also when interrupted: the manifest lists what was finished
+        done = sorted((r for r in results if r.ok), key=lambda r: r.index)
+        run.update(finished_utc=_utc_now(), complete=complete, files=[
+            {"name": r.path.name, "episode": r.index, "seed": r.seed, "ticks": r.ticks, "bytes": r.file_bytes,
+             "sha256": r.sha256} for r in done])
+        if done or complete:
+            manifest["runs"].append(run)
+            write_manifest(out, manifest)
     return BatchResult(out, tuple(sorted(results, key=lambda r: r.index)))
 
 
-def _run_parallel(work: Iterator[_EpisodeJob], jobs: int, bar: "_Progress") -> list[EpisodeResult]:
-    first = next(work)
-    try:  # fail once, clearly, rather than once per episode inside the pool
-        pickle.dumps(first.cell_factory)
-    except Exception as err:
-        raise TypeError(f"cell_factory must be picklable to run in worker processes (or pass jobs=1): {err}") from None
-    work = chain([first], work)
-    # spawn, not fork: the parent may hold threads (torch, rich) or a PyBullet client.
-    context = multiprocessing.get_context("spawn")
-    progress_queue = context.Queue()
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_init_worker, initargs=(progress_queue,))
-    try:
-        results = _drain(pool, work, jobs, progress_queue, bar)
-    except BaseException:  # Ctrl-C, SIGTERM (SystemExit) or a bug: stop the workers, which drop their partial files
-        _terminate_workers(pool)
-        raise
-    pool.shutdown()
-    while True:  # ticks reported just before the last episode finished
-        try:
-            bar.advance(progress_queue.get_nowait())
-        except queue_module.Empty:
-            return results
+def _utc_now() -> str:
+    import datetime
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
 
 
-def _drain(pool: ProcessPoolExecutor, work: Iterator[_EpisodeJob], jobs: int, progress_queue, bar: "_Progress") -> list[EpisodeResult]:
-    """Run every job on the pool, keeping 2 per worker queued (not the whole batch)."""
-    futures = {}
-    results = []
-
-    def submit(count: int) -> None:
-        for job in islice(work, count):
-            futures[pool.submit(_run_job, job)] = job
-
-    submit(2 * jobs)
-    while futures:
-        try:
-            bar.advance(progress_queue.get(timeout=0.2))
-        except queue_module.Empty:
-            pass
-        done = [f for f in futures if f.done()]
-        for future in done:
-            job = futures.pop(future)
-            try:
-                results.append(future.result())
-            except Exception as err:  # the worker process itself died
-                results.append(EpisodeResult(job.index, job.seed, job.path, error=f"worker failed: {type(err).__name__}: {err}"))
-        submit(len(done))
-    return results
-
-
-def _terminate_workers(pool: ProcessPoolExecutor, grace_s: float = 10.0) -> None:
-    """SIGTERM every worker (each unwinds and removes its partial file), then reap them."""
-    processes = list((getattr(pool, "_processes", None) or {}).values())  # CPython keeps them here
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        if process.is_alive():
-            process.terminate()
-    for process in processes:
-        process.join(grace_s)
-        if process.is_alive():
-            process.kill()
-            process.join()
+def _version() -> str:
+    from hrcdata import __version__
+    return __version__
 
 
 class _Progress:

@@ -5,9 +5,10 @@ depth image registered to colour (16UC1 millimetres, 0 = no depth, REP 118) and 
 camera_info, all in `<cam>_color_optical_frame`; plus /tf_static (once, latched),
 /tf, /joint_states and /groundtruth/<key> (std_msgs/String JSON).
 
-Every time written is the sim clock (header stamp = log time = publish time), never
-the wall clock, and channels are registered in a fixed order, so the same ticks give
-the same bytes. The file is written under a temporary name and renamed when
+Every time written is the sim clock shifted to the episode's start time `start_ns`
+(header stamp = log time = publish time = start_ns + tick stamp), never the wall
+clock of the writing, and channels are registered in a fixed order, so the same ticks
+and start give the same bytes. The file is written under a temporary name and renamed when
 complete: a crash leaves no file that looks whole.
 """
 
@@ -180,6 +181,7 @@ class EpisodeWriter:
         metadata: Mapping[str, Mapping[str, str]] | None = None,
         compression: str = DEFAULT_COMPRESSION,
         chunk_size: int = DEFAULT_CHUNK_SIZE,
+        start_ns: int = 0,
     ):
         if compression not in COMPRESSIONS:
             raise ValueError(f"compression must be one of {sorted(COMPRESSIONS)}, got {compression!r}")
@@ -188,6 +190,9 @@ class EpisodeWriter:
         self._static_transforms = tuple(static_transforms)
         self._static_written = False
         self._last_stamp_ns = -1
+        if not 0 <= int(start_ns) <= _MAX_STAMP_NS:
+            raise ValueError(f"start_ns {start_ns} must be in [0, {_MAX_STAMP_NS}] (builtin_interfaces/Time)")
+        self._start_ns = int(start_ns)
         self._file, self._tmp_path = open_partial(self.path, "wb")
         try:  # a failure (or SIGTERM) from here on must not leave the partial file behind
             # Chunk CRCs on, as libmcap writes by default: readers then detect corruption
@@ -216,14 +221,15 @@ class EpisodeWriter:
         self.stats.messages[topic] = self.stats.messages.get(topic, 0) + 1
 
     def _publish_static(self, stamp_ns: int) -> None:
-        # Once, at the first tick's stamp (or 0 for an episode without ticks).
+        # Once, at the first tick's stamp (or the start for an episode without ticks).
         if not self._static_written and self._static_transforms:
             self._static_written = True
             self._publish(frames.TF_STATIC, msgdefs.TF_MESSAGE, tf_message(stamp_ns, self._static_transforms), stamp_ns, latched=True)
 
     def write_tick(self, tick: SimTick) -> None:
-        """Publish everything one tick holds, in a fixed order, at the tick's stamp."""
-        stamp = tick.stamp_ns
+        """Publish everything one tick holds, in a fixed order, at the tick's stamp
+        (shifted by the episode's start time)."""
+        stamp = self._start_ns + tick.stamp_ns
         if stamp <= self._last_stamp_ns:
             raise ValueError(f"tick stamps must increase: {stamp} after {self._last_stamp_ns}")
         if stamp > _MAX_STAMP_NS:
@@ -252,7 +258,7 @@ class EpisodeWriter:
     def close(self) -> RecordingStats:
         """Finish the file, make it durable and move it to `path`."""
         try:
-            self._publish_static(0)
+            self._publish_static(self._start_ns)
             self._mcap.finish()
             commit_partial(self._file, self._tmp_path, self.path)
         except BaseException:  # a full disk, or SIGTERM while finishing
@@ -288,9 +294,11 @@ def write_episode(
     metadata: Mapping[str, Mapping[str, str]] | None = None,
     compression: str = DEFAULT_COMPRESSION,
     on_tick=None,
+    start_ns: int = 0,
 ) -> RecordingStats:
-    """Write all `ticks` to `path`; `on_tick(tick)` is called after each (progress)."""
-    with EpisodeWriter(path, static_transforms=static_transforms, metadata=metadata, compression=compression) as writer:
+    """Write all `ticks` to `path` from `start_ns`; `on_tick(tick)` is called after each (progress)."""
+    with EpisodeWriter(path, static_transforms=static_transforms, metadata=metadata, compression=compression,
+                       start_ns=start_ns) as writer:
         for tick in ticks:
             writer.write_tick(tick)
             if on_tick is not None:

@@ -86,6 +86,10 @@ class SortingCellConfig:
     vertical_fov_deg: float = knob(48.0, "vertical field of view of every camera", Range(20.0, 120.0), unit="°")
     shadows: bool = knob(False, "TinyRenderer shadows (slower)")
 
+    @property
+    def n_cameras(self) -> int:
+        return len(CAMERA_SPECS)
+
     def __post_init__(self):
         check_knobs(self)
         if not isinstance(self.depth, DepthSensorModel):

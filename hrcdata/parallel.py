@@ -1,0 +1,185 @@
+"""Per-item work (an episode, a fit, a recording) in worker processes that stop at once.
+
+    run_pool(record_one, jobs_iter, jobs=2, on_result=keep, on_progress=bar.advance)
+
+- `jobs == 1` runs every item in this process, in order.
+- `jobs > 1` runs them in a spawn-context process pool (spawn, not fork: the parent
+  may hold threads or a PyBullet client), keeping two items queued per worker, so a
+  batch of 10⁵ starts at once and an interrupt has little to cancel.
+- Results reach `on_result(item, result)` as they finish; an item whose worker
+  process died gets a `WorkerDied`. `fn` may call `report_progress(n)` from anywhere
+  (in a worker too): it reaches `on_progress(n)` in the parent.
+- Ctrl-C, SIGTERM (`hrcdata.interrupts`: SystemExit(143)) or an exception in the
+  parent cancels what is queued, SIGTERMs the workers (each unwinds, so atomic writers
+  drop their partial files), reaps them (killing any that do not stop within a grace
+  period) and re-raises: no worker is left behind. A second Ctrl-C while the workers
+  stop is ignored, so cleanup cannot be cut short. Workers ignore SIGINT themselves
+  (a terminal sends it to the whole process group).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import pickle
+import queue as queue_module
+import signal
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from itertools import islice
+from typing import Any, Callable, Iterable
+
+from hrcdata.errors import BadInputError
+from hrcdata.interrupts import exit_on_sigterm
+
+_progress_sink: Callable[[int], None] | None = None  # set in workers, and around in-process runs
+_in_worker = False
+
+
+@dataclass(frozen=True)
+class WorkerDied:
+    """The result of an item whose worker process died (not an exception of `fn`)."""
+
+    error: str
+
+
+def report_progress(n: int = 1) -> None:
+    """Tell the parent's `on_progress` that `n` more units are done (no-op without one)."""
+    if _progress_sink is not None:
+        _progress_sink(n)
+
+
+def available_cores() -> int:
+    """Cores this process may run on (the affinity mask, not the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def resolve_jobs(jobs: int | None, items: int | None = None, flag: str = "--jobs") -> tuple[int, str | None]:
+    """The one `--jobs` rule: (processes to use, a note for the user or None).
+
+    None = the available cores (no more than there are items); more than the cores is
+    clamped, with a note (processes beyond the cores only slow every one down); 0 or
+    less is refused."""
+    cores = available_cores()
+    if jobs is None:
+        return max(1, min(cores, items if items is not None else cores)), None
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise BadInputError(f"{flag} must be an integer >= 1, got {jobs!r}")
+    if jobs > cores:
+        return cores, f"{flag} {jobs} is more than the {cores} available cores; using {cores}"
+    return jobs, None
+
+
+def _init_worker(progress_queue) -> None:
+    global _progress_sink, _in_worker
+    _in_worker = True
+    _progress_sink = progress_queue.put if progress_queue is not None else None
+    exit_on_sigterm()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _call(fn: Callable, item) -> Any:
+    try:
+        return fn(item)
+    except (KeyboardInterrupt, SystemExit) as stop:
+        # A worker must end here: the pool would catch this and hand it the next item.
+        if _in_worker:
+            os._exit(stop.code if isinstance(stop, SystemExit) and isinstance(stop.code, int) else 130)
+        raise
+
+
+def run_pool(fn: Callable[[Any], Any], items: Iterable, jobs: int, on_result: Callable[[Any, Any], None],
+             on_progress: Callable[[int], None] | None = None, grace_s: float = 5.0) -> None:
+    """Run `fn(item)` for every item on `jobs` processes (module docstring)."""
+    global _progress_sink
+    items = iter(items)
+    if jobs <= 1:
+        previous, _progress_sink = _progress_sink, on_progress
+        try:
+            for item in items:
+                on_result(item, fn(item))
+        finally:
+            _progress_sink = previous
+        return
+    first = next(items, None)
+    if first is None:
+        return
+    try:  # fail once, clearly, rather than once per item inside the pool
+        pickle.dumps((fn, first))
+    except Exception as err:
+        raise TypeError(f"work must be picklable to run in worker processes (or use one job): {err}") from None
+    context = multiprocessing.get_context("spawn")
+    progress_queue = context.Queue() if on_progress is not None else None
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_init_worker,
+                               initargs=(progress_queue,))
+    try:
+        _drain(pool, fn, first, items, jobs, on_result, progress_queue, on_progress)
+    except BaseException:  # Ctrl-C, SIGTERM (SystemExit) or a bug: stop the workers
+        terminate_pool(pool, grace_s)
+        raise
+    pool.shutdown()
+    _flush(progress_queue, on_progress)
+
+
+def _flush(progress_queue, on_progress) -> None:
+    while progress_queue is not None:  # progress reported just before the last item finished
+        try:
+            on_progress(progress_queue.get_nowait())
+        except queue_module.Empty:
+            return
+
+
+def _drain(pool, fn, first, items, jobs, on_result, progress_queue, on_progress) -> None:
+    futures = {pool.submit(_call, fn, first): first}
+
+    def submit(count: int) -> None:
+        for item in islice(items, count):
+            futures[pool.submit(_call, fn, item)] = item
+
+    submit(2 * jobs - 1)
+    while futures:
+        if progress_queue is not None:
+            try:
+                on_progress(progress_queue.get(timeout=0.1))
+            except queue_module.Empty:
+                pass
+        else:
+            from concurrent.futures import FIRST_COMPLETED, wait
+            wait(list(futures), timeout=0.2, return_when=FIRST_COMPLETED)
+        done = [f for f in futures if f.done()]
+        for future in done:
+            item = futures.pop(future)
+            try:
+                result = future.result()
+            except Exception as err:  # the worker process itself died (or fn's result did not pickle)
+                result = WorkerDied(f"worker failed: {type(err).__name__}: {err}")
+            on_result(item, result)
+        submit(len(done))
+
+
+def terminate_pool(pool: ProcessPoolExecutor, grace_s: float = 5.0) -> None:
+    """Cancel what is queued, SIGTERM every worker, reap them (kill after `grace_s`).
+    SIGINT is ignored meanwhile, so a second Ctrl-C cannot leave workers behind."""
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
+    try:
+        processes = list((getattr(pool, "_processes", None) or {}).values())  # CPython keeps them here
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            if process.is_alive():
+                process.terminate()
+        for process in processes:
+            process.join(grace_s)
+            if process.is_alive():
+                process.kill()
+                process.join()
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _main_thread() -> bool:
+    import threading
+    return threading.current_thread() is threading.main_thread()
