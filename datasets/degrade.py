@@ -73,3 +73,84 @@ def corrupt(states: np.ndarray, actions: np.ndarray, observation_model: np.ndarr
     true_sa = (states * n_actions + actions).ravel()
     seen = sample_rows(observation_model[true_sa], rng).reshape(states.shape)
     return seen // n_actions, seen % n_actions
+
+
+# ----------------------------------------------------------------------------- datasets
+SOURCES = ("auto", "gt", "obs")
+
+
+def degrade_dataset(dataset, *, occlusion: float = 0.0, occlusion_mode: str = "random",
+                    noise_model=None, source: str = "auto", seed: int = 0, provenance: dict | None = None):
+    """A copy of `dataset` with more occlusion and noise, for controlled experiments.
+
+    source "gt" degrades the ground truth (every step must have it), "obs" the
+    observations (steps already hidden stay hidden); "auto" takes "gt" when every
+    step has ground truth. Per agent and episode, a share `occlusion` of the steps is
+    hidden (`occlusion_mask`, modes random and block) and each visible step's observed
+    (s, a) is drawn from `noise_model` (one [S·A, S·A] model, or {agent: model}; None
+    adds no noise). The copy's observation model is the one its observations went
+    through: `noise_model` from the ground truth, or the dataset's model followed by
+    `noise_model` from the observations. Random streams: one per (agent, episode),
+    spawned from `seed`, so the same seed gives the same bytes."""
+    import pandas as pd
+
+    from hrcdata.datasets.trajectories import TrajectoryDataset
+
+    if source not in SOURCES:
+        raise BadInputError(f"source must be one of {', '.join(SOURCES)}, got {source!r}")
+    if occlusion_mode not in ("random", "block"):
+        raise BadInputError(f"occlusion mode must be random or block for a dataset, got {occlusion_mode!r}")
+    steps = dataset.steps.sort_values(["agent", "episode", "t"]).reset_index(drop=True)
+    has_gt = steps["gt_state"].notna().all() and steps["gt_action"].notna().all()
+    if source == "auto":
+        source = "gt" if has_gt else "obs"
+    if source == "gt" and not has_gt:
+        missing = int((steps["gt_state"].isna() | steps["gt_action"].isna()).sum())
+        raise BadInputError(f"{missing} steps have no ground truth to degrade; use source 'obs' (--from obs)")
+    A = dataset.meta.n_actions
+    models = noise_model if isinstance(noise_model, dict) else {agent: noise_model for agent in dataset.meta.agents}
+    groups = list(steps.groupby(["agent", "episode"], sort=True))
+    streams = np.random.SeedSequence(seed).spawn(max(1, len(groups)))
+    out_s, out_a = steps["obs_state"].to_numpy().copy(), steps["obs_action"].to_numpy().copy()
+    confidence = steps["confidence"].to_numpy().copy()
+    for ((agent, _), rows), stream in zip(groups, streams):
+        idx = rows.index.to_numpy()
+        rng = np.random.default_rng(stream)
+        if source == "gt":
+            s, a = rows["gt_state"].to_numpy(np.int64), rows["gt_action"].to_numpy(np.int64)
+        else:
+            s, a = rows["obs_state"].to_numpy(np.int64), rows["obs_action"].to_numpy(np.int64)
+        hidden = occlusion_mask(1, len(idx), occlusion, occlusion_mode, rng)[0] | (s < 0) | (a < 0)
+        model = models.get(agent)
+        seen_s, seen_a = s.copy(), a.copy()
+        visible = ~hidden
+        if model is not None and visible.any():
+            seen_s[visible], seen_a[visible] = corrupt(s[visible], a[visible], model, A, rng)
+        seen_s[hidden], seen_a[hidden] = -1, -1
+        out_s[idx], out_a[idx] = seen_s, seen_a
+        confidence[idx] = np.where(hidden, 0.0, confidence[idx])
+    new = steps.copy()
+    new["obs_state"], new["obs_action"], new["occluded"], new["confidence"] = out_s, out_a, out_s < 0, confidence
+    new_models, composed = {}, {}
+    for agent in dataset.meta.agents:
+        added, before = models.get(agent), dataset.observation_model_for(agent)
+        if source == "gt" or before is None:
+            new_models[agent] = added
+        elif added is None:
+            new_models[agent] = before
+        else:  # seen through the dataset's model, then through the added noise
+            key = (id(before), id(added))
+            new_models[agent] = composed.setdefault(key, before @ added)
+    values = list(new_models.values())
+    if all(v is None for v in values):
+        model_arg = None
+    elif all(v is values[0] for v in values):
+        model_arg = values[0]
+    else:
+        model_arg = {agent: v for agent, v in new_models.items() if v is not None}
+    meta = dataset.meta
+    record = {"occlusion": occlusion, "occlusion_mode": occlusion_mode, "source": source, "seed": seed,
+              "noise": "none" if noise_model is None else "model", **(provenance or {})}
+    from dataclasses import replace
+    meta = replace(meta, provenance={**dict(meta.provenance), "degraded": [*meta.provenance.get("degraded", []), record]})
+    return TrajectoryDataset(meta, pd.DataFrame(new), model_arg)

@@ -6,9 +6,21 @@ to 1; the (s, a) index is ``s * A + a`` (DESIGN.md, "Trajectory datasets").
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Sequence
+
 import numpy as np
 
 from hrcdata.errors import BadInputError
+
+def factor_values(index: np.ndarray, sizes) -> list[np.ndarray]:
+    """Per-factor value arrays of flat state indices (mixed radix, first factor fastest)."""
+    out, rest = [], np.asarray(index, dtype=np.int64).copy()
+    for size in sizes:
+        out.append(rest % size)
+        rest = rest // size
+    return out
+
 
 # Rows of an observation model must sum to 1 within this tolerance.
 _ROW_SUM_TOL = 1e-6
@@ -45,3 +57,177 @@ def state_noise_model(n_states: int, n_actions: int, confusions: dict[int, dict[
     if (O < -1e-12).any():
         raise ValueError("confusion probabilities of a state exceed 1")
     return np.clip(O, 0.0, 1.0)
+
+
+# ----------------------------------------------------------------------------- estimation
+def factored_model(factor_sizes: Sequence[int], n_actions: int, confusions: Sequence[np.ndarray]) -> np.ndarray:
+    """[S·A, S·A] model in which every state factor and the action are seen
+    independently: P(o | s, a) = Π_f C_f[s_f, o_f] · C_a[a, o_a].
+
+    `confusions`: one [n_f, n_f] row-stochastic matrix per state factor (in index
+    order, the first varying fastest), then the action's [A, A]."""
+    *state_parts, action_part = [np.asarray(c, dtype=np.float64) for c in confusions]
+    if len(state_parts) != len(factor_sizes) or action_part.shape != (n_actions, n_actions):
+        raise ValueError("one confusion matrix per state factor and one for the action are needed")
+    state = np.ones((1, 1))
+    for part, size in zip(state_parts, factor_sizes):
+        if part.shape != (size, size):
+            raise ValueError(f"a factor of {size} values needs a [{size}, {size}] confusion, got {part.shape}")
+        state = np.kron(part, state)  # the first factor varies fastest
+    return np.kron(state, action_part)
+
+
+@dataclass(frozen=True)
+class ObservationModelEstimate:
+    """An empirical observation model and what it was estimated from.
+
+    model: [S·A, S·A]; confusions: factor name ("action" last) -> [n, n] P(seen | true);
+    error_rates: factor -> share of the steps on which it was seen wrong; steps: steps
+    with ground truth and an observation; rows_from_data: rows (s, a) with at least
+    their `alpha` observations of their own (the rest lean on the factored model)."""
+
+    model: np.ndarray
+    confusions: dict[str, np.ndarray]
+    error_rates: dict[str, float]
+    steps: int
+    rows_from_data: int
+    alpha: np.ndarray  # [S·A] the prior weight of each row
+
+
+# Prior weights tried when `alpha` is chosen by cross-validation.
+ALPHA_GRID = (1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1e3, 3e3, 1e4, 1e5)
+
+
+def estimate_observation_model(factor_names: Sequence[str], factor_sizes: Sequence[int], n_actions: int,
+                               true_state: np.ndarray, true_action: np.ndarray, seen_state: np.ndarray,
+                               seen_action: np.ndarray, alpha: float | None = None,
+                               seed: int = 0) -> ObservationModelEstimate:
+    """P(o | s, a) from steps whose truth is known, by counts with smoothing that leans
+    on a factored model where data is thin.
+
+    1. Each state factor and the action get a confusion matrix from their own counts
+       with Laplace smoothing (+1 per cell): dense data even for rare (s, a).
+    2. Each row (s, a) of the full model is its own counts with a Dirichlet prior of
+       weight `alpha` centred on the factored model: row = (N[s, a, ·] + α·F[s, a, ·]) /
+       (N[s, a] + α). A well-observed (s, a) follows its data (joint errors included),
+       an unseen one is the factored model. `alpha=None` chooses α from ALPHA_GRID:
+       one for all rows by 5-fold cross-validated log-likelihood of held-out steps
+       (folds drawn with `seed`), and, for a row whose own counts make another α at
+       least 20 times more likely (Dirichlet-multinomial evidence, a strong Bayes
+       factor), that one: a row with an error of its own (say a state always seen as
+       another) then follows its data while the rest stay smooth.
+    Steps hidden from view (-1) are occlusions, not noise: they are left out."""
+    s, a = np.asarray(true_state, np.int64), np.asarray(true_action, np.int64)
+    o_s, o_a = np.asarray(seen_state, np.int64), np.asarray(seen_action, np.int64)
+    keep = (s >= 0) & (a >= 0) & (o_s >= 0) & (o_a >= 0)
+    s, a, o_s, o_a = s[keep], a[keep], o_s[keep], o_a[keep]
+    if len(s) == 0:
+        raise BadInputError("no step has both its ground truth and an observation: nothing to estimate "
+                            "an observation model from (record with ground truth, or pass a model)")
+    if alpha is not None and not alpha > 0:
+        raise BadInputError(f"alpha must be positive, got {alpha}")
+    sizes = tuple(int(n) for n in factor_sizes)
+    names = [*factor_names, "action"]
+    confusions, prior = _factored_fit(sizes, n_actions, names, s, a, o_s, o_a)
+    errors = {}
+    for name, t, o in zip(names, [*factor_values(s, sizes), a], [*factor_values(o_s, sizes), o_a]):
+        errors[name] = float(np.mean(t != o))
+    counts, n = _row_counts(prior.shape[0], n_actions, s, a, o_s, o_a)
+    if alpha is None:
+        shared = _cross_validated_alpha(sizes, n_actions, s, a, o_s, o_a, seed)
+        alphas = _evidence_alpha(counts, prior, shared)
+    else:
+        alphas = np.full(len(n), float(alpha))
+    model = (counts + alphas[:, None] * prior) / (n + alphas[:, None])
+    return ObservationModelEstimate(model, confusions, errors, int(len(s)), int((n[:, 0] >= alphas).sum()), alphas)
+
+
+def _factored_fit(sizes, n_actions, names, s, a, o_s, o_a):
+    confusions = {}
+    for name, size, t, o in zip(names, [*sizes, n_actions], [*factor_values(s, sizes), a],
+                                [*factor_values(o_s, sizes), o_a]):
+        counts = np.ones((size, size))
+        np.add.at(counts, (t, o), 1.0)
+        confusions[name] = counts / counts.sum(axis=1, keepdims=True)
+    return confusions, factored_model(sizes, n_actions, list(confusions.values()))
+
+
+def _row_counts(n_rows, n_actions, s, a, o_s, o_a):
+    counts = np.zeros((n_rows, n_rows))
+    np.add.at(counts, (s * n_actions + a, o_s * n_actions + o_a), 1.0)
+    return counts, counts.sum(axis=1, keepdims=True)
+
+
+# A row leaves the shared α only for one that makes its counts this much more likely.
+_BAYES_FACTOR = np.log(20.0)
+
+
+def _evidence_alpha(counts: np.ndarray, prior: np.ndarray, shared: float) -> np.ndarray:
+    """Per row, `shared`, or the α of ALPHA_GRID under which the row's counts are at
+    least 20 times more likely (Dirichlet-multinomial likelihood of Dir(α·prior row))."""
+    from scipy.special import gammaln
+
+    n = counts.sum(axis=1)
+    best = np.full(len(n), float(shared))
+    rows = np.flatnonzero(n > 0)
+    if len(rows) == 0:
+        return best
+    c, p, nr = counts[rows], prior[rows], n[rows]
+    scores = []
+    for alpha in ALPHA_GRID:
+        ap = alpha * p
+        seen = c > 0  # cells without counts add lgamma(αp) − lgamma(αp) = 0
+        term = np.where(seen, gammaln(c + ap) - gammaln(np.where(seen, ap, 1.0)), 0.0).sum(axis=1)
+        scores.append(gammaln(alpha) - gammaln(nr + alpha) + term)
+    scores = np.stack(scores)
+    grid = np.asarray(ALPHA_GRID)
+    top = np.argmax(scores, axis=0)
+    at_shared = scores[int(np.argmin(np.abs(grid - shared)))]
+    strong = scores[top, np.arange(len(rows))] - at_shared > _BAYES_FACTOR
+    best[rows[strong]] = grid[top[strong]]
+    return best
+
+
+def _cross_validated_alpha(sizes, n_actions, s, a, o_s, o_a, seed: int, folds: int = 5) -> float:
+    if len(s) < 2 * folds:
+        return 10.0
+    fold = np.random.default_rng(seed).permutation(len(s)) % folds
+    names = [f"f{k}" for k in range(len(sizes))] + ["action"]
+    score = np.zeros(len(ALPHA_GRID))
+    for k in range(folds):
+        train, test = fold != k, fold == k
+        _, prior = _factored_fit(sizes, n_actions, names, s[train], a[train], o_s[train], o_a[train])
+        counts, n = _row_counts(prior.shape[0], n_actions, s[train], a[train], o_s[train], o_a[train])
+        rows, cols = s[test] * n_actions + a[test], o_s[test] * n_actions + o_a[test]
+        c, nn, p = counts[rows, cols], n[rows, 0], prior[rows, cols]
+        for i, alpha in enumerate(ALPHA_GRID):
+            score[i] += np.log((c + alpha * p) / (nn + alpha)).sum()
+    return float(ALPHA_GRID[int(np.argmax(score))])
+
+
+def plot_confusions(estimate: ObservationModelEstimate, factor_values_names: dict[str, Sequence[str]], path,
+                    title: str = "") -> None:
+    """One heatmap per state factor and for the action: P(seen | true), each cell
+    written out, the error rate in the panel title."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hrcdata.fileio import atomic_output_file
+
+    names = list(estimate.confusions)
+    fig, axes = plt.subplots(1, len(names), figsize=(3.2 * len(names), 3.6), squeeze=False)
+    for ax, name in zip(axes[0], names):
+        matrix = estimate.confusions[name]
+        labels = list(factor_values_names.get(name, [str(i) for i in range(len(matrix))]))
+        ax.imshow(matrix, vmin=0.0, vmax=1.0, cmap="Blues")
+        for (i, j), p in np.ndenumerate(matrix):
+            ax.text(j, i, f"{p:.2f}", ha="center", va="center", fontsize=7, color="white" if p > 0.6 else "black")
+        ax.set_xticks(range(len(labels)), labels, rotation=60, ha="right", fontsize=7)
+        ax.set_yticks(range(len(labels)), labels, fontsize=7)
+        ax.set(xlabel="seen", ylabel="true", title=f"{name}: {estimate.error_rates[name]:.1%} wrong")
+    fig.suptitle(title or f"observation model from {estimate.steps} steps")
+    fig.tight_layout()
+    with atomic_output_file(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=110)
+    plt.close(fig)

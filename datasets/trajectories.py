@@ -4,7 +4,10 @@
       dataset.json            format, domain, agents, state factors, actions, counts,
                               observation model file, provenance
       steps.parquet           one row per (episode, t, agent)
-      observation_model.npy   optional, [S·A, S·A], row = true (s, a), column = observed
+      observation_model.npy   optional, [S·A, S·A], row = true (s, a), column = observed;
+                              observation_model_<agent>.npy when each agent has its own
+                              (dataset.json's "observation_model" names the file, or maps
+                              each agent to its file)
 
 Conventions
 - A flat state index is a mixed-radix number over the state factors with the FIRST
@@ -161,16 +164,41 @@ class Trajectory:
 
 
 class TrajectoryDataset:
-    """A trajectory dataset in memory: metadata, the steps table and the observation model."""
+    """A trajectory dataset in memory: metadata, the steps table and the observation model.
 
-    def __init__(self, meta: DatasetMeta, steps: pd.DataFrame, observation_model: np.ndarray | None = None):
+    observation_model: one [S·A, S·A] model for every agent, or {agent: model} when the
+    agents are seen through different cameras (an extracted team dataset); None = exact
+    observations. `observation_model_for(agent)` gives an agent's."""
+
+    def __init__(self, meta: DatasetMeta, steps: pd.DataFrame,
+                 observation_model: np.ndarray | Mapping[str, np.ndarray] | None = None):
         self.meta = meta
         self.steps = _normalise_steps(steps)
         _validate_steps(self.steps, meta)
-        self.observation_model = (
-            None if observation_model is None
-            else validate_observation_model(observation_model, meta.n_states, meta.n_actions)
-        )
+        self.observation_models: dict[str, np.ndarray] | None = None
+        self.shared_observation_model = True
+        if isinstance(observation_model, Mapping):
+            unknown = set(observation_model) - set(meta.agents)
+            if unknown:
+                raise BadInputError(f"observation models for agents {sorted(unknown)} not in the dataset "
+                                    f"(agents: {', '.join(meta.agents)})")
+            self.shared_observation_model = False
+            self.observation_models = {
+                agent: validate_observation_model(model, meta.n_states, meta.n_actions, where=f"agent {agent!r}")
+                for agent, model in observation_model.items()}
+        elif observation_model is not None:
+            model = validate_observation_model(observation_model, meta.n_states, meta.n_actions)
+            self.observation_models = {agent: model for agent in meta.agents}
+
+    @property
+    def observation_model(self) -> np.ndarray | None:
+        """The model of the first agent (of the only one, in single-agent datasets)."""
+        return self.observation_model_for(self.meta.agents[0])
+
+    def observation_model_for(self, agent: str) -> np.ndarray | None:
+        if self.observation_models is None:
+            return None
+        return self.observation_models.get(agent)
 
     # ------------------------------------------------------------------ building
     @classmethod
@@ -251,9 +279,16 @@ class TrajectoryDataset:
             self.steps.to_parquet(tmp / "steps.parquet", index=False)
             doc = {"format": FORMAT, **self.meta.to_json(), "counts": self.counts(),
                    "observation_model": None}
-            if self.observation_model is not None:
-                np.save(tmp / OBSERVATION_MODEL_FILE, self.observation_model)
-                doc["observation_model"] = OBSERVATION_MODEL_FILE
+            if self.observation_models is not None:
+                if self.shared_observation_model:
+                    np.save(tmp / OBSERVATION_MODEL_FILE, self.observation_model)
+                    doc["observation_model"] = OBSERVATION_MODEL_FILE
+                else:
+                    doc["observation_model"] = {}
+                    for agent, model in self.observation_models.items():
+                        name = f"observation_model_{_safe_name(agent)}.npy"
+                        np.save(tmp / name, model)
+                        doc["observation_model"][agent] = name
             (tmp / "dataset.json").write_text(json.dumps(doc, indent=2, sort_keys=False) + "\n")
 
         return write_dir_atomically(path, write_into)
@@ -282,17 +317,32 @@ class TrajectoryDataset:
             steps = pd.read_parquet(steps_file)
         except Exception as err:  # pyarrow raises several types for corrupt files
             raise BadInputError(f"{steps_file}: unreadable parquet ({type(err).__name__}: {err})") from None
-        model = None
-        if doc.get("observation_model"):
-            model_file = path / doc["observation_model"]
-            try:
-                model = np.load(model_file, allow_pickle=False)
-            except (OSError, ValueError) as err:
-                raise BadInputError(f"{model_file}: unreadable observation model ({err})") from None
+        entry = doc.get("observation_model")
+        if isinstance(entry, Mapping):
+            model = {str(agent): _load_model(path, name) for agent, name in entry.items()}
+        else:
+            model = _load_model(path, entry) if entry else None
         try:
             return cls(meta, steps, model)
         except BadInputError as err:
             raise BadInputError(f"{path}: {err}") from None
+
+
+def _safe_name(agent: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in agent)
+
+
+def _load_model(folder: Path, name) -> np.ndarray:
+    """A model file named in dataset.json: data only (no pickles), and inside the folder."""
+    if not isinstance(name, str):
+        raise BadInputError(f"{folder / 'dataset.json'}: observation_model must name a file, got {name!r}")
+    model_file = (folder / name).resolve()
+    if folder.resolve() not in model_file.parents:
+        raise BadInputError(f"{folder / 'dataset.json'}: observation model {name!r} points outside the dataset folder")
+    try:
+        return np.load(model_file, allow_pickle=False)
+    except (OSError, ValueError) as err:
+        raise BadInputError(f"{model_file}: unreadable observation model ({err})") from None
 
 
 def _normalise_steps(steps: pd.DataFrame) -> pd.DataFrame:

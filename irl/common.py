@@ -62,7 +62,8 @@ def observed_trajectories(dataset: TrajectoryDataset, mdp: TabularMDP, use_noise
     trajs = dataset.trajectories(agent)
     return encode_observations([t.obs_state for t in trajs], [t.obs_action for t in trajs],
                                mdp.n_states, mdp.n_actions,
-                               dataset.observation_model if use_noise_model else None)
+                               dataset.observation_model_for(agent or dataset.meta.agents[0])
+                               if use_noise_model else None)
 
 
 # --------------------------------------------------------------------------- prior

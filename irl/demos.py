@@ -60,11 +60,13 @@ def sample_trajectories(mdp: TabularMDP, policy: np.ndarray, n: int, length: int
 def synthesize_dataset(domain: str | Domain, n_trajectories: int, length: int, occlusion: float = 0.0,
                        noise: float | None = None, seed: int = 0, occlusion_mode: str = "random",
                        expert_beta: float | None = None, mdp_path: str | None = None,
-                       cover_states=None) -> TrajectoryDataset:
+                       cover_states=None, agent: str | None = None) -> TrajectoryDataset:
     """Expert demonstrations in ``domain`` (a registered name, or a Domain), occluded and
     corrupted; ``noise=None`` uses the domain's default level, 0 means exact observations.
-    ``cover_states`` overrides the domain's cover states for ``occlusion_mode="cover"``."""
+    ``cover_states`` overrides the domain's cover states for ``occlusion_mode="cover"``;
+    ``agent`` picks the agent of a multi-agent domain (``sorting-team``: its local view)."""
     dom = domain if isinstance(domain, Domain) else get_domain(domain, mdp_path)
+    dom = dom.for_agent(agent)
     mdp = dom.mdp
     if mdp.true_weights is None:
         raise BadInputError(f"domain {dom.name!r} has no true weights to generate an expert from")
@@ -97,4 +99,5 @@ def synthesize_dataset(domain: str | Domain, n_trajectories: int, length: int, o
                 for i in range(n_trajectories)]
     if occlusion_mode == "cover":
         provenance["cover_states"] = list(cover)
-    return TrajectoryDataset.from_arrays(dom.dataset_meta(provenance), episodes, agent="expert", observation_model=O)
+    return TrajectoryDataset.from_arrays(dom.dataset_meta(provenance, agents=(dom.agent,)), episodes, agent=dom.agent,
+                                         observation_model=O)

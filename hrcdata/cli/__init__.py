@@ -23,6 +23,9 @@ VERBS = {
     "demo": ("hrcdata.cli.demo:demo", "Record a few episodes, extract, train and report, on a small built-in default."),
     "record": ("hrcdata.cli.record:record", "Simulate a cell and write rosbag2-compatible MCAP recordings."),
     "train": ("hrcdata.cli.train:train", "Train an IRL learner on a trajectory dataset."),
+    "info": ("hrcdata.cli.datasets:info", "Show what a trajectory dataset holds: counts, occlusion, noise, provenance."),
+    "obs-model": ("hrcdata.cli.datasets:obs_model", "Estimate a dataset's observation model from its ground truth."),
+    "degrade": ("hrcdata.cli.datasets:degrade", "Copy a dataset with more occlusion and noise (controlled experiments)."),
     "experiment": ("hrcdata.cli.experiment:experiment", "Reproduce the thesis's experiments (CSV + PNG)."),
 }
 

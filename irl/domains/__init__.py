@@ -74,8 +74,8 @@ class Domain:
             raise BadInputError(f"true weights must be finite, got {w.tolist()}")
         return replace(self, mdp=replace(self.mdp, true_weights=w))
 
-    def dataset_meta(self, provenance: dict | None = None) -> DatasetMeta:
-        return DatasetMeta(domain=self.name, agents=self.agents, state_factors=self.state_factors,
+    def dataset_meta(self, provenance: dict | None = None, agents: tuple[str, ...] | None = None) -> DatasetMeta:
+        return DatasetMeta(domain=self.name, agents=agents or self.agents, state_factors=self.state_factors,
                            action_names=self.mdp.action_names, provenance=dict(provenance or {}),
                            mdp_path=self.mdp_path)
 

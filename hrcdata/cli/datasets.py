@@ -1,0 +1,141 @@
+"""Dataset verbs: `hrcdata info DATASET`, `hrcdata obs-model DATASET`,
+`hrcdata degrade DATASET --out DATASET2`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from hrcdata.cli.options import overwrite_option
+from hrcdata.errors import BadInputError
+
+
+def _read(path: Path):
+    from hrcdata.datasets.trajectories import TrajectoryDataset
+    return TrajectoryDataset.read(path)
+
+
+@click.command("info")
+@click.argument("dataset", type=click.Path(path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="One JSON document on stdout, for scripts.")
+def info(dataset, as_json):
+    """Counts, occlusion and noise per agent, the observation model and provenance of a DATASET."""
+    from hrcdata.datasets.info import describe_dataset, format_description
+
+    doc = describe_dataset(_read(dataset))
+    click.echo(json.dumps(doc, indent=2) if as_json else format_description(doc, str(dataset)))
+    return 0
+
+
+@click.command("obs-model")
+@click.argument("dataset", type=click.Path(path_type=Path))
+@click.option("--agent", "agents", multiple=True, help="Estimate for this agent only (repeatable) [default: each].")
+@click.option("--alpha", type=float, default=None,
+              help="Weight of the factored prior per row [default: chosen from the data].")
+def obs_model(dataset, agents, alpha):
+    """Estimate P(o | s, a) from the DATASET's steps with ground truth and store it there.
+
+    Counts per (s, a) smoothed towards a factored model (each state factor and the
+    action seen independently, Laplace-smoothed) where data is thin. Writes the
+    model(s) into the dataset (atomically) and a confusion heatmap per agent,
+    DATASET/observation_model[_<agent>].png, and prints the noise per factor.
+    """
+    from hrcdata.datasets.observation_models import estimate_observation_model, plot_confusions
+    from hrcdata.datasets.trajectories import TrajectoryDataset
+
+    ds = _read(dataset)
+    agents = agents or ds.meta.agents
+    unknown = [a for a in agents if a not in ds.meta.agents]
+    if unknown:
+        raise BadInputError(f"agent {unknown[0]!r} is not in {dataset} (agents: {', '.join(ds.meta.agents)})")
+    factor_names = [f.name for f in ds.meta.state_factors]
+    value_names = {f.name: f.values for f in ds.meta.state_factors} | {"action": ds.meta.action_names}
+    models = dict(ds.observation_models or {})
+    estimates = {}
+    for agent in agents:
+        rows = ds.steps[ds.steps["agent"] == agent]
+        try:
+            est = estimate_observation_model(factor_names, ds.meta.factor_sizes, ds.meta.n_actions,
+                                             rows["gt_state"].fillna(-1).to_numpy(), rows["gt_action"].fillna(-1).to_numpy(),
+                                             rows["obs_state"].to_numpy(), rows["obs_action"].to_numpy(), alpha=alpha)
+        except BadInputError as err:
+            raise BadInputError(f"{dataset}, agent {agent!r}: {err}") from None
+        estimates[agent], models[agent] = est, est.model
+    single = len(ds.meta.agents) == 1
+    updated = TrajectoryDataset(ds.meta, ds.steps, models[ds.meta.agents[0]] if single else models)
+    provenance = dict(ds.meta.provenance)
+    provenance["observation_model"] = {agent: {"estimated_from_steps": e.steps, "error_rates": e.error_rates,
+                                               "rows_from_data": e.rows_from_data,
+                                               "alpha_median": float(sorted(e.alpha)[len(e.alpha) // 2])}
+                                       for agent, e in estimates.items()}
+    from dataclasses import replace
+    updated.meta = replace(ds.meta, provenance=provenance)
+    plots = {}
+    from hrcdata.outputs import output_lock
+    with output_lock(dataset):
+        updated.write(dataset)
+        for agent, est in estimates.items():
+            png = dataset / ("observation_model.png" if single else f"observation_model_{agent}.png")
+            plot_confusions(est, value_names, png, title=f"{dataset.name} {agent}: P(seen | true) from {est.steps} steps")
+            plots[agent] = png
+    for agent, est in estimates.items():
+        noise = ", ".join(f"{k} {v:.1%}" for k, v in est.error_rates.items())
+        click.echo(f"{agent}: {est.steps} steps with ground truth; seen wrong: {noise}; {est.rows_from_data} of "
+                   f"{len(est.alpha)} (s, a) rows follow their own counts -> {plots[agent]}")
+    return 0
+
+
+@click.command("degrade")
+@click.argument("dataset", type=click.Path(path_type=Path))
+@click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="The degraded dataset to write.")
+@overwrite_option("an existing --out dataset")
+@click.option("--occlusion", type=float, default=0.0, show_default=True, help="Share of steps to hide, in [0, 1).")
+@click.option("--occlusion-mode", type=click.Choice(["random", "block"]), default="random", show_default=True,
+              help="Random steps, or one contiguous block per episode.")
+@click.option("--noise", type=float, default=None,
+              help="Observation noise through the domain's noise model at this level (e.g. 0.3).")
+@click.option("--model", "model", default=None, metavar="estimated|FILE.npy",
+              help="Noise through the dataset's stored (estimated) model, or an [S·A, S·A] .npy.")
+@click.option("--from", "source", type=click.Choice(["auto", "gt", "obs"]), default="auto", show_default=True,
+              help="Degrade the ground truth or the observations (auto: the ground truth where every step has it).")
+@click.option("--seed", type=int, default=0, show_default=True)
+def degrade(dataset, out, overwrite, occlusion, occlusion_mode, noise, model, source, seed):
+    """Write a copy of DATASET with more occlusion and noise, for controlled experiments."""
+    import numpy as np
+
+    from hrcdata.datasets.degrade import degrade_dataset
+    from hrcdata.outputs import claim_output
+
+    if not 0.0 <= occlusion < 1.0:
+        raise BadInputError(f"--occlusion must be in [0, 1), got {occlusion}")
+    if noise is not None and model is not None:
+        raise BadInputError("--noise and --model both set the noise: pass one of them")
+    if noise is not None and not 0.0 <= noise <= 1.0:
+        raise BadInputError(f"--noise must be in [0, 1], got {noise}")
+    with claim_output(out, kind="dir", inputs=[dataset], overwrite=overwrite):
+        ds = _read(dataset)
+        noise_model = None
+        if noise is not None and noise > 0:
+            from hrcdata.irl.domains import get_domain
+            noise_model = get_domain(ds.meta.domain, ds.meta.mdp_path).observation_model(noise)
+        elif model == "estimated":
+            if ds.observation_models is None:
+                raise BadInputError(f"{dataset} has no observation model; run `hrcdata obs-model {dataset}` first")
+            noise_model = dict(ds.observation_models)
+        elif model is not None:
+            from hrcdata.datasets.observation_models import validate_observation_model
+            try:
+                noise_model = np.load(model, allow_pickle=False)
+            except (OSError, ValueError) as err:
+                raise BadInputError(f"--model {model}: unreadable ({err})") from None
+            noise_model = validate_observation_model(noise_model, ds.meta.n_states, ds.meta.n_actions, where=model)
+        record = {"from_dataset": str(dataset), "noise_level": noise, "noise_model": model}
+        new = degrade_dataset(ds, occlusion=occlusion, occlusion_mode=occlusion_mode, noise_model=noise_model,
+                              source=source, seed=seed, provenance=record)
+        new.write(out)
+    counts = new.counts()
+    click.echo(f"wrote {out}: {counts['steps']} steps, {counts['occluded_steps']} occluded "
+               f"({counts['occluded_steps'] / counts['steps']:.1%}); next: `hrcdata info {out}`")
+    return 0
