@@ -23,6 +23,7 @@ VERBS = {
     "demo": ("hrcdata.cli.demo:demo", "Record a few episodes, extract, train and report, on a small built-in default."),
     "record": ("hrcdata.cli.record:record", "Simulate a cell and write rosbag2-compatible MCAP recordings."),
     "train": ("hrcdata.cli.train:train", "Train an IRL learner on a trajectory dataset."),
+    "calibrate": ("hrcdata.cli.calibrate:calibrate", "Hand-eye calibration of a camera from pose pairs (YAML out)."),
     "experiment": ("hrcdata.cli.experiment:experiment", "Reproduce the dissertation's experiments (CSV + PNG)."),
 }
 
