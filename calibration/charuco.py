@@ -7,7 +7,7 @@ the columns, y along the rows, z into the board.
 
 `render_board` draws what a pinhole camera with plumb-bob distortion sees of the
 board at a known pose, by casting each pixel's ray (undistorted exactly, iteratively)
-onto the board plane, 3x3 supersampled. It is the reference for the intrinsics and
+onto the board plane (`CameraIntrinsics.normalised_rays`), 3x3 supersampled. It is the reference for the intrinsics and
 hand-eye tests and benchmarks, so what is detected in it can be checked against a
 known K, D and pose.
 """
@@ -181,18 +181,6 @@ def board_texture(target: CharucoTarget, pixels_per_m: float) -> np.ndarray:
     return target.board().generateImage(size, marginSize=0, borderBits=1)
 
 
-def undistorted_rays(intrinsics: CameraIntrinsics, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Normalised camera rays (x, y, 1) [N, 3] of distorted pixel positions, to ~1e-9 px."""
-    pts = np.stack([u, v], axis=-1).reshape(-1, 1, 2).astype(np.float64)
-    D = np.asarray(intrinsics.distortion, float)
-    if np.any(D != 0):
-        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
-        xy = cv2.undistortPointsIter(pts, intrinsics.K, D, None, None, criteria).reshape(-1, 2)
-    else:
-        xy = (pts.reshape(-1, 2) - [intrinsics.cx, intrinsics.cy]) / [intrinsics.fx, intrinsics.fy]
-    return np.column_stack([xy, np.ones(len(xy))])
-
-
 def render_board(target: CharucoTarget, intrinsics: CameraIntrinsics, T_camera_target: np.ndarray,
                  background: np.ndarray | int = 150, supersample: int = 3, noise_std: float = 0.0,
                  blur_sigma_px: float = 0.0, rng: np.random.Generator | None = None) -> np.ndarray:
@@ -204,7 +192,8 @@ def render_board(target: CharucoTarget, intrinsics: CameraIntrinsics, T_camera_t
     # Sample j of the fine grid sits at (j + 0.5) / s - 0.5 in OpenCV pixel coordinates
     # (pixel i spans [i - 0.5, i + 0.5]), so INTER_AREA averages s x s samples per pixel.
     uu, vv = np.meshgrid((np.arange(w * s) + 0.5) / s - 0.5, (np.arange(h * s) + 0.5) / s - 0.5)
-    rays = undistorted_rays(intrinsics, uu.ravel(), vv.ravel())
+    xy = intrinsics.normalised_rays(uu.ravel(), vv.ravel())
+    rays = np.column_stack([xy, np.ones(len(xy))])
     R, t = T_camera_target[:3, :3], T_camera_target[:3, 3]
     normal = R[:, 2]
     denom = rays @ normal

@@ -154,16 +154,44 @@ class CameraIntrinsics:
         cy = (1.0 + P[1, 2]) * height / 2.0 - 0.5
         return cls(int(width), int(height), fx, fy, cx, cy)
 
+    @property
+    def distorted(self) -> bool:
+        return any(d != 0.0 for d in self.distortion)
+
     def project(self, points_camera: np.ndarray) -> np.ndarray:
-        """Pixel coordinates [..., 2] of camera-frame points [..., 3] (no distortion)."""
+        """Pixel coordinates [..., 2] of camera-frame points [..., 3], distorted by the
+        plumb-bob model (k1, k2, p1, p2, k3) where the camera has distortion."""
         p = np.asarray(points_camera, dtype=float)
-        z = p[..., 2]
-        return np.stack([self.fx * p[..., 0] / z + self.cx, self.fy * p[..., 1] / z + self.cy], axis=-1)
+        x, y = p[..., 0] / p[..., 2], p[..., 1] / p[..., 2]
+        if self.distorted:
+            k1, k2, p1, p2, k3 = self.distortion
+            r2 = x * x + y * y
+            radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            x, y = (x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
+                    y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y)
+        return np.stack([self.fx * x + self.cx, self.fy * y + self.cy], axis=-1)
+
+    def normalised_rays(self, u, v) -> np.ndarray:
+        """Undistorted normalised coordinates (x/z, y/z) [..., 2] of pixels (u, v).
+
+        With distortion the plumb-bob model is inverted iteratively (OpenCV's
+        undistortPointsIter, to 1e-12), so a pixel far off-centre is not left off by
+        the few tenths of a pixel a fixed 5 iterations can leave."""
+        u, v = np.broadcast_arrays(np.asarray(u, float), np.asarray(v, float))
+        if not self.distorted:
+            return np.stack([(u - self.cx) / self.fx, (v - self.cy) / self.fy], axis=-1)
+        import cv2  # local: the core imports no OpenCV unless a camera is distorted
+
+        pts = np.stack([u, v], axis=-1).reshape(-1, 1, 2)
+        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+        xy = cv2.undistortPointsIter(pts, self.K, np.asarray(self.distortion, float), None, None, criteria)
+        return xy.reshape(*u.shape, 2)
 
     def deproject(self, u, v, depth) -> np.ndarray:
-        """Camera-frame points [..., 3] of pixels (u, v) with metric depth z."""
+        """Camera-frame points [..., 3] of (distorted) pixels (u, v) with metric depth z."""
         u, v, z = np.broadcast_arrays(np.asarray(u, float), np.asarray(v, float), np.asarray(depth, float))
-        return np.stack([(u - self.cx) * z / self.fx, (v - self.cy) * z / self.fy, z], axis=-1)
+        xy = self.normalised_rays(u, v)
+        return np.stack([xy[..., 0] * z, xy[..., 1] * z, z], axis=-1)
 
 
 def opengl_depth_to_metric(depth_buffer: np.ndarray, near: float, far: float) -> np.ndarray:

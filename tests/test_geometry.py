@@ -166,3 +166,15 @@ def test_deprojection_of_rendered_points(pb):
         centre_cam = surface + radius * ray
         p = transform_points(cam.T_world_camera, centre_cam)
         assert np.linalg.norm(p - p_true) < 0.003, (p, p_true)
+
+
+def test_distorted_projection_matches_opencv_and_deprojects_back():
+    import cv2
+
+    K = CameraIntrinsics(640, 480, 600.0, 590.0, 322.0, 236.0, (-0.28, 0.09, 0.0012, -0.0007, -0.01))
+    rng = np.random.default_rng(0)
+    pts = np.column_stack([rng.uniform(-0.5, 0.5, 50), rng.uniform(-0.4, 0.4, 50), rng.uniform(0.8, 2.0, 50)])
+    reference, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), K.K, np.asarray(K.distortion))
+    uv = K.project(pts)
+    np.testing.assert_allclose(uv, reference.reshape(-1, 2), atol=1e-9)
+    np.testing.assert_allclose(K.deproject(uv[:, 0], uv[:, 1], pts[:, 2]), pts, atol=1e-9)
