@@ -1,0 +1,261 @@
+"""Multi-object tracking of detected boxes, one tracker per camera.
+
+Written here (SORT and DeepSort are GPL): each track is a filterpy Kalman filter on
+a constant-velocity box state [cx, cy, w, h, ċx, ċy, ẇ, ḣ] (pixels, pixels per
+second, so dropped frames are handled by the stamps), with noise proportional to the
+box size. A frame is associated in two rounds, each an optimal assignment (scipy's
+Hungarian `linear_sum_assignment`) under gates:
+
+1. tracks seen in the previous frame, by Mahalanobis distance of the detection to
+   the predicted box (chi-square gate, 4 degrees of freedom), blended with the
+   appearance distance;
+2. tracks lost for longer (occluded: a passer-by, a hand) against what is left, by
+   appearance first (the prediction has grown uncertain, and its gate with it), so an
+   object that reappears gets its old identity instead of a new one.
+
+A track is born tentative and confirmed after `min_hits` consecutive matches (so a
+single false positive never gets an id); a tentative track that misses a frame
+dies, a confirmed one after `max_age_s` without a match. Ids are given at
+confirmation, counting from 1, unique within the tracker (per camera).
+
+Appearance: `hrcdata.detectors.appearance.colour_embedding` of the box crop, or any
+embedding the detector supplies; each track keeps a gallery of its latest ones.
+"""
+
+from __future__ import annotations
+
+from collections import Counter, deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+from scipy.optimize import linear_sum_assignment
+
+from hrcdata.detectors.appearance import colour_embedding, cosine_distance
+
+CHI2_95_4DOF = 9.4877  # 95 % quantile of chi-square with 4 degrees of freedom
+_INFEASIBLE = 1e6
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One detector output: box (u0, v0, u1, v1) pixels, score, class label, and an
+    optional unit appearance embedding (computed from the image when absent)."""
+
+    box: tuple[float, float, float, float]
+    score: float = 1.0
+    label: str = ""
+    embedding: np.ndarray | None = None
+
+    def __post_init__(self):
+        u0, v0, u1, v1 = (float(c) for c in self.box)
+        if not (np.isfinite([u0, v0, u1, v1]).all() and u1 > u0 and v1 > v0):
+            raise ValueError(f"a box needs u1 > u0 and v1 > v0, got {self.box}")
+        object.__setattr__(self, "box", (u0, v0, u1, v1))
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Tracker settings (module docstring). Noise standard deviations are shares of the
+    box height per second (velocity) or per measurement (position, size)."""
+
+    min_hits: int = 3
+    max_age_s: float = 3.0
+    gate_chi2: float = CHI2_95_4DOF
+    use_appearance: bool = True
+    appearance_weight: float = 0.3       # share of the round-1 cost that is appearance
+    appearance_gate: float = 0.35        # cosine distance above which two are not the same object
+    lost_gate_chi2: float = 4 * CHI2_95_4DOF  # round 2: the predicted box may be well off
+    gallery_size: int = 20
+    measurement_std: float = 0.05        # detector box noise, share of box height (>= 1 px)
+    velocity_std: float = 0.5            # change of velocity per second, share of box height
+    initial_velocity_std: float = 2.0    # box heights per second
+
+    def __post_init__(self):
+        if self.min_hits < 1 or self.max_age_s <= 0 or self.gallery_size < 1:
+            raise ValueError("min_hits >= 1, max_age_s > 0 and gallery_size >= 1 are required")
+        if not 0 <= self.appearance_weight <= 1:
+            raise ValueError(f"appearance_weight must be in [0, 1], got {self.appearance_weight}")
+
+
+def _box_to_z(box) -> np.ndarray:
+    u0, v0, u1, v1 = box
+    return np.array([0.5 * (u0 + u1), 0.5 * (v0 + v1), u1 - u0, v1 - v0])
+
+
+def _z_to_box(z) -> tuple[float, float, float, float]:
+    cx, cy, w, h = (float(c) for c in z[:4])
+    w, h = max(w, 1.0), max(h, 1.0)
+    return (cx - 0.5 * w, cy - 0.5 * h, cx + 0.5 * w, cy + 0.5 * h)
+
+
+class Track:
+    """One object's Kalman filter, appearance gallery and bookkeeping."""
+
+    def __init__(self, detection: Detection, embedding, stamp_s: float, config: TrackerConfig):
+        self.config = config
+        z = _box_to_z(detection.box)
+        kf = KalmanFilter(dim_x=8, dim_z=4)
+        kf.H = np.hstack([np.eye(4), np.zeros((4, 4))])
+        kf.x = np.concatenate([z, np.zeros(4)]).reshape(8, 1)
+        size = max(z[3], 1.0)
+        pos_std = max(config.measurement_std * size, 1.0)
+        kf.P = np.diag([pos_std ** 2] * 4 + [(config.initial_velocity_std * size) ** 2] * 4)
+        self.kf = kf
+        self.id = 0                      # given at confirmation
+        self.hits = 1
+        self.last_stamp_s = stamp_s      # last matched
+        self.predicted_to_s = stamp_s    # the filter's time
+        self.labels: Counter = Counter({detection.label: detection.score})
+        self.gallery: deque = deque(maxlen=config.gallery_size)
+        if embedding is not None:
+            self.gallery.append(embedding)
+
+    @property
+    def confirmed(self) -> bool:
+        return self.id > 0
+
+    @property
+    def label(self) -> str:
+        """The label with the most detector confidence over the track's life."""
+        return self.labels.most_common(1)[0][0]
+
+    def _noise(self) -> tuple[np.ndarray, float]:
+        size = max(float(self.kf.x[3, 0]), 1.0)
+        r = max(self.config.measurement_std * size, 1.0) ** 2
+        return np.eye(4) * r, size
+
+    def predict(self, stamp_s: float) -> None:
+        dt = max(stamp_s - self.predicted_to_s, 0.0)
+        self.predicted_to_s = stamp_s
+        F = np.eye(8)
+        F[:4, 4:] = np.eye(4) * dt
+        _, size = self._noise()
+        # Continuous white-noise acceleration: velocity diffuses by velocity_std·size per sqrt(s).
+        q = (self.config.velocity_std * size) ** 2
+        self.kf.F = F
+        self.kf.Q = np.kron(np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]]), np.eye(4)) * q
+        self.kf.predict()
+        # A box cannot shrink through zero.
+        self.kf.x[2:4, 0] = np.maximum(self.kf.x[2:4, 0], 1.0)
+
+    def mahalanobis2(self, z: np.ndarray) -> float:
+        R, _ = self._noise()
+        S = self.kf.H @ self.kf.P @ self.kf.H.T + R
+        d = z - (self.kf.H @ self.kf.x).ravel()
+        return float(d @ np.linalg.solve(S, d))
+
+    def update(self, detection: Detection, embedding, stamp_s: float) -> None:
+        R, _ = self._noise()
+        self.kf.update(_box_to_z(detection.box).reshape(4, 1), R=R)
+        self.hits += 1
+        self.last_stamp_s = stamp_s
+        self.labels[detection.label] += detection.score
+        if embedding is not None:
+            self.gallery.append(embedding)
+
+    @property
+    def box(self) -> tuple[float, float, float, float]:
+        return _z_to_box(self.kf.x.ravel())
+
+
+@dataclass(frozen=True)
+class TrackedDetection:
+    """A detection of this frame that a confirmed track claimed."""
+
+    track_id: int
+    detection_index: int
+    box: tuple[float, float, float, float]   # the detection's box
+    label: str                               # the detection's label
+    track_label: str                         # the track's label (most confident over its life)
+    score: float
+
+
+@dataclass
+class MultiObjectTracker:
+    """Feed it one camera's detections frame by frame: `update(detections, stamp_ns, image)`."""
+
+    config: TrackerConfig = field(default_factory=TrackerConfig)
+
+    def __post_init__(self):
+        self.tracks: list[Track] = []
+        self._next_id = 1
+        self._last_stamp_s: float | None = None
+
+    def _embeddings(self, detections, image):
+        if not self.config.use_appearance:
+            return [None] * len(detections)
+        return [d.embedding if d.embedding is not None else (colour_embedding(image, d.box) if image is not None else None)
+                for d in detections]
+
+    def _cost(self, tracks, detections, embeddings, gate: float, appearance_first: bool) -> np.ndarray:
+        cost = np.full((len(tracks), len(detections)), _INFEASIBLE)
+        for i, track in enumerate(tracks):
+            for j, det in enumerate(detections):
+                d2 = track.mahalanobis2(_box_to_z(det.box))
+                if d2 > gate:
+                    continue
+                motion = d2 / gate
+                emb = embeddings[j]
+                if emb is None or not track.gallery:
+                    cost[i, j] = motion
+                    continue
+                appearance = cosine_distance(emb, np.asarray(track.gallery))
+                if appearance > self.config.appearance_gate:
+                    continue
+                w = 0.8 if appearance_first else self.config.appearance_weight
+                cost[i, j] = (1 - w) * motion + w * appearance / self.config.appearance_gate
+        return cost
+
+    @staticmethod
+    def _assign(cost: np.ndarray) -> list[tuple[int, int]]:
+        if cost.size == 0:
+            return []
+        rows, cols = linear_sum_assignment(cost)
+        return [(r, c) for r, c in zip(rows, cols) if cost[r, c] < _INFEASIBLE]
+
+    def update(self, detections: list[Detection], stamp_ns: int, image: np.ndarray | None = None) -> list[TrackedDetection]:
+        """Associate this frame's detections; returns those claimed by confirmed tracks."""
+        stamp_s = stamp_ns * 1e-9
+        if self._last_stamp_s is not None and stamp_s <= self._last_stamp_s:
+            raise ValueError(f"frame stamps must increase: {stamp_ns} ns after {self._last_stamp_s * 1e9:.0f} ns")
+        embeddings = self._embeddings(detections, image)
+        for track in self.tracks:
+            track.predict(stamp_s)
+        # Matched in the previous frame -> round 1; lost for longer -> round 2.
+        recent = [t for t in self.tracks if t.last_stamp_s == self._last_stamp_s]
+        lost = [t for t in self.tracks if t not in recent and t.confirmed]
+        unmatched = list(range(len(detections)))
+        matches: list[tuple[Track, int]] = []
+        for tracks, gate, appearance_first in ((recent, self.config.gate_chi2, False),
+                                               (lost, self.config.lost_gate_chi2, True)):
+            if not tracks or not unmatched:
+                continue
+            dets = [detections[j] for j in unmatched]
+            embs = [embeddings[j] for j in unmatched]
+            pairs = self._assign(self._cost(tracks, dets, embs, gate, appearance_first))
+            matches += [(tracks[r], unmatched[c]) for r, c in pairs]
+            taken = {unmatched[c] for _, c in pairs}
+            unmatched = [j for j in unmatched if j not in taken]
+        out = []
+        matched_tracks = set()
+        for track, j in matches:
+            track.update(detections[j], embeddings[j], stamp_s)
+            matched_tracks.add(id(track))
+            if not track.confirmed and track.hits >= self.config.min_hits:
+                track.id, self._next_id = self._next_id, self._next_id + 1
+            if track.confirmed:
+                d = detections[j]
+                out.append(TrackedDetection(track.id, j, d.box, d.label, track.label, d.score))
+        # Tentative tracks die on their first miss; confirmed ones after max_age_s.
+        self.tracks = [t for t in self.tracks if id(t) in matched_tracks
+                       or (t.confirmed and stamp_s - t.last_stamp_s <= self.config.max_age_s)]
+        for j in unmatched:
+            self.tracks.append(Track(detections[j], embeddings[j], stamp_s, self.config))
+            if self.config.min_hits <= 1:
+                t = self.tracks[-1]
+                t.id, self._next_id = self._next_id, self._next_id + 1
+                d = detections[j]
+                out.append(TrackedDetection(t.id, j, d.box, d.label, t.label, d.score))
+        self._last_stamp_s = stamp_s
+        return sorted(out, key=lambda o: o.detection_index)
