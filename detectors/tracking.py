@@ -68,7 +68,8 @@ class TrackerConfig:
     lost_gate_chi2: float = 4 * CHI2_95_4DOF  # round 2: the predicted box may be well off
     gallery_size: int = 20
     measurement_std: float = 0.05        # detector box noise, share of box height (>= 1 px)
-    velocity_std: float = 0.5            # change of velocity per second, share of box height
+    velocity_std: float = 5.0            # change of velocity per sqrt(s), box heights/s: hands
+                                         # carry onions at ~1 m/s (tools/bench_tracking.py: 0.5 lost them)
     initial_velocity_std: float = 2.0    # box heights per second
 
     def __post_init__(self):

@@ -161,19 +161,15 @@ def depth_roi_point(box, depth_m: np.ndarray, intrinsics: CameraIntrinsics,
     u0, v0, u1, v1 = (float(c) for c in box)
     uc, vc = 0.5 * (u0 + u1), 0.5 * (v0 + v1)
     offset = surface_offset(config, found.roi_fraction if config.method != "center" else None)
-    if config.radius_m is None:
-        # r = s·z_c with s the box's half shorter side over the focal length, and
-        # z_c = z_surface + offset·r: solve both at once.
-        s = 0.5 * min(u1 - u0, v1 - v0) / max(intrinsics.fx, intrinsics.fy)
-        z_centre = found.depth_m / max(1.0 - offset * s, 1e-3)
-        radius = s * z_centre
-    else:
-        radius = config.radius_m
-        z_centre = found.depth_m + offset * radius
+    # The radius the box implies: r = s·z_c, s = half the box's shorter side over the
+    # focal length; with z_c = z_surface + offset·r both follow at once.
+    s = 0.5 * min(u1 - u0, v1 - v0) / max(intrinsics.fx, intrinsics.fy)
+    box_radius = s * found.depth_m / max(1.0 - offset * s, 1e-3)
+    radius = box_radius if config.radius_m is None else config.radius_m
     if config.max_spread_m is not None and config.method != "center" and not _spread_ok(
-            box, depth_m, found.roi_fraction, radius, config):
+            box, depth_m, found.roi_fraction, max(radius, box_radius), config):
         return np.full(3, np.nan)
-    return intrinsics.deproject(uc, vc, z_centre)
+    return intrinsics.deproject(uc, vc, found.depth_m + offset * radius)
 
 
 def localise_boxes(boxes, depth_m: np.ndarray, intrinsics: CameraIntrinsics, T_base_camera: np.ndarray,
