@@ -14,7 +14,6 @@ method, NaN share, and the ratio of the thesis ROI's median to the centre pixel'
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import tempfile
@@ -23,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from perception_truth import ON_BELT, project_objects, read_groundtruth, recordings_or_record  # noqa: E402
+from perception_truth import (ON_BELT, project_objects, read_groundtruth, recording_arguments,  # noqa: E402
+                              recordings_or_record)
 
 from hrcdata.calibration.extrinsics import TransformTree  # noqa: E402
 from hrcdata.frames import optical_frame  # noqa: E402
@@ -96,11 +96,7 @@ def measure(paths, stride: int, seed: int) -> dict:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("recordings", nargs="*")
-    parser.add_argument("--episodes", type=int, default=2)
-    parser.add_argument("--seconds", type=float, default=30.0)
-    parser.add_argument("--seed", type=int, default=900, help="recording seed (held out: not used by any test)")
+    parser = recording_arguments(__doc__, episodes=2, seconds=30.0, seed=900)
     parser.add_argument("--stride", type=int, default=3, help="use every n-th frame")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:

@@ -18,7 +18,6 @@ appearance). Prints one JSON line.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import tempfile
@@ -27,7 +26,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from perception_truth import InstanceIds, project_objects, read_groundtruth, recordings_or_record  # noqa: E402
+from perception_truth import (InstanceIds, project_objects, read_groundtruth, recording_arguments,  # noqa: E402
+                              recordings_or_record)
 
 from hrcdata.detectors.mot_metrics import FrameTracks, evaluate_tracking  # noqa: E402
 from hrcdata.detectors.tracking import Detection, MultiObjectTracker, TrackerConfig  # noqa: E402
@@ -112,11 +112,7 @@ def measure(paths, seed: int, exclude_bins: bool = False) -> dict:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("recordings", nargs="*")
-    parser.add_argument("--episodes", type=int, default=3)
-    parser.add_argument("--seconds", type=float, default=40.0)
-    parser.add_argument("--seed", type=int, default=901, help="recording seed (held out: not used by any test)")
+    parser = recording_arguments(__doc__, episodes=3, seconds=40.0, seed=901)
     parser.add_argument("--passerby-rate", type=float, default=6.0, help="passers-by per minute when recording")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:

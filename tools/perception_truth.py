@@ -12,6 +12,7 @@ Needs /groundtruth/objects and /groundtruth/cameras, which any hrcdata cell publ
 
 from __future__ import annotations
 
+import argparse
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -116,3 +117,13 @@ def recordings_or_record(paths: list[str], out_dir: Path, seed: int, episodes: i
     subprocess.run([str(hrcdata), "record", "sorting", "--episodes", str(episodes), "--seconds", str(seconds), "--seed",
                     str(seed), "--out", str(out_dir), "--no-progress", *extra], check=True, stdout=subprocess.DEVNULL)
     return sorted(out_dir.glob("*.mcap"))
+
+
+def recording_arguments(doc: str, episodes: int, seconds: float, seed: int) -> argparse.ArgumentParser:
+    """The benchmarks' common options: recordings to read, or what to record."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("recordings", nargs="*", help="recordings to use (default: record new ones)")
+    parser.add_argument("--episodes", type=int, default=episodes)
+    parser.add_argument("--seconds", type=float, default=seconds)
+    parser.add_argument("--seed", type=int, default=seed, help="recording seed (held out: not used by any test)")
+    return parser
