@@ -140,8 +140,12 @@ class IntrinsicsCalibration:
     per_view_rms_px: tuple[float, ...] = field(default=())
 
 
-def calibrate_intrinsics(images, target: CharucoTarget, where: str = "images") -> IntrinsicsCalibration:
+def calibrate_intrinsics(images, target: CharucoTarget, where: str = "images", fix_k3: bool = True) -> IntrinsicsCalibration:
     """K and plumb-bob D (k1, k2, p1, p2, k3) from ChArUco views of one camera.
+
+    k3 stays 0 unless fix_k3 is False: with a board that seldom reaches the image
+    corners it trades off against k2 and overfits (the usual advice for lenses that
+    are not fisheye).
 
     Views with fewer than MIN_CORNERS corners are skipped; fewer than 3 usable views
     (or images of different sizes) raise BadInputError."""
@@ -163,7 +167,8 @@ def calibrate_intrinsics(images, target: CharucoTarget, where: str = "images") -
     h, w = size
     obj = [d.object_points.astype(np.float32) for d in detections]
     img = [d.image_points.astype(np.float32) for d in detections]
-    rms, K, D, rvecs, tvecs = cv2.calibrateCamera(obj, img, (w, h), None, None)
+    flags = cv2.CALIB_FIX_K3 if fix_k3 else 0
+    rms, K, D, rvecs, tvecs = cv2.calibrateCamera(obj, img, (w, h), None, None, flags=flags)
     per_view = []
     for o, i, r, t in zip(obj, img, rvecs, tvecs):
         p, _ = cv2.projectPoints(o, r, t, K, D)
@@ -173,12 +178,13 @@ def calibrate_intrinsics(images, target: CharucoTarget, where: str = "images") -
 
 
 # ----------------------------------------------------------------------------- rendering
-def board_texture(target: CharucoTarget, pixels_per_m: float) -> np.ndarray:
-    """The printed board as a grey uint8 image, pixel (col, row) covering board
-    coordinates [col, col + 1) / pixels_per_m (no margin)."""
-    w_m, h_m = target.size_m
-    size = (int(round(w_m * pixels_per_m)), int(round(h_m * pixels_per_m)))
-    return target.board().generateImage(size, marginSize=0, borderBits=1)
+def board_texture(target: CharucoTarget, pixels_per_m: float) -> tuple[np.ndarray, float]:
+    """The printed board as a grey uint8 image (no margin) and its exact pixels per
+    metre (at least the one asked, rounded so a square is a whole number of pixels,
+    which generateImage needs): pixel (col, row) covers [col, col + 1) / ppm."""
+    square_px = int(np.ceil(target.square_m * pixels_per_m))
+    size = (target.squares_x * square_px, target.squares_y * square_px)
+    return target.board().generateImage(size, marginSize=0, borderBits=1), square_px / target.square_m
 
 
 def render_board(target: CharucoTarget, intrinsics: CameraIntrinsics, T_camera_target: np.ndarray,
@@ -200,10 +206,13 @@ def render_board(target: CharucoTarget, intrinsics: CameraIntrinsics, T_camera_t
     with np.errstate(divide="ignore", invalid="ignore"):
         depth = (normal @ t) / denom
     board_xy = ((rays * depth[:, None]) - t) @ R  # board-frame coordinates of each hit
-    ppm = 3.0 * s * max(intrinsics.fx, intrinsics.fy) / max(t[2], 0.05)  # texture finer than the samples
+    # Texture finer than the samples where the board is nearest.
+    w_m, h_m = target.size_m
+    corners = np.array([[0, 0, 0], [w_m, 0, 0], [0, h_m, 0], [w_m, h_m, 0]]) @ R.T + t
+    texture, ppm = board_texture(target, 3.0 * s * max(intrinsics.fx, intrinsics.fy) / max(corners[:, 2].min(), 0.05))
     # The print has a white paper margin around the pattern, as real boards do.
     pad = int(round(PAPER_MARGIN_M * ppm))
-    texture = cv2.copyMakeBorder(board_texture(target, ppm), pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)
+    texture = cv2.copyMakeBorder(texture, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)
     texture = texture.astype(np.float32)
     map_x = (board_xy[:, 0] * ppm + pad - 0.5).astype(np.float32).reshape(h * s, w * s)
     map_y = (board_xy[:, 1] * ppm + pad - 0.5).astype(np.float32).reshape(h * s, w * s)

@@ -1,0 +1,105 @@
+"""Benchmark: hand-eye accuracy of every method, both set-ups, with realistic corner noise.
+
+    .venv/bin/python tools/bench_handeye.py [--poses 15] [--trials 10] [--corner-noise 0.3]
+
+Each trial draws a calibration session with a known answer
+(hrcdata.calibration.synthetic: eye-in-hand, a wrist camera 0.35-0.6 m from a board on
+the table; eye-to-hand, a fixed camera 0.7-1.1 m from a board on the gripper) seen by a
+640x480 camera with distortion, and observes the board two ways:
+- "projected": ChArUco corners projected with OpenCV at the true pose plus Gaussian
+  noise (--corner-noise px), then solvePnP;
+- "rendered": the board rendered at that pose (hrcdata.calibration.charuco.render_board,
+  with sensor noise 2 grey levels and 0.6 px blur), detected by cv2.aruco's
+  CharucoDetector, then solvePnP: real detection error, no noise model.
+The robot's poses carry 0.1 mm / 0.02 deg of noise (encoder repeatability). Prints
+one JSON line: per set-up, observation kind and method, the median rotation (deg)
+and translation (mm) error of the camera's extrinsic over the trials; the error of
+what the residual ranking keeps (what `hrcdata calibrate hand-eye` writes); and the
+ratio of the best method's rotation error to Tsai's (the classic) in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from hrcdata.calibration.charuco import BoardDetector, CharucoTarget, estimate_board_pose, project_corners, render_board
+from hrcdata.calibration.handeye import METHODS, SETUPS, HandEyeData, PosePair, solve_all_methods
+from hrcdata.calibration.synthetic import pose_error, synthetic_hand_eye_scene
+from hrcdata.geometry import CameraIntrinsics, make_transform
+
+CAMERA = CameraIntrinsics(640, 480, 615.0, 612.0, 321.3, 238.2, (-0.12, 0.05, 0.0008, -0.0004, 0.0))
+TARGET = CharucoTarget()
+
+
+def robot_noise(T: np.ndarray, rng) -> np.ndarray:
+    turn = Rotation.from_rotvec(np.radians(0.02) * rng.normal(size=3) / np.sqrt(3)).as_matrix()
+    return T @ make_transform(turn, rng.normal(scale=0.0001 / np.sqrt(3), size=3))
+
+
+def observe(scene, kind: str, corner_noise: float, rng, detector: BoardDetector) -> HandEyeData:
+    pairs = []
+    for pair in scene.pairs:
+        if kind == "projected":
+            corners = project_corners(TARGET, CAMERA, pair.T_camera_target, corner_noise, rng)
+        else:
+            image = render_board(TARGET, CAMERA, pair.T_camera_target, background=120, noise_std=2.0, blur_sigma_px=0.6,
+                                 rng=rng)
+            corners = detector.detect(image)
+        pose = estimate_board_pose(corners, CAMERA) if corners is not None else None
+        if pose is not None:
+            pairs.append(PosePair(robot_noise(pair.T_base_gripper, rng), pose.T_camera_target))
+    return HandEyeData(scene.setup, tuple(pairs))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--poses", type=int, default=15)
+    parser.add_argument("--trials", type=int, default=10)
+    parser.add_argument("--corner-noise", type=float, default=0.3, help="px, for the projected corners")
+    parser.add_argument("--rendered-trials", type=int, default=4, help="trials with rendered boards (slow: ~1 s a view)")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    detector = BoardDetector(TARGET)
+    out = {"bench": "handeye", "poses": args.poses, "corner_noise_px": args.corner_noise, "setups": {}}
+    for setup in SETUPS:
+        out["setups"][setup] = {}
+        for kind, trials in (("projected", args.trials), ("rendered", args.rendered_trials)):
+            errors = {m: [] for m in METHODS}
+            selected, picked = [], []
+            seen = []
+            for trial in range(trials):
+                rng = np.random.default_rng([args.seed, SETUPS.index(setup), trial])
+                scene = synthetic_hand_eye_scene(setup, args.poses, seed=int(rng.integers(1 << 31)))
+                data = observe(scene, kind, args.corner_noise, rng, detector)
+                seen.append(len(data.pairs))
+                results = solve_all_methods(data)
+                for result in results:
+                    errors[result.method].append(pose_error(result.T_camera, scene.X))
+                # What `hrcdata calibrate hand-eye` would keep: the lowest residual.
+                selected.append(pose_error(results[0].T_camera, scene.X))
+                picked.append(results[0].method)
+            table = {}
+            for method, errs in errors.items():
+                if errs:
+                    e = np.array(errs)
+                    table[method] = {"rotation_deg": round(float(np.median(e[:, 0])), 4),
+                                     "translation_mm": round(float(np.median(e[:, 1])) * 1e3, 3)}
+            best = min(table, key=lambda m: table[m]["rotation_deg"])
+            sel = np.array(selected)
+            out["setups"][setup][kind] = {"trials": trials, "views_with_board": int(np.sum(seen)), "methods": table,
+                                          "selected_by_residual": sorted(set(picked)),
+                                          "selected_rotation_deg": round(float(np.median(sel[:, 0])), 4),
+                                          "selected_translation_mm": round(float(np.median(sel[:, 1])) * 1e3, 3),
+                                          "best": best, "best_rotation_deg": table[best]["rotation_deg"],
+                                          "best_translation_mm": table[best]["translation_mm"],
+                                          "ratio_best_to_tsai_rotation": round(table[best]["rotation_deg"]
+                                                                               / table["tsai"]["rotation_deg"], 4)}
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
