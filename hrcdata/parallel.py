@@ -9,8 +9,14 @@
 - Results reach `on_result(item, result)` as they finish; an item whose worker
   process died gets a `WorkerDied`. `fn` may call `report_progress(n)` from anywhere
   (in a worker too): it reaches `on_progress(n)` in the parent.
+- `executor=Executor("dask", "tcp://host:8786")` runs the items on a Dask
+  distributed cluster instead (`distributed` is an optional extra; its
+  `Client.get_executor()` is a `concurrent.futures.Executor`, so both share the
+  queueing code); `"local"` starts a LocalCluster of `jobs` single-threaded worker
+  processes for the run. Progress then arrives per finished item only (a remote
+  worker cannot reach the parent's queue): `live_progress` says which.
 - Ctrl-C, SIGTERM (`hrcdata.interrupts`: SystemExit(143)) or an exception in the
-  parent cancels what is queued, SIGTERMs the workers (each unwinds, so atomic writers
+  parent cancels what is queued (on a cluster: its futures), SIGTERMs the workers (each unwinds, so atomic writers
   drop their partial files), reaps them (killing any that do not stop within a grace
   period) and re-raises: no worker is left behind. A second Ctrl-C while the workers
   stop is ignored, so cleanup cannot be cut short. Workers ignore SIGINT themselves
@@ -26,7 +32,8 @@ import queue as queue_module
 import signal
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from itertools import islice
+from collections import deque
+from itertools import chain
 from typing import Any, Callable, Iterable
 
 from hrcdata.errors import BadInputError
@@ -34,6 +41,32 @@ from hrcdata.interrupts import exit_on_sigterm
 
 _progress_sink: Callable[[int], None] | None = None  # set in workers, and around in-process runs
 _in_worker = False
+
+
+@dataclass(frozen=True)
+class Executor:
+    """Where per-item work runs: "process" (a local pool) or "dask" (a cluster at
+    `scheduler`, or "local" for a LocalCluster started for the run)."""
+
+    kind: str = "process"
+    scheduler: str | None = None
+
+    def __post_init__(self):
+        if self.kind not in ("process", "dask"):
+            raise BadInputError(f"--executor must be process or dask, got {self.kind!r}")
+        if self.kind == "dask" and not self.scheduler:
+            raise BadInputError("--executor dask needs --scheduler ADDRESS (tcp://host:8786, or 'local' for a "
+                                "LocalCluster on this machine)")
+        if self.kind == "process" and self.scheduler:
+            raise BadInputError("--scheduler is for --executor dask")
+
+
+LOCAL = Executor()
+
+
+def live_progress(executor: Executor | None, jobs: int) -> bool:
+    """Whether `report_progress` from the work reaches `on_progress` as it happens."""
+    return executor is None or executor.kind == "process"
 
 
 @dataclass(frozen=True)
@@ -92,10 +125,14 @@ def _call(fn: Callable, item) -> Any:
 
 
 def run_pool(fn: Callable[[Any], Any], items: Iterable, jobs: int, on_result: Callable[[Any, Any], None],
-             on_progress: Callable[[int], None] | None = None, grace_s: float = 5.0) -> None:
-    """Run `fn(item)` for every item on `jobs` processes (module docstring)."""
+             on_progress: Callable[[int], None] | None = None, grace_s: float = 5.0,
+             executor: Executor | None = None) -> None:
+    """Run `fn(item)` for every item on `jobs` processes, or on a Dask cluster (module docstring)."""
     global _progress_sink
     items = iter(items)
+    if executor is not None and executor.kind == "dask":
+        _run_on_dask(fn, items, jobs, on_result, executor)
+        return
     if jobs <= 1:
         previous, _progress_sink = _progress_sink, on_progress
         try:
@@ -113,15 +150,38 @@ def run_pool(fn: Callable[[Any], Any], items: Iterable, jobs: int, on_result: Ca
         raise TypeError(f"work must be picklable to run in worker processes (or use one job): {err}") from None
     context = multiprocessing.get_context("spawn")
     progress_queue = context.Queue() if on_progress is not None else None
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_init_worker,
-                               initargs=(progress_queue,))
+    pools = _Pools(context, jobs, progress_queue)
     try:
-        _drain(pool, fn, first, items, jobs, on_result, progress_queue, on_progress)
+        _drain(pools, fn, first, items, jobs, on_result, progress_queue, on_progress)
     except BaseException:  # Ctrl-C, SIGTERM (SystemExit) or a bug: stop the workers
-        terminate_pool(pool, grace_s)
+        terminate_pool(pools.current, grace_s)
         raise
-    pool.shutdown()
+    pools.current.shutdown()
     _flush(progress_queue, on_progress)
+
+
+class _Pools:
+    """The process pool, made anew when a dying worker breaks it."""
+
+    def __init__(self, context, jobs: int, progress_queue):
+        self._args = dict(max_workers=jobs, mp_context=context, initializer=_init_worker, initargs=(progress_queue,))
+        self.current = ProcessPoolExecutor(**self._args)
+
+    def renew(self) -> ProcessPoolExecutor:
+        # Not shutdown(wait=True): a broken pool's manager thread can hang joining.
+        terminate_pool(self.current, grace_s=2.0)
+        self.current = ProcessPoolExecutor(**self._args)
+        return self.current
+
+
+class _Fixed:
+    """A pool that is never renewed (a cluster reschedules the work of a dead worker itself)."""
+
+    def __init__(self, pool):
+        self.current = pool
+
+    def renew(self):
+        return self.current
 
 
 def _flush(progress_queue, on_progress) -> None:
@@ -132,14 +192,35 @@ def _flush(progress_queue, on_progress) -> None:
             return
 
 
-def _drain(pool, fn, first, items, jobs, on_result, progress_queue, on_progress) -> None:
-    futures = {pool.submit(_call, fn, first): first}
+def _drain(pools, fn, first, items, jobs, on_result, progress_queue, on_progress) -> None:
+    """Keep 2·jobs items in flight. A worker that dies breaks the whole pool and fails
+    every item in flight: those are then run again one at a time in a fresh pool, so
+    the item that kills its worker is found (it gets a WorkerDied) and the others
+    finish normally."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+    from concurrent.futures.process import BrokenProcessPool
 
-    def submit(count: int) -> None:
-        for item in islice(items, count):
-            futures[pool.submit(_call, fn, item)] = item
+    futures: dict = {}  # future -> (serial number, item)
+    suspects: deque = deque()  # (serial, item) in flight when the pool broke: run alone
+    alone = None  # serial of the suspect running alone
+    backlog = enumerate(chain([first], items))
 
-    submit(2 * jobs - 1)
+    def submit() -> None:
+        nonlocal alone
+        if alone is not None:
+            return
+        if suspects:
+            serial, item = suspects.popleft()
+            alone = serial
+            futures[pools.current.submit(_call, fn, item)] = (serial, item)
+            return
+        while len(futures) < 2 * jobs:
+            entry = next(backlog, None)
+            if entry is None:
+                return
+            futures[pools.current.submit(_call, fn, entry[1])] = entry
+
+    submit()
     while futures:
         if progress_queue is not None:
             try:
@@ -147,17 +228,65 @@ def _drain(pool, fn, first, items, jobs, on_result, progress_queue, on_progress)
             except queue_module.Empty:
                 pass
         else:
-            from concurrent.futures import FIRST_COMPLETED, wait
             wait(list(futures), timeout=0.2, return_when=FIRST_COMPLETED)
-        done = [f for f in futures if f.done()]
-        for future in done:
-            item = futures.pop(future)
+        broken = False
+        for future in [f for f in futures if f.done()]:
+            serial, item = futures.pop(future)
             try:
                 result = future.result()
-            except Exception as err:  # the worker process itself died (or fn's result did not pickle)
+            except BrokenProcessPool as err:
+                if serial != alone:
+                    suspects.append((serial, item))
+                    broken = True
+                    continue
+                result = WorkerDied(f"worker failed: {type(err).__name__}: {err}")  # it killed its worker alone
+                pools.renew()
+            except Exception as err:  # fn's result did not pickle, or a worker-side error outside fn
                 result = WorkerDied(f"worker failed: {type(err).__name__}: {err}")
+            if serial == alone:
+                alone = None
             on_result(item, result)
-        submit(len(done))
+        if broken:  # every other item in flight fails with the pool: all become suspects
+            suspects.extend(futures.values())
+            futures.clear()
+            pools.renew()
+        submit()
+
+
+def _run_on_dask(fn, items, jobs, on_result, executor: Executor) -> None:
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise BadInputError("--executor dask needs the 'distributed' package: pip install 'hrcdata[dask]'") from None
+    cluster = None
+    try:
+        if executor.scheduler == "local":
+            cluster = LocalCluster(n_workers=max(1, jobs), threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+            client = Client(cluster)
+        else:
+            client = Client(executor.scheduler, timeout="5s")
+    except OSError as err:
+        if cluster is not None:
+            cluster.close()
+        raise BadInputError(f"cannot reach the Dask scheduler {executor.scheduler} ({err}); start one with "
+                            f"`dask scheduler` or use --scheduler local") from None
+    pool = None
+    try:
+        pool = client.get_executor(pure=False)
+        workers = max(1, len(client.scheduler_info().get("workers", {})) or jobs)
+        first = next(items, None)
+        if first is not None:
+            _drain(_Fixed(pool), fn, first, items, workers, on_result, None, None)
+        pool.shutdown(wait=True)
+    except BaseException:
+        if pool is not None:
+            pool.shutdown(wait=False)  # cancels what is queued or running on the cluster
+        raise
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def terminate_pool(pool: ProcessPoolExecutor, grace_s: float = 5.0) -> None:

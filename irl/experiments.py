@@ -161,7 +161,7 @@ def run_task(task: dict) -> dict:
 
 
 def run(experiment: OcclusionExperiment, jobs: int = 2, progress: bool = True,
-        rows: list | None = None) -> list[dict]:
+        rows: list | None = None, executor=None) -> list[dict]:
     """All tasks, in ``jobs`` processes; rows in task order. ``rows`` (a list of
     ``len(tasks)`` Nones) receives each row as its fit finishes, so an interrupted run
     keeps the finished ones (``hrcdata.parallel.run_pool`` stops the workers)."""
@@ -183,7 +183,8 @@ def run(experiment: OcclusionExperiment, jobs: int = 2, progress: bool = True,
     # Each worker is single-threaded numpy work; keep BLAS from oversubscribing the cores.
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
-    run_pool(_run_indexed, list(enumerate(tasks)), jobs, on_result=lambda item, row: keep(item[0], row))
+    run_pool(_run_indexed, list(enumerate(tasks)), jobs, on_result=lambda item, row: keep(item[0], row),
+             executor=executor)
     return rows  # type: ignore[return-value]
 
 
@@ -296,7 +297,8 @@ def output_names(experiment: OcclusionExperiment) -> list[str]:
     return names + [f"{stem}_time_vs_occlusion.png"]
 
 
-def run_and_write(experiment: OcclusionExperiment, out_dir: str | Path, jobs: int = 2, progress: bool = True) -> dict:
+def run_and_write(experiment: OcclusionExperiment, out_dir: str | Path, jobs: int = 2, progress: bool = True,
+                  executor=None) -> dict:
     """Run, then write ``occlusion_<stem>.csv``, ``occlusion_<stem>_summary.csv`` and the
     PNGs ``<stem>_*.png``; the stem is the domain, with ``_<mode>`` for block or cover occlusion.
 
@@ -307,7 +309,7 @@ def run_and_write(experiment: OcclusionExperiment, out_dir: str | Path, jobs: in
     stem = experiment.stem
     rows: list = [None] * len(experiment.tasks())
     try:
-        run(experiment, jobs=jobs, progress=progress, rows=rows)
+        run(experiment, jobs=jobs, progress=progress, rows=rows, executor=executor)
     except (KeyboardInterrupt, SystemExit) as stop:
         if isinstance(stop, SystemExit) and stop.code != EXIT_SIGTERM:
             raise

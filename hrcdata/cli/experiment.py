@@ -7,7 +7,8 @@ from pathlib import Path
 
 import click
 
-from hrcdata.cli.options import jobs_option, overwrite_option, quiet_option, resolve_jobs_for_cli
+from hrcdata.cli.options import (executor_options, jobs_option, make_executor, overwrite_option, quiet_option,
+                                 resolve_jobs_for_cli)
 from hrcdata.irl.experiments import experiment_domains
 
 
@@ -25,6 +26,7 @@ def experiment():
 @overwrite_option("this run's result files in --out")
 @click.option("--batches", type=int, default=10, show_default=True, help="Datasets per condition (the thesis: 10).")
 @jobs_option
+@executor_options
 @click.option("--quick", is_flag=True, help="Two occlusion and two noise levels only.")
 @click.option("--methods", default="mmap-birl,hidden-data-em,map-birl", show_default=True,
               help="Comma-separated learners.")
@@ -38,7 +40,7 @@ def experiment():
                    "e.g. forest -0.5,-1,0.1 as the thesis's text gives them.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @quiet_option
-def occlusion(domain, out, overwrite, batches, jobs, quick, methods, noise_panel, occlusion_mode, true_weights, seed,
+def occlusion(domain, out, overwrite, batches, jobs, executor, scheduler, quick, methods, noise_panel, occlusion_mode, true_weights, seed,
               quiet):
     """ILE vs occlusion (0% and 30% noise), ILE vs noise, and run time vs occlusion.
 
@@ -62,8 +64,9 @@ def occlusion(domain, out, overwrite, batches, jobs, quick, methods, noise_panel
                               methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
                               occlusion_mode=occlusion_mode, true_weights=weights)
     jobs = resolve_jobs_for_cli(jobs, len(exp.tasks()))
+    runner = make_executor(executor, scheduler)
     with claim_output(out, kind="files", names=output_names(exp), overwrite=overwrite):
-        result = run_and_write(exp, out, jobs=jobs, progress=not quiet)
+        result = run_and_write(exp, out, jobs=jobs, progress=not quiet, executor=runner)
     for e in result["summary"]:
         click.echo(f"{e['panel']:9s} {e['method']:15s} {e['occlusion_mode']} occlusion {e['occlusion']:.2f} "
                    f"(realised {e['occluded_share_mean']:.2f}) noise {e['noise']:.2f}: "

@@ -97,3 +97,18 @@ def resolve_jobs_for_cli(jobs: int | None, items: int | None = None) -> int:
     if note:
         click.echo(f"hrcdata: note: {note}", err=True)
     return jobs
+
+
+def executor_options(command):
+    """`--executor process|dask` and `--scheduler ADDRESS` (hrcdata.parallel.Executor)."""
+    command = click.option("--scheduler", default=None, metavar="ADDRESS",
+                           help="With --executor dask: the scheduler (tcp://host:8786), or 'local' to start a "
+                                "LocalCluster of --jobs workers here.")(command)
+    return click.option("--executor", type=click.Choice(["process", "dask"]), default="process", show_default=True,
+                        help="Run the per-item work in a local process pool, or on a Dask distributed cluster "
+                             "(pip install 'hrcdata[dask]').")(command)
+
+
+def make_executor(kind: str, scheduler: str | None):
+    from hrcdata.parallel import Executor
+    return Executor(kind, scheduler)

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import click
 
-from hrcdata.cli.options import (build_config, jobs_option, knob_option, knob_options, overwrite_option, quiet_option,
-                                 resolve_jobs_for_cli)
+from hrcdata.cli.options import (build_config, executor_options, jobs_option, knob_option, knob_options, make_executor,
+                                 overwrite_option, quiet_option, resolve_jobs_for_cli)
 from hrcdata.cli.record_info import info
 from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
 from hrcdata.sim.camera import DepthSensorModel
@@ -47,10 +47,11 @@ SORTING_KNOBS = ("width", "height", "fps", "n_onions", "blemished_fraction", "li
               help="Wall-clock time of each episode's first frame, ISO 8601 (UTC unless it says) or 'now' "
                    "[default: 2026-01-01T00:00:00Z: fixed, so that a seed gives the same bytes].")
 @jobs_option
+@executor_options
 @click.option("--compression", type=click.Choice(["lz4", "zstd", "none"]), default="lz4", show_default=True, help="MCAP chunk compression.")
 @quiet_option
-def sorting(episodes, seconds, seed, out_dir, overwrite, append, depth_noise, start_time, jobs, compression, quiet,
-            **knobs):
+def sorting(episodes, seconds, seed, out_dir, overwrite, append, depth_noise, start_time, jobs, executor, scheduler,
+            compression, quiet, **knobs):
     """Record onion-sorting episodes (three RGB-D cameras).
 
     Writes OUT/sorting_<seed>_<k>.mcap for k = 0..episodes-1; episode k is simulated
@@ -69,6 +70,7 @@ def sorting(episodes, seconds, seed, out_dir, overwrite, append, depth_noise, st
     fixed = {} if depth_noise is None else {"depth": build_config(DepthSensorModel, {"noise_at_1m_m": depth_noise})}
     config = build_config(SortingCellConfig, knobs, **fixed)
     jobs = resolve_jobs_for_cli(jobs, episodes)
+    runner = make_executor(executor, scheduler)
     check_batch_arguments(episodes, seconds, seed, jobs, compression, fps=config.fps)
     start_ns = parse_start_time(start_time)
     factory = CellFactory("sorting", config)
@@ -79,7 +81,7 @@ def sorting(episodes, seconds, seed, out_dir, overwrite, append, depth_noise, st
         click.echo(f"hrcdata: this batch takes about {format_duration(estimate.wall_seconds)} on {jobs} "
                    f"core{'s' * (jobs > 1)} and {format_bytes(estimate.bytes)} of disk", err=True)
     batch = dict(episodes=episodes, seconds=seconds, seed=seed, cell_factory=factory, jobs=jobs,
-                 compression=compression, progress=not quiet, start_ns=start_ns)
+                 compression=compression, progress=not quiet, start_ns=start_ns, executor=runner)
     # SIGTERM / Ctrl-C: hrcdata.cli.main turns them into a clean exit (143 / 130); the
     # batch stops its workers, which remove the episodes they were writing.
     with output_lock(out):

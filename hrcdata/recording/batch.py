@@ -29,7 +29,7 @@ from typing import Callable
 import numpy as np
 
 from hrcdata.errors import BadInputError, HrcdataError
-from hrcdata.parallel import WorkerDied, report_progress, resolve_jobs, run_pool
+from hrcdata.parallel import Executor, WorkerDied, live_progress, report_progress, resolve_jobs, run_pool
 from hrcdata.recording.manifest import owner_of, read_manifest, write_manifest
 from hrcdata.recording.writer import DEFAULT_COMPRESSION, COMPRESSIONS, RecordingStats, write_episode
 from hrcdata.sim.cells import Cell, CellFactory
@@ -262,6 +262,7 @@ def record_episodes(
     compression: str = DEFAULT_COMPRESSION,
     progress: bool = True,
     start_ns: int = DEFAULT_START_NS,
+    executor: Executor | None = None,
 ) -> BatchResult:
     """Record `episodes` episodes of `seconds` each into `out_dir`, and add the run to
     the folder's manifest (`hrcdata.recording.manifest`).
@@ -269,7 +270,8 @@ def record_episodes(
     cell_factory(seed) makes a cell (default: `CellFactory("sorting")`, the sorting cell
     with its default config; any callable returning a `hrcdata.sim.cells.Cell`);
     jobs: worker processes (default: the available cores, at most one per episode;
-    1 runs in this process). start_ns: wall-clock time of each episode's first frame.
+    1 runs in this process; `executor` may send the episodes to a Dask cluster instead,
+    `hrcdata.parallel`). start_ns: wall-clock time of each episode's first frame.
     A file the batch would write that already exists is refused before any work.
     Progress goes to stderr. Returns every episode's result; failures do not raise.
     """
@@ -294,10 +296,14 @@ def record_episodes(
     total_ticks = episodes * max(1, round(seconds * (fps or 10.0)))
     results: list[EpisodeResult] = []
 
+    live = live_progress(executor, jobs)
+
     def keep(job: _EpisodeJob, result) -> None:
         if isinstance(result, WorkerDied):
             result = EpisodeResult(job.index, job.seed, job.path, error=result.error)
         results.append(result)
+        if not live:  # a cluster reports an episode when it is done
+            bar.advance(result.ticks)
 
     run = {"run": 1 + max((r["run"] for r in manifest["runs"]), default=0), "started_utc": _utc_now(),
            **getattr(cell_factory, "describe", dict)(), "seed": seed, "episodes": episodes, "seconds": float(seconds),
@@ -306,7 +312,8 @@ def record_episodes(
     try:
         with _Progress(progress, total_ticks, f"recording {episodes} episode{'s' * (episodes > 1)}") as bar:
             # Ctrl-C / SIGTERM: run_pool stops the workers, which remove the episodes they were writing.
-            run_pool(_run_job, work, jobs, on_result=keep, on_progress=bar.advance)
+            run_pool(_run_job, work, jobs, on_result=keep, on_progress=bar.advance if live else None,
+                     executor=executor)
         complete = True
     finally:  # also when interrupted: the manifest lists what was finished
         done = sorted((r for r in results if r.ok), key=lambda r: r.index)
