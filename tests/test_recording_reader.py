@@ -216,11 +216,14 @@ def test_sync_pairs_jittered_cameras_and_skips_incomplete_sets(tmp_path):
     rng = np.random.default_rng(3)
     k = intrinsics(4, 3)
     messages = []
+    b_stamps = []
     for i in range(10):
         base = 10**9 + i * PERIOD_NS
         for cam, stamp in (("a", base), ("b", base + int(rng.integers(-30, 31)) * 1_000_000)):
             if cam == "b" and i == 4:
                 continue
+            if cam == "b":
+                b_stamps.append(stamp)
             rgb = np.full((3, 4, 3), i, np.uint8)
             depth_stamp = stamp + (4_000_000 if cam == "a" else 0)
             depth = np.full((3, 4), 1000 + i, np.uint16)
@@ -233,7 +236,11 @@ def test_sync_pairs_jittered_cameras_and_skips_incomplete_sets(tmp_path):
         for log_time, topic, kind, msg in sorted(messages, key=lambda m: m[0]):
             w.write(topic, w.info if kind == "info" else w.image, msg, log_time)
     with Recording(path) as rec:
-        assert rec.camera_names == ("a", "b") and rec.tolerance_ns == PERIOD_NS // 2
+        # The tolerance is half the period of the slowest stream: b's, whose jitter and
+        # dropped frame make its median step over the first 8 frames longer than 100 ms.
+        b_period = int(np.median(np.diff(b_stamps[:8])))
+        assert b_period > PERIOD_NS
+        assert rec.camera_names == ("a", "b") and rec.sync_tolerance_ns == b_period // 2
         frames = list(rec.frames())
         assert rec.unmatched_frames == 1
     indices = [int(f["a"].color[0, 0, 0]) for f in frames]

@@ -1,0 +1,149 @@
+"""Which topics make up each RGB-D camera of a recording.
+
+Topics are grouped by camera prefix over every suffix of every known layout
+(`topics.CAMERA_LAYOUTS`), and the librealsense SDK's layout is recognised by its
+`/device_<d>/sensor_<s>/<Stream>_<i>/...` names. A camera with some but not all of
+its topics raises BadInputError naming the camera and what is missing (the caller adds
+the file name); it is never dropped quietly. The camera of `/<ns>/color/...` is `<ns>`
+without its leading slash (`/camera` -> `camera`, the RealSense ROS 2 driver's
+`/camera/camera` -> `camera/camera`); topics at the root make the camera
+`topics.ROOT_CAMERA_NAME`; an SDK device is `device_<d>`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from hrcdata.errors import BadInputError
+from hrcdata.frames import CameraTopics
+from hrcdata.recording import msgdefs, topics
+
+TRANSFORM = "geometry_msgs/msg/Transform"
+FLOAT32 = "std_msgs/msg/Float32"
+
+
+@dataclass(frozen=True)
+class CameraStreams:
+    """One camera's topics and how its depth relates to its colour image.
+
+    registered: the recorder registered depth to colour (aligned depth); otherwise the
+    depth is in its own camera (`depth_info`) and is registered on read, with the
+    extrinsic from /tf_static or, for the SDK layout, from `extrinsics`."""
+
+    topics: CameraTopics
+    layout: str
+    registered: bool = True
+    depth_info: str | None = None
+    extrinsics: tuple[str, str] | None = None  # SDK: (colour tf topic, depth tf topic), same reference
+    depth_units: str | None = None  # SDK: std_msgs/Float32 metres per Z16 unit
+
+    @property
+    def camera(self) -> str:
+        return self.topics.camera
+
+
+def looked_for() -> str:
+    """Every layout discovery knows, for the message that says none was found."""
+    layouts = "; ".join(f"{layout.name}: {layout.describe('/<ns>' if i == 0 else '')}" for i, layout in enumerate(topics.CAMERA_LAYOUTS))
+    return f"{layouts}; librealsense SDK: {topics.SDK_DESCRIPTION}"
+
+
+def _sdk_cameras(types: dict[str, str]) -> list[CameraStreams]:
+    """Cameras of librealsense SDK recordings: a device's first Color and Depth stream."""
+    streams: dict[str, dict[str, tuple[int, str]]] = {}  # device -> kind -> (stream index, prefix)
+    for topic, type_name in types.items():
+        match = topics.SDK_IMAGE.match(topic)
+        if match and type_name == msgdefs.IMAGE:
+            device, sensor, kind, index = match.groups()
+            prefix = topic[: -len("/image/data")]
+            best = streams.setdefault(device, {}).get(kind)
+            if best is None or (int(index), prefix) < best:
+                streams[device][kind] = (int(index), prefix)
+    extrinsics: dict[str, dict[str, str]] = {}  # stream prefix -> reference -> topic
+    for topic, type_name in types.items():
+        match = topics.SDK_EXTRINSIC.match(topic)
+        if match and type_name == TRANSFORM:
+            extrinsics.setdefault(match.group(1), {})[match.group(2)] = topic
+    cameras = []
+    for device in sorted(streams, key=int):
+        name = f"device_{device}"
+        found = streams[device]
+        if "Color" not in found or "Depth" not in found:
+            has = ", ".join(p + "/image/data" for _, p in found.values())
+            missing = "Color" if "Color" not in found else "Depth"
+            raise BadInputError(f"camera {name!r} has {has} but no {missing} stream (/device_{device}/sensor_<s>/{missing}_0/image/data)")
+        color, depth = found["Color"][1], found["Depth"][1]
+        for prefix in (color, depth):
+            if types.get(prefix + topics.SDK_INFO_SUFFIX) != msgdefs.CAMERA_INFO:
+                raise BadInputError(f"camera {name!r}: no {prefix}{topics.SDK_INFO_SUFFIX} (sensor_msgs/CameraInfo)")
+        shared = sorted(set(extrinsics.get(color, {})) & set(extrinsics.get(depth, {})), key=int)
+        pair = (extrinsics[color][shared[0]], extrinsics[depth][shared[0]]) if shared else None
+        depth_sensor = depth.rsplit("/", 1)[0]
+        units = next((depth_sensor + s for s in topics.SDK_DEPTH_UNITS if types.get(depth_sensor + s) == FLOAT32), None)
+        cameras.append(
+            CameraStreams(
+                CameraTopics(name, color + "/image/data", depth + "/image/data", color + topics.SDK_INFO_SUFFIX),
+                "librealsense SDK", registered=False, depth_info=depth + topics.SDK_INFO_SUFFIX,
+                extrinsics=pair, depth_units=units,
+            )
+        )
+    return cameras
+
+
+def discover_cameras(types: dict[str, str]) -> list[CameraStreams]:
+    """Cameras found from the topic names and types (topic -> message type)."""
+    cameras = _sdk_cameras(types)
+    images = sorted(t for t, ty in types.items() if ty == msgdefs.IMAGE and not topics.SDK_IMAGE.match(t))
+    infos = sorted(t for t, ty in types.items() if ty == msgdefs.CAMERA_INFO)
+    # prefix -> layout index -> role -> topics present, in the layout's order of preference
+    groups: dict[str, dict[int, dict[str, list[str]]]] = {}
+    for index, layout in enumerate(topics.CAMERA_LAYOUTS):
+        for role, suffix in layout.suffixes():
+            for topic in infos if role in ("camera_info", "depth_info") else images:
+                if topic.endswith(suffix):
+                    roles = groups.setdefault(topic[: -len(suffix)], {}).setdefault(index, {})
+                    if topic not in roles.setdefault(role, []):
+                        roles[role].append(topic)
+    for prefix in sorted(groups):
+        camera = _camera_of(prefix, groups[prefix])
+        if camera is not None:
+            cameras.append(camera)
+    return cameras
+
+
+def _camera_of(prefix: str, by_layout: dict[int, dict[str, list[str]]]) -> CameraStreams | None:
+    name = prefix.lstrip("/") or topics.ROOT_CAMERA_NAME
+    partial = None
+    for index in sorted(by_layout):
+        layout, roles = topics.CAMERA_LAYOUTS[index], by_layout[index]
+        color, info = prefix + layout.color, prefix + layout.camera_info
+        depth_infos = set(roles.get("depth_info", ()))
+        registered = [
+            prefix + d for d in layout.depths
+            if prefix + d in roles.get("depth", ())
+            # openni's depth/image_raw sits beside its own camera_info: not registered.
+            and not any(prefix + d == prefix + raw and prefix + i in depth_infos for raw, i in layout.raw_depths)
+        ]
+        raw = [(prefix + d, prefix + i) for d, i in layout.raw_depths if prefix + d in roles.get("raw_depth", ()) and prefix + i in depth_infos]
+        has_color, has_info = color in roles.get("color", ()), info in roles.get("camera_info", ())
+        if has_color and has_info and registered:
+            return CameraStreams(CameraTopics(name, color, registered[0], info), layout.name)
+        if has_color and has_info and raw:
+            return CameraStreams(CameraTopics(name, color, raw[0][0], info), layout.name, registered=False, depth_info=raw[0][1])
+        if has_color or has_info or registered:
+            partial = partial or (layout, roles, has_color, has_info, bool(registered))
+    if partial is None:
+        return None  # only a depth camera's own topics: no colour camera to register to
+    layout, roles, has_color, has_info, has_depth = partial
+    present = ", ".join(t for role in ("color", "depth", "camera_info") for t in roles.get(role, [])[:1])
+    if not has_color:
+        raise BadInputError(f"camera {name!r} has {present} but no colour image {prefix + layout.color} (sensor_msgs/msg/Image)")
+    if not has_info:
+        raise BadInputError(f"camera {name!r} has {present} but no {prefix + layout.camera_info} (sensor_msgs/msg/CameraInfo)")
+    registered_names = " or ".join(prefix + s for s in layout.depths)
+    raw_names = " or ".join(f"{prefix + d} + {prefix + i}" for d, i in layout.raw_depths)
+    raise BadInputError(
+        f"camera {name!r} has {present} but no depth registered to colour ({registered_names})"
+        + (f" and no depth with its own camera_info ({raw_names})" if raw_names else "")
+        + "; with the RealSense driver record with align_depth.enable:=true, or pass the topics explicitly"
+    )

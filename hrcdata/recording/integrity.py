@@ -1,0 +1,170 @@
+"""Never accept corrupt data: message schemas checked against the standard types, and
+one decoder per schema that turns every decoding failure into one line.
+
+The containers check their own structure and CRCs (`mcap_file`, `sources`); this
+module checks what they cannot: that a schema which claims to be a standard ROS type
+(sensor_msgs/msg/Image, ...) has exactly that type's fields, in order, with their
+types. A one-byte flip in a schema text that still parses (a renamed field, a changed
+array length) would otherwise decode every message into wrong values, or into objects
+that lack the fields the reader needs. The references are the standard definitions
+shipped with the `rosbags` library (ROS 2 Jazzy for CDR, ROS 1 Noetic for ROS 1
+bags; the types hrcdata reads are the same in every distribution), plus the
+librealsense SDK's own StreamInfo.
+"""
+
+from __future__ import annotations
+
+import functools
+import io
+from contextlib import redirect_stderr
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+from hrcdata.errors import BadInputError
+
+# What to tell the user whose file is corrupt.
+RECOVER_HINT = "re-record it, or read what is intact with `hrcdata record info --recover`"
+# A corrupt length prefix must not make the decoder loop over billions of elements.
+_MAX_SEQUENCE_LENGTH = 2**28
+_IDL_SEPARATOR = "=" * 80 + "\n"
+
+# librealsense's realsense_msgs/StreamInfo (its SDK .bag files); not in rosbags' stores.
+_EXTRA_ROS1_DEFINITIONS = {
+    "realsense_msgs/msg/StreamInfo": "uint32 fps\nstring encoding\nbool is_recommended\n",
+}
+
+
+def one_line(err: BaseException) -> str:
+    """`Type: message` of an exception, whitespace collapsed (for a one-line error)."""
+    text = " ".join(str(err).split())
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__
+
+
+def corrupt(where: str, what: str, err: BaseException | None = None) -> BadInputError:
+    """The one-line error of corrupt data `where` (a path, a topic...)."""
+    detail = f" ({one_line(err)})" if err is not None else ""
+    return BadInputError(f"{where}: {what}{detail}; the data is corrupt; {RECOVER_HINT}")
+
+
+@functools.lru_cache(maxsize=None)
+def _reference(ros1: bool) -> Typestore:
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_JAZZY)
+    if ros1:
+        for name, text in _EXTRA_ROS1_DEFINITIONS.items():
+            store.register(get_types_from_msg(text, name))
+    return store
+
+
+def reference_definition(type_name: str, ros1: bool) -> str | None:
+    """The standard .msg text of `type_name` with its dependencies (None if not standard)."""
+    store = _reference(ros1)
+    if type_name not in store.fielddefs:
+        return None
+    return store.generate_msgdef(type_name, ros_version=1 if ros1 else 2)[0]
+
+
+def _fields(fielddef) -> list:
+    """Field list (name, type) of a rosbags field definition, constants left out."""
+    return list(fielddef[1])
+
+
+def _describe_field(field) -> str:
+    name, (_, detail) = field
+    return f"{name} ({detail})"
+
+
+def check_against_standard(types: dict, root: str, ros1: bool) -> str | None:
+    """Why the definitions `types` of `root` (and of every type it uses) differ from the
+    standard ones, or None when they match. Types without a standard definition (a
+    driver's own messages) are not checked."""
+    reference = _reference(ros1).fielddefs
+    seen: set[str] = set()
+    pending = [root]
+    while pending:
+        name = pending.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        if name not in types:
+            return f"it uses {name} but does not define it"
+        got = _fields(types[name])
+        for _, (nodetype, detail) in got:
+            # Nested message types: a NAME node or a sequence/array of one.
+            inner = detail[0] if isinstance(detail, tuple) and detail and isinstance(detail[0], tuple) else None
+            if isinstance(detail, str):
+                pending.append(detail)
+            elif inner is not None and isinstance(inner[1], str):
+                pending.append(inner[1])
+        if name not in reference:
+            continue
+        want = _fields(reference[name])
+        if got != want:
+            for index in range(max(len(got), len(want))):
+                g = got[index] if index < len(got) else None
+                w = want[index] if index < len(want) else None
+                if g != w:
+                    got_text = _describe_field(g) if g else "nothing"
+                    want_text = _describe_field(w) if w else "nothing"
+                    return f"{name} field {index + 1} is {got_text}, the standard type has {want_text}"
+    return None
+
+
+def _parse_definition(type_name: str, text: str, encoding: str) -> dict:
+    # The vendored rosidl parsers of other libraries print to stderr; rosbags' do not,
+    # but keep stderr to the one error line whatever a parser does.
+    with redirect_stderr(io.StringIO()):
+        if encoding == "ros2idl" or text.startswith(_IDL_SEPARATOR + "IDL: "):
+            types: dict = {}
+            parts = text.split(_IDL_SEPARATOR)[1:] if text.startswith(_IDL_SEPARATOR) else [text]
+            for part in parts:
+                body = part.split("\n", 1)[1] if part.startswith("IDL: ") else part
+                types.update(get_types_from_idl(body))
+            return types
+        return get_types_from_msg(text, type_name)
+
+
+@dataclass(frozen=True)
+class MessageDecoder:
+    """Decodes the messages of one schema into rosbags message objects, or raises."""
+
+    type_name: str
+    decode: Callable[[Any], Any]
+
+
+def make_decoder(type_name: str, definition: str, encoding: str, *, ros1: bool, where: str) -> MessageDecoder:
+    """A decoder for `type_name` messages from the file's own `definition` (the schema
+    text: `ros2msg`, `ros2idl` or a ROS 1 message definition), checked against the
+    standard definition. An empty definition (old rosbag2 sqlite files store none)
+    falls back to the standard one. Raises BadInputError naming `where`."""
+    if not definition.strip():
+        definition = reference_definition(type_name, ros1) or ""
+        if not definition:
+            raise BadInputError(f"{where}: the file has no definition of {type_name} and it is not a standard ROS type")
+        encoding = "ros1msg" if ros1 else "ros2msg"
+    try:
+        types = _parse_definition(type_name, definition, encoding)
+    except Exception as err:  # any parser error: the schema text is not a valid definition
+        raise corrupt(where, f"its schema {type_name!r} does not parse", err) from None
+    problem = check_against_standard(types, type_name, ros1)
+    if problem is not None:
+        raise corrupt(where, f"its schema {type_name!r} is not the standard one: {problem}")
+    store = Typestore(max_sequence_length=_MAX_SEQUENCE_LENGTH)
+    try:
+        store.register(types)
+    except Exception as err:
+        raise corrupt(where, f"its schema {type_name!r} cannot be used", err) from None
+    deserialize = store.deserialize_ros1 if ros1 else store.deserialize_cdr
+
+    def decode(data):
+        return deserialize(data, type_name)
+
+    return MessageDecoder(type_name, decode)
+
+
+@functools.lru_cache(maxsize=256)
+def cached_decoder(type_name: str, definition: str, encoding: str, ros1: bool, where: str) -> MessageDecoder:
+    """`make_decoder`, built once per distinct schema (split files repeat theirs)."""
+    return make_decoder(type_name, definition, encoding, ros1=ros1, where=where)
