@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
-from rosbags.typesys.store import Typestore
 
 from hrcdata.errors import BadInputError
 
@@ -31,8 +30,10 @@ RECOVER_HINT = "re-record it, or read what is intact with `hrcdata record info -
 _MAX_SEQUENCE_LENGTH = 2**28
 _IDL_SEPARATOR = "=" * 80 + "\n"
 
-# librealsense's realsense_msgs/StreamInfo (its SDK .bag files); not in rosbags' stores.
+# Types rosbags' ROS 1 store lacks: tf2_msgs/TFMessage (ROS Noetic's /tf) and
+# librealsense's realsense_msgs/StreamInfo (its SDK .bag files).
 _EXTRA_ROS1_DEFINITIONS = {
+    "tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms\n",
     "realsense_msgs/msg/StreamInfo": "uint32 fps\nstring encoding\nbool is_recommended\n",
 }
 
@@ -50,7 +51,7 @@ def corrupt(where: str, what: str, err: BaseException | None = None) -> BadInput
 
 
 @functools.lru_cache(maxsize=None)
-def _reference(ros1: bool) -> Typestore:
+def _reference(ros1: bool):
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_JAZZY)
     if ros1:
         for name, text in _EXTRA_ROS1_DEFINITIONS.items():
@@ -148,10 +149,12 @@ def make_decoder(type_name: str, definition: str, encoding: str, *, ros1: bool, 
         types = _parse_definition(type_name, definition, encoding)
     except Exception as err:  # any parser error: the schema text is not a valid definition
         raise corrupt(where, f"its schema {type_name!r} does not parse", err) from None
-    problem = check_against_standard(types, type_name, ros1)
+    # builtin_interfaces/Time and Duration are implicit (ROS 1's `time`, `duration`).
+    store = get_typestore(Stores.EMPTY)
+    store.max_sequence_length = _MAX_SEQUENCE_LENGTH
+    problem = check_against_standard({**store.fielddefs, **types}, type_name, ros1)
     if problem is not None:
         raise corrupt(where, f"its schema {type_name!r} is not the standard one: {problem}")
-    store = Typestore(max_sequence_length=_MAX_SEQUENCE_LENGTH)
     try:
         store.register(types)
     except Exception as err:

@@ -139,6 +139,11 @@ class Recording:
         return streams
 
     @property
+    def streams(self) -> tuple[CameraStreams, ...]:
+        """Each camera's topics and how its depth relates to its colour."""
+        return tuple(self._streams)
+
+    @property
     def camera_names(self) -> tuple[str, ...]:
         return tuple(s.camera for s in self._streams)
 
@@ -255,7 +260,8 @@ class Recording:
             )
         return CameraFrame(name, stamp, color, depth, intrinsics, color_msg.header.frame_id)
 
-    def _pairer(self, reference: str | None, sync_tolerance_ns: int | None) -> FramePairer:
+    def new_pairer(self, reference: str | None = None, sync_tolerance_ns: int | None = None) -> FramePairer:
+        """A FramePairer for this recording's cameras (see `synchronise`)."""
         names = self.camera_names
         ref = reference or names[0]
         if ref not in names:
@@ -317,7 +323,7 @@ class Recording:
         A reference frame is skipped (and counted in `unmatched_frames`) when some
         camera has no colour or depth frame paired with it. If frames exist but none
         pairs, BadInputError says so with the smallest skew found."""
-        pairer = self._pairer(reference, _tolerance_argument(sync_tolerance_ns, tolerance_ns))
+        pairer = self.new_pairer(reference, _tolerance_argument(sync_tolerance_ns, tolerance_ns))
         topics = self.frame_topics()
         yield from self.synchronise(self._source.messages(topics, decode=topics), pairer)
 
