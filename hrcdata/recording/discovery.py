@@ -19,6 +19,7 @@ from hrcdata.frames import CameraTopics
 from hrcdata.recording import msgdefs, topics
 
 TRANSFORM = "geometry_msgs/msg/Transform"
+SDK_LAYOUT = "librealsense SDK"
 FLOAT32 = "std_msgs/msg/Float32"
 
 
@@ -83,7 +84,7 @@ def _sdk_cameras(types: dict[str, str]) -> list[CameraStreams]:
         cameras.append(
             CameraStreams(
                 CameraTopics(name, color + "/image/data", depth + "/image/data", color + topics.SDK_INFO_SUFFIX),
-                "librealsense SDK", registered=False, depth_info=depth + topics.SDK_INFO_SUFFIX,
+                SDK_LAYOUT, registered=False, depth_info=depth + topics.SDK_INFO_SUFFIX,
                 extrinsics=pair, depth_units=units,
             )
         )

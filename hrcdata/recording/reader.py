@@ -29,7 +29,7 @@ from hrcdata.errors import BadInputError
 from hrcdata.frames import GROUNDTRUTH_PREFIX, JOINT_STATES, TF, TF_STATIC, CameraTopics, groundtruth_topic
 from hrcdata.geometry import CameraIntrinsics
 from hrcdata.recording import msgdefs
-from hrcdata.recording.discovery import CameraStreams, discover_cameras, looked_for
+from hrcdata.recording.discovery import SDK_LAYOUT, CameraStreams, discover_cameras, looked_for
 from hrcdata.recording.images import MILLIMETRE, decode_color, decode_depth_m, distortion_model, intrinsics_from_camera_info, stamp_ns
 from hrcdata.recording.registration import DepthRegistration
 from hrcdata.recording.sources import open_source
@@ -199,7 +199,9 @@ class Recording:
         color_msg = self._info_messages[stream.topics.camera_info]
         depth_msg = self._info_messages[stream.depth_info]
         color_frame, depth_frame = color_msg.header.frame_id, depth_msg.header.frame_id
-        if stream.extrinsics is not None:
+        sdk = stream.layout == SDK_LAYOUT
+        T = None
+        if sdk and stream.extrinsics is not None:
             color_tf, depth_tf = stream.extrinsics
             if color_tf not in extra_messages or depth_tf not in extra_messages:
                 raise self._fail(f"camera {stream.camera!r}: {color_tf} or {depth_tf} has no message; the depth->colour extrinsic is unknown")
@@ -208,14 +210,21 @@ class Recording:
             T_depth_ref = parse_transform(extra_messages[depth_tf], depth_tf)
             T = T_color_ref @ np.linalg.inv(T_depth_ref)
             source = f"{color_tf} and {depth_tf}"
-        else:
+        elif not sdk and color_frame and depth_frame:  # frames without names cannot be looked up
             T = transform_between(self.static_transforms(), color_frame, depth_frame)
             source = f"{TF_STATIC} {depth_frame} -> {color_frame}"
         if T is None:
-            where = f"{TF_STATIC} between {depth_frame!r} and {color_frame!r}" if stream.extrinsics is None else "the SDK's tf topics"
+            where = (
+                f"{stream.topics.color.rsplit('/image/', 1)[0]}/tf/<r> and the depth stream's, for a shared reference r" if sdk
+                else f"{TF_STATIC} between {depth_frame!r} and {color_frame!r}"
+            )
+            remedy = (
+                "re-record with the RealSense Viewer or librealsense, which write them" if sdk
+                else f"record with align_depth.enable:=true (RealSense), or record {TF_STATIC}"
+            )
             raise self._fail(
                 f"camera {stream.camera!r}: depth {stream.topics.depth} is not registered to colour and the file has no "
-                f"depth->colour extrinsic ({where}); record with align_depth.enable:=true (RealSense), or record {TF_STATIC}"
+                f"depth->colour extrinsic ({where}); {remedy}"
             )
         try:
             return DepthRegistration(
