@@ -167,3 +167,14 @@ class ForeignWriter:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def write_chunked(path: Path, count: int, compression: str = "lz4", chunk_size: int = 4096) -> Path:
+    """`count` synthetic ticks written by hrcdata's writer in small chunks (several per
+    file, so chunk-level corruption and chunk indexes can be exercised)."""
+    from hrcdata.recording.writer import EpisodeWriter
+
+    with EpisodeWriter(path, static_transforms=STATIC_TRANSFORMS, compression=compression, chunk_size=chunk_size) as w:
+        for tick in synthetic_ticks(count):
+            w.write_tick(tick)
+    return path

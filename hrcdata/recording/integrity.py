@@ -72,9 +72,21 @@ def _fields(fielddef) -> list:
     return list(fielddef[1])
 
 
+def _type_text(node) -> str:
+    """A rosbags field type as .msg text: uint32, float64[9], uint8[], pkg/msg/Type."""
+    nodetype, detail = node
+    kind = getattr(nodetype, "name", str(nodetype))
+    if kind == "BASE":
+        return str(detail[0])
+    if kind == "NAME":
+        return str(detail)
+    inner, size = detail
+    return f"{_type_text(inner)}[{size if kind == 'ARRAY' else ''}]"
+
+
 def _describe_field(field) -> str:
-    name, (_, detail) = field
-    return f"{name} ({detail})"
+    name, node = field
+    return f"'{_type_text(node)} {name}'"
 
 
 def check_against_standard(types: dict, root: str, ros1: bool) -> str | None:
@@ -140,25 +152,37 @@ def make_decoder(type_name: str, definition: str, encoding: str, *, ros1: bool, 
     text: `ros2msg`, `ros2idl` or a ROS 1 message definition), checked against the
     standard definition. An empty definition (old rosbag2 sqlite files store none)
     falls back to the standard one. Raises BadInputError naming `where`."""
+    decoder = _decoder(type_name, definition, encoding, ros1)
+    if isinstance(decoder, str):
+        if decoder.startswith("!"):  # not corruption: a type hrcdata cannot know
+            raise BadInputError(f"{where}: {decoder[1:]}")
+        raise corrupt(where, decoder)
+    return decoder
+
+
+# The same schemas recur in every file of a batch and every split file of a bag.
+@functools.lru_cache(maxsize=256)
+def _decoder(type_name: str, definition: str, encoding: str, ros1: bool) -> MessageDecoder | str:
+    """The decoder, or why there is none (a '!' first: not the file's fault)."""
     if not definition.strip():
         definition = reference_definition(type_name, ros1) or ""
         if not definition:
-            raise BadInputError(f"{where}: the file has no definition of {type_name} and it is not a standard ROS type")
+            return f"!the file has no definition of {type_name} and it is not a standard ROS type"
         encoding = "ros1msg" if ros1 else "ros2msg"
     try:
         types = _parse_definition(type_name, definition, encoding)
     except Exception as err:  # any parser error: the schema text is not a valid definition
-        raise corrupt(where, f"its schema {type_name!r} does not parse", err) from None
+        return f"its schema {type_name!r} does not parse ({one_line(err)})"
     # builtin_interfaces/Time and Duration are implicit (ROS 1's `time`, `duration`).
     store = get_typestore(Stores.EMPTY)
     store.max_sequence_length = _MAX_SEQUENCE_LENGTH
     problem = check_against_standard({**store.fielddefs, **types}, type_name, ros1)
     if problem is not None:
-        raise corrupt(where, f"its schema {type_name!r} is not the standard one: {problem}")
+        return f"its schema {type_name!r} is not the standard one: {problem}"
     try:
         store.register(types)
     except Exception as err:
-        raise corrupt(where, f"its schema {type_name!r} cannot be used", err) from None
+        return f"its schema {type_name!r} cannot be used ({one_line(err)})"
     deserialize = store.deserialize_ros1 if ros1 else store.deserialize_cdr
 
     def decode(data):
@@ -167,7 +191,5 @@ def make_decoder(type_name: str, definition: str, encoding: str, *, ros1: bool, 
     return MessageDecoder(type_name, decode)
 
 
-@functools.lru_cache(maxsize=256)
 def cached_decoder(type_name: str, definition: str, encoding: str, ros1: bool, where: str) -> MessageDecoder:
-    """`make_decoder`, built once per distinct schema (split files repeat theirs)."""
     return make_decoder(type_name, definition, encoding, ros1=ros1, where=where)

@@ -100,6 +100,7 @@ class McapFile:
                 self._truncated("no end magic" if not tail_ok else "no footer record")
             self._drop("the file is truncated (no footer): read the complete records before the cut")
             self._walk(data_start, self.size, end_known=False)
+            self._check_copies()
             self._channels_from_data()
             return
         summary_start, summary_offset_start, summary_crc = struct.unpack_from("<QQI", buf, footer_at + 9)
@@ -129,6 +130,7 @@ class McapFile:
         elif not self._walk(data_start, data_limit, end_known=True):
             self._chunks_from_indexes()
         self._check_indexes()
+        self._check_copies()
         self._channels_from_data()
 
     def _chunks_from_indexes(self) -> None:
@@ -298,6 +300,19 @@ class McapFile:
         if stats is not None and stats.chunk_count != len(self.chunk_indexes):
             self._mismatch(None, f"the statistics count {stats.chunk_count} chunks, the summary indexes {len(self.chunk_indexes)}")
 
+    def _check_copies(self) -> None:
+        """Two chunks with the same times, sizes, CRC and bytes are one chunk copied
+        (messages twice): without a summary nothing else would show it."""
+        seen: dict[tuple, Chunk] = {}
+        for chunk in list(self.chunks):
+            key = (chunk.start_time, chunk.end_time, chunk.uncompressed_size, chunk.crc, chunk.compression, chunk.compressed_size)
+            first = seen.setdefault(key, chunk)
+            if first is not chunk and self._payload(first) == self._payload(chunk):
+                self._mismatch(chunk, f"the chunk at byte {chunk.offset} is a copy of the chunk at byte {first.offset}")
+
+    def _payload(self, chunk: Chunk) -> bytes:
+        return self._buf[chunk.data_offset : chunk.data_offset + chunk.compressed_size]
+
     def _mismatch(self, chunk: Chunk | None, what: str) -> None:
         if not self.recover:
             raise self._fail(what)
@@ -316,20 +331,32 @@ class McapFile:
             referenced |= set(chunk.channel_ids or ())
         if self.statistics:
             referenced |= set(self.statistics.channel_message_counts)
+        def complete() -> bool:
+            return referenced <= set(self.channels) and all(
+                c.schema_id in self.schemas for c in self.channels.values() if c.schema_id
+            )
+
         for chunk in list(self.chunks):
-            if chunk.channel_ids is not None and referenced <= set(self.channels):
+            if chunk.channel_ids is not None and complete():
                 continue
             records = self._chunk_records(chunk)
             if records is None:
                 continue
             ids = set()
-            for opcode, c in self._records_in(records, chunk):
-                if opcode == OP_SCHEMA:
-                    self._register(parse_schema(c), self.schemas, "schema")
-                elif opcode == OP_CHANNEL:
-                    self._register(parse_channel(c), self.channels, "channel")
-                elif opcode == OP_MESSAGE:
-                    ids.add(U16.unpack_from(c.buf, c.pos)[0])
+            try:
+                for opcode, c in self._records_of(records):
+                    if opcode == OP_SCHEMA:
+                        self._register(parse_schema(c), self.schemas, "schema")
+                    elif opcode == OP_CHANNEL:
+                        self._register(parse_channel(c), self.channels, "channel")
+                    elif opcode == OP_MESSAGE:
+                        ids.add(U16.unpack_from(c.buf, c.take(2))[0])
+            except (Malformed, struct.error) as err:
+                if not self.recover:
+                    raise self._fail(f"cannot read the chunk at byte {chunk.offset}", err) from None
+                self._drop(f"the chunk at byte {chunk.offset} ({one_line(err)}): dropped its messages")
+                self.chunks.remove(chunk)
+                continue
             if chunk.channel_ids is None:
                 chunk.channel_ids = frozenset(ids)
             referenced |= ids
@@ -358,12 +385,6 @@ class McapFile:
             self._drop(f"{what} ({one_line(err)}): dropped its messages (log time {chunk.start_time}..{chunk.end_time} ns)")
             self.chunks.remove(chunk)
             return None
-
-    def _records_in(self, records: bytes, chunk: Chunk) -> Iterator[tuple[int, Cursor]]:
-        try:
-            yield from self._records_of(records)
-        except (Malformed, struct.error, UnicodeDecodeError) as err:
-            raise self._fail(f"cannot read the chunk at byte {chunk.offset}", err) from None
 
     @staticmethod
     def _records_of(records: bytes) -> Iterator[tuple[int, Cursor]]:
