@@ -118,6 +118,7 @@ ZERO_ROTATION = {"translation": {"x": 0.0, "y": 0.0, "z": 0.0}, "rotation": {"x"
         ("/tf", msgdefs.TF_MESSAGE, {"transforms": [{"header": HEADER, "child_frame_id": "tool0", "transform": ZERO_ROTATION}]},
          "is no rigid pose"),
         ("/groundtruth/agents", msgdefs.STRING, {"data": "{not json"}, "is not JSON"),
+        ("/tf_static", msgdefs.STRING, {"data": "x"}, "/tf_static is std_msgs/msg/String, expected tf2_msgs/msg/TFMessage"),
     ],
 )
 def test_info_reads_every_stream_it_reports_on(tmp_path, capsys, topic, type_name, message, fragment):

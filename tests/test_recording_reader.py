@@ -41,7 +41,7 @@ def recorded(tmp_path_factory, ticks):
 def test_round_trip_gives_back_what_was_recorded(recorded, ticks):
     with Recording(recorded) as rec:
         assert set(rec.camera_names) == set(CAMERAS)
-        assert rec.frame_period_ns == PERIOD_NS and rec.tolerance_ns == PERIOD_NS // 2
+        assert rec.frame_period_ns == PERIOD_NS and rec.sync_tolerance_ns == PERIOD_NS // 2
         frames = list(rec.frames())
         assert rec.unmatched_frames == 0
     assert [f.stamp_ns for f in frames] == [t.stamp_ns for t in ticks]
@@ -154,7 +154,7 @@ def test_explicit_topic_names(tmp_path):
             w.write("/left/rgb", w.image, image_msg(i, "left", 3, 4, "rgb8", rgb.tobytes(), 12), i)
             w.write("/left/range", w.image, image_msg(i, "left", 3, 4, "32FC1", depth.tobytes(), 16), i)
     topics = [CameraTopics("left", color="/left/rgb", depth="/left/range", camera_info="/left/info")]
-    frames = list(iter_synced_frames(tmp_path / "custom.mcap", cameras=topics, tolerance_ns=0))
+    frames = list(iter_synced_frames(tmp_path / "custom.mcap", cameras=topics, sync_tolerance_ns=0))
     assert [f.stamp_ns for f in frames] == [0, 1]
     np.testing.assert_array_equal(frames[1]["left"].depth_m, depth)
     with Recording(tmp_path / "custom.mcap", cameras=topics) as rec:  # a camera-only file: empty robot streams
@@ -250,7 +250,7 @@ def test_sync_pairs_jittered_cameras_and_skips_incomplete_sets(tmp_path):
         assert int(f["b"].color[0, 0, 0]) == i
         assert f["a"].depth_m[0, 0] == pytest.approx((1000 + i) / 1000)
         assert abs(f["b"].stamp_ns - f.stamp_ns) <= 30_000_000
-    with Recording(path, tolerance_ns=10_000_000) as strict:
+    with Recording(path, sync_tolerance_ns=10_000_000) as strict:
         tight = list(strict.frames())
         assert len(tight) + strict.unmatched_frames == 10 and strict.unmatched_frames > 1
 

@@ -73,6 +73,7 @@ def assert_reads_exactly(path, truth, camera: str):
         np.testing.assert_array_equal(frame.color, rgb)
         np.testing.assert_array_equal(frame.depth_m, depth_mm_u16_to_m(depth))
         assert frame.frame_id == OPTICAL and frame.stamp_ns == stamp
+        assert frame.color.flags.writeable and frame.depth_m.flags.writeable  # frames own their pixels
     # A real rig's frame names and static transforms come through unchanged.
     assert [(t.parent, t.child) for t in static] == [(p, c) for p, c, _ in STATIC]
     for got, (_, _, want) in zip(static, STATIC):
@@ -254,3 +255,16 @@ def test_frames_that_exist_but_never_pair_say_so(tmp_path):
     with Recording(tmp_path / "apart", sync_tolerance_ns=5_000_000) as rec:
         with pytest.raises(BadInputError, match=r"none of the 3 frames .* 5 ms \(the smallest skew found: camera/camera depth -8.3 ms"):
             list(rec.frames())
+
+
+def test_tolerance_ns_still_works_as_a_deprecated_name(tmp_path):
+    with Ros2Bag(tmp_path / "bag") as bag:
+        write_camera(bag, realsense_truth(3), "/camera/camera/aligned_depth_to_color/image_raw", depth_delay_ns=2_000_000)
+    with pytest.warns(DeprecationWarning, match="sync_tolerance_ns"):
+        rec = Recording(tmp_path / "bag", tolerance_ns=1_000_000)
+    with rec:
+        assert rec.sync_tolerance_ns == rec.tolerance_ns == 1_000_000
+        with pytest.raises(BadInputError, match="none of the 3 frames"):
+            list(rec.frames())  # 2 ms apart, 1 ms allowed
+        with pytest.warns(DeprecationWarning):
+            assert len(list(rec.frames(tolerance_ns=3_000_000))) == 3

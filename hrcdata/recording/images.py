@@ -54,7 +54,11 @@ def decode_color(msg, where: str) -> np.ndarray:
         )
     channels, rgb = COLOR_ENCODINGS[msg.encoding]
     pixels = _pixel_rows(msg, channels, where).reshape(int(msg.height), int(msg.width), channels)
-    return np.ascontiguousarray(pixels[:, :, list(rgb)])
+    if channels == 1:
+        return np.repeat(pixels, 3, axis=2)
+    # Slices, not a fancy index: a copy at memory speed (the frame owns its pixels).
+    ordered = pixels[:, :, :3] if rgb == (0, 1, 2) else pixels[:, :, 2::-1]
+    return ordered.copy(order="C")
 
 
 def decode_depth_m(msg, where: str, units_m: float = MILLIMETRE) -> np.ndarray:

@@ -21,7 +21,7 @@ from hrcdata.recording import msgdefs
 from hrcdata.recording.images import stamp_ns
 from hrcdata.recording.integrity import corrupt
 from hrcdata.recording.reader import Recording
-from hrcdata.recording.streams import parse_groundtruth, parse_joint_states, parse_transforms
+from hrcdata.recording.streams import check_stream_types, parse_groundtruth, parse_joint_states, parse_transforms
 from hrcdata.recording.sync import skew_summary_ms
 
 _CONTAINERS = {"mcap": "MCAP file", "rosbag2": "rosbag2 directory", "ros1": "ROS 1 bag"}
@@ -168,6 +168,11 @@ def summarise(path: str | os.PathLike, *, sync_tolerance_ns: int | None = None, 
         topic_types = rec.topic_types()
         frame_topics = set(rec.frame_topics())
         gt_topics = {t for t in topic_types if t.startswith(GROUNDTRUTH_PREFIX)}
+        # The streams the reader's API reads by name must have their types, like any other.
+        robot = {TF: msgdefs.TF_MESSAGE, TF_STATIC: msgdefs.TF_MESSAGE, JOINT_STATES: msgdefs.JOINT_STATE}
+        for topic, type_name in robot.items():
+            check_stream_types(source.topics, [topic] if topic in topic_types else [], type_name, str(rec.path))
+        check_stream_types(source.topics, gt_topics, msgdefs.STRING, str(rec.path))
         decode = frame_topics | gt_topics | {t for t, ty in topic_types.items() if ty in _CHECKED_TYPES}
         color_topics = {c.color: c.camera for c in rec.cameras}
         counts: Counter = Counter()

@@ -34,8 +34,8 @@ from hrcdata.recording.images import MILLIMETRE, decode_color, decode_depth_m, d
 from hrcdata.recording.registration import DepthRegistration
 from hrcdata.recording.sources import open_source
 from hrcdata.recording.streams import (
-    GroundTruth, JointStates, TimedTransforms, parse_groundtruth, parse_joint_states, parse_transform, parse_transforms,
-    transform_between,
+    GroundTruth, JointStates, TimedTransforms, check_stream_types, parse_groundtruth, parse_joint_states, parse_transform,
+    parse_transforms, transform_between,
 )
 from hrcdata.recording.sync import FramePairer, PairingStats, default_tolerance_ns, median_period_ns
 from hrcdata.types import CameraFrame, SyncedFrames
@@ -337,14 +337,15 @@ class Recording:
         yield from self.synchronise(self._source.messages(topics, decode=topics), pairer)
 
     # -- other streams
-    def _read(self, topics: list[str]) -> Iterator[tuple[str, int, Any]]:
+    def _read(self, topics: list[str], type_name: str) -> Iterator[tuple[str, int, Any]]:
         present = [t for t in topics if t in self._source.topics]
+        check_stream_types(self._source.topics, present, type_name, str(self.path))
         return self._source.messages(present, decode=present)
 
     def transforms(self, static: bool = False) -> Iterator[TimedTransforms]:
         """/tf messages (or /tf_static with static=True), in log-time order."""
         topic = TF_STATIC if static else TF
-        for _, log_time, msg in self._read([topic]):
+        for _, log_time, msg in self._read([topic], msgdefs.TF_MESSAGE):
             yield parse_transforms(msg, log_time, f"{self.path}: {topic}")
 
     def static_transforms(self):
@@ -356,7 +357,7 @@ class Recording:
         return tuple(by_child.values())
 
     def joint_states(self, topic: str = JOINT_STATES) -> Iterator[JointStates]:
-        for _, log_time, msg in self._read([topic]):
+        for _, log_time, msg in self._read([topic], msgdefs.JOINT_STATE):
             yield parse_joint_states(msg, f"{self.path}: {topic} at log time {log_time} ns")
 
     def groundtruth_keys(self) -> tuple[str, ...]:
@@ -366,7 +367,7 @@ class Recording:
     def groundtruth(self, keys: Iterable[str] | None = None) -> Iterator[GroundTruth]:
         """/groundtruth/<key> messages (JSON parsed), in log-time order."""
         keys = self.groundtruth_keys() if keys is None else tuple(keys)
-        for topic, log_time, msg in self._read([groundtruth_topic(k) for k in keys]):
+        for topic, log_time, msg in self._read([groundtruth_topic(k) for k in keys], msgdefs.STRING):
             yield parse_groundtruth(topic, log_time, msg, str(self.path))
 
     # -- lifetime

@@ -48,12 +48,21 @@ class GroundTruth:
     data: Any
 
 
+def check_stream_types(declared: dict, topics: Iterable[str], type_name: str, where: str) -> None:
+    """Each of `topics` must carry `type_name` (a /tf of another type is no /tf)."""
+    for topic in topics:
+        got = declared[topic].type
+        if got != type_name:
+            raise BadInputError(f"{where}: {topic} is {got or 'schemaless'}, expected {type_name}; the file is corrupt or foreign")
+
+
 def parse_transform(transform, where: str) -> np.ndarray:
     """4x4 matrix of a geometry_msgs/Transform, or BadInputError if it is no pose."""
     tr, q = transform.translation, transform.rotation
     position = np.array([tr.x, tr.y, tr.z], dtype=float)
     quaternion = np.array([q.x, q.y, q.z, q.w], dtype=float)
-    norm = float(np.linalg.norm(quaternion)) if np.isfinite(quaternion).all() else 0.0
+    with np.errstate(all="ignore"):  # a corrupt 1e300 must give our one line, not numpy's warning
+        norm = float(np.linalg.norm(quaternion)) if np.isfinite(quaternion).all() else 0.0
     if not np.isfinite(position).all() or not 0.5 < norm < 2.0:
         raise BadInputError(f"{where}: a transform with translation {position.tolist()} and rotation {quaternion.tolist()} is no rigid pose; the data is corrupt")
     return transform_from_pose(position, quaternion)

@@ -11,7 +11,9 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-from hrcdata.frames import CameraTopics  # noqa: F401  (part of this module's API)
+from hrcdata.frames import CameraTopics
+
+__all__ = ["CAMERA_LAYOUTS", "CameraLayout", "CameraTopics", "ROOT_CAMERA_NAME"]
 
 COLOR_SUFFIX = "/color/image_raw"
 CAMERA_INFO_SUFFIX = "/color/camera_info"

@@ -1,0 +1,91 @@
+"""Reading throughput of hrcdata's reader, as a ratio to the `mcap` library's own reader.
+
+    .venv/bin/python tools/bench_reader.py RECORDING.mcap [--repeats 3]
+
+On one file, in one run, interleaved and repeated (the median of each is kept; these
+machines are shared and noisy):
+- mcap_iter: `mcap.reader.make_reader(f).iter_messages()` over every message (chunks
+  decompressed, no CRC checks, nothing decoded): the reference;
+- mcap_iter_crc: the same with `validate_crcs=True` (chunk CRCs checked);
+- mcap_decoded: `iter_decoded_messages()` with mcap_ros2's decoder: every message
+  decoded to Python objects;
+- hrcdata_messages: `Recording.source.messages(every topic)`: every message, with all
+  of hrcdata's integrity checks (chunk CRCs, index cross-checks, counts), not decoded;
+- hrcdata_frames: `Recording.frames()`: every camera frame decoded to numpy colour and
+  depth in metres, synchronised;
+- hrcdata_info: `record info`'s pass (`summarise`): everything decoded and checked.
+Prints one JSON line: MB/s of each (file bytes / seconds) and each one's ratio to
+mcap_iter.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from pathlib import Path
+
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from hrcdata.recording import Recording
+from hrcdata.recording.info import summarise
+
+
+def mcap_iter(path: Path) -> int:
+    with open(path, "rb") as f:
+        return sum(len(m.data) for _, _, m in make_reader(f).iter_messages())
+
+
+def mcap_iter_crc(path: Path) -> int:
+    with open(path, "rb") as f:
+        return sum(len(m.data) for _, _, m in make_reader(f, validate_crcs=True).iter_messages())
+
+
+def mcap_decoded(path: Path) -> int:
+    with open(path, "rb") as f:
+        return sum(1 for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+
+
+def hrcdata_messages(path: Path) -> int:
+    with Recording(path) as rec:
+        return sum(1 for _ in rec.source.messages(list(rec.topic_types())))
+
+
+def hrcdata_frames(path: Path) -> int:
+    with Recording(path) as rec:
+        return sum(1 for _ in rec.frames())
+
+
+def hrcdata_info(path: Path) -> int:
+    return summarise(path).synchronised_frames
+
+
+READERS = {"mcap_iter": mcap_iter, "mcap_iter_crc": mcap_iter_crc, "mcap_decoded": mcap_decoded, "hrcdata_messages": hrcdata_messages,
+           "hrcdata_frames": hrcdata_frames, "hrcdata_info": hrcdata_info}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("recording", type=Path)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    size_mb = args.recording.stat().st_size / 1e6
+    seconds: dict[str, list[float]] = {name: [] for name in READERS}
+    for _ in range(args.repeats):
+        for name, read in READERS.items():  # interleaved: a busy spell hits all alike
+            start = time.perf_counter()
+            read(args.recording)
+            seconds[name].append(time.perf_counter() - start)
+    median = {name: statistics.median(values) for name, values in seconds.items()}
+    mb_s = {name: round(size_mb / s, 1) for name, s in median.items()}
+    print(json.dumps({
+        "file": str(args.recording), "size_mb": round(size_mb, 1), "repeats": args.repeats, "mb_per_s": mb_s,
+        "ratio_to_mcap_iter": {name: round(median["mcap_iter"] / s, 3) for name, s in median.items()},
+        "seconds": {name: [round(v, 3) for v in values] for name, values in seconds.items()},
+    }))
+
+
+if __name__ == "__main__":
+    main()
