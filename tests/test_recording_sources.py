@@ -268,3 +268,21 @@ def test_tolerance_ns_still_works_as_a_deprecated_name(tmp_path):
             list(rec.frames())  # 2 ms apart, 1 ms allowed
         with pytest.warns(DeprecationWarning):
             assert len(list(rec.frames(tolerance_ns=3_000_000))) == 3
+
+
+def test_a_slower_camera_is_the_default_reference(tmp_path):
+    """A 15 Hz camera beside a 30 Hz one: every 15 Hz frame is paired, none wasted."""
+    fast, slow = realsense_truth(8), realsense_truth(8)[::2]
+    with Ros2Bag(tmp_path / "two") as bag:
+        store = bag.store
+        for ns, truth in (("/fast", fast), ("/slow", slow)):
+            for stamp, rgb, depth in truth:
+                bag.write(f"{ns}/color/camera_info", "sensor_msgs/msg/CameraInfo", camera_info(store, stamp, OPTICAL, K), stamp)
+                bag.write(f"{ns}/color/image_raw", "sensor_msgs/msg/Image", image(store, stamp, OPTICAL, rgb, "rgb8"), stamp)
+                bag.write(f"{ns}/aligned_depth_to_color/image_raw", "sensor_msgs/msg/Image", image(store, stamp, OPTICAL, depth, "16UC1"), stamp)
+    with Recording(tmp_path / "two") as rec:
+        assert rec.camera_names == ("fast", "slow") and rec.default_reference() == "slow"
+        frames = list(rec.frames())
+        assert len(frames) == 4 and rec.unmatched_frames == 0
+        assert [f.stamp_ns for f in frames] == [t[0] for t in slow]
+        assert len(list(rec.frames(reference="fast"))) == 4 and rec.unmatched_frames == 4

@@ -269,10 +269,19 @@ class Recording:
             )
         return CameraFrame(name, stamp, color, depth, intrinsics, color_msg.header.frame_id)
 
+    def default_reference(self) -> str:
+        """The camera every other is paired with: the first, unless another's colour
+        stream is clearly slower (a 15 Hz Kinect beside a 30 Hz RealSense): pairing to
+        the slowest leaves no frame of it unused."""
+        periods = {s.camera: self.stream_periods_ns.get(s.topics.color) or 0 for s in self._streams}
+        first = self._streams[0].camera
+        slowest = max(periods, key=lambda name: periods[name])
+        return slowest if periods[slowest] > 1.5 * periods[first] else first
+
     def new_pairer(self, reference: str | None = None, sync_tolerance_ns: int | None = None) -> FramePairer:
         """A FramePairer for this recording's cameras (see `synchronise`)."""
         names = self.camera_names
-        ref = reference or names[0]
+        ref = reference or self.default_reference()
         if ref not in names:
             raise self._fail(f"no camera {ref!r} (cameras: {', '.join(names)})")
         tol = self.sync_tolerance_ns if sync_tolerance_ns is None else int(sync_tolerance_ns)
@@ -327,7 +336,8 @@ class Recording:
     def frames(
         self, reference: str | None = None, sync_tolerance_ns: int | None = None, *, tolerance_ns: int | None = None
     ) -> Iterator[SyncedFrames]:
-        """Synchronised frames of all cameras, one per frame of the `reference` camera.
+        """Synchronised frames of all cameras, one per frame of the `reference` camera
+        (default: `default_reference()`).
 
         A reference frame is skipped (and counted in `unmatched_frames`) when some
         camera has no colour or depth frame paired with it. If frames exist but none
