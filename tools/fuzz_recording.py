@@ -7,7 +7,7 @@ several chunks) with the simulator. Each input is fuzzed as written (chunk and s
 CRCs, as hrcdata writes them), without its summary section, and without any CRC (as
 writers that leave them out produce): `hrcdata.recording.fuzzing` makes the variants
 and judges each through `record info --json` plus a full read. Prints one JSON line:
-per input, the count of each outcome, the regions of the defects (outcomes other than
+per input, the count of each outcome (in all and by kind of corruption), the regions of the defects (outcomes other than
 "clean error" and "identical") and a few examples.
 """
 
@@ -67,6 +67,7 @@ def campaign(data: bytes, directory: Path, count: int, seed: int) -> dict:
     original.write_bytes(data)
     reference, info = digest(original), summarise(original).to_json()
     outcomes: collections.Counter = collections.Counter()
+    by_kind: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
     defects: collections.Counter = collections.Counter()
     examples: list[str] = []
     for i, v in enumerate(variants(data, seed, count)):
@@ -75,11 +76,13 @@ def campaign(data: bytes, directory: Path, count: int, seed: int) -> dict:
         outcome, detail = judge(path, reference, info)
         path.unlink()
         outcomes[outcome] += 1
+        by_kind[v.kind][outcome] += 1
         if outcome in BAD_OUTCOMES:
             defects[f"{outcome}: {v.kind} {v.region}"] += 1
             if len(examples) < 5:
                 examples.append(f"{v.name}: {outcome}: {detail}")
-    return {"bytes": len(data), "variants": count, "outcomes": dict(outcomes), "defects": dict(defects), "examples": examples}
+    return {"bytes": len(data), "variants": count, "outcomes": dict(outcomes), "by_kind": {k: dict(c) for k, c in sorted(by_kind.items())},
+            "defects": dict(defects), "examples": examples}
 
 
 def main() -> None:

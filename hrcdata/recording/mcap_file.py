@@ -38,6 +38,7 @@ from hrcdata.recording.mcap_records import (
     iter_records, parse_channel, parse_chunk, parse_chunk_index, parse_schema, parse_statistics,
 )
 
+
 class McapFile:
     """An MCAP file, checked on opening (see the module docstring); read with `messages`."""
 
