@@ -30,7 +30,10 @@ from hrcdata.frames import GROUNDTRUTH_PREFIX, JOINT_STATES, TF, TF_STATIC, Came
 from hrcdata.geometry import CameraIntrinsics
 from hrcdata.recording import msgdefs
 from hrcdata.recording.discovery import SDK_LAYOUT, CameraStreams, discover_cameras, looked_for
-from hrcdata.recording.images import MILLIMETRE, decode_color, decode_depth_m, distortion_model, intrinsics_from_camera_info, stamp_ns
+from hrcdata.recording.images import (  # noqa: F401  (COLOR_/DEPTH_ENCODINGS: importable from here, as before)
+    COLOR_ENCODINGS, DEPTH_ENCODINGS, MILLIMETRE, decode_color, decode_depth_m, distortion_model, intrinsics_from_camera_info,
+    stamp_ns,
+)
 from hrcdata.recording.registration import DepthRegistration
 from hrcdata.recording.sources import open_source
 from hrcdata.recording.streams import (
@@ -40,7 +43,10 @@ from hrcdata.recording.streams import (
 from hrcdata.recording.sync import FramePairer, PairingStats, default_tolerance_ns, median_period_ns
 from hrcdata.types import CameraFrame, SyncedFrames
 
-__all__ = ["GroundTruth", "JointStates", "Recording", "TimedTransforms", "iter_synced_frames", "stamp_ns"]
+__all__ = [
+    "COLOR_ENCODINGS", "DEPTH_ENCODINGS", "GroundTruth", "JointStates", "Recording", "TimedTransforms", "decode_color",
+    "decode_depth_m", "intrinsics_from_camera_info", "iter_synced_frames", "stamp_ns",
+]
 
 # Stamps per image stream read on opening to estimate its rate.
 _PERIOD_SAMPLES = 8
