@@ -41,7 +41,7 @@ def recorded(tmp_path_factory, ticks):
 def test_round_trip_gives_back_what_was_recorded(recorded, ticks):
     with Recording(recorded) as rec:
         assert set(rec.camera_names) == set(CAMERAS)
-        assert rec.frame_period_ns == PERIOD_NS and rec.tolerance_ns == PERIOD_NS // 2
+        assert rec.frame_period_ns == PERIOD_NS and rec.sync_tolerance_ns == PERIOD_NS // 2
         frames = list(rec.frames())
         assert rec.unmatched_frames == 0
     assert [f.stamp_ns for f in frames] == [t.stamp_ns for t in ticks]
@@ -154,7 +154,7 @@ def test_explicit_topic_names(tmp_path):
             w.write("/left/rgb", w.image, image_msg(i, "left", 3, 4, "rgb8", rgb.tobytes(), 12), i)
             w.write("/left/range", w.image, image_msg(i, "left", 3, 4, "32FC1", depth.tobytes(), 16), i)
     topics = [CameraTopics("left", color="/left/rgb", depth="/left/range", camera_info="/left/info")]
-    frames = list(iter_synced_frames(tmp_path / "custom.mcap", cameras=topics, tolerance_ns=0))
+    frames = list(iter_synced_frames(tmp_path / "custom.mcap", cameras=topics, sync_tolerance_ns=0))
     assert [f.stamp_ns for f in frames] == [0, 1]
     np.testing.assert_array_equal(frames[1]["left"].depth_m, depth)
     with Recording(tmp_path / "custom.mcap", cameras=topics) as rec:  # a camera-only file: empty robot streams
@@ -216,11 +216,14 @@ def test_sync_pairs_jittered_cameras_and_skips_incomplete_sets(tmp_path):
     rng = np.random.default_rng(3)
     k = intrinsics(4, 3)
     messages = []
+    b_stamps = []
     for i in range(10):
         base = 10**9 + i * PERIOD_NS
         for cam, stamp in (("a", base), ("b", base + int(rng.integers(-30, 31)) * 1_000_000)):
             if cam == "b" and i == 4:
                 continue
+            if cam == "b":
+                b_stamps.append(stamp)
             rgb = np.full((3, 4, 3), i, np.uint8)
             depth_stamp = stamp + (4_000_000 if cam == "a" else 0)
             depth = np.full((3, 4), 1000 + i, np.uint16)
@@ -233,7 +236,11 @@ def test_sync_pairs_jittered_cameras_and_skips_incomplete_sets(tmp_path):
         for log_time, topic, kind, msg in sorted(messages, key=lambda m: m[0]):
             w.write(topic, w.info if kind == "info" else w.image, msg, log_time)
     with Recording(path) as rec:
-        assert rec.camera_names == ("a", "b") and rec.tolerance_ns == PERIOD_NS // 2
+        # The tolerance is half the period of the slowest stream: b's, whose jitter and
+        # dropped frame make its median step over the first 8 frames longer than 100 ms.
+        b_period = int(np.median(np.diff(b_stamps[:8])))
+        assert b_period > PERIOD_NS
+        assert rec.camera_names == ("a", "b") and rec.sync_tolerance_ns == b_period // 2
         frames = list(rec.frames())
         assert rec.unmatched_frames == 1
     indices = [int(f["a"].color[0, 0, 0]) for f in frames]
@@ -243,7 +250,7 @@ def test_sync_pairs_jittered_cameras_and_skips_incomplete_sets(tmp_path):
         assert int(f["b"].color[0, 0, 0]) == i
         assert f["a"].depth_m[0, 0] == pytest.approx((1000 + i) / 1000)
         assert abs(f["b"].stamp_ns - f.stamp_ns) <= 30_000_000
-    with Recording(path, tolerance_ns=10_000_000) as strict:
+    with Recording(path, sync_tolerance_ns=10_000_000) as strict:
         tight = list(strict.frames())
         assert len(tight) + strict.unmatched_frames == 10 and strict.unmatched_frames > 1
 

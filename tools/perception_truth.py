@@ -115,7 +115,7 @@ def recordings_or_record(paths: list[str], out_dir: Path, seed: int, episodes: i
     out_dir.mkdir(parents=True, exist_ok=True)
     hrcdata = Path(sys.executable).with_name("hrcdata")
     subprocess.run([str(hrcdata), "record", "sorting", "--episodes", str(episodes), "--seconds", str(seconds), "--seed",
-                    str(seed), "--out", str(out_dir), "--no-progress", *extra], check=True, stdout=subprocess.DEVNULL)
+                    str(seed), "--out", str(out_dir), "--quiet", *extra], check=True, stdout=subprocess.DEVNULL)
     return sorted(out_dir.glob("*.mcap"))
 
 
