@@ -8,11 +8,12 @@ decision. `collapse` turns one agent's per-frame labels into steps:
    absorbed by the run before it (or the one after, at the start).
 2. Frames whose action is unknown (the agent or its onion out of view, or confidence
    below the labeler's threshold: label -1) between two runs of the same action are
-   part of that action. A stretch of unknown frames between different actions (or at
-   either end) of at least `min_frames` becomes occluded steps: as many as the
-   stretch lasts in this agent's median step duration (at least one), because an
-   annotator who cannot see the agent still knows roughly how long an action takes.
-   Shorter unknown stretches are split between their neighbours.
+   part of that action if the stretch is shorter than the agent's median step (it
+   went on unseen). Any other stretch of unknown frames of at least `min_frames`
+   becomes occluded steps: as many as the stretch lasts in this agent's median step
+   duration (at least one), because an annotator who cannot see the agent still knows
+   roughly how long an action takes. Shorter unknown stretches are split between
+   their neighbours.
 3. A step's state is the decision state: the most frequent known state label among
    its first `state_frames` frames (-1 when none is known there); its stamp is the
    stamp of its middle frame (the frame the step's ground truth is read at); its
@@ -98,6 +99,8 @@ def collapse(labels: Sequence[FrameLabel], min_frames: int = 3, state_frames: in
     actions = np.array([f.action for f in labels], dtype=np.int64)
     merged = _absorb_short(_runs(actions), min_frames, len(labels))
     # 2. Unknown stretches: inside one action, between actions, or occluded steps.
+    visible = [r[2] - r[1] + 1 for r in merged if r[0] != UNKNOWN]
+    typical = float(np.median(visible)) if visible else float(min_frames)
     joined: list[list[int]] = []
     for k, run in enumerate(merged):
         if run[0] != UNKNOWN:
@@ -109,8 +112,8 @@ def collapse(labels: Sequence[FrameLabel], min_frames: int = 3, state_frames: in
         before = joined[-1] if joined else None
         after = merged[k + 1] if k + 1 < len(merged) else None
         length = run[2] - run[1] + 1
-        if before is not None and after is not None and before[0] == after[0]:
-            before[2] = run[2]  # the same action on both sides: it went on unseen
+        if before is not None and after is not None and before[0] == after[0] and length < typical:
+            before[2] = run[2]  # the same action on both sides, briefly unseen: it went on
         elif length >= min_frames:
             joined.append(run)
         elif before is not None and after is not None:
@@ -123,15 +126,13 @@ def collapse(labels: Sequence[FrameLabel], min_frames: int = 3, state_frames: in
             after[1] = run[1]
         else:
             joined.append(run)
-    known = [r[2] - r[1] + 1 for r in joined if r[0] != UNKNOWN]
-    typical = float(np.median(known)) if known else float(min_frames)
     steps = []
     for action, first, last in joined:
         if action == UNKNOWN:
             count = max(1, int(round((last - first + 1) / typical)))
             edges = np.linspace(first, last + 1, count + 1).round().astype(int)
             for a, b in zip(edges[:-1], edges[1:]):
-                steps.append(_step(labels, a, b - 1, UNKNOWN, state_frames))
+                steps.append(_step(labels, int(a), int(b) - 1, UNKNOWN, state_frames))
         else:
             steps.append(_step(labels, first, last, action, state_frames))
     return steps

@@ -29,8 +29,10 @@ def test_decision_state_comes_from_the_first_frames_and_stamp_from_the_middle():
     assert step.state == 7 and step.stamp_ns == 4000 and step.confidence == 1.0
 
 
-def test_unknown_frames_inside_one_action_belong_to_it():
-    assert summary(collapse(frames([2] * 4 + [U] * 6 + [2] * 4))) == [(2, 0, 13)]
+def test_briefly_unseen_frames_inside_one_action_belong_to_it():
+    assert summary(collapse(frames([2] * 6 + [U] * 3 + [2] * 6))) == [(2, 0, 14)]
+    # Unseen for longer than a typical step: something else may have happened there.
+    assert summary(collapse(frames([2] * 4 + [U] * 6 + [2] * 4))) == [(2, 0, 3), (U, 4, 6), (U, 7, 9), (2, 10, 13)]
 
 
 def test_a_long_occlusion_between_actions_becomes_occluded_steps_of_typical_length():

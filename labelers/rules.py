@@ -1,0 +1,261 @@
+"""A rule-based state-action labeler from 3D tracks: where each hand is against the
+belt, the inspection pose and the bins, and which onion it holds.
+
+The baseline and fallback beside the learned labeler. Per agent, in four passes over
+its `SceneFrame`s (world frame):
+
+1. Regions and holding: the end-effector location is `regions.eef_region` of the hand
+   (the rule the simulator's ground truth uses: the last named region the hand was
+   in); the hand holds the nearest onion within `hold_radius_m` once it is out of the
+   belt region (at the belt, reaching for an onion and holding one look alike: holding
+   is decided when the hand leaves).
+2. Events: a grasp where holding starts, a release where it stops, at the belt, at the
+   bin or elsewhere.
+3. Actions, with hindsight as an annotator labels a video: from the moment the hand
+   starts to move off home towards a grasp until it is home again holding, Pick; if
+   the hand then visits the inspection pose before it lets go, Inspect until it moves
+   off that pose; from there (or from home) to the release, PlaceOnConveyor or
+   PlaceInBin by where it lets go; every other frame Detect. A static hand at home
+   looks the same in Detect and Noop; the rule resolves it by the protocol: the robot
+   yields (Noop) while its hand is still and the human contends for the belt, the
+   human never yields, and a still hand otherwise is looking (Detect).
+4. States: the onion is the held one (in front / at home with the hand, on the
+   conveyor in transit) or, from a Pick's start until its grasp, the one it grasps
+   (on the conveyor); the prediction is the detector's verdict on that onion (the
+   majority over the frames before the grasp, and after an inspection the majority
+   over the inspection's frames); the interaction flag is set where both agents
+   contend for the belt (`protocol.contends`).
+A frame where the hand is not seen is unknown (-1), so the steps it falls in come out
+occluded rather than guessed (`labelers.steps.collapse`).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from hrcdata.labelers.scene import SceneFrame
+from hrcdata.labelers.steps import UNKNOWN, FrameLabel
+from hrcdata.tasks.sorting import protocol
+from hrcdata.tasks.sorting.mdp import Action, Eef, LocalState, Onion, Prediction
+from hrcdata.tasks.sorting.regions import REGION_RADIUS, REGIONS, AgentRegions, eef_region, over_belt
+
+
+@dataclass(frozen=True)
+class RuleLabelerConfig:
+    hold_radius_m: float = 0.10      # hand-to-onion-centre distance of a held onion
+    still_speed_m_s: float = 0.03    # a hand slower than this is still
+    inspect_bad_share: float = 0.3   # share of the inspection's frames that must show a blemish
+
+
+@dataclass
+class _Track:
+    """One agent's per-frame features (pass 1)."""
+
+    hand: list
+    eef: np.ndarray        # the last named region (sticky)
+    held: np.ndarray       # onion track id, -1 none
+    speed: np.ndarray
+    over_belt: np.ndarray
+    at_home: np.ndarray    # within REGION_RADIUS of home now (not sticky)
+    at_front: np.ndarray   # within REGION_RADIUS of the inspection pose now
+
+
+def _features(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions, cfg: RuleLabelerConfig) -> _Track:
+    n = len(frames)
+    eef = np.full(n, UNKNOWN)
+    held = np.full(n, -1)
+    speed = np.zeros(n)
+    belt = np.zeros(n, dtype=bool)
+    at_home, at_front = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    hands = [f.hands.get(agent) for f in frames]
+    previous_eef, previous_held = int(Eef.AtHome), -1
+    for t, (frame, hand) in enumerate(zip(frames, hands)):
+        if hand is None:
+            continue
+        previous_eef = eef[t] = eef_region(hand, regions, previous_eef)
+        belt[t] = over_belt(hand, regions)
+        at_home[t] = np.linalg.norm(hand - regions.home) < REGION_RADIUS
+        at_front[t] = np.linalg.norm(hand - regions.in_front) < REGION_RADIUS
+        if belt[t]:
+            held[t] = previous_held  # decided when the hand leaves the belt
+        else:
+            near = [(float(np.linalg.norm(o.position - hand)), o.track) for o in frame.onions]
+            near = [d for d in near if d[0] < cfg.hold_radius_m]
+            held[t] = min(near)[1] if near else -1
+        previous_held = held[t]
+        if t > 0 and hands[t - 1] is not None:
+            dt = max((frame.stamp_ns - frames[t - 1].stamp_ns) * 1e-9, 1e-6)
+            speed[t] = float(np.linalg.norm(hand - hands[t - 1])) / dt
+    for first, after, _ in _holding_intervals(held):  # an onion falling past the hand is not held
+        if after - first < 2:
+            held[first:after] = -1
+    return _Track(hands, eef, held, speed, belt, at_home, at_front)
+
+
+def _departure(track: _Track, leaving: int, earliest: int, cfg: RuleLabelerConfig) -> int:
+    """The frame the hand started to move before it left a pose at `leaving`: back
+    from there to the last still frame (a primitive starts from rest)."""
+    t = leaving
+    while t > earliest and track.speed[t] > cfg.still_speed_m_s:
+        t -= 1
+    return t + 1 if t < leaving else t
+
+
+def _arrival(track: _Track, start: int, end: int, inside: np.ndarray) -> int:
+    """The frame the hand comes to rest at a pose: its slowest frame in the first visit
+    of `inside` within [start, end) (a primitive ends at rest); end if none."""
+    visit = [t for t in range(start, end) if inside[t]]
+    if not visit:
+        return end
+    first = visit[0]
+    last = first
+    while last + 1 < end and inside[last + 1]:
+        last += 1
+    return first + int(np.argmin(track.speed[first:last + 1]))
+
+
+# Frames at the start of an agent's focus on an onion whose verdicts make its prediction.
+_CHOICE_FRAMES = 3
+# Frames a placement lasts after the onion leaves the hand (the release itself).
+_RELEASE_FRAMES = 2
+
+
+def _release(track: _Track, start: int, after: int) -> tuple[int, int]:
+    """(first frame after the placement, which placement) for an onion let go before
+    frame `after`. In the bin the onion drops from the hand (`after` is the release);
+    on the belt the hand sets it down at its lowest point in its last belt visit (the
+    hand then lifts while holding still reads true: see pass 1)."""
+    # The region the hand is in as the onion leaves it (that frame or the one before).
+    where = track.eef[after] if after < len(track.eef) and track.eef[after] in (Eef.InBin, Eef.OnConveyor) \
+        else track.eef[after - 1]
+    if where == Eef.InBin:
+        return after, int(Action.PlaceInBin)
+    if where != Eef.OnConveyor:
+        return after, UNKNOWN
+    visit = after - 1
+    while visit - 1 >= start and track.over_belt[visit - 1]:
+        visit -= 1
+    heights = [track.hand[t][2] for t in range(visit, after)]
+    lowest = visit + int(np.argmin(heights)) if heights else after - 1
+    return min(after, lowest + _RELEASE_FRAMES + 1), int(Action.PlaceOnConveyor)
+
+
+def _holding_intervals(held: np.ndarray) -> list[tuple[int, int, int]]:
+    """(first held frame, first frame after, onion) of each stretch holding one onion."""
+    out, t, n = [], 0, len(held)
+    while t < n:
+        if held[t] < 0:
+            t += 1
+            continue
+        onion, first = held[t], t
+        while t < n and held[t] == onion:
+            t += 1
+        out.append((first, t, int(onion)))
+    return out
+
+
+def _verdict(frames: Sequence[SceneFrame], onion: int, span: range, bad_share: float, agent: str) -> int:
+    seen = [o.verdict_for(agent) for t in span for o in frames[t].onions if o.track == onion]
+    seen = [v for v in seen if v is not None]
+    if not seen:
+        return int(Prediction.Unknown)
+    return int(Prediction.Bad if np.mean(seen) >= bad_share else Prediction.Good)
+
+
+def _label_agent(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions, cfg: RuleLabelerConfig,
+                 other_contends: np.ndarray | None) -> tuple[np.ndarray, list[LocalState | None], _Track]:
+    n = len(frames)
+    track = _features(frames, agent, regions, cfg)
+    action = np.full(n, int(Action.Detect))
+    onion_of = np.full(n, -1)     # the onion in focus
+    prediction = np.full(n, int(Prediction.Unknown))
+    cursor = 0
+    for first, after, onion in _holding_intervals(track.held):
+        # Pick: from the hand's departure from home (its last visit before the grasp)
+        # until it is at rest at home again.
+        home = [t for t in range(cursor, first) if track.at_home[t]]
+        start = _departure(track, home[-1], cursor, cfg) if home else cursor
+        focus_from = start
+        if other_contends is not None:  # the robot, still at home, waiting for the human: Noop with its onion chosen
+            t = start - 1
+            while t >= cursor and track.at_home[t] and track.speed[t] <= cfg.still_speed_m_s and other_contends[t]:
+                action[t] = Action.Noop
+                focus_from = t
+                t -= 1
+        back = _arrival(track, first, after, track.at_home)
+        action[start:back] = Action.Pick
+        onion_of[focus_from:after] = onion
+        # What the agent saw when it chose the onion: the first frames of its focus.
+        chosen = range(focus_from, min(first, focus_from + _CHOICE_FRAMES)) if focus_from < first else range(first, back)
+        prediction[focus_from:after] = _verdict(frames, onion, chosen, cfg.inspect_bad_share, agent)
+        place_from = back
+        front = [t for t in range(back, after) if track.at_front[t]]
+        if front:
+            last = front[0]
+            while last + 1 < after and track.at_front[last + 1]:
+                last += 1
+            leave = _departure(track, last, front[0], cfg)
+            action[back:leave] = Action.Inspect
+            after_inspection = _verdict(frames, onion, range(front[0], last + 1), cfg.inspect_bad_share, agent)
+            if after_inspection != Prediction.Unknown:
+                prediction[leave:after] = after_inspection
+            place_from = leave
+        if after < n:  # let go: where decides which placement it was
+            end, released = _release(track, place_from, after)
+            action[place_from:end] = released
+            onion_of[end:after] = -1
+        cursor = after
+    held = track.held >= 0
+    states: list[LocalState | None] = []
+    for t in range(n):
+        if track.hand[t] is None:
+            states.append(None)
+            action[t] = UNKNOWN
+            continue
+        has_focus = onion_of[t] >= 0
+        state = protocol.observed_state(has_focus, bool(held[t]), int(track.eef[t]),
+                                        int(prediction[t]) if has_focus else int(Prediction.Unknown))
+        if has_focus and not held[t]:
+            state = LocalState(int(Onion.OnConveyor), state.eef, state.prediction, 0)
+        states.append(state)
+    if other_contends is not None:  # the robot yields: still, contending itself, while the other contends
+        still = track.speed <= cfg.still_speed_m_s
+        own = np.array([s is not None and protocol.contends(None, s, bool(held[t]), False) for t, s in enumerate(states)])
+        action[still & own & other_contends & (action != UNKNOWN)] = Action.Noop
+    return action, states, track
+
+
+def contention(action: np.ndarray, states: list, track: _Track) -> np.ndarray:
+    out = np.zeros(len(action), dtype=bool)
+    for t, (a, s) in enumerate(zip(action, states)):
+        if s is not None:
+            out[t] = protocol.contends(None if a < 0 else int(a), s, bool(track.held[t] >= 0), bool(track.over_belt[t]))
+    return out
+
+
+def label_frames(frames: Sequence[SceneFrame], config: RuleLabelerConfig = RuleLabelerConfig(),
+                 regions: dict[str, AgentRegions] = REGIONS) -> dict[str, list[FrameLabel]]:
+    """Per agent ("human", "robot") one FrameLabel per SceneFrame (module docstring)."""
+    human_action, human_states, human_track = _label_agent(frames, "human", regions["human"], config, None)
+    human_contends = contention(human_action, human_states, human_track)
+    robot_action, robot_states, robot_track = _label_agent(frames, "robot", regions["robot"], config, human_contends)
+    robot_contends = contention(robot_action, robot_states, robot_track)
+    flag = human_contends & robot_contends
+    out = {}
+    for agent, action, states in (("robot", robot_action, robot_states), ("human", human_action, human_states)):
+        labels = []
+        for t, (frame, a, s) in enumerate(zip(frames, action, states)):
+            if s is None:
+                labels.append(FrameLabel(frame.stamp_ns, UNKNOWN, UNKNOWN, 0.0))
+            else:
+                labels.append(FrameLabel(frame.stamp_ns, s.with_interaction(int(flag[t])).index, int(a), 1.0))
+        out[agent] = labels
+    return out
+
+
+def majority(values) -> int:
+    return Counter(values).most_common(1)[0][0]

@@ -1,0 +1,69 @@
+"""What the labelers see of the work cell, frame by frame, in the world frame.
+
+`SceneFrame`: each agent's hand position (None when it is not seen) and the onions
+seen, with a track id and the detector's verdict (blemished or not). Perception makes
+these from tracks.parquet and /tf (`from_tracks`, the robot's hand from its own /tf,
+the human's from the glove track); `from_groundtruth` makes the same from the
+simulator's /groundtruth: an oracle perception, for evaluating a labeler on its own
+(it is never used to produce a dataset's labels).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hrcdata.geometry import quat_to_matrix
+
+
+@dataclass(frozen=True)
+class SeenOnion:
+    track: int
+    blemished: bool | None       # the detector's class; None: not known in this frame
+    position: np.ndarray         # world frame, metres
+    # The verdict of the camera that watches each agent, where it saw the onion: an
+    # agent's prediction is what the camera facing it can tell.
+    verdicts: dict = field(default_factory=dict)
+
+    def verdict_for(self, agent: str) -> bool | None:
+        return self.verdicts.get(agent, self.blemished)
+
+
+@dataclass(frozen=True)
+class SceneFrame:
+    stamp_ns: int
+    hands: dict[str, np.ndarray | None]
+    onions: tuple[SeenOnion, ...] = field(default_factory=tuple)
+
+
+def blemish_faces(orientation_xyzw, blemish_direction, eye, threshold: float = 0.3) -> bool:
+    """Whether a blemish on the side `blemish_direction` (onion frame) faces `eye`
+    (the cell's own rule for what an agent sees when it looks)."""
+    if blemish_direction is None:
+        return False
+    d = quat_to_matrix(np.asarray(orientation_xyzw, dtype=float)) @ np.asarray(blemish_direction, dtype=float)
+    return bool(d @ eye > threshold)
+
+
+def from_groundtruth(agents_truth: list[dict], objects_truth: list[list[dict]], stamps: list[int],
+                     eyes: dict[str, np.ndarray] | None = None) -> list[SceneFrame]:
+    """Oracle scene frames: true hand positions and onion poses; for each agent an onion
+    reads blemished when its blemish faces that agent's viewpoint (`eyes`: agent ->
+    where it looks from; None: the true class)."""
+    frames = []
+    ids: dict[str, int] = {}
+    for stamp, agents, objects in zip(stamps, agents_truth, objects_truth):
+        hands = {name: np.asarray(a["hand_position"], dtype=float) for name, a in agents.items()}
+        seen = []
+        for o in objects:
+            position = np.asarray(o["position"], dtype=float)
+            track = ids.setdefault(o["id"], len(ids))
+            verdicts = {}
+            for agent, eye in (eyes or {}).items():
+                to_eye = eye - position
+                verdicts[agent] = bool(o["blemished"]) and blemish_faces(
+                    o["orientation_xyzw"], o["blemish_direction"], to_eye / np.linalg.norm(to_eye))
+            seen.append(SeenOnion(track, bool(o["blemished"]), position, verdicts))
+        frames.append(SceneFrame(int(stamp), hands, tuple(seen)))
+    return frames

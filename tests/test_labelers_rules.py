@@ -1,0 +1,49 @@
+"""The rule-based labeler against the simulator's ground truth, with an oracle
+perception (true hand and onion positions, blemishes as each agent's viewpoint shows
+them): what the rules get right when perception is perfect."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hrcdata.labelers.rules import label_frames
+from hrcdata.labelers.scene import SceneFrame, from_groundtruth
+from hrcdata.labelers.steps import collapse
+from hrcdata.tasks.sorting.regions import REGIONS
+
+
+@pytest.fixture(scope="module")
+def episode():
+    pytest.importorskip("pybullet")
+    from hrcdata.sim.cells.sorting.cell import SortingCell, SortingCellConfig
+
+    with SortingCell(SortingCellConfig(width=16, height=12), seed=1) as cell:
+        truths = list(cell.run_task(90.0))
+    stamps = [int(round(k * 1e8)) for k in range(len(truths))]
+    eyes = {agent: np.asarray(REGIONS[agent].eye) for agent in REGIONS}
+    frames = from_groundtruth([t["agents"] for t in truths], [t["objects"] for t in truths], stamps, eyes)
+    return truths, frames
+
+
+@pytest.mark.parametrize("agent, action_floor, state_floor", [("human", 0.95, 0.9), ("robot", 0.9, 0.75)])
+def test_rule_steps_match_the_ground_truth_with_perfect_perception(episode, agent, action_floor, state_floor):
+    truths, frames = episode
+    steps = collapse(label_frames(frames)[agent], min_frames=2)
+    assert len(steps) > 15
+    middle = [truths[(s.first + s.last) // 2]["agents"][agent] for s in steps]
+    action_accuracy = np.mean([s.action == m["action_index"] for s, m in zip(steps, middle)])
+    state_accuracy = np.mean([s.state == m["state_index"] for s, m in zip(steps, middle)])
+    assert action_accuracy >= action_floor and state_accuracy >= state_floor, (action_accuracy, state_accuracy)
+
+
+def test_an_unseen_hand_makes_occluded_steps_not_guesses(episode):
+    truths, frames = episode
+    hidden = range(200, 260)  # the human out of view for 6 s
+    blind = [SceneFrame(f.stamp_ns, {**f.hands, "human": None} if t in hidden else f.hands, f.onions)
+             for t, f in enumerate(frames)]
+    labels = label_frames(blind)["human"]
+    assert all(labels[t].state == -1 and labels[t].action == -1 and labels[t].confidence == 0 for t in hidden)
+    steps = collapse(labels, min_frames=2)
+    covering = [s for s in steps if s.first <= 230 <= s.last]
+    assert covering and covering[0].occluded
