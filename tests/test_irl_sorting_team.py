@@ -57,3 +57,25 @@ def test_features_only_on_valid_actions_and_alias_resolves():
             assert not phi[s, a].any()
     assert get_domain("sorting").name == "sorting-single"
     assert get_domain("sorting").mdp.n_states == 48
+
+
+def test_train_on_a_team_dataset_needs_the_agent(tmp_path, capsys):
+    import pandas as pd
+
+    from hrcdata.cli import main
+    from hrcdata.datasets.trajectories import TrajectoryDataset
+    from hrcdata.irl.demos import synthesize_dataset
+
+    parts = [synthesize_dataset("sorting-team", 3, 40, occlusion=0.1, noise=0.2, seed=k, agent=agent)
+             for k, agent in enumerate(S.AGENTS)]
+    meta = get_domain("sorting-team").dataset_meta({"generator": "test"})
+    team = TrajectoryDataset(meta, pd.concat([p.steps for p in parts], ignore_index=True),
+                             {agent: p.observation_model for agent, p in zip(S.AGENTS, parts)})
+    path = team.write(tmp_path / "team")
+    assert main(["train", "map-birl", str(path), "--out", str(tmp_path / "m"), "--quiet"]) == 2
+    assert "say which one to learn from (--agent)" in capsys.readouterr().err
+    assert main(["train", "mmap-birl", str(path), "--agent", "robot", "--out", str(tmp_path / "m"), "--quiet"]) == 0
+    import json
+    doc = json.loads((tmp_path / "m" / "model.json").read_text())
+    assert doc["agent"] == "robot" and doc["feature_names"] == list(st.FEATURES)
+    assert doc["true_weights"] == list(st.TRUE_WEIGHTS["robot"])
