@@ -83,7 +83,7 @@ def _features(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions, c
         if belt[t]:
             held[t] = previous_held  # decided when the hand leaves the belt
         else:
-            near = [(float(np.linalg.norm(o.position - hand)), o.track) for o in frame.onions]
+            near = [(float(np.linalg.norm(o.position - hand)), o.track) for o in frame.onions_for(agent)]
             near = [d for d in near if d[0] < cfg.hold_radius_m]
             held[t] = min(near)[1] if near else -1
         previous_held = held[t]
@@ -159,7 +159,7 @@ def _holding_intervals(held: np.ndarray) -> list[tuple[int, int, int]]:
 
 
 def _verdict(frames: Sequence[SceneFrame], onion: int, span: range, bad_share: float, agent: str) -> int:
-    seen = [o.verdict_for(agent) for t in span for o in frames[t].onions if o.track == onion]
+    seen = [o.verdict_for(agent) for t in span for o in frames[t].onions_for(agent) if o.track == onion]
     seen = [v for v in seen if v is not None]
     if not seen:
         return int(Prediction.Unknown)

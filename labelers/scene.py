@@ -1,9 +1,10 @@
 """What the labelers see of the work cell, frame by frame, in the world frame.
 
-`SceneFrame`: each agent's hand position (None when it is not seen) and the onions
-seen, with a track id and the detector's verdict (blemished or not). Perception makes
-these from tracks.parquet and /tf (`from_tracks`, the robot's hand from its own /tf,
-the human's from the glove track); `from_groundtruth` makes the same from the
+`SceneFrame`: each agent's hand position (None when it is not seen) and, per agent,
+the onions the camera facing that agent sees (thesis 6.2.2: each agent's state-action
+pairs come from the camera facing it), with a track id and the detector's verdict
+(blemished or not). Perception makes these from its tracks and /tf (the robot's hand
+from its own /tf, the human's from the glove track); `from_groundtruth` makes the same from the
 simulator's /groundtruth: an oracle perception, for evaluating a labeler on its own
 (it is never used to produce a dataset's labels).
 """
@@ -34,7 +35,10 @@ class SeenOnion:
 class SceneFrame:
     stamp_ns: int
     hands: dict[str, np.ndarray | None]
-    onions: tuple[SeenOnion, ...] = field(default_factory=tuple)
+    onions: dict[str, tuple[SeenOnion, ...]] = field(default_factory=dict)  # agent -> what its camera sees
+
+    def onions_for(self, agent: str) -> tuple[SeenOnion, ...]:
+        return self.onions.get(agent, ())
 
 
 def blemish_faces(orientation_xyzw, blemish_direction, eye, threshold: float = 0.3) -> bool:
@@ -65,5 +69,5 @@ def from_groundtruth(agents_truth: list[dict], objects_truth: list[list[dict]], 
                 verdicts[agent] = bool(o["blemished"]) and blemish_faces(
                     o["orientation_xyzw"], o["blemish_direction"], to_eye / np.linalg.norm(to_eye))
             seen.append(SeenOnion(track, bool(o["blemished"]), position, verdicts))
-        frames.append(SceneFrame(int(stamp), hands, tuple(seen)))
+        frames.append(SceneFrame(int(stamp), hands, {agent: tuple(seen) for agent in hands}))
     return frames

@@ -1,0 +1,101 @@
+"""`hrcdata labeler train RECORDINGS... --out WEIGHTS` and `hrcdata labeler eval`:
+the SA-Net-style state-action labeler (hrcdata.labelers.sanet)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import fields
+from pathlib import Path
+
+import click
+
+from hrcdata.cli.options import build_config, knob_options, overwrite_option, quiet_option
+from hrcdata.errors import BadInputError
+from hrcdata.labelers.sanet import SANetConfig
+
+AGENTS = ("robot", "human")
+
+
+def _cameras(pairs: tuple[str, ...]) -> dict[str, str]:
+    from hrcdata.labelers.sanet_training import DEFAULT_AGENT_CAMERAS
+
+    cameras = dict(DEFAULT_AGENT_CAMERAS)
+    for pair in pairs:
+        agent, sep, camera = pair.partition("=")
+        if not sep or agent not in AGENTS or not camera:
+            raise BadInputError(f"--camera takes AGENT=CAMERA with AGENT one of {', '.join(AGENTS)}, got {pair!r}")
+        cameras[agent] = camera
+    return cameras
+
+
+@click.group("labeler")
+def labeler():
+    """Train and evaluate the SA-Net-style state-action labeler."""
+
+
+@labeler.command("train")
+@click.argument("recordings", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Weights file to write (.pt).")
+@overwrite_option("an existing weights file")
+@click.option("--held-out", "held_out", multiple=True, type=click.Path(path_type=Path),
+              help="Recordings to measure on (repeatable) [default: the last of RECORDINGS].")
+@click.option("--camera", "camera_pairs", multiple=True, metavar="AGENT=CAMERA",
+              help="The camera facing an agent [default: robot=cam_human, human=cam_robot].")
+@knob_options(SANetConfig, [f.name for f in fields(SANetConfig)])
+@quiet_option
+def train(recordings, out, overwrite, held_out, camera_pairs, quiet, **values):
+    """Train one network per agent on RECORDINGS with /groundtruth, write WEIGHTS."""
+    import torch
+
+    from hrcdata.labelers.sanet import save_weights
+    from hrcdata.labelers.sanet_training import collect_clips, train_sanet
+    from hrcdata.outputs import claim_output
+
+    config = build_config(SANetConfig, values)
+    cameras = _cameras(camera_pairs)
+    held_out = list(held_out) or ([recordings[-1]] if len(recordings) > 1 else [])
+    training = [r for r in recordings if r not in held_out]
+    if not training:
+        raise BadInputError("every recording is held out: give more RECORDINGS than --held-out ones")
+    torch.manual_seed(config.seed)
+    with claim_output(out, kind="file", inputs=[*recordings, *held_out], overwrite=overwrite):
+        models, metrics = {}, {}
+        for agent in AGENTS:
+            if not quiet:
+                click.echo(f"{agent}: reading {len(training)} recordings through {cameras[agent]} ...", err=True)
+            clips = collect_clips(training, agent, config, cameras[agent])
+            test = collect_clips(held_out, agent, config, cameras[agent]) if held_out else None
+            models[agent], metrics[agent] = train_sanet(clips, config, test, progress=not quiet)
+        metrics["training_recordings"] = [str(r) for r in training]
+        metrics["held_out_recordings"] = [str(r) for r in held_out]
+        save_weights(out, models, config, metrics, cameras)
+    for agent in AGENTS:
+        acc = metrics[agent].get("held_out")
+        text = ", ".join(f"{k} {v:.3f}" for k, v in acc.items()) if acc else "no held-out recording"
+        click.echo(f"{agent}: held-out frame accuracy {text} ({metrics[agent]['train_seconds']:.0f} s)")
+    click.echo(f"wrote {out}")
+    return 0
+
+
+@labeler.command("eval")
+@click.argument("weights", type=click.Path(path_type=Path))
+@click.argument("recordings", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="One JSON document on stdout.")
+def evaluate(weights, recordings, as_json):
+    """Frame accuracy per head of WEIGHTS on RECORDINGS with /groundtruth."""
+    import numpy as np
+
+    from hrcdata.labelers.sanet import load_weights
+    from hrcdata.labelers.sanet_training import collect_clips, evaluate as accuracy
+
+    models, config, extra = load_weights(weights)
+    out = {}
+    for agent, model in models.items():
+        clips = collect_clips(recordings, agent, config, extra["cameras"].get(agent))
+        out[agent] = accuracy(model, clips, np.arange(len(clips.episode)), config)
+    if as_json:
+        click.echo(json.dumps(out, indent=2))
+    else:
+        for agent, acc in out.items():
+            click.echo(f"{agent}: " + ", ".join(f"{k} {v:.3f}" for k, v in acc.items()))
+    return 0

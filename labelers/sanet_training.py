@@ -1,0 +1,172 @@
+"""Training data and training of the SA-Net-style labeler from recordings with ground truth.
+
+`collect_clips(recordings, config)` reads, per agent, the frames of the camera facing
+it (downsampled, `sanet.prepare_frames`) and, from /groundtruth/agents at the same
+stamps, the agent's instantaneous (observed) onion location, end-effector location
+and action: the labels of a frame. `train_sanet` fits the network on windows centred
+on every frame (windows never cross episodes), with augmentation, and reports per-head
+accuracy on the held-out episodes.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from hrcdata.errors import BadInputError
+from hrcdata.labelers.sanet import HEADS, SANet, SANetConfig, prepare_frames, window_indices
+from hrcdata.tasks.sorting.mdp import decode_state
+
+# The camera that faces each agent in the sorting cell (a real rig passes its own).
+DEFAULT_AGENT_CAMERAS = {"robot": "cam_human", "human": "cam_robot"}
+
+
+@dataclass
+class ClipSet:
+    """One agent's frames and labels, episode after episode."""
+
+    inputs: np.ndarray                 # [N, 4, h, w] float16
+    targets: dict[str, np.ndarray]     # head -> [N] int64
+    episode: np.ndarray                # [N] episode number of each frame
+    stamps: np.ndarray                 # [N] int64
+
+    def windows(self, centres: np.ndarray, window: int) -> np.ndarray:
+        """[len(centres), window] indices, each window kept inside its centre's episode."""
+        idx = window_indices(len(self.episode), centres, window)
+        same = self.episode[idx] == self.episode[centres][:, None]
+        return np.where(same, idx, centres[:, None])
+
+
+def read_agent_frames(path, camera: str, config: SANetConfig, with_truth: bool, agent: str):
+    """(inputs [N, 4, h, w], stamps [N], truth per frame or None) of one recording."""
+    from hrcdata.recording import Recording
+
+    colors, depths, stamps = [], [], []
+    with Recording(path) as rec:
+        if camera not in rec.camera_names:
+            raise BadInputError(f"{path}: no camera {camera!r} facing the {agent} (cameras: {', '.join(rec.camera_names)}); "
+                                f"pass --camera {agent}=NAME")
+        for synced in rec.frames():
+            frame = synced[camera]
+            colors.append(frame.color)
+            depths.append(frame.depth_m)
+            stamps.append(frame.stamp_ns)
+        truth = None
+        if with_truth:
+            if "agents" not in rec.groundtruth_keys():
+                raise BadInputError(f"{path}: no /groundtruth/agents to train or evaluate a labeler on")
+            by_stamp = {m.stamp_ns: m.data[agent] for m in rec.groundtruth(["agents"])}
+            truth = [by_stamp.get(s) for s in stamps]
+    if not colors:
+        raise BadInputError(f"{path}: no synchronised frames to label")
+    return prepare_frames(np.stack(colors), np.stack(depths), config), np.asarray(stamps, np.int64), truth
+
+
+def collect_clips(recordings, agent: str, config: SANetConfig, camera: str | None = None) -> ClipSet:
+    camera = camera or DEFAULT_AGENT_CAMERAS[agent]
+    inputs, targets, episodes, stamps = [], {k: [] for k in HEADS}, [], []
+    for k, path in enumerate(recordings):
+        x, s, truth = read_agent_frames(path, camera, config, True, agent)
+        keep = np.array([t is not None for t in truth])
+        if not keep.any():
+            raise BadInputError(f"{path}: its ground truth does not meet the camera frames' stamps")
+        inputs.append(x[keep])
+        stamps.append(s[keep])
+        episodes.append(np.full(int(keep.sum()), k))
+        for t in (t for t in truth if t is not None):
+            state = decode_state(t["observed_state_index"])
+            targets["onion"].append(state.onion)
+            targets["eef"].append(state.eef)
+            targets["action"].append(t["action_index"])
+    return ClipSet(np.concatenate(inputs), {k: np.asarray(v, np.int64) for k, v in targets.items()},
+                   np.concatenate(episodes), np.concatenate(stamps))
+
+
+def augment(batch: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+    """Per window: brightness and contrast of the colour, sensor noise, a shift of up to
+    3 px, and depth holes; the same for every frame of a window (one camera)."""
+    b = batch.shape[0]
+    gain = 0.7 + 0.6 * torch.rand(b, 1, 1, 1, 1, generator=generator)
+    bias = 0.1 * (torch.rand(b, 1, 1, 1, 1, generator=generator) - 0.5)
+    out = batch.clone()
+    out[:, :, :3] = (out[:, :, :3] * gain + bias).clamp(0, 1)
+    out = out + 0.02 * torch.randn(out.shape, generator=generator)
+    holes = torch.rand(b, 1, 1, *out.shape[-2:], generator=generator) < 0.05
+    out[:, :, 3:4] = out[:, :, 3:4].masked_fill(holes, 0.0)
+    dy, dx = (int(v) for v in torch.randint(-3, 4, (2,), generator=generator))
+    return torch.roll(out, shifts=(dy, dx), dims=(-2, -1))
+
+
+def _batches(clips: ClipSet, centres: np.ndarray, config: SANetConfig, rng: np.random.Generator, shuffle: bool):
+    order = rng.permutation(centres) if shuffle else centres
+    for start in range(0, len(order), config.batch):
+        c = order[start:start + config.batch]
+        x = torch.from_numpy(clips.inputs[clips.windows(c, config.window)].astype(np.float32))
+        y = {k: torch.from_numpy(v[c]) for k, v in clips.targets.items()}
+        yield x, y
+
+
+def evaluate(model: SANet, clips: ClipSet, centres: np.ndarray, config: SANetConfig) -> dict[str, float]:
+    """Accuracy per head on the windows centred on `centres`."""
+    model.eval()
+    hits = {k: 0 for k in HEADS}
+    with torch.no_grad():
+        for x, y in _batches(clips, centres, config, np.random.default_rng(0), shuffle=False):
+            out = model(x)
+            for k in HEADS:
+                hits[k] += int((out[k].argmax(dim=1) == y[k]).sum())
+    return {k: hits[k] / max(1, len(centres)) for k in HEADS}
+
+
+def train_sanet(train: ClipSet, config: SANetConfig, held_out: ClipSet | None = None,
+                progress: bool = True) -> tuple[SANet, dict]:
+    """Fit the network; returns it and metrics (training time, held-out accuracy per head)."""
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    generator = torch.Generator().manual_seed(config.seed)
+    model = SANet(config.channels)
+    optimiser = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    steps = config.epochs * int(np.ceil(len(train.episode) / config.batch))
+    schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, max_lr=config.lr, total_steps=max(1, steps))
+    # Rare actions (Inspect, the placements) weigh as much as the frequent ones.
+    weights = {k: torch.tensor(_balanced(v, HEADS[k]), dtype=torch.float32) for k, v in train.targets.items()}
+    losses = {k: nn.CrossEntropyLoss(weight=weights[k]) for k in HEADS}
+    centres = np.arange(len(train.episode))
+    t0 = time.perf_counter()
+    for epoch in range(config.epochs):
+        model.train()
+        total, seen = 0.0, 0
+        for x, y in _batches(train, centres, config, rng, shuffle=True):
+            if config.augment:
+                x = augment(x, generator)
+            out = model(x)
+            loss = sum(losses[k](out[k], y[k]) for k in HEADS)
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            schedule.step()
+            total += float(loss.detach()) * len(x)
+            seen += len(x)
+        if progress:
+            line = f"epoch {epoch + 1}/{config.epochs}: loss {total / max(1, seen):.3f}"
+            if held_out is not None and (epoch + 1 == config.epochs or (epoch + 1) % 4 == 0):
+                acc = evaluate(model, held_out, np.arange(len(held_out.episode)), config)
+                line += "  held-out " + ", ".join(f"{k} {v:.3f}" for k, v in acc.items())
+            print(f"{line} ({time.perf_counter() - t0:.0f}s)", file=sys.stderr, flush=True)
+    metrics = {"train_seconds": round(time.perf_counter() - t0, 1), "train_frames": int(len(train.episode))}
+    if held_out is not None:
+        metrics["held_out"] = evaluate(model, held_out, np.arange(len(held_out.episode)), config)
+        metrics["held_out_frames"] = int(len(held_out.episode))
+    model.eval()
+    return model, metrics
+
+
+def _balanced(labels: np.ndarray, n: int) -> np.ndarray:
+    counts = np.bincount(labels, minlength=n).astype(float)
+    w = np.where(counts > 0, counts.sum() / np.maximum(counts, 1) / n, 0.0)
+    return np.sqrt(w)  # square root: balanced, without making a handful of frames dominate

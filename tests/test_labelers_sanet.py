@@ -1,0 +1,76 @@
+"""The SA-Net-style labeler: it learns (overfits a small set), its weights round-trip as
+data, and `hrcdata labeler train/eval` run end to end on tiny recordings."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from hrcdata.labelers.sanet import HEADS, SANet, SANetConfig, load_weights, save_weights
+from hrcdata.labelers.sanet_training import ClipSet, evaluate, train_sanet
+
+
+def _synthetic_clips(n=96, seed=0) -> ClipSet:
+    """Frames whose bright square's position says the 'eef' and whose motion says the
+    'action': learnable only by looking at the window."""
+    rng = np.random.default_rng(seed)
+    x = np.zeros((n, 4, 16, 16), np.float16)
+    eef = rng.integers(0, 4, n)
+    action = np.zeros(n, np.int64)
+    for i in range(n):
+        r, c = divmod(int(eef[i]), 2)
+        x[i, :3, 8 * r:8 * r + 8, 8 * c:8 * c + 8] = 1.0
+        x[i, 3] = (i % 6) / 6.0
+        action[i] = i % 6 // 3  # slow ramp up or down of the depth channel, by halves
+    targets = {"onion": eef.copy(), "eef": eef, "action": action}
+    return ClipSet(x, targets, np.zeros(n, np.int64), np.arange(n, dtype=np.int64))
+
+
+def test_the_network_learns_a_small_set():
+    clips = _synthetic_clips()
+    config = SANetConfig(window=1, height=16, width=16, channels=8, epochs=40, batch=32, lr=1e-2, augment=False)
+    before = evaluate(SANet(config.channels), clips, np.arange(len(clips.episode)), config)
+    model, metrics = train_sanet(clips, config, held_out=clips, progress=False)
+    assert metrics["held_out"]["eef"] > max(0.9, before["eef"])
+    assert set(metrics["held_out"]) == set(HEADS)
+
+
+def test_weights_round_trip_as_data_and_refuse_garbage(tmp_path):
+    config = SANetConfig(height=16, width=16, channels=8)
+    models = {"robot": SANet(8), "human": SANet(8)}
+    save_weights(tmp_path / "w.pt", models, config, {"x": 1}, {"robot": "cam_human", "human": "cam_robot"})
+    back, cfg, extra = load_weights(tmp_path / "w.pt")
+    assert cfg == config and extra["cameras"]["robot"] == "cam_human"
+    x = torch.rand(2, config.window, 4, 16, 16)
+    for agent in models:
+        models[agent].eval()
+        for k, v in models[agent](x).items():
+            torch.testing.assert_close(v, back[agent](x)[k])
+    from hrcdata.errors import BadInputError
+    (tmp_path / "bad.pt").write_bytes(b"not a torch file")
+    with pytest.raises(BadInputError, match="not readable labeler weights"):
+        load_weights(tmp_path / "bad.pt")
+    with pytest.raises(BadInputError, match="no such labeler weights file"):
+        load_weights(tmp_path / "missing.pt")
+
+
+@pytest.mark.slow
+def test_labeler_cli_trains_and_evaluates_on_tiny_recordings(tmp_path, capsys):
+    pytest.importorskip("pybullet")
+    from hrcdata.cli import main
+
+    rec = tmp_path / "rec"
+    assert main(["record", "sorting", "--episodes", "2", "--seconds", "1.5", "--width", "32", "--height", "24",
+                 "--jobs", "1", "--quiet", "--out", str(rec)]) == 0
+    files = sorted(str(p) for p in rec.glob("*.mcap"))
+    weights = tmp_path / "labeler.pt"
+    assert main(["labeler", "train", *files, "--out", str(weights), "--epochs", "1", "--height", "24", "--width", "32",
+                 "--channels", "8", "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["labeler", "eval", str(weights), files[-1], "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc) == {"robot", "human"} and all(0 <= v <= 1 for a in doc.values() for v in a.values())
+    assert main(["labeler", "train", *files, "--out", str(weights), "--epochs", "1", "--quiet"]) == 2  # exists
