@@ -71,3 +71,27 @@ def from_groundtruth(agents_truth: list[dict], objects_truth: list[list[dict]], 
             seen.append(SeenOnion(track, bool(o["blemished"]), position, verdicts))
         frames.append(SceneFrame(int(stamp), hands, {agent: tuple(seen) for agent in hands}))
     return frames
+
+
+class OraclePerception:
+    """Scene frames from a recording's /groundtruth (see `from_groundtruth`): the
+    perception a labeler would have if detection, tracking and localisation were
+    perfect. For evaluating labelers and the extraction on their own only."""
+
+    name = "oracle"
+
+    def __init__(self, eyes: dict[str, np.ndarray] | None = None):
+        from hrcdata.tasks.sorting.regions import REGIONS
+        self.eyes = eyes if eyes is not None else {agent: np.asarray(r.eye) for agent, r in REGIONS.items()}
+
+    def scene_frames(self, recording) -> list[SceneFrame]:
+        from hrcdata.errors import BadInputError
+
+        keys = recording.groundtruth_keys()
+        if "agents" not in keys or "objects" not in keys:
+            raise BadInputError(f"{recording.path}: oracle perception needs /groundtruth/agents and /objects")
+        agents, objects = {}, {}
+        for message in recording.groundtruth(["agents", "objects"]):
+            (agents if message.key == "agents" else objects)[message.stamp_ns] = message.data
+        stamps = sorted(set(agents) & set(objects))
+        return from_groundtruth([agents[s] for s in stamps], [objects[s] for s in stamps], stamps, self.eyes)

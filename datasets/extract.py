@@ -1,0 +1,335 @@
+"""Recordings -> a `sorting-team` trajectory dataset (`hrcdata extract`).
+
+Per recording (one episode):
+1. perception turns the camera frames (and /tf for the robot's own hand) into
+   `SceneFrame`s: where each agent's hand is and which onions the camera facing it
+   sees, in the world frame (`hrcdata.labelers.scene`);
+2. a labeler labels each frame with each agent's local state (the flat index of
+   `hrcdata.tasks.sorting`) and action: the rule-based labeler from the scene
+   (`labelers.rules`), or the SA-Net-style network from the facing camera's frames
+   with the prediction and interaction from the scene (`labelers.sanet`); a frame
+   labelled with less than `min_confidence` counts as unseen;
+3. `labelers.steps.collapse` turns the frame labels into one step per decision (the
+   rule is documented there), unseen stretches into occluded steps (-1);
+4. where the recording has /groundtruth, each step gets the ground truth of its middle
+   frame: the decision state and the action being executed (`gt_state`, `gt_action`).
+   Ground truth is read for that only: it never shapes a label.
+
+Rows: one per (episode, t, agent) for `robot` and `human`, each agent's t counting its
+own decisions; `stamp_ns` is the stamp of the step's middle frame in its recording.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from hrcdata.config import Range, check_knobs, knob
+from hrcdata.errors import BadInputError
+from hrcdata.labelers.scene import SceneFrame
+from hrcdata.labelers.steps import UNKNOWN, FrameLabel, collapse
+from hrcdata.tasks.sorting.mdp import AGENTS
+
+LABELERS = ("rules", "sanet")
+
+
+@dataclass(frozen=True)
+class ExtractConfig:
+    """How frames become steps (their defaults are the only ones)."""
+
+    labeler: str = knob("rules", "which labeler labels the frames", choices=LABELERS)
+    min_frames: int = knob(2, "a label must last this many frames to be a decision", Range(1, 100, integer=True))
+    state_frames: int = knob(3, "frames at a step's start its decision state is read from", Range(1, 100, integer=True))
+    min_confidence: float = knob(0.5, "frames labelled with less confidence count as unseen", Range(0.0, 1.0))
+
+    def __post_init__(self):
+        check_knobs(self)
+
+
+class Perception(Protocol):
+    """Turns a recording into scene frames (one per synchronised frame)."""
+
+    name: str
+
+    def scene_frames(self, recording) -> list[SceneFrame]: ...
+
+
+class Labeler(Protocol):
+    name: str
+
+    def label(self, recording, scene: list[SceneFrame]) -> dict[str, list[FrameLabel]]: ...
+
+
+class RuleLabeler:
+    name = "rules"
+
+    def label(self, recording, scene):
+        from hrcdata.labelers.rules import label_frames
+        return label_frames(scene)
+
+
+@dataclass
+class EpisodeSteps:
+    """One recording's steps per agent, as dataset columns."""
+
+    path: str
+    sha256: str
+    frames: int
+    columns: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # agent -> column -> values
+    has_groundtruth: bool = False
+
+
+def save_episode(path: Path, episode: EpisodeSteps) -> None:
+    """An episode's steps as .npz (arrays and a JSON header): data only, no pickles."""
+    import json
+
+    from hrcdata.fileio import atomic_output_file
+
+    arrays = {f"{agent}/{col}": v for agent, cols in episode.columns.items() for col, v in cols.items()}
+    header = json.dumps({"path": episode.path, "sha256": episode.sha256, "frames": episode.frames,
+                         "has_groundtruth": episode.has_groundtruth})
+    with atomic_output_file(path, "wb") as f:
+        np.savez(f, header=np.array(header), **arrays)
+
+
+def load_episode(path: Path) -> EpisodeSteps:
+    import json
+
+    with np.load(path, allow_pickle=False) as npz:
+        header = json.loads(str(npz["header"]))
+        columns: dict = {}
+        for name in npz.files:
+            if "/" in name:
+                agent, col = name.split("/", 1)
+                columns.setdefault(agent, {})[col] = npz[name]
+    return EpisodeSteps(header["path"], header["sha256"], header["frames"], columns, header["has_groundtruth"])
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    target = Path(path)
+    files = sorted(p for p in target.rglob("*") if p.is_file()) if target.is_dir() else [target]
+    for f in files:
+        with open(f, "rb") as stream:
+            for block in iter(lambda: stream.read(1 << 20), b""):
+                h.update(block)
+    return h.hexdigest()
+
+
+def _truth_by_stamp(recording) -> dict[int, dict]:
+    if "agents" not in recording.groundtruth_keys():
+        return {}
+    return {m.stamp_ns: m.data for m in recording.groundtruth(["agents"])}
+
+
+def extract_episode(path, perception: Perception, labeler: Labeler, config: ExtractConfig = ExtractConfig(),
+                    sha256: str | None = None) -> EpisodeSteps:
+    """Steps of one recording (module docstring)."""
+    from hrcdata.recording import Recording
+
+    with Recording(path) as recording:
+        scene = perception.scene_frames(recording)
+        if not scene:
+            raise BadInputError(f"{path}: no synchronised frames to extract (an empty episode)")
+        labels = labeler.label(recording, scene)
+        truth = _truth_by_stamp(recording)
+    out = EpisodeSteps(str(path), sha256 or sha256_file(Path(path)), len(scene), has_groundtruth=bool(truth))
+    stamps = [f.stamp_ns for f in scene]
+    for agent in AGENTS:
+        frame_labels = [l if l.confidence >= config.min_confidence else FrameLabel(l.stamp_ns, UNKNOWN, UNKNOWN, 0.0)
+                        for l in labels[agent]]
+        steps = collapse(frame_labels, config.min_frames, config.state_frames)
+        gt_state, gt_action = [], []
+        for step in steps:
+            t = truth.get(stamps[(step.first + step.last) // 2], {}).get(agent)
+            gt_state.append(t["state_index"] if t else UNKNOWN)
+            gt_action.append(t["action_index"] if t else UNKNOWN)
+        out.columns[agent] = {
+            "obs_state": np.array([s.state for s in steps], np.int64),
+            "obs_action": np.array([s.action for s in steps], np.int64),
+            "gt_state": np.array(gt_state, np.int64), "gt_action": np.array(gt_action, np.int64),
+            "stamp_ns": np.array([s.stamp_ns for s in steps], np.int64),
+            "confidence": np.array([s.confidence for s in steps], np.float64),
+        }
+    return out
+
+
+def groundtruth_episode(path, config: ExtractConfig = ExtractConfig()) -> EpisodeSteps:
+    """The same episode's ground-truth trajectories, through the same step rule: each
+    frame labelled with its true observed state and action (what a perfect labeler
+    would give), then collapsed. The reference an extracted dataset is compared with."""
+    from hrcdata.recording import Recording
+
+    with Recording(path) as recording:
+        truth = _truth_by_stamp(recording)
+    if not truth:
+        raise BadInputError(f"{path}: no /groundtruth/agents to build ground-truth trajectories from")
+    stamps = sorted(truth)
+    out = EpisodeSteps(str(path), sha256_file(Path(path)), len(stamps), has_groundtruth=True)
+    for agent in AGENTS:
+        labels = [FrameLabel(s, truth[s][agent]["observed_state_index"], truth[s][agent]["action_index"]) for s in stamps]
+        steps = collapse(labels, config.min_frames, config.state_frames)
+        middle = [truth[stamps[(s.first + s.last) // 2]][agent] for s in steps]
+        out.columns[agent] = {
+            "obs_state": np.array([m["state_index"] for m in middle], np.int64),
+            "obs_action": np.array([m["action_index"] for m in middle], np.int64),
+            "gt_state": np.array([m["state_index"] for m in middle], np.int64),
+            "gt_action": np.array([m["action_index"] for m in middle], np.int64),
+            "stamp_ns": np.array([s.stamp_ns for s in steps], np.int64),
+            "confidence": np.ones(len(steps)),
+        }
+    return out
+
+
+def to_dataset(episodes: list[EpisodeSteps], provenance: dict):
+    """A sorting-team TrajectoryDataset of the episodes (numbered in order)."""
+    import pandas as pd
+
+    from hrcdata.datasets.trajectories import DatasetMeta, StateFactor, TrajectoryDataset
+    from hrcdata.tasks.sorting.mdp import ACTIONS, STATE_FACTORS
+
+    frames = []
+    for k, ep in enumerate(episodes):
+        for agent in AGENTS:
+            cols = ep.columns[agent]
+            n = len(cols["obs_state"])
+            if n == 0:
+                continue
+            gt_s, gt_a = cols["gt_state"], cols["gt_action"]
+            frames.append(pd.DataFrame({
+                "episode": np.full(n, k, np.int64), "t": np.arange(n, dtype=np.int64), "agent": agent,
+                "obs_state": cols["obs_state"], "obs_action": cols["obs_action"], "occluded": cols["obs_state"] < 0,
+                "gt_state": pd.array(np.where(gt_s < 0, None, gt_s), dtype="Int64"),
+                "gt_action": pd.array(np.where(gt_a < 0, None, gt_a), dtype="Int64"),
+                "stamp_ns": cols["stamp_ns"], "confidence": cols["confidence"],
+            }))
+    if not frames:
+        raise BadInputError("no step was extracted from any recording: nothing to write")
+    meta = DatasetMeta(domain="sorting-team", agents=AGENTS,
+                       state_factors=tuple(StateFactor(n, v) for n, v in STATE_FACTORS), action_names=ACTIONS,
+                       provenance={**provenance, "recordings": [{"path": ep.path, "sha256": ep.sha256,
+                                                                  "frames": ep.frames} for ep in episodes]})
+    return TrajectoryDataset(meta, pd.concat(frames, ignore_index=True))
+
+
+def describe_config(config: ExtractConfig, perception: str, labeler: str) -> dict:
+    return {"extract": asdict(config), "perception": perception, "labeler": labeler}
+
+
+# ----------------------------------------------------------------------------- batches
+@dataclass(frozen=True)
+class Pipeline:
+    """What to run on each recording, by name (picklable: workers build their own)."""
+
+    perception: str = "detector"   # "detector" (detectors.perception) or "oracle" (evaluation only)
+    labeler: str = "rules"
+    config: ExtractConfig = field(default_factory=ExtractConfig)
+    options: tuple = ()            # (key, value) pairs for the perception and labeler (weights, calibration)
+
+    def build(self) -> tuple[Perception, Labeler]:
+        options = dict(self.options)
+        if self.perception == "oracle":
+            from hrcdata.labelers.scene import OraclePerception
+            perception = OraclePerception()
+        else:
+            from hrcdata.detectors.perception import make_perception
+            perception = make_perception(**options)
+        if self.labeler == "rules":
+            labeler = RuleLabeler()
+        else:
+            from hrcdata.labelers.sanet_labeler import SANetLabeler
+            labeler = SANetLabeler(options.get("labeler_weights"))
+        return perception, labeler
+
+    def describe(self) -> dict:
+        return {"perception": self.perception, "labeler": self.labeler, "extract": asdict(self.config),
+                "options": {k: str(v) for k, v in self.options}}
+
+    def key(self) -> str:
+        import json
+        return hashlib.sha256(json.dumps(self.describe(), sort_keys=True).encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class _Job:
+    path: str
+    sha256: str
+    pipeline: Pipeline
+
+
+def _run(job: _Job) -> EpisodeSteps | str:
+    """One recording; bad input is one line (the batch goes on), a bug raises."""
+    from hrcdata.errors import HrcdataError
+
+    try:
+        perception, labeler = job.pipeline.build()
+        return extract_episode(job.path, perception, labeler, job.pipeline.config, sha256=job.sha256)
+    except HrcdataError as err:
+        return str(err)
+
+
+@dataclass
+class BatchExtract:
+    episodes: list[EpisodeSteps]
+    failures: list[tuple[str, str]]   # (recording, one-line error)
+    reused: int                       # recordings skipped by --resume (their steps came from the cache)
+
+
+def extract_batch(recordings, pipeline: Pipeline, *, jobs: int = 1, executor=None, cache_dir: Path | None = None,
+                  resume: bool = False, on_done=None) -> BatchExtract:
+    """Every recording through `pipeline`, in `jobs` processes (or on a Dask cluster),
+    keeping the input order. With `cache_dir`, each recording's steps are kept there
+    under its content hash and the pipeline's settings, so `resume` skips the
+    recordings already done (a changed file or setting is done again)."""
+    from hrcdata.parallel import WorkerDied, run_pool
+
+    paths = [str(p) for p in recordings]
+    key = pipeline.key()
+    results: dict[int, EpisodeSteps | str] = {}
+    reused = 0
+    todo = []
+    for i, p in enumerate(paths):
+        try:
+            digest = sha256_file(Path(p))
+        except OSError as err:
+            results[i] = f"{p}: cannot read ({err.strerror or err}); check the path"
+            if on_done:
+                on_done(p, results[i])
+            continue
+        cached = cache_dir / f"{digest}-{key}.npz" if cache_dir is not None else None
+        if resume and cached is not None and cached.exists():
+            try:
+                results[i] = load_episode(cached)
+            except (OSError, ValueError, KeyError):  # a damaged cache entry: do the recording again
+                todo.append((i, _Job(p, digest, pipeline)))
+                continue
+            results[i].path = p
+            reused += 1
+            if on_done:
+                on_done(p, None)
+        else:
+            todo.append((i, _Job(p, digest, pipeline)))
+
+    def keep(item, result):
+        i, job = item
+        if isinstance(result, WorkerDied):
+            result = f"{job.path}: {result.error}"
+        results[i] = result
+        if cache_dir is not None and isinstance(result, EpisodeSteps):
+            cache_dir.mkdir(parents=True, exist_ok=True)
+            save_episode(cache_dir / f"{job.sha256}-{key}.npz", result)
+        if on_done:
+            on_done(job.path, result if isinstance(result, str) else None)
+
+    run_pool(_run_item, todo, jobs, on_result=keep, executor=executor)
+    episodes = [results[i] for i in sorted(results) if isinstance(results[i], EpisodeSteps)]
+    failures = [(paths[i], results[i]) for i in sorted(results) if isinstance(results[i], str)]
+    return BatchExtract(episodes, failures, reused)
+
+
+def _run_item(item):
+    return _run(item[1])
