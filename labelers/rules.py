@@ -31,7 +31,6 @@ occluded rather than guessed (`labelers.steps.collapse`).
 
 from __future__ import annotations
 
-from collections import Counter
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -237,16 +236,49 @@ def contention(action: np.ndarray, states: list, track: _Track) -> np.ndarray:
     return out
 
 
+@dataclass
+class RulePass:
+    """One agent's rule labels per frame, and what other labelers borrow from them: the
+    hand's visibility, holding and belt contact, and the prediction of its onion."""
+
+    action: np.ndarray
+    states: list          # LocalState per frame (interaction 0), None where the hand is unseen
+    track: _Track
+
+    @property
+    def visible(self) -> np.ndarray:
+        return np.array([s is not None for s in self.states])
+
+    @property
+    def held(self) -> np.ndarray:
+        return self.track.held >= 0
+
+
+def rule_passes(frames: Sequence[SceneFrame], config: RuleLabelerConfig = RuleLabelerConfig(),
+                regions: dict[str, AgentRegions] = REGIONS) -> dict[str, RulePass]:
+    human = RulePass(*_label_agent(frames, "human", regions["human"], config, None))
+    human_contends = contention(human.action, human.states, human.track)
+    robot = RulePass(*_label_agent(frames, "robot", regions["robot"], config, human_contends))
+    return {"robot": robot, "human": human}
+
+
+def interaction_flags(actions: dict[str, np.ndarray], states: dict[str, list], passes: dict[str, RulePass]) -> np.ndarray:
+    """Both agents contend for the belt (`protocol.contends`), frame by frame."""
+    flags = None
+    for agent in ("robot", "human"):
+        c = contention(actions[agent], states[agent], passes[agent].track)
+        flags = c if flags is None else flags & c
+    return flags
+
+
 def label_frames(frames: Sequence[SceneFrame], config: RuleLabelerConfig = RuleLabelerConfig(),
                  regions: dict[str, AgentRegions] = REGIONS) -> dict[str, list[FrameLabel]]:
     """Per agent ("human", "robot") one FrameLabel per SceneFrame (module docstring)."""
-    human_action, human_states, human_track = _label_agent(frames, "human", regions["human"], config, None)
-    human_contends = contention(human_action, human_states, human_track)
-    robot_action, robot_states, robot_track = _label_agent(frames, "robot", regions["robot"], config, human_contends)
-    robot_contends = contention(robot_action, robot_states, robot_track)
-    flag = human_contends & robot_contends
+    passes = rule_passes(frames, config, regions)
+    flag = interaction_flags({a: p.action for a, p in passes.items()}, {a: p.states for a, p in passes.items()}, passes)
     out = {}
-    for agent, action, states in (("robot", robot_action, robot_states), ("human", human_action, human_states)):
+    for agent, p in passes.items():
+        action, states = p.action, p.states
         labels = []
         for t, (frame, a, s) in enumerate(zip(frames, action, states)):
             if s is None:
@@ -255,7 +287,3 @@ def label_frames(frames: Sequence[SceneFrame], config: RuleLabelerConfig = RuleL
                 labels.append(FrameLabel(frame.stamp_ns, s.with_interaction(int(flag[t])).index, int(a), 1.0))
         out[agent] = labels
     return out
-
-
-def majority(values) -> int:
-    return Counter(values).most_common(1)[0][0]

@@ -74,3 +74,13 @@ def test_labeler_cli_trains_and_evaluates_on_tiny_recordings(tmp_path, capsys):
     doc = json.loads(capsys.readouterr().out)
     assert set(doc) == {"robot", "human"} and all(0 <= v <= 1 for a in doc.values() for v in a.values())
     assert main(["labeler", "train", *files, "--out", str(weights), "--epochs", "1", "--quiet"]) == 2  # exists
+    # The trained weights label a recording through the extraction.
+    from hrcdata.datasets.extract import extract_episode
+    from hrcdata.labelers.sanet_labeler import SANetLabeler
+    from hrcdata.labelers.scene import OraclePerception
+
+    episode = extract_episode(files[0], OraclePerception(), SANetLabeler(weights))
+    for agent in ("robot", "human"):
+        cols = episode.columns[agent]
+        assert len(cols["obs_state"]) >= 1 and ((cols["obs_state"] >= -1) & (cols["obs_state"] < 96)).all()
+        assert ((cols["confidence"] >= 0) & (cols["confidence"] <= 1)).all()
