@@ -1,0 +1,130 @@
+"""Labelling accuracy, occlusion, throughput and IRL on extracted datasets (issue 7's figures).
+
+    .venv/bin/python tools/bench_extract.py RECORDINGS... [--perception detector|oracle]
+        [--labeler-weights W] [--jobs 2] [--train-irl]
+
+On held-out recordings with ground truth, for each labeler (the SA-Net-style one and
+the rule-based one, in the same run):
+- step accuracy per state factor and for the action, on the steps not marked occluded
+  (a step's label against the ground truth of its middle frame: decision state and
+  action), and the occluded share;
+- extraction throughput in frames per second with `--jobs` workers, as a ratio to
+  recording the same frames (the recordings' manifest gives nothing about time, so
+  the reference is measured here: `hrcdata record sorting` of an episode of the same
+  size and rate, in the same run);
+- with --train-irl, MMAP-BIRL on the human's extracted trajectories (with the
+  observation model estimated from them) against the same learner on the
+  ground-truth trajectories of the same episodes (the same step rule applied to the
+  true frame labels): ILE of both.
+Prints one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hrcdata.datasets.extract import Pipeline, extract_batch, groundtruth_episode, to_dataset
+from hrcdata.tasks.sorting.mdp import STATE_FACTORS, decode_state
+
+
+def step_accuracy(episodes) -> dict:
+    out = {}
+    for agent in ("robot", "human"):
+        obs_s = np.concatenate([e.columns[agent]["obs_state"] for e in episodes])
+        obs_a = np.concatenate([e.columns[agent]["obs_action"] for e in episodes])
+        gt_s = np.concatenate([e.columns[agent]["gt_state"] for e in episodes])
+        gt_a = np.concatenate([e.columns[agent]["gt_action"] for e in episodes])
+        seen = (obs_s >= 0) & (gt_s >= 0)
+        entry = {"steps": int(len(obs_s)), "occluded_share": float(np.mean(obs_s < 0)) if len(obs_s) else 0.0,
+                 "state": float(np.mean(obs_s[seen] == gt_s[seen])) if seen.any() else None,
+                 "action": float(np.mean(obs_a[seen] == gt_a[seen])) if seen.any() else None}
+        if seen.any():
+            o = [decode_state(int(x)) for x in obs_s[seen]]
+            g = [decode_state(int(x)) for x in gt_s[seen]]
+            for name, _ in STATE_FACTORS:
+                attr = "prediction" if name == "prediction" else name
+                entry[name] = float(np.mean([getattr(a, attr) == getattr(b, attr) for a, b in zip(o, g)]))
+        out[agent] = entry
+    return out
+
+
+def record_reference_fps(width: int, height: int, fps: float, seconds: float) -> float:
+    """Frames per second of recording one episode of this size here, now."""
+    from hrcdata.recording.batch import record_episodes
+    from hrcdata.sim.cells import CellFactory
+    from hrcdata.sim.cells.sorting.config import SortingCellConfig
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        record_episodes(Path(tmp) / "r", episodes=1, seconds=seconds, seed=12345, jobs=1, progress=False,
+                        cell_factory=CellFactory("sorting", SortingCellConfig(width=width, height=height, fps=fps)))
+        return round(seconds * fps) / (time.perf_counter() - t0)
+
+
+def irl_ile(episodes, agent: str = "human") -> dict:
+    from hrcdata.datasets.observation_models import estimate_observation_model
+    from hrcdata.irl.mmap_birl import MMAPBIRL
+    from hrcdata.irl.metrics import evaluate
+
+    extracted = to_dataset(episodes, {})
+    truth = to_dataset([groundtruth_episode(e.path) for e in episodes], {})
+    rows = extracted.steps[extracted.steps["agent"] == agent]
+    meta = extracted.meta
+    est = estimate_observation_model([f.name for f in meta.state_factors], meta.factor_sizes, meta.n_actions,
+                                     rows["gt_state"].fillna(-1).to_numpy(), rows["gt_action"].fillna(-1).to_numpy(),
+                                     rows["obs_state"].to_numpy(), rows["obs_action"].to_numpy())
+    from hrcdata.datasets.trajectories import TrajectoryDataset
+    extracted = TrajectoryDataset(meta, extracted.steps, {agent: est.model})
+    out = {}
+    for name, ds in (("extracted", extracted), ("ground_truth", truth)):
+        model = MMAPBIRL(seed=0).fit(ds, agent=agent)
+        m = evaluate(model.mdp_, model.weights_, policy=model.policy_)
+        out[name] = {"ile": m["ile"], "lba": m["lba"], "weights": [round(float(w), 3) for w in model.weights_]}
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("recordings", nargs="+", type=Path)
+    parser.add_argument("--perception", choices=("detector", "oracle"), default="detector")
+    parser.add_argument("--labeler-weights", default=None)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--train-irl", action="store_true")
+    args = parser.parse_args(argv)
+    options = (("labeler_weights", args.labeler_weights),) if args.labeler_weights else ()
+    result = {"benchmark": "extract", "perception": args.perception, "recordings": len(args.recordings)}
+    frames = 0
+    for labeler in ("sanet", "rules"):
+        t0 = time.perf_counter()
+        batch = extract_batch(args.recordings, Pipeline(perception=args.perception, labeler=labeler, options=options),
+                              jobs=args.jobs)
+        seconds = time.perf_counter() - t0
+        if batch.failures:
+            print(f"failed: {batch.failures}", file=sys.stderr)
+        frames = sum(e.frames for e in batch.episodes)
+        result[labeler] = {"accuracy": step_accuracy(batch.episodes), "seconds": round(seconds, 1),
+                           "frames_per_second": round(frames / seconds, 2)}
+        if args.train_irl and labeler == "sanet":
+            result["irl"] = irl_ile(batch.episodes)
+    from hrcdata.recording import Recording
+    with Recording(args.recordings[0]) as rec:
+        k = rec.intrinsics[rec.camera_names[0]]
+        period = rec.frame_period_ns or 10**8
+    fps = 1e9 / period
+    reference = record_reference_fps(k.width, k.height, fps, seconds=10.0)
+    result["record_frames_per_second"] = round(reference, 2)
+    for labeler in ("sanet", "rules"):
+        result[labeler]["ratio_to_recording"] = round(result[labeler]["frames_per_second"] / reference, 2)
+    print(json.dumps(result, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
