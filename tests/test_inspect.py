@@ -238,7 +238,7 @@ def _tracks_variant(episode, path: Path, change) -> Path:
     (lambda r: r.__setitem__("camera", "cam_side"), "is not in the recording"),
     (lambda r: r.__setitem__("stamp_ns", r["stamp_ns"] + 100_000_000_000), "lie outside the recording's"),
     (lambda r: r.__setitem__("stamp_ns", r["stamp_ns"] + 1), "at no frame of their camera"),
-    (lambda r: r.__setitem__("frame", "tool0"), "frame 'tool0' is not in"),
+    (lambda r: r.__setitem__("frame", "tool0"), "its points are in frame 'tool0', which is not in"),
     (lambda r: r.pop("score"), "lacks the columns ['score']"),
 ])
 def test_tracks_of_another_recording_or_camera_are_refused(episode, tmp_path, capsys, change, says):
@@ -287,3 +287,27 @@ def test_raw_colour_keeps_the_pixels(episode, frames, tmp_path):
     pixels = rrd.values(f"/base/cameras/{CAMERA}/image", "Image:buffer")[0][0]
     np.testing.assert_array_equal(np.frombuffer(bytes(pixels), np.uint8).reshape(24, 32, 3), frames[0][CAMERA].color)
     assert not rrd.rows[f"/base/clouds/{CAMERA}"]
+
+
+def test_a_realsense_rosbag2_folder_without_tf_is_drawn_in_its_static_tree(tmp_path):
+    from test_recording_realsense import COLOR_OPTICAL, FRAMES, write_unaligned_ros2_bag
+
+    write_unaligned_ros2_bag(tmp_path / "bag")
+    out = tmp_path / "bag.rrd"
+    assert _inspect(tmp_path / "bag", "--save", out) == 0
+    rrd = Rrd(out)
+    camera = "/base/cameras/camera\\/camera"  # the camera "camera/camera", one path part
+    assert len(rrd.rows[f"{camera}/image"]["EncodedImage:blob"]) == FRAMES
+    with Recording(tmp_path / "bag") as rec:
+        T = transform_between(rec.static_transforms(), "camera_link", COLOR_OPTICAL)
+    assert np.allclose(rrd.values(camera, "Transform3D:translation")[0], [T[:3, 3]])
+    assert len(rrd.rows["/base/clouds/camera\\/camera"]["Points3D:positions"]) == FRAMES
+    assert not rrd.rows["/base/robot/links"]
+
+
+def test_spawn_without_a_display_says_so(episode, monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("sys.platform", "linux")
+    assert _inspect(episode, "--spawn") == 2
+    assert "needs a display" in _one_error(capsys)

@@ -295,16 +295,12 @@ class RecordingView:
 
     def _log_robot(self, stream, counts: RecordingCounts) -> None:
         links = self.tree.dynamic_transforms() if self.base_frame else []
-        poses = {}
-        for t in links:
-            child = frame_name(t.child)
-            T = self.tree.lookup(self.base_frame, child)
-            if T is not None:
-                poses[child] = T
-        if not poses:
+        if not links:
             return
-        poses.setdefault(self.base_frame, np.eye(4))
-        names = [n for n in poses if n != self.base_frame]
+        poses = self.tree.poses_in(self.base_frame)
+        names = [n for n in dict.fromkeys(frame_name(t.child) for t in links) if n in poses and n != self.base_frame]
+        if not names:
+            return
         origins = np.array([poses[n][:3, 3] for n in names])
         stream.log(layout.ROBOT_LINKS, rr.Points3D(origins, radii=0.012, labels=names, show_labels=False,
                                                            colors=(255, 200, 0)))

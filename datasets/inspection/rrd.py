@@ -81,6 +81,10 @@ def log_inspection(inspection: Inspection, *, save: Path | None = None, spawn: b
     if spawn:
         rr.spawn(connect=False, executable_path=viewer_executable(), recording=stream)
         sinks.append(rr.GrpcSink())
+    # rerun's default turns a rejected log call into a warning and goes on, which
+    # would leave a file that looks whole without what was rejected: here it raises.
+    strict = rr.strict_mode()
+    rr.set_strict_mode(True)
     try:
         stream.set_sinks(*sinks, default_blueprint=inspection.blueprint())
         summary = inspection.log(stream, on_frame)
@@ -96,3 +100,5 @@ def log_inspection(inspection: Inspection, *, save: Path | None = None, spawn: b
         if partial is not None:
             partial.unlink(missing_ok=True)
         raise
+    finally:
+        rr.set_strict_mode(strict)

@@ -151,11 +151,9 @@ class Inspection:
         recording = _open_recording(inputs.recording)
         try:
             where = str(inputs.recording)
-            if base_frame is None and tracks is not None:
-                base_frame = tracks.frame
             first_tf = next(iter(recording.transforms()), None)
-            base = resolve_base_frame(base_frame, recording.static_transforms(),
-                                      first_tf.transforms if first_tf else (), where)
+            base = resolve_base_frame(base_frame, recording.static_transforms(), first_tf.transforms if first_tf else (),
+                                      where, (str(tracks.path), tracks.frame) if tracks and tracks.frame else None)
             selected = None
             if dataset is not None:
                 time_range = recording.source.time_range

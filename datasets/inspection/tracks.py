@@ -30,6 +30,16 @@ _GROW, _MARGIN_PX = 0.5, 4.0
 _MISFIT_SHARE = 0.5
 
 
+@dataclass(frozen=True)
+class FrameDetections:
+    """One camera frame's detections, as arrays ready to log."""
+
+    boxes: np.ndarray   # [n, 4] u0, v0, u1, v1
+    labels: tuple[str, ...]
+    names: tuple[str, ...]  # "#<track id> <label>"
+    points: np.ndarray  # [n, 3], NaN where not localised
+
+
 @dataclass
 class Tracks:
     """A checked tracks table; `rows_at(camera, stamp)` gives one frame's detections."""
@@ -38,7 +48,12 @@ class Tracks:
     rows: pd.DataFrame
 
     def __post_init__(self):
-        self._by_frame = {key: group for key, group in self.rows.groupby(["camera", "stamp_ns"], sort=False)}
+        self._by_frame = {}
+        for key, group in self.rows.groupby(["camera", "stamp_ns"], sort=False):
+            labels = tuple(group["label"])
+            self._by_frame[key] = FrameDetections(
+                group[list(_BOX)].to_numpy(), labels, tuple(f"#{t} {label}" for t, label in zip(group["track_id"], labels)),
+                group[["x", "y", "z"]].to_numpy())
 
     @property
     def cameras(self) -> tuple[str, ...]:
@@ -53,7 +68,7 @@ class Tracks:
         frames = self.rows["frame"].unique()
         return str(frames[0]) if len(frames) else None
 
-    def rows_at(self, camera: str, stamp_ns: int) -> pd.DataFrame | None:
+    def rows_at(self, camera: str, stamp_ns: int) -> FrameDetections | None:
         return self._by_frame.get((camera, int(stamp_ns)))
 
     def stamp_range(self) -> tuple[int, int] | None:
@@ -141,22 +156,20 @@ def check_tracks_fit(tracks: Tracks, recording_path: Path, cameras: Mapping[str,
                                 f"that camera; are these tracks of another camera?")
 
 
-def log_tracks_frame(stream: rr.RecordingStream, camera: str, rows: pd.DataFrame | None,
+def log_tracks_frame(stream: rr.RecordingStream, camera: str, detections: FrameDetections | None,
                      classes: layout.ClassTable) -> int:
     """Boxes (on the image) and localised points (base frame) of one camera frame; an
     empty frame logs empty batches, so the last frame's boxes do not linger. Returns
     the boxes logged."""
-    if rows is None or len(rows) == 0:
-        stream.log(layout.CameraPaths.of(camera).boxes, rr.Boxes2D(array=np.empty((0, 4)), array_format=rr.Box2DFormat.XYXY))
-        stream.log(layout.CameraPaths.of(camera).located, rr.Points3D(np.empty((0, 3))))
+    paths = layout.CameraPaths.of(camera)
+    if detections is None:
+        stream.log(paths.boxes, rr.Boxes2D(array=np.empty((0, 4)), array_format=rr.Box2DFormat.XYXY))
+        stream.log(paths.located, rr.Points3D(np.empty((0, 3))))
         return 0
-    class_ids = [classes.id_of(label) for label in rows["label"]]
-    names = [f"#{t} {label}" for t, label in zip(rows["track_id"], rows["label"])]
-    stream.log(layout.CameraPaths.of(camera).boxes, rr.Boxes2D(array=rows[list(_BOX)].to_numpy(), array_format=rr.Box2DFormat.XYXY,
-                                                       class_ids=class_ids, labels=names, show_labels=True))
-    points = rows[["x", "y", "z"]].to_numpy()
-    located = np.isfinite(points).all(axis=1)
-    stream.log(layout.CameraPaths.of(camera).located,
-               rr.Points3D(points[located], radii=0.012, class_ids=np.asarray(class_ids)[located],
-                           labels=np.asarray(names)[located]))
-    return len(rows)
+    class_ids = np.array([classes.id_of(label) for label in detections.labels])
+    stream.log(paths.boxes, rr.Boxes2D(array=detections.boxes, array_format=rr.Box2DFormat.XYXY, class_ids=class_ids,
+                                       labels=detections.names))
+    located = np.isfinite(detections.points).all(axis=1)
+    stream.log(paths.located, rr.Points3D(detections.points[located], radii=0.012, class_ids=class_ids[located],
+                                          labels=[n for n, keep in zip(detections.names, located) if keep]))
+    return len(detections.labels)

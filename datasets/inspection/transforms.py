@@ -13,7 +13,8 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from hrcdata.errors import BadInputError
-from hrcdata.recording.streams import transform_between
+from hrcdata.geometry import invert_transform
+from hrcdata.recording.streams import frames_reached, transform_between
 from hrcdata.types import Transform
 
 
@@ -40,12 +41,16 @@ class TransformTree:
     def frames(self) -> set[str]:
         return {frame_name(n) for t in (*self._static.values(), *self._dynamic.values()) for n in (t.parent, t.child)}
 
+    def _current(self, static_only: bool) -> list[Transform]:
+        return list(self._static.values()) if static_only else list({**self._static, **self._dynamic}.values())
+
     def lookup(self, target: str, source: str, *, static_only: bool = False) -> np.ndarray | None:
         """T_target_source, or None where no chain of (static) transforms joins them."""
-        transforms = dict(self._static)
-        if not static_only:
-            transforms.update(self._dynamic)
-        return transform_between(transforms.values(), target, source)
+        return transform_between(self._current(static_only), target, source)
+
+    def poses_in(self, base: str) -> dict[str, np.ndarray]:
+        """frame -> T_base_frame of every frame joined to `base` now (one walk of the tree)."""
+        return {frame: invert_transform(T) for frame, T in frames_reached(self._current(False), base).items()}
 
 
 def tree_root(transforms: Sequence[Transform]) -> str | None:
@@ -56,14 +61,26 @@ def tree_root(transforms: Sequence[Transform]) -> str | None:
 
 
 def resolve_base_frame(requested: str | None, static: Sequence[Transform], first_tf: Sequence[Transform],
-                       where: str) -> str | None:
-    """The base frame (module docstring); None when the recording has no transforms."""
+                       where: str, tracks_frame: tuple[str, str] | None = None) -> str | None:
+    """The base frame (module docstring); None when the recording has no transforms.
+
+    tracks_frame: (tracks file, the frame its points are in): the base frame, which
+    must then be the one asked for, if any."""
     known = TransformTree(static)
     known.update(first_tf)
+    listed = ", ".join(sorted(known.frames)) or "none"
+    if tracks_frame is not None:
+        path, frame = tracks_frame[0], frame_name(tracks_frame[1])
+        if requested is not None and frame_name(requested) != frame:
+            raise BadInputError(f"--base-frame {requested}: the points of {path} are in {frame!r}; leave --base-frame "
+                                f"out or pass {frame}")
+        if frame not in known.frames:
+            raise BadInputError(f"{path}: its points are in frame {frame!r}, which is not in the /tf_static or /tf of "
+                                f"{where} (frames: {listed}); are these tracks of another rig?")
+        return frame
     if requested is not None:
         name = frame_name(requested)
         if name not in known.frames:
-            listed = ", ".join(sorted(known.frames)) or "none"
             raise BadInputError(f"{where}: frame {name!r} is not in its /tf_static or /tf (frames: {listed}); "
                                 f"pass --base-frame with one of them")
         return name

@@ -105,12 +105,18 @@ def transform_between(transforms: Iterable[Transform], target: str, source: str)
     target, source = _frame(target), _frame(source)
     if target == source:
         return np.eye(4)
+    return frames_reached(transforms, source).get(target)
+
+
+def frames_reached(transforms: Iterable[Transform], source: str) -> dict[str, np.ndarray]:
+    """frame -> T_frame_source for every frame a chain of transforms joins to `source`
+    (itself included), in one breadth-first walk of the tree."""
+    source = _frame(source)
     edges: dict[str, list[tuple[str, np.ndarray]]] = {}
     for tf in transforms:
         parent, child = _frame(tf.parent), _frame(tf.child)
         edges.setdefault(parent, []).append((child, tf.matrix))  # T_parent_child: child -> parent
         edges.setdefault(child, []).append((parent, invert_transform(tf.matrix)))
-    # Breadth-first from the source: T_frame_source for every frame reached.
     reached = {source: np.eye(4)}
     queue = deque([source])
     while queue:
@@ -119,7 +125,5 @@ def transform_between(transforms: Iterable[Transform], target: str, source: str)
             if other not in reached:
                 # T_other_source = T_other_frame · T_frame_source
                 reached[other] = invert_transform(T_frame_other) @ reached[frame]
-                if other == target:
-                    return reached[other]
                 queue.append(other)
-    return None
+    return reached
