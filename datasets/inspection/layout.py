@@ -136,10 +136,18 @@ def groundtruth_label(obj: dict) -> str:
 
 
 # ----------------------------------------------------------------------------- blueprint
+def eye_behind(T_base_camera) -> rrb.EyeControls3D:
+    """The 3D view's eye a little behind a camera, looking where it looks, its up the
+    camera's up (optical frames: x right, y down, z forward)."""
+    R, t = T_base_camera[:3, :3], T_base_camera[:3, 3]
+    return rrb.EyeControls3D(position=t - 0.4 * R[:, 2], look_target=t + 1.0 * R[:, 2], eye_up=-R[:, 1])
+
+
 def blueprint(cameras: Sequence[str], agents: Sequence[str], *, base_frame: str | None, timeline: str,
-              with_boxes: Sequence[str] = ()) -> rrb.Blueprint:
+              with_boxes: Sequence[str] = (), eye: rrb.EyeControls3D | None = None) -> rrb.Blueprint:
     """Colour views (one per camera, with its boxes), depth views in a tab beside them,
-    the 3D view of the base frame, and per agent a text lane and a scalar lane."""
+    the 3D view of the base frame (from `eye`), and per agent a text lane and a scalar
+    lane."""
     parts = []
     if cameras:
         colour = [rrb.Spatial2DView(origin=CameraPaths.of(c).image, contents=["$origin/**", "- $origin/depth"],
@@ -149,7 +157,8 @@ def blueprint(cameras: Sequence[str], agents: Sequence[str], *, base_frame: str 
         # The viewer back-projects a depth image under a pinhole on its own; the logged
         # cloud (coloured, undistorted) already shows it, so the 3D view leaves it out.
         scene = rrb.Spatial3DView(origin=BASE, name=f"base frame{f' ({base_frame})' if base_frame else ''}",
-                                  contents=["$origin/**", *(f"- {CameraPaths.of(c).depth}" for c in cameras)])
+                                  contents=["$origin/**", *(f"- {CameraPaths.of(c).depth}" for c in cameras)],
+                                  eye_controls=eye)
         parts.append(rrb.Horizontal(images, scene, column_shares=[3, 2]))
     lanes = [rrb.Vertical(rrb.TextLogView(origin=AgentPaths.of(a).root, name=f"{a}: steps"),
                           rrb.TimeSeriesView(origin=AgentPaths.of(a).root, name=f"{a}: seen == true, occluded"),

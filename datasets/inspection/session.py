@@ -185,8 +185,10 @@ class Inspection:
         return layout.TIMELINE
 
     def blueprint(self):
+        placed = [T for T in (self.view.static_poses.values() if self.view is not None else ()) if T is not None]
         return layout.blueprint(self.cameras, self.agents, base_frame=self.base_frame, timeline=self.timeline,
-                                with_boxes=self.tracks.cameras if self.tracks is not None else ())
+                                with_boxes=self.tracks.cameras if self.tracks is not None else (),
+                                eye=layout.eye_behind(placed[0]) if placed else None)
 
     def expected_frames(self) -> int | None:
         """Frames `log` will log (for a progress bar), where the container says."""
