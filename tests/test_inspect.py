@@ -311,3 +311,19 @@ def test_spawn_without_a_display_says_so(episode, monkeypatch, capsys):
     monkeypatch.setattr("sys.platform", "linux")
     assert _inspect(episode, "--spawn") == 2
     assert "needs a display" in _one_error(capsys)
+
+
+def test_cameras_the_tf_tree_does_not_reach_are_shown_without_a_pose(tmp_path, capsys):
+    from hrcdata.recording import write_episode
+    from test_recording_support import CAMERAS, synthetic_ticks
+
+    write_episode(tmp_path / "loose.mcap", synthetic_ticks(3))  # /tf base_link -> tool0, no /tf_static
+    out = tmp_path / "loose.rrd"
+    assert main(["inspect", str(tmp_path / "loose.mcap"), "--save", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert err.count("is not joined to the base frame 'base_link'") == len(CAMERAS), err
+    rrd = Rrd(out)
+    for camera in CAMERAS:
+        assert len(rrd.rows[f"/base/cameras/{camera}/image"]["EncodedImage:blob"]) == 3
+        assert not rrd.rows[f"/base/cameras/{camera}"] and not rrd.rows[f"/base/clouds/{camera}"]
+    assert len(rrd.rows["/base/robot/links"]["Points3D:positions"]) == 3

@@ -261,11 +261,13 @@ class RecordingView:
             T = self._pose(name)
             if T is not None:
                 stream.log(layout.CameraPaths.of(name).root, _transform3d(T))
-            elif name not in self._unplaced:
-                self._unplaced.add(name)
-                self.notes.append(f"camera {name!r}: its frame {self.frame_ids.get(name) or '(unnamed)'!r} is not joined "
-                                  f"to the base frame {self.base_frame!r} by /tf_static or /tf; its images are logged "
-                                  f"without a 3D pose or point cloud")
+            elif (name if self.base_frame else "") not in self._unplaced:
+                self._unplaced.add(name if self.base_frame else "")
+                self.notes.append(
+                    f"{self._where()} has no /tf_static or /tf: images are logged without 3D poses or point clouds"
+                    if self.base_frame is None else
+                    f"camera {name!r}: its frame {self.frame_ids.get(name) or '(unnamed)'!r} is not joined to the base "
+                    f"frame {self.base_frame!r} by /tf_static or /tf; its images are logged without a 3D pose or point cloud")
         if T is not None and self.options.cloud_points:
             counts.cloud_points += self._log_cloud(stream, name, frame, T)
         if self.tracks is not None and name in self.tracks.cameras:
