@@ -184,8 +184,8 @@ def test_every_and_max_frames_thin_the_frames_and_the_steps(episode, frames, tmp
     tracks_from_truth(episode, CAMERA, tmp_path / "tracks.parquet")
     dataset = dataset_from_truth(episode, tmp_path / "ds")
     out = tmp_path / "thin.rrd"
-    assert _inspect(episode, tmp_path / "tracks.parquet", tmp_path / "ds", "--every", "2", "--max-frames", "2",
-                    "--save", out) == 0
+    assert _inspect(episode, "--tracks", tmp_path, tmp_path / "ds", "--every", "2", "--max-frames", "2",
+                    "--save", out) == 0  # a folder holding tracks.parquet stands for it
     rrd = Rrd(out)
     want = [frames[0].stamp_ns, frames[2].stamp_ns]
     assert rrd.stamps(f"/base/cameras/{CAMERA}/image", "EncodedImage:blob") == want
@@ -266,6 +266,9 @@ def test_input_that_is_neither_and_missing_destination_are_one_line(episode, tmp
     assert "no such file" in _one_error(capsys)
     assert _inspect(episode, "--save", tmp_path / "v.png") == 2
     assert "end in .rrd" in _one_error(capsys)
+    assert _inspect(episode, "--episode", "0", "--save", tmp_path / "v.rrd") == 2
+    assert "pass the dataset too" in _one_error(capsys)
+    assert not (tmp_path / "v.rrd").exists()
 
 
 def test_save_follows_the_out_rule(episode, tmp_path, capsys):

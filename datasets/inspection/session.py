@@ -49,7 +49,9 @@ class InspectInputs:
 def classify_inputs(paths: Iterable[Path], tracks: Iterable[Path] = (), dataset: Path | None = None) -> InspectInputs:
     """Sort the given paths: a folder with dataset.json is a dataset, a .parquet file (or
     a folder holding tracks.parquet) is a tracks file, anything else a recording."""
-    recordings, datasets, track_files = [], [dataset] if dataset is not None else [], [Path(t) for t in tracks]
+    recordings, datasets, track_files = [], [dataset] if dataset is not None else [], []
+    for path in map(Path, tracks):
+        track_files.append(path / TRACKS_FILE if path.is_dir() else path)
     for path in map(Path, paths):
         if not path.exists():
             raise BadInputError(f"{path}: no such file or folder")

@@ -79,6 +79,8 @@ class Tracks:
 def read_tracks(path: str | Path) -> Tracks:
     """Read and check a tracks.parquet file; bad input raises BadInputError (one line)."""
     path = Path(path)
+    if not path.is_file():
+        raise BadInputError(f"{path}: no such tracks file")
     try:
         rows = pd.read_parquet(path)
     except Exception as err:  # pyarrow raises several types for corrupt files

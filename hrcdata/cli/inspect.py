@@ -20,15 +20,15 @@ from hrcdata.errors import BadInputError
 @click.option("--save", type=click.Path(path_type=Path), metavar="FILE.rrd", help="Write an .rrd file.")
 @click.option("--spawn", is_flag=True, help="Stream to a new rerun viewer (needs a display).")
 @overwrite_option("an existing --save file")
-@click.option("--every", type=int, default=1, show_default=True, help="Log every K-th synchronised frame.")
-@click.option("--max-frames", type=int, default=None, help="Stop after N logged frames [default: all].")
-@click.option("--cloud-points", type=int, default=5000, show_default=True,
+@click.option("--every", type=int, default=1, show_default=True, metavar="K", help="Log every K-th synchronised frame.")
+@click.option("--max-frames", type=int, default=None, metavar="N", help="Stop after N logged frames [default: all].")
+@click.option("--cloud-points", type=int, default=5000, show_default=True, metavar="N",
               help="Most points of each camera frame's point cloud (0: no clouds).")
-@click.option("--jpeg-quality", type=int, default=95, show_default=True,
+@click.option("--jpeg-quality", type=int, default=95, show_default=True, metavar="Q",
               help="Colour images as JPEG of this quality (0: the raw pixels, lossless and larger).")
 @click.option("--base-frame", default=None, metavar="FRAME",
               help="The frame of the 3D view [default: the tracks' frame, else the root of /tf, else of /tf_static].")
-@click.option("--episode", type=int, default=None,
+@click.option("--episode", type=int, default=None, metavar="E",
               help="The dataset episode to show [default: the one recorded in RECORDING; without a recording, all].")
 @quiet_option
 def inspect(inputs, tracks, dataset, save, spawn, overwrite, every, max_frames, cloud_points, jpeg_quality,
@@ -55,7 +55,7 @@ def inspect(inputs, tracks, dataset, save, spawn, overwrite, every, max_frames, 
     """
     from hrcdata.datasets.inspection import FrameOptions, Inspection, classify_inputs
     from hrcdata.datasets.inspection.rrd import RRD_VIEWERS, check_display
-    from hrcdata.outputs import claim_output
+    from hrcdata.outputs import check_output, claim_output
 
     if save is None and not spawn:
         raise BadInputError("say where to show it: --save FILE.rrd writes a file, --spawn opens a viewer")
@@ -65,11 +65,18 @@ def inspect(inputs, tracks, dataset, save, spawn, overwrite, every, max_frames, 
         check_display()
     options = FrameOptions(every=every, max_frames=max_frames, cloud_points=cloud_points, jpeg_quality=jpeg_quality)
     picked = classify_inputs(inputs, tracks=tracks, dataset=dataset)
+    if episode is not None and picked.dataset is None:
+        raise BadInputError("--episode picks an episode of a dataset: pass the dataset too")
+    if base_frame is not None and picked.recording is None:
+        raise BadInputError("--base-frame names a frame of the recording's /tf: pass the recording too")
+    rule = dict(kind="file", inputs=picked.paths, overwrite=overwrite, flag="--save")
+    if save is not None:
+        check_output(save, **rule)  # before any reading; checked again under the lock
     with Inspection.open(picked, options, base_frame=base_frame, episode=episode) as inspection:
         if save is None:
             summary = _log(inspection, None, spawn, quiet)
         else:
-            with claim_output(save, kind="file", inputs=picked.paths, overwrite=overwrite, flag="--save") as out:
+            with claim_output(save, **rule) as out:
                 summary = _log(inspection, out, spawn, quiet)
     for note in summary.notes:
         click.echo(f"hrcdata: note: {note}", err=True)
