@@ -162,9 +162,10 @@ def test_ground_truth_onions_and_robot_links_are_in_the_base_frame(full, episode
     assert len(rrd.rows["/base/robot/links"]["Points3D:positions"]) == len(frames)
 
 
-def test_each_labelled_step_is_one_text_line_with_its_verdict(full):
+def test_each_labelled_step_is_one_text_line_with_its_verdict(full, episode):
     rrd, _, dataset = full
     steps = dataset.steps
+    truth_agents = {stamp: gt["agents"] for stamp, gt in truth_by_stamp(episode).items()}
     for agent in ("robot", "human"):
         mine = steps[steps["agent"] == agent]
         levels = [lv[0] for lv in rrd.values(f"/agents/{agent}/labels", "TextLog:level")]
@@ -176,8 +177,9 @@ def test_each_labelled_step_is_one_text_line_with_its_verdict(full):
         assert len(agree) == int((~mine["occluded"]).sum())
         assert sum(v[0] == 0.0 for _, v in agree) == int(wrong.sum())
         assert rrd.stamps(f"/agents/{agent}/labels", "TextLog:text") == sorted(mine["stamp_ns"])
+        decisions = {entry[agent]["decision_id"] for entry in truth_agents.values()}
         texts = rrd.values(f"/agents/{agent}/truth", "TextLog:text")
-        assert texts and texts[0][0].startswith("true (")
+        assert len(texts) == len(decisions) and texts[0][0].startswith("true (")
 
 
 def test_every_and_max_frames_thin_the_frames_and_the_steps(episode, frames, tmp_path):

@@ -8,7 +8,7 @@ base frame (static where /tf_static gives it, per frame where the chain runs thr
 /tf), the point cloud of its depth in the base frame (a pixel grid thinned to at most
 `cloud_points`, undistorted, coloured), the robot's /tf frames as they stand at the
 frame, the ground-truth onions, and the tracks' boxes and localised points. Each
-agent's true state and action (/groundtruth/agents) is logged as text when it changes.
+agent's true state and action (/groundtruth/agents) is logged as text at each decision.
 
 /tf and /groundtruth messages are read in the same pass as the images and applied as
 the frames reach their stamps, so memory stays flat whatever the recording's length.
@@ -218,19 +218,22 @@ class RecordingView:
         pending.extend(keep)
 
     def _log_truth(self, stream, stamp: int, agents: dict, counts: RecordingCounts) -> None:
-        """One text line per agent each time its true state or action changes."""
+        """One text line per agent and true MDP step: each time a decision starts (its
+        `decision_id` changes) or, without ids, the true state or action changes."""
         for agent in self.agents:
             entry = agents.get(agent)
             if not isinstance(entry, dict):
                 continue
-            key = (entry.get("state_index"), entry.get("action"))
+            key = (entry.get("decision_id"), entry.get("state_index"), entry.get("action"))
             if self._truth.get(agent) == key:
                 continue
             self._truth[agent] = key
             state = entry.get("state")
             names = ", ".join(f"{k}={v}" for k, v in state.items()) if isinstance(state, dict) else str(state)
+            decision = f" (decision {key[0]})" if key[0] is not None else ""
             _timestamp(stream, stamp)
-            stream.log(layout.AgentPaths.of(agent).truth, rr.TextLog(f"true ({names}) {entry.get('action')}", level="INFO"))
+            stream.log(layout.AgentPaths.of(agent).truth,
+                       rr.TextLog(f"true ({names}) {entry.get('action')}{decision}", level="INFO"))
             counts.truth_entries[agent] += 1
 
     # -- one frame
@@ -304,8 +307,8 @@ class RecordingView:
         if not names:
             return
         origins = np.array([poses[n][:3, 3] for n in names])
-        stream.log(layout.ROBOT_LINKS, rr.Points3D(origins, radii=0.012, labels=names, show_labels=False,
-                                                           colors=(255, 200, 0)))
+        stream.log(layout.ROBOT_LINKS,
+                   rr.Points3D(origins, radii=0.012, labels=names, show_labels=False, colors=(255, 200, 0)))
         chain = [[poses[a][:3, 3], poses[b][:3, 3]] for a, b in chain_segments(links) if a in poses and b in poses]
         stream.log(layout.ROBOT_CHAIN, rr.LineStrips3D(chain, radii=0.006, colors=(255, 170, 0)))
         vectors = np.concatenate([poses[n][:3, :3].T * _AXIS_LENGTH_M for n in names])
