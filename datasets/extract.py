@@ -35,6 +35,9 @@ from hrcdata.labelers.steps import UNKNOWN, FrameLabel, collapse
 from hrcdata.tasks.sorting.mdp import AGENTS
 
 LABELERS = ("rules", "sanet")
+# How the agents' rows line up: each agent's t counts its own decisions (the cell's
+# agents decide asynchronously); learners that need joint pairs join them by stamp_ns.
+STEP_ALIGNMENT = "per-agent"
 
 
 @dataclass(frozen=True)
@@ -211,7 +214,7 @@ def to_dataset(episodes: list[EpisodeSteps], provenance: dict):
         raise BadInputError("no step was extracted from any recording: nothing to write")
     meta = DatasetMeta(domain="sorting-team", agents=AGENTS,
                        state_factors=tuple(StateFactor(n, v) for n, v in STATE_FACTORS), action_names=ACTIONS,
-                       provenance={**provenance, "recordings": [{"path": ep.path, "sha256": ep.sha256,
+                       provenance={**provenance, "step_alignment": STEP_ALIGNMENT, "recordings": [{"path": ep.path, "sha256": ep.sha256,
                                                                   "frames": ep.frames} for ep in episodes]})
     return TrajectoryDataset(meta, pd.concat(frames, ignore_index=True))
 
