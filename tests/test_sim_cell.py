@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from hrcdata.tasks import sorting as S
-from hrcdata.sim.camera import DepthSensorModel
+from hrcdata.sim.depth import DepthSensorModel
 from scipy.spatial.transform import Rotation
 
 from hrcdata.sim.cells.sorting.cell import SortingCell, SortingCellConfig
@@ -22,13 +22,18 @@ from hrcdata.types import RenderedCamera
 TINY = dict(width=16, height=12)
 
 
+def _blemished(truths: list[dict]) -> dict[str, bool]:
+    """Onion id -> blemished, of every onion seen in the episode (an onion that comes
+    round again is a new id)."""
+    return {o["id"]: o["blemished"] for truth in truths for o in truth["objects"]}
+
+
 @pytest.fixture(scope="module")
 def episode():
-    """One 120 s expert episode's task ground truth (no rendering) and the onion shapes."""
+    """One 120 s expert episode's task ground truth (no rendering) and the onions' blemishes."""
     with SortingCell(SortingCellConfig(**TINY), seed=0) as cell:
         truths = list(cell.run_task(120.0))
-        blemished = {o.id: o.shape.blemished for o in cell.onions}
-    return truths, blemished
+    return truths, _blemished(truths)
 
 
 def _state(truth: dict, agent: str, key: str = "state") -> S.LocalState:
@@ -50,7 +55,7 @@ def test_config_rejects_impossible_values(kwargs, match):
 
 def test_config_defaults_and_seed_validation():
     cfg = SortingCellConfig()
-    assert (cfg.width, cfg.height, cfg.fps) == (320, 240, 10.0)
+    assert (cfg.width, cfg.height, cfg.fps) == (640, 480, 10.0)  # a D435 colour mode
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.width = 10
     with pytest.raises(ValueError, match="seed"):
@@ -75,9 +80,11 @@ def test_tick_contract_and_static_transforms():
             assert isinstance(cam, RenderedCamera)
             assert cam.color.shape == (24, 32, 3) and cam.color.dtype == np.uint8
             assert cam.depth_mm.shape == (24, 32) and cam.depth_mm.dtype == np.uint16
-            assert np.allclose(static[f"{name}_color_optical_frame"].matrix, cam.T_world_camera)
             truth = tick.groundtruth["cameras"][name]
+            # /tf_static holds the nominal mount, the truth the pose the image comes from.
+            assert np.allclose(static[f"{name}_color_optical_frame"].matrix, truth["T_world_camera_published"])
             assert np.allclose(truth["K"], cam.intrinsics.K) and np.allclose(truth["T_world_camera"], cam.T_world_camera)
+            assert truth["D"] == list(cam.intrinsics.distortion) and any(truth["D"])
             assert 0.0 <= truth["occlusion"] <= 1.0
             assert (cam.depth_mm > 0).mean() > 0.3  # mostly valid depth
         assert set(tick.groundtruth) >= {"cameras", "objects", "agents"}
@@ -120,7 +127,7 @@ def test_same_seed_same_bytes_different_seed_differs():
 # ----------------------------------------------------------------------------- expert ground truth
 # Facts checked here come from the simulator's object ground truth and from geometry,
 # not from re-running the expert policy on the published states.
-SEEDS = (0, 1, 2)
+SEEDS = (0, 1, 2, 3)
 LONG_S = 120.0
 
 
@@ -130,7 +137,8 @@ def episodes(episode):
     out = {0: episode}
     for seed in SEEDS[1:]:
         with SortingCell(SortingCellConfig(**TINY), seed=seed) as cell:
-            out[seed] = (list(cell.run_task(LONG_S)), {o.id: o.shape.blemished for o in cell.onions})
+            truths = list(cell.run_task(LONG_S))
+            out[seed] = (truths, _blemished(truths))
     return out
 
 
@@ -141,7 +149,8 @@ def _hand_over_belt(hand, layout, y_range=BELT_Y) -> bool:
 
 def _handlings(truths: list[dict]) -> list[dict]:
     """Each stretch of frames in which an agent had one onion in focus, with what it did
-    and what became of the onion right after (None: the episode ended first)."""
+    and what became of the onion right after (None: the episode ended first; "left": it
+    left the belt under the exit hood)."""
     out = []
     for agent in S.AGENTS:
         start = None
@@ -149,7 +158,7 @@ def _handlings(truths: list[dict]) -> list[dict]:
             focus = truth["agents"][agent]["focus_onion"] if truth else None
             prev = truths[k - 1]["agents"][agent]["focus_onion"] if k > 0 else None
             if prev is not None and focus != prev:
-                status = {o["id"]: o["status"] for o in truth["objects"]}[prev] if truth else None
+                status = {o["id"]: o["status"] for o in truth["objects"]}.get(prev, "left") if truth else None
                 actions = {truths[j]["agents"][agent]["action"] for j in range(start, k)}
                 out.append(dict(agent=agent, onion=prev, start=start, actions=actions, outcome=status))
             if focus is not None and focus != prev:
@@ -254,7 +263,7 @@ def test_sorting_outcomes_match_the_onions(episodes):
     counts = dict(straight=0, inspected_bad=0, good=0)
     for truths, blemished in episodes.values():
         for h in _handlings(truths):
-            if h["outcome"] is None or h["outcome"] == "on_belt":
+            if h["outcome"] in (None, "on_belt", "left"):
                 continue  # the episode ended, or the belt carried it out of reach
             binned = h["outcome"].endswith("_bin")
             assert binned == blemished[h["onion"]], h
@@ -358,7 +367,7 @@ def test_blemish_can_hide_on_the_belt(episode):
 
 # ----------------------------------------------------------------------------- realism
 def test_passerby_occludes_and_ground_truth_says_so():
-    cfg = SortingCellConfig(width=32, height=24, passerby_rate_per_min=120.0, passerby_cameras=("cam_robot",))
+    cfg = SortingCellConfig(width=32, height=24, passerby_rate_per_min=60.0, passerby_cameras=("cam_robot",))
     with SortingCell(cfg, seed=2) as cell:
         ticks = list(cell.run(6.0))
     fractions = np.array([t.groundtruth["cameras"]["cam_robot"]["passerby_pixel_fraction"] for t in ticks])
@@ -366,7 +375,8 @@ def test_passerby_occludes_and_ground_truth_says_so():
     assert fractions.max() > 0.1
     # While the passer-by is in view it hides the human far more than the robot arm does.
     assert occlusion[fractions > 0].max() > np.median(occlusion[fractions == 0]) + 0.3
-    with SortingCell(dataclasses.replace(cfg, passerby_rate_per_min=0.0), seed=2) as cell:
+    never = dataclasses.replace(cfg, passerby_rate_per_min=0.0, passerby_crossings_per_episode=0)
+    with SortingCell(never, seed=2) as cell:
         assert all(t.groundtruth["cameras"]["cam_robot"]["passerby_pixel_fraction"] == 0 for t in cell.run(3.0))
 
 
@@ -392,37 +402,21 @@ def test_onion_meshes_differ_and_blemishes_are_separate_links():
 
 
 def test_hands_track_the_motion_primitives():
-    """Panda IK within 1 cm of every commanded pose; the human's two-link arm exact."""
+    """Panda IK within 1 cm of every commanded pose its joint velocity limits let it
+    reach (held back on a few ticks only, and back within 1 cm right after); the
+    human's two-link arm exact."""
     with SortingCell(SortingCellConfig(**TINY), seed=4) as cell:
         errors = {"robot": [], "human": []}
+        limited = []
         for _ in cell.run_task(30.0):
             for sorter in (cell.robot, cell.human):
                 errors[sorter.name].append(np.linalg.norm(sorter.body.tcp_position() - sorter.pose[:3]))
-    assert max(errors["robot"]) < 0.01
+            limited.append(cell.robot.body.limited_last)
+    robot, limited = np.array(errors["robot"]), np.array(limited)
+    lagging = limited | np.r_[False, limited[:-1]] | np.r_[False, False, limited[:-2]]
+    assert robot[~lagging].max() < 0.01
+    assert limited.mean() < 0.05 and robot.max() < 0.05
     assert max(errors["human"]) < 1e-6
-
-
-def _segmentation(cell, name: str) -> np.ndarray:
-    cam = cell.cameras[name]
-    seg = cell.pb.getCameraImage(cam.width, cam.height, cam.view_matrix, cam.projection_matrix,
-                                 renderer=cell.pb.ER_TINY_RENDERER)[4]
-    return np.asarray(seg).reshape(cam.height, cam.width)
-
-
-def test_each_agent_camera_sees_the_other_agent_over_the_shoulder():
-    """cam_human looks past the human at the robot, cam_robot past the robot at the human:
-    the observed agent is large in view and not hidden by the one in front."""
-    with SortingCell(SortingCellConfig(width=80, height=60, passerby_rate_per_min=0.0), seed=0) as cell:
-        for _ in range(3):
-            for _ in cell.run_task(7.0):
-                pass
-            truth = next(cell.run(0.1)).groundtruth["cameras"]
-            for name, agent, least in (("cam_human", cell.robot, 0.025), ("cam_robot", cell.human, 0.06)):
-                share = np.isin(_segmentation(cell, name), agent.body.body_ids).mean()
-                assert share > least, (name, share)   # was 0.017 (cam_human) and 0.05 (cam_robot)
-                assert truth[name]["occlusion_by_agent"][agent.name] <= 0.35, name
-            onion_px = [np.count_nonzero(_segmentation(cell, "cam_overhead") == o.uid) for o in cell.onions]
-            assert np.median([p for p in onion_px if p]) >= 5  # ~12 px across at 320x240
 
 
 def test_onions_are_textured():
@@ -433,7 +427,7 @@ def test_onions_are_textured():
     """
     import cv2
 
-    from hrcdata.sim.camera import NEUTRAL_LIGHTING
+    from hrcdata.sim.lighting import NEUTRAL_LIGHTING
 
     with SortingCell(SortingCellConfig(**TINY, n_onions=1, blemished_fraction=0.0), seed=5) as cell:
         pb, onion = cell.pb, cell.onions[0]

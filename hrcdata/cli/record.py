@@ -18,8 +18,9 @@ from hrcdata.cli.options import (build_config, jobs_option, knob_option, knob_op
                                  resolve_jobs_for_cli)
 from hrcdata.cli.record_info import info
 from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
-from hrcdata.sim.camera import DepthSensorModel
 from hrcdata.sim.cells.sorting.config import SortingCellConfig
+from hrcdata.sim.color import ColorSensorModel
+from hrcdata.sim.depth import DepthSensorModel
 
 
 @click.group()
@@ -28,9 +29,37 @@ def record():
 
 
 # The sorting cell's knobs, in the order --help lists them; defaults, ranges and help
-# come from SortingCellConfig (and DepthSensorModel for --depth-noise).
-SORTING_KNOBS = ("width", "height", "fps", "n_onions", "blemished_fraction", "lighting_variation", "belt_speed_m_s",
-                 "passerby_rate_per_min", "shadows")
+# come from SortingCellConfig, and for the sensor models from its `depth` and `color`
+# configs (options named by their knob's `cli`, e.g. --depth-noise, --color-blur).
+SORTING_KNOBS = ("width", "height", "fps", "n_onions", "blemished_fraction", "lighting_variation",
+                 "lighting_switches_per_episode", "belt_speed_m_s", "passerby_rate_per_min",
+                 "passerby_crossings_per_episode", "shadows", "rig_seed", "mount_error_m", "mount_error_deg",
+                 "lens_distortion")
+SENSOR_KNOBS = {
+    "depth": (DepthSensorModel, ("noise_at_1m_m", "occlusion_shadows", "flying_pixel_probability",
+                                 "range_falloff_start_m", "surface_dropout")),
+    "color": (ColorSensorModel, ("read_noise_dn", "shot_noise_dn", "blur_sigma_px", "exposure_time_s",
+                                 "exposure_response_s")),
+}
+
+
+def sensor_options(command):
+    """The sensor models' options, each passed on as `<model>__<field>`."""
+    for model, (config_cls, names) in reversed(SENSOR_KNOBS.items()):
+        for name in reversed(names):
+            command = knob_option(config_cls, name, dest=f"{model}__{name}")(command)
+    return command
+
+
+def sorting_config(knobs: dict) -> SortingCellConfig:
+    """SortingCellConfig of the CLI's values (None = the default), the sensor models'
+    among them under `<model>__<field>`."""
+    nested = {}
+    for model, (config_cls, names) in SENSOR_KNOBS.items():
+        values = {name: knobs.pop(f"{model}__{name}", None) for name in names}
+        if any(v is not None for v in values.values()):
+            nested[model] = build_config(config_cls, values)
+    return build_config(SortingCellConfig, knobs, **nested)
 
 
 @record.command("sorting")
@@ -42,19 +71,22 @@ SORTING_KNOBS = ("width", "height", "fps", "n_onions", "blemished_fraction", "li
 @overwrite_option("an existing OUT folder, all of it")
 @click.option("--append", is_flag=True, help="Add this run's episodes to an existing OUT (use another --seed).")
 @knob_options(SortingCellConfig, SORTING_KNOBS)
-@knob_option(DepthSensorModel, "noise_at_1m_m", dest="depth_noise")
+@sensor_options
 @click.option("--start-time", default=None, metavar="ISO|now",
               help="Wall-clock time of each episode's first frame, ISO 8601 (UTC unless it says) or 'now' "
                    "[default: 2026-01-01T00:00:00Z: fixed, so that a seed gives the same bytes].")
 @jobs_option
 @click.option("--compression", type=click.Choice(["lz4", "zstd", "none"]), default="lz4", show_default=True, help="MCAP chunk compression.")
 @quiet_option
-def sorting(episodes, seconds, seed, out_dir, overwrite, append, depth_noise, start_time, jobs, compression, quiet,
-            **knobs):
+def sorting(episodes, seconds, seed, out_dir, overwrite, append, start_time, jobs, compression, quiet, **knobs):
     """Record onion-sorting episodes (three RGB-D cameras).
 
     Writes OUT/sorting_<seed>_<k>.mcap for k = 0..episodes-1; episode k is simulated
     with the seed SeedSequence(seed).spawn(episodes)[k] (see hrcdata.recording.batch).
+    The cameras are D435-like (640x480 colour with noise, exposure, blur and lens
+    distortion; depth with disparity noise, occlusion shadows, flying pixels and a
+    range fall-off); --rig-seed fixes the rig's mount errors and lenses, the same in
+    every episode recorded with it.
     An existing OUT is refused unless --overwrite or --append. SIGTERM or Ctrl-C stops
     every worker and leaves no partial file (exit 143 / 130).
     """
@@ -66,8 +98,7 @@ def sorting(episodes, seconds, seed, out_dir, overwrite, append, depth_noise, st
 
     if overwrite and append:
         raise BadInputError("--overwrite replaces OUT and --append adds to it: pass one of them")
-    fixed = {} if depth_noise is None else {"depth": build_config(DepthSensorModel, {"noise_at_1m_m": depth_noise})}
-    config = build_config(SortingCellConfig, knobs, **fixed)
+    config = sorting_config(knobs)
     jobs = resolve_jobs_for_cli(jobs, episodes)
     check_batch_arguments(episodes, seconds, seed, jobs, compression, fps=config.fps)
     start_ns = parse_start_time(start_time)

@@ -2,12 +2,20 @@
 
 Shared by every cell:
 - `scene`: a PyBullet DIRECT client with a scratch folder, simple bodies;
-- `camera`: camera models (TinyRenderer intrinsics, OpenCV poses), the depth-sensor
-  degradation and the lighting schedule;
-- `rig`: cameras placed in a scene, rendered with degraded depth and occlusion truth;
+- `camera`: camera models (TinyRenderer intrinsics, OpenCV poses, a wider pinhole
+  render for a camera with lens distortion);
+- `lens`: plumb-bob lens distortion applied to the pinhole render (camera_info's D);
+- `color`, `depth`: the colour sensor (noise, exposure, blur, motion blur, vignetting)
+  and the D435-like depth sensor (disparity noise, occlusion shadows, flying pixels,
+  range fall-off, surface dropouts);
+- `lighting`: TinyRenderer's light and its schedule (drift, a lamp switched);
+- `rig`: cameras placed in a scene with their sensors and mount errors, rendered,
+  with per-camera truth of what each sees (`visibility`: segmentation labels, boxes);
 - `occluders`: a person walking across camera views;
+- `placement`: collision-free placement of kinematic objects;
 - `primitives`: abstract actions as timed hand segments;
-- `agents`: the Franka Panda (IK) and the kinematic human proxy;
+- `agents`: the Franka Panda (IK within its joint velocity limits, fingers closing on
+  an object) and the kinematic human proxy with a gloved hand (`hand`);
 - `onions`: irregular, textured onion meshes with one-sided blemishes.
 
 Cells (`cells`, a registry): `cells.sorting` (`SortingCell`, `SortingCellConfig`).

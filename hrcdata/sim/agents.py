@@ -3,7 +3,11 @@
 Both expose the same small interface the cell drives:
 - `set_pose(pose)` with a pose vector [x, y, z, twist, tilt, lean] (hand position in
   the world, a turn about the hand axis, a tilt of the hand, and, for the human, the
-  forward lean of the torso); the robot solves IK, the human a two-link arm.
+  forward lean of the torso); the robot solves IK and moves its joints towards the
+  solution within the Panda's joint velocity limits, the human a two-link arm.
+- grasping: `preshape_grasp(...)` opens the fingers for an object, `close_on(uid)`
+  closes them until they touch it, `release()` opens them; fingers move at their own
+  speed every `step_fingers()`.
 - `hand_transform()` (4x4, world) for carrying an onion, `tcp_position()`,
   `body_ids` (for segmentation masks) and `keypoints()` (world points on the body, for
   occlusion ground truth).
@@ -19,6 +23,7 @@ import numpy as np
 import pybullet_data
 
 from hrcdata.geometry import quat_to_matrix, transform_from_pose
+from hrcdata.sim.hand import Hand
 
 
 POSE_SIZE = 6  # x, y, z, twist, tilt, lean
@@ -42,10 +47,18 @@ def quat_about(axis: int, angle: float) -> np.ndarray:
 
 
 class PandaArm:
-    """Franka Panda from pybullet_data on a pedestal; TCP = panda_grasptarget."""
+    """Franka Panda from pybullet_data on a pedestal; TCP = panda_grasptarget.
+
+    dt: the control period (the cell's tick); every joint moves at most
+    VELOCITY_LIMITS (panda.urdf, Franka's datasheet) times dt per tick, so the
+    published joint velocities stay within them; the hand lags the commanded pose when
+    the IK asks for more.
+    """
 
     ARM_JOINTS = (0, 1, 2, 3, 4, 5, 6)
     FINGER_JOINTS = (9, 10)
+    FINGER_LINKS = (9, 10)
+    HAND_LINK = 8
     TCP_LINK = 11
     JOINT_NAMES = ("panda_joint1", "panda_joint2", "panda_joint3", "panda_joint4", "panda_joint5",
                    "panda_joint6", "panda_joint7", "panda_finger_joint1", "panda_finger_joint2")
@@ -55,10 +68,14 @@ class PandaArm:
     REST = (0.0, -0.5, 0.0, -2.2, 0.0, 1.8, 0.785)
     LOWER = (-2.9, -1.76, -2.9, -3.07, -2.9, -0.0175, -2.9)
     UPPER = (2.9, 1.76, 2.9, -0.07, 2.9, 3.75, 2.9)
-    FINGER_OPEN, FINGER_CLOSED = 0.04, 0.03
+    # rad/s for the seven arm joints, m/s for each finger (panda.urdf <limit velocity>).
+    VELOCITY_LIMITS = (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61, 0.2, 0.2)
+    FINGER_SPEED = 0.05   # m/s per finger while grasping (the Franka Hand's speed)
+    FINGER_OPEN = 0.04    # each finger's travel; the gap is twice this
+    PAD_CLEARANCE = 0.012  # pre-grasp: each pad this far outside the object
 
-    def __init__(self, pb, client: int, base_position, base_yaw: float, workdir: str):
-        self.pb, self.client = pb, client
+    def __init__(self, pb, client: int, base_position, base_yaw: float, workdir: str, dt: float = 0.1):
+        self.pb, self.client, self.dt = pb, client, float(dt)
         self.base_position = np.asarray(base_position, float)
         self.base_orientation = tuple(pb.getQuaternionFromEuler([0, 0, base_yaw]))
         self.uid = pb.loadURDF(low_poly_panda_urdf(workdir), self.base_position.tolist(), self.base_orientation,
@@ -66,6 +83,11 @@ class PandaArm:
         self.base_yaw = base_yaw
         self.body_ids = (self.uid,)
         self.q = np.array(list(self.REST) + [self.FINGER_OPEN] * 2)
+        self.finger_target = self.FINGER_OPEN
+        self._max_step = np.array(self.VELOCITY_LIMITS[:7]) * self.dt * 0.995
+        self.limited_ticks = 0  # ticks on which a joint was held back by its velocity limit
+        self.limited_last = False
+        self.grasp_offset = np.zeros(3)  # see close_on
         self._apply_joints()
         self.T_world_base = transform_from_pose(self.base_position, self.base_orientation)
 
@@ -78,6 +100,10 @@ class PandaArm:
         down = self.pb.getQuaternionFromEuler([np.pi, 0.0, self.base_yaw + np.pi / 4])
         return tuple(quat_multiply(quat_about(0, tilt), quat_multiply(down, quat_about(2, twist))))
 
+    def closing_axis(self, twist: float) -> np.ndarray:
+        """World direction the fingers close along (the hand's y axis) at this twist, untilted."""
+        return quat_to_matrix(self.orientation(twist, 0.0))[:, 1]
+
     def set_pose(self, pose: np.ndarray):
         pb = self.pb
         q = pb.calculateInverseKinematics(
@@ -85,12 +111,71 @@ class PandaArm:
             lowerLimits=list(self.LOWER) + [0, 0], upperLimits=list(self.UPPER) + [0.04, 0.04],
             jointRanges=[5.8, 3.5, 5.8, 3.0, 5.8, 3.8, 5.8, 0.04, 0.04], restPoses=list(self.REST) + [0.04, 0.04],
             maxNumIterations=40, residualThreshold=1e-4, physicsClientId=self.client)
-        self.q[:7] = q[:7]
+        step = np.asarray(q[:7]) - self.q[:7]
+        limited = np.clip(step, -self._max_step, self._max_step)
+        self.limited_last = bool(np.any(limited != step))
+        self.limited_ticks += int(self.limited_last)
+        self.q[:7] += limited
         self._apply_joints()
 
-    def set_gripper(self, closed: bool):
-        self.q[7:] = self.FINGER_CLOSED if closed else self.FINGER_OPEN
-        self._apply_joints()
+    # -- fingers
+    def step_fingers(self):
+        """Move the fingers one tick towards their target (at FINGER_SPEED)."""
+        if np.allclose(self.q[7:], self.finger_target):
+            return
+        limit = self.FINGER_SPEED * self.dt
+        self.q[7:] += np.clip(self.finger_target - self.q[7:], -limit, limit)
+        for j, q in zip(self.FINGER_JOINTS, self.q[7:]):
+            self.pb.resetJointState(self.uid, j, float(q), physicsClientId=self.client)
+
+    def preshape_grasp(self, half_width: float):
+        """Open the fingers to clear an object `half_width` wide on each side of the TCP."""
+        self.finger_target = float(min(self.FINGER_OPEN, half_width + self.PAD_CLEARANCE))
+
+    def close_on(self, uid: int, clearance: float = -0.0012) -> float:
+        """Target finger travel at which the pads touch body `uid`, found per finger
+        (bisection on the closest-point query; Bullet's collision margins make two
+        convex hulls read ~2 mm closer than they are, so the default `clearance` leaves
+        ~1 mm); the fingers then close at FINGER_SPEED.
+        The two fingers move together: `grasp_offset` (world, metres) is where the TCP
+        goes, off the object's centre along the closing axis, so that both pads touch at
+        the same travel."""
+        saved = self.q[7:].copy()
+
+        def contact(joint: int, link: int) -> float:
+            def touches(q: float) -> bool:
+                self.pb.resetJointState(self.uid, joint, q, physicsClientId=self.client)
+                return bool(self.pb.getClosestPoints(self.uid, uid, clearance, linkIndexA=link,
+                                                     physicsClientId=self.client))
+
+            lo, hi = 0.0, self.FINGER_OPEN  # closed (touching, if anything is there), open
+            if touches(hi) or not touches(lo):
+                return hi if touches(hi) else lo
+            for _ in range(14):  # to ~2.5 µm
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if touches(mid) else (lo, mid)
+            return hi  # the widest travel that just does not touch
+
+        for j in self.FINGER_JOINTS:  # the other finger out of the way while one is measured
+            self.pb.resetJointState(self.uid, j, 0.0, physicsClientId=self.client)
+        left = contact(self.FINGER_JOINTS[0], self.FINGER_LINKS[0])
+        self.pb.resetJointState(self.uid, self.FINGER_JOINTS[0], 0.0, physicsClientId=self.client)
+        right = contact(self.FINGER_JOINTS[1], self.FINGER_LINKS[1])
+        for j, q in zip(self.FINGER_JOINTS, saved):
+            self.pb.resetJointState(self.uid, j, float(q), physicsClientId=self.client)
+        self.finger_target = 0.5 * (left + right)
+        # The left finger moves along +y of the hand: if the object reaches further that way
+        # (left > right), the hand moves that way by half the difference.
+        axis = quat_to_matrix(self.hand_pose()[1])[:, 1]
+        self.grasp_offset = axis * 0.5 * (left - right)
+        return self.finger_target
+
+    def release(self):
+        self.finger_target = self.FINGER_OPEN
+
+    @property
+    def fingers_settled(self) -> bool:
+        return bool(np.allclose(self.q[7:], self.finger_target))
 
     def hand_transform(self) -> np.ndarray:
         s = self.pb.getLinkState(self.uid, self.TCP_LINK, computeForwardKinematics=True, physicsClientId=self.client)
@@ -145,22 +230,27 @@ def _capsule_orientation(a: np.ndarray, b: np.ndarray) -> tuple:
 
 
 class HumanProxy:
-    """A kinematic human from primitives: legs, torso, head, two arms, a coloured glove.
+    """A kinematic human from primitives: legs, torso, head, two arms, a gloved right hand.
 
-    Stands at `position` facing `facing_yaw` (radians; 0 faces +x). The right arm is a
-    two-link chain (shoulder-elbow-wrist) solved analytically with the elbow pointing
-    down and out; the left arm hangs. `lean` pitches the torso forward about the hip so
-    the hand reaches across the belt.
+    Stands at `position` facing `facing_yaw` (radians; 0 faces +x). The right hand
+    (`hrcdata.sim.hand.Hand`, a glove with fingers) is placed at the commanded palm
+    pose: palm down, fingers pointing the way the person faces, rolled by `twist` about
+    that direction and pitched up by `tilt`; the arm is a two-link chain from the
+    shoulder to the wrist (behind the palm) solved analytically with the elbow down and
+    out; the left arm hangs. `lean` pitches the torso forward about the hip so the
+    hand reaches across the belt.
     """
 
-    UPPER_ARM, FOREARM, PALM = 0.32, 0.30, 0.07
+    UPPER_ARM, FOREARM = 0.32, 0.30
+    WRIST_TO_PALM = 0.055  # wrist joint behind the palm centre, along the hand
     HIP_HEIGHT = 0.92
     GLOVE_COLOR = (0.10, 0.35, 0.95, 1.0)
     SKIN_COLOR = (0.87, 0.68, 0.55, 1.0)
     SHIRT_COLOR = (0.55, 0.12, 0.12, 1.0)
     TROUSER_COLOR = (0.15, 0.17, 0.25, 1.0)
+    PALM_ABOVE_TOP = 0.003  # grasp: the palm this far above the object's top
 
-    def __init__(self, pb, client: int, position, facing_yaw: float, shirt_color=None):
+    def __init__(self, pb, client: int, position, facing_yaw: float, shirt_color=None, dt: float = 0.1):
         self.pb, self.client = pb, client
         self.position = np.asarray(position, float)  # feet, between them
         self.facing_yaw = facing_yaw
@@ -176,7 +266,8 @@ class HumanProxy:
         self.head = body(pb.GEOM_SPHERE, self.SKIN_COLOR, radius=0.10)
         self.upper_arm = body(pb.GEOM_CAPSULE, shirt, radius=0.045, length=self.UPPER_ARM - 0.04)
         self.forearm = body(pb.GEOM_CAPSULE, self.SKIN_COLOR, radius=0.038, length=self.FOREARM - 0.04)
-        self.glove = body(pb.GEOM_BOX, self.GLOVE_COLOR, halfExtents=[0.045, 0.022, 0.065])
+        self.hand = Hand(pb, client, self.GLOVE_COLOR, dt)
+        self.glove = self.hand.uid
         self.left_upper = body(pb.GEOM_CAPSULE, shirt, radius=0.045, length=self.UPPER_ARM - 0.04)
         self.left_fore = body(pb.GEOM_CAPSULE, self.SKIN_COLOR, radius=0.038, length=self.FOREARM - 0.04)
         self.left_hand = body(pb.GEOM_SPHERE, self.SKIN_COLOR, radius=0.045)
@@ -200,10 +291,14 @@ class HumanProxy:
         hip = self.position + np.array([0.0, 0.0, self.HIP_HEIGHT])
         return q, hip
 
+    def hand_orientation(self, twist: float, tilt: float) -> np.ndarray:
+        """Palm down, fingers along the facing direction; rolled by twist, pitched up by tilt."""
+        return quat_multiply(quat_about(2, self.facing_yaw), quat_multiply(quat_about(1, -tilt), quat_about(0, twist)))
+
     def set_pose(self, pose: np.ndarray):
         pb, c = self.pb, self.client
-        palm_target = np.asarray(pose[:3], float)
-        twist, lean = float(pose[3]), float(pose[5])
+        palm = np.asarray(pose[:3], float)
+        twist, tilt, lean = float(pose[3]), float(pose[4]), float(pose[5])
         torso_q, hip = self._torso_frame(lean)
         Rm = quat_to_matrix(torso_q)
         torso_centre = hip + Rm @ [0, 0, 0.27]
@@ -214,16 +309,17 @@ class HumanProxy:
         pb.resetBasePositionAndOrientation(self.torso, torso_centre.tolist(), torso_q, physicsClientId=c)
         pb.resetBasePositionAndOrientation(self.head, head.tolist(), torso_q, physicsClientId=c)
 
-        # Right arm: two-link IK with a straight wrist, so the second link is forearm +
-        # palm and the palm (the hand's centre) lands exactly on the target when in reach.
+        # The hand at the commanded palm pose; the arm reaches for the wrist behind it.
+        hand_q = self.hand_orientation(twist, tilt)
+        R_hand = quat_to_matrix(hand_q)
+        wrist_target = palm - R_hand[:, 0] * self.WRIST_TO_PALM + R_hand[:, 2] * 0.01
         pole = Rm @ [0.2, -0.6, -1.0]  # elbow down and out to the right
-        elbow, palm = two_link(shoulder, palm_target, self.UPPER_ARM, self.FOREARM + self.PALM, pole)
-        fore_dir = _unit(palm - elbow)
-        wrist = elbow + self.FOREARM * fore_dir
+        elbow, wrist = two_link(shoulder, wrist_target, self.UPPER_ARM, self.FOREARM, pole)
         for uid, a, b in ((self.upper_arm, shoulder, elbow), (self.forearm, elbow, wrist)):
             pb.resetBasePositionAndOrientation(uid, ((a + b) / 2).tolist(), _capsule_orientation(a, b), physicsClientId=c)
-        hand_q = quat_multiply(_capsule_orientation(elbow, wrist), quat_about(2, twist))
-        pb.resetBasePositionAndOrientation(self.glove, palm.tolist(), tuple(hand_q), physicsClientId=c)
+        # Out of reach the wrist falls short: the hand goes with it, so arm and hand stay joined.
+        palm = palm + (wrist - wrist_target)
+        self.hand.place(palm, hand_q)
         self._hand_T = transform_from_pose(palm, hand_q)
         self._hand_pose = (tuple(palm), tuple(hand_q))
 
@@ -240,8 +336,24 @@ class HumanProxy:
                         "knee_r": self.position + self._yaw @ [0, -0.1, 0.48],
                         "knee_l": self.position + self._yaw @ [0, 0.1, 0.48]}
 
-    def set_gripper(self, closed: bool):
-        pass  # the glove is rigid; grasping is the kinematic attachment
+    # -- fingers
+    def preshape_grasp(self, half_width: float):
+        self.hand.preshape()
+
+    grasp_offset = np.zeros(3)  # the hand closes where it is
+
+    def close_on(self, uid: int):
+        return self.hand.close_on(uid)
+
+    def release(self):
+        self.hand.open()
+
+    def step_fingers(self):
+        self.hand.step()
+
+    @property
+    def fingers_settled(self) -> bool:
+        return self.hand.settled
 
     def hand_transform(self) -> np.ndarray:
         return self._hand_T.copy()

@@ -120,11 +120,19 @@ def blemish_patch(vertices: np.ndarray, faces: np.ndarray, direction: np.ndarray
     return patch
 
 
+# Widest an onion may be across its equator: the Panda's fingers open 80 mm, and an
+# onion lying any way up has a horizontal direction across its equator to grasp along.
+MAX_EQUATORIAL_RADIUS = 0.0365
+
+
 def make_onion_shape(directory: str, index: int, blemished: bool, rng: np.random.Generator,
-                     radius_range=(0.032, 0.042)) -> OnionShape:
+                     radius_range=(0.031, 0.038)) -> OnionShape:
     """Generate one onion, write its .obj files into `directory` and describe it."""
     radius = rng.uniform(*radius_range)
     vertices, faces = onion_vertices_and_faces(rng, radius)
+    equatorial = float(np.linalg.norm(vertices[:, :2], axis=1).max())
+    if equatorial > MAX_EQUATORIAL_RADIUS:
+        vertices[:, :2] *= MAX_EQUATORIAL_RADIUS / equatorial
     mesh = trimesh.Trimesh(vertices, faces, process=False)
     mesh_path = os.path.join(directory, f"onion_{index:03d}.obj")
     mesh.export(mesh_path)

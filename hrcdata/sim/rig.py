@@ -1,18 +1,27 @@
-"""A camera rig: RGB-D cameras placed in a scene, rendered with degraded depth and the
-occlusion ground truth of the agents they are meant to see.
+"""A camera rig: RGB-D cameras placed in a scene, their sensor models, and what each sees.
 
-`Rig(pb, specs, width, height, depth, depth_seeds)` builds one `CameraModel` per
-`CameraSpec` (TinyRenderer intrinsics, OpenCV optical-frame pose) and a seeded depth
-degrader per camera. `render(lighting_kwargs, agents, occluders)` renders every camera
-once and returns the frames the recorder publishes and, per camera, the truth:
+`Rig` builds one camera per `CameraSpec` with its lens distortion (`hrcdata.sim.lens`),
+a colour sensor (`hrcdata.sim.color`) and a D435-like depth sensor
+(`hrcdata.sim.depth`), each seeded. Bodies the truth is about are registered first
+(`register(category, uid, links)`, e.g. "robot", "gripper", "human", "glove",
+"passerby", "onion:3", "blemish:3", or "static" for a surface with a depth dropout);
+each registration gets its own label in the segmentation lookup. `render(lighting,
+agents, objects)` renders every camera once and returns the published frames and,
+per camera, the truth:
 
-- "T_world_camera", "K", "width", "height";
-- "observes": the agents the camera is meant to see (its spec's `observes`);
-- "occlusion_by_agent": {agent: share of the agent's keypoints in view that something
-  nearer hides, or None when none is in view}; "occlusion": the mean of those shares
-  over the agents it observes (0 when none is in view);
-- "passerby_pixel_fraction": share of the image covered by the occluders' bodies (the
-  passer-by's).
+- "T_world_camera" (the true pose), "T_world_camera_published" (what /tf_static says:
+  the true pose with the rig's mount error), "K", "D", "width", "height", "exposure"
+  ({"gain", "time_s"} of the auto-exposure);
+- "observes", "occlusion", "occlusion_by_agent" (share of an agent's keypoints in view
+  that something nearer hides, None when none is in view), "passerby_pixel_fraction";
+- "bodies": per group (robot, gripper, human, glove, passerby) {"visible", "pixels",
+  "box" [u0, v0, u1, v1] inclusive or None, "keypoints_in_frame" (agents: share of
+  keypoints in front of the camera that land inside the image)};
+- "objects": per object given, {"id", "visible", "pixels", "box", "blemish_pixels",
+  "blemish_visible"} (blemish visible: at least BLEMISH_VISIBLE_MIN_PX pixels of it).
+
+Pixels, boxes and keypoint projections are in the published (distorted) image, the
+one a detector sees; the occlusion test runs in the render's pinhole geometry.
 """
 
 from __future__ import annotations
@@ -22,73 +31,269 @@ import dataclasses
 import cv2
 import numpy as np
 
+from hrcdata.geometry import invert_transform
 from hrcdata.sim.bullet import pybullet
-from hrcdata.sim.camera import CameraModel, CameraSpec, DepthDegrader, DepthSensorModel, make_camera_model
+from hrcdata.sim.camera import CameraModel, CameraSpec, make_camera_model
+from hrcdata.sim.color import ColorSensor, ColorSensorModel, MovingPart
+from hrcdata.sim.depth import DepthDegrader, DepthSensorModel
+from hrcdata.sim.lens import DistortionWarp, project_points
+from hrcdata.sim.visibility import LabelTable, label_stats
 from hrcdata.types import RenderedCamera
+
+BLEMISH_VISIBLE_MIN_PX = 4
+BODY_GROUPS = {"robot": ("robot", "gripper"), "gripper": ("gripper",), "human": ("human", "glove"),
+               "glove": ("glove",), "passerby": ("passerby",)}
+_FLAGS = pybullet.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX
 
 
 @dataclasses.dataclass(frozen=True)
 class WatchedAgent:
-    """An agent the rig reports occlusion for: keypoints (world) and its body ids."""
+    """An agent the rig reports occlusion for: world keypoints and its body categories."""
 
     keypoints: np.ndarray
-    is_body: np.ndarray  # bool table indexed by segmentation value + 1 (-1 = background)
+    categories: tuple[str, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Part:
+    label: int
+    category: str
+    uid: int
+    link: int | None  # the link whose motion it has (None: the base); `links` below are what it covers
+    links: tuple | None
+    mover: bool
+    dropout: float
+
+
+def mount_error(rng: np.random.Generator, translation_m: float, rotation_deg: float) -> np.ndarray:
+    """A rigid error of exactly `translation_m` and `rotation_deg`, in random directions
+    (camera frame): T_published = T_true @ error."""
+    t = rng.normal(size=3)
+    axis = rng.normal(size=3)
+    t *= translation_m / np.linalg.norm(t)
+    axis /= np.linalg.norm(axis)
+    angle = np.radians(rotation_deg)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    T = np.eye(4)
+    T[:3, :3] = np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+    T[:3, 3] = t
+    return T
 
 
 class Rig:
-    def __init__(self, pb, specs: tuple[CameraSpec, ...], width: int, height: int, depth: DepthSensorModel,
-                 depth_seeds: dict, client: int, renderer: int = pybullet.ER_TINY_RENDERER, shadows: bool = False):
-        self.pb = pb
+    """Cameras of `specs`, rendered at width x height (module docstring).
+
+    seeds: per camera name, the seed of its sensors' noise (the episode's);
+    distortions / mount_errors: per camera name, its lens (plumb-bob D) and its mount
+    error (4x4), which belong to the rig, not the episode.
+    """
+
+    def __init__(self, pb, specs: tuple[CameraSpec, ...], width: int, height: int, *, depth: DepthSensorModel,
+                 color: ColorSensorModel, fps: float, seeds: dict, distortions: dict, mount_errors: dict, client: int,
+                 renderer: int = pybullet.ER_TINY_RENDERER, shadows: bool = False):
+        self.pb, self.client = pb, client
         self.specs = {s.name: s for s in specs}
-        self.cameras: dict[str, CameraModel] = {s.name: make_camera_model(pb, s, width, height, client) for s in specs}
-        self.degraders = {name: DepthDegrader(depth, height, width, depth_seeds[name], fx=cam.intrinsics.fx)
-                          for name, cam in self.cameras.items()}
+        self.cameras: dict[str, CameraModel] = {
+            s.name: make_camera_model(pb, s, width, height, client, distortions[s.name]) for s in specs}
+        self.mount_errors = {name: np.asarray(mount_errors[name], float) for name in self.cameras}
+        self.warps = {name: DistortionWarp(cam.intrinsics.K, cam.intrinsics.distortion, cam.render_intrinsics.K,
+                                           width, height) for name, cam in self.cameras.items()}
+        self.depth_sensors, self.color_sensors = {}, {}
+        for name, cam in self.cameras.items():
+            seed = seeds[name]
+            depth_seed, color_seed = (seed if isinstance(seed, np.random.SeedSequence)
+                                      else np.random.SeedSequence(seed)).spawn(2)
+            self.depth_sensors[name] = DepthDegrader(depth, height, width, depth_seed, fx=cam.render_intrinsics.fx)
+            self.color_sensors[name] = ColorSensor(color, height, width, color_seed, fps)
         self.renderer, self.shadows = renderer, shadows
+        self._parts: list[_Part] = []
+        self._table: LabelTable | None = None
         self._last_kwargs: dict[str, dict] = {}
+        self._last_mover_positions: np.ndarray | None = None
 
     @property
     def camera_names(self) -> tuple[str, ...]:
         return tuple(self.cameras)
 
-    def body_table(self, body_ids) -> np.ndarray:
-        """Bool lookup table over segmentation values (+1) that marks `body_ids`; make it
-        once every body of the scene exists."""
-        table = np.zeros(self.pb.getNumBodies() + 2, dtype=bool)
-        table[np.asarray(body_ids) + 1] = True
-        return table
+    def published_pose(self, name: str) -> np.ndarray:
+        """T_world_camera as the rig believes it (/tf_static): the truth with the mount error."""
+        return self.cameras[name].T_world_camera @ self.mount_errors[name]
 
+    # -- what the truth is about
+    def register(self, category: str, uid: int, links=None, *, mover: bool = False, dropout: float = 0.0,
+                 motion_link: int | None = None) -> None:
+        """Label body `uid` (all of it, or `links`; -1 is the base) as `category`.
+        mover: motion-blurred with the motion of `motion_link` (None: the base);
+        dropout: the chance its surface has no depth (before the depth model's scale)."""
+        if self._table is not None:
+            raise RuntimeError("register every body before the first render")
+        label = len(self._parts) + 1  # renumbered at the first render ("static" parts get none)
+        if sum(p.category != "static" for p in self._parts) >= 255:
+            raise ValueError("a rig holds at most 255 labelled parts")
+        self._parts.append(_Part(label, category, int(uid), motion_link, None if links is None else tuple(links),
+                                 mover, float(dropout)))
+
+    def _finalize(self) -> None:
+        n_bodies = self.pb.getNumBodies(physicsClientId=self.client)
+        # Parts the truth is about get labels; surfaces with a depth dropout only an entry
+        # in the dropout table (so the label image stays sparse and cheap to count).
+        self._table, self._dropout = LabelTable(n_bodies), LabelTable(n_bodies, dtype=np.float32)
+        self._n_labels = 1
+        labelled = []
+        for part in self._parts:
+            if part.category != "static":
+                part = dataclasses.replace(part, label=self._n_labels)
+                self._n_labels += 1
+                self._table.set(part.uid, part.label, part.links)
+                labelled.append(part)
+            if part.dropout > 0:
+                self._dropout.set(part.uid, part.dropout, part.links)
+        self._parts = labelled
+        self._category_labels = {}
+        for part in self._parts:
+            self._category_labels.setdefault(part.category, []).append(part.label)
+        self._category_labels = {c: np.array(v) for c, v in self._category_labels.items()}
+        self._any_dropout = self._dropout.any
+        self._movers = [p for p in self._parts if p.mover]
+
+    def labels_of(self, categories) -> np.ndarray:
+        """The labels of the parts in `categories`."""
+        found = [self._category_labels.get(c, np.zeros(0, int)) for c in categories]
+        return np.concatenate(found) if found else np.zeros(0, int)
+
+    # -- rendering
     def render_kwargs(self, lighting_kwargs: dict) -> dict:
-        return dict(renderer=self.renderer, shadow=int(self.shadows), **lighting_kwargs)
+        return dict(renderer=self.renderer, shadow=int(self.shadows), flags=_FLAGS, **lighting_kwargs)
 
-    def render(self, lighting_kwargs: dict, agents: dict[str, WatchedAgent], occluder_uids=()) -> tuple[dict, dict]:
-        """(frames: name -> RenderedCamera, truth: name -> dict) of every camera."""
+    def _mover_positions(self) -> np.ndarray:
+        pb, c = self.pb, self.client
+        out = np.empty((len(self._movers), 3))
+        for k, part in enumerate(self._movers):
+            if part.link is None:
+                out[k] = pb.getBasePositionAndOrientation(part.uid, physicsClientId=c)[0]
+            else:
+                out[k] = pb.getLinkState(part.uid, part.link, computeForwardKinematics=True, physicsClientId=c)[4]
+        return out
+
+    def render(self, lighting_kwargs: dict, agents: dict[str, WatchedAgent], objects=()) -> tuple[dict, dict]:
+        """(frames: name -> RenderedCamera, truth: name -> dict) of every camera.
+
+        objects: (id, skin category, blemish category or None) of each object to report."""
+        if self._table is None:
+            self._finalize()
         kwargs = self.render_kwargs(lighting_kwargs)
+        movers_now = self._mover_positions()
+        movers_before = self._last_mover_positions if self._last_mover_positions is not None else movers_now
+        self._last_mover_positions = movers_now
         frames, truth = {}, {}
         for name, cam in self.cameras.items():
             self._last_kwargs[name] = kwargs
             _, _, rgba, depth_buffer, seg = self.pb.getCameraImage(cam.width, cam.height, cam.view_matrix,
-                                                                   cam.projection_matrix, **kwargs)
-            # cv2's RGBA -> RGB is ~40x faster than a numpy strided copy.
-            color = cv2.cvtColor(np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4), cv2.COLOR_RGBA2RGB)
-            depth_buffer = np.asarray(depth_buffer, dtype=np.float32).reshape(cam.height, cam.width)
-            seg = np.asarray(seg).reshape(cam.height, cam.width)
-            # Metric depth; nothing rendered (d = 1) reads `far`, beyond the sensor's range.
-            near, far = np.float32(cam.spec.near), np.float32(cam.spec.far)
-            z = (far * near) / (far - (far - near) * depth_buffer)
-            depth_mm = self.degraders[name](z, color)
-            frames[name] = RenderedCamera(name, color, depth_mm, cam.intrinsics, cam.T_world_camera.copy())
-            by_agent = {a: occluded_fraction(cam, z, seg, w.keypoints, w.is_body) for a, w in agents.items()}
-            observes = cam.spec.observes
-            seen = [by_agent[a] for a in observes if by_agent.get(a) is not None]
-            occluder_px = int(np.count_nonzero(np.isin(seg, occluder_uids))) if len(occluder_uids) else 0
-            truth[name] = {
-                "T_world_camera": cam.T_world_camera.tolist(), "K": cam.intrinsics.K.tolist(),
-                "width": cam.width, "height": cam.height,
-                "occlusion": float(np.mean(seen)) if seen else 0.0,
-                "occlusion_by_agent": by_agent, "observes": list(observes),
-                "passerby_pixel_fraction": occluder_px / float(cam.width * cam.height),
-            }
+                                                                   cam.projection_matrix, physicsClientId=self.client,
+                                                                   **kwargs)
+            frames[name], truth[name] = self._camera(name, cam, rgba, depth_buffer, seg, agents, objects,
+                                                     movers_now, movers_before)
         return frames, truth
+
+    def _camera(self, name, cam: CameraModel, rgba, depth_buffer, seg, agents, objects, movers_now, movers_before):
+        h, w = cam.height, cam.width
+        warp = self.warps[name]
+        # cv2's RGBA -> RGB is ~40x faster than a numpy strided copy.
+        color = cv2.cvtColor(np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4), cv2.COLOR_RGBA2RGB)
+        depth_buffer = np.asarray(depth_buffer, dtype=np.float32).reshape(h, w)
+        # Metric depth; nothing rendered (d = 1) reads `far`, beyond the sensor's range.
+        near, far = np.float32(cam.spec.near), np.float32(cam.spec.far)
+        z = (far * near) / (far - (far - near) * depth_buffer)
+        index = LabelTable.index(np.asarray(seg).reshape(h, w))
+        labels = self._table.lookup(index)
+        dropout = self._dropout.lookup(index) if self._any_dropout else None
+        depth_mm = warp.nearest(self.depth_sensors[name](z, dropout))
+
+        T_camera_world = invert_transform(cam.T_world_camera)
+        by_agent, in_frame = {}, {}
+        for agent, watched in agents.items():
+            is_agent = np.zeros(256, bool)
+            is_agent[self.labels_of(watched.categories)] = True
+            by_agent[agent], in_frame[agent] = self._occlusion(cam, T_camera_world, z, labels, watched.keypoints,
+                                                               is_agent)
+        published_labels = warp.nearest(labels)
+        counts, boxes = label_stats(published_labels, self._n_labels)
+
+        sensor = self.color_sensors[name]
+        parts = self._moving_parts(cam, T_camera_world, published_labels, counts, boxes, movers_now, movers_before)
+        color_out = sensor(warp.color(color), parts)
+        gain = sensor.gain
+
+        def group(categories):
+            labs = self.labels_of(categories)
+            n = int(counts[labs].sum()) if len(labs) else 0
+            return n, (_union_box(boxes[labs]) if n else None)
+
+        bodies = {}
+        for key, categories in BODY_GROUPS.items():
+            n, box = group(categories)
+            bodies[key] = {"visible": n > 0, "pixels": n, "box": box}
+            if key in in_frame:
+                bodies[key]["keypoints_in_frame"] = in_frame[key]
+        reported = []
+        for object_id, skin, blemish in objects:
+            n, box = group((skin,))
+            nb = group((blemish,))[0] if blemish is not None else 0
+            reported.append({"id": object_id, "visible": n > 0, "pixels": n, "box": box, "blemish_pixels": nb,
+                             "blemish_visible": nb >= BLEMISH_VISIBLE_MIN_PX})
+        observes = cam.spec.observes
+        seen = [by_agent[a] for a in observes if by_agent.get(a) is not None]
+        frame = RenderedCamera(name, color_out, depth_mm, cam.intrinsics, cam.T_world_camera.copy())
+        return frame, {
+            "T_world_camera": cam.T_world_camera.tolist(), "T_world_camera_published": self.published_pose(name).tolist(),
+            "K": cam.intrinsics.K.tolist(), "D": list(cam.intrinsics.distortion), "width": w, "height": h,
+            "exposure": {"gain": round(gain, 6), "time_s": round(sensor.exposure_s, 6)},
+            "occlusion": float(np.mean(seen)) if seen else 0.0, "occlusion_by_agent": by_agent,
+            "observes": list(observes), "passerby_pixel_fraction": bodies["passerby"]["pixels"] / float(w * h),
+            "bodies": bodies, "objects": reported,
+        }
+
+    def _occlusion(self, cam: CameraModel, T_camera_world, z, labels, points, is_agent) -> tuple[float | None, float]:
+        """(share of the keypoints in view that something else hides, None: none in view;
+        share of the keypoints in front of the camera inside the published image).
+
+        A keypoint is hidden when its pixel shows another body more than 3 cm nearer.
+        """
+        p_cam = points @ T_camera_world[:3, :3].T + T_camera_world[:3, 3]
+        in_front = p_cam[:, 2] > cam.spec.near
+        if not in_front.any():
+            return None, 0.0
+        uv_pub = project_points(p_cam[in_front], cam.intrinsics.K, cam.intrinsics.distortion)
+        inside_pub = ((uv_pub[:, 0] >= -0.5) & (uv_pub[:, 0] < cam.width - 0.5) & (uv_pub[:, 1] >= -0.5)
+                      & (uv_pub[:, 1] < cam.height - 0.5))
+        in_frame = float(np.count_nonzero(inside_pub)) / len(inside_pub)
+        uv = cam.render_intrinsics.project(p_cam[in_front])
+        u, v = np.rint(uv[:, 0]).astype(int), np.rint(uv[:, 1]).astype(int)
+        inside = (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height) & inside_pub
+        if not inside.any():
+            return None, in_frame
+        u, v, depth = u[inside], v[inside], p_cam[in_front][inside, 2]
+        nearer = z[v, u] < depth - 0.03  # the background reads the far plane
+        hidden = nearer & ~is_agent[labels[v, u]]
+        return float(np.count_nonzero(hidden)) / len(hidden), in_frame
+
+    def _moving_parts(self, cam, T_camera_world, labels, counts, boxes, now, before) -> list[MovingPart]:
+        parts = []
+        if not len(self._movers) or self.color_sensors[cam.spec.name].exposure_s <= 0:
+            return parts
+        moved = np.linalg.norm(now - before, axis=1) > 1e-5
+        for k in np.nonzero(moved)[0]:
+            part = self._movers[k]
+            if counts[part.label] == 0:
+                continue
+            ends = np.stack([before[k], now[k]]) @ T_camera_world[:3, :3].T + T_camera_world[:3, 3]
+            if (ends[:, 2] <= cam.spec.near).any():
+                continue
+            uv = project_points(ends, cam.intrinsics.K, cam.intrinsics.distortion)
+            u0, v0, u1, v1 = (int(x) for x in boxes[part.label])
+            mask = labels[v0:v1 + 1, u0:u1 + 1] == part.label
+            parts.append(MovingPart((u0, v0, u1 + 1, v1 + 1), mask, tuple(float(x) for x in uv[1] - uv[0])))
+        return parts
 
     def render_reference(self, lighting_kwargs: dict) -> dict[str, tuple]:
         """One bare getCameraImage per camera with the rig's size, renderer, flags,
@@ -96,28 +301,13 @@ class Rig:
         out = {}
         for name, cam in self.cameras.items():
             kwargs = self._last_kwargs.get(name) or self.render_kwargs(lighting_kwargs)
-            out[name] = self.pb.getCameraImage(cam.width, cam.height, cam.view_matrix, cam.projection_matrix, **kwargs)
+            out[name] = self.pb.getCameraImage(cam.width, cam.height, cam.view_matrix, cam.projection_matrix,
+                                               physicsClientId=self.client, **kwargs)
         return out
 
 
-def occluded_fraction(cam: CameraModel, z: np.ndarray, seg: np.ndarray, points: np.ndarray,
-                      is_agent_body: np.ndarray) -> float | None:
-    """Share of the agent's keypoints in view that something else hides (None: none in view).
-
-    A keypoint is hidden when the pixel it projects to shows another body that is
-    more than 3 cm nearer than the keypoint.
-    """
-    p_cam = (points - cam.T_world_camera[:3, 3]) @ cam.T_world_camera[:3, :3]
-    in_front = p_cam[:, 2] > cam.spec.near
-    if not in_front.any():
+def _union_box(boxes: np.ndarray):
+    present = boxes[boxes[:, 0] >= 0]
+    if not len(present):
         return None
-    uv = cam.intrinsics.project(p_cam[in_front])
-    u, v = np.rint(uv[:, 0]).astype(int), np.rint(uv[:, 1]).astype(int)
-    inside = (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
-    if not inside.any():
-        return None
-    u, v, depth = u[inside], v[inside], p_cam[in_front][inside, 2]
-    seen_ids = seg[v, u]
-    nearer = z[v, u] < depth - 0.03  # the background reads the far plane
-    hidden = nearer & ~is_agent_body[seen_ids + 1]
-    return float(np.count_nonzero(hidden)) / len(hidden)
+    return [int(present[:, 0].min()), int(present[:, 1].min()), int(present[:, 2].max()), int(present[:, 3].max())]

@@ -15,9 +15,16 @@ import numpy as np
 
 from hrcdata.tasks.sorting.mdp import Eef
 
-BELT_X = (-1.0, 1.0)
+BELT_X = (-1.25, 1.25)
 BELT_Y = (-0.2, 0.2)
 BELT_TOP = 0.80
+# Hoods cover both ends of the belt (x beyond +-HOOD_INNER_X): onions arrive under the
+# feed hood at FEED_X and leave under the exit hood at EXIT_X, out of every camera's
+# view, so an onion is never seen to appear or vanish; one that comes round again is a
+# new onion (a new id).
+HOOD_INNER_X = 0.95
+HOOD_HEIGHT = 0.15   # opening above the belt
+FEED_X, EXIT_X = -1.12, 1.12
 REGION_RADIUS = 0.07  # metres around the home / in-front poses
 
 

@@ -2,30 +2,42 @@
 
 A conveyor carries onions along +x between a Franka Panda (y < 0, facing +y) and a
 kinematic human proxy (y > 0, facing -y), each with a bin for blemished onions at its
-side. Both follow the scripted expert of `hrcdata.tasks.sorting` through one motion
+side, in a closed room (`room`). Onions arrive under the feed hood at the belt's start
+and leave under the exit hood at its end; a body that comes round again is a new
+onion with a new id. Every placement (the layout, an onion put back on the belt, one
+dropped into a bin, one fed in) is searched collision-free (`hrcdata.sim.placement`),
+the Panda's fingers close until they touch the onion, and the human's gloved hand
+closes its fingers around it (`hrcdata.sim.hand`). Both follow the scripted expert of `hrcdata.tasks.sorting` through one motion
 primitive per abstract action (`actions`), under the protocol of
 `hrcdata.tasks.sorting.protocol` (the robot yields to the human at the belt). Three
-RGB-D cameras (`config.CAMERA_SPECS`): `cam_robot` behind the robot looking past it at
-the human, `cam_human` behind the human looking over its shoulder at the robot,
-`cam_overhead` above the belt. Onions are textured meshes (`hrcdata.sim.onions`).
+RGB-D cameras (`config.CAMERA_SPECS`, D435-like sensor models in `hrcdata.sim.rig`):
+`cam_robot` behind the robot looking past it at the human, `cam_human` behind the
+human looking over its shoulder at the robot, `cam_overhead` above the belt. Onions
+are textured meshes (`hrcdata.sim.onions`).
 
 Ground truth is derived from the simulator state every frame, never replayed from a
 script. An agent that finds no reachable onion keeps detecting (looking from home);
 that contends for nothing, so the other agent works on.
 
 Frames: world z up, metres. /tf_static: world -> panda_link0 (robot base) and world ->
-<cam>_color_optical_frame (OpenCV). /tf: panda_link0 -> each Panda link.
+<cam>_color_optical_frame (OpenCV), the camera's nominal mount (the true pose with the
+rig's mount error; the truth is in "cameras"). /tf: panda_link0 -> each Panda link.
 Time: tick k has stamp_ns = round(k * 1e9 / fps), starting at 0.
 
 Ground truth of a tick (`SimTick.groundtruth`, JSON-serialisable):
-- "cameras": name -> the rig's truth (`hrcdata.sim.rig`): "T_world_camera", "K",
-  "width", "height", "observes", "occlusion", "occlusion_by_agent",
-  "passerby_pixel_fraction".
-- "objects": per onion {"id", "class": "onion", "blemished", "blemish_direction" (unit
-  vector in the onion's frame towards the middle of its blemish, the side it faces;
-  None when unblemished), "position", "orientation_xyzw", "status"}; status is on_belt
-  | held_by_robot | held_by_human | returned_to_belt (inspected Good, put back) |
-  in_robot_bin | in_human_bin.
+- "cameras": name -> the rig's truth (`hrcdata.sim.rig`): "T_world_camera" (true),
+  "T_world_camera_published", "K", "D", "width", "height", "exposure", "observes",
+  "occlusion", "occlusion_by_agent", "passerby_pixel_fraction", "bodies" (robot,
+  gripper, human, glove, passerby: visible, pixels, box, keypoints_in_frame) and
+  "objects" (per onion in the cell: id, visible, pixels, box, blemish_pixels,
+  blemish_visible), all in the published image.
+- "objects": per onion in the cell {"id", "class": "onion", "body" (the mesh: a body
+  that comes round again keeps it under a new id), "blemished", "blemish_direction"
+  (unit vector in the onion's frame towards the middle of its blemish, the side it
+  faces; None when unblemished), "position", "orientation_xyzw", "status"}; status is
+  on_belt | held_by_robot | held_by_human | returned_to_belt (inspected Good, put
+  back) | in_robot_bin | in_human_bin. An onion that has left under the exit hood is
+  no longer listed.
 - "agents": "robot" / "human" -> per frame the MDP step it is in:
   "state" / "state_index": the decision state, i.e. the observed local state at the
   tick its current action started, held unchanged until its next decision (so every
@@ -40,7 +52,7 @@ Ground truth of a tick (`SimTick.groundtruth`, JSON-serialisable):
   "hand_position". Each agent's decision state carries the interaction flag of its
   own decision tick, so the two agents' "state" flags can differ in a frame; their
   "observed_state" flags never do.
-- "lighting": the getCameraImage light of this tick; "time_s".
+- "lighting": the getCameraImage light of this tick, and "lamp_on"; "time_s".
 """
 
 from __future__ import annotations
@@ -54,20 +66,22 @@ from scipy.spatial.transform import Rotation
 from hrcdata.frames import WORLD_FRAME, optical_frame
 from hrcdata.geometry import invert_transform
 from hrcdata.sim.agents import HumanProxy, PandaArm
-from hrcdata.sim.camera import LightingSchedule
 from hrcdata.sim.cells.sorting.actions import SortingActions
-from hrcdata.sim.cells.sorting.config import (CAMERA_NAMES, CAMERA_SPECS, HUMAN_FEET, HUMAN_MOTION, ROBOT_BASE,
-                                              ROBOT_MOTION, SortingCellConfig)
-from hrcdata.sim.cells.sorting.sorter import OnionBody, Sorter
+from hrcdata.sim.cells.sorting.config import (CAMERA_NAMES, CAMERA_SPECS, HUMAN_FEET, HUMAN_MOTION,
+                                              PASSERBY_CORRIDORS, ROBOT_BASE, ROBOT_MOTION, SortingCellConfig)
+from hrcdata.sim.cells.sorting.room import DROPOUT, build_room
+from hrcdata.sim.cells.sorting.sorter import BELT_CLEARANCE, LANE_Y, OnionBody, Sorter, onion_id, placed_onions
+from hrcdata.sim.lens import draw_distortion
+from hrcdata.sim.lighting import LightingSchedule
 from hrcdata.sim.occluders import Passerby
 from hrcdata.sim.onions import create_onion_body, make_onion_shape
-from hrcdata.sim.rig import Rig, WatchedAgent
+from hrcdata.sim.placement import Placer
+from hrcdata.sim.rig import Rig, WatchedAgent, mount_error
 from hrcdata.sim.scene import Scene
 from hrcdata.tasks.sorting import protocol
 from hrcdata.tasks.sorting.mdp import ACTIONS, Action, LocalState, Prediction, expert_policy
-from hrcdata.tasks.sorting.regions import BELT_TOP, BELT_X, HUMAN_REGIONS, ROBOT_REGIONS
+from hrcdata.tasks.sorting.regions import BELT_TOP, EXIT_X, FEED_X, HOOD_INNER_X, HUMAN_REGIONS, ROBOT_REGIONS
 from hrcdata.types import SimTick, Transform
-
 
 class SortingCell(SortingActions):
     """The sorting cell (see the module docstring) on its own PyBullet DIRECT client.
@@ -78,9 +92,11 @@ class SortingCell(SortingActions):
                 ...
             reference = cell.render_reference()  # bare getCameraImage per camera
 
-    `run` continues the episode where the last call stopped. Everything random comes
-    from `seed` (independent streams for layout, timing, depth noise per camera,
-    lighting, passer-by), so a seed gives the same bytes on every run.
+    `run` continues the episode where the last call stopped; the first call's span is
+    the episode the per-episode guarantees (a lamp switch, a passer-by) hold for.
+    Everything random comes from `seed` (independent streams for layout, timing,
+    sensor noise per camera, lighting, passer-by) and, for the rig's mount errors and
+    lenses, from `config.rig_seed`, so a seed gives the same bytes on every run.
     """
 
     camera_names = CAMERA_NAMES
@@ -92,29 +108,29 @@ class SortingCell(SortingActions):
         self.seed = int(seed)
         streams = np.random.SeedSequence(self.seed).spawn(8)
         self._rng_layout = np.random.default_rng(streams[0])
-        depth_seeds = dict(zip(CAMERA_NAMES, streams[1:4]))
+        sensor_seeds = dict(zip(CAMERA_NAMES, streams[1:4]))
         rng_passerby = np.random.default_rng(streams[4])
         self._rng_task = np.random.default_rng(streams[5])
         self.lighting = LightingSchedule(config.lighting_variation, config.lighting_drift_period_s,
                                          config.lighting_switch_rate_per_min, streams[6])
         self.scene = Scene(prefix="hrcdata_sorting_cell_")
         self.pb, self.client, self._tmpdir = self.scene.pb, self.scene.client, self.scene.tmpdir
+        self.placer = Placer(self.pb, self.client)
         try:
-            self._build_scene()
+            self.room = build_room(self.scene)
+            self._build_agents()
             self._build_onions()
-            specs = tuple(dataclasses.replace(s, vertical_fov_deg=config.vertical_fov_deg) for s in CAMERA_SPECS)
-            by_name = {s.name: s for s in specs}
+            by_name = {s.name: s for s in CAMERA_SPECS}
             self.passerby = Passerby(self.pb, rng_passerby, config.passerby_rate_per_min,
-                                     [by_name[name] for name in config.passerby_cameras])
-            self.rig = Rig(self.pb, specs, config.width, config.height, config.depth, depth_seeds, self.client,
-                           shadows=config.shadows)
-            self._agent_tables = {s.name: self.rig.body_table(s.body.body_ids) for s in (self.robot, self.human)}
+                                     [by_name[name] for name in config.passerby_cameras], PASSERBY_CORRIDORS)
+            self.rig = self._build_rig(sensor_seeds)
         except Exception:
             self.close()
             raise
         self.cameras = self.rig.cameras
         self.tick_index = 0
         self.time_s = 0.0
+        self._episode_planned = False
         self._last_q = np.array(self.robot.body.q)
 
     # -- lifecycle
@@ -134,37 +150,10 @@ class SortingCell(SortingActions):
             pass
 
     # -- scene
-    def _build_scene(self):
-        pb, box = self.pb, self.scene.box
-        box([3.0, 3.0, 0.01], [0, 0, -0.01], [0.55, 0.55, 0.52, 1])           # floor
-        for y in (-2.3, 2.3):                                                  # walls behind the agents
-            box([3.0, 0.02, 1.5], [0, y, 1.5], [0.80, 0.80, 0.76, 1])
-        # Conveyor: frame, legs, rollers and the belt surface.
-        box([1.05, 0.22, 0.04], [0, 0, 0.74], [0.45, 0.47, 0.50, 1])
-        for x in (-0.95, 0.95):
-            for y in (-0.18, 0.18):
-                box([0.025, 0.025, 0.35], [x, y, 0.35], [0.40, 0.42, 0.45, 1])
-        roller = pb.createVisualShape(pb.GEOM_CYLINDER, radius=0.04, length=0.44, rgbaColor=[0.3, 0.3, 0.32, 1])
-        for x in BELT_X:
-            pb.createMultiBody(0, -1, roller, [x, 0, 0.76], pb.getQuaternionFromEuler([np.pi / 2, 0, 0]))
-        self.belt_uid = box([1.0, 0.2, 0.01], [0, 0, BELT_TOP - 0.01], [0.22, 0.30, 0.24, 1], collision=True)
-        # Robot pedestal and the Panda.
-        box([0.16, 0.16, 0.36], [ROBOT_BASE[0], ROBOT_BASE[1], 0.36], [0.30, 0.30, 0.34, 1])
-        robot_arm = PandaArm(pb, self.client, ROBOT_BASE, base_yaw=np.pi / 2, workdir=self._tmpdir)
-        human_body = HumanProxy(pb, self.client, HUMAN_FEET, facing_yaw=-np.pi / 2)
-        # Bins (open boxes) on stands beside each agent.
-        self.bin_uids = {}
-        for lay, color in ((ROBOT_REGIONS, [0.15, 0.25, 0.55, 1]), (HUMAN_REGIONS, [0.20, 0.45, 0.25, 1])):
-            bx, by = lay.bin_centre
-            h = lay.bin_half
-            wall_h = (lay.bin_top - lay.bin_floor) / 2
-            zc = lay.bin_floor + wall_h
-            ids = [box([h, h, 0.005], [bx, by, lay.bin_floor], color)]
-            for dx, dy, half in ((h, 0, [0.005, h, wall_h]), (-h, 0, [0.005, h, wall_h]),
-                                 (0, h, [h, 0.005, wall_h]), (0, -h, [h, 0.005, wall_h])):
-                ids.append(box(half, [bx + dx, by + dy, zc], color))
-            ids.append(box([0.05, 0.05, lay.bin_floor / 2], [bx, by, lay.bin_floor / 2], [0.35, 0.35, 0.35, 1]))
-            self.bin_uids[lay.name] = tuple(ids)
+    def _build_agents(self):
+        dt = 1.0 / self.config.fps
+        robot_arm = PandaArm(self.pb, self.client, ROBOT_BASE, base_yaw=np.pi / 2, workdir=self._tmpdir, dt=dt)
+        human_body = HumanProxy(self.pb, self.client, HUMAN_FEET, facing_yaw=-np.pi / 2, dt=dt)
         jitter_rng = self._rng_task
         self.robot = Sorter("robot", robot_arm, ROBOT_REGIONS, ROBOT_MOTION,
                             np.random.default_rng(jitter_rng.integers(2**63)))
@@ -182,26 +171,76 @@ class SortingCell(SortingActions):
         n_bad = int(round(cfg.blemished_fraction * n))
         blemished = np.zeros(n, dtype=bool)
         blemished[rng.choice(n, size=n_bad, replace=False)] = True
-        slots = np.linspace(BELT_X[0] + 0.08, BELT_X[1] - 0.08, 14)
-        xs = np.sort(rng.choice(slots, size=n, replace=False)) + rng.uniform(-0.02, 0.02, size=n)
         self.onions: list[OnionBody] = []
         for i in range(n):
             shape = make_onion_shape(self._tmpdir, i, bool(blemished[i]), rng)
             uid = create_onion_body(self.pb, shape, self.client)
-            y = rng.choice([-1, 1]) * rng.uniform(0.035, 0.12)
-            onion = OnionBody(i, shape, uid, np.array([xs[i], y, 0.0]), Rotation.random(random_state=rng).as_quat())
-            onion.position[2] = BELT_TOP + onion.rest_height()
-            self.onions.append(onion)
+            self.onions.append(OnionBody(i, shape, uid, np.array([0.0, 0.0, -5.0 - i]), np.array([0.0, 0.0, 0.0, 1.0])))
+        self._next_onion = n
+        self._feed_queue: list[OnionBody] = []
+        # The first layout: onions spread over the open belt, each placed clear of the others.
+        for onion in self.onions:
+            placed = []
+            for _ in range(200):
+                x = rng.uniform(-HOOD_INNER_X + 0.06, HOOD_INNER_X - 0.06)
+                pose = self._belt_pose(onion, x, rng)
+                if self.placer.clearance_at(onion, *pose, placed_onions(self.onions), limit=BELT_CLEARANCE) >= BELT_CLEARANCE:
+                    placed = pose
+                    break
+            if not placed:
+                raise RuntimeError(f"no free spot on the belt for onion {onion.index}; use fewer onions")
+            onion.position, onion.orientation = placed
             self._apply_onion(onion)
+
+    def _belt_pose(self, onion: OnionBody, x: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """A random pose lying on the belt at x, in one of the two lanes."""
+        orientation = Rotation.random(random_state=rng).as_quat()
+        y = rng.choice([-1, 1]) * rng.uniform(*LANE_Y)
+        saved = onion.orientation
+        onion.orientation = orientation
+        z = BELT_TOP + onion.rest_height()
+        onion.orientation = saved
+        return np.array([x, y, z]), orientation
+
+    def _build_rig(self, sensor_seeds) -> Rig:
+        cfg = self.config
+        rig_rng = np.random.default_rng(np.random.SeedSequence(cfg.rig_seed))
+        distortions, errors = {}, {}
+        for name in CAMERA_NAMES:  # in a fixed order: camera k's lens and mount are the same for every episode
+            distortions[name] = draw_distortion(rig_rng, cfg.lens_distortion)
+            errors[name] = mount_error(rig_rng, cfg.mount_error_m, cfg.mount_error_deg)
+        rig = Rig(self.pb, CAMERA_SPECS, cfg.width, cfg.height, depth=cfg.depth, color=cfg.color, fps=cfg.fps,
+                  seeds=sensor_seeds, distortions=distortions, mount_errors=errors, client=self.client,
+                  shadows=cfg.shadows)
+        arm = self.robot.body
+        rig.register("robot", arm.uid, links=[-1])
+        for link in range(arm.HAND_LINK):
+            rig.register("robot", arm.uid, links=[link], mover=True, motion_link=link)
+        rig.register("gripper", arm.uid, links=[arm.HAND_LINK, *arm.FINGER_LINKS, arm.TCP_LINK], mover=True,
+                     motion_link=arm.HAND_LINK)
+        human = self.human.body
+        for uid in human.body_ids:
+            rig.register("glove" if uid in human.glove_ids else "human", uid, mover=uid not in human.legs)
+        for uid in self.passerby.uids:
+            rig.register("passerby", uid, mover=True)
+        for onion in self.onions:
+            rig.register(f"onion:{onion.index}", onion.uid, links=[-1], mover=True)
+            if onion.shape.blemished:
+                rig.register(f"blemish:{onion.index}", onion.uid, links=[0], mover=True)
+        for material, uids in self.room.surfaces.items():
+            for uid in uids:
+                rig.register("static", uid, dropout=DROPOUT[material])
+        return rig
 
     def _apply_onion(self, onion: OnionBody):
         self.pb.resetBasePositionAndOrientation(onion.uid, onion.position.tolist(), onion.orientation.tolist())
 
     # -- public API
     def static_transforms(self) -> tuple[Transform, ...]:
+        """/tf_static: the robot base, and each camera where the rig believes it is."""
         out = [Transform(WORLD_FRAME, PandaArm.BASE_FRAME, self.robot.body.T_world_base.copy())]
-        for name, cam in self.cameras.items():
-            out.append(Transform(WORLD_FRAME, optical_frame(name), cam.T_world_camera.copy()))
+        for name in self.cameras:
+            out.append(Transform(WORLD_FRAME, optical_frame(name), self.rig.published_pose(name)))
         return tuple(out)
 
     def run(self, seconds: float) -> Iterator[SimTick]:
@@ -218,6 +257,12 @@ class SortingCell(SortingActions):
         if not seconds >= 0:
             raise ValueError(f"seconds must be >= 0, got {seconds}")
         n = int(round(seconds * self.config.fps))
+        if not self._episode_planned and n > 0:
+            # The per-episode guarantees, over the span of the first call (the recorder's episode).
+            self._episode_planned = True
+            t0, t1 = self.time_s, self.time_s + n / self.config.fps
+            self.lighting.guarantee_switches(t0, t1, self.config.lighting_switches_per_episode)
+            self.passerby.guarantee_crossings(t0, t1, self.config.passerby_crossings_per_episode)
         return (step() for _ in range(n))
 
     def _step_task(self) -> dict:
@@ -269,18 +314,13 @@ class SortingCell(SortingActions):
         v = self.config.belt_speed_m_s
         for o in self.onions:
             moved = False
+            if not o.present:
+                continue
             if o.status in ("on_belt", "returned_to_belt") and v > 0:
                 o.position[0] += v * dt
-                if o.position[0] > BELT_X[1] - 0.04:
-                    for s in (self.robot, self.human):  # carried out of reach: lost from focus
-                        if s.focus is o:
-                            s.focus, s.prediction = None, int(Prediction.Unknown)
-                    # The belt end feeds back to its start: the onion arrives as a new one.
-                    o.position[0] = BELT_X[0] + 0.04
-                    o.position[1] = self._rng_belt.choice([-1, 1]) * self._rng_belt.uniform(0.035, 0.12)
-                    o.orientation = Rotation.random(random_state=self._rng_belt).as_quat()
-                    o.position[2] = BELT_TOP + o.rest_height()
-                    o.status = "on_belt"
+                if o.position[0] > EXIT_X:
+                    self._leave_belt(o)
+                    continue
                 moved = True
             elif o.fall_floor is not None:
                 o.fall_velocity += 9.81 * dt
@@ -290,9 +330,11 @@ class SortingCell(SortingActions):
                 moved = True
             if moved:
                 self._apply_onion(o)
+        self._feed()
         for s in (self.human, self.robot):
             if s.primitive is not None:
                 s.primitive.advance(s.pose, s.move_to)
+            s.body.step_fingers()
         for s in (self.human, self.robot):
             if s.held:
                 position, orientation = self.pb.multiplyTransforms(*s.body.hand_pose(), *s.hand_to_onion)
@@ -305,23 +347,52 @@ class SortingCell(SortingActions):
         self.tick_index += 1
         self.time_s = self.tick_index / self.config.fps
 
+    def _leave_belt(self, onion: OnionBody):
+        """Under the exit hood the onion leaves the cell; its body waits to be fed in again."""
+        for s in (self.robot, self.human):  # carried out of reach: lost from focus
+            if s.focus is onion:
+                s.focus, s.prediction = None, int(Prediction.Unknown)
+        onion.present = False
+        onion.position = np.array([0.0, 0.0, -5.0 - onion.index])
+        self._apply_onion(onion)
+        self._feed_queue.append(onion)
+
+    def _feed(self):
+        """Feed the first waiting body in under the feed hood, as a new onion, once there
+        is room for it there."""
+        if not self._feed_queue:
+            return
+        onion = self._feed_queue[0]
+        pose = self._belt_pose(onion, FEED_X, self._rng_belt)
+        if self.placer.clearance_at(onion, *pose, placed_onions(self.onions), limit=BELT_CLEARANCE) < BELT_CLEARANCE:
+            return  # try again next tick, with a new pose
+        self._feed_queue.pop(0)
+        onion.position, onion.orientation = pose
+        onion.status, onion.present, onion.fall_floor = "on_belt", True, None
+        onion.id = onion_id(self._next_onion)
+        self._next_onion += 1
+        self._apply_onion(onion)
+
     # -- rendering and ground truth
     def _record(self) -> SimTick:
         if self.tick_index == 0:
             self.passerby.place(0.0)
             self._robot_velocity = np.zeros_like(self._last_q)
         lighting = self.lighting.at(self.time_s)
-        agents = {"robot": WatchedAgent(self.robot.body.keypoints(), self._agent_tables["robot"]),
-                  "human": WatchedAgent(self.human.body.keypoints(), self._agent_tables["human"])}
-        cameras, cam_truth = self.rig.render(lighting.kwargs(), agents, self.passerby.uids)
+        agents = {"robot": WatchedAgent(self.robot.body.keypoints(), ("robot", "gripper")),
+                  "human": WatchedAgent(self.human.body.keypoints(), ("human", "glove"))}
+        objects = [(o.id, f"onion:{o.index}", f"blemish:{o.index}" if o.shape.blemished else None)
+                   for o in self.onions if o.present]
+        cameras, cam_truth = self.rig.render(lighting.kwargs(), agents, objects)
         robot = self.robot.body
         base_inv = invert_transform(robot.T_world_base)
         tf = tuple(Transform(PandaArm.BASE_FRAME, link, base_inv @ T) for link, T in robot.link_transforms().items())
+        light = {**dataclasses.asdict(lighting), "lamp_on": self.lighting.lamp_on(self.time_s)}
         return SimTick(
             stamp_ns=int(round(self.tick_index * 1e9 / self.config.fps)),
             cameras=cameras, tf=tf, joint_names=PandaArm.JOINT_NAMES,
             joint_positions=tuple(float(q) for q in robot.q), joint_velocities=tuple(float(v) for v in self._robot_velocity),
-            groundtruth={"cameras": cam_truth, **self._task_truth(), "lighting": dataclasses.asdict(lighting)},
+            groundtruth={"cameras": cam_truth, **self._task_truth(), "lighting": light},
         )
 
     def _task_truth(self) -> dict:
@@ -339,8 +410,9 @@ class SortingCell(SortingActions):
                 "focus_onion": s.focus.id if s.focus is not None else None,
                 "hand_position": s.body.tcp_position().tolist(),
             }
-        objects = [{"id": o.id, "class": "onion", "blemished": bool(o.shape.blemished),
+        objects = [{"id": o.id, "class": "onion", "body": o.index, "blemished": bool(o.shape.blemished),
                     "blemish_direction": list(o.shape.blemish_direction) if o.shape.blemished else None,
                     "position": o.position.tolist(), "orientation_xyzw": o.orientation.tolist(), "status": o.status}
-                   for o in self.onions]
+                   for o in self.onions if o.present]
         return {"agents": agents, "objects": objects, "time_s": self.time_s}
+

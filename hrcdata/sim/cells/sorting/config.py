@@ -7,30 +7,43 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from hrcdata.config import Range, check_knobs, knob
-from hrcdata.sim.camera import CameraSpec, DepthSensorModel
-from hrcdata.sim.occluders import can_be_crossed
+from hrcdata.sim.camera import CameraSpec
+from hrcdata.sim.color import ColorSensorModel
+from hrcdata.sim.depth import DepthSensorModel
+from hrcdata.sim.occluders import Corridor, can_be_crossed
 from hrcdata.tasks.sorting.regions import BELT_TOP
 
 ROBOT_BASE = (0.0, -0.62, 0.72)
 HUMAN_FEET = (0.0, 0.50, 0.0)
-CAMERA_NEAR_M, CAMERA_FAR_M = 0.1, 6.0
-# Behind each agent, high and beside it, looking over its shoulder at the other agent
-# and the belt in front of that one (thesis Fig. 6.4): cam_human over the human's left
-# shoulder (its right hand works the belt), cam_robot past the robot's base; and
-# straight down on the belt (image x along the belt). With the 48° default field of
-# view an onion is ~12 px across at 320x240 (~9 px at the former 58°), and both
-# agents stay in view.
+ROOM_X, ROOM_Y, ROOM_HEIGHT = (-3.0, 3.0), (-2.1, 2.1), 3.2  # walls and ceiling close it
+CAMERA_NEAR_M, CAMERA_FAR_M = 0.1, 8.0
+# D435 colour imager at 640x480: 42° vertical field of view (54° across). Behind each
+# agent, high and beside it, looking over its shoulder at the other agent and the belt
+# in front of that one (thesis Fig. 6.4): cam_human over the human's left shoulder (its
+# right hand works the belt), cam_robot past the robot's base. Both are mounted close
+# enough (~1.9 m from the other agent's hands) that an onion there is >= 20 px across
+# and a blemish facing the camera >= 6 px. cam_overhead looks straight down on the
+# belt (image x along it) with a wider 58° lens (the D435's depth field of view),
+# which keeps both agents, heads included, in view.
+SIDE_FOV_DEG, OVERHEAD_FOV_DEG = 42.0, 58.0
 CAMERA_SPECS = (
-    CameraSpec("cam_robot", (-0.95, -1.20, 2.05), (0.0, 0.30, 1.00), near=CAMERA_NEAR_M, far=CAMERA_FAR_M,
-               observes=("human",)),
-    CameraSpec("cam_human", (0.95, 0.95, 2.15), (-0.05, -0.40, 1.00), near=CAMERA_NEAR_M, far=CAMERA_FAR_M,
-               observes=("robot",)),
-    CameraSpec("cam_overhead", (0.0, 0.0, 2.70), (0.0, 0.0, BELT_TOP), up=(0.0, 1.0, 0.0), near=CAMERA_NEAR_M,
-               far=CAMERA_FAR_M, observes=("robot", "human")),
+    CameraSpec("cam_robot", (-0.55, -1.45, 1.95), (-0.05, 0.20, 1.08), vertical_fov_deg=SIDE_FOV_DEG,
+               near=CAMERA_NEAR_M, far=CAMERA_FAR_M, observes=("human",)),
+    CameraSpec("cam_human", (0.75, 1.02, 2.05), (-0.12, -0.32, 0.90), vertical_fov_deg=SIDE_FOV_DEG,
+               near=CAMERA_NEAR_M, far=CAMERA_FAR_M, observes=("robot",)),
+    CameraSpec("cam_overhead", (0.0, 0.0, 2.90), (0.0, 0.0, BELT_TOP), up=(0.0, 1.0, 0.0),
+               vertical_fov_deg=OVERHEAD_FOV_DEG, near=CAMERA_NEAR_M, far=CAMERA_FAR_M,
+               observes=("robot", "human")),
 )
 CAMERA_NAMES = tuple(spec.name for spec in CAMERA_SPECS)
-# Cameras a passer-by can walk across (those that look partly sideways).
+# Cameras a passer-by can walk across (those that look partly sideways), and where it
+# walks for each: between the camera's mount and the agent in front of it, clear of
+# the pedestal, the bins and the agents.
 CROSSABLE_CAMERAS = tuple(spec.name for spec in CAMERA_SPECS if can_be_crossed(spec))
+PASSERBY_CORRIDORS = {
+    "cam_robot": Corridor(x_range=(-2.6, 2.6), y_range=(-1.22, -1.08)),
+    "cam_human": Corridor(x_range=(-2.6, 2.6), y_range=(0.92, 1.08)),
+}
 
 
 @dataclass(frozen=True)
@@ -43,28 +56,43 @@ class AgentMotion:
     timing: dict                      # primitive segment durations in seconds, before jitter
 
 
+# The robot's segments are long enough for its joint velocity limits (the inspection
+# turns the wrist by 2 rad each way); the arm lags where the IK asks for more.
 ROBOT_MOTION = AgentMotion(hand_above_onion=0.0, reach_lean=0.0, bin_lean=0.0, timing=dict(
-    lift=0.3, home=1.0, look=0.4, above=0.9, down=0.6, grasp=0.3, up=0.5, to_front=0.9, rotate=1.6,
-    place_above=1.0, place_down=0.6, release=0.2, noop=0.4, wait=0.3))
-HUMAN_MOTION = AgentMotion(hand_above_onion=0.03, reach_lean=0.5, bin_lean=0.2, timing=dict(
+    lift=0.3, home=1.0, look=0.4, above=0.9, down=0.6, grasp=0.35, up=0.5, to_front=0.9, rotate=2.4,
+    place_above=1.0, place_down=0.6, release=0.3, noop=0.4, wait=0.3))
+HUMAN_MOTION = AgentMotion(hand_above_onion=0.015, reach_lean=0.5, bin_lean=0.2, timing=dict(
     lift=0.3, home=0.8, look=0.5, above=0.8, down=0.5, grasp=0.3, up=0.4, to_front=0.7, rotate=1.4,
     place_above=0.8, place_down=0.5, release=0.2, noop=0.4, wait=0.3))
 
 
 @dataclass(frozen=True)
 class SortingCellConfig:
-    """Everything that shapes an episode; every random part is drawn from the cell's seed.
+    """Everything that shapes an episode; every random part is drawn from the cell's seed,
+    except the rig's own errors, drawn from `rig_seed`.
 
-    `depth` is the depth sensor's degradation (`DepthSensorModel`: noise ∝ z²,
-    edge/dark/speckle holes). `lighting_variation` 0 = fixed neutral light; 1 = the full
+    Cameras: D435-like, 640x480 by default (`width`, `height`; smaller images keep
+    their fields of view, so onions shrink with them). `color` and `depth` are the
+    sensor models (`ColorSensorModel`: noise, exposure, blur, motion blur;
+    `DepthSensorModel`: disparity noise, occlusion shadows, flying pixels, range
+    fall-off, dropouts); `lens_distortion` scales each camera's lens distortion (0 =
+    pinhole). The rig: each camera's mount is off its nominal pose by
+    `mount_error_m` and `mount_error_deg` (in directions drawn from `rig_seed`):
+    /tf_static publishes the nominal pose, the images come from the true one
+    (/groundtruth/cameras); the same rig seed gives the same errors and lenses in
+    every episode.
+
+    Within an episode: `lighting_variation` 0 = fixed neutral light; 1 = the full
     seeded range of light direction, colour and coefficients, drifting with
-    `lighting_drift_period_s` and switched (ambient steps) `lighting_switch_rate_per_min`
-    times a minute. A narrower field of view renders more pixels of geometry, so a frame
-    costs a little more (48° vs 58°: ~+15 %).
+    `lighting_drift_period_s`, and a lamp switched `lighting_switch_rate_per_min`
+    times a minute and at least `lighting_switches_per_episode` times per episode; a
+    passer-by crosses the side cameras `passerby_rate_per_min` times a minute and at
+    least `passerby_crossings_per_episode` times per episode (an episode: one `run`
+    or `run_task` call, as the recorder makes).
     """
 
-    width: int = knob(320, "image width of every camera", Range(8, 4096, integer=True), unit="px")
-    height: int = knob(240, "image height of every camera", Range(8, 4096, integer=True), unit="px")
+    width: int = knob(640, "image width of every camera", Range(8, 4096, integer=True), unit="px")
+    height: int = knob(480, "image height of every camera", Range(8, 4096, integer=True), unit="px")
     fps: float = knob(10.0, "camera frame rate (recording ticks per second)", Range(0.5, 120), unit="Hz")
     n_onions: int = knob(12, "onions on the belt (what fits on it)", Range(1, 14, integer=True), cli="--onions")
     blemished_fraction: float = knob(0.5, "share of blemished onions", Range(0.0, 1.0))
@@ -75,15 +103,26 @@ class SortingCellConfig:
     inspection_error_rate: float = knob(0.0, "chance that an inspection gets the wrong verdict (0: the expert "
                                              "never errs)", Range(0.0, 1.0))
     depth: DepthSensorModel = field(default_factory=DepthSensorModel)
+    color: ColorSensorModel = field(default_factory=ColorSensorModel)
+    lens_distortion: float = knob(1.0, "lens distortion of the cameras (0 = pinhole, 1 = a typical small lens)",
+                                  Range(0.0, 3.0))
+    rig_seed: int = knob(0, "seed of the rig's mount errors and lenses (the same in every episode of a rig)",
+                         Range(0, None, integer=True), cli="--rig-seed")
+    mount_error_m: float = knob(0.004, "distance of each camera's true mount from the published one",
+                                Range(0.0, 0.1), unit="m", cli="--mount-error")
+    mount_error_deg: float = knob(1.0, "rotation of each camera's true mount from the published one",
+                                  Range(0.0, 10.0), unit="°", cli="--mount-error-deg")
     lighting_variation: float = knob(1.0, "0 = fixed light, 1 = full seeded variation", Range(0.0, 1.0))
     lighting_drift_period_s: float = knob(40.0, "period of the slow light drift", Range(0.0, None, lo_open=True),
                                           unit="s")
-    lighting_switch_rate_per_min: float = knob(0.5, "lamp switches (ambient steps) per minute", Range(0.0),
-                                               unit="/min")
+    lighting_switch_rate_per_min: float = knob(0.5, "lamp switches per minute", Range(0.0), unit="/min")
+    lighting_switches_per_episode: int = knob(1, "lamp switches every episode has at least (0 = only the rate's)",
+                                              Range(0, 20, integer=True), cli="--lighting-switches")
     passerby_rate_per_min: float = knob(2.0, "people walking past cam_robot / cam_human per minute (0 = never)",
                                         Range(0.0), unit="/min", cli="--passerby-rate")
+    passerby_crossings_per_episode: int = knob(1, "passer-by crossings every episode has at least (0 = only the "
+                                                  "rate's)", Range(0, 20, integer=True), cli="--passerby-crossings")
     passerby_cameras: tuple[str, ...] = ("cam_robot", "cam_human")
-    vertical_fov_deg: float = knob(48.0, "vertical field of view of every camera", Range(20.0, 120.0), unit="°")
     shadows: bool = knob(False, "TinyRenderer shadows (slower)")
 
     @property
@@ -94,6 +133,8 @@ class SortingCellConfig:
         check_knobs(self)
         if not isinstance(self.depth, DepthSensorModel):
             raise ValueError("SortingCellConfig: depth must be a DepthSensorModel")
+        if not isinstance(self.color, ColorSensorModel):
+            raise ValueError("SortingCellConfig: color must be a ColorSensorModel")
         if self.depth.max_range_m >= CAMERA_FAR_M:
             raise ValueError(f"SortingCellConfig: depth.max_range_m must be below the cameras' far plane "
                              f"({CAMERA_FAR_M} m), got {self.depth.max_range_m}")

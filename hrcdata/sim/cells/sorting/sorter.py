@@ -17,6 +17,10 @@ from hrcdata.tasks.sorting.regions import AgentRegions, eef_region, over_belt
 
 @dataclass
 class OnionBody:
+    """One onion body. `index` names the body (its mesh); `id` the onion it is now: a
+    body that leaves the belt under the exit hood comes back under the feed hood as a
+    new onion, with a new id, so no id is ever seen twice."""
+
     index: int
     shape: OnionShape
     uid: int
@@ -25,10 +29,12 @@ class OnionBody:
     status: str = "on_belt"  # on_belt | held_by_<agent> | returned_to_belt | in_<agent>_bin
     fall_velocity: float = 0.0
     fall_floor: float | None = None
+    id: str = ""
+    present: bool = True     # in the cell (False: between the exit and the feed)
 
-    @property
-    def id(self) -> str:
-        return f"onion_{self.index:02d}"
+    def __post_init__(self):
+        self.id = self.id or onion_id(self.index)
+        self.bounding_radius = float(np.linalg.norm(self.shape.vertices, axis=1).max())
 
     def rest_height(self) -> float:
         """Height of the centre above the surface it lies on, in its current orientation."""
@@ -38,6 +44,19 @@ class OnionBody:
     def extent_above_centre(self) -> float:
         R = quat_to_matrix(self.orientation)
         return float((self.shape.vertices @ R[2]).max())
+
+
+def onion_id(number: int) -> str:
+    return f"onion_{number:02d}"
+
+
+BELT_CLEARANCE = 0.035  # between onions put on the belt: room for the fingers beside them
+LANE_Y = (0.035, 0.12)  # |y| of an onion laid on the belt
+
+
+def placed_onions(onions) -> list[OnionBody]:
+    """Onions lying somewhere in the cell (not held, not away): what a placement must clear."""
+    return [o for o in onions if o.present and not o.status.startswith("held_by_") and o.position[2] > 0]
 
 
 class Sorter:
