@@ -156,3 +156,13 @@ def test_depth_model_rejects_inconsistent_ranges():
         DepthSensorModel(range_falloff_start_m=6.0, max_range_m=5.0)
     with pytest.raises(ValueError, match="edge_hole_probability"):
         DepthSensorModel(flying_pixel_probability=0.7, edge_hole_probability=0.6)
+
+
+def test_shadows_beside_pixels_without_any_surface():
+    """Background beyond the range (no surface) next to a foreground bar: no shadow is
+    cast from or onto nothing, and nothing breaks."""
+    z = plane(9.0)  # beyond max_range: nothing there
+    z[:, 30:40] = 1.0
+    z[:, :10] = 2.0
+    holes = degrade_depth(z, only(occlusion_shadows=True), fx=FX) == 0
+    assert holes[:, 10:30].all() and not holes[:, 30:40].any() and not holes[:, :10].any()

@@ -1,13 +1,18 @@
 """Recording throughput against a bare getCameraImage loop, and bytes per frame.
 
-    .venv/bin/python tools/bench_recording.py            # 320x240, 10 Hz, 3 cameras
+    .venv/bin/python tools/bench_recording.py            # 640x480 (the default D435 mode), 10 Hz, 3 cameras
+    .venv/bin/python tools/bench_recording.py --width 320 --height 240
     .venv/bin/python tools/bench_recording.py --profile  # + cProfile of one recording
+
+The cell runs with its default configuration: every sensor model on (colour noise,
+exposure, blur, motion blur, vignetting, lens distortion; D435-like depth), the
+ground truth of what each camera sees included.
 
 Each repeat records one episode with each chunk compression; after every tick the
 same cell renders the reference right away (`cell.render_reference()`: every camera
 once with a bare p.getCameraImage, same size / renderer / flags / matrices / light),
 so load changes on a shared machine hit both sides alike:
-- t_record = cell.step() (decide, render, degrade depth, ground truth) + the writer
+- t_record = cell.step() (decide, render, sensor models, ground truth) + the writer
   (messages, CDR, chunk compression, file, finish);
 - t_render = the reference renders.
 overhead = median over repeats of t_record / t_render - 1 (budget: <= 0.25); step and
@@ -22,6 +27,7 @@ from __future__ import annotations
 import argparse
 import cProfile
 import json
+import os
 import pstats
 import statistics
 import sys
@@ -115,8 +121,8 @@ def crc_ms_per_tick(path: Path, ticks: int) -> float:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--width", type=int, default=320)
-    parser.add_argument("--height", type=int, default=240)
+    parser.add_argument("--width", type=int, default=640)
+    parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--fps", type=float, default=10.0)
     parser.add_argument("--seconds", type=float, default=3.0)
     parser.add_argument("--repeats", type=int, default=3)
@@ -157,7 +163,7 @@ def main() -> int:
             pstats.Stats(profiler, stream=sys.stderr).sort_stats("cumulative").print_stats(30)
     result.update(
         benchmark="recording", width=args.width, height=args.height, fps=args.fps, cameras=cameras, ticks=ticks,
-        repeats=args.repeats, budget=0.25,
+        repeats=args.repeats, budget=0.25, load_average=[round(x, 2) for x in os.getloadavg()],
     )
     print(json.dumps(result, sort_keys=True))
     return 0

@@ -278,21 +278,26 @@ class Rig:
         return float(np.count_nonzero(hidden)) / len(hidden), in_frame
 
     def _moving_parts(self, cam, T_camera_world, labels, counts, boxes, now, before) -> list[MovingPart]:
+        """The parts in view that move a pixel or more while the shutter is open."""
+        sensor = self.color_sensors[cam.spec.name]
+        if not len(self._movers) or sensor.exposure_s <= 0:
+            return []
+        labels_of = np.array([p.label for p in self._movers])
+        candidates = np.nonzero((np.linalg.norm(now - before, axis=1) > 1e-5) & (counts[labels_of] > 0))[0]
+        if not len(candidates):
+            return []
+        ends = np.concatenate([before[candidates], now[candidates]]) @ T_camera_world[:3, :3].T + T_camera_world[:3, 3]
+        n = len(candidates)
+        in_front = (ends[:n, 2] > cam.spec.near) & (ends[n:, 2] > cam.spec.near)
+        uv = project_points(ends, cam.intrinsics.K, cam.intrinsics.distortion)
+        motion = uv[n:] - uv[:n]
+        share = sensor.exposure_s * sensor.fps  # the part of the frame interval the shutter is open
         parts = []
-        if not len(self._movers) or self.color_sensors[cam.spec.name].exposure_s <= 0:
-            return parts
-        moved = np.linalg.norm(now - before, axis=1) > 1e-5
-        for k in np.nonzero(moved)[0]:
-            part = self._movers[k]
-            if counts[part.label] == 0:
-                continue
-            ends = np.stack([before[k], now[k]]) @ T_camera_world[:3, :3].T + T_camera_world[:3, 3]
-            if (ends[:, 2] <= cam.spec.near).any():
-                continue
-            uv = project_points(ends, cam.intrinsics.K, cam.intrinsics.distortion)
-            u0, v0, u1, v1 = (int(x) for x in boxes[part.label])
-            mask = labels[v0:v1 + 1, u0:u1 + 1] == part.label
-            parts.append(MovingPart((u0, v0, u1 + 1, v1 + 1), mask, tuple(float(x) for x in uv[1] - uv[0])))
+        for k in np.nonzero(in_front & (np.hypot(*motion.T) * share >= 1.0))[0]:
+            label = self._movers[candidates[k]].label
+            u0, v0, u1, v1 = (int(x) for x in boxes[label])
+            mask = labels[v0:v1 + 1, u0:u1 + 1] == label
+            parts.append(MovingPart((u0, v0, u1 + 1, v1 + 1), mask, (float(motion[k, 0]), float(motion[k, 1]))))
         return parts
 
     def render_reference(self, lighting_kwargs: dict) -> dict[str, tuple]:

@@ -10,6 +10,7 @@ counts the pixels and finds the box of every label at once.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 MAX_BODIES = 256  # the fast lookup below reads the uid from the low byte
@@ -64,11 +65,12 @@ def label_stats(labels: np.ndarray, n_labels: int) -> tuple[np.ndarray, np.ndarr
     """(pixel count [n_labels], box [n_labels, 4] as u0, v0, u1, v1 inclusive, -1 where
     the label has no pixel) of a uint8 label image; label 0 is not boxed."""
     h, w = labels.shape
+    # OpenCV's histogram counts a uint8 image ~10x faster than np.bincount.
+    hist = cv2.calcHist([np.ascontiguousarray(labels)], [0], None, [256], [0, 256]).ravel()
+    counts = np.rint(hist[:n_labels]).astype(np.int64)
     flat = labels.ravel()
     where = np.flatnonzero(flat)
     lab = flat[where].astype(np.int64)
-    counts = np.bincount(lab, minlength=n_labels)[:n_labels]
-    counts[0] = flat.size - len(where)
     boxes = np.full((n_labels, 4), -1, dtype=np.int64)
     if len(where) == 0:
         return counts, boxes
