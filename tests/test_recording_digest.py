@@ -12,7 +12,8 @@ model, a new body - updates them and says so in its commit):
   rig's error on /tf_static, collision-free placements, sized grasps and a gloved
   hand with fingers, new ids for onions fed in again, a person-shaped passer-by,
   guaranteed lamp switches and crossings, the Panda's joint velocity limits, and new
-  ground-truth fields (per camera: bodies, objects, D, exposure; per onion: body).
+  ground-truth fields (per camera: bodies, objects, D, exposure; per onion: body);
+  then longer hoods over the belt ends with a lower opening (the belt is 2.9 m long).
 """
 
 from __future__ import annotations
@@ -26,8 +27,8 @@ from hrcdata.sim.cells import CellFactory
 from hrcdata.sim.cells.sorting.config import SortingCellConfig
 
 DIGESTS = {
-    "sorting_7_000.mcap": "c8726b8ebbd6d3b185a0bbdfbdb2130449dcf7f77233e6622181de06edd20e4f",
-    "sorting_7_001.mcap": "10137c5a40d43feb11b4de70a8edbda78096a23fa29b6bcda3e9422c26c13097",
+    "sorting_7_000.mcap": "fedadd00781a50c3430fc89a17dc7235826d2591ed6bbec3b699b5527cebb156",
+    "sorting_7_001.mcap": "2f0941aeeb60fff534385e4fa5ee62a81185ab439fd33816c67abe29fa559805",
 }
 
 

@@ -18,7 +18,7 @@ from test_sim_support import separable, shrunk
 from hrcdata.geometry import quat_to_matrix
 from hrcdata.sim.agents import PandaArm
 from hrcdata.sim.cells.sorting.cell import SortingCell, SortingCellConfig
-from hrcdata.tasks.sorting.regions import BELT_TOP, EXIT_X, FEED_X, HOOD_INNER_X, REGIONS
+from hrcdata.tasks.sorting.regions import BELT_TOP, EXIT_X, FEED_X, HOOD_HEIGHT, HOOD_INNER_X, REGIONS
 
 TINY = dict(width=16, height=12)
 LONG_S = 300.0
@@ -90,6 +90,7 @@ def test_onions_rest_on_the_belt_and_inside_the_bins(name, request):
             v = _world_vertices(shapes, o)
             if o["status"] in ("on_belt", "returned_to_belt"):
                 assert abs(v[:, 2].min() - BELT_TOP) < 0.002, o["id"]
+                assert v[:, 2].max() < BELT_TOP + HOOD_HEIGHT - 0.008, o["id"]  # passes under the hoods' roof
             elif o["status"].endswith("_bin"):
                 lay = REGIONS[o["status"][3:-4]]
                 bx, by = lay.bin_centre

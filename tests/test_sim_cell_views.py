@@ -134,3 +134,32 @@ def test_onions_and_blemishes_are_big_enough_in_the_cameras_facing_an_agent():
         assert min(blemish[camera]) >= 6, (camera, min(blemish[camera]))
         boxes = [o["box"] for o in tick.groundtruth["cameras"][camera]["objects"] if o["visible"]]
         assert np.median([max(b[2] - b[0], b[3] - b[1]) + 1 for b in boxes]) >= 20
+
+
+def test_onions_arrive_and_leave_out_of_every_view():
+    """The hoods hide where onions are fed in and where they leave: no camera sees an
+    onion within 10 cm of either, so a tracker never sees one appear or vanish (the
+    belt runs fast here to bring many through)."""
+    from hrcdata.tasks.sorting.regions import EXIT_X, FEED_X
+
+    cfg = SortingCellConfig(width=128, height=96, belt_speed_m_s=0.1, passerby_crossings_per_episode=0,
+                            passerby_rate_per_min=0.0)
+    with SortingCell(cfg, seed=0) as cell:
+        ticks = list(cell.run(15.0))
+    first, last = {}, {}
+    for k, tick in enumerate(ticks):
+        objects = {o["id"]: o for o in tick.groundtruth["objects"]}
+        for oid in objects:
+            first.setdefault(oid, k)
+            last[oid] = k
+        for camera, truth in tick.groundtruth["cameras"].items():
+            for seen in truth["objects"]:
+                x = objects[seen["id"]]["position"][0]
+                if seen["visible"]:
+                    assert FEED_X + 0.1 < x < EXIT_X - 0.1, (k, camera, seen["id"], x)
+    fed = [oid for oid, k in first.items() if k > 0]
+    gone = [oid for oid, k in last.items() if k < len(ticks) - 1]
+    assert len(fed) >= 3 and len(gone) >= 3
+    for oid in fed:
+        assert not any(o["visible"] for cam in ticks[first[oid]].groundtruth["cameras"].values()
+                       for o in cam["objects"] if o["id"] == oid)

@@ -15,7 +15,7 @@ import numpy as np
 
 from hrcdata.tasks.sorting.mdp import Eef
 
-BELT_X = (-1.25, 1.25)
+BELT_X = (-1.45, 1.45)
 BELT_Y = (-0.2, 0.2)
 BELT_TOP = 0.80
 # Hoods cover both ends of the belt (x beyond +-HOOD_INNER_X): onions arrive under the
@@ -23,8 +23,8 @@ BELT_TOP = 0.80
 # view, so an onion is never seen to appear or vanish; one that comes round again is a
 # new onion (a new id).
 HOOD_INNER_X = 0.95
-HOOD_HEIGHT = 0.15   # opening above the belt
-FEED_X, EXIT_X = -1.12, 1.12
+HOOD_HEIGHT = 0.115  # opening above the belt: an onion stood on end passes, a camera sees little in
+FEED_X, EXIT_X = -1.30, 1.30
 REGION_RADIUS = 0.07  # metres around the home / in-front poses
 
 
