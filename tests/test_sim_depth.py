@@ -166,3 +166,19 @@ def test_shadows_beside_pixels_without_any_surface():
     z[:, :10] = 2.0
     holes = degrade_depth(z, only(occlusion_shadows=True), fx=FX) == 0
     assert holes[:, 10:30].all() and not holes[:, 30:40].any() and not holes[:, :10].any()
+
+
+def test_shadows_equal_a_brute_force_search_over_every_pixel_pair():
+    """Pixel u is in the shadow iff some v > u has d(v) - d(u) > v - u (d: disparity in
+    this image's pixels; no surface: no disparity), on random scenes with gaps."""
+    degrader = DepthDegrader(only(occlusion_shadows=True), 24, 40, seed=0, fx=FX)
+    rng = np.random.default_rng(0)
+    for _ in range(15):
+        z = rng.uniform(0.5, 4.0, (24, 40)).astype(np.float32)
+        z[rng.random(z.shape) < 0.1] = 0.0
+        d = np.where(z > 0, np.float32(FX * 0.05) / np.where(z > 0, z, 1), 0).astype(np.float32)
+        b = d - np.arange(40, dtype=np.float32)
+        expected = np.zeros(z.shape, bool)
+        for u in range(39):
+            expected[:, u] = (b[:, u + 1:] > b[:, u:u + 1] + np.float32(1e-3)).any(axis=1)
+        assert np.array_equal(degrader._shadows(z), expected)

@@ -203,15 +203,14 @@ class DepthDegrader:
         """
         d = cv2.divide(float(self.fx * self.model.baseline_m), z0)
         d = cv2.threshold(d, 1e6, 0.0, cv2.THRESH_TOZERO_INV)[1]  # no surface (z0 = 0, d = inf): 0
-        shadow = np.zeros(z0.shape, dtype=bool)
-        reach = int(np.ceil(float(d.max()) - float(d.min()))) if d.size else 0
+        low, high = cv2.minMaxLoc(d)[:2]
+        reach = int(np.ceil(high - low))
         if reach < 1:
-            return shadow
+            return np.zeros(z0.shape, dtype=bool)
         b = d - self._columns
-        right_max = cv2.dilate(np.ascontiguousarray(b[:, 1:]), np.ones((1, min(reach, z0.shape[1])), np.uint8),
-                               anchor=(0, 0))
-        shadow[:, :-1] = right_max > b[:, :-1] + np.float32(1e-3)
-        return shadow
+        # The window [u, u + R] holds u itself too: harmless, b(u) > b(u) never holds.
+        right_max = cv2.dilate(b, np.ones((1, min(reach, z0.shape[1]) + 1), np.uint8), anchor=(0, 0))
+        return right_max > b + np.float32(1e-3)
 
 
 def degrade_depth(depth_m: np.ndarray, model: DepthSensorModel, seed=0, fx: float = 500.0,

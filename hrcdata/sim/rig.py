@@ -153,8 +153,10 @@ class Rig:
         for part in self._parts:
             self._category_labels.setdefault(part.category, []).append(part.label)
         self._category_labels = {c: np.array(v) for c, v in self._category_labels.items()}
+        self._group_labels = {key: self.labels_of(categories) for key, categories in BODY_GROUPS.items()}
         self._any_dropout = self._dropout.any
         self._movers = [p for p in self._parts if p.mover]
+        self._agent_masks: dict[tuple, np.ndarray] = {}
 
     def labels_of(self, categories) -> np.ndarray:
         """The labels of the parts in `categories`."""
@@ -178,7 +180,8 @@ class Rig:
     def render(self, lighting_kwargs: dict, agents: dict[str, WatchedAgent], objects=()) -> tuple[dict, dict]:
         """(frames: name -> RenderedCamera, truth: name -> dict) of every camera.
 
-        objects: (id, skin category, blemish category or None) of each object to report."""
+        objects: (id, skin category, blemish category or None) of each object to report, each
+        category registered once."""
         if self._table is None:
             self._finalize()
         kwargs = self.render_kwargs(lighting_kwargs)
@@ -212,8 +215,10 @@ class Rig:
         T_camera_world = invert_transform(cam.T_world_camera)
         by_agent, in_frame = {}, {}
         for agent, watched in agents.items():
-            is_agent = np.zeros(256, bool)
-            is_agent[self.labels_of(watched.categories)] = True
+            is_agent = self._agent_masks.get(watched.categories)
+            if is_agent is None:
+                is_agent = self._agent_masks[watched.categories] = np.zeros(256, bool)
+                is_agent[self.labels_of(watched.categories)] = True
             by_agent[agent], in_frame[agent] = self._occlusion(cam, T_camera_world, z, labels, watched.keypoints,
                                                                is_agent)
         published_labels = warp.nearest(labels)
@@ -224,23 +229,22 @@ class Rig:
         color_out = sensor(warp.color(color), parts)
         gain = sensor.gain
 
-        def group(categories):
-            labs = self.labels_of(categories)
-            n = int(counts[labs].sum()) if len(labs) else 0
-            return n, (_union_box(boxes[labs]) if n else None)
-
         bodies = {}
-        for key, categories in BODY_GROUPS.items():
-            n, box = group(categories)
-            bodies[key] = {"visible": n > 0, "pixels": n, "box": box}
+        for key, labs in self._group_labels.items():
+            n = int(counts[labs].sum()) if len(labs) else 0
+            bodies[key] = {"visible": n > 0, "pixels": n, "box": _union_box(boxes[labs]) if n else None}
             if key in in_frame:
                 bodies[key]["keypoints_in_frame"] = in_frame[key]
+        # Plain lists: indexing them per object is ~10x cheaper than numpy scalars.
+        count_of, box_of = counts.tolist(), boxes.tolist()
+        single = self._category_labels
         reported = []
         for object_id, skin, blemish in objects:
-            n, box = group((skin,))
-            nb = group((blemish,))[0] if blemish is not None else 0
-            reported.append({"id": object_id, "visible": n > 0, "pixels": n, "box": box, "blemish_pixels": nb,
-                             "blemish_visible": nb >= BLEMISH_VISIBLE_MIN_PX})
+            k = int(single[skin][0])
+            n = count_of[k]
+            nb = count_of[int(single[blemish][0])] if blemish is not None else 0
+            reported.append({"id": object_id, "visible": n > 0, "pixels": n, "box": box_of[k] if n else None,
+                             "blemish_pixels": nb, "blemish_visible": nb >= BLEMISH_VISIBLE_MIN_PX})
         observes = cam.spec.observes
         seen = [by_agent[a] for a in observes if by_agent.get(a) is not None]
         frame = RenderedCamera(name, color_out, depth_mm, cam.intrinsics, cam.T_world_camera.copy())

@@ -10,6 +10,8 @@ counts the pixels and finds the box of every label at once.
 
 from __future__ import annotations
 
+import functools
+
 import cv2
 import numpy as np
 
@@ -61,6 +63,12 @@ class LabelTable:
 _LITTLE_ENDIAN = np.little_endian
 
 
+@functools.lru_cache(maxsize=8)
+def _pixel_coordinates(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column of every pixel of an h x w image, in raster order (int64)."""
+    return np.repeat(np.arange(h, dtype=np.int64), w), np.tile(np.arange(w, dtype=np.int64), h)
+
+
 def label_stats(labels: np.ndarray, n_labels: int) -> tuple[np.ndarray, np.ndarray]:
     """(pixel count [n_labels], box [n_labels, 4] as u0, v0, u1, v1 inclusive, -1 where
     the label has no pixel) of a uint8 label image; label 0 is not boxed."""
@@ -74,11 +82,16 @@ def label_stats(labels: np.ndarray, n_labels: int) -> tuple[np.ndarray, np.ndarr
     boxes = np.full((n_labels, 4), -1, dtype=np.int64)
     if len(where) == 0:
         return counts, boxes
-    # Which rows and columns hold each label: bincounts over label·H + row and label·W + col.
-    rows = np.bincount(lab * h + where // w, minlength=n_labels * h)[:n_labels * h].reshape(n_labels, h) > 0
-    cols = np.bincount(lab * w + where % w, minlength=n_labels * w)[:n_labels * w].reshape(n_labels, w) > 0
-    for k in np.nonzero(counts[1:])[0] + 1:
-        r = np.flatnonzero(rows[k])
-        c = np.flatnonzero(cols[k])
-        boxes[k] = (c[0], r[0], c[-1], r[-1])
+    # Which rows and columns hold each label: bincounts over label·H + row and label·W + col;
+    # then the first and last of each, for all labels at once.
+    row_of, col_of = _pixel_coordinates(h, w)
+    row, col = row_of[where], col_of[where]  # a gather: ~25x cheaper than divmod
+    rows = np.bincount(lab * h + row, minlength=n_labels * h)[:n_labels * h].reshape(n_labels, h) > 0
+    cols = np.bincount(lab * w + col, minlength=n_labels * w)[:n_labels * w].reshape(n_labels, w) > 0
+    present = counts > 0
+    present[0] = False
+    boxes[present, 0] = cols[present].argmax(axis=1)
+    boxes[present, 1] = rows[present].argmax(axis=1)
+    boxes[present, 2] = w - 1 - cols[present, ::-1].argmax(axis=1)
+    boxes[present, 3] = h - 1 - rows[present, ::-1].argmax(axis=1)
     return counts, boxes

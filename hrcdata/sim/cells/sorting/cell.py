@@ -379,14 +379,15 @@ class SortingCell(SortingActions):
             self.passerby.place(0.0)
             self._robot_velocity = np.zeros_like(self._last_q)
         lighting = self.lighting.at(self.time_s)
-        agents = {"robot": WatchedAgent(self.robot.body.keypoints(), ("robot", "gripper")),
+        robot = self.robot.body
+        links = robot.link_transforms()  # once per tick: the keypoints and /tf
+        agents = {"robot": WatchedAgent(np.array([T[:3, 3] for T in links.values()]), ("robot", "gripper")),
                   "human": WatchedAgent(self.human.body.keypoints(), ("human", "glove"))}
         objects = [(o.id, f"onion:{o.index}", f"blemish:{o.index}" if o.shape.blemished else None)
                    for o in self.onions if o.present]
         cameras, cam_truth = self.rig.render(lighting.kwargs(), agents, objects)
-        robot = self.robot.body
         base_inv = invert_transform(robot.T_world_base)
-        tf = tuple(Transform(PandaArm.BASE_FRAME, link, base_inv @ T) for link, T in robot.link_transforms().items())
+        tf = tuple(Transform(PandaArm.BASE_FRAME, link, base_inv @ T) for link, T in links.items())
         light = {**dataclasses.asdict(lighting), "lamp_on": self.lighting.lamp_on(self.time_s)}
         return SimTick(
             stamp_ns=int(round(self.tick_index * 1e9 / self.config.fps)),
