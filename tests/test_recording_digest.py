@@ -13,7 +13,8 @@ model, a new body - updates them and says so in its commit):
   hand with fingers, new ids for onions fed in again, a person-shaped passer-by,
   guaranteed lamp switches and crossings, the Panda's joint velocity limits, and new
   ground-truth fields (per camera: bodies, objects, D, exposure; per onion: body);
-  then longer hoods over the belt ends with a lower opening (the belt is 2.9 m long).
+  then longer hoods over the belt ends with a lower opening (the belt is 2.9 m long),
+  and auto-exposure metering on every 8th pixel instead of an area-resized image.
 """
 
 from __future__ import annotations
@@ -27,8 +28,8 @@ from hrcdata.sim.cells import CellFactory
 from hrcdata.sim.cells.sorting.config import SortingCellConfig
 
 DIGESTS = {
-    "sorting_7_000.mcap": "fedadd00781a50c3430fc89a17dc7235826d2591ed6bbec3b699b5527cebb156",
-    "sorting_7_001.mcap": "2f0941aeeb60fff534385e4fa5ee62a81185ab439fd33816c67abe29fa559805",
+    "sorting_7_000.mcap": "e0880af25339d85495aa0c52b7270aed13dc33ae5d95c23d7234b9020099fcc0",
+    "sorting_7_001.mcap": "5f4e0bd59e7438911304a9f3ca28cbd519b3a705566d44a148f884f0007c8506",
 }
 
 

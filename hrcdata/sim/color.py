@@ -94,8 +94,8 @@ class ColorSensor:
         if m.exposure_response_s <= 0:
             self.log_gain = 0.0
         else:
-            small = cv2.resize(image, (32, 24), interpolation=cv2.INTER_AREA)
-            mean = max(float(small.mean()) / 255.0, 1e-3)
+            # Metering on every 8th pixel of every 8th row: the mean brightness, cheaply.
+            mean = max(float(image[4::8, 4::8].mean()) / 255.0, 1e-3)
             # The gain that would bring the (encoded) mean to the target, in linear light.
             wanted = GAMMA * (np.log(m.exposure_target) - np.log(mean))
             wanted = float(np.clip(wanted, -np.log(m.max_exposure_gain), np.log(m.max_exposure_gain)))

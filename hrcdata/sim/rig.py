@@ -153,7 +153,10 @@ class Rig:
         for part in self._parts:
             self._category_labels.setdefault(part.category, []).append(part.label)
         self._category_labels = {c: np.array(v) for c, v in self._category_labels.items()}
-        self._group_labels = {key: self.labels_of(categories) for key, categories in BODY_GROUPS.items()}
+        # Which labels make up each body group, as a matrix: one product counts them all.
+        self._groups = np.zeros((len(BODY_GROUPS), self._n_labels), bool)
+        for g, categories in enumerate(BODY_GROUPS.values()):
+            self._groups[g, self.labels_of(categories)] = True
         self._any_dropout = self._dropout.any
         self._movers = [p for p in self._parts if p.mover]
         self._agent_masks: dict[tuple, np.ndarray] = {}
@@ -213,14 +216,7 @@ class Rig:
         depth_mm = warp.nearest(self.depth_sensors[name](z, dropout))
 
         T_camera_world = invert_transform(cam.T_world_camera)
-        by_agent, in_frame = {}, {}
-        for agent, watched in agents.items():
-            is_agent = self._agent_masks.get(watched.categories)
-            if is_agent is None:
-                is_agent = self._agent_masks[watched.categories] = np.zeros(256, bool)
-                is_agent[self.labels_of(watched.categories)] = True
-            by_agent[agent], in_frame[agent] = self._occlusion(cam, T_camera_world, z, labels, watched.keypoints,
-                                                               is_agent)
+        by_agent, in_frame = self._occlusion(cam, T_camera_world, z, labels, agents)
         published_labels = warp.nearest(labels)
         counts, boxes = label_stats(published_labels, self._n_labels)
 
@@ -229,10 +225,14 @@ class Rig:
         color_out = sensor(warp.color(color), parts)
         gain = sensor.gain
 
+        group_pixels = (self._groups @ counts).tolist()
+        member = self._groups[:, :, None] & (boxes[None, :, 0:1] >= 0)
+        lows = np.where(member, boxes[None, :, :2], 1 << 30).min(axis=1).tolist()
+        highs = np.where(member, boxes[None, :, 2:], -1).max(axis=1).tolist()
         bodies = {}
-        for key, labs in self._group_labels.items():
-            n = int(counts[labs].sum()) if len(labs) else 0
-            bodies[key] = {"visible": n > 0, "pixels": n, "box": _union_box(boxes[labs]) if n else None}
+        for g, key in enumerate(BODY_GROUPS):
+            n = int(group_pixels[g])
+            bodies[key] = {"visible": n > 0, "pixels": n, "box": lows[g] + highs[g] if n else None}
             if key in in_frame:
                 bodies[key]["keypoints_in_frame"] = in_frame[key]
         # Plain lists: indexing them per object is ~10x cheaper than numpy scalars.
@@ -257,29 +257,44 @@ class Rig:
             "bodies": bodies, "objects": reported,
         }
 
-    def _occlusion(self, cam: CameraModel, T_camera_world, z, labels, points, is_agent) -> tuple[float | None, float]:
-        """(share of the keypoints in view that something else hides, None: none in view;
-        share of the keypoints in front of the camera inside the published image).
+    def _agent_mask(self, categories: tuple[str, ...]) -> np.ndarray:
+        mask = self._agent_masks.get(categories)
+        if mask is None:
+            mask = self._agent_masks[categories] = np.zeros(256, bool)
+            mask[self.labels_of(categories)] = True
+        return mask
+
+    def _occlusion(self, cam: CameraModel, T_camera_world, z, labels, agents: dict[str, WatchedAgent]):
+        """Per agent (share of its keypoints in view that something else hides, None: none
+        in view), and (share of its keypoints in front of the camera inside the published
+        image), for all agents in one pass.
 
         A keypoint is hidden when its pixel shows another body more than 3 cm nearer.
         """
+        names = list(agents)
+        points = np.concatenate([agents[a].keypoints for a in names])
+        owner = np.repeat(np.arange(len(names)), [len(agents[a].keypoints) for a in names])
         p_cam = points @ T_camera_world[:3, :3].T + T_camera_world[:3, 3]
         in_front = p_cam[:, 2] > cam.spec.near
-        if not in_front.any():
-            return None, 0.0
-        uv_pub = project_points(p_cam[in_front], cam.intrinsics.K, cam.intrinsics.distortion)
-        inside_pub = ((uv_pub[:, 0] >= -0.5) & (uv_pub[:, 0] < cam.width - 0.5) & (uv_pub[:, 1] >= -0.5)
-                      & (uv_pub[:, 1] < cam.height - 0.5))
-        in_frame = float(np.count_nonzero(inside_pub)) / len(inside_pub)
-        uv = cam.render_intrinsics.project(p_cam[in_front])
-        u, v = np.rint(uv[:, 0]).astype(int), np.rint(uv[:, 1]).astype(int)
-        inside = (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height) & inside_pub
-        if not inside.any():
-            return None, in_frame
-        u, v, depth = u[inside], v[inside], p_cam[in_front][inside, 2]
-        nearer = z[v, u] < depth - 0.03  # the background reads the far plane
-        hidden = nearer & ~is_agent[labels[v, u]]
-        return float(np.count_nonzero(hidden)) / len(hidden), in_frame
+        safe = np.where(in_front[:, None], p_cam, [0.0, 0.0, 1.0])  # (behind: projected, then ignored)
+        uv_pub = project_points(safe, cam.intrinsics.K, cam.intrinsics.distortion)
+        inside = in_front & (uv_pub[:, 0] >= -0.5) & (uv_pub[:, 0] < cam.width - 0.5) & (uv_pub[:, 1] >= -0.5) & (
+            uv_pub[:, 1] < cam.height - 0.5)
+        uv = np.rint(cam.render_intrinsics.project(safe)).astype(int)
+        u, v = uv[:, 0], uv[:, 1]
+        sampled = inside & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
+        hidden = np.zeros(len(points), bool)
+        k = np.nonzero(sampled)[0]
+        nearer = z[v[k], u[k]] < p_cam[k, 2] - 0.03  # the background reads the far plane
+        masks = np.stack([self._agent_mask(agents[a].categories) for a in names])
+        hidden[k] = nearer & ~masks[owner[k], labels[v[k], u[k]]]
+        by_agent, in_frame = {}, {}
+        for i, name in enumerate(names):
+            mine = owner == i
+            front, seen = np.count_nonzero(mine & in_front), np.count_nonzero(mine & sampled)
+            in_frame[name] = float(np.count_nonzero(mine & inside)) / front if front else 0.0
+            by_agent[name] = float(np.count_nonzero(mine & hidden)) / seen if seen else None
+        return by_agent, in_frame
 
     def _moving_parts(self, cam, T_camera_world, labels, counts, boxes, now, before) -> list[MovingPart]:
         """The parts in view that move a pixel or more while the shutter is open."""
@@ -313,10 +328,3 @@ class Rig:
             out[name] = self.pb.getCameraImage(cam.width, cam.height, cam.view_matrix, cam.projection_matrix,
                                                physicsClientId=self.client, **kwargs)
         return out
-
-
-def _union_box(boxes: np.ndarray):
-    present = boxes[boxes[:, 0] >= 0]
-    if not len(present):
-        return None
-    return [int(present[:, 0].min()), int(present[:, 1].min()), int(present[:, 2].max()), int(present[:, 3].max())]
