@@ -47,7 +47,8 @@ from hrcdata.tasks.sorting.regions import REGION_RADIUS, REGIONS, AgentRegions, 
 class RuleLabelerConfig:
     hold_radius_m: float = 0.10      # hand-to-onion-centre distance of a held onion
     still_speed_m_s: float = 0.03    # a hand slower than this is still
-    inspect_bad_share: float = 0.3   # share of the inspection's frames that must show a blemish
+    choice_bad_share: float = 0.3    # share of the first frames of a focus that must show a blemish
+    inspect_bad_share: float = 0.1   # share of the inspection's frames (turning the onion shows its blemish briefly)
 
 
 @dataclass
@@ -190,7 +191,7 @@ def _label_agent(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions
         onion_of[focus_from:after] = onion
         # What the agent saw when it chose the onion: the first frames of its focus.
         chosen = range(focus_from, min(first, focus_from + _CHOICE_FRAMES)) if focus_from < first else range(first, back)
-        prediction[focus_from:after] = _verdict(frames, onion, chosen, cfg.inspect_bad_share, agent)
+        prediction[focus_from:after] = _verdict(frames, onion, chosen, cfg.choice_bad_share, agent)
         place_from = back
         front = [t for t in range(back, after) if track.at_front[t]]
         if front:
@@ -223,7 +224,10 @@ def _label_agent(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions
         states.append(state)
     if other_contends is not None:  # the robot yields: still, contending itself, while the other contends
         still = track.speed <= cfg.still_speed_m_s
-        own = np.array([s is not None and protocol.contends(None, s, bool(held[t]), False) for t, s in enumerate(states)])
+        # Contending by the action under way (an Inspect never does), or by the state between actions.
+        own = np.array([s is not None and protocol.contends(None if action[t] in (UNKNOWN, Action.Detect, Action.Noop)
+                                                            else int(action[t]), s, bool(held[t]), bool(track.over_belt[t]))
+                        for t, s in enumerate(states)])
         action[still & own & other_contends & (action != UNKNOWN)] = Action.Noop
     return action, states, track
 

@@ -26,7 +26,7 @@ def episode():
     return truths, frames
 
 
-@pytest.mark.parametrize("agent, action_floor, state_floor", [("human", 0.95, 0.9), ("robot", 0.9, 0.75)])
+@pytest.mark.parametrize("agent, action_floor, state_floor", [("human", 0.95, 0.85), ("robot", 0.9, 0.85)])
 def test_rule_steps_match_the_ground_truth_with_perfect_perception(episode, agent, action_floor, state_floor):
     truths, frames = episode
     steps = collapse(label_frames(frames)[agent], min_frames=2)

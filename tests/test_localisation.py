@@ -12,7 +12,8 @@ from hrcdata.geometry import CameraIntrinsics, invert_transform, opengl_depth_to
 from hrcdata.labelers.localisation import (ROI_METHODS, DepthROIConfig, depth_roi_point, ellipse_roi, localise_boxes,
                                            require_valid_depth, roi_depth, surface_offset)
 from hrcdata.sim.bullet import connect_direct, pybullet
-from hrcdata.sim.camera import CameraSpec, DepthSensorModel, degrade_depth, make_camera_model
+from hrcdata.sim.camera import CameraSpec, make_camera_model
+from hrcdata.sim.depth import DepthSensorModel, degrade_depth
 
 RADIUS = 0.04
 W, H = 320, 240
@@ -40,7 +41,7 @@ def scene():
     for uid in uids:
         v, u = np.nonzero(seg == uid)
         boxes.append([u.min() - 0.5, v.min() - 0.5, u.max() + 0.5, v.max() + 0.5])
-    degraded = degrade_depth(z, color, DepthSensorModel(), seed=0, fx=cam.intrinsics.fx).astype(np.float32) / 1000.0
+    degraded = degrade_depth(z, DepthSensorModel(), seed=0, fx=cam.intrinsics.fx).astype(np.float32) / 1000.0
     degraded[degraded == 0] = np.nan
     return dict(cam=cam, z=z, degraded=degraded, centres=centres, boxes=np.array(boxes))
 

@@ -5,7 +5,16 @@ model, a new body - updates them and says so in its commit):
 - issue 8 (the cell split into shared modules) kept the bytes of the monolithic cell
   (94fb75ce… / 2a29b5b4…);
 - issue 13 starts recordings at a wall-clock epoch (2026-01-01T00:00:00Z by default)
-  instead of 0 and records it in the metadata ("start_ns").
+  instead of 0 and records it in the metadata ("start_ns");
+- issue 10 (a sorting cell fit to be perceived) changes every byte of the simulation:
+  D435-like colour and depth sensor models, lens distortion (camera_info D), a closed
+  room with hoods over the belt ends, new camera mounts, the nominal mounts with the
+  rig's error on /tf_static, collision-free placements, sized grasps and a gloved
+  hand with fingers, new ids for onions fed in again, a person-shaped passer-by,
+  guaranteed lamp switches and crossings, the Panda's joint velocity limits, and new
+  ground-truth fields (per camera: bodies, objects, D, exposure; per onion: body);
+  then longer hoods over the belt ends with a lower opening (the belt is 2.9 m long),
+  and auto-exposure metering on every 8th pixel instead of an area-resized image.
 """
 
 from __future__ import annotations
@@ -19,8 +28,8 @@ from hrcdata.sim.cells import CellFactory
 from hrcdata.sim.cells.sorting.config import SortingCellConfig
 
 DIGESTS = {
-    "sorting_7_000.mcap": "489e3da76875753cf969a1849fe58956221f74bc69439ffb474ee1a5f908d226",
-    "sorting_7_001.mcap": "afb4fa570626a1a6d455a794929e9131c7df8581b304659ce6be54584fb70cc2",
+    "sorting_7_000.mcap": "e0880af25339d85495aa0c52b7270aed13dc33ae5d95c23d7234b9020099fcc0",
+    "sorting_7_001.mcap": "5f4e0bd59e7438911304a9f3ca28cbd519b3a705566d44a148f884f0007c8506",
 }
 
 

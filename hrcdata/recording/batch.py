@@ -174,9 +174,10 @@ def check_output_dir(out_dir: Path) -> Path:
 
 
 # Measured on the development machine (BENCHMARKS.md, "Recording"): file bytes per raw
-# RGB-D byte by compression, and TinyRenderer seconds per camera frame ~ a + b·pixels.
-_COMPRESSED_SHARE = {"lz4": 0.37, "zstd": 0.25, "none": 1.0}
-_RENDER_S = (0.006, 3.0e-7)
+# RGB-D byte by compression (the sensor models' noise leaves little to compress), and
+# seconds per camera frame (render + sensor models) ~ a + b·pixels.
+_COMPRESSED_SHARE = {"lz4": 0.94, "zstd": 0.66, "none": 1.0}
+_RENDER_S = (0.01, 5.0e-7)
 
 
 @dataclass(frozen=True)
