@@ -228,7 +228,7 @@ def describe_config(config: ExtractConfig, perception: str, labeler: str) -> dic
 class Pipeline:
     """What to run on each recording, by name (picklable: workers build their own)."""
 
-    perception: str = "detector"   # "detector" (detectors.perception) or "oracle" (evaluation only)
+    perception: str = "detector"   # "detector" (labelers.perception) or "oracle" (evaluation only)
     labeler: str = "rules"
     config: ExtractConfig = field(default_factory=ExtractConfig)
     options: tuple = ()            # (key, value) pairs for the perception and labeler (weights, calibration)
@@ -239,7 +239,7 @@ class Pipeline:
             from hrcdata.labelers.scene import OraclePerception
             perception = OraclePerception()
         else:
-            from hrcdata.detectors.perception import make_perception
+            from hrcdata.labelers.perception import make_perception
             perception = make_perception(**options)
         if self.labeler == "rules":
             labeler = RuleLabeler()

@@ -32,26 +32,10 @@ from filterpy.kalman import KalmanFilter
 from scipy.optimize import linear_sum_assignment
 
 from hrcdata.detectors.appearance import colour_embedding, cosine_distance
+from hrcdata.detectors.base import Detection  # noqa: F401  (re-exported: trackers take Detections)
 
 CHI2_95_4DOF = 9.4877  # 95 % quantile of chi-square with 4 degrees of freedom
 _INFEASIBLE = 1e6
-
-
-@dataclass(frozen=True)
-class Detection:
-    """One detector output: box (u0, v0, u1, v1) pixels, score, class label, and an
-    optional unit appearance embedding (computed from the image when absent)."""
-
-    box: tuple[float, float, float, float]
-    score: float = 1.0
-    label: str = ""
-    embedding: np.ndarray | None = None
-
-    def __post_init__(self):
-        u0, v0, u1, v1 = (float(c) for c in self.box)
-        if not (np.isfinite([u0, v0, u1, v1]).all() and u1 > u0 and v1 > v0):
-            raise ValueError(f"a box needs u1 > u0 and v1 > v0, got {self.box}")
-        object.__setattr__(self, "box", (u0, v0, u1, v1))
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ from hrcdata.interrupts import EXIT_SIGTERM, exit_on_sigterm
 VERBS = {
     "demo": ("hrcdata.cli.demo:demo", "Record a few episodes, extract, train and report, on a small built-in default."),
     "record": ("hrcdata.cli.record:record", "Simulate a cell and write rosbag2-compatible MCAP recordings."),
+    "expert": ("hrcdata.cli.expert:expert", "Write expert demonstrations of a task as a trajectory dataset."),
     "train": ("hrcdata.cli.train:train", "Train an IRL learner on a trajectory dataset."),
     "info": ("hrcdata.cli.datasets:info", "Show what a trajectory dataset holds: counts, occlusion, noise, provenance."),
     "obs-model": ("hrcdata.cli.datasets:obs_model", "Estimate a dataset's observation model from its ground truth."),

@@ -75,3 +75,9 @@ def occlusion(domain, out, overwrite, batches, jobs, executor, scheduler, quick,
     for f in result["files"]:
         click.echo(f"wrote {f}")
     return 0
+
+
+# The sorting team's Dec-AIRL experiment lives in its own module.
+from hrcdata.cli.experiment_team import dec_airl  # noqa: E402
+
+experiment.add_command(dec_airl)

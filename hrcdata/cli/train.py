@@ -14,6 +14,7 @@ from pathlib import Path
 import click
 
 from hrcdata.cli.options import build_config, knob_option, overwrite_option
+from hrcdata.cli.train_team import TEAM_FLAGS, TEAM_LEARNERS, make_team_command
 from hrcdata.config import cli_flag, is_knob
 from hrcdata.errors import BadInputError
 from hrcdata.irl.learners import LEARNERS, config_class
@@ -41,8 +42,10 @@ class LearnerCommand(click.Command):
         except click.NoSuchOption as err:
             takers = [name for name in LEARNERS if name != self.name
                       and err.option_name in {cli_flag(f) for f in _knob_fields(name)}]
+            if err.option_name in TEAM_FLAGS:
+                takers += [name for name in TEAM_LEARNERS if name != self.name]
             if takers:
-                raise BadInputError(f"{err.option_name} applies to {' and '.join(takers)}, not {self.name} "
+                raise BadInputError(f"{err.option_name} applies to {_and_list(takers)}, not {self.name} "
                                     f"(see `hrcdata train {self.name} --help`)") from None
             raise
 
@@ -94,19 +97,29 @@ def make_train_command(learner: str) -> click.Command:
     return LearnerCommand(learner, callback=run, params=params, help=doc)
 
 
+def _and_list(names) -> str:
+    """'a', 'a and b', 'a, b and c'."""
+    names = list(names)
+    return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"
+
+
 class TrainGroup(click.Group):
     """Subcommands made on demand from the learner registry (no learner is imported to
     list them)."""
 
     def list_commands(self, ctx):
-        return list(LEARNERS)
+        return [*LEARNERS, *TEAM_LEARNERS]
 
     def get_command(self, ctx, name):
+        if name in TEAM_LEARNERS:
+            return make_team_command(name)
         return make_train_command(name) if name in LEARNERS else None
 
     def format_commands(self, ctx, formatter):
-        with formatter.section("Learners"):
+        with formatter.section("Learners (tabular, one agent's trajectories)"):
             formatter.write_dl([(name, entry.summary) for name, entry in LEARNERS.items()])
+        with formatter.section("Team learners (sorting-team joint trajectories)"):
+            formatter.write_dl(list(TEAM_LEARNERS.items()))
 
 
 @click.group("train", cls=TrainGroup)

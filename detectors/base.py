@@ -1,0 +1,45 @@
+"""What every detector returns and the one interface they share.
+
+A detector turns one camera frame (colour, and depth where it has any) into
+`Detection`s: a box in pixels of the published (distorted) image, a class label
+(`LABELS`), a score in [0, 1] and optionally an appearance embedding for the tracker.
+The learned CenterNet-style detector and the classical colour + depth baseline both
+implement `Detector`, so perception, evaluation and the CLI take either.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+# The classes of the sorting cell, in the order every detector indexes them.
+LABELS = ("onion_good", "onion_blemished", "glove")
+ONION_LABELS = ("onion_good", "onion_blemished")
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One detector output: box (u0, v0, u1, v1) pixels, score, class label, and an
+    optional unit appearance embedding (computed from the image when absent)."""
+
+    box: tuple[float, float, float, float]
+    score: float = 1.0
+    label: str = ""
+    embedding: np.ndarray | None = None
+
+    def __post_init__(self):
+        u0, v0, u1, v1 = (float(c) for c in self.box)
+        if not (np.isfinite([u0, v0, u1, v1]).all() and u1 > u0 and v1 > v0):
+            raise ValueError(f"a box needs u1 > u0 and v1 > v0, got {self.box}")
+        object.__setattr__(self, "box", (u0, v0, u1, v1))
+
+
+class Detector(Protocol):
+    """`detect(color, depth_m)`: color [H, W, 3] uint8 RGB, depth_m [H, W] float metres
+    (NaN = no depth) or None; returns the frame's detections, best first."""
+
+    name: str
+
+    def detect(self, color: np.ndarray, depth_m: np.ndarray | None = None) -> list[Detection]: ...

@@ -1,0 +1,126 @@
+"""`hrcdata extract RECORDING... --out DATASET`: recordings in, a trajectory dataset out.
+
+Perception (detection, tracking, depth-ROI localisation into the robot base frame),
+labelling (the SA-Net-style network or the rules) and the step rule of
+`hrcdata.labelers.steps`, per recording in parallel (`--jobs`, `--executor dask`);
+`hrcdata.datasets.extract` documents every stage.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from pathlib import Path
+
+import click
+
+from hrcdata.cli.options import (build_config, executor_options, jobs_option, knob_options, make_executor,
+                                 overwrite_option, quiet_option, resolve_jobs_for_cli)
+from hrcdata.datasets.extract import ExtractConfig
+from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
+
+
+def recordings_in(paths) -> list[Path]:
+    """The recordings named: files, rosbag2 folders, or folders of recordings (their
+    .mcap and .bag files, in name order)."""
+    out = []
+    for given in paths:
+        p = Path(given)
+        if p.is_dir() and not (p / "metadata.yaml").exists():
+            found = sorted([*p.glob("*.mcap"), *p.glob("*.bag")])
+            if not found:
+                raise BadInputError(f"{p}: a folder without recordings (.mcap, .bag or a rosbag2 metadata.yaml)")
+            out.extend(found)
+        else:
+            out.append(p)
+    return out
+
+
+@click.command("extract")
+@click.argument("recordings", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="The dataset folder to write.")
+@overwrite_option("an existing dataset")
+@click.option("--resume", is_flag=True,
+              help="Skip recordings already extracted with the same settings (by content hash; kept in "
+                   ".<OUT>.parts beside OUT until the dataset is written).")
+@click.option("--calibration", type=click.Path(path_type=Path), default=None,
+              help="Calibration YAML (hrcdata calibrate) for the camera poses [default: /tf_static].")
+@click.option("--detector", "detector_weights", type=click.Path(path_type=Path), default=None,
+              help="Detector weights [default: the shipped ones].")
+@click.option("--labeler-weights", type=click.Path(path_type=Path), default=None,
+              help="SA-Net labeler weights [default: the shipped ones].")
+@knob_options(ExtractConfig, [f.name for f in fields(ExtractConfig)])
+@jobs_option
+@executor_options
+@quiet_option
+def extract(recordings, out, overwrite, resume, calibration, detector_weights, labeler_weights, jobs, executor,
+            scheduler, quiet, **values):
+    """Turn RECORDINGS (files, rosbag2 folders, folders of recordings) into a
+    sorting-team trajectory DATASET: one row per decision of each agent, occluded
+    steps marked, ground truth alongside where the recordings have it.
+
+    A bad recording is reported and skipped (exit 1 at the end); the dataset is written
+    atomically. Next: `hrcdata obs-model DATASET`, `hrcdata info DATASET`,
+    `hrcdata train mmap-birl DATASET --agent human --out MODEL`.
+    """
+    from hrcdata import __version__
+    from hrcdata.datasets.extract import Pipeline, extract_batch, to_dataset
+    from hrcdata.outputs import claim_output
+
+    config = build_config(ExtractConfig, values)
+    paths = recordings_in(recordings)
+    jobs = resolve_jobs_for_cli(jobs, len(paths))
+    runner = make_executor(executor, scheduler)
+    options = tuple((k, str(v)) for k, v in (("detector_weights", detector_weights), ("calibration", calibration),
+                                             ("labeler_weights", labeler_weights)) if v is not None)
+    pipeline = Pipeline(perception="detector", labeler=config.labeler, config=config, options=options)
+    inputs = [*paths, *(p for p in (calibration, detector_weights, labeler_weights) if p is not None)]
+    with claim_output(out, kind="dir", inputs=inputs, overwrite=overwrite or resume) as target:
+        cache = target.parent / f".{target.name}.parts"
+        bar = _Progress(len(paths), quiet)
+        with bar:
+            batch = extract_batch(paths, pipeline, jobs=jobs, executor=runner, cache_dir=cache, resume=resume,
+                                  on_done=bar.done)
+        for path, error in batch.failures:
+            click.echo(f"hrcdata: error: {error if str(path) in error else f'{path}: {error}'}", err=True)
+        if not batch.episodes:
+            raise BadInputError(f"no recording could be extracted ({len(batch.failures)} failed); nothing written")
+        provenance = {"generator": "hrcdata extract", "package_version": __version__, **pipeline.describe()}
+        dataset = to_dataset(batch.episodes, provenance)
+        dataset.write(target)
+        import shutil
+        shutil.rmtree(cache, ignore_errors=True)  # the dataset holds it all now
+    counts = dataset.counts()
+    click.echo(f"wrote {out}: {counts['episodes']} episodes, {counts['steps']} steps ({counts['occluded_steps']} "
+               f"occluded){f', {batch.reused} reused' if batch.reused else ''}; next: `hrcdata info {out}`, "
+               f"`hrcdata obs-model {out}`")
+    if batch.failures:
+        click.echo(f"hrcdata: {len(batch.failures)} of {len(paths)} recordings failed", err=True)
+        return EXIT_PARTIAL_FAILURE
+    return 0
+
+
+class _Progress:
+    """A rich progress bar over recordings on stderr, or nothing."""
+
+    def __init__(self, total: int, quiet: bool):
+        self._bar = None
+        if not quiet:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self._bar = Progress(TextColumn("extracting"), BarColumn(), MofNCompleteColumn(), TextColumn("recordings"),
+                                 TimeRemainingColumn(), console=Console(stderr=True))
+            self._task = self._bar.add_task("extract", total=total)
+
+    def done(self, path, error) -> None:
+        if self._bar is not None:
+            self._bar.advance(self._task, 1)
+
+    def __enter__(self):
+        if self._bar is not None:
+            self._bar.start()
+        return self
+
+    def __exit__(self, *exc):
+        if self._bar is not None:
+            self._bar.stop()

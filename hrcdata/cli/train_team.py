@@ -1,0 +1,121 @@
+"""`hrcdata train {dec-airl,central-airl,bc} DATASET --out MODEL_DIR`: the team learners.
+
+Each is a subcommand of `hrcdata train` (hrcdata/cli/train.py lists them beside the
+tabular learners). Kept import-light: torch is imported when a team learner runs.
+
+While training, a checkpoint is kept next to the output (`.<MODEL_DIR name>.checkpoint.pt`,
+written atomically every `--checkpoint-every` iterations); `--resume` continues an
+interrupted run from it bit-identically. On success the model folder (model.json,
+policy_robot.csv, policy_human.csv, checkpoint.pt; `hrcdata.irl.team_model`) is written
+atomically and the side checkpoint removed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+# name -> summary (the learners themselves: hrcdata.irl.team_learners).
+TEAM_LEARNERS = {
+    "dec-airl": "decentralised adversarial IRL: AIRL discriminator, Dec-PPO generator (thesis ch. 6)",
+    "central-airl": "AIRL on the joint state and action (the MA-AIRL / MMDP baseline)",
+    "bc": "behaviour cloning, one classifier per agent on its local state (baseline)",
+}
+# Flags only the team learners take (a tabular learner given one says so in one line).
+TEAM_FLAGS = ("--device", "--iterations", "--checkpoint-every", "--resume")
+
+
+def make_team_command(learner: str) -> click.Command:
+    from hrcdata.cli.options import overwrite_option, quiet_option
+
+    def run(dataset, out, overwrite, seed, iterations, device, checkpoint_every, resume, quiet):
+        return train_team(learner, dataset, out, seed=seed, device=device, iterations=iterations,
+                          checkpoint_every=checkpoint_every, resume=resume, overwrite=overwrite, quiet=quiet)
+
+    decorators = [
+        click.argument("dataset", type=click.Path(path_type=Path)),
+        click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Model folder to write."),
+        overwrite_option("an existing model folder"),
+        click.option("--seed", type=int, default=0, show_default=True, help="Seed of initialisation and rollouts."),
+        click.option("--iterations", type=int, default=None, help="Training iterations [default: the learner's]."),
+        click.option("--device", default="cpu", show_default=True, help="torch device (cpu, cuda, cuda:1)."),
+        click.option("--checkpoint-every", type=int, default=10, show_default=True,
+                     help="Iterations between checkpoints."),
+        click.option("--resume", is_flag=True, help="Continue an interrupted run from its checkpoint, bit-identically."),
+        quiet_option,
+    ]
+    command = run
+    for decorate in reversed(decorators):
+        command = decorate(command)
+    return click.Command(learner, callback=run, params=list(reversed(command.__click_params__)),
+                         help=f"Train {learner} on a sorting-team DATASET: {TEAM_LEARNERS[learner]}.\n\n"
+                              "LBA = the share of the joint states the expert team reaches where the learned "
+                              "policy's action is the expert's, per agent.")
+
+
+def side_checkpoint(out: Path) -> Path:
+    return out.with_name(f".{out.name}.checkpoint.pt")
+
+
+def progress_line(learner: str, total: int, m: dict) -> str:
+    parts = [f"{learner} {m['iteration']}/{total}"]
+    if "disc_loss" in m:
+        parts.append(f"D loss {m['disc_loss']:.3f} acc expert {m['disc_expert_accuracy']:.2f} "
+                     f"policy {m['disc_policy_accuracy']:.2f}")
+        parts.append(f"reward {m['airl_reward']:+.3f} entropy {m['entropy_robot']:.2f}/{m['entropy_human']:.2f} "
+                     f"kl {m['approx_kl']:.4f}")
+        parts.append(f"episode return {m['episode_return']:.1f} adverse {m['episode_adverse']:.2f}")
+    if "bc_loss" in m:
+        parts.append(f"loss {m['bc_loss']:.4f}")
+    parts.append(f"LBA robot {m['lba_robot']:.3f} human {m['lba_human']:.3f}")
+    parts.append(f"{m['elapsed_s']:.0f}s")
+    return " | ".join(parts)
+
+
+def train_team(learner: str, dataset: Path, out: Path, seed: int = 0, device: str = "cpu", iterations=None,
+               checkpoint_every: int = 10, resume: bool = False, overwrite: bool = False, quiet: bool = False) -> int:
+    from hrcdata.errors import BadInputError
+
+    from hrcdata.outputs import claim_output
+
+    if checkpoint_every < 1:
+        raise BadInputError(f"--checkpoint-every must be positive, got {checkpoint_every}")
+    if iterations is not None and iterations < 1:
+        raise BadInputError(f"--iterations must be positive, got {iterations}")
+    with claim_output(out, kind="dir", inputs=[dataset], overwrite=overwrite):
+        return _train_team(learner, dataset, out, seed, device, iterations, checkpoint_every, resume, quiet)
+
+
+def _train_team(learner, dataset, out, seed, device, iterations, checkpoint_every, resume, quiet) -> int:
+    from hrcdata.errors import BadInputError
+
+    checkpoint = side_checkpoint(out)
+    if resume and not checkpoint.is_file():
+        raise BadInputError(f"--resume: no checkpoint {checkpoint} (nothing was interrupted there); "
+                            f"train without --resume")
+
+    import torch
+
+    from hrcdata.datasets.trajectories import TrajectoryDataset
+    from hrcdata.irl.team_data import TeamDemonstrations
+    from hrcdata.irl.team_learners import make_team_learner
+    from hrcdata.irl.team_model import write_team_model
+
+    # Small networks: one thread is fastest, and it keeps a resumed run bit-identical.
+    torch.set_num_threads(1)
+    overrides = {"seed": seed} if iterations is None else {"seed": seed, "iterations": iterations}
+    model = make_team_learner(learner, device=device, **overrides)
+    demos = TeamDemonstrations.from_dataset(TrajectoryDataset.read(dataset), where=str(dataset))
+    total = model.config.iterations
+    report = None if quiet else (lambda m: click.echo(progress_line(learner, total, m), err=True))
+    model.fit(demos, checkpoint=checkpoint, resume=resume, checkpoint_every=checkpoint_every, progress=report)
+    doc = write_team_model(out, model, dataset=dataset)
+    checkpoint.unlink(missing_ok=True)
+    lba = doc["metrics"]["lba"]
+    ex = doc["metrics"]["execution"]
+    click.echo(f"{learner}: {doc['iterations']} iterations, {doc['fit_time_s']:.1f}s, LBA robot "
+               f"{lba['robot']['lba']:.3f} human {lba['human']['lba']:.3f}; executed beside the scripted human: "
+               f"{ex['correct_mean']:.1f} onions sorted, {ex['adverse_mean']:.2f} adverse interactions per episode "
+               f"-> {out}")
+    return 0

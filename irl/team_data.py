@@ -1,0 +1,166 @@
+"""Joint demonstrations of the sorting team: expert datasets out, joint pairs in.
+
+``expert_team_dataset(episodes, seed, noise, occlusion)`` runs the scripted expert team
+(``hrcdata.tasks.sorting.expert_policy``) in the Dec-MDP (``sorting_team_env``) and
+returns a ``TrajectoryDataset`` of domain ``sorting-team`` with agents ``robot`` and
+``human``: one row per (episode, t, agent), the flat local state index, the true
+(s, a) in ``gt_state`` / ``gt_action``. Each agent is seen by its own camera, so
+occlusion masks and observation noise are drawn per agent, with the dataset layer's
+functions (``occlusion_mask``, ``corrupt``) and the domain's observation model (a
+known prediction seen flipped with probability ``noise``). Random draws come from
+three streams spawned from ``seed`` (trajectories, occlusion, noise): datasets that
+differ only in noise or occlusion share the same expert episodes.
+
+``TeamDemonstrations.from_dataset(ds)`` turns a ``sorting-team`` dataset into what the
+team learners train on: joint pairs (s, a) = ((s_robot, s_human), (a_robot, a_human))
+at each (episode, t) where both agents were seen, the successor joint state where step
+t + 1 was seen too (AIRL's f(s, a, s') needs it), and the joint first steps of the
+episodes (the training environment starts there, so the learner's state distribution
+can match the expert's). Observations are taken as they are (noisy ones included);
+steps where either agent is occluded are left out and counted in ``counts``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from hrcdata.datasets.trajectories import TrajectoryDataset
+from hrcdata.errors import BadInputError
+from hrcdata.irl import sorting_team_env as E
+
+DOMAIN = "sorting-team"
+
+
+def expert_team_dataset(episodes: int, seed: int = 0, noise: float = 0.0, occlusion: float = 0.0,
+                        occlusion_mode: str = "random", start: str = "uniform",
+                        max_steps: int = E.MAX_STEPS) -> TrajectoryDataset:
+    """Expert joint trajectories of the sorting team (module docstring)."""
+    from hrcdata import __version__
+    from hrcdata.datasets.degrade import corrupt, occlusion_mask
+    from hrcdata.irl.domains import get_domain
+
+    if episodes < 1 or max_steps < 1:
+        raise BadInputError(f"need at least one episode of at least one step, got {episodes} × {max_steps}")
+    if not 0.0 <= noise <= 1.0:
+        raise BadInputError(f"noise must be in [0, 1], got {noise}")
+    if occlusion_mode == "cover":
+        raise BadInputError("occlusion mode 'cover' needs cover states, which sorting-team does not define; "
+                            "use random or block")
+    domain = get_domain(DOMAIN)
+    trajectory_rng, occlusion_rng, noise_rng = (np.random.default_rng(s)
+                                                for s in np.random.SeedSequence(seed).spawn(3))
+    env = E.SortingTeamBatchEnv(episodes, trajectory_rng, start=start, max_steps=max_steps)
+    states = np.empty((max_steps, episodes, 2), dtype=np.int64)
+    actions = np.empty_like(states)
+    joint = env.reset()
+    for t in range(max_steps):
+        states[t], actions[t] = joint, E.expert_actions(joint)
+        joint = env.step(actions[t])["state"]
+    O = domain.observation_model(noise) if noise > 0 else None
+    per_agent = {}
+    for i, agent in enumerate(E.AGENTS):
+        s, a = states[:, :, i].T, actions[:, :, i].T  # [episodes, t]
+        hidden = occlusion_mask(episodes, max_steps, occlusion, occlusion_mode, occlusion_rng)
+        obs_s, obs_a = corrupt(s, a, O, E.N_ACTIONS, noise_rng)
+        obs_s[hidden], obs_a[hidden] = -1, -1
+        per_agent[agent] = TrajectoryDataset.from_arrays(
+            domain.dataset_meta(), [{"obs_state": obs_s[k], "obs_action": obs_a[k], "gt_state": s[k],
+                                     "gt_action": a[k]} for k in range(episodes)], agent=agent)
+    steps = pd.concat([per_agent[a].steps for a in E.AGENTS], ignore_index=True)
+    steps = steps.sort_values(["episode", "t", "agent"], kind="stable").reset_index(drop=True)
+    provenance = {"generator": "hrcdata.irl.team_data.expert_team_dataset", "package_version": __version__,
+                  "domain": DOMAIN, "expert": "hrcdata.tasks.sorting.expert_policy", "episodes": episodes,
+                  "max_steps": max_steps, "start": start, "noise": noise, "occlusion": occlusion,
+                  "occlusion_mode": occlusion_mode, "seed": seed,
+                  "occluded_share": float(steps["occluded"].mean())}
+    return TrajectoryDataset(domain.dataset_meta(provenance), steps, O)
+
+
+@dataclass(frozen=True)
+class TeamDemonstrations:
+    """Joint expert pairs for the team learners (module docstring). Arrays are int64:
+    ``states`` / ``actions`` [n, 2] (robot, human); ``next_states`` [n, 2], -1 where the
+    successor was not seen; ``starts`` [m, 2], the episodes' seen joint first steps."""
+
+    states: np.ndarray
+    actions: np.ndarray
+    next_states: np.ndarray
+    starts: np.ndarray
+    counts: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        for name in ("states", "actions", "next_states", "starts"):
+            arr = np.asarray(getattr(self, name), dtype=np.int64).reshape(-1, 2)
+            object.__setattr__(self, name, arr)
+        n = len(self.states)
+        if n == 0:
+            raise BadInputError("no joint expert pairs: every step has an occluded agent")
+        if len(self.actions) != n or len(self.next_states) != n:
+            raise ValueError("states, actions and next_states differ in length")
+        if ((self.states < 0) | (self.states >= E.N_STATES)).any() or \
+                ((self.actions < 0) | (self.actions >= E.N_ACTIONS)).any():
+            raise BadInputError(f"joint pairs must have local states in [0, {E.N_STATES}) and actions in "
+                                f"[0, {E.N_ACTIONS})")
+        if ((self.next_states < -1) | (self.next_states >= E.N_STATES)).any():
+            raise BadInputError(f"successor states must be -1 (unseen) or in [0, {E.N_STATES})")
+
+    def __len__(self) -> int:
+        return len(self.states)
+
+    @property
+    def has_next(self) -> np.ndarray:
+        return (self.next_states >= 0).all(axis=1)
+
+    def fingerprint(self) -> str:
+        """sha256 of the pairs: a checkpoint is only resumed on the data it was trained on."""
+        h = hashlib.sha256()
+        for arr in (self.states, self.actions, self.next_states, self.starts):
+            h.update(np.ascontiguousarray(arr, dtype="<i8").tobytes())
+            h.update(b"|")
+        return h.hexdigest()
+
+    @classmethod
+    def from_dataset(cls, ds: TrajectoryDataset, where: str = "dataset") -> "TeamDemonstrations":
+        meta = ds.meta
+        if meta.domain != DOMAIN:
+            raise BadInputError(f"{where}: domain {meta.domain!r}; the team learners need a {DOMAIN!r} dataset "
+                                f"(`hrcdata expert sorting-team` writes one)")
+        missing = [a for a in E.AGENTS if a not in meta.agents]
+        if missing:
+            raise BadInputError(f"{where}: agent {' and '.join(map(repr, missing))} missing (agents: "
+                                f"{', '.join(meta.agents)}); the team learners need both robot and human")
+        if meta.n_states != E.N_STATES or meta.n_actions != E.N_ACTIONS:
+            raise BadInputError(f"{where}: {meta.n_states} states × {meta.n_actions} actions, expected "
+                                f"{E.N_STATES} × {E.N_ACTIONS} for {DOMAIN}")
+        steps = ds.steps
+        present = {a: steps[steps["agent"] == a] for a in E.AGENTS}
+        for agent, rows in present.items():
+            if rows.empty:
+                raise BadInputError(f"{where}: no steps for agent {agent!r}; the team learners need both agents")
+            if rows.duplicated(["episode", "t"]).any():
+                raise BadInputError(f"{where}: agent {agent!r} has repeated (episode, t) rows")
+        cols = ["episode", "t", "obs_state", "obs_action"]
+        joint = present["robot"][cols].merge(present["human"][cols], on=["episode", "t"], how="outer",
+                                             suffixes=("_r", "_h"))
+        unpaired = int(joint[["obs_state_r", "obs_state_h"]].isna().any(axis=1).sum())
+        joint = joint.dropna().astype(np.int64).sort_values(["episode", "t"]).reset_index(drop=True)
+        seen = ((joint[["obs_state_r", "obs_state_h", "obs_action_r", "obs_action_h"]] >= 0).all(axis=1)).to_numpy()
+        s = joint[["obs_state_r", "obs_state_h"]].to_numpy()
+        a = joint[["obs_action_r", "obs_action_h"]].to_numpy()
+        ep, t = joint["episode"].to_numpy(), joint["t"].to_numpy()
+        # Successor: the next row of the same episode at t + 1, if both agents were seen there.
+        nxt = np.full_like(s, -1)
+        follows = np.zeros(len(joint), dtype=bool)
+        follows[:-1] = (ep[1:] == ep[:-1]) & (t[1:] == t[:-1] + 1) & seen[1:]
+        nxt[follows] = s[np.flatnonzero(follows) + 1]
+        first_t = joint.groupby("episode")["t"].transform("min").to_numpy()
+        first = (t == first_t) & seen
+        counts = {"joint_steps": int(len(joint)), "unpaired_steps": unpaired,
+                  "occluded_pairs": int((~seen).sum()), "pairs": int(seen.sum()),
+                  "pairs_with_successor": int((seen & follows).sum()), "episodes": int(len(np.unique(ep))),
+                  "starts": int(first.sum())}
+        return cls(states=s[seen], actions=a[seen], next_states=nxt[seen], starts=s[first], counts=counts)
