@@ -15,7 +15,10 @@ folds the other agent into the interaction factor:
   the other agent contends as well, under both agents' experts in the team Dec-MDP
   (exact: the long-run average of the joint Markov chain from the start, 2304 joint
   states; ``interaction_probabilities``).
-- Start: nothing in focus, hand at home, no interaction (state 12).
+- Start: any consistent state, uniformly. A recording (and so an extracted trajectory)
+  begins wherever the team is in its task, not only with nothing in focus and the hand
+  at home (state 12, where the cell's episodes begin); a point mass there would give
+  every trajectory that starts elsewhere probability 0.
 - γ = 0.95 (the thesis's Dec-AIRL discount).
 - Features on (s, a), Boolean, each only for a valid action:
   0 ``good_on_conveyor``: PlaceOnConveyor of an inspected onion predicted Good
@@ -170,7 +173,8 @@ def make_mdp(agent: str) -> TabularMDP:
     if agent not in S.AGENTS:
         raise ValueError(f"agent must be one of {S.AGENTS}, got {agent!r}")
     start = np.zeros(S.N_LOCAL_STATES)
-    start[START_STATE] = 1.0
+    start[list(consistent_states())] = 1.0
+    start /= start.sum()
     return TabularMDP(T=transitions(interaction_probabilities()[agent]), features=features(), gamma=GAMMA,
                       start=start, true_weights=np.array(TRUE_WEIGHTS[agent]),
                       state_names=state_names(state_factors()), action_names=S.ACTIONS, name=f"{NAME}:{agent}",
