@@ -231,3 +231,47 @@ def plot_confusions(estimate: ObservationModelEstimate, factor_values_names: dic
     with atomic_output_file(path, "wb") as f:
         fig.savefig(f, format="png", dpi=110)
     plt.close(fig)
+
+
+def estimate_dataset_models(dataset, agents: Sequence[str] | None = None, alpha: float | None = None,
+                            where: str = "the dataset"):
+    """Each agent's observation model estimated from a TrajectoryDataset's steps with
+    ground truth: (the dataset with the models stored and their summary in its
+    provenance, {agent: ObservationModelEstimate}). The `hrcdata obs-model` verb and
+    the demo both go through here."""
+    from dataclasses import replace
+
+    from hrcdata.datasets.trajectories import TrajectoryDataset
+
+    meta = dataset.meta
+    agents = tuple(agents or meta.agents)
+    unknown = [a for a in agents if a not in meta.agents]
+    if unknown:
+        raise BadInputError(f"agent {unknown[0]!r} is not in {where} (agents: {', '.join(meta.agents)})")
+    factor_names = [f.name for f in meta.state_factors]
+    models = dict(dataset.observation_models or {})
+    estimates = {}
+    for agent in agents:
+        rows = dataset.steps[dataset.steps["agent"] == agent]
+        try:
+            est = estimate_observation_model(factor_names, meta.factor_sizes, meta.n_actions,
+                                             rows["gt_state"].fillna(-1).to_numpy(),
+                                             rows["gt_action"].fillna(-1).to_numpy(),
+                                             rows["obs_state"].to_numpy(), rows["obs_action"].to_numpy(), alpha=alpha)
+        except BadInputError as err:
+            raise BadInputError(f"{where}, agent {agent!r}: {err}") from None
+        estimates[agent], models[agent] = est, est.model
+    single = len(meta.agents) == 1
+    updated = TrajectoryDataset(meta, dataset.steps, models[meta.agents[0]] if single else models)
+    provenance = dict(meta.provenance)
+    provenance["observation_model"] = {agent: {"estimated_from_steps": e.steps, "error_rates": e.error_rates,
+                                               "rows_from_data": e.rows_from_data,
+                                               "alpha_median": float(sorted(e.alpha)[len(e.alpha) // 2])}
+                                       for agent, e in estimates.items()}
+    updated.meta = replace(meta, provenance=provenance)
+    return updated, estimates
+
+
+def confusion_plot_path(dataset_dir, agent: str, single: bool):
+    from pathlib import Path
+    return Path(dataset_dir) / ("observation_model.png" if single else f"observation_model_{agent}.png")

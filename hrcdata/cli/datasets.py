@@ -42,42 +42,17 @@ def obs_model(dataset, agents, alpha):
     model(s) into the dataset (atomically) and a confusion heatmap per agent,
     DATASET/observation_model[_<agent>].png, and prints the noise per factor.
     """
-    from hrcdata.datasets.observation_models import estimate_observation_model, plot_confusions
-    from hrcdata.datasets.trajectories import TrajectoryDataset
+    from hrcdata.datasets.observation_models import confusion_plot_path, estimate_dataset_models, plot_confusions
+    from hrcdata.outputs import output_lock
 
     ds = _read(dataset)
-    agents = agents or ds.meta.agents
-    unknown = [a for a in agents if a not in ds.meta.agents]
-    if unknown:
-        raise BadInputError(f"agent {unknown[0]!r} is not in {dataset} (agents: {', '.join(ds.meta.agents)})")
-    factor_names = [f.name for f in ds.meta.state_factors]
+    updated, estimates = estimate_dataset_models(ds, agents, alpha=alpha, where=str(dataset))
     value_names = {f.name: f.values for f in ds.meta.state_factors} | {"action": ds.meta.action_names}
-    models = dict(ds.observation_models or {})
-    estimates = {}
-    for agent in agents:
-        rows = ds.steps[ds.steps["agent"] == agent]
-        try:
-            est = estimate_observation_model(factor_names, ds.meta.factor_sizes, ds.meta.n_actions,
-                                             rows["gt_state"].fillna(-1).to_numpy(), rows["gt_action"].fillna(-1).to_numpy(),
-                                             rows["obs_state"].to_numpy(), rows["obs_action"].to_numpy(), alpha=alpha)
-        except BadInputError as err:
-            raise BadInputError(f"{dataset}, agent {agent!r}: {err}") from None
-        estimates[agent], models[agent] = est, est.model
-    single = len(ds.meta.agents) == 1
-    updated = TrajectoryDataset(ds.meta, ds.steps, models[ds.meta.agents[0]] if single else models)
-    provenance = dict(ds.meta.provenance)
-    provenance["observation_model"] = {agent: {"estimated_from_steps": e.steps, "error_rates": e.error_rates,
-                                               "rows_from_data": e.rows_from_data,
-                                               "alpha_median": float(sorted(e.alpha)[len(e.alpha) // 2])}
-                                       for agent, e in estimates.items()}
-    from dataclasses import replace
-    updated.meta = replace(ds.meta, provenance=provenance)
     plots = {}
-    from hrcdata.outputs import output_lock
     with output_lock(dataset):
         updated.write(dataset)
         for agent, est in estimates.items():
-            png = dataset / ("observation_model.png" if single else f"observation_model_{agent}.png")
+            png = confusion_plot_path(dataset, agent, single=len(ds.meta.agents) == 1)
             plot_confusions(est, value_names, png, title=f"{dataset.name} {agent}: P(seen | true) from {est.steps} steps")
             plots[agent] = png
     for agent, est in estimates.items():
