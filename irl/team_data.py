@@ -17,7 +17,10 @@ at each (episode, t) where both agents were seen, the successor joint state wher
 t + 1 was seen too (AIRL's f(s, a, s') needs it), and the joint first steps of the
 episodes (the training environment starts there, so the learner's state distribution
 can match the expert's). Observations are taken as they are (noisy ones included);
-steps where either agent is occluded are left out and counted in ``counts``.
+steps where either agent is occluded are left out and counted in ``counts``
+(``occluded_pairs``), which the training commands print. A dataset extracted from
+recordings counts each agent's own decisions (provenance ``step_alignment``
+"per-agent"): its agents' steps are joined in time first (``joint_steps_by_stamp``).
 """
 
 from __future__ import annotations
@@ -143,7 +146,10 @@ class TeamDemonstrations:
                 raise BadInputError(f"{where}: no steps for agent {agent!r}; the team learners need both agents")
             if rows.duplicated(["episode", "t"]).any():
                 raise BadInputError(f"{where}: agent {agent!r} has repeated (episode, t) rows")
-        cols = ["episode", "t", "obs_state", "obs_action"]
+        aligned_by_stamp = meta.provenance.get("step_alignment") == "per-agent"
+        if aligned_by_stamp:
+            present = joint_steps_by_stamp(present, where)
+        cols = ["episode", "t", "obs_state", "obs_action"] + (["next_state"] if aligned_by_stamp else [])
         joint = present["robot"][cols].merge(present["human"][cols], on=["episode", "t"], how="outer",
                                              suffixes=("_r", "_h"))
         unpaired = int(joint[["obs_state_r", "obs_state_h"]].isna().any(axis=1).sum())
@@ -155,12 +161,51 @@ class TeamDemonstrations:
         # Successor: the next row of the same episode at t + 1, if both agents were seen there.
         nxt = np.full_like(s, -1)
         follows = np.zeros(len(joint), dtype=bool)
-        follows[:-1] = (ep[1:] == ep[:-1]) & (t[1:] == t[:-1] + 1) & seen[1:]
-        nxt[follows] = s[np.flatnonzero(follows) + 1]
+        if aligned_by_stamp:
+            # Each agent's next own decision state (joint_steps_by_stamp), so every
+            # agent's transition is one the Dec-MDP can make.
+            nxt = joint[["next_state_r", "next_state_h"]].to_numpy()
+            follows = (nxt >= 0).all(axis=1)
+        else:
+            follows[:-1] = (ep[1:] == ep[:-1]) & (t[1:] == t[:-1] + 1) & seen[1:]
+            nxt[follows] = s[np.flatnonzero(follows) + 1]
         first_t = joint.groupby("episode")["t"].transform("min").to_numpy()
         first = (t == first_t) & seen
         counts = {"joint_steps": int(len(joint)), "unpaired_steps": unpaired,
                   "occluded_pairs": int((~seen).sum()), "pairs": int(seen.sum()),
                   "pairs_with_successor": int((seen & follows).sum()), "episodes": int(len(np.unique(ep))),
-                  "starts": int(first.sum())}
+                  "starts": int(first.sum()), "joined_by_stamp": aligned_by_stamp}
         return cls(states=s[seen], actions=a[seen], next_states=nxt[seen], starts=s[first], counts=counts)
+
+
+def joint_steps_by_stamp(per_agent: dict, where: str = "dataset") -> dict:
+    """Joint steps of a dataset whose agents count their own decisions (provenance
+    `step_alignment` "per-agent", as `hrcdata extract` writes: the cell's agents decide
+    asynchronously). Per episode, every step stamp of either agent starts a joint step,
+    in which each agent is in its latest step up to that stamp (an as-of join on
+    `stamp_ns`); stamps before an agent's first step are left out. Returns per agent
+    the rows re-numbered so that `t` is the joint step, which the (episode, t) join
+    then pairs, with `next_state`: the state of the agent's next own step (-1 after its
+    last or when that one is occluded), its successor in every joint step the current
+    step spans. An agent's occluded step stays occluded in every joint step it spans."""
+    for agent, rows in per_agent.items():
+        if (rows["stamp_ns"] < 0).any():
+            raise BadInputError(f"{where}: step_alignment is per-agent but agent {agent!r} has steps without "
+                                f"stamp_ns; cannot join the agents' steps in time")
+    out = {agent: [] for agent in per_agent}
+    episodes = sorted(set().union(*(set(r["episode"]) for r in per_agent.values())))
+    for episode in episodes:
+        rows = {a: r[r["episode"] == episode].sort_values("stamp_ns") for a, r in per_agent.items()}
+        if any(r.empty for r in rows.values()):
+            continue
+        stamps = np.unique(np.concatenate([r["stamp_ns"].to_numpy() for r in rows.values()]))
+        start = max(int(r["stamp_ns"].iloc[0]) for r in rows.values())
+        timeline = pd.DataFrame({"stamp_ns": stamps[stamps >= start].astype(np.int64)})
+        timeline["t"] = np.arange(len(timeline), dtype=np.int64)
+        for agent, r in rows.items():
+            r = r.assign(next_state=np.append(r["obs_state"].to_numpy()[1:], -1))
+            joined = pd.merge_asof(timeline, r.drop(columns=["t"]), on="stamp_ns", direction="backward")
+            joined["episode"] = episode
+            out[agent].append(joined)
+    return {agent: pd.concat(frames, ignore_index=True) if frames else per_agent[agent].iloc[:0]
+            for agent, frames in out.items()}
