@@ -107,11 +107,6 @@ def _train_team(learner, dataset, out, seed, device, iterations, checkpoint_ever
     overrides = {"seed": seed} if iterations is None else {"seed": seed, "iterations": iterations}
     model = make_team_learner(learner, device=device, **overrides)
     demos = TeamDemonstrations.from_dataset(TrajectoryDataset.read(dataset), where=str(dataset))
-    c = demos.counts
-    if not quiet:
-        click.echo(f"{dataset}: {c['pairs']} joint pairs ({c['pairs_with_successor']} with a seen successor) from "
-                   f"{c['episodes']} episodes; {c['occluded_pairs']} joint steps with an occluded agent left out"
-                   f"{', agents joined by stamp_ns' if c.get('joined_by_stamp') else ''}", err=True)
     total = model.config.iterations
     report = None if quiet else (lambda m: click.echo(progress_line(learner, total, m), err=True))
     model.fit(demos, checkpoint=checkpoint, resume=resume, checkpoint_every=checkpoint_every, progress=report)
@@ -123,4 +118,8 @@ def _train_team(learner, dataset, out, seed, device, iterations, checkpoint_ever
                f"{lba['robot']['lba']:.3f} human {lba['human']['lba']:.3f}; executed beside the scripted human: "
                f"{ex['correct_mean']:.1f} onions sorted, {ex['adverse_mean']:.2f} adverse interactions per episode "
                f"-> {out}")
+    c = demos.counts
+    click.echo(f"trained on {c['pairs']} joint pairs ({c['pairs_with_successor']} with a seen successor) from "
+               f"{c['episodes']} episodes; {c['occluded_pairs']} joint steps with an occluded agent left out"
+               f"{' (agents joined by stamp_ns)' if c.get('joined_by_stamp') else ''}")
     return 0
