@@ -35,7 +35,7 @@ import pandas as pd
 
 from hrcdata.errors import BadInputError
 from hrcdata.datasets.observation_models import validate_observation_model
-from hrcdata.fileio import write_dir_atomically
+from hrcdata.fileio import read_json_document, write_dir_atomically
 
 FORMAT = "hrcdata.trajectories/1"
 STEP_COLUMNS = (
@@ -303,12 +303,7 @@ class TrajectoryDataset:
         for f in (meta_file, steps_file):
             if not f.is_file():
                 raise BadInputError(f"{path}: missing {f.name}; is this an hrcdata trajectory dataset?")
-        try:
-            doc = json.loads(meta_file.read_text())
-        except (OSError, json.JSONDecodeError) as err:
-            raise BadInputError(f"{meta_file}: unreadable JSON ({err})") from None
-        if doc.get("format") != FORMAT:
-            raise BadInputError(f"{meta_file}: format {doc.get('format')!r} is not {FORMAT!r}")
+        doc = read_json_document(meta_file, FORMAT, "trajectory dataset")
         try:
             meta = DatasetMeta.from_json(doc)
         except (KeyError, TypeError, ValueError) as err:

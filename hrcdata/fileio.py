@@ -91,3 +91,21 @@ def write_dir_atomically(target: str | os.PathLike, write_into: Callable[[Path],
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return target
+
+
+def read_json_document(path: str | os.PathLike, fmt: str, what: str) -> dict:
+    """A JSON object whose "format" is `fmt` (dataset.json, model.json, ...), or one
+    line of BadInputError naming the file and what is wrong with it."""
+    import json
+
+    from hrcdata.errors import BadInputError
+
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise BadInputError(f"{path}: not a readable {what} ({err})") from None
+    if not isinstance(doc, dict) or doc.get("format") != fmt:
+        found = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+        raise BadInputError(f"{path}: format {found!r} is not {fmt!r}; is this an hrcdata {what}?")
+    return doc

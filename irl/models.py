@@ -20,7 +20,7 @@ import numpy as np
 
 from hrcdata.datasets.trajectories import DatasetMeta, TrajectoryDataset
 from hrcdata.errors import BadInputError
-from hrcdata.fileio import write_dir_atomically
+from hrcdata.fileio import read_json_document, write_dir_atomically
 from hrcdata.irl.learners import make_learner
 
 MODEL_FORMAT = "hrcdata.irl-model/1"
@@ -44,15 +44,9 @@ def write_model(out: Path, doc: dict, meta: DatasetMeta, policy: np.ndarray) -> 
 def read_model(path: str | Path) -> dict:
     """model.json of a model folder, checked for its format."""
     file = Path(path) / "model.json"
-    try:
-        doc = json.loads(file.read_text())
-    except FileNotFoundError:
-        raise BadInputError(f"{path}: not a model folder (no model.json)") from None
-    except (OSError, json.JSONDecodeError) as err:
-        raise BadInputError(f"{file}: unreadable model ({err})") from None
-    if doc.get("format") != MODEL_FORMAT:
-        raise BadInputError(f"{file}: format {doc.get('format')!r} is not {MODEL_FORMAT!r}")
-    return doc
+    if not file.is_file():
+        raise BadInputError(f"{path}: not a model folder (no model.json)")
+    return read_json_document(file, MODEL_FORMAT, "model")
 
 
 def fit_and_write(learner: str, dataset: TrajectoryDataset, out: Path, *, hyperparameters: dict | None = None,

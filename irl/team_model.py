@@ -34,6 +34,7 @@ import numpy as np
 import pandas as pd
 
 from hrcdata.errors import BadInputError
+from hrcdata.fileio import read_json_document
 from hrcdata.irl.sorting_team_env import ACTOR_INPUTS
 from hrcdata.tasks import sorting as S
 
@@ -119,12 +120,7 @@ class TeamPolicy:
     def load(cls, model_dir: str | Path) -> "TeamPolicy":
         model_dir = Path(model_dir)
         doc_path = model_dir / MODEL_FILE
-        try:
-            doc = json.loads(doc_path.read_text())
-        except (OSError, json.JSONDecodeError) as err:
-            raise BadInputError(f"{doc_path}: not a readable team model ({err})") from None
-        if doc.get("format") != MODEL_FORMAT:
-            raise BadInputError(f"{doc_path}: format {doc.get('format')!r} is not {MODEL_FORMAT!r}")
+        doc = read_json_document(doc_path, MODEL_FORMAT, "team model")
         actor_input = doc.get("actor_input")
         if actor_input not in ACTOR_INPUTS:
             raise BadInputError(f"{doc_path}: actor_input must be one of {', '.join(ACTOR_INPUTS)}, "
