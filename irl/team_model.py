@@ -162,6 +162,28 @@ class TeamPolicy:
         return self.action_names[self.action(agent, state, other_state)]
 
 
+def model_doc(learner: str, actor_input: str) -> dict:
+    """The part of model.json that `TeamPolicy.load` reads."""
+    return {"format": MODEL_FORMAT, "learner": learner, "domain": "sorting-team", "agents": list(S.AGENTS),
+            "action_names": list(S.ACTIONS), "actor_input": actor_input,
+            "policy_files": {a: policy_file(a) for a in S.AGENTS}}
+
+
+def write_policy_model(out: str | Path, tables: np.ndarray, learner: str, actor_input: str = "local") -> dict:
+    """A model folder of given policy tables only (no checkpoint): e.g. the scripted
+    expert's table (`team_metrics.expert_tables`) as a reference for a closed-loop run."""
+    from hrcdata.fileio import write_dir_atomically
+
+    doc = model_doc(learner, actor_input)
+
+    def write_into(tmp: Path):
+        write_policy_tables(tmp, np.asarray(tables, dtype=np.float64))
+        (tmp / MODEL_FILE).write_text(json.dumps(doc, indent=2) + "\n")
+
+    write_dir_atomically(Path(out), write_into)
+    return doc
+
+
 def write_team_model(out: str | Path, learner, dataset: str | Path | None = None, execution_episodes: int = 200) -> dict:
     """Write a fitted team learner's model folder atomically; returns model.json's content.
     ``execution`` in the metrics: ``team_metrics.execute`` of the learned robot beside
@@ -175,9 +197,7 @@ def write_team_model(out: str | Path, learner, dataset: str | Path | None = None
     from hrcdata.irl import team_metrics
 
     doc = {
-        "format": MODEL_FORMAT, "learner": learner.name, "domain": "sorting-team", "agents": list(S.AGENTS),
-        "action_names": list(S.ACTIONS), "actor_input": learner.actor_input,
-        "policy_files": {a: policy_file(a) for a in S.AGENTS}, "checkpoint": CHECKPOINT_FILE,
+        **model_doc(learner.name, learner.actor_input), "checkpoint": CHECKPOINT_FILE,
         "dataset": None if dataset is None else str(dataset), "dataset_fingerprint": learner.demos_.fingerprint(),
         "demonstrations": learner.demos_.counts, "config": dataclasses.asdict(learner.config),
         "device": str(learner.device), "torch_version": torch.__version__, "package_version": __version__,

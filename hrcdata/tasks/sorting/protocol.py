@@ -15,7 +15,10 @@ state, when it contends for the belt during an action, and who yields.
 - Yielding (`robot_yields`): the human has priority. In an interaction the robot cuts
   its action short and decides again (the expert then waits, Noop), except mid-grasp
   at the belt (onion and gripper on the conveyor), where finishing the pick is what
-  clears the shared region. The human's hand then waits above the belt until the
+  clears the shared region. An action chosen in an interaction state (by a policy
+  other than the expert, which waits there) is not cut short: the policy chose to act
+  in the interaction, and asking it again every tick would only restart the motion.
+  The human's hand then waits above the belt until the
   robot's has left, at most HUMAN_GATE_MAX_S, so the two never reach into the belt at
   once and no state can hold the human for ever.
 """
@@ -50,8 +53,9 @@ def contends(action: int | None, observed: LocalState, held: bool, hand_over_bel
     return False
 
 
-def robot_yields(state: LocalState, action_under_way: int | None) -> bool:
-    """The robot cuts its action under way short in `state` (module docstring)."""
+def robot_yields(state: LocalState, action_under_way: int | None, decided_in_interaction: bool = False) -> bool:
+    """The robot cuts its action under way short in `state` (module docstring);
+    `decided_in_interaction`: that action was chosen in an interaction state."""
     mid_grasp = state.onion == Onion.OnConveyor and state.eef == Eef.OnConveyor
     return bool(state.interaction and action_under_way is not None and action_under_way != Action.Noop
-                and not mid_grasp)
+                and not mid_grasp and not decided_in_interaction)

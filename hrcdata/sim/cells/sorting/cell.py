@@ -9,7 +9,9 @@ dropped into a bin, one fed in) is searched collision-free (`hrcdata.sim.placeme
 the Panda's fingers close until they touch the onion, and the human's gloved hand
 closes its fingers around it (`hrcdata.sim.hand`). Both follow the scripted expert of `hrcdata.tasks.sorting` through one motion
 primitive per abstract action (`actions`), under the protocol of
-`hrcdata.tasks.sorting.protocol` (the robot yields to the human at the belt). Three
+`hrcdata.tasks.sorting.protocol` (the robot yields to the human at the belt). The
+robot's decisions can come from elsewhere (`robot_policy`: a learned policy in the
+closed loop, `hrcdata.irl.closed_loop`); the human's are always the expert's. Three
 RGB-D cameras (`config.CAMERA_SPECS`, D435-like sensor models in `hrcdata.sim.rig`):
 `cam_robot` behind the robot looking past it at the human, `cam_human` behind the
 human looking over its shoulder at the robot, `cam_overhead` above the belt. Onions
@@ -79,9 +81,14 @@ from hrcdata.sim.placement import Placer
 from hrcdata.sim.rig import Rig, WatchedAgent, mount_error
 from hrcdata.sim.scene import Scene
 from hrcdata.tasks.sorting import protocol
-from hrcdata.tasks.sorting.mdp import ACTIONS, Action, LocalState, Prediction, expert_policy
+from hrcdata.tasks.sorting.mdp import (ACTIONS, N_ACTIONS, Action, LocalState, Prediction, expert_policy,
+                                       is_valid_action)
 from hrcdata.tasks.sorting.regions import BELT_TOP, EXIT_X, FEED_X, HOOD_INNER_X, HUMAN_REGIONS, ROBOT_REGIONS
 from hrcdata.types import SimTick, Transform
+
+# A robot decision in place of the expert's: (observed local state, cell) -> action index.
+RobotPolicy = Callable[[LocalState, "SortingCell"], int]
+
 
 class SortingCell(SortingActions):
     """The sorting cell (see the module docstring) on its own PyBullet DIRECT client.
@@ -101,8 +108,14 @@ class SortingCell(SortingActions):
 
     camera_names = CAMERA_NAMES
 
-    def __init__(self, config: SortingCellConfig | None = None, seed: int = 0):
+    def __init__(self, config: SortingCellConfig | None = None, seed: int = 0,
+                 robot_policy: RobotPolicy | None = None):
         self.config = config = config or SortingCellConfig()
+        # None: the scripted expert decides for the robot. Otherwise called at every robot
+        # decision tick with the robot's observed local state (interaction flag set) and
+        # the cell; an action not valid in that state is counted
+        # (`robot.invalid_actions`) and replaced by Noop, so any policy can drive the arm.
+        self.robot_policy = robot_policy
         if not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed must be a non-negative int, got {seed!r}")
         self.seed = int(seed)
@@ -300,13 +313,25 @@ class SortingCell(SortingActions):
             sorter.decided_this_tick = False
             current = sorter.primitive
             state = sorter.local_state().with_interaction(self._interaction())
-            preempt = sorter is self.robot and protocol.robot_yields(state, sorter.action_under_way())
+            preempt = sorter is self.robot and protocol.robot_yields(
+                state, sorter.action_under_way(), decided_in_interaction=bool(sorter.decision_state.interaction))
             sorter.interrupted_this_tick = bool(preempt)
             if current is None or current.done or preempt:
-                action = expert_policy(state, sorter.name)
+                action = self._robot_decision(state) if sorter is self.robot else expert_policy(state, sorter.name)
                 sorter.decision_state = state
                 sorter.primitive = self._make_primitive(sorter, action)
                 sorter.decided_this_tick = True
+
+    def _robot_decision(self, state: LocalState) -> int:
+        if self.robot_policy is None:
+            return expert_policy(state, "robot")
+        action = self.robot_policy(state, self)
+        if isinstance(action, bool) or int(action) != action or not 0 <= action < N_ACTIONS:
+            raise ValueError(f"robot_policy returned {action!r}, not an action index in [0, {N_ACTIONS})")
+        if not is_valid_action(state, int(action)):
+            self.robot.invalid_actions += 1
+            return int(Action.Noop)
+        return int(action)
 
     # -- world update
     def _advance(self):

@@ -74,6 +74,7 @@ class Sorter:
         self.pose = np.array([*regions.home, 0.0, 0.0, 0.0])
         self.primitive: Primitive | None = None
         self.decisions = 0
+        self.invalid_actions = 0  # decisions of a robot_policy not valid in their state (run as Noop)
         # The local state at the start of the current action (the MDP's decision state).
         self.decision_state = LocalState(int(Onion.Unknown), self.eef_region, int(Prediction.Unknown), 0)
         self.decided_this_tick = False

@@ -1,0 +1,250 @@
+"""Closed loop in the sorting cell: a learned robot policy drives the PyBullet cell's
+robot beside the scripted human, and the sort is scored from the simulator's truth
+(thesis, Table 6.3).
+
+Driver (`LearnedRobot`, the cell's `robot_policy` hook): at every robot decision tick
+the cell hands over the robot's observed local state (its own ground truth, the
+interaction flag set as the cell's protocol sets it); the model folder's robot policy
+(`team_model.TeamPolicy`, greedy: the first most probable action of
+``policy_robot.csv``) picks the action, and the cell runs that action's motion
+primitive. An action not valid in the state is counted and run as Noop (the cell
+does this). The human is the cell's scripted expert.
+
+The human's part of the robot's view can be noisy (the seed's robustness test,
+`team_metrics.execute`): with ``noise`` q the human's local state is seen through
+`domains.sorting_team.observation_model(q)` (a known onion prediction seen flipped
+with probability q). A centralised policy (``actor_input`` global) reads that seen
+state; the robot's own interaction flag is ``sensed`` (default: part of its local
+state, as a Dec-MDP agent observes it, so the noise cannot reach it) or
+``inferred`` (the robot contends as the cell says, and reads the human's contention
+off the seen state, `contends_for_belt`; the noise reaches it there).
+
+Scoring, per episode, from the ground truth of every tick (`score_ticks`):
+- The sort (Table 6.3): an onion counts once it is decided - in a bin, or past the
+  agents' reach on the belt (downstream of both reach windows, or gone under the exit
+  hood) - and only if it was offered to the team: it came in upstream of both reach
+  windows or an agent held it (onions laid down past the reach at the start were never
+  sortable). TP = blemished onion in a bin, FP = good onion in a bin, FN = blemished
+  onion passed on the belt, TN = good onion passed; precision = TP / (TP + FP),
+  recall = TP / (TP + FN). The robot's own sort counts only its bin (TP, FP) against
+  the same FN: a robot that bins nothing has recall 0 whenever a blemished onion got
+  through.
+- Placements: correct = a blemished onion released into a bin or a good one put back
+  on the belt; wrong = the other two (team and robot).
+- Adverse interactions: the human's hand and the robot's gripper both in the belt
+  region at once (`regions.over_belt` of each; counted once per stretch of such
+  ticks, and the ticks too); and the Dec-MDP's count: robot decisions other than Noop
+  in an interaction state.
+- Invalid actions of the policy, and robot decisions.
+
+`evaluate` runs the episodes for the learned robot and, in the same run and on the
+same seeds, for the cell's own scripted robot (the baseline: precision and recall ~1,
+no adverse interaction).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from hrcdata.errors import BadInputError
+from hrcdata.tasks import sorting as S
+from hrcdata.tasks.sorting import protocol
+from hrcdata.tasks.sorting.regions import HUMAN_REGIONS, REGIONS, ROBOT_REGIONS, over_belt
+
+INTERACTION_SOURCES = ("sensed", "inferred")
+ROBOTS = ("learned", "expert")
+DEFAULT_SECONDS = 120.0
+# The agents' reach along the belt: onions fed in upstream of it are offered to the
+# team; past it (and not held) they are decided.
+REACH_START_X = min(ROBOT_REGIONS.pick_x[0], HUMAN_REGIONS.pick_x[0])
+REACH_END_X = max(ROBOT_REGIONS.pick_x[1], HUMAN_REGIONS.pick_x[1])
+COUNTS = ("tp", "fp", "tn", "fn", "robot_tp", "robot_fp", "correct", "wrong", "robot_correct", "robot_wrong",
+          "adverse", "adverse_ticks", "interaction_acts", "invalid_actions", "decisions", "undecided")
+
+
+class LearnedRobot:
+    """A team model's robot policy as the cell's `robot_policy` (module docstring)."""
+
+    def __init__(self, policy, noise: float = 0.0, interaction: str = "sensed",
+                 rng: np.random.Generator | None = None):
+        if interaction not in INTERACTION_SOURCES:
+            raise BadInputError(f"interaction must be one of {', '.join(INTERACTION_SOURCES)}, got {interaction!r}")
+        if not 0.0 <= noise <= 1.0:
+            raise BadInputError(f"noise must be a flip rate in [0, 1], got {noise}")
+        self.policy, self.noise, self.interaction = policy, float(noise), interaction
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.confusion = None
+        if noise > 0:
+            from hrcdata.irl.domains.sorting_team import observation_model
+            from hrcdata.irl.team_metrics import state_confusion
+
+            self.confusion = state_confusion(observation_model(noise))  # [S·A, S]
+
+    def seen_human(self, cell) -> S.LocalState:
+        """The human's local state as the robot sees it (interaction flag as it is)."""
+        human = cell.human.local_state().with_interaction(cell._interaction())
+        if self.confusion is None:
+            return human
+        action = cell.human.action_under_way()
+        row = self.confusion[human.index * S.N_ACTIONS + (int(S.Action.Noop) if action is None else action)]
+        return S.decode_state(int(self.rng.choice(S.N_LOCAL_STATES, p=row / row.sum())))
+
+    def __call__(self, state: S.LocalState, cell) -> int:
+        needs_human = self.policy.actor_input != "local" or self.interaction == "inferred"
+        if not needs_human:
+            return self.policy.action("robot", state.index)
+        human = self.seen_human(cell)
+        if self.interaction == "inferred":
+            flag = int(cell.robot.contends() and S.contends_for_belt(human))
+            state = state.with_interaction(flag)
+        if self.policy.actor_input == "local":
+            return self.policy.action("robot", state.index)
+        return self.policy.action("robot", state.index, human.with_interaction(state.interaction).index)
+
+
+def _ratio(num: float, den: float) -> float | None:
+    return float(num / den) if den > 0 else None
+
+
+def sort_scores(counts: dict) -> dict:
+    """Precision and recall of the team's and the robot's sort (None where 0/0)."""
+    return {"precision": _ratio(counts["tp"], counts["tp"] + counts["fp"]),
+            "recall": _ratio(counts["tp"], counts["tp"] + counts["fn"]),
+            "robot_precision": _ratio(counts["robot_tp"], counts["robot_tp"] + counts["robot_fp"]),
+            "robot_recall": _ratio(counts["robot_tp"], counts["robot_tp"] + counts["fn"])}
+
+
+def score_ticks(ticks) -> dict:
+    """The counts of `COUNTS` from an episode's task ground truth ("agents", "objects"
+    of every tick, `SortingCell.run_task`), without invalid actions (the cell keeps
+    those). Module docstring for the rules."""
+    counts = dict.fromkeys(COUNTS, 0)
+    blemished: dict[str, bool] = {}
+    offered: set[str] = set()
+    last: dict[str, dict] = {}
+    both_before = False
+    for truth in ticks:
+        robot, human = truth["agents"]["robot"], truth["agents"]["human"]
+        now = {o["id"]: o for o in truth["objects"]}
+        for oid, o in now.items():
+            if oid not in blemished:
+                blemished[oid] = bool(o["blemished"])
+                if o["position"][0] <= REACH_START_X:
+                    offered.add(oid)
+            before = last.get(oid)
+            if o["status"].startswith("held_by_"):
+                offered.add(oid)
+            elif before is not None and before["status"].startswith("held_by_"):
+                agent = before["status"][len("held_by_"):]
+                binned = o["status"].endswith("_bin")
+                right = binned == blemished[oid]
+                counts["correct" if right else "wrong"] += 1
+                if agent == "robot":
+                    counts["robot_correct" if right else "robot_wrong"] += 1
+        for oid in set(last) - set(now):  # gone under the exit hood
+            last[oid] = {**last[oid], "status": "exited"}
+        last.update(now)
+        both = (over_belt(robot["hand_position"], REGIONS["robot"])
+                and over_belt(human["hand_position"], REGIONS["human"]))
+        counts["adverse_ticks"] += int(both)
+        counts["adverse"] += int(both and not both_before)
+        both_before = both
+        if robot["decision"]:
+            counts["decisions"] += 1
+            counts["interaction_acts"] += int(robot["state"]["interaction"] == "1" and robot["action"] != "Noop")
+    for oid, o in last.items():
+        if oid not in offered:
+            continue
+        status, bad = o["status"], blemished[oid]
+        if status.endswith("_bin"):
+            counts["tp" if bad else "fp"] += 1
+            if status == "in_robot_bin":
+                counts["robot_tp" if bad else "robot_fp"] += 1
+        elif status == "exited" or (status in ("on_belt", "returned_to_belt") and o["position"][0] > REACH_END_X):
+            counts["fn" if bad else "tn"] += 1
+        else:
+            counts["undecided"] += 1
+    return counts
+
+
+def run_episode(task: dict) -> dict:
+    """One episode: task {"robot": "learned" | "expert", "model_dir", "seed", "seconds",
+    "noise", "interaction", "cell": SortingCellConfig kwargs}; returns its counts and
+    scores. Picklable, for `hrcdata.parallel.run_pool`."""
+    from hrcdata.irl.team_model import TeamPolicy
+    from hrcdata.sim.cells.sorting.cell import SortingCell, SortingCellConfig
+
+    driver = None
+    if task["robot"] == "learned":
+        channel = np.random.default_rng(np.random.SeedSequence([task["seed"], 1]))
+        driver = LearnedRobot(TeamPolicy.load(task["model_dir"]), task["noise"], task["interaction"], channel)
+    with SortingCell(SortingCellConfig(**task["cell"]), seed=task["seed"], robot_policy=driver) as cell:
+        counts = score_ticks(cell.run_task(task["seconds"]))
+        counts["invalid_actions"] = cell.robot.invalid_actions
+    return {"robot": task["robot"], "seed": task["seed"], **counts, **sort_scores(counts)}
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Totals of the counts over episodes, pooled precision and recall, and per-episode
+    means of the counts."""
+    total = {k: int(sum(r[k] for r in rows)) for k in COUNTS}
+    return {"episodes": len(rows), **total, **sort_scores(total),
+            **{f"{k}_per_episode": total[k] / len(rows) for k in ("adverse", "correct", "wrong", "invalid_actions")}}
+
+
+@dataclasses.dataclass(frozen=True)
+class ClosedLoopSettings:
+    episodes: int
+    seconds: float = DEFAULT_SECONDS
+    seed: int = 0
+    noise: float = 0.0
+    interaction: str = "sensed"
+
+    def __post_init__(self):
+        if self.episodes < 1:
+            raise BadInputError(f"--episodes must be positive, got {self.episodes}")
+        if not self.seconds > 0:
+            raise BadInputError(f"--seconds must be positive, got {self.seconds}")
+        if self.seed < 0:
+            raise BadInputError(f"--seed must be non-negative, got {self.seed}")
+        if not 0.0 <= self.noise <= 1.0:
+            raise BadInputError(f"--noise must be a flip rate in [0, 1], got {self.noise}")
+        if self.interaction not in INTERACTION_SOURCES:
+            raise BadInputError(f"--interaction must be one of {', '.join(INTERACTION_SOURCES)}, "
+                                f"got {self.interaction!r}")
+
+
+def evaluate(model_dir: str | Path, settings: ClosedLoopSettings, jobs: int = 1, cell: dict | None = None,
+             robots: tuple[str, ...] = ROBOTS, on_episode=None) -> dict:
+    """Episodes seed, seed + 1, ... for each of `robots` (the learned policy and the
+    expert baseline, on the same seeds); returns {"model_dir", "settings",
+    robot: {"episodes": [rows], "total": summary}}. The model folder is checked once,
+    here, so a bad one is one line before any episode starts."""
+    from hrcdata.irl.team_model import TeamPolicy
+    from hrcdata.parallel import WorkerDied, run_pool
+
+    model_dir = Path(model_dir)
+    if "learned" in robots:
+        TeamPolicy.load(model_dir)
+    cell = {"width": 16, "height": 12, **(cell or {})}  # run_task renders nothing; the size is moot
+    tasks = [{"robot": robot, "model_dir": str(model_dir), "seed": settings.seed + k, "seconds": settings.seconds,
+              "noise": settings.noise, "interaction": settings.interaction, "cell": cell}
+             for robot in robots for k in range(settings.episodes)]
+    rows: dict[tuple[str, int], dict] = {}
+
+    def collect(task, row):
+        if isinstance(row, WorkerDied):
+            raise RuntimeError(f"closed-loop episode {task['robot']} seed {task['seed']}: {row}")
+        rows[task["robot"], task["seed"]] = row
+        if on_episode is not None:
+            on_episode(row)
+
+    run_pool(run_episode, tasks, jobs, collect)
+    out = {"model_dir": str(model_dir), "settings": dataclasses.asdict(settings), "cell": cell}
+    for robot in robots:
+        episode_rows = [rows[robot, t["seed"]] for t in tasks if t["robot"] == robot]
+        out[robot] = {"episodes": episode_rows, "total": summarise(episode_rows)}
+    return out
