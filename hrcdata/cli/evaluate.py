@@ -1,0 +1,97 @@
+"""`hrcdata evaluate closed-loop MODEL_DIR --episodes N [--seconds T] [--seed S]
+[--state-source sim|perception] [--noise Q] [--interaction sensed|inferred] [--jobs J] [--json]`:
+a learned robot policy drives the PyBullet sorting cell beside the scripted human
+(`hrcdata.irl.closed_loop`); the sort is scored from the simulator's truth, against
+the cell's own scripted robot on the same seeds.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import click
+
+from hrcdata.cli.options import jobs_option, quiet_option, resolve_jobs_for_cli
+
+PERCEPTION_MODULE = "hrcdata.labelers.perception"
+
+
+@click.group("evaluate")
+def evaluate():
+    """Evaluate a learned model where it acts."""
+
+
+def _fmt(value) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
+def episode_line(row: dict) -> str:
+    return (f"{row['robot']:>7} seed {row['seed']:>3}: TP {row['tp']} FP {row['fp']} TN {row['tn']} FN {row['fn']} "
+            f"precision {_fmt(row['precision'])} recall {_fmt(row['recall'])} | robot's bin TP {row['robot_tp']} "
+            f"FP {row['robot_fp']} precision {_fmt(row['robot_precision'])} recall {_fmt(row['robot_recall'])} | "
+            f"correct {row['correct']} wrong {row['wrong']} (robot {row['robot_correct']}/{row['robot_wrong']}) | "
+            f"adverse {row['adverse']} ({row['adverse_ticks']} ticks) acts in interaction "
+            f"{row['interaction_acts']} | invalid {row['invalid_actions']} of {row['decisions']} decisions")
+
+
+def total_line(name: str, t: dict) -> str:
+    return (f"{name:>7} total ({t['episodes']} episodes): TP {t['tp']} FP {t['fp']} TN {t['tn']} FN {t['fn']} "
+            f"precision {_fmt(t['precision'])} recall {_fmt(t['recall'])} | robot's bin precision "
+            f"{_fmt(t['robot_precision'])} recall {_fmt(t['robot_recall'])} | correct {t['correct']} wrong "
+            f"{t['wrong']} | adverse {t['adverse']} ({t['adverse_per_episode']:.2f} / episode) acts in "
+            f"interaction {t['interaction_acts']} | invalid {t['invalid_actions']} of {t['decisions']} decisions")
+
+
+@evaluate.command("closed-loop")
+@click.argument("model_dir", type=click.Path(path_type=Path))
+@click.option("--episodes", type=int, required=True, help="Episodes per robot (seeds --seed, --seed + 1, ...).")
+@click.option("--seconds", type=float, default=120.0, show_default=True, help="Simulated seconds per episode.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the first episode.")
+@click.option("--state-source", type=click.Choice(["sim", "perception"]), default="sim", show_default=True,
+              help="Where the robot's local state comes from: the simulator's truth, or perception.")
+@click.option("--noise", type=float, default=0.0, show_default=True,
+              help="The robot sees the human's known onion prediction flipped with this probability.")
+@click.option("--interaction", type=click.Choice(["sensed", "inferred"]), default="sensed", show_default=True,
+              help="The robot's interaction flag: sensed (its own local state) or inferred from its noisy "
+                   "view of the human.")
+@jobs_option
+@click.option("--json", "as_json", is_flag=True, help="Print the full result as JSON on stdout.")
+@quiet_option
+def closed_loop(model_dir, episodes, seconds, seed, state_source, noise, interaction, jobs, as_json, quiet):
+    """Run MODEL_DIR's robot policy in the sorting cell; report the sort per episode and in total.
+
+    Precision = TP / (TP + FP), recall = TP / (TP + FN) (thesis Table 6.3): TP a
+    blemished onion in a bin, FP a good one in a bin, FN a blemished onion that went
+    past the agents on the belt. Adverse: the human's hand and the robot's gripper
+    in the belt region at once. The baseline is the cell's scripted robot.
+    """
+    from hrcdata.errors import BadInputError
+    from hrcdata.irl.closed_loop import ClosedLoopSettings, evaluate as run_closed_loop
+
+    if state_source == "perception":
+        landed = importlib.util.find_spec(PERCEPTION_MODULE) is not None
+        raise BadInputError(f"--state-source perception: {PERCEPTION_MODULE} "
+                            f"{'is not wired into the closed loop yet' if landed else 'has not landed'}; "
+                            f"use --state-source sim")
+    settings = ClosedLoopSettings(episodes=episodes, seconds=seconds, seed=seed, noise=noise, interaction=interaction)
+    jobs = resolve_jobs_for_cli(jobs, 2 * episodes)
+    done = [0]
+
+    def report(row):
+        done[0] += 1
+        if not quiet:
+            click.echo(f"closed loop: {done[0]}/{2 * episodes} episodes ({row['robot']} seed {row['seed']} done)",
+                       err=True)
+
+    result = run_closed_loop(model_dir, settings, jobs=jobs, on_episode=report)
+    if as_json:
+        click.echo(json.dumps(result, indent=2))
+        return 0
+    for name in ("learned", "expert"):
+        for row in result[name]["episodes"]:
+            click.echo(episode_line(row))
+    for name in ("learned", "expert"):
+        click.echo(total_line(name, result[name]["total"]))
+    return 0
