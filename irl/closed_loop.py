@@ -220,15 +220,14 @@ class ClosedLoopSettings:
 def evaluate(model_dir: str | Path, settings: ClosedLoopSettings, jobs: int = 1, cell: dict | None = None,
              robots: tuple[str, ...] = ROBOTS, on_episode=None) -> dict:
     """Episodes seed, seed + 1, ... for each of `robots` (the learned policy and the
-    expert baseline, on the same seeds); returns {"model_dir", "settings",
-    robot: {"episodes": [rows], "total": summary}}. The model folder is checked once,
+    expert baseline, on the same seeds); returns {"model_dir", "learner", "settings",
+    "cell", robot: {"episodes": [rows], "total": summary}}. The model folder is checked once,
     here, so a bad one is one line before any episode starts."""
     from hrcdata.irl.team_model import TeamPolicy
     from hrcdata.parallel import WorkerDied, run_pool
 
     model_dir = Path(model_dir)
-    if "learned" in robots:
-        TeamPolicy.load(model_dir)
+    learner = TeamPolicy.load(model_dir).learner if "learned" in robots else None
     cell = {"width": 16, "height": 12, **(cell or {})}  # run_task renders nothing; the size is moot
     tasks = [{"robot": robot, "model_dir": str(model_dir), "seed": settings.seed + k, "seconds": settings.seconds,
               "noise": settings.noise, "interaction": settings.interaction, "cell": cell}
@@ -243,7 +242,7 @@ def evaluate(model_dir: str | Path, settings: ClosedLoopSettings, jobs: int = 1,
             on_episode(row)
 
     run_pool(run_episode, tasks, jobs, collect)
-    out = {"model_dir": str(model_dir), "settings": dataclasses.asdict(settings), "cell": cell}
+    out = {"model_dir": str(model_dir), "learner": learner, "settings": dataclasses.asdict(settings), "cell": cell}
     for robot in robots:
         episode_rows = [rows[robot, t["seed"]] for t in tasks if t["robot"] == robot]
         out[robot] = {"episodes": episode_rows, "total": summarise(episode_rows)}

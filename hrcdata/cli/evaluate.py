@@ -89,6 +89,7 @@ def closed_loop(model_dir, episodes, seconds, seed, state_source, noise, interac
     if as_json:
         click.echo(json.dumps(result, indent=2))
         return 0
+    click.echo(f"learned: the {result['learner'] or 'model'} robot of {model_dir}; expert: the cell's scripted robot")
     for name in ("learned", "expert"):
         for row in result[name]["episodes"]:
             click.echo(episode_line(row))
