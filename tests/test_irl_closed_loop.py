@@ -96,13 +96,15 @@ def test_the_expert_table_reproduces_the_scripted_run(models):
 
 
 def _one_blemished_onion_in_the_robots_lane(robot_policy=None):
-    """One blemished onion upstream, where only the robot reaches; 30 s of belt."""
-    cfg = SortingCellConfig(**TINY, n_onions=1, blemished_fraction=1.0, passerby_rate_per_min=0.0)
+    """One blemished onion upstream, where only the robot reaches, on a fast belt
+    (it is past the reach in 14 s)."""
+    cfg = SortingCellConfig(**TINY, n_onions=1, blemished_fraction=1.0, passerby_rate_per_min=0.0,
+                            belt_speed_m_s=0.06)
     with SortingCell(cfg, seed=0, robot_policy=robot_policy) as cell:
         onion = cell.onions[0]
         onion.position[:] = (CL.REACH_START_X - 0.05, -0.10, BELT_TOP + onion.rest_height())
         cell._apply_onion(onion)
-        counts = CL.score_ticks(cell.run_task(32.0))
+        counts = CL.score_ticks(cell.run_task(16.0))
         counts["invalid_actions"] = cell.robot.invalid_actions
     return counts
 
