@@ -23,6 +23,7 @@ import io
 import json
 import signal
 import struct
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -30,11 +31,12 @@ from typing import Iterator
 import numpy as np
 
 from hrcdata.recording.mcap_records import (
-    FOOTER_BYTES, MAGIC, OP_CHUNK, OP_DATA_END, OP_MESSAGE_INDEX, iter_records,
+    FOOTER_BYTES, MAGIC, OP_CHUNK, OP_CHUNK_INDEX, OP_DATA_END, OP_MESSAGE_INDEX, OP_STATISTICS, OP_SUMMARY_OFFSET,
+    iter_records,
 )
 
-GOOD_OUTCOMES = ("clean error", "identical")
-BAD_OUTCOMES = ("different data", "messy error", "traceback", "hang")
+GOOD_OUTCOMES = ("clean error", "identical", "valid, read")
+BAD_OUTCOMES = ("different data", "messy error", "traceback", "hang", "valid, refused")
 _REGION_NAMES = {
     1: "header", 3: "data schema", 4: "data channel", 5: "data message", 7: "message index", 9: "attachment",
     12: "metadata", 15: "data end",
@@ -48,6 +50,10 @@ class Variant:
     region: str
     offset: int
     data: bytes
+    # "corrupt": refused, or read identically to the original; "valid": a valid file,
+    # read as the `mcap` library reads it (`reference_counts`), never refused; "either":
+    # nothing in the file can tell it from a valid one: refused, or read as a valid one.
+    expect: str = "corrupt"
 
     @property
     def name(self) -> str:
@@ -127,6 +133,9 @@ def variants(data: bytes, seed: int, count: int) -> Iterator[Variant]:
     chunks = chunk_spans(data)
     kinds = ["flip"] * len(spans) + ["zero", "excise", "truncate"] + (["duplicate chunk", "overwrite chunk"] if chunks else [])
     flip_regions = sorted(spans)
+    # Without a summary or a data-section CRC, a chunk written twice is a valid file.
+    layout = McapLayout.parse(data) if chunks else None
+    copies = "either" if layout is not None and not layout.summary and not layout.data_crc else "corrupt"
     for i in range(count):
         kind = kinds[i % len(kinds)]
         if kind == "flip":
@@ -144,14 +153,14 @@ def variants(data: bytes, seed: int, count: int) -> Iterator[Variant]:
             yield Variant(kind, "file", at, data[:at])
         elif kind == "duplicate chunk":
             start, end = chunks[int(rng.integers(len(chunks)))]
-            yield Variant(kind, "chunk", start, data[:end] + data[start:end] + data[end:])
+            yield Variant(kind, "chunk", start, data[:end] + data[start:end] + data[end:], copies)
         else:  # a valid copy of one chunk written over another (same file length)
             if len(chunks) < 2:
                 continue
             a, b = rng.choice(len(chunks), size=2, replace=False)
             (src_start, src_end), (dst_start, _) = chunks[int(a)], chunks[int(b)]
             piece = data[src_start:src_end][: len(data) - dst_start]
-            yield Variant(kind, "chunk", dst_start, data[:dst_start] + piece + data[dst_start + len(piece):])
+            yield Variant(kind, "chunk", dst_start, data[:dst_start] + piece + data[dst_start + len(piece):], copies)
 
 
 def _flip(data: bytes, region: str, ranges: list[tuple[int, int]], rng) -> Variant:
@@ -214,10 +223,19 @@ def _comparable_info(text: str) -> dict:
     return info
 
 
-def judge(path: str | Path, original_digest: str, original_info: str, cli, time_limit_s: float = 30.0) -> tuple[str, str]:
+def _same_as_reference(info_text: str, reference: dict) -> bool:
+    info = json.loads(info_text)
+    return ({t["topic"]: t["count"] for t in info["topics"] if t["count"]} == reference["topics"]
+            and (info["start_ns"], info["end_ns"]) == (reference["start_ns"], reference["end_ns"]))
+
+
+def judge(path: str | Path, original_digest: str, original_info: str, cli, time_limit_s: float = 30.0, *,
+          expect: str = "corrupt") -> tuple[str, str]:
     """(outcome, detail) of `hrcdata record info --json` and a full read on `path`;
     `cli` is the command-line entry point (`hrcdata.cli.main`), passed in so that this
-    module stays below the CLI in the package graph."""
+    module stays below the CLI in the package graph. `expect`: see `Variant.expect`; a
+    file read as a valid one is "valid, read", a valid one refused "valid, refused"."""
+    valid = expect != "corrupt"
     from hrcdata.errors import HrcdataError
 
     out, err = io.StringIO(), io.StringIO()
@@ -225,6 +243,14 @@ def judge(path: str | Path, original_digest: str, original_info: str, cli, time_
         with _time_limit(time_limit_s), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             code = cli(["record", "info", "--json", str(path)])
             same = None
+            if code == 0 and valid:
+                try:
+                    digest(path)
+                except HrcdataError as error:
+                    return "different data", f"record info passed but reading raised: {error}"
+                if not _same_as_reference(out.getvalue(), reference_counts(path)):
+                    return "different data", "a valid file read otherwise than the mcap library reads it"
+                return "valid, read", ""
             if code == 0:
                 try:
                     same = digest(path) == original_digest and _comparable_info(out.getvalue()) == _comparable_info(original_info)
@@ -235,6 +261,8 @@ def judge(path: str | Path, original_digest: str, original_info: str, cli, time_
     except Exception as error:  # the defect this tool looks for
         return "traceback", f"{type(error).__name__}: {error}"
     lines = [line for line in err.getvalue().splitlines() if line.strip()]
+    if code != 0 and expect == "valid":
+        return "valid, refused", " | ".join(lines)[:500]
     if code != 0:
         if len(lines) == 1 and lines[0].startswith("hrcdata: error: "):
             return "clean error", lines[0][len("hrcdata: error: "):]
@@ -242,3 +270,267 @@ def judge(path: str | Path, original_digest: str, original_info: str, cli, time_
     if not same:
         return "different data", "exit 0 but the data read differs from the original"
     return "identical", ""
+
+
+# ----------------------------------------------------------------------------- structural mutations
+# Byte flips rarely make a file that lies consistently: a changed index still disagrees
+# with the CRCs, the offsets or the other copies. These variants are rewritten whole
+# (`McapLayout.build`: every offset, index and CRC recomputed), so each holds exactly
+# one inconsistency that only a cross-check of what the file declares against what its
+# chunks decode to can find, or none at all (a valid file the reader must accept).
+_CHUNK_INDEX_TIMES = struct.Struct("<QQ")
+
+
+def _record(opcode: int, content: bytes) -> bytes:
+    return struct.pack("<BQ", opcode, len(content)) + content
+
+
+@dataclass
+class ChunkGroup:
+    """A chunk record and the Message Index records after it: channel -> entries."""
+
+    chunk: bytes  # the whole record
+    indexes: dict[int, bytes]  # channel -> the entries block (log time, offset pairs)
+
+    @property
+    def times(self) -> tuple[int, int]:
+        return _CHUNK_INDEX_TIMES.unpack_from(self.chunk, 9)
+
+    def counts(self) -> dict[int, int]:
+        return {channel: len(entries) // 16 for channel, entries in self.indexes.items()}
+
+
+@dataclass
+class McapLayout:
+    """A well-formed MCAP file taken apart: its data section as chunk groups and other
+    records, its summary records; `build` writes it back with every offset, chunk
+    index, summary offset and CRC recomputed (CRCs only where the original had them)."""
+
+    header: bytes
+    data: list  # ChunkGroup or raw record bytes (schemas, channels, loose messages...)
+    summary: list[tuple[int, bytes]]  # (opcode, content) as the original has them
+    data_crc: bool
+    summary_crc: bool
+    offset_groups: list[int]  # the opcodes of the original's summary offsets, in order
+
+    @classmethod
+    def parse(cls, data: bytes) -> "McapLayout":
+        footer = len(data) - len(MAGIC) - FOOTER_BYTES
+        summary_start, summary_offset_start, summary_crc = struct.unpack_from("<QQI", data, footer + 9)
+        header_end = len(MAGIC) + 9 + struct.unpack_from("<Q", data, len(MAGIC) + 1)[0]
+        items: list = []
+        data_crc = False
+        for opcode, c in iter_records(data, header_end, summary_start or summary_offset_start or footer):
+            raw = bytes(data[c.pos - 9 : c.end])
+            if opcode == OP_CHUNK:
+                items.append(ChunkGroup(raw, {}))
+            elif opcode == OP_MESSAGE_INDEX and items and isinstance(items[-1], ChunkGroup):
+                channel = struct.unpack_from("<H", data, c.pos)[0]
+                size = struct.unpack_from("<I", data, c.pos + 2)[0]
+                items[-1].indexes[channel] = bytes(data[c.pos + 6 : c.pos + 6 + size])
+            elif opcode == OP_DATA_END:
+                data_crc = struct.unpack_from("<I", data, c.pos)[0] != 0
+                break
+            else:
+                items.append(raw)
+        summary, groups = [], []
+        if summary_start:
+            for opcode, c in iter_records(data, summary_start, summary_offset_start or footer):
+                summary.append((opcode, bytes(data[c.pos : c.end])))
+        if summary_offset_start:
+            groups = [data[c.pos] for _, c in iter_records(data, summary_offset_start, footer)]
+        return cls(bytes(data[len(MAGIC) : header_end]), items, summary, data_crc, summary_crc != 0, groups)
+
+    def chunks(self) -> list[ChunkGroup]:
+        return [item for item in self.data if isinstance(item, ChunkGroup)]
+
+    def statistics(self) -> bytes | None:
+        return next((c for op, c in self.summary if op == OP_STATISTICS), None)
+
+    def recounted_statistics(self) -> bytes:
+        """The Statistics record's content as the data section now is (what an honest
+        writer of this file would have written)."""
+        old = self.statistics()
+        head = list(struct.unpack_from("<QHIIIIQQ", old, 0))
+        counts: dict[int, int] = {}
+        times = []
+        for group in self.chunks():
+            for channel, n in group.counts().items():
+                counts[channel] = counts.get(channel, 0) + n
+            times.append(group.times)
+        head[0], head[5] = sum(counts.values()), len(times)
+        head[6], head[7] = min(t[0] for t in times), max(t[1] for t in times)
+        entries = b"".join(struct.pack("<HQ", channel, n) for channel, n in sorted(counts.items()))
+        return struct.pack("<QHIIIIQQ", *head) + struct.pack("<I", len(entries)) + entries
+
+    def build(self, *, statistics: bytes | None = None, chunk_index_edit=None) -> bytes:
+        """The file's bytes. `statistics`: the Statistics content to write (default: the
+        original's); `chunk_index_edit(i, fields) -> fields`: change the i-th chunk
+        index's fields (a dict) before it is written."""
+        out = bytearray(MAGIC + self.header)
+        indexes = []
+        for item in self.data:
+            if not isinstance(item, ChunkGroup):
+                out += item
+                continue
+            start = len(out)
+            out += item.chunk
+            offsets, mi_start = {}, len(out)
+            for channel, entries in item.indexes.items():
+                offsets[channel] = len(out)
+                out += _record(OP_MESSAGE_INDEX, struct.pack("<HI", channel, len(entries)) + entries)
+            c = 9 + 28  # the chunk's compression string follows start, end, size and CRC
+            name_length = struct.unpack_from("<I", item.chunk, c)[0]
+            compression = item.chunk[c + 4 : c + 4 + name_length]
+            compressed_size = struct.unpack_from("<Q", item.chunk, c + 4 + name_length)[0]
+            usize = struct.unpack_from("<Q", item.chunk, 9 + 16)[0]
+            fields = {"start_time": item.times[0], "end_time": item.times[1], "offset": start, "length": len(item.chunk),
+                      "message_index_offsets": offsets, "message_index_length": len(out) - mi_start,
+                      "compression": compression, "compressed_size": compressed_size, "uncompressed_size": usize}
+            if chunk_index_edit is not None:
+                fields = chunk_index_edit(len(indexes), fields)
+            indexes.append(fields)
+        out += _record(OP_DATA_END, struct.pack("<I", zlib.crc32(out) if self.data_crc else 0))
+        summary_start = len(out) if self.summary else 0
+        groups: dict[int, list[int]] = {}  # opcode -> [start, end]
+        wrote_indexes = False
+
+        def put(opcode: int, content: bytes) -> None:
+            start = len(out)
+            out.extend(_record(opcode, content))
+            group = groups.setdefault(opcode, [start, start])
+            group[1] = len(out)
+
+        for opcode, content in self.summary:
+            if opcode == OP_CHUNK_INDEX:
+                if not wrote_indexes:
+                    for f in indexes:
+                        entries = b"".join(struct.pack("<HQ", ch, at) for ch, at in f["message_index_offsets"].items())
+                        put(OP_CHUNK_INDEX, struct.pack("<QQQQ", f["start_time"], f["end_time"], f["offset"], f["length"])
+                            + struct.pack("<I", len(entries)) + entries + struct.pack("<QI", f["message_index_length"], len(f["compression"]))
+                            + f["compression"] + struct.pack("<QQ", f["compressed_size"], f["uncompressed_size"]))
+                    wrote_indexes = True
+            elif opcode == OP_STATISTICS and statistics is not None:
+                put(opcode, statistics)
+            else:
+                put(opcode, content)
+        offsets_start = len(out) if self.offset_groups else 0
+        previous_end = summary_start
+        for opcode in self.offset_groups:  # an empty group points where it would begin
+            start, end = groups.get(opcode, (previous_end, previous_end))
+            previous_end = end
+            out += _record(OP_SUMMARY_OFFSET, struct.pack("<BQQ", opcode, start, end - start))
+        footer = struct.pack("<BQQQ", 2, 20, summary_start, offsets_start)
+        crc = zlib.crc32(bytes(out[summary_start:]) + footer) if self.summary and self.summary_crc else 0
+        return bytes(out) + footer + struct.pack("<I", crc) + MAGIC
+
+
+STRUCTURAL_KINDS = (
+    "empty message index", "drop message index", "drop chunk's message indexes", "message index entry flip",
+    "overwrite chunk, reindexed", "identical chunk (valid)", "chunk index time flip", "chunk time flip", "statistics flip",
+)
+
+
+def _flip_bit(value: int, rng, bits: int = 64) -> int:
+    return value ^ (1 << int(rng.integers(bits)))
+
+
+def structural_variants(data: bytes, seed: int, count: int) -> Iterator[Variant]:
+    """`count` rewritten copies of `data` (see `McapLayout`), each kind in turn, with
+    what a reader must make of each (`Variant.expect`)."""
+    rng = np.random.default_rng(seed)
+    layout = McapLayout.parse(data)
+    kinds = [k for k in STRUCTURAL_KINDS if layout.statistics() is not None or k not in ("chunk index time flip", "statistics flip")]
+    if not layout.chunks():
+        return
+    for i in range(count):
+        kind = kinds[i % len(kinds)]
+        work = McapLayout.parse(data)
+        groups = work.chunks()
+        at = int(rng.integers(len(groups)))
+        group = groups[at]
+        build: dict = {}
+        expect = "corrupt"
+        channels = sorted(group.indexes)
+        channel = channels[int(rng.integers(len(channels)))] if channels else None
+        if kind == "empty message index" and channel is not None:
+            group.indexes[channel] = b""
+        elif kind == "drop message index" and channel is not None:
+            del group.indexes[channel]
+        elif kind == "drop chunk's message indexes":
+            group.indexes.clear()  # valid: message indexes are optional (an empty chunk index map)
+        elif kind == "message index entry flip" and channel is not None and group.indexes[channel]:
+            entries = bytearray(group.indexes[channel])
+            which = int(rng.integers(len(entries) // 8)) * 8  # a log time or an offset
+            struct.pack_into("<Q", entries, which, _flip_bit(struct.unpack_from("<Q", entries, which)[0], rng))
+            group.indexes[channel] = bytes(entries)
+        elif kind == "overwrite chunk, reindexed" and len(groups) > 1:
+            source = groups[(at + 1 + int(rng.integers(len(groups) - 1))) % len(groups)]
+            work.data[work.data.index(group)] = ChunkGroup(source.chunk, dict(source.indexes))
+            if work.statistics() is None and not work.data_crc:
+                expect = "either"  # two identical chunks, as a valid file may hold
+        elif kind == "identical chunk (valid)":
+            work.data.insert(work.data.index(group) + 1, ChunkGroup(group.chunk, dict(group.indexes)))
+            if work.statistics() is not None:
+                build["statistics"] = work.recounted_statistics()
+            expect = "valid"
+        elif kind == "chunk index time flip":
+            field = "start_time" if rng.integers(2) else "end_time"
+
+            def edit(index, fields, at=at, field=field):
+                if index == at:
+                    fields = {**fields, field: _flip_bit(fields[field], rng)}
+                return fields
+
+            build["chunk_index_edit"] = edit
+        elif kind == "chunk time flip":  # the chunk's header and its index agree on the flipped time
+            chunk = bytearray(group.chunk)
+            where = 9 + 8 * int(rng.integers(2))
+            struct.pack_into("<Q", chunk, where, _flip_bit(struct.unpack_from("<Q", chunk, where)[0], rng))
+            group.chunk = bytes(chunk)
+        elif kind == "statistics flip":
+            stats = bytearray(work.statistics())
+            # message_count, chunk_count, start, end, or one channel's count
+            fields = [0, 22, 26, 34] + [46 + 2 + 10 * k for k in range((len(stats) - 46) // 10)]
+            where = fields[int(rng.integers(len(fields)))]
+            width = 4 if where == 22 else 8
+            value = int.from_bytes(stats[where : where + width], "little")
+            stats[where : where + width] = _flip_bit(value, rng, 8 * width).to_bytes(width, "little")
+            build["statistics"] = bytes(stats)
+        else:
+            continue
+        yield Variant(kind, "structure", at, work.build(**build), expect)
+
+
+def reference_counts(path: str | Path) -> dict:
+    """Messages per topic and the first and last log time, as the `mcap` library reads
+    `path`: the independent reference for a valid variant."""
+    from mcap.reader import make_reader
+
+    counts: dict[str, int] = {}
+    times: list[int] = []
+    with open(path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            times.append(message.log_time)
+    return {"topics": counts, "start_ns": min(times, default=None), "end_ns": max(times, default=None)}
+
+
+def campaign(data: bytes, directory: Path, variants_of: Iterator[Variant], cli, time_limit_s: float = 30.0) -> list[tuple[Variant, str, str]]:
+    """(variant, outcome, detail) of each variant of the file `data`, judged in
+    `directory` against the original's own reading."""
+    original = directory / "original.mcap"
+    original.write_bytes(data)
+    from hrcdata.recording.info import summarise
+
+    reference, info = digest(original), summarise(original).to_json()
+    results = []
+    for i, v in enumerate(variants_of):
+        path = directory / f"variant_{i}.mcap"
+        path.write_bytes(v.data)
+        try:
+            outcome, detail = judge(path, reference, info, cli, time_limit_s, expect=v.expect)
+        finally:
+            path.unlink()
+        results.append((v, outcome, detail))
+    return results

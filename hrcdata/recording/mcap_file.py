@@ -54,6 +54,10 @@ class McapFile:
         self.chunks: list[Chunk] = []
         self.loose: list[tuple[int, int, int, int]] = []  # top-level messages: (log time, offset, end, channel)
         self.has_summary = False
+        self.notes: list[str] = []  # facts about a valid file worth saying (a chunk written twice)
+        self._vouched: set[int] = set()  # chunks whose message indexes the summary's CRC-checked copy confirms
+        self._data_vouched = False  # a data-section CRC held: every message index is as written
+        self._summary_crc_held = False
         self.data_end: int | None = None
         self.data_crc = 0
         try:
@@ -128,9 +132,12 @@ class McapFile:
             self.schemas, self.channels, self.chunk_indexes, self.statistics = {}, {}, [], None
             self.has_summary = False
             self._walk(data_start, footer_at, end_known=False)
-        elif not self._walk(data_start, data_limit, end_known=True):
-            self._chunks_from_indexes()
+        else:
+            self._summary_crc_held = bool(summary_crc)
+            if not self._walk(data_start, data_limit, end_known=True):
+                self._chunks_from_indexes()
         self._check_indexes()
+        self._check_statistics()
         self._check_copies()
         self._channels_from_data()
 
@@ -189,7 +196,7 @@ class McapFile:
         walk stopped early (recover mode only; otherwise that raises)."""
         pos, buf = start, self._buf
         last_chunk: Chunk | None = None
-        index_channels: dict[int, int] = {}
+        index_channels: dict[int, tuple[int, int, int, int]] = {}  # channel -> (record start, entries start, end, record end)
         saw_end = False
         try:
             for opcode, c in self._records(start, end):
@@ -204,7 +211,10 @@ class McapFile:
                         raise Malformed(f"a Message Index at byte {record_at} follows no chunk")
                     channel = c.u16()
                     entries = c.sized_block()
-                    index_channels[channel] = (entries.end - entries.pos) // 16
+                    if channel in index_channels or (entries.end - entries.pos) % 16:
+                        raise Malformed(f"the Message Index at byte {record_at} is a second one for channel {channel}"
+                                        if channel in index_channels else f"the Message Index at byte {record_at} has a partial entry")
+                    index_channels[channel] = (record_at, entries.pos, entries.end, c.end)
                     continue
                 self._close_chunk_indexes(last_chunk, index_channels)
                 last_chunk, index_channels = None, {}
@@ -236,6 +246,8 @@ class McapFile:
                 raise self._fail("data section CRC mismatch")
             self._drop("data section CRC mismatch: kept only chunks whose own CRC holds")
             self._distrust_unprotected()
+        else:
+            self._data_vouched = bool(self.data_crc)
         return True
 
     def _distrust_unprotected(self) -> None:
@@ -249,10 +261,12 @@ class McapFile:
             self.chunks = [c for c in self.chunks if c.crc]
 
     @staticmethod
-    def _close_chunk_indexes(chunk: Chunk | None, channels: dict[int, int]) -> None:
+    def _close_chunk_indexes(chunk: Chunk | None, channels: dict[int, tuple[int, int, int, int]]) -> None:
         if chunk is not None and channels:
             chunk.channel_ids = frozenset(channels)
-            chunk.message_counts = dict(channels)
+            chunk.message_counts = {ch: (end - start) // 16 for ch, (_, start, end, _) in channels.items()}
+            chunk.index_records = dict(channels)
+            chunk.index_length = max(r[3] for r in channels.values()) - chunk.end  # they follow the chunk back to back
 
     def _register(self, record, table: dict, kind: str) -> None:
         known = table.get(record.id)
@@ -262,7 +276,8 @@ class McapFile:
             table[record.id] = record
 
     def _check_indexes(self) -> None:
-        """Each chunk index must describe the chunk it points to, one index per chunk."""
+        """Each chunk index must describe the chunk it points to, one index per chunk, and
+        the Message Index records after that chunk (where, which channels, how long)."""
         if not self.chunk_indexes:
             if self.has_summary and self.statistics and self.statistics.chunk_count not in (0, len(self.chunks)):
                 self._mismatch(None, f"the statistics count {self.statistics.chunk_count} chunks, the file holds {len(self.chunks)}")
@@ -287,12 +302,11 @@ class McapFile:
                         problem = f"says {what} {want!r}, the chunk there says {got!r}"
                         break
                 if problem is None and index.message_index_offsets:
-                    if chunk.channel_ids is not None and set(index.message_index_offsets) != set(chunk.channel_ids):
-                        problem = "lists other channels than the chunk's message indexes"
-                    elif chunk.channel_ids is None:
-                        chunk.channel_ids = frozenset(index.message_index_offsets)
+                    problem = self._index_problem(index, chunk)
             if problem is not None:
                 self._mismatch(chunk, f"the chunk index for byte {index.offset} {problem}")
+            elif self._summary_crc_held and index.message_index_offsets and chunk.index_records is not None:
+                self._vouched.add(chunk.offset)
             indexed.add(index.offset)
         for chunk in list(self.chunks):
             if chunk.offset not in indexed:
@@ -301,15 +315,77 @@ class McapFile:
         if stats is not None and stats.chunk_count != len(self.chunk_indexes):
             self._mismatch(None, f"the statistics count {stats.chunk_count} chunks, the summary indexes {len(self.chunk_indexes)}")
 
+    def _index_problem(self, index: ChunkIndex, chunk: Chunk) -> str | None:
+        """How a chunk index's message index offsets disagree with the records found."""
+        if chunk.index_records is None:
+            if self.recover:  # found through the index: its message indexes were not walked
+                chunk.channel_ids = None
+                return None
+            return "lists message indexes, but none follows the chunk"
+        found = {channel: r[0] for channel, r in chunk.index_records.items()}
+        if index.message_index_offsets != found:
+            missing = sorted(set(index.message_index_offsets) ^ set(found))
+            detail = f"channel {missing[0]}" if missing else "their offsets"
+            return f"lists other message indexes than follow the chunk ({detail})"
+        if index.message_index_length != chunk.index_length:
+            return f"says message_index_length {index.message_index_length}, the records there take {chunk.index_length}"
+        return None
+
+    def _check_statistics(self) -> None:
+        """The Statistics against the chunk indexes and message indexes: message counts
+        (in all and per channel, where every chunk's messages are indexed), the time
+        range and the chunk count. The summary CRC only proves the summary was written
+        so, not that the writer counted what it wrote."""
+        stats = self.statistics
+        if stats is None:
+            return
+        per_channel = stats.channel_message_counts
+        problem = None
+        if per_channel and sum(per_channel.values()) != stats.message_count:
+            problem = f"count {stats.message_count} messages but {sum(per_channel.values())} over their channels"
+        elif per_channel and all(c.message_counts is not None for c in self.chunks):
+            indexed: dict[int, int] = {}
+            for chunk in self.chunks:
+                for channel, n in chunk.message_counts.items():
+                    indexed[channel] = indexed.get(channel, 0) + n
+            for _, _, _, channel in self.loose:
+                indexed[channel] = indexed.get(channel, 0) + 1
+            for channel in sorted(set(indexed) | set(per_channel)):
+                if indexed.get(channel, 0) != per_channel.get(channel, 0):
+                    topic = self.channels[channel].topic if channel in self.channels else f"channel {channel}"
+                    problem = (f"count {per_channel.get(channel, 0)} messages on {topic}, "
+                               f"the message indexes {indexed.get(channel, 0)}")
+                    break
+        if problem is None and stats.message_count:
+            span = self._declared_span()
+            if span is not None and span != (stats.start_time, stats.end_time):
+                problem = f"say the messages span {stats.start_time}..{stats.end_time} ns, the chunks {span[0]}..{span[1]} ns"
+        if problem is not None:
+            self._mismatch(None, f"the statistics {problem}")
+
+    def _declared_span(self) -> tuple[int, int] | None:
+        """(first, last) log time by the chunk headers (checked against their messages on
+        reading) and the messages outside chunks; chunks known to be empty left out."""
+        times = [(c.start_time, c.end_time) for c in self.chunks
+                 if (sum(c.message_counts.values()) if c.message_counts is not None else c.start_time or c.end_time)]
+        times += [(m[0], m[0]) for m in self.loose]
+        if not times:
+            return None
+        return min(t[0] for t in times), max(t[1] for t in times)
+
     def _check_copies(self) -> None:
-        """Two chunks with the same times, sizes, CRC and bytes are one chunk copied
-        (messages twice): without a summary nothing else would show it."""
+        """Two chunks with the same times, sizes, CRC and bytes: valid MCAP (a writer may
+        write the same block of messages twice), read as the file holds them, but said,
+        for where nothing vouches for the file it may be one chunk copied by a tool."""
         seen: dict[tuple, Chunk] = {}
-        for chunk in list(self.chunks):
+        for chunk in self.chunks:
             key = (chunk.start_time, chunk.end_time, chunk.uncompressed_size, chunk.crc, chunk.compression, chunk.compressed_size)
             first = seen.setdefault(key, chunk)
             if first is not chunk and self._payload(first) == self._payload(chunk):
-                self._mismatch(chunk, f"the chunk at byte {chunk.offset} is a copy of the chunk at byte {first.offset}")
+                self.notes.append(
+                    f"{self.name}: the chunk at byte {chunk.offset} repeats the chunk at byte {first.offset} byte for byte; "
+                    "its messages are read twice, as the file holds them"
+                )
 
     def _payload(self, chunk: Chunk) -> bytes:
         return self._buf[chunk.data_offset : chunk.data_offset + chunk.compressed_size]
@@ -332,6 +408,7 @@ class McapFile:
             referenced |= set(chunk.channel_ids or ())
         if self.statistics:
             referenced |= set(self.statistics.channel_message_counts)
+
         def complete() -> bool:
             return referenced <= set(self.channels) and all(
                 c.schema_id in self.schemas for c in self.channels.values() if c.schema_id
@@ -340,27 +417,7 @@ class McapFile:
         for chunk in list(self.chunks):
             if chunk.channel_ids is not None and complete():
                 continue
-            records = self._chunk_records(chunk)
-            if records is None:
-                continue
-            ids = set()
-            try:
-                for opcode, c in self._records_of(records):
-                    if opcode == OP_SCHEMA:
-                        self._register(parse_schema(c), self.schemas, "schema")
-                    elif opcode == OP_CHANNEL:
-                        self._register(parse_channel(c), self.channels, "channel")
-                    elif opcode == OP_MESSAGE:
-                        ids.add(U16.unpack_from(c.buf, c.take(2))[0])
-            except (Malformed, struct.error) as err:
-                if not self.recover:
-                    raise self._fail(f"cannot read the chunk at byte {chunk.offset}", err) from None
-                self._drop(f"the chunk at byte {chunk.offset} ({one_line(err)}): dropped its messages")
-                self.chunks.remove(chunk)
-                continue
-            if chunk.channel_ids is None:
-                chunk.channel_ids = frozenset(ids)
-            referenced |= ids
+            self._chunk_messages(chunk, (), known_channels=False)
         for channel in self.channels.values():
             if channel.schema_id and channel.schema_id not in self.schemas:
                 self._fail_or_drop(f"channel {channel.topic} refers to schema {channel.schema_id}, which the file does not hold")
@@ -391,39 +448,75 @@ class McapFile:
     def _records_of(records: bytes) -> Iterator[tuple[int, Cursor]]:
         return iter_records(records, 0, len(records), " of the chunk")
 
-    def _chunk_messages(self, chunk: Chunk, wanted: Collection[int]) -> list[tuple[int, int, memoryview]]:
-        """(log time, channel, data) of the wanted messages of a chunk, in log-time order."""
+    def _chunk_messages(self, chunk: Chunk, wanted: Collection[int], *, known_channels: bool = True) -> list[tuple[int, int, memoryview]]:
+        """(log time, channel, data) of the wanted messages of a chunk, in log-time order.
+
+        Checks the chunk against what declares it: every message inside its time range
+        and its start and end the first and last log time (as the specification defines
+        them); its messages exactly the entries (log time, offset) of its Message Index
+        records, channel by channel. `known_channels=False` (opening): channels may
+        still be unknown; their records are registered as they come."""
         records = self._chunk_records(chunk)
         if records is None:
             return []
         view = memoryview(records)
-        out, seen = [], {}
+        out: list = []
+        entries: dict[int, list[tuple[int, int]]] = {}
         try:
             for opcode, c in self._records_of(records):
                 if opcode == OP_MESSAGE:
                     channel, _, log_time, _ = MESSAGE_HEAD.unpack_from(records, c.take(MESSAGE_HEAD.size))
-                    if channel not in self.channels:
+                    if known_channels and channel not in self.channels:
                         raise Malformed(f"a message on unknown channel {channel}")
                     if not chunk.start_time <= log_time <= chunk.end_time:
                         raise Malformed(f"a message at log time {log_time} ns outside the chunk's {chunk.start_time}..{chunk.end_time}")
-                    seen[channel] = seen.get(channel, 0) + 1
+                    entries.setdefault(channel, []).append((log_time, c.pos - 9 - MESSAGE_HEAD.size))
                     if channel in wanted:
                         out.append((log_time, channel, view[c.pos : c.end]))
                 elif opcode == OP_SCHEMA:
                     self._register(parse_schema(c), self.schemas, "schema")
                 elif opcode == OP_CHANNEL:
                     self._register(parse_channel(c), self.channels, "channel")
-            if chunk.message_counts is not None and seen != chunk.message_counts:
-                raise Malformed("its messages differ from what its message indexes list")
-            if chunk.channel_ids is not None and set(seen) != set(chunk.channel_ids):
-                raise Malformed("its channels differ from what its index lists")
+            if not chunk.verified:
+                self._check_chunk_contents(chunk, entries)
         except (Malformed, struct.error, UnicodeDecodeError) as err:
             if not self.recover:
                 raise self._fail(f"cannot read the chunk at byte {chunk.offset}", err) from None
             self._drop(f"the chunk at byte {chunk.offset} ({one_line(err)}): dropped its messages")
+            if chunk in self.chunks:
+                self.chunks.remove(chunk)
             return []
         out.sort(key=lambda m: m[0])  # stable: equal log times keep their order in the file
         return out
+
+    def _check_chunk_contents(self, chunk: Chunk, entries: dict[int, list[tuple[int, int]]]) -> None:
+        if entries:
+            times = [t for e in entries.values() for t, _ in e]
+            first, last = min(times), max(times)
+            if (first, last) != (chunk.start_time, chunk.end_time):
+                raise Malformed(f"its messages span {first}..{last} ns, its header says {chunk.start_time}..{chunk.end_time}")
+        elif chunk.start_time or chunk.end_time:
+            raise Malformed(f"it holds no message, its header says {chunk.start_time}..{chunk.end_time} ns")
+        if chunk.index_records is not None:
+            for channel in sorted(set(entries) | set(chunk.index_records)):
+                got = sorted(entries.get(channel, ()))
+                want = self._index_entries(chunk, channel)
+                if got != want:
+                    raise Malformed(
+                        f"its message index for channel {channel} lists {len(want)} messages, it holds {len(got)}" if len(got) != len(want)
+                        else f"its message index for channel {channel} lists other log times or offsets than its messages have"
+                    )
+        chunk.channel_ids = frozenset(entries)
+        chunk.message_counts = {channel: len(e) for channel, e in entries.items()}
+        chunk.verified = True
+
+    def _index_entries(self, chunk: Chunk, channel: int) -> list[tuple[int, int]]:
+        """The (log time, offset) entries of the chunk's Message Index for `channel`, sorted."""
+        record = chunk.index_records.get(channel)
+        if record is None:
+            return []
+        _, start, end, _ = record
+        return sorted(struct.iter_unpack("<QQ", self._buf[start:end]))
 
     def messages(self, channel_ids: Collection[int]) -> Iterator[tuple[int, int, memoryview]]:
         """(channel id, log time, message data) of the given channels in log-time order.
@@ -433,8 +526,11 @@ class McapFile:
         wanted = set(channel_ids)
         if not wanted:
             return
+        # A chunk is skipped for its channels only where they are known for sure: decoded
+        # before, or listed by message indexes that a CRC or the summary's copy vouches for.
         blocks: list[tuple[int, int, object]] = [
-            (c.start_time, c.offset, c) for c in self.chunks if c.channel_ids is None or wanted & c.channel_ids
+            (c.start_time, c.offset, c) for c in self.chunks
+            if c.channel_ids is None or wanted & c.channel_ids or not (c.verified or self._data_vouched or c.offset in self._vouched)
         ]
         blocks += [(t, start, (t, start, end, ch)) for t, start, end, ch in self.loose if ch in wanted]
         blocks.sort(key=lambda b: (b[0], b[1]))

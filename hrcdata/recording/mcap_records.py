@@ -141,6 +141,10 @@ class Chunk:
     compressed_size: int
     channel_ids: frozenset | None = None  # from its message indexes; None = unknown
     message_counts: dict | None = None  # channel -> messages, from its message indexes
+    # The Message Index records after it: channel -> (record offset, entries start, end).
+    index_records: dict | None = None
+    index_length: int = 0  # bytes of those records
+    verified: bool = False  # decoded once and found to match its indexes
 
     @property
     def end(self) -> int:
