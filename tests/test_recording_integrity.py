@@ -3,6 +3,7 @@ is provably intact and says what it dropped (issue: fuzzing found these cases)."
 
 from __future__ import annotations
 
+import json
 import struct
 import zlib
 
@@ -10,8 +11,13 @@ import numpy as np
 import pytest
 
 from hrcdata.cli import main
+from hrcdata.errors import BadInputError
+from hrcdata.frames import JOINT_STATES
 from hrcdata.recording import Recording
-from hrcdata.recording.fuzzing import chunk_spans, digest, regions, without_crcs, without_summary
+from hrcdata.recording.fuzzing import (
+    ChunkGroup, McapLayout, chunk_spans, digest, reference_counts, regions, without_crcs, without_summary,
+)
+from hrcdata.recording.mcap_file import McapFile
 from test_recording_support import write_chunked
 
 TICKS = 8
@@ -147,3 +153,136 @@ def test_recover_reads_a_truncated_file_up_to_the_cut(original, tmp_path, capsys
     whole, _ = frames_by_stamp(original)
     assert any("truncated" in d for d in dropped) and 0 < len(kept) < len(whole)
     assert set(kept) <= set(whole)
+
+
+# ----------------------------------------------------------------------------- structure
+# Files rewritten whole (McapLayout: offsets, indexes and CRCs recomputed), so that one
+# declaration lies consistently and only a cross-check against the chunks shows it.
+def inputs(original) -> dict[str, bytes]:
+    data = original.read_bytes()
+    return {"as written": data, "without summary": without_summary(data), "without CRCs": without_crcs(data)}
+
+
+def channel_of(path, topic: str) -> int:
+    mcap = McapFile(path)
+    try:
+        return next(cid for cid, ch in mcap.channels.items() if ch.topic == topic)
+    finally:
+        mcap.close()
+
+
+def joints_group(layout: McapLayout, channel: int) -> ChunkGroup:
+    """A chunk, not the first, that holds /joint_states messages."""
+    return [g for g in layout.chunks() if channel in g.indexes][1]
+
+
+def joint_states_refused(path) -> None:
+    """Reading /joint_states alone (a chunk skipped for its channels) must not drop any."""
+    with pytest.raises(BadInputError, match="corrupt"):
+        with Recording(path) as rec:
+            list(rec.joint_states())
+
+
+@pytest.mark.parametrize("which", ["as written", "without summary", "without CRCs"])
+@pytest.mark.parametrize("edit", ["empty", "drop"])
+def test_a_message_index_emptied_or_dropped_is_refused(original, tmp_path, capsys, which, edit):
+    data = inputs(original)[which]
+    channel = channel_of(original, JOINT_STATES)
+    layout = McapLayout.parse(data)
+    group = joints_group(layout, channel)
+    if edit == "empty":  # the index says 0 messages, the chunk holds one
+        group.indexes[channel] = b""
+    else:  # the chunk holds a channel its indexes do not list
+        del group.indexes[channel]
+    path = variant(tmp_path, layout.build())
+    info_error(path, capsys, "corrupt")
+    joint_states_refused(path)
+
+
+def test_a_message_index_entry_that_points_elsewhere_is_refused(original, tmp_path, capsys):
+    channel = channel_of(original, JOINT_STATES)
+    layout = McapLayout.parse(without_crcs(original.read_bytes()))
+    group = joints_group(layout, channel)
+    log_time, offset = struct.unpack("<QQ", group.indexes[channel])
+    group.indexes[channel] = struct.pack("<QQ", log_time, offset + 1)
+    info_error(variant(tmp_path, layout.build()), capsys, f"message index for channel {channel}", "log times or offsets")
+
+
+@pytest.mark.parametrize("which", ["as written", "without summary"])
+def test_chunks_without_message_indexes_read_identically(original, tmp_path, which):
+    layout = McapLayout.parse(inputs(original)[which])
+    for group in layout.chunks():
+        group.indexes.clear()  # message indexes are optional; an empty chunk index map says so
+    assert digest(variant(tmp_path, layout.build())) == digest(original)
+
+
+def reference_info(path):
+    """What the `mcap` library reads from `path`: topic -> messages, first and last log time."""
+    ref = reference_counts(path)
+    return ref["topics"], (ref["start_ns"], ref["end_ns"])
+
+
+@pytest.mark.parametrize("which", ["as written", "without summary", "without CRCs"])
+def test_two_identical_chunks_are_a_valid_file(original, tmp_path, capsys, which):
+    """The same block of messages written twice (statistics counting both) is valid MCAP:
+    read as the mcap library reads it, the repetition said in record info."""
+    layout = McapLayout.parse(inputs(original)[which])
+    group = layout.chunks()[2]
+    layout.data.insert(layout.data.index(group) + 1, ChunkGroup(group.chunk, dict(group.indexes)))
+    path = variant(tmp_path, layout.build(statistics=layout.recounted_statistics() if layout.summary else None))
+    assert main(["record", "info", "--json", str(path)]) == 0
+    info = json.loads(capsys.readouterr().out)
+    counts, span = reference_info(path)
+    assert {t["topic"]: t["count"] for t in info["topics"] if t["count"]} == counts
+    assert (info["start_ns"], info["end_ns"]) == span and info["message_count"] == sum(counts.values())
+    assert sum(counts.values()) > sum(reference_info(original)[0].values())  # the copy is read, not dropped
+    assert any("repeats the chunk at byte" in note for note in info["notes"])
+
+
+@pytest.mark.parametrize("which", ["as written", "without CRCs"])
+def test_a_chunk_overwritten_by_another_and_reindexed_is_refused(original, tmp_path, capsys, which):
+    """Chunk 1 replaced by chunk 3 with every index rebuilt to match: only the
+    statistics (the messages per channel) still describe what was recorded."""
+    layout = McapLayout.parse(inputs(original)[which])
+    groups = layout.chunks()
+    layout.data[layout.data.index(groups[1])] = ChunkGroup(groups[3].chunk, dict(groups[3].indexes))
+    info_error(variant(tmp_path, layout.build()), capsys, "the statistics count")
+
+
+@pytest.mark.parametrize("field", ["start_time", "end_time"])
+def test_a_flipped_chunk_index_time_is_refused_where_the_summary_crc_holds(original, tmp_path, capsys, field):
+    layout = McapLayout.parse(original.read_bytes())
+
+    def edit(index, fields):
+        return {**fields, field: fields[field] ^ (1 << 33)} if index == 2 else fields
+
+    info_error(variant(tmp_path, layout.build(chunk_index_edit=edit)), capsys, "chunk index", f"message_{field}")
+
+
+@pytest.mark.parametrize("which", ["as written", "without summary", "without CRCs"])
+@pytest.mark.parametrize("field, bit", [("start", 40), ("start", 0), ("end", 40), ("end", 0)])
+def test_a_chunk_time_flipped_in_its_header_and_index_alike_is_refused(original, tmp_path, capsys, which, field, bit):
+    """Wider (messages inside but the range not theirs) or narrower (messages outside)."""
+    layout = McapLayout.parse(inputs(original)[which])
+    group = layout.chunks()[3]
+    chunk = bytearray(group.chunk)
+    at = 9 if field == "start" else 17
+    struct.pack_into("<Q", chunk, at, struct.unpack_from("<Q", chunk, at)[0] ^ (1 << bit))
+    group.chunk = bytes(chunk)
+    info_error(variant(tmp_path, layout.build()), capsys, "corrupt")
+
+
+# Offsets in the Statistics record: message_count, chunk_count, start, end, 1st channel count.
+STATISTICS_FIELDS = {"message_count": (0, 8), "chunk_count": (22, 4), "message_start_time": (26, 8),
+                     "message_end_time": (34, 8), "a channel's count": (48, 8)}
+
+
+@pytest.mark.parametrize("field", sorted(STATISTICS_FIELDS))
+@pytest.mark.parametrize("bit", [0, 20])
+def test_a_flipped_statistic_is_refused_where_the_summary_crc_holds(original, tmp_path, capsys, field, bit):
+    layout = McapLayout.parse(original.read_bytes())
+    stats = bytearray(layout.statistics())
+    at, width = STATISTICS_FIELDS[field]
+    value = int.from_bytes(stats[at : at + width], "little") ^ (1 << bit)
+    stats[at : at + width] = value.to_bytes(width, "little")
+    info_error(variant(tmp_path, layout.build(statistics=bytes(stats))), capsys, "statistics")

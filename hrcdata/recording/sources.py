@@ -101,6 +101,7 @@ class McapSource(Source):
         try:
             for file in files:
                 self._mcaps.append(self._open_file(file, recover))
+                self.notes += self._mcaps[-1].notes
             self._index_topics()
         except BaseException:
             self.close()
