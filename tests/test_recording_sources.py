@@ -286,3 +286,63 @@ def test_a_slower_camera_is_the_default_reference(tmp_path):
         assert len(frames) == 4 and rec.unmatched_frames == 0
         assert [f.stamp_ns for f in frames] == [t[0] for t in slow]
         assert len(list(rec.frames(reference="fast"))) == 4 and rec.unmatched_frames == 4
+
+
+def edited_metadata(tmp_path, truth, edit):
+    split_bag(tmp_path / "whole", tmp_path / "rig", cut_ns=truth[3][0])
+    meta_path = tmp_path / "rig" / "metadata.yaml"
+    meta = yaml.safe_load(meta_path.read_text())
+    edit(meta["rosbag2_bagfile_information"])
+    meta_path.write_text(yaml.safe_dump(meta))
+    return tmp_path / "rig"
+
+
+def test_metadata_listing_a_topic_no_file_holds_reads_with_a_note(split):
+    truth, tmp_path = split
+    imu = {"name": "/camera/camera/imu", "type": "sensor_msgs/msg/Imu", "serialization_format": "cdr", "offered_qos_profiles": ""}
+    bag = edited_metadata(tmp_path, truth, lambda i: i["topics_with_message_count"].append({"topic_metadata": imu, "message_count": 0}))
+    assert_reads_exactly(bag, truth, "camera/camera")
+    with Recording(bag) as rec:
+        assert rec.source.notes == ["metadata.yaml lists /camera/camera/imu (sensor_msgs/msg/Imu) with no messages; no file holds it"]
+
+
+def test_metadata_giving_a_topic_another_type_is_refused(split, capsys):
+    truth, tmp_path = split
+
+    def retype(info):
+        for entry in info["topics_with_message_count"]:
+            if entry["topic_metadata"]["name"] == "/joint_states":
+                entry["topic_metadata"]["type"] = "sensor_msgs/msg/Imu"
+
+    bag = edited_metadata(tmp_path, truth, retype)
+    assert main(["record", "info", str(bag)]) == 2
+    assert "metadata.yaml says /joint_states is sensor_msgs/msg/Imu, the files say sensor_msgs/msg/JointState" in one_error_line(capsys)
+
+
+def test_metadata_counting_other_messages_in_all_is_refused(split, capsys):
+    truth, tmp_path = split
+    bag = edited_metadata(tmp_path, truth, lambda i: i.update(message_count=i["message_count"] + 3))
+    assert main(["record", "info", str(bag)]) == 2
+    assert "metadata.yaml says 34 messages in all, the files hold 31" in one_error_line(capsys)
+
+
+def test_split_files_listed_out_of_time_order_read_by_log_time(split):
+    truth, tmp_path = split
+
+    def reverse(info):
+        info["relative_file_paths"] = info["relative_file_paths"][::-1]
+
+    bag = edited_metadata(tmp_path, truth, reverse)
+    assert_reads_exactly(bag, truth, "camera/camera")
+    with Recording(bag) as rec:
+        assert rec.source.notes == ["the split files are listed in metadata.yaml out of time order; read by log time"]
+
+
+def test_split_files_numbered_out_of_time_order_read_by_log_time(split):
+    truth, tmp_path = split
+    first, second = split_bag(tmp_path / "whole", tmp_path / "crashed", cut_ns=truth[3][0], keep_metadata=False)
+    swap = first.with_name("swap.mcap")
+    first.rename(swap), second.rename(first), swap.rename(second)  # crashed_0 now holds the later half
+    assert_reads_exactly(tmp_path / "crashed", truth, "camera/camera")
+    with Recording(tmp_path / "crashed") as rec:
+        assert "the split files are numbered out of time order; read by log time" in rec.source.notes

@@ -160,6 +160,15 @@ class McapSource(Source):
                     raise corrupt(str(self.path), f"{METADATA_FILE} says {declared_by_metadata[topic]} messages on {topic}, the files hold {count}")
                 count = declared_by_metadata[topic]
             self.topics[topic] = TopicInfo(topic, type_name, encoding, count)
+        total = self._metadata.get("message_count")
+        held = [info.count for info in self.topics.values()]
+        if isinstance(total, int) and declared_by_metadata and None not in held and total != sum(held):
+            raise corrupt(str(self.path), f"{METADATA_FILE} says {total} messages in all, the files hold {sum(held)}")
+        starts = [r[0] for r in (m.time_range() for m in self._mcaps) if r is not None]
+        if starts != sorted(starts):
+            self.notes.append(
+                f"the split files are {'listed in ' + METADATA_FILE if self._metadata else 'numbered'} out of time order; read by log time"
+            )
         ranges = [r for r in (m.time_range() for m in self._mcaps) if r is not None]
         self.time_range = (min(r[0] for r in ranges), max(r[1] for r in ranges)) if ranges else None
 
@@ -173,6 +182,7 @@ class McapSource(Source):
             if name not in types:
                 if count:
                     raise corrupt(str(self.path), f"{METADATA_FILE} lists {count} messages on {name}, which no file holds (a split file is missing)")
+                self.notes.append(f"{METADATA_FILE} lists {name} ({type_name}) with no messages; no file holds it")
                 continue
             if isinstance(type_name, str) and type_name != types[name][0]:
                 raise self._fail(f"{METADATA_FILE} says {name} is {type_name}, the files say {types[name][0]}")
