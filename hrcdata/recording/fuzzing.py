@@ -18,6 +18,7 @@ info` on a variant and sorts the outcome:
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import io
 import json
@@ -35,6 +36,7 @@ from hrcdata.recording.mcap_records import (
     iter_records,
 )
 
+_REPEATED = "repeats the chunk at byte"  # record info's note on a chunk written twice
 GOOD_OUTCOMES = ("clean error", "identical", "valid, read")
 BAD_OUTCOMES = ("different data", "messy error", "traceback", "hang", "valid, refused")
 _REGION_NAMES = {
@@ -54,6 +56,7 @@ class Variant:
     # read as the `mcap` library reads it (`reference_counts`), never refused; "either":
     # nothing in the file can tell it from a valid one: refused, or read as a valid one.
     expect: str = "corrupt"
+    note: str = ""  # what record info must say (in its notes) when it reads the variant
 
     @property
     def name(self) -> str:
@@ -153,14 +156,14 @@ def variants(data: bytes, seed: int, count: int) -> Iterator[Variant]:
             yield Variant(kind, "file", at, data[:at])
         elif kind == "duplicate chunk":
             start, end = chunks[int(rng.integers(len(chunks)))]
-            yield Variant(kind, "chunk", start, data[:end] + data[start:end] + data[end:], copies)
+            yield Variant(kind, "chunk", start, data[:end] + data[start:end] + data[end:], copies, _REPEATED)
         else:  # a valid copy of one chunk written over another (same file length)
             if len(chunks) < 2:
                 continue
             a, b = rng.choice(len(chunks), size=2, replace=False)
             (src_start, src_end), (dst_start, _) = chunks[int(a)], chunks[int(b)]
             piece = data[src_start:src_end][: len(data) - dst_start]
-            yield Variant(kind, "chunk", dst_start, data[:dst_start] + piece + data[dst_start + len(piece):], copies)
+            yield Variant(kind, "chunk", dst_start, data[:dst_start] + piece + data[dst_start + len(piece):], copies, _REPEATED)
 
 
 def _flip(data: bytes, region: str, ranges: list[tuple[int, int]], rng) -> Variant:
@@ -230,11 +233,12 @@ def _same_as_reference(info_text: str, reference: dict) -> bool:
 
 
 def judge(path: str | Path, original_digest: str, original_info: str, cli, time_limit_s: float = 30.0, *,
-          expect: str = "corrupt") -> tuple[str, str]:
+          expect: str = "corrupt", note: str = "") -> tuple[str, str]:
     """(outcome, detail) of `hrcdata record info --json` and a full read on `path`;
     `cli` is the command-line entry point (`hrcdata.cli.main`), passed in so that this
     module stays below the CLI in the package graph. `expect`: see `Variant.expect`; a
-    file read as a valid one is "valid, read", a valid one refused "valid, refused"."""
+    file read as a valid one is "valid, read", a valid one refused "valid, refused";
+    `note`: what its notes must say when it is read as a valid one."""
     valid = expect != "corrupt"
     from hrcdata.errors import HrcdataError
 
@@ -250,6 +254,8 @@ def judge(path: str | Path, original_digest: str, original_info: str, cli, time_
                     return "different data", f"record info passed but reading raised: {error}"
                 if not _same_as_reference(out.getvalue(), reference_counts(path)):
                     return "different data", "a valid file read otherwise than the mcap library reads it"
+                if note and not any(note in n for n in json.loads(out.getvalue())["notes"]):
+                    return "different data", f"read without the note {note!r}"
                 return "valid, read", ""
             if code == 0:
                 try:
@@ -467,8 +473,10 @@ def structural_variants(data: bytes, seed: int, count: int) -> Iterator[Variant]
         elif kind == "overwrite chunk, reindexed" and len(groups) > 1:
             source = groups[(at + 1 + int(rng.integers(len(groups) - 1))) % len(groups)]
             work.data[work.data.index(group)] = ChunkGroup(source.chunk, dict(source.indexes))
-            if work.statistics() is None and not work.data_crc:
-                expect = "either"  # two identical chunks, as a valid file may hold
+            if work.statistics() is None or source.counts() == group.counts():
+                # Every declaration (recomputed CRCs, indexes, statistics whose counts still
+                # hold) matches the content: a valid file with a chunk written twice.
+                expect = "either"
         elif kind == "identical chunk (valid)":
             work.data.insert(work.data.index(group) + 1, ChunkGroup(group.chunk, dict(group.indexes)))
             if work.statistics() is not None:
@@ -499,7 +507,8 @@ def structural_variants(data: bytes, seed: int, count: int) -> Iterator[Variant]
             build["statistics"] = bytes(stats)
         else:
             continue
-        yield Variant(kind, "structure", at, work.build(**build), expect)
+        note = _REPEATED if kind in ("overwrite chunk, reindexed", "identical chunk (valid)") else ""
+        yield Variant(kind, "structure", at, work.build(**build), expect, note)
 
 
 def reference_counts(path: str | Path) -> dict:
@@ -518,7 +527,7 @@ def reference_counts(path: str | Path) -> dict:
 
 def campaign(data: bytes, directory: Path, variants_of: Iterator[Variant], cli, time_limit_s: float = 30.0) -> list[tuple[Variant, str, str]]:
     """(variant, outcome, detail) of each variant of the file `data`, judged in
-    `directory` against the original's own reading."""
+    `directory` against the original's own reading (the variants without their bytes)."""
     original = directory / "original.mcap"
     original.write_bytes(data)
     from hrcdata.recording.info import summarise
@@ -529,8 +538,8 @@ def campaign(data: bytes, directory: Path, variants_of: Iterator[Variant], cli, 
         path = directory / f"variant_{i}.mcap"
         path.write_bytes(v.data)
         try:
-            outcome, detail = judge(path, reference, info, cli, time_limit_s, expect=v.expect)
+            outcome, detail = judge(path, reference, info, cli, time_limit_s, expect=v.expect, note=v.note)
         finally:
             path.unlink()
-        results.append((v, outcome, detail))
+        results.append((dataclasses.replace(v, data=b""), outcome, detail))  # the bytes are not kept
     return results
