@@ -5,11 +5,16 @@ seed, count)` yields corrupted copies of one file's bytes: one-byte flips in eac
 region of the file (magic, header, data-section records, chunk headers, chunk
 payloads, message indexes, summary schemas, channels, chunk indexes, statistics,
 summary offsets, footer), truncations, zeroed and excised ranges, a chunk inserted a
-second time, and a valid chunk written over another. `judge` runs `hrcdata record
-info` on a variant and sorts the outcome:
+second time, and a valid chunk written over another. `structural_variants` rewrites
+the file whole (`McapLayout`) so that one declaration lies consistently (message
+indexes emptied, dropped or pointing elsewhere, a chunk replaced and re-indexed, chunk
+and statistics fields flipped) or so that it stays valid (a chunk written twice, no
+message indexes). `judge` runs `hrcdata record info` on a variant and sorts the outcome:
 
 - "clean error": exit code != 0 and exactly one `hrcdata: error:` line on stderr;
 - "identical": exit 0 and everything the reader yields equals the original's;
+- "valid, read": a valid variant read as the `mcap` library reads it ("valid, refused",
+  a defect, where it was refused);
 - "different data": exit 0 but something read differs from the original (a defect);
 - "messy error": a non-zero exit with more or other stderr (a defect);
 - "traceback": an exception escaped (a defect); "hang": no verdict in time (a defect).

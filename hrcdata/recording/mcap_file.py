@@ -6,13 +6,19 @@ Opening maps the file and checks, against the MCAP specification:
 - the data section walked record by record up to its Data End record, and the
   data-section CRC when it is not 0;
 - every Chunk Index against the chunk it points to (offset, length, start and end
-  time, compression, sizes) and against the Message Index records after that chunk,
-  and the Statistics against the chunks;
+  time, compression, sizes) and against the Message Index records after that chunk
+  (their offsets, channels and length), and the Statistics (messages in all and per
+  channel, time range, chunks) against the chunk and message indexes;
 - channels and schemas: the summary's, or, where the summary does not repeat them
   (allowed by the specification), the data section's own records.
-Reading a chunk checks its CRC, its size, that every message lies in its time range,
-on a known channel, and that its channels are the ones its indexes list. A full pass
-over a channel checks the message count against the Statistics.
+Reading a chunk checks its CRC, its size, that every message lies in its time range
+and that the range is its messages' (first and last log time), on a known channel,
+and that its messages are exactly the (log time, offset) entries of its Message Index
+records. A chunk is skipped for not holding a wanted channel only where its channels
+are known for sure: decoded before, or listed by message indexes that a data-section
+CRC or the summary's CRC-checked chunk index vouches for. Two byte-identical chunks are
+valid MCAP and read as the file holds them, with a note (`notes`). A full pass over a
+channel checks the message count against the Statistics.
 
 Anything else raises `BadInputError` with one line. With `recover=True` nothing
 raises for corruption: what is provably intact is read (chunks whose CRC holds and
