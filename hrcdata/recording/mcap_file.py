@@ -552,7 +552,7 @@ class McapFile:
             block = blocks[next_block][2]
             next_block += 1
             if isinstance(block, Chunk):
-                if block not in self.chunks:  # dropped while recovering
+                if self.recover and block not in self.chunks:  # dropped while recovering
                     continue
                 items = self._chunk_messages(block, wanted)
             else:

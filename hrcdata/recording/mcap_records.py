@@ -126,7 +126,7 @@ def parse_channel(c: Cursor) -> ChannelRecord:
     return ChannelRecord(c.u16(), c.u16(), c.string(), c.string(), string_map(c))
 
 
-@dataclass
+@dataclass(eq=False)  # each chunk is itself: two byte-identical chunks are still two
 class Chunk:
     """A chunk record as found in the data section (and its index, when there is one)."""
 
