@@ -126,7 +126,7 @@ def parse_channel(c: Cursor) -> ChannelRecord:
     return ChannelRecord(c.u16(), c.u16(), c.string(), c.string(), string_map(c))
 
 
-@dataclass
+@dataclass(eq=False)  # each chunk is itself: two byte-identical chunks are still two
 class Chunk:
     """A chunk record as found in the data section (and its index, when there is one)."""
 
@@ -141,6 +141,10 @@ class Chunk:
     compressed_size: int
     channel_ids: frozenset | None = None  # from its message indexes; None = unknown
     message_counts: dict | None = None  # channel -> messages, from its message indexes
+    # The Message Index records after it: channel -> (record offset, entries start, end).
+    index_records: dict | None = None
+    index_length: int = 0  # bytes of those records
+    verified: bool = False  # decoded once and found to match its indexes
 
     @property
     def end(self) -> int:
