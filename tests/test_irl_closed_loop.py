@@ -191,6 +191,3 @@ def test_bad_model_folder_is_one_line(tmp_path, models, capsys):
     assert "--episodes" in _error_line(capsys)
     assert main(["evaluate", "closed-loop", str(models["noop"]), "--episodes", "1", "--noise", "1.5"]) == 2
     assert "--noise" in _error_line(capsys)
-    assert main(["evaluate", "closed-loop", str(models["noop"]), "--episodes", "1", "--state-source",
-                 "perception"]) == 2
-    assert "perception" in _error_line(capsys)

@@ -1,13 +1,13 @@
 """`hrcdata evaluate closed-loop MODEL_DIR --episodes N [--seconds T] [--seed S]
-[--state-source sim|perception] [--noise Q] [--interaction sensed|inferred] [--jobs J] [--json]`:
+[--noise Q] [--interaction sensed|inferred] [--jobs J] [--json]`:
 a learned robot policy drives the PyBullet sorting cell beside the scripted human
 (`hrcdata.irl.closed_loop`); the sort is scored from the simulator's truth, against
-the cell's own scripted robot on the same seeds.
+the cell's own scripted robot on the same seeds. The robot's local state comes from
+the simulator (its own truth); driving it from perception in the loop is not built.
 """
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -15,7 +15,6 @@ import click
 
 from hrcdata.cli.options import jobs_option, quiet_option, resolve_jobs_for_cli
 
-PERCEPTION_MODULE = "hrcdata.labelers.perception"
 
 
 @click.group("evaluate")
@@ -49,8 +48,6 @@ def total_line(name: str, t: dict) -> str:
 @click.option("--episodes", type=int, required=True, help="Episodes per robot (seeds --seed, --seed + 1, ...).")
 @click.option("--seconds", type=float, default=120.0, show_default=True, help="Simulated seconds per episode.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the first episode.")
-@click.option("--state-source", type=click.Choice(["sim", "perception"]), default="sim", show_default=True,
-              help="Where the robot's local state comes from: the simulator's truth, or perception.")
 @click.option("--noise", type=float, default=0.0, show_default=True,
               help="The robot sees the human's known onion prediction flipped with this probability.")
 @click.option("--interaction", type=click.Choice(["sensed", "inferred"]), default="sensed", show_default=True,
@@ -59,7 +56,7 @@ def total_line(name: str, t: dict) -> str:
 @jobs_option
 @click.option("--json", "as_json", is_flag=True, help="Print the full result as JSON on stdout.")
 @quiet_option
-def closed_loop(model_dir, episodes, seconds, seed, state_source, noise, interaction, jobs, as_json, quiet):
+def closed_loop(model_dir, episodes, seconds, seed, noise, interaction, jobs, as_json, quiet):
     """Run MODEL_DIR's robot policy in the sorting cell; report the sort per episode and in total.
 
     Precision = TP / (TP + FP), recall = TP / (TP + FN) (thesis Table 6.3): TP a
@@ -67,14 +64,8 @@ def closed_loop(model_dir, episodes, seconds, seed, state_source, noise, interac
     past the agents on the belt. Adverse: the human's hand and the robot's gripper
     in the belt region at once. The baseline is the cell's scripted robot.
     """
-    from hrcdata.errors import BadInputError
     from hrcdata.irl.closed_loop import ClosedLoopSettings, evaluate as run_closed_loop
 
-    if state_source == "perception":
-        landed = importlib.util.find_spec(PERCEPTION_MODULE) is not None
-        raise BadInputError(f"--state-source perception: {PERCEPTION_MODULE} "
-                            f"{'is not wired into the closed loop yet' if landed else 'has not landed'}; "
-                            f"use --state-source sim")
     settings = ClosedLoopSettings(episodes=episodes, seconds=seconds, seed=seed, noise=noise, interaction=interaction)
     jobs = resolve_jobs_for_cli(jobs, 2 * episodes)
     done = [0]
