@@ -95,6 +95,12 @@ class PandaArm:
         for j, q in zip(self.ARM_JOINTS + self.FINGER_JOINTS, self.q):
             self.pb.resetJointState(self.uid, j, float(q), physicsClientId=self.client)
 
+    def set_joints(self, q_arm) -> None:
+        """Put the seven arm joints at `q_arm` (radians) at once; the caller keeps within
+        the velocity limits (the calibration cell plans its moves in joint space)."""
+        self.q[:7] = np.asarray(q_arm, float)
+        self._apply_joints()
+
     def orientation(self, twist: float, tilt: float) -> tuple:
         """Gripper pointing down, turned by `twist` about its axis, tilted by `tilt` about world x."""
         down = self.pb.getQuaternionFromEuler([np.pi, 0.0, self.base_yaw + np.pi / 4])

@@ -36,7 +36,7 @@ from hrcdata.sim.bullet import pybullet
 from hrcdata.sim.camera import CameraModel, CameraSpec, make_camera_model
 from hrcdata.sim.color import ColorSensor, ColorSensorModel, MovingPart
 from hrcdata.sim.depth import DepthDegrader, DepthSensorModel
-from hrcdata.sim.lens import DistortionWarp, project_points
+from hrcdata.sim.lens import DistortionWarp, draw_distortion, project_points
 from hrcdata.sim.visibility import LabelTable, label_stats
 from hrcdata.types import RenderedCamera
 
@@ -78,6 +78,20 @@ def mount_error(rng: np.random.Generator, translation_m: float, rotation_deg: fl
     T[:3, :3] = np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
     T[:3, 3] = t
     return T
+
+
+def draw_rig_errors(rig_seed: int, names, lens_distortion: float, mount_error_m: float,
+                    mount_error_deg: float) -> tuple[dict, dict]:
+    """(distortions, mount_errors) per camera name, drawn from `rig_seed` in the order of
+    `names`: camera k's lens and mount are the same whatever is drawn after it, so a
+    cell that adds a camera at the end keeps the others' (the calibration cell adds a
+    wrist camera to the sorting rig)."""
+    rig_rng = np.random.default_rng(np.random.SeedSequence(rig_seed))
+    distortions, errors = {}, {}
+    for name in names:
+        distortions[name] = draw_distortion(rig_rng, lens_distortion)
+        errors[name] = mount_error(rig_rng, mount_error_m, mount_error_deg)
+    return distortions, errors
 
 
 class Rig:

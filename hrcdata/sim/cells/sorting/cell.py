@@ -71,12 +71,11 @@ from hrcdata.sim.cells.sorting.config import (CAMERA_NAMES, CAMERA_SPECS, HUMAN_
                                               PASSERBY_CORRIDORS, ROBOT_BASE, ROBOT_MOTION, SortingCellConfig)
 from hrcdata.sim.cells.sorting.room import DROPOUT, build_room
 from hrcdata.sim.cells.sorting.sorter import BELT_CLEARANCE, LANE_Y, OnionBody, Sorter, onion_id, placed_onions
-from hrcdata.sim.lens import draw_distortion
 from hrcdata.sim.lighting import LightingSchedule
 from hrcdata.sim.occluders import Passerby
 from hrcdata.sim.onions import create_onion_body, make_onion_shape
 from hrcdata.sim.placement import Placer
-from hrcdata.sim.rig import Rig, WatchedAgent, mount_error
+from hrcdata.sim.rig import Rig, WatchedAgent, draw_rig_errors
 from hrcdata.sim.scene import Scene
 from hrcdata.tasks.sorting import protocol
 from hrcdata.tasks.sorting.mdp import ACTIONS, Action, LocalState, Prediction, expert_policy
@@ -204,11 +203,9 @@ class SortingCell(SortingActions):
 
     def _build_rig(self, sensor_seeds) -> Rig:
         cfg = self.config
-        rig_rng = np.random.default_rng(np.random.SeedSequence(cfg.rig_seed))
-        distortions, errors = {}, {}
-        for name in CAMERA_NAMES:  # in a fixed order: camera k's lens and mount are the same for every episode
-            distortions[name] = draw_distortion(rig_rng, cfg.lens_distortion)
-            errors[name] = mount_error(rig_rng, cfg.mount_error_m, cfg.mount_error_deg)
+        # In a fixed order: camera k's lens and mount are the same for every episode.
+        distortions, errors = draw_rig_errors(cfg.rig_seed, CAMERA_NAMES, cfg.lens_distortion, cfg.mount_error_m,
+                                              cfg.mount_error_deg)
         rig = Rig(self.pb, CAMERA_SPECS, cfg.width, cfg.height, depth=cfg.depth, color=cfg.color, fps=cfg.fps,
                   seeds=sensor_seeds, distortions=distortions, mount_errors=errors, client=self.client,
                   shadows=cfg.shadows)
