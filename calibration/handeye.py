@@ -19,9 +19,17 @@ T_camera_target_i does. That is (to first order) the maximum-likelihood fit unde
 pixel noise on the corners: it weighs the depth of a far board (which PnP gets
 wrong most) as little as the pixels say, which the closed-form solvers cannot; it
 cut the eye-to-hand rotation error 20-40x in tools/bench_handeye.py. Each result is
-ranked by that reprojection RMS, as an angle (`HandEyeResiduals.reprojection_rms_mrad`;
+scored by that reprojection RMS, as an angle (`HandEyeResiduals.reprojection_rms_mrad`;
 a pose file has no focal length), with the loop's rotation and translation RMS
-(E_i = Y⁻¹·A_i·X·B_i, the identity when exact) reported beside it.
+(E_i = Y⁻¹·A_i·X·B_i, the identity when exact) reported beside it; methods are ranked
+by the same reprojection RMS of each pair left out, the method solved on the others
+(`loo_reprojection_rms_mrad`): a method that fits its own pairs best (the refinement
+always does, by construction) is not thereby the one that predicts a new pose best.
+
+A method is skipped, with a note in `HandEyeSolution.skipped`, where its solver raises
+(`cv2.error`, `np.linalg.LinAlgError`, or a ValueError from a degenerate input) or
+returns something unusable: non-finite entries, a rotation that is not one, or a
+translation beyond PLAUSIBLE_TRANSLATION_M (no camera is 10 m from its robot).
 
 OpenCV's names `R_a2b` are the rotation of T_b_a (a-frame points into frame b), so
 `R_gripper2base` is T_base_gripper; `method=` is always passed by keyword (passed
@@ -30,6 +38,7 @@ positionally it lands in an output slot, see NOTES).
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from dataclasses import dataclass
 
@@ -66,6 +75,8 @@ RIGID_TOLERANCE = 1e-4
 # The board the residual points are spread over when the data do not say (the
 # default CharucoTarget: 7x5 squares of 3 cm), origin at a corner, in its plane.
 DEFAULT_TARGET_SIZE_M = (0.21, 0.15)
+# A solver answer placing the camera or the target further than this is no answer.
+PLAUSIBLE_TRANSLATION_M = 10.0
 
 
 def target_grid(size_m=DEFAULT_TARGET_SIZE_M) -> np.ndarray:
@@ -192,10 +203,20 @@ class HandEyeResiduals:
     translation_rms_m: float
     reprojection_rms_mrad: float
     n_pairs: int
+    loo_reprojection_rms_mrad: float = float("nan")  # each pair left out (module docstring); NaN: not computed
+
+    @property
+    def ranking_score(self) -> float:
+        """The leave-one-out reprojection RMS where there is one, else the fit's own."""
+        loo = self.loo_reprojection_rms_mrad
+        return loo if np.isfinite(loo) else self.reprojection_rms_mrad
 
     def as_dict(self) -> dict[str, float]:
-        return {"rotation_rms_deg": self.rotation_rms_deg, "translation_rms_m": self.translation_rms_m,
-                "reprojection_rms_mrad": self.reprojection_rms_mrad, "n_pairs": self.n_pairs}
+        out = {"rotation_rms_deg": self.rotation_rms_deg, "translation_rms_m": self.translation_rms_m,
+               "reprojection_rms_mrad": self.reprojection_rms_mrad, "n_pairs": self.n_pairs}
+        if np.isfinite(self.loo_reprojection_rms_mrad):
+            out["loo_reprojection_rms_mrad"] = self.loo_reprojection_rms_mrad
+        return out
 
 
 def _normalised_projection(T_camera_target: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -254,6 +275,10 @@ def solve_method(data: HandEyeData, method: str) -> HandEyeResult:
     A, B = data.A(), data.B()
     if method == REFINED:
         return next(r for r in solve_all_methods(data) if r.method == REFINED)
+    return _solve_closed_form(data, method, A, B)
+
+
+def _solve_closed_form(data: HandEyeData, method: str, A, B) -> HandEyeResult:
     if method in HAND_EYE_METHODS:
         R_a, t_a = _split(A)
         R_b, t_b = _split(B)
@@ -301,33 +326,124 @@ def refine(data: HandEyeData, start: HandEyeResult) -> HandEyeResult:
     return HandEyeResult(REFINED, data.setup, X, Y, loop_residuals(A, B, X, Y, points))
 
 
-def _usable(result: HandEyeResult) -> bool:
+def unusable_reason(result: HandEyeResult) -> str | None:
+    """Why a solver's answer is no answer (module docstring), or None."""
+    for name, T in (("camera", result.T_camera), ("target", result.T_target)):
+        T = np.asarray(T, float)
+        if T.shape != (4, 4) or not np.isfinite(T).all():
+            return f"non-finite {name} pose"
+        R = T[:3, :3]
+        if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+            return f"the {name} rotation is not a rotation"
+        if np.linalg.norm(T[:3, 3]) > PLAUSIBLE_TRANSLATION_M:
+            return f"implausible {name} translation ({np.linalg.norm(T[:3, 3]):.3g} m)"
     r = result.residuals
-    return bool(np.isfinite([r.reprojection_rms_mrad, r.rotation_rms_deg]).all() and np.isfinite(result.T_camera).all())
+    if not np.isfinite([r.reprojection_rms_mrad, r.rotation_rms_deg, r.translation_rms_m]).all():
+        return "non-finite residuals (the board would lie behind the camera)"
+    return None
 
 
-def solve_all_methods(data: HandEyeData) -> list[HandEyeResult]:
-    """Every method's result, best first (lowest reprojection residual); a method that fails
-    on these pairs (OpenCV error or non-finite output) is left out."""
+# What a solver may raise on data it cannot handle (OpenCV's own errors, a singular
+# system in its linear algebra, a degenerate rotation in Rodrigues or scipy).
+SOLVER_ERRORS = (cv2.error, np.linalg.LinAlgError, ValueError)
+
+
+def _try(solve, method: str, skipped: dict[str, str]) -> HandEyeResult | None:
+    # OpenCV logs its own complaints (e.g. Tsai's "not enough informative motions") to
+    # stderr; they are reported here, as a skipped method or in its residuals.
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    try:
+        with np.errstate(all="ignore"):
+            result = solve()
+    except SOLVER_ERRORS as err:
+        skipped[method] = f"{type(err).__name__}: {' '.join(str(err).split())[:160]}"
+        return None
+    finally:
+        cv2.utils.logging.setLogLevel(level)
+    reason = unusable_reason(result)
+    if reason is not None:
+        skipped[method] = reason
+        return None
+    return result
+
+
+@dataclass(frozen=True)
+class HandEyeSolution:
+    """Every usable method's result, best first (lowest `ranking_score`), and the
+    methods skipped with why."""
+
+    results: tuple[HandEyeResult, ...]
+    skipped: dict[str, str]
+
+    @property
+    def best(self) -> HandEyeResult:
+        return self.results[0]
+
+
+def _fit_all(data: HandEyeData, methods, skipped: dict[str, str]) -> list[HandEyeResult]:
+    """The closed-form methods' results, and "refined" from the best of them (by fit)."""
+    A, B = data.A(), data.B()
     results = []
-    for method in METHODS:
+    for method in methods:
         if method == REFINED:
             continue
-        try:
-            result = solve_method(data, method)
-        except cv2.error:
-            continue
-        if _usable(result):
+        result = _try(lambda: _solve_closed_form(data, method, A, B), method, skipped)
+        if result is not None:
             results.append(result)
+    if results and REFINED in methods:
+        start = min(results, key=lambda r: r.residuals.reprojection_rms_mrad)
+        refined = _try(lambda: refine(data, start), REFINED, skipped)
+        if refined is not None:
+            results.append(refined)
+    return results
+
+
+def leave_one_out_rms_mrad(data: HandEyeData, method: str) -> float:
+    """RMS over pairs of the reprojection of pair i (mrad) by the method solved on the
+    other pairs; NaN when fewer than MIN_PAIRS + 1 pairs, or when no fold is usable."""
+    points = target_grid(data.target_size_m)
+    A, B = data.A(), data.B()
+    errors = []
+    if len(data.pairs) <= MIN_PAIRS:
+        return float("nan")
+    for i in range(len(data.pairs)):
+        rest = data.pairs[:i] + data.pairs[i + 1:]
+        try:
+            fold = HandEyeData(data.setup, rest, source=data.source, target_size_m=data.target_size_m)
+        except BadInputError:  # without pair i the poses are degenerate: it cannot be left out
+            continue
+        found = _fit_all(fold, (method,) if method != REFINED else METHODS, {})
+        result = next((r for r in found if r.method == method), None)
+        if result is None:
+            continue
+        with np.errstate(all="ignore"):
+            offsets = _reprojection_offsets(A[i:i + 1], B[i:i + 1], result.T_camera, result.T_target, points)
+        errors.append(np.mean(np.sum(offsets ** 2, axis=-1)))
+    if not errors or not np.isfinite(errors).all():
+        return float("nan")
+    return 1e3 * float(np.sqrt(np.mean(errors)))
+
+
+def calibrate_hand_eye(data: HandEyeData, leave_one_out: bool = True) -> HandEyeSolution:
+    """Every method on the pairs, ranked (module docstring); methods that fail or give
+    no usable answer are skipped with a note. No usable method at all: BadInputError."""
+    skipped: dict[str, str] = {}
+    results = _fit_all(data, METHODS, skipped)
     if not results:
-        raise BadInputError(f"{data.source}: every hand-eye method failed on these pose pairs; check that "
+        notes = "; ".join(f"{m}: {why}" for m, why in skipped.items())
+        raise BadInputError(f"{data.source}: no hand-eye method gave a usable answer ({notes}); check that "
                             "T_camera_target is the target's pose in the camera frame (not its inverse)")
-    results.sort(key=lambda r: r.residuals.reprojection_rms_mrad)
-    refined = refine(data, results[0])
-    if _usable(refined):
-        results.append(refined)
-    return sorted(results, key=lambda r: r.residuals.reprojection_rms_mrad)
+    if leave_one_out:
+        results = [dataclasses.replace(r, residuals=dataclasses.replace(
+            r.residuals, loo_reprojection_rms_mrad=leave_one_out_rms_mrad(data, r.method))) for r in results]
+    return HandEyeSolution(tuple(sorted(results, key=lambda r: r.residuals.ranking_score)), skipped)
+
+
+def solve_all_methods(data: HandEyeData, leave_one_out: bool = True) -> list[HandEyeResult]:
+    """Every usable method's result, best first (see `calibrate_hand_eye`)."""
+    return list(calibrate_hand_eye(data, leave_one_out).results)
 
 
 def best_result(data: HandEyeData) -> HandEyeResult:
-    return solve_all_methods(data)[0]
+    return calibrate_hand_eye(data).best

@@ -75,12 +75,16 @@ def test_best_is_the_lowest_residual_and_residual_tracks_error():
     scene = synthetic_hand_eye_scene("eye-in-hand", 15, seed=4)
     data = HandEyeData("eye-in-hand", noisy_pairs(scene, 0.5, seed=9))
     results = solve_all_methods(data)
-    scores = [r.residuals.reprojection_rms_mrad for r in results]
+    scores = [r.residuals.ranking_score for r in results]
     assert scores == sorted(scores)
+    assert all(np.isfinite(r.residuals.loo_reprojection_rms_mrad) for r in results)
+    # A held-out pair is predicted no better than the pairs a method was fitted to.
+    assert all(r.residuals.loo_reprojection_rms_mrad >= r.residuals.reprojection_rms_mrad for r in results)
     # The loop residual of the true answer is no better than the best fit's by much
     # (the fit minimises it), and a wrong X is far worse.
     truth = loop_residuals(data.A(), data.B(), scene.X, scene.Y).reprojection_rms_mrad
-    assert results[0].residuals.reprojection_rms_mrad <= truth * 1.5
+    best_fit = min(r.residuals.reprojection_rms_mrad for r in results)
+    assert best_fit <= truth * 1.5
     wrong_X = scene.X @ make_transform(Rotation.from_euler("z", 5, degrees=True).as_matrix(), [0.01, 0, 0])
     assert loop_residuals(data.A(), data.B(), wrong_X, scene.Y).reprojection_rms_mrad > 5 * truth
 

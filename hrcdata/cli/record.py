@@ -18,6 +18,7 @@ from hrcdata.cli.options import (build_config, executor_options, jobs_option, kn
                                  overwrite_option, quiet_option, resolve_jobs_for_cli)
 from hrcdata.cli.record_info import info
 from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
+from hrcdata.sim.cells.calibration.config import CalibrationCellConfig
 from hrcdata.sim.cells.sorting.config import SortingCellConfig
 from hrcdata.sim.color import ColorSensorModel
 from hrcdata.sim.depth import DepthSensorModel
@@ -51,15 +52,19 @@ def sensor_options(command):
     return command
 
 
-def sorting_config(knobs: dict) -> SortingCellConfig:
-    """SortingCellConfig of the CLI's values (None = the default), the sensor models'
-    among them under `<model>__<field>`."""
+def cell_config(config_cls, knobs: dict):
+    """A cell's config (SortingCellConfig, CalibrationCellConfig) of the CLI's values
+    (None = the default), the sensor models' among them under `<model>__<field>`."""
     nested = {}
-    for model, (config_cls, names) in SENSOR_KNOBS.items():
+    for model, (sensor_cls, names) in SENSOR_KNOBS.items():
         values = {name: knobs.pop(f"{model}__{name}", None) for name in names}
         if any(v is not None for v in values.values()):
-            nested[model] = build_config(config_cls, values)
-    return build_config(SortingCellConfig, knobs, **nested)
+            nested[model] = build_config(sensor_cls, values)
+    return build_config(config_cls, knobs, **nested)
+
+
+def sorting_config(knobs: dict) -> SortingCellConfig:
+    return cell_config(SortingCellConfig, knobs)
 
 
 @record.command("sorting")
@@ -92,20 +97,29 @@ def sorting(episodes, seconds, seed, out_dir, overwrite, append, start_time, job
     An existing OUT is refused unless --overwrite or --append. SIGTERM or Ctrl-C stops
     every worker and leaves no partial file (exit 143 / 130).
     """
-    from hrcdata.fileio import write_dir_atomically
-    from hrcdata.outputs import check_output, output_lock
-    from hrcdata.recording.batch import (check_batch_arguments, check_disk, estimate_batch, format_bytes,
-                                         format_duration, record_episodes)
     from hrcdata.sim.cells import CellFactory
 
     if overwrite and append:
         raise BadInputError("--overwrite replaces OUT and --append adds to it: pass one of them")
     config = sorting_config(knobs)
+    return _record_batch(CellFactory("sorting", config), out_dir, episodes=episodes, seconds=seconds, seed=seed,
+                         overwrite=overwrite, append=append, start_time=start_time, jobs=jobs, executor=executor,
+                         scheduler=scheduler, compression=compression, quiet=quiet)
+
+
+def _record_batch(factory, out_dir, *, episodes, seconds, seed, overwrite, append, start_time, jobs, executor,
+                  scheduler, compression, quiet) -> int:
+    """Record `episodes` of `factory`'s cell into OUT under the --out rule (module docstring)."""
+    from hrcdata.fileio import write_dir_atomically
+    from hrcdata.outputs import check_output, output_lock
+    from hrcdata.recording.batch import (check_batch_arguments, check_disk, estimate_batch, format_bytes,
+                                         format_duration, record_episodes)
+
+    config = factory.config
     jobs = resolve_jobs_for_cli(jobs, episodes)
     runner = make_executor(executor, scheduler)
     check_batch_arguments(episodes, seconds, seed, jobs, compression, fps=config.fps)
     start_ns = parse_start_time(start_time)
-    factory = CellFactory("sorting", config)
     out = check_output(out_dir, kind="dir", overwrite=overwrite, append=append, can_append=True)
     estimate = estimate_batch(factory, episodes, seconds, compression, jobs)
     check_disk(out, estimate)
@@ -124,6 +138,41 @@ def sorting(episodes, seconds, seed, out_dir, overwrite, append, start_time, job
         else:
             result = record_episodes(out, **batch)
     return _report_batch(result)
+
+
+CALIBRATION_KNOBS = ("setup", "poses", "hold_frames", "move_seconds", "width", "height", "fps", "rig_seed",
+                     "mount_error_m", "mount_error_deg", "lens_distortion")
+
+
+@record.command("calibration")
+@knob_options(CalibrationCellConfig, CALIBRATION_KNOBS)
+@sensor_options
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the poses and the sensor noise.")
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True,
+              help="Output folder (created if missing; OUT/manifest.json says which run wrote which file).")
+@overwrite_option("an existing OUT folder, all of it")
+@click.option("--start-time", default=None, metavar="ISO|now",
+              help="Wall-clock time of the first frame, ISO 8601 or 'now' [default: 2026-01-01T00:00:00Z].")
+@click.option("--compression", type=click.Choice(["lz4", "zstd", "none"]), default="lz4", show_default=True,
+              help="MCAP chunk compression.")
+@quiet_option
+def calibration(seed, out_dir, overwrite, start_time, compression, quiet, **knobs):
+    """Record a hand-eye calibration run in the sorting cell's rig.
+
+    eye-to-hand (default): a ChArUco board on the Panda's flange is shown to each of the
+    sorting cell's three cameras in turn, --poses poses each, every pose held still for
+    --hold-frames frames; eye-in-hand: a wrist camera (cam_wrist) looks at a board on the
+    belt from --poses viewpoints. The cameras, their lenses and mount errors are those of
+    `record sorting` with the same --rig-seed. Writes OUT/calibration_<seed>_000.mcap
+    (camera topics, /tf, /tf_static, /joint_states, /groundtruth/cameras with the true
+    camera poses); next: `hrcdata calibrate hand-eye OUT/calibration_<seed>_000.mcap`.
+    """
+    from hrcdata.sim.cells import CellFactory
+
+    config = cell_config(CalibrationCellConfig, knobs)
+    return _record_batch(CellFactory("calibration", config), out_dir, episodes=1, seconds=config.seconds, seed=seed,
+                         overwrite=overwrite, append=False, start_time=start_time, jobs=1, executor="process",
+                         scheduler=None, compression=compression, quiet=quiet)
 
 
 def parse_start_time(text: str | None) -> int:

@@ -153,6 +153,11 @@ class Recording:
     def camera_names(self) -> tuple[str, ...]:
         return tuple(s.camera for s in self._streams)
 
+    @property
+    def camera_frames(self) -> dict[str, str]:
+        """camera -> the frame_id of its first colour camera_info (its optical frame)."""
+        return {s.camera: self._info_messages[s.topics.camera_info].header.frame_id for s in self._streams}
+
     def _scan_start(self) -> None:
         """First camera_infos, depth units and extrinsics, and each image stream's rate."""
         infos = {s.topics.camera_info: s for s in self._streams}

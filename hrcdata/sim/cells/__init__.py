@@ -45,8 +45,8 @@ class CellEntry:
 CELLS: dict[str, CellEntry] = {
     "sorting": CellEntry("hrcdata.sim.cells.sorting.cell:SortingCell", "hrcdata.sim.cells.sorting.config:SortingCellConfig",
                          "human-robot onion sorting on a conveyor, three RGB-D cameras (thesis 6.2.2)"),
-    "calibration": CellEntry("hrcdata.sim.cells.calibration:CalibrationCell",
-                             "hrcdata.sim.cells.calibration:CalibrationCellConfig",
+    "calibration": CellEntry("hrcdata.sim.cells.calibration.cell:CalibrationCell",
+                             "hrcdata.sim.cells.calibration.config:CalibrationCellConfig",
                              "a hand-eye calibration run in the sorting cell's rig: a ChArUco board on the gripper "
                              "(eye-to-hand) or a wrist camera over a board on the belt (eye-in-hand)"),
 }
