@@ -284,6 +284,8 @@ def _solve_closed_form(data: HandEyeData, method: str, A, B) -> HandEyeResult:
         R_b, t_b = _split(B)
         R_x, t_x = cv2.calibrateHandEye(R_a, t_a, R_b, t_b, method=HAND_EYE_METHODS[method])
         X = make_transform(R_x, t_x.ravel())
+        if not np.isfinite(X).all():  # before averaging Y over it (an SVD of NaN raises its own error)
+            raise ValueError("non-finite camera pose")
         Y = average_transform(Ai @ X @ Bi for Ai, Bi in zip(A, B))
     elif method in ROBOT_WORLD_METHODS:
         # T_cam_world·T_world_base = T_cam_gripper·T_gripper_base (OpenCV's names) is

@@ -16,6 +16,15 @@ one JSON line: per set-up, observation kind and method, the median rotation (deg
 and translation (mm) error of the camera's extrinsic over the trials; the error of
 what the residual ranking keeps (what `hrcdata calibrate hand-eye` writes); and the
 ratio of the best method's rotation error to Tsai's (the classic) in the same run.
+
+    .venv/bin/python tools/bench_handeye.py --recorded [--poses 15] [--fps 5] [--width 640 --height 480]
+
+The recorded path instead: `hrcdata record calibration` for both set-ups (PyBullet,
+the sorting cell's rig with its lens distortion and mount errors, the sensor models
+on), then what `hrcdata calibrate hand-eye RECORDING` does (board detection in the
+still frames, PnP with camera_info, /tf, every method), each camera's every method
+against its true pose from /groundtruth/cameras: rotation (deg) and translation (mm)
+error, and which method the left-out ranking keeps.
 """
 
 from __future__ import annotations
@@ -55,14 +64,77 @@ def observe(scene, kind: str, corner_noise: float, rng, detector: BoardDetector)
     return HandEyeData(scene.setup, tuple(pairs))
 
 
+def recorded(args) -> dict:
+    """The recorded calibration path, both set-ups (module docstring)."""
+    import tempfile
+    import time
+    from pathlib import Path
+
+    from hrcdata.calibration.handeye import calibrate_hand_eye
+    from hrcdata.calibration.recorded import hand_eye_data_from_recording, true_camera_extrinsic
+    from hrcdata.cli.calibrate import board_target
+    from hrcdata.recording.batch import record_episode
+    from hrcdata.sim.cells import CellFactory
+    from hrcdata.sim.cells.calibration.config import SETUPS as CELL_SETUPS, CalibrationCellConfig
+
+    out = {"bench": "handeye_recorded", "poses_per_camera": args.poses, "width": args.width, "height": args.height,
+           "fps": args.fps, "move_seconds": args.move_seconds, "hold_frames": args.hold_frames, "rig_seed": args.rig_seed,
+           "seed": args.seed, "setups": {}}
+    with tempfile.TemporaryDirectory(prefix="bench_handeye_") as tmp:
+        for setup in CELL_SETUPS:
+            config = CalibrationCellConfig(setup=setup, poses=args.poses, width=args.width, height=args.height,
+                                           fps=args.fps, move_seconds=args.move_seconds, hold_frames=args.hold_frames,
+                                           rig_seed=args.rig_seed)
+            path = Path(tmp) / f"{setup}.mcap"
+            t0 = time.perf_counter()
+            stats = record_episode(CellFactory("calibration", config), args.seed, config.seconds, path)
+            t_record = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            found = hand_eye_data_from_recording(path, board_target(setup, None, None, None, None))
+            cameras = {}
+            for name, cam in found.cameras.items():
+                if cam.data is None:
+                    cameras[name] = {"note": cam.note}
+                    continue
+                solution = calibrate_hand_eye(cam.data)
+                _, truth = true_camera_extrinsic(path, name)
+                table = {}
+                for r in solution.results:
+                    rot, trans = pose_error(r.T_camera, truth)
+                    table[r.method] = {"rotation_deg": round(rot, 4), "translation_mm": round(trans * 1e3, 3),
+                                       "loo_reprojection_mrad": round(r.residuals.loo_reprojection_rms_mrad, 4)}
+                best = solution.best.method
+                cameras[name] = {"poses_with_board": cam.stations_seen, "rejected": cam.rejected, "methods": table,
+                                 "skipped": solution.skipped, "selected": best,
+                                 "selected_rotation_deg": table[best]["rotation_deg"],
+                                 "selected_translation_mm": table[best]["translation_mm"],
+                                 "ratio_selected_to_tsai_rotation": round(
+                                     table[best]["rotation_deg"] / table["tsai"]["rotation_deg"], 4)
+                                 if "tsai" in table else None}
+            out["setups"][setup] = {"ticks": stats.ticks, "record_s": round(t_record, 1),
+                                    "calibrate_s": round(time.perf_counter() - t0, 1), "still_poses": found.stations,
+                                    "cameras": cameras}
+    return out
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--recorded", action="store_true", help="the recorded calibration path (module docstring)")
+    parser.add_argument("--width", type=int, default=640)
+    parser.add_argument("--height", type=int, default=480)
+    parser.add_argument("--fps", type=float, default=5.0, help="recorded: frame rate of the run")
+    parser.add_argument("--move-seconds", type=float, default=0.8, help="recorded: time of each move")
+    parser.add_argument("--hold-frames", type=int, default=3, help="recorded: frames held at each pose")
+    parser.add_argument("--rig-seed", type=int, default=0, help="recorded: the rig (lenses, mount errors)")
     parser.add_argument("--poses", type=int, default=15)
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--corner-noise", type=float, default=0.3, help="px, for the projected corners")
     parser.add_argument("--rendered-trials", type=int, default=4, help="trials with rendered boards (slow: ~1 s a view)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
+    if args.recorded:
+        print(json.dumps(recorded(args)))
+        return
     detector = BoardDetector(TARGET)
     out = {"bench": "handeye", "poses": args.poses, "corner_noise_px": args.corner_noise, "setups": {}}
     for setup in SETUPS:
