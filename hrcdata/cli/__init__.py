@@ -29,7 +29,7 @@ VERBS = {
     "degrade": ("hrcdata.cli.datasets:degrade", "Copy a dataset with more occlusion and noise (controlled experiments)."),
     "inspect": ("hrcdata.cli.inspect:inspect", "Show a recording, its tracks and a dataset's labels in rerun (.rrd or viewer)."),
     "labeler": ("hrcdata.cli.labeler:labeler", "Train and evaluate the SA-Net-style state-action labeler."),
-    "calibrate": ("hrcdata.cli.calibrate:calibrate", "Hand-eye calibration of a camera from pose pairs (YAML out)."),
+    "calibrate": ("hrcdata.cli.calibrate:calibrate", "Hand-eye calibration from pose pairs or a calibration recording (YAML out)."),
     "experiment": ("hrcdata.cli.experiment:experiment", "Reproduce the thesis's experiments (CSV + PNG)."),
 }
 

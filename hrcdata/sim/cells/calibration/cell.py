@@ -45,6 +45,7 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from hrcdata.errors import BadInputError
 from hrcdata.frames import WORLD_FRAME, optical_frame
 from hrcdata.geometry import OPENGL_TO_OPENCV, invert_transform, make_transform, matrix_to_quat, transform_from_pose
 from hrcdata.sim.agents import PandaArm
@@ -323,7 +324,7 @@ class CalibrationCell:
                 if self._board_in_view(camera, T_world_camera, T_world_board):
                     break
             else:
-                raise RuntimeError(f"calibration cell: found no reachable pose {k} for {camera} that shows the whole "
+                raise BadInputError(f"calibration cell: found no reachable pose {k} for {camera} that shows the whole "
                                    f"board in {CANDIDATES_PER_POSE} tries; use a longer --move-seconds")
             plan.append(PlannedPose(q, camera, T_world_board))
             q_prev = q
