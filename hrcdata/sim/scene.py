@@ -42,3 +42,18 @@ class Scene:
             except Exception:
                 pass
             shutil.rmtree(self.tmpdir, ignore_errors=True)
+
+
+class SceneOwner:
+    """A cell that owns `self.scene`: `close()` closes it, and the cell is a context manager."""
+
+    scene: Scene
+
+    def close(self) -> None:
+        self.scene.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -59,7 +59,7 @@ from hrcdata.sim.cells.sorting.room import DROPOUT, build_room
 from hrcdata.sim.lens import project_points
 from hrcdata.sim.lighting import NEUTRAL_LIGHTING
 from hrcdata.sim.rig import Rig, WatchedAgent, draw_rig_errors
-from hrcdata.sim.scene import Scene
+from hrcdata.sim.scene import Scene, SceneOwner
 from hrcdata.tasks.sorting.regions import BELT_TOP
 from hrcdata.types import SimTick, Transform
 
@@ -124,7 +124,7 @@ class PlannedPose:
     T_world_board: np.ndarray
 
 
-class CalibrationCell:
+class CalibrationCell(SceneOwner):
     """A calibration run (module docstring) on its own PyBullet DIRECT client.
 
         with CalibrationCell(CalibrationCellConfig(setup="eye-in-hand"), seed=0) as cell:
@@ -174,15 +174,6 @@ class CalibrationCell:
                                              for k in range(config.n_poses)])[:-1]
         self._q_last = self.arm.q[:7].copy()
 
-    # -- lifecycle
-    def close(self):
-        self.scene.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
     # -- scene
     def _register_bodies(self):

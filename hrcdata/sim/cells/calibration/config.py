@@ -5,17 +5,15 @@
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from hrcdata.config import Range, check_knobs, knob
+from hrcdata.config import Range, knob
 from hrcdata.geometry import make_transform
 from hrcdata.sim.camera import CameraSpec
-from hrcdata.sim.cells.sorting.config import CAMERA_NAMES
-from hrcdata.sim.color import ColorSensorModel
-from hrcdata.sim.depth import DepthSensorModel
+from hrcdata.sim.cells.sorting.config import CAMERA_NAMES, RigConfig
 from hrcdata.tasks.sorting.regions import BELT_TOP
 
 SETUPS = ("eye-to-hand", "eye-in-hand")
@@ -90,9 +88,9 @@ def board_mount() -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class CalibrationCellConfig:
+class CalibrationCellConfig(RigConfig):
     """A calibration run: the set-up, how many poses, how long each is held and how fast
-    the arm moves between them, and the rig (the sorting cell's knobs of the same names:
+    the arm moves between them, and the rig (`RigConfig`, as `record sorting` has it:
     size, rate, lenses, mount errors, sensor models)."""
 
     setup: str = knob("eye-to-hand", "board on the gripper seen by the static cameras, or a wrist camera "
@@ -100,22 +98,6 @@ class CalibrationCellConfig:
     poses: int = knob(15, "poses per camera (eye-to-hand: for each static camera in turn)", Range(3, 200, integer=True))
     hold_frames: int = knob(3, "frames the arm is held still at each pose", Range(1, 100, integer=True))
     move_seconds: float = knob(1.0, "time of each move between poses", Range(0.2, 10.0), unit="s")
-    width: int = knob(640, "image width of every camera", Range(8, 4096, integer=True), unit="px")
-    height: int = knob(480, "image height of every camera", Range(8, 4096, integer=True), unit="px")
-    fps: float = knob(10.0, "camera frame rate (recording ticks per second)", Range(0.5, 120), unit="Hz")
-    depth: DepthSensorModel = field(default_factory=DepthSensorModel)
-    color: ColorSensorModel = field(default_factory=ColorSensorModel)
-    lens_distortion: float = knob(1.0, "lens distortion of the cameras (0 = pinhole, 1 = a typical small lens)",
-                                  Range(0.0, 3.0))
-    rig_seed: int = knob(0, "seed of the rig's mount errors and lenses (the same as `record sorting`'s)",
-                         Range(0, None, integer=True), cli="--rig-seed")
-    mount_error_m: float = knob(0.004, "distance of each camera's true mount from the published one",
-                                Range(0.0, 0.1), unit="m", cli="--mount-error")
-    mount_error_deg: float = knob(1.0, "rotation of each camera's true mount from the published one",
-                                  Range(0.0, 10.0), unit="°", cli="--mount-error-deg")
-
-    def __post_init__(self):
-        check_knobs(self)
 
     @property
     def camera_names(self) -> tuple[str, ...]:

@@ -76,13 +76,13 @@ from hrcdata.sim.occluders import Passerby
 from hrcdata.sim.onions import create_onion_body, make_onion_shape
 from hrcdata.sim.placement import Placer
 from hrcdata.sim.rig import Rig, WatchedAgent, draw_rig_errors
-from hrcdata.sim.scene import Scene
+from hrcdata.sim.scene import Scene, SceneOwner
 from hrcdata.tasks.sorting import protocol
 from hrcdata.tasks.sorting.mdp import ACTIONS, Action, LocalState, Prediction, expert_policy
 from hrcdata.tasks.sorting.regions import BELT_TOP, EXIT_X, FEED_X, HOOD_INNER_X, HUMAN_REGIONS, ROBOT_REGIONS
 from hrcdata.types import SimTick, Transform
 
-class SortingCell(SortingActions):
+class SortingCell(SceneOwner, SortingActions):
     """The sorting cell (see the module docstring) on its own PyBullet DIRECT client.
 
         with SortingCell(SortingCellConfig(width=320, height=240), seed=0) as cell:
@@ -132,16 +132,7 @@ class SortingCell(SortingActions):
         self._episode_planned = False
         self._last_q = np.array(self.robot.body.q)
 
-    # -- lifecycle
-    def close(self):
-        self.scene.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
+    # -- lifecycle (close and `with` come from SceneOwner)
     def __del__(self):
         try:
             self.close()

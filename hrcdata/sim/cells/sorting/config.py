@@ -67,7 +67,39 @@ HUMAN_MOTION = AgentMotion(hand_above_onion=0.015, reach_lean=0.5, bin_lean=0.2,
 
 
 @dataclass(frozen=True)
-class SortingCellConfig:
+class RigConfig:
+    """The sorting rig's knobs, shared by every cell recorded with it (the sorting cell,
+    the calibration cell): image size and rate, the sensor models, the lenses and the
+    mount errors (drawn from `rig_seed`, so one rig seed is one rig whatever the cell)."""
+
+    width: int = knob(640, "image width of every camera", Range(8, 4096, integer=True), unit="px")
+    height: int = knob(480, "image height of every camera", Range(8, 4096, integer=True), unit="px")
+    fps: float = knob(10.0, "camera frame rate (recording ticks per second)", Range(0.5, 120), unit="Hz")
+    depth: DepthSensorModel = field(default_factory=DepthSensorModel)
+    color: ColorSensorModel = field(default_factory=ColorSensorModel)
+    lens_distortion: float = knob(1.0, "lens distortion of the cameras (0 = pinhole, 1 = a typical small lens)",
+                                  Range(0.0, 3.0))
+    rig_seed: int = knob(0, "seed of the rig's mount errors and lenses (the same in every episode of a rig)",
+                         Range(0, None, integer=True), cli="--rig-seed")
+    mount_error_m: float = knob(0.004, "distance of each camera's true mount from the published one",
+                                Range(0.0, 0.1), unit="m", cli="--mount-error")
+    mount_error_deg: float = knob(1.0, "rotation of each camera's true mount from the published one",
+                                  Range(0.0, 10.0), unit="°", cli="--mount-error-deg")
+
+    def __post_init__(self):
+        name = type(self).__name__
+        check_knobs(self)
+        if not isinstance(self.depth, DepthSensorModel):
+            raise ValueError(f"{name}: depth must be a DepthSensorModel")
+        if not isinstance(self.color, ColorSensorModel):
+            raise ValueError(f"{name}: color must be a ColorSensorModel")
+        if self.depth.max_range_m >= CAMERA_FAR_M:
+            raise ValueError(f"{name}: depth.max_range_m must be below the cameras' far plane "
+                             f"({CAMERA_FAR_M} m), got {self.depth.max_range_m}")
+
+
+@dataclass(frozen=True)
+class SortingCellConfig(RigConfig):
     """Everything that shapes an episode; every random part is drawn from the cell's seed,
     except the rig's own errors, drawn from `rig_seed`.
 
@@ -91,9 +123,6 @@ class SortingCellConfig:
     or `run_task` call, as the recorder makes).
     """
 
-    width: int = knob(640, "image width of every camera", Range(8, 4096, integer=True), unit="px")
-    height: int = knob(480, "image height of every camera", Range(8, 4096, integer=True), unit="px")
-    fps: float = knob(10.0, "camera frame rate (recording ticks per second)", Range(0.5, 120), unit="Hz")
     n_onions: int = knob(12, "onions on the belt (what fits on it)", Range(1, 14, integer=True), cli="--onions")
     blemished_fraction: float = knob(0.5, "share of blemished onions", Range(0.0, 1.0))
     belt_speed_m_s: float = knob(0.03, "conveyor belt speed (faster onions leave the reach)", Range(0.0, 0.1),
@@ -102,16 +131,6 @@ class SortingCellConfig:
                                 Range(0.0, 0.9, hi_open=True))
     inspection_error_rate: float = knob(0.0, "chance that an inspection gets the wrong verdict (0: the expert "
                                              "never errs)", Range(0.0, 1.0))
-    depth: DepthSensorModel = field(default_factory=DepthSensorModel)
-    color: ColorSensorModel = field(default_factory=ColorSensorModel)
-    lens_distortion: float = knob(1.0, "lens distortion of the cameras (0 = pinhole, 1 = a typical small lens)",
-                                  Range(0.0, 3.0))
-    rig_seed: int = knob(0, "seed of the rig's mount errors and lenses (the same in every episode of a rig)",
-                         Range(0, None, integer=True), cli="--rig-seed")
-    mount_error_m: float = knob(0.004, "distance of each camera's true mount from the published one",
-                                Range(0.0, 0.1), unit="m", cli="--mount-error")
-    mount_error_deg: float = knob(1.0, "rotation of each camera's true mount from the published one",
-                                  Range(0.0, 10.0), unit="°", cli="--mount-error-deg")
     lighting_variation: float = knob(1.0, "0 = fixed light, 1 = full seeded variation", Range(0.0, 1.0))
     lighting_drift_period_s: float = knob(40.0, "period of the slow light drift", Range(0.0, None, lo_open=True),
                                           unit="s")
@@ -130,14 +149,7 @@ class SortingCellConfig:
         return len(CAMERA_SPECS)
 
     def __post_init__(self):
-        check_knobs(self)
-        if not isinstance(self.depth, DepthSensorModel):
-            raise ValueError("SortingCellConfig: depth must be a DepthSensorModel")
-        if not isinstance(self.color, ColorSensorModel):
-            raise ValueError("SortingCellConfig: color must be a ColorSensorModel")
-        if self.depth.max_range_m >= CAMERA_FAR_M:
-            raise ValueError(f"SortingCellConfig: depth.max_range_m must be below the cameras' far plane "
-                             f"({CAMERA_FAR_M} m), got {self.depth.max_range_m}")
+        super().__post_init__()
         object.__setattr__(self, "passerby_cameras", tuple(self.passerby_cameras))
         bad = [c for c in self.passerby_cameras if c not in CROSSABLE_CAMERAS]
         if bad:
