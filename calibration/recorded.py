@@ -206,7 +206,8 @@ def hand_eye_data_from_recording(path: str | os.PathLike, target: CharucoTarget,
             pairs.append(PosePair(station_pose[station], pose.T_camera_target))
         data, note = None, None
         if not pairs:
-            note = f"the board is seen in none of its {len(frames_of_station)} still poses"
+            note = (f"all {rejected} board poses reproject worse than {max_reprojection_px:g} px" if rejected else
+                    f"the board is seen in none of its {len(frames_of_station)} still poses")
         else:
             try:
                 data = HandEyeData(cam_setup, tuple(pairs), source=f"{where}: camera {name!r}",

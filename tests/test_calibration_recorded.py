@@ -105,6 +105,15 @@ def test_board_never_seen_is_one_line(wrist_recording, tmp_path, capsys):
     assert not out.exists()
 
 
+def test_too_few_pairs_is_one_line(wrist_recording, tmp_path, capsys):
+    out = tmp_path / "calib.yaml"
+    # Every board pose rejected: no pairs at all.
+    assert main(["calibrate", "hand-eye", str(wrist_recording), "--out", str(out), "--max-reprojection", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no camera could be calibrated" in err and "reproject worse" in err
+    assert not out.exists()
+
+
 def test_calibration_rig_keeps_the_sorting_rigs_cameras():
     sorting = draw_rig_errors(7, CAMERA_NAMES, 1.0, 0.004, 1.0)
     calibration = draw_rig_errors(7, (*CAMERA_NAMES, "cam_wrist"), 1.0, 0.004, 1.0)
