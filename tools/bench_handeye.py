@@ -81,7 +81,7 @@ def recorded(args) -> dict:
            "fps": args.fps, "move_seconds": args.move_seconds, "hold_frames": args.hold_frames, "rig_seed": args.rig_seed,
            "seed": args.seed, "setups": {}}
     with tempfile.TemporaryDirectory(prefix="bench_handeye_") as tmp:
-        for setup in CELL_SETUPS:
+        for setup in args.setups or CELL_SETUPS:
             config = CalibrationCellConfig(setup=setup, poses=args.poses, width=args.width, height=args.height,
                                            fps=args.fps, move_seconds=args.move_seconds, hold_frames=args.hold_frames,
                                            rig_seed=args.rig_seed)
@@ -126,6 +126,7 @@ def main():
     parser.add_argument("--move-seconds", type=float, default=0.8, help="recorded: time of each move")
     parser.add_argument("--hold-frames", type=int, default=3, help="recorded: frames held at each pose")
     parser.add_argument("--rig-seed", type=int, default=0, help="recorded: the rig (lenses, mount errors)")
+    parser.add_argument("--setups", nargs="+", choices=SETUPS, help="recorded: only these set-ups [default: both]")
     parser.add_argument("--poses", type=int, default=15)
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--corner-noise", type=float, default=0.3, help="px, for the projected corners")
