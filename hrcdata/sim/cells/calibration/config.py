@@ -74,7 +74,7 @@ TRANSIT_MOVES = 3              # the move to the first pose for a camera takes t
 # Eye-to-hand: how far along each static camera's view the board is held (m), within
 # OFF_AXIS_DEG of its optical axis (cam_robot looks over the robot's shoulder: the arm
 # turns round to show it the board between the base and the camera).
-VIEW_DISTANCE_M = {"cam_robot": (0.75, 1.25), "cam_human": (1.2, 1.75), "cam_overhead": (1.1, 1.5)}
+VIEW_DISTANCE_M = {"cam_robot": (0.75, 1.25), "cam_human": (1.2, 1.75), "cam_overhead": (1.25, 1.7)}
 OFF_AXIS_DEG = 12.0
 
 
