@@ -73,13 +73,12 @@ from hrcdata.sim.cells.sorting.config import (CAMERA_NAMES, CAMERA_SPECS, HUMAN_
                                               PASSERBY_CORRIDORS, ROBOT_BASE, ROBOT_MOTION, SortingCellConfig)
 from hrcdata.sim.cells.sorting.room import DROPOUT, build_room
 from hrcdata.sim.cells.sorting.sorter import BELT_CLEARANCE, LANE_Y, OnionBody, Sorter, onion_id, placed_onions
-from hrcdata.sim.lens import draw_distortion
 from hrcdata.sim.lighting import LightingSchedule
 from hrcdata.sim.occluders import Passerby
 from hrcdata.sim.onions import create_onion_body, make_onion_shape
 from hrcdata.sim.placement import Placer
-from hrcdata.sim.rig import Rig, WatchedAgent, mount_error
-from hrcdata.sim.scene import Scene
+from hrcdata.sim.rig import Rig, WatchedAgent, draw_rig_errors
+from hrcdata.sim.scene import Scene, SceneOwner
 from hrcdata.tasks.sorting import protocol
 from hrcdata.tasks.sorting.mdp import (ACTIONS, N_ACTIONS, Action, LocalState, Prediction, expert_policy,
                                        is_valid_action)
@@ -90,7 +89,7 @@ from hrcdata.types import SimTick, Transform
 RobotPolicy = Callable[[LocalState, "SortingCell"], int]
 
 
-class SortingCell(SortingActions):
+class SortingCell(SceneOwner, SortingActions):
     """The sorting cell (see the module docstring) on its own PyBullet DIRECT client.
 
         with SortingCell(SortingCellConfig(width=320, height=240), seed=0) as cell:
@@ -146,16 +145,7 @@ class SortingCell(SortingActions):
         self._episode_planned = False
         self._last_q = np.array(self.robot.body.q)
 
-    # -- lifecycle
-    def close(self):
-        self.scene.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
+    # -- lifecycle (close and `with` come from SceneOwner)
     def __del__(self):
         try:
             self.close()
@@ -217,11 +207,9 @@ class SortingCell(SortingActions):
 
     def _build_rig(self, sensor_seeds) -> Rig:
         cfg = self.config
-        rig_rng = np.random.default_rng(np.random.SeedSequence(cfg.rig_seed))
-        distortions, errors = {}, {}
-        for name in CAMERA_NAMES:  # in a fixed order: camera k's lens and mount are the same for every episode
-            distortions[name] = draw_distortion(rig_rng, cfg.lens_distortion)
-            errors[name] = mount_error(rig_rng, cfg.mount_error_m, cfg.mount_error_deg)
+        # In a fixed order: camera k's lens and mount are the same for every episode.
+        distortions, errors = draw_rig_errors(cfg.rig_seed, CAMERA_NAMES, cfg.lens_distortion, cfg.mount_error_m,
+                                              cfg.mount_error_deg)
         rig = Rig(self.pb, CAMERA_SPECS, cfg.width, cfg.height, depth=cfg.depth, color=cfg.color, fps=cfg.fps,
                   seeds=sensor_seeds, distortions=distortions, mount_errors=errors, client=self.client,
                   shadows=cfg.shadows)
