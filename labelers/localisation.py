@@ -26,6 +26,7 @@ Points go to the robot base frame with T_base_camera (`hrcdata.calibration`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -82,6 +83,7 @@ def _estimate(depths: np.ndarray, config: DepthROIConfig) -> float:
     raise ValueError(config.method)  # "center" has no ROI statistic
 
 
+@lru_cache(maxsize=64)  # the same few (config, fraction) pairs for every box of a run
 def surface_offset(config: DepthROIConfig, roi_fraction: float | None = None) -> float:
     """How far in front of a sphere's centre the estimator lands, in sphere radii.
 

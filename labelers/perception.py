@@ -1,0 +1,410 @@
+"""The perception pipeline: camera frames in, tracked and localised objects out.
+
+Reads only what a real rig records: the camera topics, /tf_static, /tf and optionally
+a calibration file (`hrcdata calibrate`), never /groundtruth.
+
+`perceive_recording` runs, per camera and frame: the detector (`hrcdata.detectors`),
+one `MultiObjectTracker` per camera, and depth-ROI localisation of every tracked box
+(`labelers.localisation`, the thesis's ROI, with the camera's intrinsics: pixels are
+undistorted before deprojection) into the robot base frame. The camera's pose
+T_base_camera comes from the calibration file when given (a fixed camera's
+T_base_camera, or a wrist camera's T_gripper_camera composed with the gripper's /tf
+at the image stamp), else from /tf_static. A calibration made for another camera or
+resolution is refused in one line (`calibration.files.check_same_camera`).
+
+The result is the tracks table of DESIGN.md ("Perception outputs"), one row per
+detection a confirmed track claimed, per camera frame: stamp_ns, camera, track_id,
+label, score, u0..v1, x, y, z (NaN without depth: never a guessed point), frame; plus
+`detected_label`, the detector's class in that frame. `label` is the track's class by
+score-weighted majority vote over the track's whole life (each detection votes for its
+class with its score; the class with the largest sum wins), so one track has one
+class, while `detected_label` keeps what each frame showed: a blemish is visible only
+from some sides, so the per-frame class is what the labelers read for a verdict.
+
+`make_perception` wraps this for `hrcdata extract`: `scene_frames(recording)` gives
+one `SceneFrame` per synchronised frame in the WORLD frame of /tf_static (world ->
+base gives T_world_base): the robot's hand from its own /tf (the grasp-target link),
+the human's hand from the glove track of the camera facing the human, and per agent
+the onions the camera facing that agent sees (robot -> cam_human, human -> cam_robot:
+the "observes" lists of the sorting cell's cameras), with track id and the detector's
+verdict in that frame. A hand not seen is None (occluded). Step rules live in
+`labelers.rules`, not here.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable
+
+import numpy as np
+
+from hrcdata.detectors.base import ONION_LABELS, Detector
+from hrcdata.detectors.tracking import MultiObjectTracker, TrackerConfig
+from hrcdata.errors import BadInputError
+from hrcdata.frames import WORLD_FRAME, optical_frame
+from hrcdata.geometry import CameraIntrinsics, transform_points
+from hrcdata.labelers.localisation import DepthROIConfig, localise_boxes
+from hrcdata.labelers.scene import SceneFrame, SeenOnion
+
+TRACK_COLUMNS = ("stamp_ns", "camera", "track_id", "label", "score", "u0", "v0", "u1", "v1", "x", "y", "z", "frame")
+EXTRA_COLUMNS = ("detected_label",)
+GLOVE_LABEL = "glove"
+# The robot's hand: the Panda's grasp target (its TCP), as the cell publishes it on /tf.
+ROBOT_HAND_FRAME = "panda_grasptarget"
+DETECTORS = ("centernet", "classical")
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """Detection threshold, tracker and depth-ROI settings of the pipeline."""
+
+    min_score: float = 0.3            # detections scored lower are dropped before tracking
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    roi: DepthROIConfig = field(default_factory=DepthROIConfig)
+    # A glove is no sphere and its box holds fingers and cuff at other depths: the ROI
+    # median without the spread check put it 2.3 cm from the hand's true centre in the
+    # sorting cell (the thesis ROI's spread check refused 56 % of gloves; 2.8 cm on the rest).
+    glove_roi: DepthROIConfig = field(default_factory=lambda: DepthROIConfig(method="median", max_spread_m=None))
+
+    def __post_init__(self):
+        if not 0.0 <= self.min_score <= 1.0:
+            raise ValueError(f"min_score must be in [0, 1], got {self.min_score}")
+
+
+# ----------------------------------------------------------------------------- camera poses
+class _CameraPoses:
+    """T_base_camera of every camera: from the calibration or /tf_static, with /tf for
+    wrist cameras (the latest /tf at or before each image stamp)."""
+
+    def __init__(self, recording, calibration, base_frame: str):
+        from hrcdata.recording.streams import transform_between
+
+        self._between = transform_between
+        self.recording = recording
+        self.calibration = calibration
+        self.base_frame = base_frame
+        self.static = tuple(recording.static_transforms())
+        self._fixed: dict[str, np.ndarray] = {}
+        self._dynamic = None
+
+    def intrinsics(self, camera: str, seen: CameraIntrinsics) -> CameraIntrinsics:
+        """The calibration's intrinsics where it has them (checked to be this camera's),
+        else the recording's camera_info."""
+        if self.calibration is None:
+            return seen
+        entry = self.calibration.camera(camera, seen)
+        return entry.intrinsics or seen
+
+    def T_base_camera(self, camera: str, frame_id: str, stamp_ns: int) -> np.ndarray:
+        if camera in self._fixed:
+            return self._fixed[camera]
+        if self.calibration is not None:
+            entry = self.calibration.camera(camera)
+            if entry.setup == "eye-to-hand":
+                self._fixed[camera] = entry.transform
+                return entry.transform
+            gripper = entry.gripper_frame or "panda_hand"
+            return self.dynamic().lookup(self.base_frame, gripper, stamp_ns) @ entry.transform
+        optical = frame_id or optical_frame(camera)
+        T = self._between(self.static, self.base_frame, optical)
+        if T is None:
+            raise BadInputError(f"{self.recording.path}: /tf_static does not place camera {camera!r} ({optical}) "
+                                f"relative to {self.base_frame}; pass --calibration CALIB.yaml (hrcdata calibrate)")
+        self._fixed[camera] = T
+        return T
+
+    def dynamic(self) -> "TfTimeline":
+        if self._dynamic is None:
+            self._dynamic = TfTimeline.read(self.recording, self.static)
+        return self._dynamic
+
+
+@dataclass
+class TfTimeline:
+    """Every /tf message of a recording, to look transforms up at a stamp (the latest
+    message at or before it; the first one before the first)."""
+
+    stamps: np.ndarray
+    messages: list
+    static: tuple
+    where: str
+
+    @classmethod
+    def read(cls, recording, static=()) -> "TfTimeline":
+        if "/tf" not in recording.topic_types():
+            raise BadInputError(f"{recording.path}: no /tf topic; the robot's pose is needed (its hand, a wrist camera)")
+        stamps, messages = [], []
+        for message in recording.transforms():
+            stamps.append(message.stamp_ns)
+            messages.append(message.transforms)
+        if not messages:
+            raise BadInputError(f"{recording.path}: /tf holds no message")
+        order = np.argsort(stamps, kind="stable")
+        return cls(np.asarray(stamps, np.int64)[order], [messages[i] for i in order], tuple(static), f"{recording.path} /tf")
+
+    def lookup(self, target: str, source: str, stamp_ns: int) -> np.ndarray:
+        from hrcdata.recording.streams import transform_between
+
+        k = max(int(np.searchsorted(self.stamps, stamp_ns, side="right")) - 1, 0)
+        # A message may carry only part of the tree: the latest edge of each child wins.
+        latest = {}
+        for transforms in self.messages[max(k - 8, 0):k + 1]:
+            for tf in transforms:
+                latest[tf.child] = tf
+        T = transform_between((*self.static, *latest.values()), target, source)
+        if T is None:
+            raise BadInputError(f"{self.where}: no transform from {source!r} to {target!r} at {stamp_ns} ns; "
+                                f"is this the robot's /tf?")
+        return T
+
+    def root(self) -> str | None:
+        """The frame the dynamic tree hangs from (a parent that is never a child)."""
+        parents, children = set(), set()
+        for tf in self.messages[0]:
+            parents.add(tf.parent)
+            children.add(tf.child)
+        roots = sorted(parents - children)
+        return roots[0] if len(roots) == 1 else None
+
+
+def _base_frame(recording, calibration) -> str:
+    if calibration is not None:
+        return calibration.base_frame
+    if "/tf" in recording.topic_types():
+        root = TfTimeline.read(recording).root()
+        if root is not None:
+            return root
+    raise BadInputError(f"{recording.path}: cannot tell the robot's base frame (no /tf tree with one root); "
+                        "pass --calibration CALIB.yaml, whose base_frame names it")
+
+
+def _read_calibration(calibration):
+    if calibration is None or not isinstance(calibration, (str, os.PathLike)):
+        return calibration
+    from hrcdata.calibration.files import read_calibration
+    return read_calibration(calibration)
+
+
+# ----------------------------------------------------------------------------- perceive
+@dataclass
+class PerceivedRecording:
+    """What one perception pass gives: the tracks table, the stamps of the synchronised
+    frames, each row's synchronised frame, and the frames the base frame is in."""
+
+    tracks: "object"                  # pandas.DataFrame of TRACK_COLUMNS + EXTRA_COLUMNS
+    synced_stamps: list[int]
+    row_synced_stamp: np.ndarray      # per row of `tracks`
+    base_frame: str
+    frames: int = 0
+
+
+def _detect(detector: Detector, frame, min_score: float):
+    return [d for d in detector.detect(frame.color, frame.depth_m) if d.score >= min_score]
+
+
+def _localise(tracked, frame, intrinsics: CameraIntrinsics, T_base_camera, config: PerceptionConfig) -> np.ndarray:
+    """[n, 3] base-frame points of the tracked boxes (gloves by their own ROI rule)."""
+    boxes = np.array([t.box for t in tracked], float).reshape(-1, 4)
+    points = np.full((len(tracked), 3), np.nan)
+    glove = np.array([t.label == GLOVE_LABEL for t in tracked], bool)
+    for mask, roi in ((~glove, config.roi), (glove, config.glove_roi)):
+        if mask.any():
+            points[mask] = localise_boxes(boxes[mask], frame.depth_m, intrinsics, T_base_camera, roi)
+    return points
+
+
+def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable[str] | None = None,
+              on_frame: Callable[[int], None] | None = None,
+              config: PerceptionConfig = PerceptionConfig()) -> PerceivedRecording:
+    import pandas as pd
+
+    names = recording.camera_names
+    chosen = tuple(cameras) if cameras is not None else names
+    unknown = [c for c in chosen if c not in names]
+    if unknown:
+        raise BadInputError(f"{recording.path}: no camera {unknown[0]!r} (cameras: {', '.join(names)})")
+    calibration = _read_calibration(calibration)
+    base_frame = _base_frame(recording, calibration)
+    poses = _CameraPoses(recording, calibration, base_frame)
+    trackers = {c: MultiObjectTracker(config.tracker) for c in chosen}
+    intrinsics: dict[str, CameraIntrinsics] = {}
+    columns: dict[str, list] = defaultdict(list)
+    synced_stamps: list[int] = []
+    for synced in recording.frames():
+        synced_stamps.append(synced.stamp_ns)
+        for camera in chosen:
+            frame = synced.frames[camera]
+            if camera not in intrinsics or intrinsics[camera] != frame.intrinsics:
+                intrinsics[camera] = poses.intrinsics(camera, frame.intrinsics)
+            detections = _detect(detector, frame, config.min_score)
+            tracked = trackers[camera].update(detections, frame.stamp_ns, frame.color)
+            if not tracked:
+                continue
+            T = poses.T_base_camera(camera, frame.frame_id, frame.stamp_ns)
+            points = _localise(tracked, frame, intrinsics[camera], T, config)
+            for t, point in zip(tracked, points):
+                columns["stamp_ns"].append(frame.stamp_ns)
+                columns["camera"].append(camera)
+                columns["track_id"].append(t.track_id)
+                columns["detected_label"].append(t.label)
+                columns["score"].append(t.score)
+                for name, value in zip(("u0", "v0", "u1", "v1"), t.box):
+                    columns[name].append(value)
+                for name, value in zip("xyz", point):
+                    columns[name].append(value)
+                columns["sync"].append(synced.stamp_ns)
+        if on_frame is not None:
+            on_frame(synced.stamp_ns)
+    table = pd.DataFrame({
+        "stamp_ns": np.asarray(columns["stamp_ns"], np.int64),
+        "camera": pd.Series(columns["camera"], dtype=str),
+        "track_id": np.asarray(columns["track_id"], np.int64),
+        "label": pd.Series(columns["detected_label"], dtype=str),
+        "score": np.asarray(columns["score"], np.float64),
+        **{c: np.asarray(columns[c], np.float64) for c in ("u0", "v0", "u1", "v1", "x", "y", "z")},
+        "frame": pd.Series([base_frame] * len(columns["stamp_ns"]), dtype=str),
+        "detected_label": pd.Series(columns["detected_label"], dtype=str),
+    })
+    if len(table):
+        table["label"] = pd.Series(majority_labels(table), dtype=str)
+    return PerceivedRecording(table, synced_stamps, np.asarray(columns["sync"], np.int64), base_frame, len(synced_stamps))
+
+
+def majority_labels(table) -> np.ndarray:
+    """Each row's track class: the label with the largest summed score over all the
+    detections of its (camera, track_id) (module docstring)."""
+    votes = table.groupby(["camera", "track_id", "detected_label"], sort=True)["score"].sum().reset_index()
+    best = votes.sort_values(["camera", "track_id", "score", "detected_label"],
+                             ascending=[True, True, False, True]).drop_duplicates(["camera", "track_id"])
+    winner = {(c, t): label for c, t, label in zip(best["camera"], best["track_id"], best["detected_label"])}
+    return np.array([winner[(c, t)] for c, t in zip(table["camera"], table["track_id"])], dtype=object)
+
+
+def _open(recording):
+    from hrcdata.recording import Recording
+
+    if isinstance(recording, (str, os.PathLike)):
+        return Recording(Path(recording)), True
+    return recording, False
+
+
+def perceive_recording(recording, detector: Detector, calibration=None, cameras: Iterable[str] | None = None,
+                       on_frame: Callable[[int], None] | None = None,
+                       config: PerceptionConfig = PerceptionConfig()):
+    """The tracks table (module docstring) of a recording (a path or an open
+    `Recording`); `calibration` a Calibration or a YAML path; `cameras` a subset
+    (default all); `on_frame(stamp_ns)` after each synchronised frame."""
+    rec, opened = _open(recording)
+    try:
+        return _perceive(rec, detector, calibration, cameras, on_frame, config).tracks
+    finally:
+        if opened:
+            rec.close()
+
+
+# ----------------------------------------------------------------------------- scene frames
+def facing_cameras() -> dict[str, str]:
+    """agent -> the camera facing it: the sorting cell's camera that observes that agent
+    alone (its specs' "observes" lists)."""
+    from hrcdata.sim.cells.sorting.config import CAMERA_SPECS
+
+    return {spec.observes[0]: spec.name for spec in CAMERA_SPECS if len(spec.observes) == 1}
+
+
+def _to_world(static, base_frame: str, where: str) -> np.ndarray:
+    from hrcdata.recording.streams import transform_between
+
+    T = transform_between(static, WORLD_FRAME, base_frame)
+    if T is None:
+        raise BadInputError(f"{where}: /tf_static does not place the robot base {base_frame!r} in the {WORLD_FRAME!r} "
+                            "frame the cell's regions are given in")
+    return T
+
+
+def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_world_base: np.ndarray,
+                      robot_hands: dict[int, np.ndarray | None]) -> list[SceneFrame]:
+    """SceneFrames (module docstring) of a perception pass: per synchronised frame, the
+    robot's hand (`robot_hands`, world), the human's from its facing camera's glove
+    track (the most confident localised glove), each agent's onions from its camera."""
+    tracks = perceived.tracks
+    rows_by_frame: dict[tuple[int, str], list[int]] = defaultdict(list)
+    for i, (sync, camera) in enumerate(zip(perceived.row_synced_stamp, tracks["camera"])):
+        rows_by_frame[(int(sync), camera)].append(i)
+    labels, detected = tracks["label"].to_numpy(), tracks["detected_label"].to_numpy()
+    ids, scores = tracks["track_id"].to_numpy(), tracks["score"].to_numpy()
+    world = transform_points(T_world_base, tracks[["x", "y", "z"]].to_numpy(float)) if len(tracks) else np.empty((0, 3))
+    frames = []
+    for stamp in perceived.synced_stamps:
+        hands: dict[str, np.ndarray | None] = {"robot": robot_hands.get(stamp)}
+        onions: dict[str, tuple[SeenOnion, ...]] = {}
+        for agent, camera in facing.items():
+            rows = rows_by_frame.get((stamp, camera), [])
+            seen = []
+            for i in rows:
+                if labels[i] in ONION_LABELS and np.isfinite(world[i]).all():
+                    verdict = detected[i] == "onion_blemished" if detected[i] in ONION_LABELS else None
+                    seen.append(SeenOnion(int(ids[i]), verdict, world[i], {agent: verdict}))
+            onions[agent] = tuple(seen)
+            if agent == "human":
+                gloves = [i for i in rows if labels[i] == GLOVE_LABEL and np.isfinite(world[i]).all()]
+                hands["human"] = world[max(gloves, key=lambda i: scores[i])] if gloves else None
+        frames.append(SceneFrame(int(stamp), hands, onions))
+    return frames
+
+
+class DetectorPerception:
+    """Perception for `hrcdata extract` (module docstring): a detector, optionally a
+    calibration, and which camera faces which agent."""
+
+    def __init__(self, detector: Detector, calibration=None, facing: dict[str, str] | None = None,
+                 hand_frame: str = ROBOT_HAND_FRAME, config: PerceptionConfig = PerceptionConfig()):
+        self.detector = detector
+        self.calibration = _read_calibration(calibration)
+        self.facing = dict(facing) if facing is not None else facing_cameras()
+        self.hand_frame = hand_frame
+        self.config = config
+        self.name = f"detector:{getattr(detector, 'name', type(detector).__name__)}"
+
+    def perceive(self, recording) -> PerceivedRecording:
+        return _perceive(recording, self.detector, self.calibration, sorted(set(self.facing.values())),
+                         config=self.config)
+
+    def scene_frames(self, recording) -> list[SceneFrame]:
+        missing = [c for c in self.facing.values() if c not in recording.camera_names]
+        if missing:
+            raise BadInputError(f"{recording.path}: no camera {missing[0]!r} (cameras: {', '.join(recording.camera_names)}); "
+                                f"perception needs the camera facing each agent ({self.facing})")
+        perceived = self.perceive(recording)
+        T_world_base = _to_world(tuple(recording.static_transforms()), perceived.base_frame, f"{recording.path}")
+        timeline = TfTimeline.read(recording, recording.static_transforms())
+        robot_hands = {}
+        for stamp in perceived.synced_stamps:
+            T_base_hand = timeline.lookup(perceived.base_frame, self.hand_frame, stamp)
+            robot_hands[stamp] = transform_points(T_world_base, T_base_hand[:3, 3])
+        return scene_from_tracks(perceived, self.facing, T_world_base, robot_hands)
+
+
+def load_detector_for(kind: str, weights=None) -> Detector:
+    """The detector `kind` ("centernet": learned, `weights` or the shipped ones;
+    "classical": colour + depth), from `hrcdata.detectors`."""
+    if kind not in DETECTORS:
+        raise BadInputError(f"unknown detector {kind!r}; choose one of {', '.join(DETECTORS)}")
+    try:
+        from hrcdata.detectors import load_detector
+    except ImportError:
+        raise BadInputError("this hrcdata has no detectors installed (hrcdata.detectors.load_detector is missing); "
+                            "update hrcdata") from None
+    return load_detector(kind, None if weights is None else Path(weights))
+
+
+def make_perception(detector_weights=None, calibration=None, detector="centernet", facing: dict[str, str] | None = None,
+                    config: PerceptionConfig = PerceptionConfig()) -> DetectorPerception:
+    """The perception `hrcdata extract` runs: `detector` a kind (DETECTORS) loaded with
+    `detector_weights` (default the shipped ones), or a Detector object;
+    `calibration` a YAML path or Calibration (default /tf_static)."""
+    if isinstance(detector, str):
+        detector = load_detector_for(detector, detector_weights)
+    return DetectorPerception(detector, calibration, facing, config=config)
