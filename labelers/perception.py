@@ -408,3 +408,54 @@ def make_perception(detector_weights=None, calibration=None, detector="centernet
     if isinstance(detector, str):
         detector = load_detector_for(detector, detector_weights)
     return DetectorPerception(detector, calibration, facing, config=config)
+
+
+# ----------------------------------------------------------------------------- batches
+@dataclass(frozen=True)
+class PerceiveJob:
+    """One recording of a `hrcdata perceive` batch, by name (picklable: each worker
+    loads its own detector)."""
+
+    path: str
+    detector: str = "centernet"
+    detector_weights: str | None = None
+    calibration: str | None = None
+    cameras: tuple[str, ...] | None = None
+
+
+_DETECTORS: dict = {}
+
+
+def perceive_job(job: PerceiveJob):
+    """The tracks table of one recording with a `recording` column, or the one-line
+    error that makes it a bad recording (the batch goes on); a bug raises."""
+    from hrcdata.errors import HrcdataError
+    from hrcdata.parallel import report_progress
+
+    try:
+        key = (job.detector, job.detector_weights)
+        if key not in _DETECTORS:  # a worker loads the weights once for all its recordings
+            _DETECTORS[key] = load_detector_for(job.detector, job.detector_weights)
+        tracks = perceive_recording(job.path, _DETECTORS[key], job.calibration, job.cameras,
+                                    on_frame=lambda _: report_progress(1))
+    except HrcdataError as err:
+        message = str(err)
+        return message if job.path in message else f"{job.path}: {message}"
+    tracks.insert(0, "recording", job.path)
+    tracks["recording"] = tracks["recording"].astype(str)
+    return tracks
+
+
+def frames_in(path) -> int:
+    """Synchronised frames a recording will give (its reference camera's colour
+    messages), for a progress bar; 0 when it cannot be opened (the work says why)."""
+    from hrcdata.errors import HrcdataError
+    from hrcdata.recording import Recording
+
+    try:
+        with Recording(path) as rec:
+            reference = rec.default_reference()
+            topic = next(c.color for c in rec.cameras if c.camera == reference)
+            return int(rec.message_count(topic) or 0)
+    except (HrcdataError, OSError):
+        return 0

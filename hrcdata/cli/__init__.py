@@ -22,6 +22,8 @@ from hrcdata.interrupts import EXIT_SIGTERM, exit_on_sigterm
 VERBS = {
     "demo": ("hrcdata.cli.demo:demo", "Record a few episodes, extract, train and report, on a small built-in default."),
     "record": ("hrcdata.cli.record:record", "Simulate a cell and write rosbag2-compatible MCAP recordings."),
+    "perceive": ("hrcdata.cli.perceive:perceive", "Detect, track and localise objects in recordings (tracks.parquet)."),
+    "extract": ("hrcdata.cli.extract:extract", "Turn recordings into a trajectory dataset: perceive, label, collapse to steps."),
     "expert": ("hrcdata.cli.expert:expert", "Write expert demonstrations of a task as a trajectory dataset."),
     "train": ("hrcdata.cli.train:train", "Train an IRL learner on a trajectory dataset."),
     "info": ("hrcdata.cli.datasets:info", "Show what a trajectory dataset holds: counts, occlusion, noise, provenance."),

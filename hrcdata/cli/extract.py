@@ -76,7 +76,7 @@ def extract(recordings, out, overwrite, resume, calibration, detector_weights, l
     inputs = [*paths, *(p for p in (calibration, detector_weights, labeler_weights) if p is not None)]
     with claim_output(out, kind="dir", inputs=inputs, overwrite=overwrite or resume) as target:
         cache = target.parent / f".{target.name}.parts"
-        bar = _Progress(len(paths), quiet)
+        bar = Progress(len(paths), quiet)
         with bar:
             batch = extract_batch(paths, pipeline, jobs=jobs, executor=runner, cache_dir=cache, resume=resume,
                                   on_done=bar.done)
@@ -99,22 +99,25 @@ def extract(recordings, out, overwrite, resume, calibration, detector_weights, l
     return 0
 
 
-class _Progress:
-    """A rich progress bar over recordings on stderr, or nothing."""
+class Progress:
+    """A rich progress bar on stderr (`what` over `total` `unit`), or nothing with --quiet."""
 
-    def __init__(self, total: int, quiet: bool):
+    def __init__(self, total: int, quiet: bool, what: str = "extracting", unit: str = "recordings"):
         self._bar = None
         if not quiet:
             from rich.console import Console
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-            self._bar = Progress(TextColumn("extracting"), BarColumn(), MofNCompleteColumn(), TextColumn("recordings"),
+            self._bar = Progress(TextColumn(what), BarColumn(), MofNCompleteColumn(), TextColumn(unit),
                                  TimeRemainingColumn(), console=Console(stderr=True))
-            self._task = self._bar.add_task("extract", total=total)
+            self._task = self._bar.add_task(what, total=total)
+
+    def advance(self, n: int = 1) -> None:
+        if self._bar is not None:
+            self._bar.advance(self._task, n)
 
     def done(self, path, error) -> None:
-        if self._bar is not None:
-            self._bar.advance(self._task, 1)
+        self.advance(1)
 
     def __enter__(self):
         if self._bar is not None:
