@@ -1,0 +1,164 @@
+"""A classical baseline detector: colour (HSV) and depth segmentation with OpenCV.
+
+Per frame:
+
+1. onion skin: hue of yellow-brown to red (OpenCV hue <= ONION_HUE_MAX or >=
+   ONION_HUE_WRAP), saturated (S >= ONION_S_MIN) and lit (V >= ONION_V_MIN); the belt
+   (dark green) and the walls (grey) fail the hue or saturation test. Closed with a
+   3 x 3 kernel, so a blemish (dark, low V) inside the skin stays part of its onion.
+2. glove: the glove's saturated blue (GLOVE_HUE, S >= GLOVE_S_MIN, V >= GLOVE_V_MIN);
+   the blue bins are as blue but duller and darker (S <= ~195, V <= ~130).
+3. connected components of each mask; a component is kept when its size fits the
+   object: with depth, its metric size (larger box side x median depth / fx, fx taken
+   as `fx_per_width` x image width, the cell's 625 px at 640) lies in ONION_SIZE_M /
+   GLOVE_SIZE_M, which removes heads, arms and red shirts (skin and shirt share the
+   onion's hue) and the bins; without depth, its pixel area lies in a range. A
+   component must also fill its box like an ellipse (fill >= MIN_FILL) and not be too
+   elongated (an arm).
+4. blemish: an onion is `onion_blemished` when at least BLEMISH_MIN_PX of its pixels
+   are dark spots (V below BLEMISH_V_RATIO x the onion's median V) and they are at least
+   BLEMISH_MIN_SHARE of its area.
+
+The cell has one glove: of the glove components, the one with the most pixels times
+fill is kept. Score: how well the component fills its box like an ellipse (1 for a perfect one).
+Thresholds: the hue, saturation and value bounds are the 1st-99th percentiles of the
+HSV of pixels inside auto-labelled boxes (`hrcdata.detectors.labels`) of training
+recordings (seed 300) against those of the bins, shirts and skin around them; the
+blemish thresholds were picked by `tools/tune_classical.py` on the same recordings
+(the pair with the best blemish accuracy of matched onions). Known limits: onions
+touching each other (in the bins) merge into one component, which the size test
+then drops; an onion held in a skin-coloured hand merges with the hand.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from hrcdata.config import Range, check_knobs, knob
+from hrcdata.detectors.base import Detection
+
+_ELLIPSE_FILL = np.pi / 4
+
+
+@dataclass(frozen=True)
+class ClassicalConfig:
+    """Thresholds of the classical detector (module docstring)."""
+
+    onion_hue_max: int = knob(35, "onion skin: largest OpenCV hue (0-180) of yellow-brown", Range(0, 180, integer=True))
+    onion_hue_wrap: int = knob(170, "onion skin: smallest hue of red skins (wraps to 180)", Range(0, 180, integer=True))
+    onion_s_min: int = knob(110, "onion skin: smallest saturation", Range(0, 255, integer=True))
+    onion_v_min: int = knob(40, "onion skin: smallest value", Range(0, 255, integer=True))
+    glove_hue_lo: int = knob(100, "glove: smallest hue", Range(0, 180, integer=True))
+    glove_hue_hi: int = knob(118, "glove: largest hue", Range(0, 180, integer=True))
+    glove_s_min: int = knob(200, "glove: smallest saturation (the bins are duller)", Range(0, 255, integer=True))
+    glove_v_min: int = knob(95, "glove: smallest value (the bins are darker)", Range(0, 255, integer=True))
+    onion_size_lo_m: float = knob(0.015, "onion: smallest larger box side (partly hidden ones)", Range(0.0), unit="m")
+    onion_size_hi_m: float = knob(0.065, "onion: largest larger box side", Range(0.0), unit="m")
+    glove_size_lo_m: float = knob(0.03, "glove: smallest larger box side", Range(0.0), unit="m")
+    glove_size_hi_m: float = knob(0.25, "glove: largest larger box side", Range(0.0), unit="m")
+    onion_area_px: tuple = knob((20, 2500), "onion pixel area range without depth")
+    glove_area_px: tuple = knob((40, 12000), "glove pixel area range without depth")
+    min_fill: float = knob(0.45, "smallest share of its box a component fills, over an ellipse's", Range(0.0, 1.0))
+    max_aspect: float = knob(2.5, "largest ratio of a component's box sides", Range(1.0))
+    blemish_v_ratio: float = knob(0.55, "blemish: V below this share of the onion's median V", Range(0.0, 1.0))
+    blemish_min_px: int = knob(3, "blemish: fewest dark pixels", Range(1, integer=True))
+    blemish_min_share: float = knob(0.01, "blemish: smallest dark share of the onion", Range(0.0, 1.0))
+    fx_per_width: float = knob(0.977, "focal length over image width (the cell's cameras: 625 px / 640)", Range(0.0, lo_open=True))
+
+    def __post_init__(self):
+        check_knobs(self)
+
+
+@dataclass(frozen=True)
+class _Blob:
+    box: tuple[float, float, float, float]
+    mask: np.ndarray     # bool, the component inside its box
+    r0: int
+    c0: int
+    score: float
+
+
+class ClassicalDetector:
+    """Colour + depth segmentation behind the `Detector` interface."""
+
+    name = "classical"
+
+    def __init__(self, config: ClassicalConfig | None = None):
+        self.config = config or ClassicalConfig()
+        self._kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+        self._glove_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+
+    def _masks(self, hsv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        c = self.config
+        h, s, v = hsv[..., 0], hsv[..., 1], hsv[..., 2]
+        onion = ((h <= c.onion_hue_max) | (h >= c.onion_hue_wrap)) & (s >= c.onion_s_min) & (v >= c.onion_v_min)
+        glove = (h >= c.glove_hue_lo) & (h <= c.glove_hue_hi) & (s >= c.glove_s_min) & (v >= c.glove_v_min)
+        onion = cv2.morphologyEx(onion.astype(np.uint8), cv2.MORPH_CLOSE, self._kernel)
+        onion = cv2.morphologyEx(onion, cv2.MORPH_OPEN, self._kernel)
+        # The glove's fingers are apart by a pixel or two: a wider closing joins them.
+        glove = cv2.morphologyEx(glove.astype(np.uint8), cv2.MORPH_CLOSE, self._glove_kernel)
+        return onion, glove
+
+    def _blobs(self, mask: np.ndarray, depth_m, size_m: tuple[float, float], area_px: tuple) -> list[_Blob]:
+        c = self.config
+        n, comp, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        fx = c.fx_per_width * mask.shape[1]
+        out = []
+        for k in range(1, n):
+            x, y, w, h, area = (int(q) for q in stats[k])
+            if area < 4 or max(w, h) > c.max_aspect * min(w, h):
+                continue
+            fill = area / (w * h * _ELLIPSE_FILL)
+            if fill < c.min_fill:
+                continue
+            inside = comp[y:y + h, x:x + w] == k
+            z = np.nan
+            if depth_m is not None:
+                d = depth_m[y:y + h, x:x + w][inside]
+                d = d[np.isfinite(d) & (d > 0)]
+                if len(d):
+                    z = float(np.median(d))
+            if np.isfinite(z):
+                size = max(w, h) * z / fx
+                if not size_m[0] <= size <= size_m[1]:
+                    continue
+            elif not area_px[0] <= area <= area_px[1]:
+                continue
+            out.append(_Blob((x - 0.5, y - 0.5, x + w - 0.5, y + h - 0.5), inside, y, x, float(min(fill, 1.0))))
+        return out
+
+    def _blemished(self, v: np.ndarray, blob: _Blob) -> bool:
+        c = self.config
+        h, w = blob.mask.shape
+        # Holes inside the skin (dark spots the skin test dropped) belong to the onion.
+        filled = blob.mask.astype(np.uint8)
+        contours, _ = cv2.findContours(filled, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        cv2.drawContours(filled, contours, -1, 1, -1)
+        region = filled.astype(bool)
+        values = v[blob.r0:blob.r0 + h, blob.c0:blob.c0 + w][region]
+        skin = v[blob.r0:blob.r0 + h, blob.c0:blob.c0 + w][blob.mask]
+        if not len(values) or not len(skin):
+            return False
+        dark = int(np.count_nonzero(values < c.blemish_v_ratio * float(np.median(skin))))
+        return dark >= c.blemish_min_px and dark >= c.blemish_min_share * len(values)
+
+    def detect(self, color: np.ndarray, depth_m: np.ndarray | None = None) -> list[Detection]:
+        if color.ndim != 3 or color.shape[2] != 3 or color.dtype != np.uint8:
+            raise ValueError(f"color must be uint8 [H, W, 3], got {color.dtype} {color.shape}")
+        if depth_m is not None and depth_m.shape != color.shape[:2]:
+            raise ValueError(f"depth must be [{color.shape[0]}, {color.shape[1]}], got {depth_m.shape}")
+        c = self.config
+        hsv = cv2.cvtColor(color, cv2.COLOR_RGB2HSV)
+        onion_mask, glove_mask = self._masks(hsv)
+        dets = []
+        for blob in self._blobs(onion_mask, depth_m, (c.onion_size_lo_m, c.onion_size_hi_m), c.onion_area_px):
+            label = "onion_blemished" if self._blemished(hsv[..., 2], blob) else "onion_good"
+            dets.append(Detection(blob.box, blob.score, label))
+        gloves = self._blobs(glove_mask, depth_m, (c.glove_size_lo_m, c.glove_size_hi_m), c.glove_area_px)
+        if gloves:  # the cell has one glove: the most glove-like component
+            best = max(gloves, key=lambda b: (b.score * b.mask.sum()))
+            dets.append(Detection(best.box, best.score, "glove"))
+        return sorted(dets, key=lambda d: -d.score)
