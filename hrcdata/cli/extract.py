@@ -46,14 +46,15 @@ def recordings_in(paths) -> list[Path]:
               help="Calibration YAML (hrcdata calibrate) for the camera poses [default: /tf_static].")
 @click.option("--detector", "detector_weights", type=click.Path(path_type=Path), default=None,
               help="Detector weights [default: the shipped ones].")
+@click.option("--classical", is_flag=True, help="Use the classical colour + depth detector instead of the learned one.")
 @click.option("--labeler-weights", type=click.Path(path_type=Path), default=None,
               help="SA-Net labeler weights [default: the shipped ones].")
 @knob_options(ExtractConfig, [f.name for f in fields(ExtractConfig)])
 @jobs_option
 @executor_options
 @quiet_option
-def extract(recordings, out, overwrite, resume, calibration, detector_weights, labeler_weights, jobs, executor,
-            scheduler, quiet, **values):
+def extract(recordings, out, overwrite, resume, calibration, detector_weights, classical, labeler_weights, jobs,
+            executor, scheduler, quiet, **values):
     """Turn RECORDINGS (files, rosbag2 folders, folders of recordings) into a
     sorting-team trajectory DATASET: one row per decision of each agent, occluded
     steps marked, ground truth alongside where the recordings have it.
@@ -70,7 +71,10 @@ def extract(recordings, out, overwrite, resume, calibration, detector_weights, l
     paths = recordings_in(recordings)
     jobs = resolve_jobs_for_cli(jobs, len(paths))
     runner = make_executor(executor, scheduler)
-    options = tuple((k, str(v)) for k, v in (("detector_weights", detector_weights), ("calibration", calibration),
+    if classical and detector_weights is not None:
+        raise BadInputError("--classical takes no --detector weights (they are the learned detector's)")
+    options = tuple((k, str(v)) for k, v in (("detector", "classical" if classical else None),
+                                             ("detector_weights", detector_weights), ("calibration", calibration),
                                              ("labeler_weights", labeler_weights)) if v is not None)
     pipeline = Pipeline(perception="detector", labeler=config.labeler, config=config, options=options)
     inputs = [*paths, *(p for p in (calibration, detector_weights, labeler_weights) if p is not None)]
