@@ -1,0 +1,198 @@
+"""The perception pipeline on a tiny fresh recording, against the simulator's truth:
+positions of tracked onions, the tracks contract, calibrations, missing depth, the
+scene frames extract reads, and `hrcdata perceive` / `hrcdata extract` end to end.
+
+Boxes come from `tests/perception_inputs.TruthDetector` (the detector's own training
+labels), so these tests are about tracking, localisation and frames, not detection;
+the CLI tests run the classical detector (no weights needed)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from hrcdata.calibration.files import Calibration, CameraCalibration, write_calibration
+from hrcdata.errors import BadInputError
+from hrcdata.geometry import CameraIntrinsics, transform_points
+from hrcdata.labelers.perception import TRACK_COLUMNS, make_perception, perceive_recording
+from hrcdata.recording import Recording
+from hrcdata.recording.streams import transform_between
+from hrcdata.types import SyncedFrames
+
+from perception_inputs import TruthDetector
+
+W, H = 160, 120
+BASE = "panda_link0"
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    pytest.importorskip("pybullet")
+    from hrcdata.cli import main
+
+    out = tmp_path_factory.mktemp("rec") / "r"
+    assert main(["record", "sorting", "--episodes", "1", "--seconds", "4", "--width", str(W), "--height", str(H),
+                 "--seed", "3", "--jobs", "1", "--quiet", "--out", str(out)]) == 0
+    return next(out.glob("*.mcap"))
+
+
+@pytest.fixture(scope="module")
+def truth(recording):
+    with Recording(recording) as rec:
+        by_stamp: dict[int, dict] = {}
+        for gt in rec.groundtruth(["objects", "cameras", "agents"]):
+            by_stamp.setdefault(gt.stamp_ns, {})[gt.key] = gt.data
+        T_base_world = transform_between(rec.static_transforms(), BASE, "world")
+    return by_stamp, T_base_world
+
+
+@pytest.fixture(scope="module")
+def detector(recording):
+    return TruthDetector(recording)
+
+
+@pytest.fixture(scope="module")
+def true_calibration(recording, truth, tmp_path_factory):
+    """A calibration holding each camera's TRUE pose (the published /tf_static is off
+    by the rig's mount errors) and its camera_info intrinsics."""
+    by_stamp, T_base_world = truth
+    first = by_stamp[min(by_stamp)]["cameras"]
+    with Recording(recording) as rec:
+        intrinsics = dict(rec.intrinsics)
+    cameras = {name: CameraCalibration("eye-to-hand", T_base_world @ np.asarray(cam["T_world_camera"]), "truth",
+                                       intrinsics=intrinsics[name]) for name, cam in first.items()}
+    return write_calibration(tmp_path_factory.mktemp("calib") / "true.yaml", Calibration(BASE, cameras))
+
+
+def _errors_to_truth(tracks, truth) -> np.ndarray:
+    """Each localised onion row's distance to the nearest true onion (base frame)."""
+    by_stamp, T_base_world = truth
+    rows = tracks[tracks["label"].str.startswith("onion") & tracks["x"].notna()]
+    out = []
+    for stamp, group in rows.groupby("stamp_ns"):
+        true = transform_points(T_base_world, np.array([o["position"] for o in by_stamp[stamp]["objects"]]))
+        for p in group[["x", "y", "z"]].to_numpy():
+            out.append(np.min(np.linalg.norm(true - p, axis=1)))
+    return np.asarray(out)
+
+
+@pytest.fixture(scope="module")
+def tracks(recording, detector, true_calibration):
+    return perceive_recording(recording, detector, calibration=true_calibration)
+
+
+def test_tracked_onions_lie_where_the_simulator_put_them(tracks, truth):
+    err = _errors_to_truth(tracks, truth)
+    assert len(err) > 50
+    # 160x120 images: a pixel is ~2 cm at 2 m; the thesis ROI holds the centre to ~1 px.
+    assert np.median(err) < 0.02 and np.percentile(err, 80) < 0.03
+
+
+def test_tf_static_gives_the_published_poses(recording, detector, tracks, truth):
+    # Without a calibration the points go through /tf_static (the rig's published
+    # mounts, a few mm and ~1 deg off the true ones): the same boxes, other points.
+    plain = perceive_recording(recording, detector, cameras=["cam_robot"])
+    both = plain.merge(tracks, on=["stamp_ns", "camera", "track_id"], suffixes=("", "_cal")).dropna(subset=["x", "x_cal"])
+    assert len(both) > 20 and np.allclose(both["u0"], both["u0_cal"])
+    shift = np.linalg.norm(both[["x", "y", "z"]].to_numpy() - both[["x_cal", "y_cal", "z_cal"]].to_numpy(), axis=1)
+    assert 0.001 < np.median(shift) < 0.08
+
+
+def test_tracks_follow_the_contract(tracks):
+    assert list(tracks.columns[:len(TRACK_COLUMNS)]) == list(TRACK_COLUMNS)
+    assert tracks["stamp_ns"].dtype == np.int64 and tracks["track_id"].dtype == np.int64
+    for c in ("score", "u0", "v0", "u1", "v1", "x", "y", "z"):
+        assert tracks[c].dtype == np.float64
+    for c in ("camera", "label", "frame"):
+        assert pd.api.types.is_string_dtype(tracks[c])
+    assert set(tracks["frame"]) == {BASE} and set(tracks["camera"]) == {"cam_robot", "cam_human", "cam_overhead"}
+    assert not tracks.duplicated(["camera", "stamp_ns", "track_id"]).any()
+    # One class per track: the majority of its detections' classes, weighted by score.
+    assert (tracks.groupby(["camera", "track_id"])["label"].nunique() == 1).all()
+    for (_, _), g in tracks.groupby(["camera", "track_id"]):
+        votes = g.groupby("detected_label")["score"].sum()
+        assert g["label"].iloc[0] == votes.idxmax()
+    assert (tracks["u1"] > tracks["u0"]).all() and (tracks["v1"] > tracks["v0"]).all()
+
+
+def test_a_calibration_for_another_camera_is_one_line(recording, detector, tmp_path):
+    with Recording(recording) as rec:
+        k = rec.intrinsics["cam_robot"]
+    other = CameraIntrinsics.from_K(np.diag([k.fx * 2, k.fy * 2, 1.0]) + np.array([[0, 0, k.cx * 2], [0, 0, k.cy * 2], [0, 0, 0]]),
+                                    k.width * 2, k.height * 2)
+    path = write_calibration(tmp_path / "c.yaml", Calibration(BASE, {
+        "cam_robot": CameraCalibration("eye-to-hand", np.eye(4), "tsai", intrinsics=other)}))
+    with pytest.raises(BadInputError, match=r"calibrated at 320x240 but the images are 160x120") as err:
+        perceive_recording(recording, detector, calibration=path, cameras=["cam_robot"])
+    assert "\n" not in str(err.value)
+    with pytest.raises(BadInputError, match="no camera 'cam_human'"):
+        perceive_recording(recording, detector, calibration=path, cameras=["cam_human"])
+
+
+class _WithoutDepth:
+    """A recording whose depth stream gave nothing (every pixel 0 = NaN)."""
+
+    def __init__(self, recording):
+        self._rec = recording
+
+    def __getattr__(self, name):
+        return getattr(self._rec, name)
+
+    def frames(self):
+        for synced in self._rec.frames():
+            yield SyncedFrames(synced.stamp_ns, {
+                n: dataclasses.replace(f, depth_m=np.full_like(f.depth_m, np.nan)) for n, f in synced.frames.items()})
+
+
+def test_without_depth_positions_are_nan_never_a_wrong_point(recording, detector):
+    with Recording(recording) as rec:
+        blind = perceive_recording(_WithoutDepth(rec), detector, cameras=["cam_robot"])
+    assert len(blind) > 20 and blind[["x", "y", "z"]].isna().all().all()
+
+
+def test_scene_frames_hold_the_hands_and_what_each_agents_camera_sees(recording, detector, truth):
+    by_stamp, _ = truth
+    perception = make_perception(detector=detector)
+    with Recording(recording) as rec:
+        frames = perception.scene_frames(rec)
+    assert [f.stamp_ns for f in frames] == sorted(by_stamp)
+    robot = [np.linalg.norm(f.hands["robot"] - by_stamp[f.stamp_ns]["agents"]["robot"]["hand_position"]) for f in frames]
+    assert max(robot) < 1e-4  # the robot's own /tf
+    human = [np.linalg.norm(f.hands["human"] - by_stamp[f.stamp_ns]["agents"]["human"]["hand_position"])
+             for f in frames if f.hands["human"] is not None]
+    assert len(human) > 0.5 * len(frames) and np.median(human) < 0.04  # the glove seen by cam_robot
+    seen = [o for f in frames for o in f.onions_for("human")]
+    assert seen and all(o.verdict_for("human") in (True, False) for o in seen)
+    # World frame: onions on the belt lie near its top (0.80 m), give or take an onion.
+    z = np.array([o.position[2] for f in frames for a in ("robot", "human") for o in f.onions_for(a)])
+    assert np.median(np.abs(z - 0.82)) < 0.05
+
+
+def test_perceive_cli_end_to_end(recording, tmp_path, capsys):
+    from hrcdata.cli import main
+
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"not a recording")
+    out = tmp_path / "tracks"
+    rc = main(["perceive", str(recording), str(bad), "--classical", "--cameras", "cam_robot", "--jobs", "1", "--quiet",
+               "--out", str(out)])
+    assert rc == 1 and f"hrcdata: error: {bad}" in capsys.readouterr().err
+    table = pd.read_parquet(out / "tracks.parquet")
+    assert list(table.columns[1:len(TRACK_COLUMNS) + 1]) == list(TRACK_COLUMNS)
+    assert set(table["recording"]) == {str(recording)} and set(table["camera"]) == {"cam_robot"} and len(table) > 0
+    assert main(["perceive", str(recording), "--classical", "--quiet", "--out", str(out)]) == 2  # the --out rule
+
+
+def test_extract_cli_runs_perception_and_labelling_end_to_end(recording, tmp_path):
+    from hrcdata.cli import main
+    from hrcdata.datasets.trajectories import TrajectoryDataset
+
+    out = tmp_path / "ds"
+    assert main(["extract", str(recording), "--classical", "--labeler", "rules", "--jobs", "1", "--quiet",
+                 "--out", str(out)]) == 0
+    ds = TrajectoryDataset.read(out)
+    assert ds.meta.domain == "sorting-team" and set(ds.steps["agent"]) <= {"robot", "human"} and len(ds.steps)
+    assert ds.meta.provenance["perception"] == "detector" and ds.meta.provenance["options"]["detector"] == "classical"
