@@ -18,7 +18,8 @@ Then three corrections the thesis left implicit:
 - With too little valid depth the ROI grows (to the ellipse inscribed in the box,
   never past it: beyond lies the belt, a wrong point), and then gives up: NaN. The
   same holds for an ROI whose depth spreads over more than the object could (an
-  occluder or the background mixed in, `max_spread_m`).
+  occluder or the background mixed in, `max_spread_m`), unless one depth layer holds
+  most of the ROI (`majority_share`: the object; the fingers that hold it the minority).
 
 Points go to the robot base frame with T_base_camera (`hrcdata.calibration`).
 """
@@ -48,6 +49,8 @@ class DepthROIConfig:
     correction; None estimates it from the box, 0 turns the correction off.
     max_spread_m: NaN when the ROI's 5th-95th percentile depth range exceeds this
     plus the object's diameter (something else in the ROI); None skips the check.
+    majority_share: with a spread too wide, use the ROI's dominant depth layer instead
+    of NaN where it holds at least this share of the valid pixels (0: NaN always).
     """
 
     method: str = "thesis"
@@ -58,6 +61,7 @@ class DepthROIConfig:
     min_valid_share: float = 0.1
     radius_m: float | None = None
     max_spread_m: float | None = 0.05
+    majority_share: float = 0.0
 
     def __post_init__(self):
         if self.method not in ROI_METHODS:
@@ -68,6 +72,8 @@ class DepthROIConfig:
         lo, hi = self.percentiles
         if not 0 <= lo <= hi <= 100:
             raise ValueError(f"percentiles must satisfy 0 <= lo <= hi <= 100, got {self.percentiles}")
+        if not 0.0 <= self.majority_share <= 1.0:
+            raise ValueError(f"majority_share must be in [0, 1], got {self.majority_share}")
         if self.radius_m is not None and self.radius_m < 0:
             raise ValueError(f"radius_m must be >= 0 or None, got {self.radius_m}")
 
@@ -145,12 +151,28 @@ def roi_depth(box, depth_m: np.ndarray, config: DepthROIConfig = DepthROIConfig(
     return ROIDepth(np.nan, np.nan, 0, reason)
 
 
-def _spread_ok(box, depth_m, fraction, radius, config: DepthROIConfig) -> bool:
+def _roi_values(box, depth_m, fraction) -> np.ndarray:
     rows, cols = ellipse_roi(box, fraction, depth_m.shape)
     values = depth_m[rows, cols]
-    values = values[np.isfinite(values) & (values > 0)]
+    return values[np.isfinite(values) & (values > 0)]
+
+
+def _spread_ok(values, radius, config: DepthROIConfig) -> bool:
     lo, hi = np.percentile(values, (5.0, 95.0))
     return hi - lo <= config.max_spread_m + 2.0 * radius
+
+
+def _majority_depth(values, radius, config: DepthROIConfig) -> float:
+    """The estimator over the ROI's dominant depth layer: the pixels within half the
+    allowed spread of the ROI median, when they are at least `majority_share` of the
+    valid ones; else NaN. A detector's box is the object's visible part, so the object
+    fills most of its ROI and what else shows there (fingers holding it, a hand in
+    front, the gripper behind) is the minority, cut away. An occluder that covered
+    most of a box's ROI would be taken for the object: hence a share well over half."""
+    keep = np.abs(values - np.median(values)) <= 0.5 * (config.max_spread_m + 2.0 * radius)
+    if keep.sum() < max(config.min_valid_pixels, config.majority_share * len(values)):
+        return np.nan
+    return _estimate(values[keep], config)
 
 
 def depth_roi_point(box, depth_m: np.ndarray, intrinsics: CameraIntrinsics,
@@ -168,10 +190,14 @@ def depth_roi_point(box, depth_m: np.ndarray, intrinsics: CameraIntrinsics,
     s = 0.5 * min(u1 - u0, v1 - v0) / max(intrinsics.fx, intrinsics.fy)
     box_radius = s * found.depth_m / max(1.0 - offset * s, 1e-3)
     radius = box_radius if config.radius_m is None else config.radius_m
-    if config.max_spread_m is not None and config.method != "center" and not _spread_ok(
-            box, depth_m, found.roi_fraction, max(radius, box_radius), config):
-        return np.full(3, np.nan)
-    return intrinsics.deproject(uc, vc, found.depth_m + offset * radius)
+    depth = found.depth_m
+    if config.max_spread_m is not None and config.method != "center":
+        values = _roi_values(box, depth_m, found.roi_fraction)
+        if not _spread_ok(values, max(radius, box_radius), config):
+            depth = _majority_depth(values, max(radius, box_radius), config) if config.majority_share > 0 else np.nan
+            if not np.isfinite(depth):
+                return np.full(3, np.nan)
+    return intrinsics.deproject(uc, vc, depth + offset * radius)
 
 
 def localise_boxes(boxes, depth_m: np.ndarray, intrinsics: CameraIntrinsics, T_base_camera: np.ndarray,

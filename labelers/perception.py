@@ -63,7 +63,10 @@ class PerceptionConfig:
 
     min_score: float = 0.3            # detections scored lower are dropped before tracking
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
-    roi: DepthROIConfig = field(default_factory=DepthROIConfig)
+    # An onion held in a gripper or hand has fingers in its ROI: its dominant depth layer
+    # is the onion (sorting cell, truth boxes: the robot's held onion went from NaN in
+    # most frames to localised, its onion factor from 0.35 to 0.94 with the rules).
+    roi: DepthROIConfig = field(default_factory=lambda: DepthROIConfig(majority_share=0.6))
     # A glove is no sphere and its box holds fingers and cuff at other depths: the ROI
     # median without the spread check put it 2.3 cm from the hand's true centre in the
     # sorting cell (the thesis ROI's spread check refused 56 % of gloves; 2.8 cm on the rest).
@@ -79,16 +82,16 @@ class _CameraPoses:
     """T_base_camera of every camera: from the calibration or /tf_static, with /tf for
     wrist cameras (the latest /tf at or before each image stamp)."""
 
-    def __init__(self, recording, calibration, base_frame: str):
+    def __init__(self, recording, calibration, base_frame: str, static: tuple, timeline: "TfTimeline | None"):
         from hrcdata.recording.streams import transform_between
 
         self._between = transform_between
         self.recording = recording
         self.calibration = calibration
         self.base_frame = base_frame
-        self.static = tuple(recording.static_transforms())
+        self.static = static
+        self.timeline = timeline
         self._fixed: dict[str, np.ndarray] = {}
-        self._dynamic = None
 
     def intrinsics(self, camera: str, seen: CameraIntrinsics) -> CameraIntrinsics:
         """The calibration's intrinsics where it has them (checked to be this camera's),
@@ -107,7 +110,10 @@ class _CameraPoses:
                 self._fixed[camera] = entry.transform
                 return entry.transform
             gripper = entry.gripper_frame or "panda_hand"
-            return self.dynamic().lookup(self.base_frame, gripper, stamp_ns) @ entry.transform
+            if self.timeline is None:
+                raise BadInputError(f"{self.recording.path}: camera {camera!r} is on the wrist but the recording has "
+                                    "no /tf to place the gripper")
+            return self.timeline.lookup(self.base_frame, gripper, stamp_ns) @ entry.transform
         optical = frame_id or optical_frame(camera)
         T = self._between(self.static, self.base_frame, optical)
         if T is None:
@@ -116,45 +122,45 @@ class _CameraPoses:
         self._fixed[camera] = T
         return T
 
-    def dynamic(self) -> "TfTimeline":
-        if self._dynamic is None:
-            self._dynamic = TfTimeline.read(self.recording, self.static)
-        return self._dynamic
-
 
 @dataclass
 class TfTimeline:
-    """Every /tf message of a recording, to look transforms up at a stamp (the latest
-    message at or before it; the first one before the first)."""
+    """Every /tf transform of a recording by child frame, to look transforms up at a
+    stamp: each edge as last published at or before it (its first before then), so a
+    robot that publishes parts of its tree in separate messages or at other rates is
+    read right."""
 
-    stamps: np.ndarray
-    messages: list
+    edges: dict                       # child -> (stamps [n] int64, [Transform] * n), by stamp
     static: tuple
     where: str
 
     @classmethod
     def read(cls, recording, static=()) -> "TfTimeline":
-        if "/tf" not in recording.topic_types():
-            raise BadInputError(f"{recording.path}: no /tf topic; the robot's pose is needed (its hand, a wrist camera)")
-        stamps, messages = [], []
+        by_child: dict[str, tuple[list, list]] = {}
         for message in recording.transforms():
-            stamps.append(message.stamp_ns)
-            messages.append(message.transforms)
-        if not messages:
-            raise BadInputError(f"{recording.path}: /tf holds no message")
-        order = np.argsort(stamps, kind="stable")
-        return cls(np.asarray(stamps, np.int64)[order], [messages[i] for i in order], tuple(static), f"{recording.path} /tf")
+            for tf in message.transforms:
+                stamps, transforms = by_child.setdefault(tf.child, ([], []))
+                stamps.append(message.stamp_ns)
+                transforms.append(tf)
+        if not by_child:
+            raise BadInputError(f"{recording.path}: /tf holds no transform")
+        edges = {}
+        for child, (stamps, transforms) in by_child.items():
+            order = np.argsort(stamps, kind="stable")
+            edges[child] = (np.asarray(stamps, np.int64)[order], [transforms[i] for i in order])
+        return cls(edges, tuple(static), f"{recording.path} /tf")
+
+    def at(self, stamp_ns: int) -> list:
+        out = []
+        for stamps, transforms in self.edges.values():
+            k = max(int(np.searchsorted(stamps, stamp_ns, side="right")) - 1, 0)
+            out.append(transforms[k])
+        return out
 
     def lookup(self, target: str, source: str, stamp_ns: int) -> np.ndarray:
         from hrcdata.recording.streams import transform_between
 
-        k = max(int(np.searchsorted(self.stamps, stamp_ns, side="right")) - 1, 0)
-        # A message may carry only part of the tree: the latest edge of each child wins.
-        latest = {}
-        for transforms in self.messages[max(k - 8, 0):k + 1]:
-            for tf in transforms:
-                latest[tf.child] = tf
-        T = transform_between((*self.static, *latest.values()), target, source)
+        T = transform_between((*self.static, *self.at(stamp_ns)), target, source)
         if T is None:
             raise BadInputError(f"{self.where}: no transform from {source!r} to {target!r} at {stamp_ns} ns; "
                                 f"is this the robot's /tf?")
@@ -162,19 +168,16 @@ class TfTimeline:
 
     def root(self) -> str | None:
         """The frame the dynamic tree hangs from (a parent that is never a child)."""
-        parents, children = set(), set()
-        for tf in self.messages[0]:
-            parents.add(tf.parent)
-            children.add(tf.child)
-        roots = sorted(parents - children)
+        latest = [transforms[-1] for _, transforms in self.edges.values()]
+        roots = sorted({tf.parent for tf in latest} - set(self.edges))
         return roots[0] if len(roots) == 1 else None
 
 
-def _base_frame(recording, calibration) -> str:
+def _base_frame(recording, calibration, timeline: TfTimeline | None) -> str:
     if calibration is not None:
         return calibration.base_frame
-    if "/tf" in recording.topic_types():
-        root = TfTimeline.read(recording).root()
+    if timeline is not None:
+        root = timeline.root()
         if root is not None:
             return root
     raise BadInputError(f"{recording.path}: cannot tell the robot's base frame (no /tf tree with one root); "
@@ -198,7 +201,8 @@ class PerceivedRecording:
     synced_stamps: list[int]
     row_synced_stamp: np.ndarray      # per row of `tracks`
     base_frame: str
-    frames: int = 0
+    static: tuple                     # /tf_static
+    timeline: TfTimeline | None       # /tf, None when the recording has none
 
 
 def _detect(detector: Detector, frame, min_score: float):
@@ -227,8 +231,10 @@ def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable
     if unknown:
         raise BadInputError(f"{recording.path}: no camera {unknown[0]!r} (cameras: {', '.join(names)})")
     calibration = _read_calibration(calibration)
-    base_frame = _base_frame(recording, calibration)
-    poses = _CameraPoses(recording, calibration, base_frame)
+    static = tuple(recording.static_transforms())
+    timeline = TfTimeline.read(recording, static) if "/tf" in recording.topic_types() else None
+    base_frame = _base_frame(recording, calibration, timeline)
+    poses = _CameraPoses(recording, calibration, base_frame, static, timeline)
     trackers = {c: MultiObjectTracker(config.tracker) for c in chosen}
     intrinsics: dict[str, CameraIntrinsics] = {}
     columns: dict[str, list] = defaultdict(list)
@@ -270,7 +276,7 @@ def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable
     })
     if len(table):
         table["label"] = pd.Series(majority_labels(table), dtype=str)
-    return PerceivedRecording(table, synced_stamps, np.asarray(columns["sync"], np.int64), base_frame, len(synced_stamps))
+    return PerceivedRecording(table, synced_stamps, np.asarray(columns["sync"], np.int64), base_frame, static, timeline)
 
 
 def majority_labels(table) -> np.ndarray:
@@ -378,11 +384,12 @@ class DetectorPerception:
             raise BadInputError(f"{recording.path}: no camera {missing[0]!r} (cameras: {', '.join(recording.camera_names)}); "
                                 f"perception needs the camera facing each agent ({self.facing})")
         perceived = self.perceive(recording)
-        T_world_base = _to_world(tuple(recording.static_transforms()), perceived.base_frame, f"{recording.path}")
-        timeline = TfTimeline.read(recording, recording.static_transforms())
+        T_world_base = _to_world(perceived.static, perceived.base_frame, f"{recording.path}")
+        if perceived.timeline is None:
+            raise BadInputError(f"{recording.path}: no /tf topic; the robot's hand comes from its own /tf")
         robot_hands = {}
         for stamp in perceived.synced_stamps:
-            T_base_hand = timeline.lookup(perceived.base_frame, self.hand_frame, stamp)
+            T_base_hand = perceived.timeline.lookup(perceived.base_frame, self.hand_frame, stamp)
             robot_hands[stamp] = transform_points(T_world_base, T_base_hand[:3, 3])
         return scene_from_tracks(perceived, self.facing, T_world_base, robot_hands)
 

@@ -138,3 +138,29 @@ def test_points_land_in_the_base_frame(scene):
     points = localise_boxes(scene["boxes"], scene["z"], scene["cam"].intrinsics, T_base_camera)
     expected = transform_points(invert_transform(T_world_base), scene["centres"])
     assert np.linalg.norm(points - expected, axis=1).max() < 0.008
+
+
+def test_fingers_in_a_minority_of_the_roi_are_cut_away_a_majority_occluder_is_not(scene):
+    # An onion held in a hand: fingers 1 m in front over a third of its ROI. The
+    # thesis ROI alone refuses it (spread); with majority_share its own depth layer,
+    # most of the ROI, gives the centre. Over half covered, the occluder would be the
+    # majority layer: the share asked for (0.6) leaves no layer, NaN.
+    box = scene["boxes"][1]
+    u0, v0, u1, v1 = box.astype(int)
+    _, cols = ellipse_roi(box, 0.85, scene["z"].shape)
+    held = DepthROIConfig(majority_share=0.6)
+
+    def covered(share):
+        depth = scene["z"].copy()
+        depth[v0:v1 + 1, u0:int(np.quantile(cols, share)) + 1] = 0.9
+        rows_, cols_ = ellipse_roi(box, 0.85, depth.shape)
+        return depth, float(np.mean(depth[rows_, cols_] < 1.0))
+
+    third, s = covered(0.3)
+    assert 0.2 < s < 0.4
+    assert np.isnan(depth_roi_point(box, third, scene["cam"].intrinsics, DepthROIConfig())).all()
+    p = transform_points(scene["cam"].T_world_camera, depth_roi_point(box, third, scene["cam"].intrinsics, held))
+    assert np.linalg.norm(p - scene["centres"][1]) < 0.01
+    half, s = covered(0.5)
+    assert 0.42 < s < 0.58
+    assert np.isnan(depth_roi_point(box, half, scene["cam"].intrinsics, held)).all()

@@ -1,0 +1,230 @@
+"""Benchmark: the perception pipeline with a real detector on held-out recordings.
+
+    .venv/bin/python tools/bench_perception.py [RECORDING.mcap ...] [--detector centernet|classical]
+        [--weights W] [--episodes 1 --seconds 30 --seed 902 --width 320 --height 240]
+
+Without recordings it records held-out sorting episodes first (one process, timed:
+the renderer's rate in this run), 6 passers-by a minute. Then, in this process:
+
+1. perception (`labelers.perception.perceive_recording`: decode, detect, track,
+   localise) over every camera, timed: camera frames per second on one core, and
+   its ratio to the renderer's camera frames per second;
+2. tracking on cam_robot and cam_human (the passer-by cameras) against the truth
+   boxes of `detectors.labels` (slivers under 25 px ignored: frames where they are
+   the only match neither count as miss nor as false positive), a new ground-truth id
+   when the cell moves an onion from the belt's end back to its start; py-motmetrics,
+   IoU 0.5: MOTA, IDF1, ID switches;
+3. localisation of onions on the belt with the detector's boxes: every tracked
+   detection whose box matches (IoU >= 0.5) a true onion on the belt at least 90 %
+   unoccluded, localised by each ROI method (thesis, centre pixel, ROI median, ROI
+   max) in the same loop, against /groundtruth/objects; once with the camera poses of
+   /tf_static (the rig's published mounts, off by its mount errors) and once with a
+   calibration holding the true poses (localisation alone, as after a perfect
+   `hrcdata calibrate`).
+The same steps run with the true boxes as detections (`tests/perception_inputs.
+TruthDetector`: the detector's training labels) as the reference that separates the
+tracker and the localisation from the detector. Prints one JSON line.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from perception_inputs import TruthDetector  # noqa: E402
+from perception_truth import ON_BELT, InstanceIds, project_objects, recording_arguments  # noqa: E402
+
+from hrcdata.calibration.files import Calibration, CameraCalibration, write_calibration  # noqa: E402
+from hrcdata.detectors.labels import frame_labels  # noqa: E402
+from hrcdata.detectors.mot_metrics import FrameTracks, evaluate_tracking, iou_matrix  # noqa: E402
+from hrcdata.geometry import transform_points  # noqa: E402
+from hrcdata.labelers.localisation import DepthROIConfig, depth_roi_point  # noqa: E402
+from hrcdata.labelers.perception import load_detector_for, perceive_recording  # noqa: E402
+from hrcdata.recording.reader import Recording  # noqa: E402
+from hrcdata.recording.streams import transform_between  # noqa: E402
+
+BASE_FRAME = "panda_link0"
+TRACKING_CAMERAS = ("cam_robot", "cam_human")
+METHODS = {"thesis": DepthROIConfig(method="thesis"), "center": DepthROIConfig(method="center"),
+           "median": DepthROIConfig(method="median"), "max": DepthROIConfig(method="max")}
+
+
+def record(out: Path, args) -> tuple[list[Path], float]:
+    """Held-out recordings, and the renderer's camera frames per second (one process)."""
+    hrcdata = Path(sys.executable).with_name("hrcdata")
+    start = time.perf_counter()
+    subprocess.run([str(hrcdata), "record", "sorting", "--episodes", str(args.episodes), "--seconds", str(args.seconds),
+                    "--seed", str(args.seed), "--width", str(args.width), "--height", str(args.height),
+                    "--passerby-rate", "6", "--jobs", "1", "--quiet", "--out", str(out)], check=True,
+                   stdout=subprocess.DEVNULL)
+    wall = time.perf_counter() - start
+    paths = sorted(out.glob("*.mcap"))
+    return paths, camera_frames(paths) / wall
+
+
+def camera_frames(paths) -> int:
+    n = 0
+    for p in paths:
+        with Recording(p) as rec:
+            n += sum(int(rec.message_count(c.color) or 0) for c in rec.cameras)
+    return n
+
+
+def truth_of(path) -> tuple[dict, np.ndarray]:
+    with Recording(path) as rec:
+        by_stamp: dict[int, dict] = {}
+        for gt in rec.groundtruth(["objects", "cameras"]):
+            by_stamp.setdefault(gt.stamp_ns, {})[gt.key] = gt.data
+        return by_stamp, transform_between(rec.static_transforms(), BASE_FRAME, "world")
+
+
+def true_calibration(path, truth, T_base_world, out: Path) -> Path:
+    first = truth[min(truth)]["cameras"]
+    with Recording(path) as rec:
+        intrinsics = dict(rec.intrinsics)
+    cameras = {n: CameraCalibration("eye-to-hand", T_base_world @ np.asarray(c["T_world_camera"]), "truth",
+                                    intrinsics=intrinsics[n]) for n, c in first.items()}
+    return write_calibration(out, Calibration(BASE_FRAME, cameras))
+
+
+def match(boxes_a, boxes_b, threshold=0.5) -> dict[int, int]:
+    """Greedy IoU matching a -> b (IoU >= threshold)."""
+    if not len(boxes_a) or not len(boxes_b):
+        return {}
+    iou = iou_matrix(boxes_a, boxes_b)
+    out, used = {}, set()
+    for flat in np.argsort(-iou, axis=None):
+        i, j = np.unravel_index(flat, iou.shape)
+        if iou[i, j] < threshold:
+            break
+        if i not in out and j not in used:
+            out[int(i)] = int(j)
+            used.add(int(j))
+    return out
+
+
+def tracking_frames(tracks, truth, camera: str, offset: int) -> list[FrameTracks]:
+    """Per frame of `camera`: truth ids and boxes (slivers dropped along with tracks
+    that match only them), the tracker's ids and boxes."""
+    instance = InstanceIds()
+    rows = tracks[tracks["camera"] == camera]
+    by_stamp = {s: g for s, g in rows.groupby("stamp_ns")}
+    positions = None
+    frames = []
+    for stamp in sorted(truth):
+        positions = {o["id"]: np.asarray(o["position"]) for o in truth[stamp]["objects"]}
+        labels = frame_labels(truth[stamp]["cameras"][camera])
+        g = by_stamp.get(stamp)
+        t_ids = [] if g is None else list(offset + 500 + g["track_id"].to_numpy())
+        t_boxes = np.empty((0, 4)) if g is None else g[["u0", "v0", "u1", "v1"]].to_numpy()
+        ids = [offset + instance(oid, positions[oid]) if oid in positions else offset + 400
+               for oid in labels.object_ids]
+        # A tracked box on an ignored sliver is neither a hit nor a false positive.
+        ignored = labels.boxes[labels.ignore]
+        on_sliver = set(match(t_boxes, ignored).keys()) - set(match(t_boxes, labels.boxes[~labels.ignore]).keys())
+        keep = [k for k in range(len(t_ids)) if k not in on_sliver]
+        frames.append(FrameTracks([i for i, ig in zip(ids, labels.ignore) if not ig], labels.boxes[~labels.ignore],
+                                  [t_ids[k] for k in keep], t_boxes[keep].reshape(-1, 4)))
+    return frames
+
+
+def localisation_errors(path, tracks, truth, poses: dict[str, np.ndarray], T_base_world) -> dict[str, list]:
+    errors = {m: [] for m in METHODS}
+    onion_rows = tracks[tracks["label"].str.startswith("onion")]
+    by_key = {k: g for k, g in onion_rows.groupby(["camera", "stamp_ns"])}
+    with Recording(path) as rec:
+        for synced in rec.frames():
+            gt = truth[synced.stamp_ns]
+            for camera, frame in synced.frames.items():
+                g = by_key.get((camera, frame.stamp_ns))
+                if g is None:
+                    continue
+                objs = [o for o in project_objects(gt["objects"], gt["cameras"][camera], frame.depth_m)
+                        if o.status in ON_BELT and o.visible_share >= 0.9 and o.depth_pixels >= 10]
+                boxes = g[["u0", "v0", "u1", "v1"]].to_numpy()
+                for i, j in match(boxes, np.array([o.box for o in objs]).reshape(-1, 4)).items():
+                    p_true = transform_points(T_base_world, objs[j].position_world)
+                    for name, config in METHODS.items():
+                        p = transform_points(poses[camera], depth_roi_point(boxes[i], frame.depth_m, frame.intrinsics, config))
+                        errors[name].append(float(np.linalg.norm(p - p_true)))
+    return errors
+
+
+def summary(values) -> dict:
+    v = np.asarray(values, float)
+    ok = v[np.isfinite(v)]
+    if not len(ok):
+        return {"n": int(len(v)), "median_m": None}
+    return {"n": int(len(v)), "median_m": round(float(np.median(ok)), 5), "p90_m": round(float(np.percentile(ok, 90)), 5),
+            "nan_share": round(float(np.mean(~np.isfinite(v))), 4)}
+
+
+def measure(paths, make_detector, tmp: Path) -> dict:
+    """Tracking, localisation and perception speed of one detector over the recordings."""
+    seq: dict[str, list] = {}
+    errors_tf, errors_true = {m: [] for m in METHODS}, {m: [] for m in METHODS}
+    perceive_s, frames = 0.0, 0
+    for k, path in enumerate(paths):
+        truth, T_base_world = truth_of(path)
+        calibration = true_calibration(path, truth, T_base_world, tmp / f"true_{k}.yaml")
+        detector = make_detector(path)
+        start = time.perf_counter()
+        tracks = perceive_recording(path, detector, calibration=calibration)
+        perceive_s += time.perf_counter() - start
+        frames += camera_frames([path])
+        for c, camera in enumerate(TRACKING_CAMERAS):
+            seq.setdefault(camera, []).extend(tracking_frames(tracks, truth, camera, 1000 * (k * 2 + c)))
+        with Recording(path) as rec:
+            static = rec.static_transforms()
+            published = {n: transform_between(static, BASE_FRAME, f"{n}_color_optical_frame") for n in rec.camera_names}
+        first = truth[min(truth)]["cameras"]
+        true_poses = {n: T_base_world @ np.asarray(c["T_world_camera"]) for n, c in first.items()}
+        for into, poses in ((errors_tf, published), (errors_true, true_poses)):
+            for m, v in localisation_errors(path, tracks, truth, poses, T_base_world).items():
+                into[m].extend(v)
+    out = {"tracking": {}}
+    for camera, frames_ in [("all", [f for c in TRACKING_CAMERAS for f in seq[c]]), *seq.items()]:
+        m = evaluate_tracking(frames_)
+        out["tracking"][camera] = {"mota": round(m["mota"], 4), "idf1": round(m["idf1"], 4),
+                                   "id_switches": int(m["num_switches"]), "false_positives": int(m["num_false_positives"]),
+                                   "misses": int(m["num_misses"]), "gt_boxes": int(m["num_objects"])}
+    out["localisation_true_poses"] = {k: summary(v) for k, v in errors_true.items()}
+    out["localisation_tf_static"] = {k: summary(v) for k, v in errors_tf.items()}
+    out["perception_camera_fps_one_core"] = round(frames / perceive_s, 2)
+    return out
+
+
+def main():
+    parser = recording_arguments(__doc__, episodes=1, seconds=30.0, seed=902)
+    parser.add_argument("--detector", default="centernet", choices=("centernet", "classical"))
+    parser.add_argument("--weights", default=None)
+    parser.add_argument("--width", type=int, default=320)
+    parser.add_argument("--height", type=int, default=240)
+    args = parser.parse_args()
+    detector = load_detector_for(args.detector, args.weights)
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        if args.recordings:
+            paths, render_fps = [Path(p) for p in args.recordings], None
+        else:
+            paths, render_fps = record(tmp / "rec", args)
+        runs = {args.detector: lambda path: detector, "truth_boxes": TruthDetector}
+        result = {"bench": "perception", "detector": args.detector, "recordings": len(paths),
+                  "camera_frames": camera_frames(paths), "render_camera_fps_one_core": None if render_fps is None else round(render_fps, 2)}
+        for name, make in runs.items():
+            result[name] = measure(paths, make, tmp)
+            if render_fps is not None:
+                result[name]["ratio_perception_to_render"] = round(result[name]["perception_camera_fps_one_core"] / render_fps, 3)
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
