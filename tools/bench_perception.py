@@ -4,7 +4,9 @@
         [--weights W] [--episodes 1 --seconds 30 --seed 902 --width 320 --height 240]
 
 Without recordings it records held-out sorting episodes first (one process, timed:
-the renderer's rate in this run), 6 passers-by a minute. Then, in this process:
+the renderer's rate in this run; --keep DIR keeps them), 6 passers-by a minute; with
+recordings it times the renderer on a short recording of the same size made now.
+Then, in this process:
 
 1. perception (`labelers.perception.perceive_recording`: decode, detect, track,
    localise) over every camera, timed: camera frames per second on one core, and
@@ -29,6 +31,7 @@ tracker and the localisation from the detector. Prints one JSON line.
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -57,12 +60,12 @@ METHODS = {"thesis": DepthROIConfig(method="thesis"), "center": DepthROIConfig(m
            "median": DepthROIConfig(method="median"), "max": DepthROIConfig(method="max")}
 
 
-def record(out: Path, args) -> tuple[list[Path], float]:
-    """Held-out recordings, and the renderer's camera frames per second (one process)."""
+def record(out: Path, args, episodes: int, seconds: float, seed: int) -> tuple[list[Path], float]:
+    """Recordings, and the renderer's camera frames per second (one process)."""
     hrcdata = Path(sys.executable).with_name("hrcdata")
     start = time.perf_counter()
-    subprocess.run([str(hrcdata), "record", "sorting", "--episodes", str(args.episodes), "--seconds", str(args.seconds),
-                    "--seed", str(args.seed), "--width", str(args.width), "--height", str(args.height),
+    subprocess.run([str(hrcdata), "record", "sorting", "--episodes", str(episodes), "--seconds", str(seconds),
+                    "--seed", str(seed), "--width", str(args.width), "--height", str(args.height),
                     "--passerby-rate", "6", "--jobs", "1", "--quiet", "--out", str(out)], check=True,
                    stdout=subprocess.DEVNULL)
     wall = time.perf_counter() - start
@@ -208,14 +211,22 @@ def main():
     parser.add_argument("--weights", default=None)
     parser.add_argument("--width", type=int, default=320)
     parser.add_argument("--height", type=int, default=240)
+    parser.add_argument("--render-seconds", type=float, default=10.0,
+                        help="with RECORDINGS given: length of the recording that times the renderer")
+    parser.add_argument("--keep", default=None, help="copy the recordings made here into this folder")
     args = parser.parse_args()
     detector = load_detector_for(args.detector, args.weights)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        if args.recordings:
-            paths, render_fps = [Path(p) for p in args.recordings], None
+        if args.recordings:  # the renderer's rate from a short recording made now
+            paths = [Path(p) for p in args.recordings]
+            _, render_fps = record(tmp / "ref", args, 1, args.render_seconds, args.seed + 1)
         else:
-            paths, render_fps = record(tmp / "rec", args)
+            paths, render_fps = record(tmp / "rec", args, args.episodes, args.seconds, args.seed)
+            if args.keep:
+                Path(args.keep).mkdir(parents=True, exist_ok=True)
+                for p in paths:
+                    shutil.copy2(p, Path(args.keep) / p.name)
         runs = {args.detector: lambda path: detector, "truth_boxes": TruthDetector}
         result = {"bench": "perception", "detector": args.detector, "recordings": len(paths),
                   "camera_frames": camera_frames(paths), "render_camera_fps_one_core": None if render_fps is None else round(render_fps, 2)}
