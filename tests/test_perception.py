@@ -196,3 +196,65 @@ def test_extract_cli_runs_perception_and_labelling_end_to_end(recording, tmp_pat
     ds = TrajectoryDataset.read(out)
     assert ds.meta.domain == "sorting-team" and set(ds.steps["agent"]) <= {"robot", "human"} and len(ds.steps)
     assert ds.meta.provenance["perception"] == "detector" and ds.meta.provenance["options"]["detector"] == "classical"
+
+
+def _shift(x: float) -> np.ndarray:
+    T = np.eye(4)
+    T[0, 3] = x
+    return T
+
+
+class _TfOnly:
+    """A recording holding only /tf: an arm whose links arrive in separate messages at
+    different rates (as a real robot's tf publishers send them)."""
+
+    path = "arm.bag"
+
+    def transforms(self):
+        from hrcdata.recording.streams import TimedTransforms
+        from hrcdata.types import Transform
+
+        for k in range(10):  # base -> link1 at 10 Hz, link1 -> hand at 2 Hz
+            yield TimedTransforms(k * 100, (Transform("base", "link1", _shift(0.1 * k)),))
+            if k % 5 == 0:
+                yield TimedTransforms(k * 100 + 50, (Transform("link1", "hand", _shift(1.0 + k)),))
+
+
+def test_tf_edges_are_each_the_latest_at_the_stamp():
+    from hrcdata.labelers.perception import TfTimeline
+
+    tf = TfTimeline.read(_TfOnly())
+    assert tf.root() == "base"
+    # At 720 ns: link1 as of 700 ns (x 0.7), hand as of 550 ns (x 1 + 5).
+    assert tf.lookup("base", "hand", 720)[0, 3] == pytest.approx(0.7 + 6.0)
+    assert tf.lookup("base", "hand", 0)[0, 3] == pytest.approx(1.0)  # before the hand's first: its first
+    with pytest.raises(BadInputError, match="no transform from 'wrist'"):
+        tf.lookup("base", "wrist", 0)
+
+
+def test_a_wrist_camera_moves_with_the_gripper(recording, detector, truth, tmp_path):
+    # cam_robot declared on the wrist, with T_gripper_camera chosen so that at one
+    # frame it sits where it truly is: there the points agree with the fixed camera's,
+    # elsewhere they follow the hand's /tf (a wrist turn swings a point 2 m away).
+    from hrcdata.labelers.perception import TfTimeline
+
+    by_stamp, T_base_world = truth
+    t0 = min(by_stamp)
+    T_base_camera = T_base_world @ np.asarray(by_stamp[t0]["cameras"]["cam_robot"]["T_world_camera"])
+    with Recording(recording) as rec:
+        k = rec.intrinsics["cam_robot"]
+        timeline = TfTimeline.read(rec)
+    fixed = write_calibration(tmp_path / "fixed.yaml", Calibration(BASE, {"cam_robot": CameraCalibration(
+        "eye-to-hand", T_base_camera, "test", intrinsics=k)}))
+    b = perceive_recording(recording, detector, calibration=fixed, cameras=["cam_robot"])
+    at = int(np.median(b["stamp_ns"]))
+    at = int(b["stamp_ns"].iloc[np.argmin(np.abs(b["stamp_ns"].to_numpy() - at))])
+    T_base_hand = timeline.lookup(BASE, "panda_hand", at)
+    wrist = write_calibration(tmp_path / "wrist.yaml", Calibration(BASE, {"cam_robot": CameraCalibration(
+        "eye-in-hand", np.linalg.inv(T_base_hand) @ T_base_camera, "test", intrinsics=k, gripper_frame="panda_hand")}))
+    a = perceive_recording(recording, detector, calibration=wrist, cameras=["cam_robot"])
+    both = a.merge(b, on=["stamp_ns", "track_id"], suffixes=("", "_fixed")).dropna(subset=["x", "x_fixed"])
+    d = np.linalg.norm(both[["x", "y", "z"]].to_numpy() - both[["x_fixed", "y_fixed", "z_fixed"]].to_numpy(), axis=1)
+    there = (both["stamp_ns"] == at).to_numpy()
+    assert there.any() and d[there].max() < 1e-6
+    assert d.max() > 0.05
