@@ -45,8 +45,8 @@ _PAD = 16  # the input is padded to a multiple of the coarsest stage's stride
 class CenterNetConfig:
     """Architecture and input size (what inference needs to rebuild the network)."""
 
-    width: int = knob(8, "channels of the first stage (2x, 4x, 4x in the next ones)", Range(4, 128, integer=True))
-    input_scale: float = knob(1.0, "scale the image is resized by before the network (0.5: 640x480 -> 320x240)",
+    channels: int = knob(16, "channels of the first stage (2x, 4x, 4x in the next ones)", Range(4, 128, integer=True))
+    input_scale: float = knob(0.5, "scale the image is resized by before the network (0.5: 640x480 -> 320x240)",
                               Range(0.1, 1.0))
     head_channels: int = knob(16, "channels of the heads' shared hidden layer", Range(4, 256, integer=True))
 
@@ -63,7 +63,7 @@ class CenterNet(nn.Module):
 
     def __init__(self, config: CenterNetConfig, classes: int = len(LABELS)):
         super().__init__()
-        w = config.width
+        w = config.channels
         self.stage2 = _conv(3, w, 2)  # one convolution at 1/2: the costliest resolution
         self.stage4 = nn.Sequential(_conv(w, 2 * w, 2), _conv(2 * w, 2 * w))
         self.stage8 = nn.Sequential(_conv(2 * w, 4 * w, 2), _conv(4 * w, 4 * w))

@@ -28,6 +28,7 @@ VERBS = {
     "obs-model": ("hrcdata.cli.datasets:obs_model", "Estimate a dataset's observation model from its ground truth."),
     "degrade": ("hrcdata.cli.datasets:degrade", "Copy a dataset with more occlusion and noise (controlled experiments)."),
     "inspect": ("hrcdata.cli.inspect:inspect", "Show a recording, its tracks and a dataset's labels in rerun (.rrd or viewer)."),
+    "detector": ("hrcdata.cli.detector:detector", "Train and evaluate the object detectors (onions, glove) on recordings."),
     "labeler": ("hrcdata.cli.labeler:labeler", "Train and evaluate the SA-Net-style state-action labeler."),
     "calibrate": ("hrcdata.cli.calibrate:calibrate", "Hand-eye calibration of a camera from pose pairs (YAML out)."),
     "experiment": ("hrcdata.cli.experiment:experiment", "Reproduce the thesis's experiments (CSV + PNG)."),
