@@ -21,11 +21,16 @@ Per frame:
 
 The cell has one glove: of the glove components, the one with the most pixels times
 fill is kept. Score: how well the component fills its box like an ellipse (1 for a perfect one).
-Thresholds: the hue, saturation and value bounds are the 1st-99th percentiles of the
-HSV of pixels inside auto-labelled boxes (`hrcdata.detectors.labels`) of training
-recordings (seed 300) against those of the bins, shirts and skin around them; the
-blemish thresholds were picked by `tools/tune_classical.py` on the same recordings
-(the pair with the best blemish accuracy of matched onions). Known limits: onions
+Thresholds (`tools/classical_thresholds.py`, which prints the statistics and the
+grid): the hue, saturation and value bounds sit outside the 1st-99th percentiles of
+the HSV of pixels inside auto-labelled boxes (`hrcdata.detectors.labels`) of a
+development recording (`hrcdata record sorting --seconds 1.5 --seed 7`, 640x480; onion
+hue 5-34, S >= 129 at the 5th percentile; glove hue 106-112, S >= 209, V >= 121 at the
+5th; other blue things S <= 195, V <= 133 at the 99th); the size ranges are the
+cell's onions (3.1-3.8 cm radius, elongated up to 1.4x: 6-11 cm long sides, smaller
+where partly hidden) and a hand; the blemish pair (V ratio 0.45, 4 dark pixels) is the
+best of the grid on the same recording (blemish accuracy 0.92 of matched onions).
+Known limits: onions
 touching each other (in the bins) merge into one component, which the size test
 then drops; an onion held in a skin-coloured hand merges with the hand.
 """
@@ -55,17 +60,18 @@ class ClassicalConfig:
     glove_hue_hi: int = knob(118, "glove: largest hue", Range(0, 180, integer=True))
     glove_s_min: int = knob(200, "glove: smallest saturation (the bins are duller)", Range(0, 255, integer=True))
     glove_v_min: int = knob(95, "glove: smallest value (the bins are darker)", Range(0, 255, integer=True))
-    onion_size_lo_m: float = knob(0.015, "onion: smallest larger box side (partly hidden ones)", Range(0.0), unit="m")
-    onion_size_hi_m: float = knob(0.065, "onion: largest larger box side", Range(0.0), unit="m")
-    glove_size_lo_m: float = knob(0.03, "glove: smallest larger box side", Range(0.0), unit="m")
+    onion_size_lo_m: float = knob(0.03, "onion: smallest larger box side (partly hidden ones)", Range(0.0), unit="m")
+    onion_size_hi_m: float = knob(0.12, "onion: largest larger box side (3.1-3.8 cm radius, elongated up to 1.4x)",
+                                  Range(0.0), unit="m")
+    glove_size_lo_m: float = knob(0.04, "glove: smallest larger box side", Range(0.0), unit="m")
     glove_size_hi_m: float = knob(0.25, "glove: largest larger box side", Range(0.0), unit="m")
     onion_area_px: tuple = knob((20, 2500), "onion pixel area range without depth")
     glove_area_px: tuple = knob((40, 12000), "glove pixel area range without depth")
     min_fill: float = knob(0.45, "smallest share of its box a component fills, over an ellipse's", Range(0.0, 1.0))
     max_aspect: float = knob(2.5, "largest ratio of a component's box sides", Range(1.0))
-    blemish_v_ratio: float = knob(0.55, "blemish: V below this share of the onion's median V", Range(0.0, 1.0))
-    blemish_min_px: int = knob(3, "blemish: fewest dark pixels", Range(1, integer=True))
-    blemish_min_share: float = knob(0.01, "blemish: smallest dark share of the onion", Range(0.0, 1.0))
+    blemish_v_ratio: float = knob(0.45, "blemish: V below this share of the onion's median V", Range(0.0, 1.0))
+    blemish_min_px: int = knob(4, "blemish: fewest dark pixels", Range(1, integer=True))
+    blemish_min_share: float = knob(0.0, "blemish: smallest dark share of the onion", Range(0.0, 1.0))
     fx_per_width: float = knob(0.977, "focal length over image width (the cell's cameras: 625 px / 640)", Range(0.0, lo_open=True))
 
     def __post_init__(self):
@@ -130,7 +136,9 @@ class ClassicalDetector:
             out.append(_Blob((x - 0.5, y - 0.5, x + w - 0.5, y + h - 0.5), inside, y, x, float(min(fill, 1.0))))
         return out
 
-    def _blemished(self, v: np.ndarray, blob: _Blob) -> bool:
+    def dark_pixels(self, v: np.ndarray, blob: _Blob) -> int:
+        """Dark-spot pixels of an onion component (holes in its skin included), or -1
+        when it has none to compare with."""
         c = self.config
         h, w = blob.mask.shape
         # Holes inside the skin (dark spots the skin test dropped) belong to the onion.
@@ -141,9 +149,13 @@ class ClassicalDetector:
         values = v[blob.r0:blob.r0 + h, blob.c0:blob.c0 + w][region]
         skin = v[blob.r0:blob.r0 + h, blob.c0:blob.c0 + w][blob.mask]
         if not len(values) or not len(skin):
-            return False
-        dark = int(np.count_nonzero(values < c.blemish_v_ratio * float(np.median(skin))))
-        return dark >= c.blemish_min_px and dark >= c.blemish_min_share * len(values)
+            return -1
+        return int(np.count_nonzero(values < c.blemish_v_ratio * float(np.median(skin))))
+
+    def _blemished(self, v: np.ndarray, blob: _Blob) -> bool:
+        c = self.config
+        dark = self.dark_pixels(v, blob)
+        return dark >= c.blemish_min_px and dark >= c.blemish_min_share * blob.mask.size
 
     def detect(self, color: np.ndarray, depth_m: np.ndarray | None = None) -> list[Detection]:
         if color.ndim != 3 or color.shape[2] != 3 or color.dtype != np.uint8:

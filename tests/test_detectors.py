@@ -59,11 +59,11 @@ def test_auto_labels_agree_with_the_scene_geometry(recording):
             obj = objects[lf.stamp_ns][object_id]
             centre = transform_points(T_camera_world, np.asarray(obj["position"]))
             u, v = K.project(centre)
-            # The largest onion's long half-axis is 2.6 cm; at 160x120 the rasteriser adds ~2 px.
-            diameter_px = 2 * 0.026 * K.fx / centre[2]
-            assert max(box[2] - box[0], box[3] - box[1]) <= 2 * diameter_px + 2, (lf.camera, object_id)
+            # The longest onion's half-axis: 3.8 cm radius x 1.05 bumps x 1.25 elongation x 1.12 taper.
+            diameter_px = 2 * 0.056 * K.fx / centre[2]
+            assert max(box[2] - box[0], box[3] - box[1]) <= diameter_px + 2, (lf.camera, object_id)
             whole = next(o for o in truth["objects"] if o["id"] == object_id)
-            if whole["pixels"] >= 0.6 * np.pi * (0.016 * K.fx / centre[2]) ** 2:  # mostly visible
+            if whole["pixels"] >= 0.6 * np.pi * (0.031 * K.fx / centre[2]) ** 2:  # mostly visible
                 assert box[0] - 2 <= u <= box[2] + 2 and box[1] - 2 <= v <= box[3] + 2, (lf.camera, object_id)
                 checked += 1
             if cls == BLEMISHED:
@@ -215,9 +215,9 @@ def test_classical_detector_finds_a_synthetic_onion_and_glove():
     cv2.ellipse(img, (80, 100), (12, 11), 0, 0, 360, _hsv_colour(18, 160, 170), -1)     # 25 px onion
     cv2.ellipse(img, (200, 100), (12, 11), 0, 0, 360, _hsv_colour(18, 160, 170), -1)
     cv2.circle(img, (203, 97), 3, _hsv_colour(10, 160, 30), -1)     # its blemish
-    cv2.rectangle(img, (120, 160), (169, 209), _hsv_colour(109, 220, 160), -1)           # 50 px glove
-    cv2.circle(img, (270, 200), 30, _hsv_colour(18, 140, 190), -1)  # a head: onion-coloured, too big
-    depth = np.full((240, 320), 0.5, np.float32)                    # 25 px at 0.5 m = 4 cm (fx 312 px)
+    cv2.rectangle(img, (120, 160), (169, 209), _hsv_colour(109, 220, 160), -1)           # 50 px = 16 cm glove
+    cv2.circle(img, (270, 200), 30, _hsv_colour(18, 140, 190), -1)  # a head (19 cm): onion-coloured, too big
+    depth = np.full((240, 320), 1.0, np.float32)                    # 25 px at 1 m = 8 cm (fx 312 px)
     dets = ClassicalDetector().detect(img, depth)
     by_label = {}
     for d in dets:

@@ -5,7 +5,10 @@
 Per class, the 1st, 5th, 50th, 95th and 99th percentiles of OpenCV hue, saturation and
 value of the pixels inside the inner 70 % ellipse of each auto-labelled box (not
 ignored), and for blue things (hue 95-135, S >= 80, V >= 30) that are not the glove -
-the bins, shirts - the same; the glove's S and V bounds are set between the two.
+the bins, shirts - the same; the glove's S and V bounds are set between the two. Then the blemish rule's grid:
+for every true onion (not ignored) that an onion component of the classical detector
+matches at IoU >= 0.5, whether it counts as blemished under each (V ratio, fewest dark
+pixels) pair, and the accuracy against the labels; the best pair is printed.
 Prints one JSON line.
 """
 
@@ -19,9 +22,39 @@ import cv2
 import numpy as np
 
 from hrcdata.detectors.base import LABELS
+from hrcdata.detectors.classical import ClassicalConfig, ClassicalDetector
 from hrcdata.detectors.labels import labelled_frames
+from hrcdata.detectors.mot_metrics import iou_matrix
 
 PERCENTILES = (1, 5, 50, 95, 99)
+V_RATIOS = (0.25, 0.35, 0.45, 0.55)
+MIN_PX = (2, 3, 4, 6, 8)
+
+
+def _blemish_grid(lf, detectors: dict, grid: dict) -> None:
+    """Count, per (V ratio, fewest dark pixels), right blemish calls of matched onions."""
+    true = [(b, LABELS[c]) for b, c, ig in zip(lf.labels.boxes, lf.labels.classes, lf.labels.ignore)
+            if not ig and LABELS[c] != "glove"]
+    if not true:
+        return
+    hsv = cv2.cvtColor(lf.color, cv2.COLOR_RGB2HSV)
+    any_det = next(iter(detectors.values()))
+    onion_mask, _ = any_det._masks(hsv)
+    c = any_det.config
+    blobs = any_det._blobs(onion_mask, lf.depth_m, (c.onion_size_lo_m, c.onion_size_hi_m), c.onion_area_px)
+    if not blobs:
+        return
+    iou = iou_matrix([b.box for b in blobs], [b for b, _ in true])
+    for i, blob in enumerate(blobs):
+        j = int(np.argmax(iou[i]))
+        if iou[i, j] < 0.5:
+            continue
+        blemished = true[j][1] == "onion_blemished"
+        for r, det in detectors.items():
+            dark = det.dark_pixels(hsv[..., 2], blob)
+            for n in MIN_PX:
+                grid[(r, n)][0] += int((dark >= n) == blemished)
+                grid[(r, n)][1] += 1
 
 
 def main() -> int:
@@ -31,7 +64,11 @@ def main() -> int:
     args = parser.parse_args()
     inside = {k: [] for k in range(len(LABELS))}
     other_blue = []
+    grid = {(r, n): [0, 0] for r in V_RATIOS for n in MIN_PX}   # (right, total)
+    detectors = {r: ClassicalDetector(ClassicalConfig(blemish_v_ratio=r, blemish_min_px=1, blemish_min_share=0.0))
+                 for r in V_RATIOS}
     for lf in labelled_frames(args.recording, every=args.every):
+        _blemish_grid(lf, detectors, grid)
         hsv = cv2.cvtColor(lf.color, cv2.COLOR_RGB2HSV)
         h, w = hsv.shape[:2]
         glove_area = np.zeros((h, w), bool)
@@ -54,8 +91,11 @@ def main() -> int:
         return {"pixels": int(len(px)), **{ch: np.percentile(px[:, i], PERCENTILES).round(1).tolist()
                                            for i, ch in enumerate("hsv")}}
 
+    accuracy = {f"{r}/{n}": round(right / total, 4) for (r, n), (right, total) in grid.items() if total}
     out = {"recording": args.recording, "percentiles": list(PERCENTILES),
-           **{LABELS[k]: summary(v) for k, v in inside.items()}, "blue_not_glove": summary(other_blue)}
+           **{LABELS[k]: summary(v) for k, v in inside.items()}, "blue_not_glove": summary(other_blue),
+           "blemish_accuracy_by_v_ratio_and_min_px": accuracy,
+           "best": max(accuracy, key=accuracy.get) if accuracy else None}
     print(json.dumps(out))
     return 0
 
