@@ -288,3 +288,17 @@ def test_cli_refuses_recordings_without_ground_truth_and_missing_weights(tmp_pat
     assert main(["detector", "train", str(bag), "--out", str(tmp_path / "w.pt"), "--quiet"]) == 2
     assert "no /groundtruth/cameras" in capsys.readouterr().err
     assert not (tmp_path / "w.pt").exists()
+
+
+def test_shipped_weights_load_and_travel_in_the_wheel():
+    import tomllib
+    from pathlib import Path
+
+    from hrcdata.detectors.loading import DEFAULT_WEIGHTS
+
+    root = Path(__file__).resolve().parents[1]
+    package_data = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    assert any(DEFAULT_WEIGHTS.match(pattern) for pattern in package_data["hrcdata.detectors"])
+    assert DEFAULT_WEIGHTS.stat().st_size < 5_000_000
+    det = load_detector()
+    assert det.name == "centernet" and isinstance(det.detect(np.zeros((96, 128, 3), np.uint8)), list)
