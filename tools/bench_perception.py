@@ -1,7 +1,7 @@
 """Benchmark: the perception pipeline with a real detector on held-out recordings.
 
-    .venv/bin/python tools/bench_perception.py [RECORDING.mcap ...] [--detector centernet|classical]
-        [--weights W] [--episodes 1 --seconds 30 --seed 902 --width 320 --height 240]
+    .venv/bin/python tools/bench_perception.py [RECORDING.mcap ...] [--detector centernet,classical]
+        [--weights W] [--episodes 1 --seconds 15 --seed 902 --width 640 --height 480]
 
 Without recordings it records held-out sorting episodes first (one process, timed:
 the renderer's rate in this run; --keep DIR keeps them), 6 passers-by a minute; with
@@ -114,9 +114,10 @@ def match(boxes_a, boxes_b, threshold=0.5) -> dict[int, int]:
     return out
 
 
-def tracking_frames(tracks, truth, camera: str, offset: int) -> list[FrameTracks]:
-    """Per frame of `camera`: truth ids and boxes (slivers dropped along with tracks
-    that match only them), the tracker's ids and boxes."""
+def tracking_frames(tracks, truth, camera: str, offset: int, exclude_bins: bool = False) -> list[FrameTracks]:
+    """Per frame of `camera`: truth ids and boxes (slivers, and with `exclude_bins` the
+    onions lying in the bins, dropped along with tracks that match only them), the
+    tracker's ids and boxes."""
     instance = InstanceIds()
     rows = tracks[tracks["camera"] == camera]
     by_stamp = {s: g for s, g in rows.groupby("stamp_ns")}
@@ -124,7 +125,10 @@ def tracking_frames(tracks, truth, camera: str, offset: int) -> list[FrameTracks
     frames = []
     for stamp in sorted(truth):
         positions = {o["id"]: np.asarray(o["position"]) for o in truth[stamp]["objects"]}
+        in_bin = {o["id"] for o in truth[stamp]["objects"] if o["status"].endswith("_bin")} if exclude_bins else set()
         labels = frame_labels(truth[stamp]["cameras"][camera])
+        labels = type(labels)(labels.boxes, labels.classes, labels.ignore | np.isin(labels.object_ids, list(in_bin)),
+                              labels.object_ids)
         g = by_stamp.get(stamp)
         t_ids = [] if g is None else list(offset + 500 + g["track_id"].to_numpy())
         t_boxes = np.empty((0, 4)) if g is None else g[["u0", "v0", "u1", "v1"]].to_numpy()
@@ -173,6 +177,7 @@ def summary(values) -> dict:
 def measure(paths, make_detector, tmp: Path) -> dict:
     """Tracking, localisation and perception speed of one detector over the recordings."""
     seq: dict[str, list] = {}
+    no_bins: list = []
     errors_tf, errors_true = {m: [] for m in METHODS}, {m: [] for m in METHODS}
     perceive_s, frames = 0.0, 0
     for k, path in enumerate(paths):
@@ -185,6 +190,7 @@ def measure(paths, make_detector, tmp: Path) -> dict:
         frames += camera_frames([path])
         for c, camera in enumerate(TRACKING_CAMERAS):
             seq.setdefault(camera, []).extend(tracking_frames(tracks, truth, camera, 1000 * (k * 2 + c)))
+            no_bins.extend(tracking_frames(tracks, truth, camera, 1000 * (k * 2 + c), exclude_bins=True))
         with Recording(path) as rec:
             static = rec.static_transforms()
             published = {n: transform_between(static, BASE_FRAME, f"{n}_color_optical_frame") for n in rec.camera_names}
@@ -194,7 +200,8 @@ def measure(paths, make_detector, tmp: Path) -> dict:
             for m, v in localisation_errors(path, tracks, truth, poses, T_base_world).items():
                 into[m].extend(v)
     out = {"tracking": {}}
-    for camera, frames_ in [("all", [f for c in TRACKING_CAMERAS for f in seq[c]]), *seq.items()]:
+    for camera, frames_ in [("all", [f for c in TRACKING_CAMERAS for f in seq[c]]), ("without_bins", no_bins),
+                            *seq.items()]:
         m = evaluate_tracking(frames_)
         out["tracking"][camera] = {"mota": round(m["mota"], 4), "idf1": round(m["idf1"], 4),
                                    "id_switches": int(m["num_switches"]), "false_positives": int(m["num_false_positives"]),
@@ -206,16 +213,18 @@ def measure(paths, make_detector, tmp: Path) -> dict:
 
 
 def main():
-    parser = recording_arguments(__doc__, episodes=1, seconds=30.0, seed=902)
-    parser.add_argument("--detector", default="centernet", choices=("centernet", "classical"))
-    parser.add_argument("--weights", default=None)
-    parser.add_argument("--width", type=int, default=320)
-    parser.add_argument("--height", type=int, default=240)
+    parser = recording_arguments(__doc__, episodes=1, seconds=15.0, seed=902)
+    parser.add_argument("--detector", default="centernet,classical",
+                        help="detectors to run, comma-separated (centernet, classical)")
+    parser.add_argument("--weights", default=None, help="CenterNet weights [default: the shipped ones]")
+    parser.add_argument("--width", type=int, default=640)
+    parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--render-seconds", type=float, default=10.0,
                         help="with RECORDINGS given: length of the recording that times the renderer")
     parser.add_argument("--keep", default=None, help="copy the recordings made here into this folder")
     args = parser.parse_args()
-    detector = load_detector_for(args.detector, args.weights)
+    kinds = [k.strip() for k in args.detector.split(",") if k.strip()]
+    detectors = {k: load_detector_for(k, args.weights if k == "centernet" else None) for k in kinds}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         if args.recordings:  # the renderer's rate from a short recording made now
@@ -227,8 +236,8 @@ def main():
                 Path(args.keep).mkdir(parents=True, exist_ok=True)
                 for p in paths:
                     shutil.copy2(p, Path(args.keep) / p.name)
-        runs = {args.detector: lambda path: detector, "truth_boxes": TruthDetector}
-        result = {"bench": "perception", "detector": args.detector, "recordings": len(paths),
+        runs = {**{k: (lambda path, d=d: d) for k, d in detectors.items()}, "truth_boxes": TruthDetector}
+        result = {"bench": "perception", "detectors": kinds, "recordings": len(paths),
                   "camera_frames": camera_frames(paths), "render_camera_fps_one_core": None if render_fps is None else round(render_fps, 2)}
         for name, make in runs.items():
             result[name] = measure(paths, make, tmp)
