@@ -46,14 +46,15 @@ def recordings_in(paths) -> list[Path]:
               help="Calibration YAML (hrcdata calibrate) for the camera poses [default: /tf_static].")
 @click.option("--detector", "detector_weights", type=click.Path(path_type=Path), default=None,
               help="Detector weights [default: the shipped ones].")
+@click.option("--classical", is_flag=True, help="Use the classical colour + depth detector instead of the learned one.")
 @click.option("--labeler-weights", type=click.Path(path_type=Path), default=None,
               help="SA-Net labeler weights [default: the shipped ones].")
 @knob_options(ExtractConfig, [f.name for f in fields(ExtractConfig)])
 @jobs_option
 @executor_options
 @quiet_option
-def extract(recordings, out, overwrite, resume, calibration, detector_weights, labeler_weights, jobs, executor,
-            scheduler, quiet, **values):
+def extract(recordings, out, overwrite, resume, calibration, detector_weights, classical, labeler_weights, jobs,
+            executor, scheduler, quiet, **values):
     """Turn RECORDINGS (files, rosbag2 folders, folders of recordings) into a
     sorting-team trajectory DATASET: one row per decision of each agent, occluded
     steps marked, ground truth alongside where the recordings have it.
@@ -70,13 +71,16 @@ def extract(recordings, out, overwrite, resume, calibration, detector_weights, l
     paths = recordings_in(recordings)
     jobs = resolve_jobs_for_cli(jobs, len(paths))
     runner = make_executor(executor, scheduler)
-    options = tuple((k, str(v)) for k, v in (("detector_weights", detector_weights), ("calibration", calibration),
+    if classical and detector_weights is not None:
+        raise BadInputError("--classical takes no --detector weights (they are the learned detector's)")
+    options = tuple((k, str(v)) for k, v in (("detector", "classical" if classical else None),
+                                             ("detector_weights", detector_weights), ("calibration", calibration),
                                              ("labeler_weights", labeler_weights)) if v is not None)
     pipeline = Pipeline(perception="detector", labeler=config.labeler, config=config, options=options)
     inputs = [*paths, *(p for p in (calibration, detector_weights, labeler_weights) if p is not None)]
     with claim_output(out, kind="dir", inputs=inputs, overwrite=overwrite or resume) as target:
         cache = target.parent / f".{target.name}.parts"
-        bar = _Progress(len(paths), quiet)
+        bar = Progress(len(paths), quiet)
         with bar:
             batch = extract_batch(paths, pipeline, jobs=jobs, executor=runner, cache_dir=cache, resume=resume,
                                   on_done=bar.done)
@@ -99,22 +103,25 @@ def extract(recordings, out, overwrite, resume, calibration, detector_weights, l
     return 0
 
 
-class _Progress:
-    """A rich progress bar over recordings on stderr, or nothing."""
+class Progress:
+    """A rich progress bar on stderr (`what` over `total` `unit`), or nothing with --quiet."""
 
-    def __init__(self, total: int, quiet: bool):
+    def __init__(self, total: int, quiet: bool, what: str = "extracting", unit: str = "recordings"):
         self._bar = None
         if not quiet:
             from rich.console import Console
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-            self._bar = Progress(TextColumn("extracting"), BarColumn(), MofNCompleteColumn(), TextColumn("recordings"),
+            self._bar = Progress(TextColumn(what), BarColumn(), MofNCompleteColumn(), TextColumn(unit),
                                  TimeRemainingColumn(), console=Console(stderr=True))
-            self._task = self._bar.add_task("extract", total=total)
+            self._task = self._bar.add_task(what, total=total)
+
+    def advance(self, n: int = 1) -> None:
+        if self._bar is not None:
+            self._bar.advance(self._task, n)
 
     def done(self, path, error) -> None:
-        if self._bar is not None:
-            self._bar.advance(self._task, 1)
+        self.advance(1)
 
     def __enter__(self):
         if self._bar is not None:
