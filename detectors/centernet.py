@@ -45,8 +45,8 @@ _PAD = 16  # the input is padded to a multiple of the coarsest stage's stride
 class CenterNetConfig:
     """Architecture and input size (what inference needs to rebuild the network)."""
 
-    channels: int = knob(16, "channels of the first stage (2x, 4x, 4x in the next ones)", Range(4, 128, integer=True))
-    input_scale: float = knob(0.5, "scale the image is resized by before the network (0.5: 640x480 -> 320x240)",
+    channels: int = knob(8, "channels of the first stage (2x, 4x, 4x in the next ones)", Range(4, 128, integer=True))
+    input_scale: float = knob(1.0, "scale the image is resized by before the network (0.5: 640x480 -> 320x240)",
                               Range(0.1, 1.0))
     head_channels: int = knob(16, "channels of the heads' shared hidden layer", Range(4, 256, integer=True))
 

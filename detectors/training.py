@@ -43,7 +43,7 @@ from hrcdata.errors import BadInputError
 class TrainingConfig:
     """Training settings (their defaults are the only ones)."""
 
-    epochs: int = knob(40, "passes over the training frames (one crop of each per pass)", Range(1, 10000, integer=True))
+    epochs: int = knob(12, "passes over the training frames (one crop of each per pass)", Range(1, 10000, integer=True))
     batch: int = knob(16, "crops per gradient step", Range(1, 1024, integer=True))
     crop_height: int = knob(128, "crop height at the network's input scale", Range(16, 2048, integer=True), unit="px")
     crop_width: int = knob(160, "crop width at the network's input scale", Range(16, 2048, integer=True), unit="px")
