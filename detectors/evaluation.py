@@ -126,17 +126,19 @@ def coco_ap50(images: list, annotations: list, detections: list) -> dict[str, fl
     return out
 
 
-def evaluate_detector(detector: Detector, frames: Iterable[LabelledFrame], progress=None) -> dict:
-    """Run `detector` on every frame and score it (module docstring)."""
-    tally = DetectionTally()
+def tally_detections(detector: Detector, frames: Iterable[LabelledFrame], tally: DetectionTally) -> DetectionTally:
+    """Run `detector` on every frame, adding its detections, labels and time to `tally`."""
     for frame in frames:
         t0 = time.perf_counter()
         dets = detector.detect(frame.color, frame.depth_m)
         tally.detect_seconds += time.perf_counter() - t0
         tally.add(frame.labels, dets, frame.color.shape[1], frame.color.shape[0])
-        if progress is not None:
-            progress()
-    return tally.result()
+    return tally
+
+
+def evaluate_detector(detector: Detector, frames: Iterable[LabelledFrame]) -> dict:
+    """Run `detector` on every frame and score it (module docstring)."""
+    return tally_detections(detector, frames, DetectionTally()).result()
 
 
 def format_result(name: str, result: dict) -> str:

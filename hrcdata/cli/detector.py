@@ -90,10 +90,9 @@ def train(recordings, out, overwrite, held_out, quiet, **values):
 @quiet_option
 def evaluate(recordings, weights, classical, every, as_json, quiet):
     """AP@0.5 per class, mAP, blemish accuracy and onion confusion on RECORDINGS with /groundtruth."""
-    from hrcdata.detectors.evaluation import DetectionTally, format_result
+    from hrcdata.detectors.evaluation import DetectionTally, format_result, tally_detections
     from hrcdata.detectors.labels import labelled_frames
     from hrcdata.detectors.loading import load_detector
-    import time
 
     if classical and weights is not None:
         raise click.UsageError("--weights and --classical exclude each other")
@@ -102,11 +101,7 @@ def evaluate(recordings, weights, classical, every, as_json, quiet):
     tally, failed = DetectionTally(), []
     for path in recordings:
         try:
-            for frame in labelled_frames(path, every=every):
-                t0 = time.perf_counter()
-                dets = det.detect(frame.color, frame.depth_m)
-                tally.detect_seconds += time.perf_counter() - t0
-                tally.add(frame.labels, dets, frame.color.shape[1], frame.color.shape[0])
+            tally_detections(det, labelled_frames(path, every=every), tally)
         except HrcdataError as err:
             click.echo(f"hrcdata: error: {err}", err=True)
             failed.append(str(path))
