@@ -1,5 +1,6 @@
-"""`hrcdata demo` end to end on tiny sizes: every stage leaves its output, and the
-report agrees with what is on disk."""
+"""`hrcdata demo` end to end on a tiny size: every stage leaves its output, the dataset
+comes from the recordings (stamps inside them, ground truth alongside), and the report
+agrees with what is on disk."""
 
 import json
 
@@ -10,29 +11,37 @@ from hrcdata.datasets.trajectories import TrajectoryDataset
 from hrcdata.recording import Recording
 
 
-def test_demo_writes_recordings_dataset_models_and_report(tmp_path, capsys):
+def test_demo_records_perceives_extracts_trains_and_reports(tmp_path, capsys):
     out = tmp_path / "demo"
-    rc = main(["demo", "--out", str(out), "--episodes", "2", "--seconds", "1", "--width", "64", "--height", "48",
-               "--trajectories", "3", "--length", "30", "--jobs", "1", "--quiet"])
+    rc = main(["demo", "--out", str(out), "--episodes", "1", "--seconds", "6", "--labeler", "rules",
+               "--jobs", "1", "--quiet"])
     assert rc == 0, capsys.readouterr().err
-    report = json.loads((out / "report.json").read_text())
-    assert len(report["record"]["files"]) == 2 and not report["record"]["failures"]
-    for rec in report["recordings"]:
-        with Recording(rec["path"]) as r:
-            assert set(r.camera_names) == {"cam_robot", "cam_human", "cam_overhead"}
-        assert rec["synced_frames"] == 10  # 1 s at 10 Hz
-        assert set(rec["actions"]) == {"robot", "human"}
+    report = json.loads((out / "report" / "report.json").read_text())
+    [recording] = report["recordings"]
+    with Recording(recording) as rec:
+        stamps = [f.stamp_ns for f in (s["cam_robot"] for s in rec.frames())]
     ds = TrajectoryDataset.read(report["dataset"]["path"])
-    assert ds.counts()["steps"] == 3 * 30 == report["dataset"]["steps"]
-    assert ds.observation_model is not None
-    for learner in ("mmap-birl", "map-birl"):
-        model = json.loads((out / "models" / learner / "model.json").read_text())
-        assert model["weights"] == report["models"][learner]["weights"]
-        policy = pd.read_csv(out / "models" / learner / "policy.csv")
-        assert len(policy) == ds.meta.n_states * ds.meta.n_actions
-        # each state's action probabilities sum to one
-        assert (policy.groupby("state")["probability"].sum() - 1).abs().max() < 1e-6
-    assert "report:" in capsys.readouterr().out
+    assert ds.meta.domain == "sorting-team" and set(ds.steps["agent"]) == {"robot", "human"}
+    # Every step is a frame of the recording, not a sample of an MDP.
+    assert set(ds.steps["stamp_ns"]) <= set(stamps)
+    assert ds.steps["gt_state"].notna().all()
+    for agent in ("robot", "human"):
+        assert ds.observation_model_for(agent) is not None
+    reference = TrajectoryDataset.read(report["dataset"]["reference"])
+    assert (reference.steps["obs_state"] == reference.steps["gt_state"]).all()
+    tracks = pd.read_parquet(report["tracks"]["path"])
+    assert len(tracks) == report["tracks"]["rows"] > 0 and set(tracks["camera"]) <= set(rec.camera_names)
+    assert set(report["detection"]["ap50"]) == {"onion_good", "onion_blemished", "glove"}
+    for name, model in report["models"].items():
+        doc = json.loads((out / "models" / model["path"].split("/models/")[1] / "model.json").read_text())
+        assert doc["weights"] == model["weights"] and doc["agent"] == "human"
+    files = {p.split("/")[-1] for p in report["files"]}
+    assert {"labelling_accuracy.png", "reward_weights.png", "observation_model_human.png", "episode.rrd"} <= files
+    for name in files:
+        assert (out / "report" / name).stat().st_size > 0
+    printed = capsys.readouterr().out
+    assert "| detection (classical) | AP@0.5 glove |" in printed and "mmap-birl (ground truth)" in printed
+    assert (out / "report" / "report.md").read_text().strip() in printed
 
 
 def test_demo_rejects_impossible_sizes_in_one_line(tmp_path, capsys):

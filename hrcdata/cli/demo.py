@@ -35,6 +35,7 @@ from hrcdata.config import Range, check_knobs, knob
 
 LEARNERS = ("mmap-birl", "map-birl")
 AGENT = "human"   # whose trajectories the thesis learns from (chapter 5.4.2)
+DETECTION_EVERY = 5  # frames between those the detector is scored on (the score needs no more)
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,9 @@ class DemoConfig:
     seconds: float = knob(30.0, "length of each episode", Range(1.0, 600.0), unit="s")
     width: int = knob(320, "camera image width", Range(64, 4096, integer=True), unit="px")
     height: int = knob(240, "camera image height", Range(48, 4096, integer=True), unit="px")
+    detector: str = knob("classical", "which detector perceives (classical: measured better at 320x240, see "
+                         "BENCHMARKS.md; centernet: the shipped learned weights, trained at 640x480)",
+                         choices=("classical", "centernet"))
     labeler: str = knob("sanet", "which labeler labels the frames", choices=("sanet", "rules"))
     seed: int = knob(0, "seed of everything random", Range(0, integer=True))
 
@@ -82,7 +86,7 @@ def demo(out, overwrite, jobs, quiet, **values):
 def _check_weights(cfg: DemoConfig) -> None:
     """The shipped weights must be there before anything is recorded."""
     from hrcdata.detectors import load_detector
-    load_detector()
+    load_detector(cfg.detector)
     if cfg.labeler == "sanet":
         from hrcdata.labelers.sanet_labeler import SANetLabeler
         SANetLabeler()
@@ -120,16 +124,17 @@ def _run(tmp: Path, out: Path, cfg: DemoConfig, cell_config, jobs: int, quiet: b
     lap("record")
 
     click.echo("[2/6] perceiving: detection against the recordings' ground truth, tracks of the first episode ...")
-    report["detection"] = _detection_figures(recordings)
-    tracks = _perceive(recordings[0], tmp / "tracks" / "tracks.parquet")
+    report["detection"] = _detection_figures(recordings, cfg.detector)
+    tracks = _perceive(recordings[0], cfg.detector, tmp / "tracks" / "tracks.parquet")
     report["tracks"] = {"path": str(final(tracks["path"])), **{k: v for k, v in tracks.items() if k != "path"}}
     click.echo(f"      {_detection_line(report['detection'])}")
     click.echo(f"      {tracks['rows']} detections in {tracks['tracks']} tracks -> {final(tracks['path'])}")
     lap("perceive")
 
-    click.echo(f"[3/6] extracting ({cfg.labeler} labeler) ...")
+    click.echo(f"[3/6] extracting ({cfg.detector} detector, {cfg.labeler} labeler) ...")
     config = build_config(ExtractConfig, {"labeler": cfg.labeler})
-    pipeline = Pipeline(perception="detector", labeler=cfg.labeler, config=config)
+    pipeline = Pipeline(perception="detector", labeler=cfg.labeler, config=config,
+                        options=(("detector", cfg.detector),))
     extracted = extract_batch(recordings, pipeline, jobs=jobs)
     for path, error in extracted.failures:
         click.echo(f"      failed: {error}", err=True)
@@ -179,26 +184,34 @@ def _run(tmp: Path, out: Path, cfg: DemoConfig, cell_config, jobs: int, quiet: b
 
 
 # ----------------------------------------------------------------------------- stages
-def _detection_figures(recordings) -> dict:
+def _detection_figures(recordings, detector: str, every: int = DETECTION_EVERY) -> dict:
+    """The shipped detector against the recordings' true boxes, on every `every`-th
+    frame of the cameras that face the agents (the ones extraction reads)."""
+    import itertools
+
     from hrcdata.detectors import load_detector
     from hrcdata.detectors.evaluation import evaluate_detector
+    from hrcdata.detectors.labels import labelled_frames
+    from hrcdata.labelers.perception import facing_cameras
 
-    return evaluate_detector(load_detector(), recordings)
+    cameras = tuple(sorted(set(facing_cameras().values())))
+    frames = itertools.chain.from_iterable(labelled_frames(p, cameras=cameras, every=every) for p in recordings)
+    return {"detector": detector, **evaluate_detector(load_detector(detector), frames)}
 
 
 def _detection_line(doc: dict) -> str:
     aps = ", ".join(f"{k} {v:.2f}" for k, v in doc["ap50"].items())
-    return f"detector AP@0.5: {aps} (mAP {doc['map50']:.2f}); blemish accuracy {doc['blemish_accuracy']:.0%}"
+    return f"{doc['detector']} detector AP@0.5: {aps} (mAP {doc['map50']:.2f}); blemish accuracy {doc['blemish_accuracy']:.0%}"
 
 
-def _perceive(recording: Path, path: Path) -> dict:
+def _perceive(recording: Path, detector: str, path: Path) -> dict:
     from hrcdata.detectors import load_detector
     from hrcdata.fileio import atomic_output_file
     from hrcdata.labelers.perception import perceive_recording
     from hrcdata.recording import Recording
 
     with Recording(recording) as rec:
-        tracks = perceive_recording(rec, load_detector())
+        tracks = perceive_recording(rec, load_detector(detector))
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_output_file(path, "wb") as f:
         tracks.to_parquet(f, index=False)
@@ -306,7 +319,7 @@ def summary_table(report: dict) -> str:
     lines = ["", "| stage | figure | value |", "| --- | --- | --- |"]
     det = report["detection"]
     for label, ap in det["ap50"].items():
-        lines.append(f"| detection | AP@0.5 {label} | {ap:.3f} |")
+        lines.append(f"| detection ({det['detector']}) | AP@0.5 {label} | {ap:.3f} |")
     lines.append(f"| detection | blemish accuracy | {det['blemish_accuracy']:.3f} |")
     for agent, entry in report["dataset"]["agents"].items():
         lines.append(f"| labelling | {agent}: occluded steps | {entry['occluded_share']:.1%} |")
