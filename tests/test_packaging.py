@@ -39,5 +39,8 @@ def test_wheel_contains_every_package_folder(tmp_path):
     with zipfile.ZipFile(wheel) as z:
         in_wheel = {name[: -len("/__init__.py")].replace("/", ".") for name in z.namelist()
                     if name.endswith("/__init__.py")}
+        names = set(z.namelist())
     missing = _package_folders() - in_wheel
     assert not missing, f"pyproject.toml's packages leave out {sorted(missing)}"
+    # The shipped weights the demo and extraction load by default.
+    assert {"hrcdata/detectors/weights/centernet.pt", "hrcdata/labelers/weights/sanet.pt"} <= names

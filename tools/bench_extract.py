@@ -69,19 +69,12 @@ def record_reference_fps(width: int, height: int, fps: float, seconds: float) ->
 
 
 def irl_ile(episodes, agent: str = "human") -> dict:
-    from hrcdata.datasets.observation_models import estimate_observation_model
-    from hrcdata.irl.mmap_birl import MMAPBIRL
+    from hrcdata.datasets.observation_models import estimate_dataset_models
     from hrcdata.irl.metrics import evaluate
+    from hrcdata.irl.mmap_birl import MMAPBIRL
 
-    extracted = to_dataset(episodes, {})
+    extracted, _ = estimate_dataset_models(to_dataset(episodes, {}))
     truth = to_dataset([groundtruth_episode(e.path) for e in episodes], {})
-    rows = extracted.steps[extracted.steps["agent"] == agent]
-    meta = extracted.meta
-    est = estimate_observation_model([f.name for f in meta.state_factors], meta.factor_sizes, meta.n_actions,
-                                     rows["gt_state"].fillna(-1).to_numpy(), rows["gt_action"].fillna(-1).to_numpy(),
-                                     rows["obs_state"].to_numpy(), rows["obs_action"].to_numpy())
-    from hrcdata.datasets.trajectories import TrajectoryDataset
-    extracted = TrajectoryDataset(meta, extracted.steps, {agent: est.model})
     out = {}
     for name, ds in (("extracted", extracted), ("ground_truth", truth)):
         model = MMAPBIRL(seed=0).fit(ds, agent=agent)
@@ -90,16 +83,51 @@ def irl_ile(episodes, agent: str = "human") -> dict:
     return out
 
 
+def model_against_held_out(episodes) -> dict:
+    """The observation model estimated on the first half of the episodes against the
+    error rates the pipeline really makes on the second half: per agent and factor, the
+    rate the model predicts for the held-out steps' true (s, a), and the measured one."""
+    from hrcdata.datasets.observation_models import estimate_dataset_models, factor_values
+
+    half = max(1, len(episodes) // 2)
+    fitted, _ = estimate_dataset_models(to_dataset(episodes[:half], {}))
+    held = to_dataset(episodes[half:], {})
+    meta, out = held.meta, {}
+    sizes, A = meta.factor_sizes, meta.n_actions
+    for agent in meta.agents:
+        rows = held.steps[(held.steps["agent"] == agent) & (held.steps["obs_state"] >= 0)
+                          & held.steps["gt_state"].notna()]
+        if rows.empty:
+            continue
+        s, a = rows["gt_state"].to_numpy(np.int64), rows["gt_action"].to_numpy(np.int64)
+        o_s, o_a = rows["obs_state"].to_numpy(np.int64), rows["obs_action"].to_numpy(np.int64)
+        P = fitted.observation_model_for(agent)[s * A + a]          # [n, S·A] predicted P(o | s, a)
+        seen_states = np.arange(P.shape[1]) // A
+        seen_actions = np.arange(P.shape[1]) % A
+        entry = {"steps": int(len(rows))}
+        for name, true_v, obs_v, seen_v in zip([f.name for f in meta.state_factors], factor_values(s, sizes),
+                                               factor_values(o_s, sizes), factor_values(seen_states, sizes)):
+            predicted = float(np.mean((P * (seen_v[None, :] != true_v[:, None])).sum(axis=1)))
+            entry[name] = {"predicted": round(predicted, 3), "measured": round(float(np.mean(true_v != obs_v)), 3)}
+        predicted = float(np.mean((P * (seen_actions[None, :] != a[:, None])).sum(axis=1)))
+        entry["action"] = {"predicted": round(predicted, 3), "measured": round(float(np.mean(a != o_a)), 3)}
+        out[agent] = entry
+    return out
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("recordings", nargs="+", type=Path)
     parser.add_argument("--perception", choices=("detector", "oracle"), default="detector")
     parser.add_argument("--labeler-weights", default=None)
+    parser.add_argument("--detector", choices=("classical", "centernet"), default="classical")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--train-irl", action="store_true")
     args = parser.parse_args(argv)
-    options = (("labeler_weights", args.labeler_weights),) if args.labeler_weights else ()
-    result = {"benchmark": "extract", "perception": args.perception, "recordings": len(args.recordings)}
+    options = ((("labeler_weights", args.labeler_weights),) if args.labeler_weights else ()) + \
+        ((("detector", args.detector),) if args.perception == "detector" else ())
+    result = {"benchmark": "extract", "perception": args.perception, "recordings": len(args.recordings),
+              "detector": args.detector if args.perception == "detector" else None}
     frames = 0
     for labeler in ("sanet", "rules"):
         t0 = time.perf_counter()
@@ -113,6 +141,8 @@ def main(argv=None) -> int:
                            "frames_per_second": round(frames / seconds, 2)}
         if args.train_irl and labeler == "sanet":
             result["irl"] = irl_ile(batch.episodes)
+        if len(batch.episodes) > 1:
+            result[labeler]["observation_model_held_out"] = model_against_held_out(batch.episodes)
     from hrcdata.recording import Recording
     with Recording(args.recordings[0]) as rec:
         k = rec.intrinsics[rec.camera_names[0]]
