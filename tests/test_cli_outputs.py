@@ -119,8 +119,9 @@ def test_demo_refuses_an_existing_folder_and_bad_arguments_at_once(tmp_path, cap
     assert "already exists" in _one_error(capsys)
     assert (out / "dataset" / "mine.txt").read_text() == "keep me"
     fresh = tmp_path / "fresh"
-    assert main(["demo", "--out", str(fresh), "--occlusion", "1.5", "--quiet"]) == 2
-    assert "--occlusion must be in [0, 1), got 1.5" in _one_error(capsys)
+    assert main(["demo", "--out", str(fresh), "--seconds", "0.5", "--quiet"]) == 2
+    error = _one_error(capsys)
+    assert "--seconds must be in [1, 600]" in error and "got 0.5" in error
     assert not fresh.exists()  # refused before recording anything
 
 
