@@ -42,6 +42,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from hrcdata.detectors.base import ONION_LABELS, Detector
+from hrcdata.detectors.loading import load_detector
 from hrcdata.detectors.tracking import MultiObjectTracker, TrackerConfig
 from hrcdata.errors import BadInputError
 from hrcdata.frames import WORLD_FRAME, optical_frame
@@ -54,7 +55,6 @@ EXTRA_COLUMNS = ("detected_label",)
 GLOVE_LABEL = "glove"
 # The robot's hand: the Panda's grasp target (its TCP), as the cell publishes it on /tf.
 ROBOT_HAND_FRAME = "panda_grasptarget"
-DETECTORS = ("centernet", "classical")
 
 
 @dataclass(frozen=True)
@@ -394,26 +394,13 @@ class DetectorPerception:
         return scene_from_tracks(perceived, self.facing, T_world_base, robot_hands)
 
 
-def load_detector_for(kind: str, weights=None) -> Detector:
-    """The detector `kind` ("centernet": learned, `weights` or the shipped ones;
-    "classical": colour + depth), from `hrcdata.detectors`."""
-    if kind not in DETECTORS:
-        raise BadInputError(f"unknown detector {kind!r}; choose one of {', '.join(DETECTORS)}")
-    try:
-        from hrcdata.detectors import load_detector
-    except ImportError:
-        raise BadInputError("this hrcdata has no detectors installed (hrcdata.detectors.load_detector is missing); "
-                            "update hrcdata") from None
-    return load_detector(kind, None if weights is None else Path(weights))
-
-
 def make_perception(detector_weights=None, calibration=None, detector="centernet", facing: dict[str, str] | None = None,
                     config: PerceptionConfig = PerceptionConfig()) -> DetectorPerception:
-    """The perception `hrcdata extract` runs: `detector` a kind (DETECTORS) loaded with
+    """The perception `hrcdata extract` runs: `detector` a kind (`hrcdata.detectors.loading.KINDS`) loaded with
     `detector_weights` (default the shipped ones), or a Detector object;
     `calibration` a YAML path or Calibration (default /tf_static)."""
     if isinstance(detector, str):
-        detector = load_detector_for(detector, detector_weights)
+        detector = load_detector(detector, detector_weights)
     return DetectorPerception(detector, calibration, facing, config=config)
 
 
@@ -442,7 +429,7 @@ def perceive_job(job: PerceiveJob):
     try:
         key = (job.detector, job.detector_weights)
         if key not in _DETECTORS:  # a worker loads the weights once for all its recordings
-            _DETECTORS[key] = load_detector_for(job.detector, job.detector_weights)
+            _DETECTORS[key] = load_detector(job.detector, job.detector_weights)
         tracks = perceive_recording(job.path, _DETECTORS[key], job.calibration, job.cameras,
                                     on_frame=lambda _: report_progress(1))
     except HrcdataError as err:

@@ -50,7 +50,8 @@ from hrcdata.detectors.labels import frame_labels  # noqa: E402
 from hrcdata.detectors.mot_metrics import FrameTracks, evaluate_tracking, iou_matrix  # noqa: E402
 from hrcdata.geometry import transform_points  # noqa: E402
 from hrcdata.labelers.localisation import DepthROIConfig, depth_roi_point  # noqa: E402
-from hrcdata.labelers.perception import load_detector_for, perceive_recording  # noqa: E402
+from hrcdata.detectors import load_detector  # noqa: E402
+from hrcdata.labelers.perception import perceive_recording  # noqa: E402
 from hrcdata.recording.reader import Recording  # noqa: E402
 from hrcdata.recording.streams import transform_between  # noqa: E402
 
@@ -224,7 +225,7 @@ def main():
     parser.add_argument("--keep", default=None, help="copy the recordings made here into this folder")
     args = parser.parse_args()
     kinds = [k.strip() for k in args.detector.split(",") if k.strip()]
-    detectors = {k: load_detector_for(k, args.weights if k == "centernet" else None) for k in kinds}
+    detectors = {k: load_detector(k, args.weights if k == "centernet" else None) for k in kinds}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         if args.recordings:  # the renderer's rate from a short recording made now
