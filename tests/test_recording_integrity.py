@@ -14,9 +14,8 @@ from hrcdata.cli import main
 from hrcdata.errors import BadInputError
 from hrcdata.frames import JOINT_STATES
 from hrcdata.recording import Recording
-from hrcdata.recording.fuzzing import (
-    ChunkGroup, McapLayout, chunk_spans, digest, reference_counts, regions, without_crcs, without_summary,
-)
+from hrcdata.recording.fuzzing import chunk_spans, digest, reference_counts, regions, without_crcs, without_summary
+from hrcdata.recording.mcap_layout import ChunkGroup, McapLayout
 from hrcdata.recording.mcap_file import McapFile
 from test_recording_support import write_chunked
 
