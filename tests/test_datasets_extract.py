@@ -110,3 +110,27 @@ def test_dask_gives_the_same_dataset_bytes_as_the_local_pool(recordings, tmp_pat
     pa = to_dataset(local.episodes, {}).write(tmp_path / "a") / "steps.parquet"
     pb = to_dataset(dask.episodes, {}).write(tmp_path / "b") / "steps.parquet"
     assert pa.read_bytes() == pb.read_bytes()
+
+
+def test_the_cells_true_steps_are_the_tabular_team_mdps_expert(recordings):
+    """What MMAP-BIRL learns from: every true step of the cell's scripted agents, through
+    the step rule, is a valid action of the sorting-team MDP in its state, the action
+    the MDP's expert takes there, and leads to a state the agent's MDP gives a positive
+    probability (the robot's belt actions cut short by the human included). So a poor
+    reward learned from the cell's truth is a matter of data size (BENCHMARKS), not of
+    the cell and the MDP disagreeing."""
+    from hrcdata.irl.domains import get_domain
+    from hrcdata.tasks import sorting as S
+
+    T = {agent: get_domain("sorting-team").for_agent(agent).mdp.T for agent in S.AGENTS}
+    for path in recordings:
+        truth = groundtruth_episode(path)
+        for agent in S.AGENTS:
+            states, actions = truth.columns[agent]["gt_state"], truth.columns[agent]["gt_action"]
+            assert len(states) >= 5
+            policy = S.expert_policy_table(agent)
+            for k, (s, a) in enumerate(zip(states, actions)):
+                state = S.decode_state(int(s))
+                assert S.is_valid_action(state, int(a)) and policy[s] == a, (agent, k, state.names(), S.ACTIONS[a])
+                if k + 1 < len(states):
+                    assert T[agent][s, a, states[k + 1]] > 0, (agent, k, state.names(), S.ACTIONS[a])

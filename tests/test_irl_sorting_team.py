@@ -79,3 +79,21 @@ def test_train_on_a_team_dataset_needs_the_agent(tmp_path, capsys):
     doc = json.loads((tmp_path / "m" / "model.json").read_text())
     assert doc["agent"] == "robot" and doc["feature_names"] == list(st.FEATURES)
     assert doc["true_weights"] == list(st.TRUE_WEIGHTS["robot"])
+
+
+def test_the_robot_cuts_its_belt_actions_short_when_the_human_contends():
+    """The cell's yielding rule (protocol.robot_yields) in the robot's MDP: a Pick or a
+    PlaceOnConveyor chosen outside an interaction stays where it was, in interaction,
+    with the human's contention probability; the human never yields."""
+    q = st.interaction_probabilities()["robot"]
+    robot = get_domain("sorting-team").for_agent("robot").mdp.T
+    human = get_domain("sorting-team").for_agent("human").mdp.T
+    for state, action in ((S.LocalState(S.Onion.OnConveyor, S.Eef.AtHome, S.Prediction.Good), S.Action.Pick),
+                          (S.LocalState(S.Onion.InFront, S.Eef.InFront, S.Prediction.Good), S.Action.PlaceOnConveyor)):
+        s, cut = state.index, state.with_interaction(1).index
+        assert robot[s, action, cut] == pytest.approx(q) and human[s, action, cut] == 0.0
+        assert robot[s, action].sum() == pytest.approx(1.0)
+        # Chosen in an interaction it is not cut short; Detect, Inspect and PlaceInBin never are.
+        assert robot[cut, action, cut] == 0.0
+    front_bad = S.LocalState(S.Onion.InFront, S.Eef.InFront, S.Prediction.Bad)
+    assert robot[front_bad.index, S.Action.PlaceInBin, front_bad.with_interaction(1).index] == 0.0

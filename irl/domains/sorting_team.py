@@ -15,6 +15,15 @@ folds the other agent into the interaction factor:
   the other agent contends as well, under both agents' experts in the team Dec-MDP
   (exact: the long-run average of the joint Markov chain from the start, 2304 joint
   states; ``interaction_probabilities``).
+- Yielding (the robot only; ``tasks.sorting.protocol.robot_yields``, the cell's rule):
+  the human has priority, so when the robot's Pick or PlaceOnConveyor (the actions
+  that take its hand into the belt, ``protocol.contends``) is chosen outside an
+  interaction and the human then contends (probability ``q_other``), the robot cuts it
+  short: its local state stays as it was, with the interaction flag set. The cell's
+  ground truth shows it in ~5 % of the robot's steps (a Pick or PlaceOnConveyor
+  followed by the same state in interaction); without this rule those steps had
+  probability 0 and MMAP-BIRL refused the robot's trajectories. The joint chain of
+  ``interaction_probabilities`` does not model the cut (it only delays the robot).
 - Start: any consistent state, uniformly. A recording (and so an extracted trajectory)
   begins wherever the team is in its task, not only with nothing in focus and the hand
   at home (state 12, where the cell's episodes begin); a point mass there would give
@@ -110,12 +119,27 @@ def interaction_probabilities() -> dict[str, float]:
     return {"robot": both / float(joint[contends, :].sum()), "human": both / float(joint[:, contends].sum())}
 
 
-def transitions(q_other: float) -> np.ndarray:
-    """T [96, 6, 96] with the other agent contending with probability ``q_other``."""
+def cut_short_by_the_other(state: S.LocalState, action: int) -> bool:
+    """Whether a yielding agent's `action` in `state` is cut short when the other agent
+    contends: a valid belt action (Pick, PlaceOnConveyor) chosen outside an interaction."""
+    from hrcdata.tasks.sorting.protocol import contends, robot_yields
+
+    if state.interaction or action == S.Action.Noop or not S.is_valid_action(state, action):
+        return False
+    held = state.onion in (S.Onion.InFront, S.Onion.AtHome)
+    return contends(action, state, held, hand_over_belt=False) and robot_yields(state.with_interaction(1), action)
+
+
+def transitions(q_other: float, yields: bool = False) -> np.ndarray:
+    """T [96, 6, 96] with the other agent contending with probability ``q_other``;
+    ``yields``: the agent cuts its belt actions short then (the robot; module docstring)."""
     T = np.zeros((S.N_LOCAL_STATES, S.N_ACTIONS, S.N_LOCAL_STATES))
     for s, a in itertools.product(range(S.N_LOCAL_STATES), range(S.N_ACTIONS)):
         state = S.decode_state(s)
         outcomes = S.transition(state, a) if S.is_valid_action(state, a) else ((state.with_interaction(0), 1.0),)
+        if yields and cut_short_by_the_other(state, a):
+            T[s, a, state.with_interaction(1).index] += q_other
+            outcomes = tuple((nxt, p * (1.0 - q_other)) for nxt, p in outcomes)
         for nxt, p in outcomes:
             if S.contends_for_belt(nxt):
                 T[s, a, nxt.with_interaction(1).index] += p * q_other
@@ -175,7 +199,8 @@ def make_mdp(agent: str) -> TabularMDP:
     start = np.zeros(S.N_LOCAL_STATES)
     start[list(consistent_states())] = 1.0
     start /= start.sum()
-    return TabularMDP(T=transitions(interaction_probabilities()[agent]), features=features(), gamma=GAMMA,
+    return TabularMDP(T=transitions(interaction_probabilities()[agent], yields=agent == "robot"), features=features(),
+                      gamma=GAMMA,
                       start=start, true_weights=np.array(TRUE_WEIGHTS[agent]),
                       state_names=state_names(state_factors()), action_names=S.ACTIONS, name=f"{NAME}:{agent}",
                       feature_names=FEATURES)
