@@ -36,6 +36,9 @@ from hrcdata.config import Range, check_knobs, knob
 LEARNERS = ("mmap-birl", "map-birl")
 AGENT = "human"   # whose trajectories the thesis learns from (chapter 5.4.2)
 DETECTION_EVERY = 5  # frames between those the detector is scored on (the score needs no more)
+# Below about this many of the human's steps MMAP-BIRL's prior outweighs the data, on the
+# cell's truth as on expert data (BENCHMARKS.md, "How many steps MMAP-BIRL needs").
+PRIOR_REGIME_STEPS = 90
 
 
 @dataclass(frozen=True)
@@ -336,4 +339,9 @@ def summary_table(report: dict) -> str:
     lines.append("")
     lines.append("ILE = Σ_s |V*(s) − V^πL(s)|, the value lost under the true reward by acting optimally for the "
                  "learned one (lower is better); LBA = share of states where that policy acts optimally.")
+    steps = report["dataset"]["agents"].get(AGENT, {}).get("steps", 0)
+    if steps < PRIOR_REGIME_STEPS:
+        lines.append(f"The {AGENT} made {steps} steps here; below about {PRIOR_REGIME_STEPS} MMAP-BIRL's prior "
+                     "outweighs the data even on the ground truth (BENCHMARKS.md, \"How many steps MMAP-BIRL "
+                     "needs\"): record longer or more episodes (--seconds, --episodes) for a learned reward.")
     return "\n".join(lines)
