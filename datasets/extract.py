@@ -240,8 +240,8 @@ class Pipeline:
             perception = OraclePerception()
         else:
             from hrcdata.labelers.perception import make_perception
-            perception = make_perception(**{k: options[k] for k in ("detector", "detector_weights", "calibration")
-                                            if k in options})
+            perception = make_perception(**{k: options[k] for k in ("detector", "detector_weights", "calibration",
+                                                                    "blemish") if k in options})
         if self.labeler == "rules":
             labeler = RuleLabeler()
         else:

@@ -171,16 +171,9 @@ def save_weights(path, model: CenterNet, config: CenterNetConfig, training: dict
 
 
 def load_weights(path) -> tuple[CenterNet, CenterNetConfig, dict]:
-    """Weights are data, never code: torch.load with weights_only=True."""
-    try:
-        doc = torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise BadInputError(f"{path}: no such detector weights file; train one with `hrcdata detector train`") from None
-    except Exception as err:
-        raise BadInputError(f"{path}: not readable detector weights ({type(err).__name__}: "
-                            f"{' '.join(str(err).split())[:160]})") from None
-    if not isinstance(doc, dict) or doc.get("format") != WEIGHTS_FORMAT:
-        raise BadInputError(f"{path}: not CenterNet detector weights (format {WEIGHTS_FORMAT!r})")
+    from hrcdata.fileio import read_weights_document
+
+    doc = read_weights_document(path, WEIGHTS_FORMAT, "detector weights", "hrcdata detector train")
     if tuple(doc.get("labels", ())) != LABELS:
         raise BadInputError(f"{path}: weights for classes {doc.get('labels')}, this version detects {list(LABELS)}")
     try:

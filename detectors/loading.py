@@ -2,8 +2,11 @@
 
 kind "centernet" loads the learned detector from a weights file (default: the ones
 shipped in the package, `detectors/weights/centernet.pt`); kind "classical" builds the
-colour + depth baseline (it has no weights). A missing or unreadable weights file is
-one line of BadInputError.
+colour + depth baseline (it has no weights). `blemish` puts the blemish classifier on
+onion crops (`detectors.blemish`) behind either: True (the default) for the shipped
+weights (`detectors/weights/blemish.pt`), a path for others, False for the detector's
+own onion classes (it raised the held-out mAP@0.5 from 0.58 to 0.88 for CenterNet and
+from 0.76 to 0.89 for the classical detector; BENCHMARKS.md). A missing or unreadable weights file is one line of BadInputError.
 """
 
 from __future__ import annotations
@@ -15,10 +18,21 @@ from hrcdata.errors import BadInputError
 
 KINDS = ("centernet", "classical")
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "centernet.pt"
+DEFAULT_BLEMISH_WEIGHTS = Path(__file__).resolve().parent / "weights" / "blemish.pt"
 
 
-def load_detector(kind: str = "centernet", weights=None, **options) -> Detector:
+def load_detector(kind: str = "centernet", weights=None, blemish=True, **options) -> Detector:
     """A `Detector` of `kind`; `options` go to the detector (e.g. score_threshold=)."""
+    detector = _base_detector(kind, weights, **options)
+    if blemish is False or blemish is None:
+        return detector
+    from hrcdata.detectors.blemish import ClassifiedDetector, load_classifier
+
+    classifier, _ = load_classifier(DEFAULT_BLEMISH_WEIGHTS if blemish is True else Path(blemish))
+    return ClassifiedDetector(detector, classifier)
+
+
+def _base_detector(kind: str, weights, **options) -> Detector:
     if kind == "classical":
         if weights is not None:
             raise BadInputError("the classical detector takes no weights (drop --weights, or use kind 'centernet')")

@@ -109,3 +109,23 @@ def read_json_document(path: str | os.PathLike, fmt: str, what: str) -> dict:
         found = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
         raise BadInputError(f"{path}: format {found!r} is not {fmt!r}; is this an hrcdata {what}?")
     return doc
+
+
+def read_weights_document(path: str | os.PathLike, fmt: str, what: str, train_hint: str) -> dict:
+    """A torch-saved dict whose "format" is `fmt` (a network's weights with their
+    configs), or one line of BadInputError. Weights are data, never code:
+    torch.load with weights_only=True. `train_hint` names the command that makes one."""
+    import torch
+
+    from hrcdata.errors import BadInputError
+
+    try:
+        doc = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise BadInputError(f"{path}: no such {what} file; train one with `{train_hint}`") from None
+    except Exception as err:
+        raise BadInputError(f"{path}: not readable {what} ({type(err).__name__}: "
+                            f"{' '.join(str(err).split())[:160]})") from None
+    if not isinstance(doc, dict) or doc.get("format") != fmt:
+        raise BadInputError(f"{path}: not {what} (format {fmt!r})")
+    return doc

@@ -395,12 +395,12 @@ class DetectorPerception:
 
 
 def make_perception(detector_weights=None, calibration=None, detector="centernet", facing: dict[str, str] | None = None,
-                    config: PerceptionConfig = PerceptionConfig()) -> DetectorPerception:
+                    config: PerceptionConfig = PerceptionConfig(), blemish=True) -> DetectorPerception:
     """The perception `hrcdata extract` runs: `detector` a kind (`hrcdata.detectors.loading.KINDS`) loaded with
-    `detector_weights` (default the shipped ones), or a Detector object;
+    `detector_weights` (default the shipped ones) and `blemish` (`load_detector`'s), or a Detector object;
     `calibration` a YAML path or Calibration (default /tf_static)."""
     if isinstance(detector, str):
-        detector = load_detector(detector, detector_weights)
+        detector = load_detector(detector, detector_weights, blemish)
     return DetectorPerception(detector, calibration, facing, config=config)
 
 
@@ -415,6 +415,7 @@ class PerceiveJob:
     detector_weights: str | None = None
     calibration: str | None = None
     cameras: tuple[str, ...] | None = None
+    blemish: bool | str = True      # `load_detector`'s: True the shipped classifier, a path, False none
 
 
 _DETECTORS: dict = {}
@@ -427,9 +428,9 @@ def perceive_job(job: PerceiveJob):
     from hrcdata.parallel import report_progress
 
     try:
-        key = (job.detector, job.detector_weights)
+        key = (job.detector, job.detector_weights, job.blemish)
         if key not in _DETECTORS:  # a worker loads the weights once for all its recordings
-            _DETECTORS[key] = load_detector(job.detector, job.detector_weights)
+            _DETECTORS[key] = load_detector(job.detector, job.detector_weights, job.blemish)
         tracks = perceive_recording(job.path, _DETECTORS[key], job.calibration, job.cameras,
                                     on_frame=lambda _: report_progress(1))
     except HrcdataError as err:

@@ -119,17 +119,10 @@ def save_weights(path, models: dict[str, SANet], config: SANetConfig, metrics: d
 
 
 def load_weights(path) -> tuple[dict[str, SANet], SANetConfig, dict]:
-    """Weights are data, never code: torch.load with weights_only=True."""
     from hrcdata.errors import BadInputError
+    from hrcdata.fileio import read_weights_document
 
-    try:
-        doc = torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise BadInputError(f"{path}: no such labeler weights file; train one with `hrcdata labeler train`") from None
-    except Exception as err:
-        raise BadInputError(f"{path}: not readable labeler weights ({type(err).__name__}: {err})") from None
-    if not isinstance(doc, dict) or doc.get("format") != WEIGHTS_FORMAT:
-        raise BadInputError(f"{path}: not SA-Net labeler weights (format {WEIGHTS_FORMAT!r})")
+    doc = read_weights_document(path, WEIGHTS_FORMAT, "labeler weights", "hrcdata labeler train")
     try:
         config = SANetConfig(**doc["config"])
         models = {}

@@ -191,7 +191,7 @@ def test_weights_round_trip_and_bad_weights_are_one_line(tmp_path):
     config = CenterNetConfig(channels=4, head_channels=4)
     model = CenterNet(config).eval()
     save_weights(tmp_path / "w.pt", model, config, {"epochs": 1}, {}, "hrcdata detector train x.mcap --out w.pt")
-    det = load_detector("centernet", tmp_path / "w.pt", score_threshold=0.0)
+    det = load_detector("centernet", tmp_path / "w.pt", blemish=False, score_threshold=0.0)
     img = np.random.default_rng(0).integers(0, 256, (48, 64, 3), dtype=np.uint8)
     assert [d.box for d in det.detect(img)] == [d.box for d in CenterNetDetector(model, config, 0.0).detect(img)]
     (tmp_path / "bad.pt").write_bytes(b"not a torch file")
@@ -262,7 +262,7 @@ def test_cli_train_and_eval_on_a_recording(recording, tmp_path, capsys):
     result = json.loads(capsys.readouterr().out)
     assert set(result["ap50"]) == set(LABELS) and result["frames"] > 0
     assert main(["detector", "eval", str(recording), "--classical", "--every", "5", "--quiet"]) == 0
-    assert "classical: AP@0.5" in capsys.readouterr().out
+    assert "classical+blemish: AP@0.5" in capsys.readouterr().out   # the blemish classifier by default
 
 
 def test_cli_refuses_recordings_without_ground_truth_and_missing_weights(tmp_path, capsys):
@@ -294,11 +294,13 @@ def test_shipped_weights_load_and_travel_in_the_wheel():
     import tomllib
     from pathlib import Path
 
-    from hrcdata.detectors.loading import DEFAULT_WEIGHTS
+    from hrcdata.detectors.loading import DEFAULT_BLEMISH_WEIGHTS, DEFAULT_WEIGHTS
 
     root = Path(__file__).resolve().parents[1]
     package_data = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
-    assert any(DEFAULT_WEIGHTS.match(pattern) for pattern in package_data["hrcdata.detectors"])
-    assert DEFAULT_WEIGHTS.stat().st_size < 5_000_000
-    det = load_detector()
-    assert det.name == "centernet" and isinstance(det.detect(np.zeros((96, 128, 3), np.uint8)), list)
+    for weights in (DEFAULT_WEIGHTS, DEFAULT_BLEMISH_WEIGHTS):
+        assert any(weights.match(pattern) for pattern in package_data["hrcdata.detectors"])
+        assert weights.stat().st_size < 5_000_000
+    det = load_detector()   # with the shipped blemish classifier on its onions
+    assert det.name == "centernet+blemish" and isinstance(det.detect(np.zeros((96, 128, 3), np.uint8)), list)
+    assert load_detector(blemish=False).name == "centernet"

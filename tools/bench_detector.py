@@ -1,12 +1,16 @@
 """Benchmark: the detectors on held-out episodes, and perception throughput against the renderer.
 
     nice -n 10 .venv/bin/python tools/bench_detector.py [HELD_OUT.mcap ...] [--weights W] [--every 1]
+        [--blemish shipped|W]
 
 Without recordings it records 2 x 10 s held-out sorting episodes (seed 400, 640x480,
 every default). On every camera frame (every `--every`-th synchronised frame) it runs
 the learned detector (the shipped weights, or `--weights`) and the classical baseline
 and scores both against the auto-labels (`hrcdata.detectors.evaluation`: pycocotools
-AP@0.5 per class, blemish accuracy of matched onions, onion confusion).
+AP@0.5 per class, blemish accuracy of matched onions, onion confusion). With
+--blemish, both again with the blemish classifier on their onion boxes
+(`detectors.blemish.ClassifiedDetector`; "shipped" for the shipped weights); without
+it the detectors' own onion classes only.
 
 Throughput, on one core (torch with one thread): perception per camera frame =
 detect (the learned detector at perception's score threshold 0.3) + the tracker's
@@ -35,6 +39,8 @@ def main() -> int:
     parser = recording_arguments(__doc__, episodes=2, seconds=10.0, seed=400)
     parser.add_argument("--weights", default=None, help="CenterNet weights [default: the shipped ones]")
     parser.add_argument("--every", type=int, default=1, help="use every n-th synchronised frame")
+    parser.add_argument("--blemish", default=None,
+                        help="also run both detectors with this blemish classifier ('shipped' or a weights file)")
     parser.add_argument("--render-every", type=int, default=10, help="render the reference every n-th frame")
     args = parser.parse_args()
 
@@ -54,11 +60,17 @@ def main() -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         paths = recordings_or_record(args.recordings, Path(tmp) / "heldout", args.seed, args.episodes, args.seconds)
-        learned_eval = load_detector("centernet", args.weights, score_threshold=0.05)
-        learned = load_detector("centernet", args.weights, score_threshold=0.3)
-        classical = load_detector("classical")
-        tallies = {"centernet": DetectionTally(), "classical": DetectionTally()}
-        perception_s = {"centernet": 0.0, "classical": 0.0}
+        # name -> (the detector scored for AP, the one timed in perception)
+        runs = {"centernet": (load_detector("centernet", args.weights, False, score_threshold=0.05),
+                              load_detector("centernet", args.weights, False, score_threshold=0.3)),
+                "classical": (load_detector("classical", None, False),) * 2}
+        if args.blemish:
+            blemish = True if args.blemish == "shipped" else args.blemish
+            runs["centernet+blemish"] = (load_detector("centernet", args.weights, blemish, score_threshold=0.05),
+                                         load_detector("centernet", args.weights, blemish, score_threshold=0.3))
+            runs["classical+blemish"] = (load_detector("classical", None, blemish),) * 2
+        tallies = {name: DetectionTally() for name in runs}
+        perception_s = {name: 0.0 for name in runs}
         with Recording(paths[0]) as rec:
             intrinsics = dict(rec.intrinsics)
             width, height = next(iter(intrinsics.values())).width, next(iter(intrinsics.values())).height
@@ -71,10 +83,10 @@ def main() -> int:
                 trackers = {name: {c: MultiObjectTracker() for c in intrinsics} for name in perception_s}
                 for lf in labelled_frames(path, every=args.every):
                     k = intrinsics[lf.camera]
-                    for name, det in (("centernet", learned_eval), ("classical", classical)):
+                    for name, (det, _) in runs.items():
                         dets = det.detect(lf.color, lf.depth_m)
                         tallies[name].add(lf.labels, dets, lf.color.shape[1], lf.color.shape[0])
-                    for name, det in (("centernet", learned), ("classical", classical)):
+                    for name, (_, det) in runs.items():
                         t0 = time.perf_counter()
                         dets = det.detect(lf.color, lf.depth_m)
                         trackers[name][lf.camera].update(dets, lf.stamp_ns, lf.color)

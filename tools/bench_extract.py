@@ -1,7 +1,7 @@
 """Labelling accuracy, occlusion, throughput and IRL on extracted datasets (issue 7's figures).
 
     .venv/bin/python tools/bench_extract.py RECORDINGS... [--perception detector|oracle]
-        [--labeler-weights W] [--jobs 2] [--train-irl]
+        [--labeler-weights W] [--detector classical|centernet] [--blemish shipped|W] [--jobs 2] [--train-irl]
 
 On held-out recordings with ground truth, for each labeler (the SA-Net-style one and
 the rule-based one, in the same run):
@@ -121,13 +121,16 @@ def main(argv=None) -> int:
     parser.add_argument("--perception", choices=("detector", "oracle"), default="detector")
     parser.add_argument("--labeler-weights", default=None)
     parser.add_argument("--detector", choices=("classical", "centernet"), default="classical")
+    parser.add_argument("--blemish", default=None,
+                        help="the blemish classifier on the detector's onions ('shipped' or a weights file)")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--train-irl", action="store_true")
     args = parser.parse_args(argv)
     options = ((("labeler_weights", args.labeler_weights),) if args.labeler_weights else ()) + \
-        ((("detector", args.detector),) if args.perception == "detector" else ())
+        ((("detector", args.detector),) if args.perception == "detector" else ()) + \
+        ((("blemish", True if args.blemish == "shipped" else args.blemish),) if args.blemish else ())
     result = {"benchmark": "extract", "perception": args.perception, "recordings": len(args.recordings),
-              "detector": args.detector if args.perception == "detector" else None}
+              "detector": args.detector if args.perception == "detector" else None, "blemish": args.blemish}
     frames = 0
     for labeler in ("sanet", "rules"):
         t0 = time.perf_counter()

@@ -22,7 +22,9 @@ Then, in this process:
    max) in the same loop, against /groundtruth/objects; once with the camera poses of
    /tf_static (the rig's published mounts, off by its mount errors) and once with a
    calibration holding the true poses (localisation alone, as after a perfect
-   `hrcdata calibrate`).
+   `hrcdata calibrate`); with --calibration CALIB.yaml (what `hrcdata record calibration`
+   -> `hrcdata calibrate hand-eye` wrote for the same --rig-seed) a third time with its
+   poses: the user's whole path.
 The same steps run with the true boxes as detections (`tests/perception_inputs.
 TruthDetector`: the detector's training labels) as the reference that separates the
 tracker and the localisation from the detector. Prints one JSON line.
@@ -45,7 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from perception_inputs import TruthDetector  # noqa: E402
 from perception_truth import ON_BELT, InstanceIds, project_objects, recording_arguments  # noqa: E402
 
-from hrcdata.calibration.files import Calibration, CameraCalibration, write_calibration  # noqa: E402
+from hrcdata.calibration.files import Calibration, CameraCalibration, read_calibration, write_calibration  # noqa: E402
 from hrcdata.detectors.labels import frame_labels  # noqa: E402
 from hrcdata.detectors.mot_metrics import FrameTracks, evaluate_tracking, iou_matrix  # noqa: E402
 from hrcdata.geometry import transform_points  # noqa: E402
@@ -175,11 +177,13 @@ def summary(values) -> dict:
             "nan_share": round(float(np.mean(~np.isfinite(v))), 4)}
 
 
-def measure(paths, make_detector, tmp: Path) -> dict:
-    """Tracking, localisation and perception speed of one detector over the recordings."""
+def measure(paths, make_detector, tmp: Path, calibrated: dict[str, np.ndarray] | None = None) -> dict:
+    """Tracking, localisation and perception speed of one detector over the recordings
+    (`calibrated`: camera -> T_base_camera of a calibration file, localised with too)."""
     seq: dict[str, list] = {}
     no_bins: list = []
     errors_tf, errors_true = {m: [] for m in METHODS}, {m: [] for m in METHODS}
+    errors_calibrated = {m: [] for m in METHODS}
     perceive_s, frames = 0.0, 0
     for k, path in enumerate(paths):
         truth, T_base_world = truth_of(path)
@@ -197,7 +201,10 @@ def measure(paths, make_detector, tmp: Path) -> dict:
             published = {n: transform_between(static, BASE_FRAME, f"{n}_color_optical_frame") for n in rec.camera_names}
         first = truth[min(truth)]["cameras"]
         true_poses = {n: T_base_world @ np.asarray(c["T_world_camera"]) for n, c in first.items()}
-        for into, poses in ((errors_tf, published), (errors_true, true_poses)):
+        pose_sets = [(errors_tf, published), (errors_true, true_poses)]
+        if calibrated is not None:
+            pose_sets.append((errors_calibrated, calibrated))
+        for into, poses in pose_sets:
             for m, v in localisation_errors(path, tracks, truth, poses, T_base_world).items():
                 into[m].extend(v)
     out = {"tracking": {}}
@@ -209,6 +216,8 @@ def measure(paths, make_detector, tmp: Path) -> dict:
                                    "misses": int(m["num_misses"]), "gt_boxes": int(m["num_objects"])}
     out["localisation_true_poses"] = {k: summary(v) for k, v in errors_true.items()}
     out["localisation_tf_static"] = {k: summary(v) for k, v in errors_tf.items()}
+    if calibrated is not None:
+        out["localisation_calibrated"] = {k: summary(v) for k, v in errors_calibrated.items()}
     out["perception_camera_fps_one_core"] = round(frames / perceive_s, 2)
     return out
 
@@ -222,10 +231,18 @@ def main():
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--render-seconds", type=float, default=10.0,
                         help="with RECORDINGS given: length of the recording that times the renderer")
+    parser.add_argument("--no-blemish", action="store_true",
+                        help="the detectors' own onion classes, without the shipped blemish classifier")
+    parser.add_argument("--calibration", default=None,
+                        help="a calibration YAML of the same rig (hrcdata calibrate hand-eye): localise with its poses too")
     parser.add_argument("--keep", default=None, help="copy the recordings made here into this folder")
     args = parser.parse_args()
     kinds = [k.strip() for k in args.detector.split(",") if k.strip()]
-    detectors = {k: load_detector(k, args.weights if k == "centernet" else None) for k in kinds}
+    detectors = {k: load_detector(k, args.weights if k == "centernet" else None, not args.no_blemish) for k in kinds}
+    calibrated = None
+    if args.calibration:
+        calibration = read_calibration(args.calibration)
+        calibrated = {n: c.transform for n, c in calibration.cameras.items() if c.setup == "eye-to-hand"}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         if args.recordings:  # the renderer's rate from a short recording made now
@@ -241,7 +258,7 @@ def main():
         result = {"bench": "perception", "detectors": kinds, "recordings": len(paths),
                   "camera_frames": camera_frames(paths), "render_camera_fps_one_core": None if render_fps is None else round(render_fps, 2)}
         for name, make in runs.items():
-            result[name] = measure(paths, make, tmp)
+            result[name] = measure(paths, make, tmp, calibrated)
             if render_fps is not None:
                 result[name]["ratio_perception_to_render"] = round(result[name]["perception_camera_fps_one_core"] / render_fps, 3)
     print(json.dumps(result))

@@ -199,7 +199,8 @@ def _detection_figures(recordings, detector: str, every: int = DETECTION_EVERY) 
 
     cameras = tuple(sorted(set(facing_cameras().values())))
     frames = itertools.chain.from_iterable(labelled_frames(p, cameras=cameras, every=every) for p in recordings)
-    return {"detector": detector, **evaluate_detector(load_detector(detector), frames)}
+    det = load_detector(detector)
+    return {"detector": det.name, **evaluate_detector(det, frames)}
 
 
 def _detection_line(doc: dict) -> str:

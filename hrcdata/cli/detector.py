@@ -1,5 +1,6 @@
-"""`hrcdata detector train RECORDINGS... --out WEIGHTS` and `hrcdata detector eval`:
-the learned CenterNet-style detector and the classical baseline (hrcdata.detectors)."""
+"""`hrcdata detector train RECORDINGS... --out WEIGHTS`, `hrcdata detector train-blemish`
+and `hrcdata detector eval`: the learned CenterNet-style detector, the classical
+baseline and the blemish classifier on onion crops (hrcdata.detectors)."""
 
 from __future__ import annotations
 
@@ -10,30 +11,34 @@ from pathlib import Path
 
 import click
 
-from hrcdata.cli.options import build_config, knob_options, overwrite_option, quiet_option
+from hrcdata.cli.options import blemish_choice, blemish_options, build_config, knob_options, overwrite_option, quiet_option
 from hrcdata.config import cli_flag
+from hrcdata.detectors.blemish import BlemishConfig, BlemishTrainingConfig
 from hrcdata.detectors.centernet import CenterNetConfig
 from hrcdata.detectors.training import TrainingConfig
 from hrcdata.errors import EXIT_PARTIAL_FAILURE, HrcdataError
 
 MODEL_KNOBS = [f.name for f in fields(CenterNetConfig)]
 TRAINING_KNOBS = [f.name for f in fields(TrainingConfig)]
+BLEMISH_MODEL_KNOBS = [f.name for f in fields(BlemishConfig)]
+BLEMISH_TRAINING_KNOBS = [f.name for f in fields(BlemishTrainingConfig)]
 # Detections down to this score go into AP (a ranking measure): perception's default
 # threshold would cut the precision-recall curve short.
 EVAL_SCORE_THRESHOLD = 0.05
 
 
-def _command(recordings, out: Path, values: dict) -> str:
+def _command(recordings, out: Path, values: dict, verb: str = "train",
+             classes=(CenterNetConfig, TrainingConfig)) -> str:
     """The command line that reproduces these weights (recordings by file name)."""
     flags = []
-    for cls in (CenterNetConfig, TrainingConfig):
+    for cls in classes:
         for f in fields(cls):
             value = values.get(f.name)
             if value is None:
                 continue
             flag = cli_flag(f)
             flags.append(flag if value is True else f"--no-{flag[2:]}" if value is False else f"{flag} {value}")
-    return shlex.join(["hrcdata", "detector", "train", *[Path(r).name for r in recordings], "--out", out.name]) \
+    return shlex.join(["hrcdata", "detector", verb, *[Path(r).name for r in recordings], "--out", out.name]) \
         + ("" if not flags else " " + " ".join(flags))
 
 
@@ -79,6 +84,42 @@ def train(recordings, out, overwrite, held_out, quiet, **values):
     return 0
 
 
+@detector.command("train-blemish")
+@click.argument("recordings", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Weights file to write (.pt).")
+@overwrite_option("an existing weights file")
+@click.option("--held-out", "held_out", multiple=True, type=click.Path(path_type=Path),
+              help="Recordings to measure crop accuracy on after training (repeatable; not trained on).")
+@knob_options(BlemishConfig, BLEMISH_MODEL_KNOBS)
+@knob_options(BlemishTrainingConfig, BLEMISH_TRAINING_KNOBS)
+@quiet_option
+def train_blemish(recordings, out, overwrite, held_out, quiet, **values):
+    """Train the blemish classifier on the onion crops of RECORDINGS with /groundtruth/cameras."""
+    from dataclasses import asdict
+
+    from hrcdata.detectors.blemish import BlemishClassifier, collect_crops, save_classifier, train_classifier
+    from hrcdata.outputs import claim_output
+
+    config = build_config(BlemishConfig, {k: values[k] for k in BLEMISH_MODEL_KNOBS})
+    training = build_config(BlemishTrainingConfig, {k: values[k] for k in BLEMISH_TRAINING_KNOBS})
+    with claim_output(out, kind="file", inputs=[*recordings, *held_out], overwrite=overwrite):
+        if not quiet:
+            click.echo(f"reading {len(recordings)} recordings ...", err=True)
+        data = collect_crops(recordings, config, training)
+        model, metrics = train_classifier(data, config, training, progress=not quiet)
+        metrics["training_recordings"] = [Path(r).name for r in recordings]
+        if held_out:
+            result = BlemishClassifier(model, config).accuracy(collect_crops(held_out, config, training))
+            metrics["held_out"] = {"recordings": [Path(r).name for r in held_out], **result}
+            click.echo(f"held-out crops: {result['crops']}, accuracy {result['accuracy']:.3f}, recall blemished "
+                       f"{result['recall_blemished']}, good {result['recall_good']}")
+        save_classifier(out, model, config, asdict(training), metrics,
+                        _command(recordings, out, values, "train-blemish", (BlemishConfig, BlemishTrainingConfig)))
+    click.echo(f"wrote {out} ({metrics['train_seconds']:.0f} s of training on {metrics['train_crops']} crops, "
+               f"{metrics['blemished_crops']} blemished)")
+    return 0
+
+
 @detector.command("eval")
 @click.argument("recordings", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--weights", type=click.Path(path_type=Path), default=None,
@@ -87,8 +128,9 @@ def train(recordings, out, overwrite, held_out, quiet, **values):
 @click.option("--every", type=click.IntRange(1), default=1, show_default=True,
               help="Evaluate every n-th synchronised frame.")
 @click.option("--json", "as_json", is_flag=True, help="One JSON document on stdout.")
+@blemish_options
 @quiet_option
-def evaluate(recordings, weights, classical, every, as_json, quiet):
+def evaluate(recordings, weights, classical, every, as_json, blemish_weights, no_blemish, quiet):
     """AP@0.5 per class, mAP, blemish accuracy and onion confusion on RECORDINGS with /groundtruth."""
     from hrcdata.detectors.evaluation import DetectionTally, format_result, tally_detections
     from hrcdata.detectors.labels import labelled_frames
@@ -96,8 +138,9 @@ def evaluate(recordings, weights, classical, every, as_json, quiet):
 
     if classical and weights is not None:
         raise click.UsageError("--weights and --classical exclude each other")
-    det = load_detector("classical") if classical else load_detector("centernet", weights,
-                                                                     score_threshold=EVAL_SCORE_THRESHOLD)
+    blemish = blemish_choice(no_blemish, blemish_weights)
+    det = load_detector("classical", None, blemish) if classical else \
+        load_detector("centernet", weights, blemish, score_threshold=EVAL_SCORE_THRESHOLD)
     tally, failed = DetectionTally(), []
     for path in recordings:
         try:

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import click
 
-from hrcdata.cli.options import (build_config, executor_options, jobs_option, knob_options, make_executor,
-                                 overwrite_option, quiet_option, resolve_jobs_for_cli)
+from hrcdata.cli.options import (blemish_choice, blemish_options, build_config, executor_options, jobs_option,
+                                 knob_options, make_executor, overwrite_option, quiet_option, resolve_jobs_for_cli)
 from hrcdata.datasets.extract import ExtractConfig
 from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
 
@@ -47,14 +47,15 @@ def recordings_in(paths) -> list[Path]:
 @click.option("--detector", "detector_weights", type=click.Path(path_type=Path), default=None,
               help="Detector weights [default: the shipped ones].")
 @click.option("--classical", is_flag=True, help="Use the classical colour + depth detector instead of the learned one.")
+@blemish_options
 @click.option("--labeler-weights", type=click.Path(path_type=Path), default=None,
               help="SA-Net labeler weights [default: the shipped ones].")
 @knob_options(ExtractConfig, [f.name for f in fields(ExtractConfig)])
 @jobs_option
 @executor_options
 @quiet_option
-def extract(recordings, out, overwrite, resume, calibration, detector_weights, classical, labeler_weights, jobs,
-            executor, scheduler, quiet, **values):
+def extract(recordings, out, overwrite, resume, calibration, detector_weights, classical, blemish_weights, no_blemish,
+            labeler_weights, jobs, executor, scheduler, quiet, **values):
     """Turn RECORDINGS (files, rosbag2 folders, folders of recordings) into a
     sorting-team trajectory DATASET: one row per decision of each agent, occluded
     steps marked, ground truth alongside where the recordings have it.
@@ -73,11 +74,14 @@ def extract(recordings, out, overwrite, resume, calibration, detector_weights, c
     runner = make_executor(executor, scheduler)
     if classical and detector_weights is not None:
         raise BadInputError("--classical takes no --detector weights (they are the learned detector's)")
+    blemish = blemish_choice(no_blemish, blemish_weights)
     options = tuple((k, str(v)) for k, v in (("detector", "classical" if classical else None),
                                              ("detector_weights", detector_weights), ("calibration", calibration),
                                              ("labeler_weights", labeler_weights)) if v is not None)
+    if blemish is not True:  # the default is make_perception's; a choice joins the options (and the resume key)
+        options += (("blemish", blemish),)
     pipeline = Pipeline(perception="detector", labeler=config.labeler, config=config, options=options)
-    inputs = [*paths, *(p for p in (calibration, detector_weights, labeler_weights) if p is not None)]
+    inputs = [*paths, *(p for p in (calibration, detector_weights, labeler_weights, blemish_weights) if p is not None)]
     with claim_output(out, kind="dir", inputs=inputs, overwrite=overwrite or resume) as target:
         cache = target.parent / f".{target.name}.parts"
         bar = Progress(len(paths), quiet)

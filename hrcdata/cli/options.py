@@ -12,6 +12,7 @@ errors into one line in the CLI's language (`--belt-speed must be in [0, 0.1] m/
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import click
@@ -97,6 +98,31 @@ def resolve_jobs_for_cli(jobs: int | None, items: int | None = None) -> int:
     if note:
         click.echo(f"hrcdata: note: {note}", err=True)
     return jobs
+
+
+def blemish_options(command):
+    """`--blemish-weights PATH` and `--no-blemish`: the blemish classifier on the
+    detector's onion boxes (`hrcdata.detectors.blemish`; default the shipped weights)."""
+    command = click.option("--no-blemish", is_flag=True,
+                           help="Keep the detector's own onion classes (no blemish classifier on the onion "
+                                "crops).")(command)
+    return click.option("--blemish-weights", type=click.Path(path_type=Path), default=None,
+                        help="Blemish classifier weights (hrcdata detector train-blemish) [default: the shipped "
+                             "ones].")(command)
+
+
+def blemish_choice(no_blemish: bool, blemish_weights) -> bool | str:
+    """`load_detector`'s blemish argument from the two options; weights given are read
+    here, so a bad file stops the command before any work, in one line."""
+    if no_blemish and blemish_weights is not None:
+        raise BadInputError("--no-blemish and --blemish-weights exclude each other")
+    if no_blemish:
+        return False
+    if blemish_weights is None:
+        return True
+    from hrcdata.detectors.blemish import load_classifier
+    load_classifier(blemish_weights)
+    return str(blemish_weights)
 
 
 def executor_options(command):
