@@ -2,6 +2,7 @@
 
     .venv/bin/python tools/bench_extract.py RECORDINGS... [--perception detector|oracle]
         [--labeler-weights W] [--detector classical|centernet] [--blemish shipped|W] [--jobs 2] [--train-irl]
+        [--labelers sanet,rules]
 
 On held-out recordings with ground truth, for each labeler (the SA-Net-style one and
 the rule-based one, in the same run):
@@ -125,6 +126,7 @@ def main(argv=None) -> int:
                         help="the blemish classifier on the detector's onions ('shipped' or a weights file)")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--train-irl", action="store_true")
+    parser.add_argument("--labelers", default="sanet,rules", help="labelers to run, comma-separated")
     args = parser.parse_args(argv)
     options = ((("labeler_weights", args.labeler_weights),) if args.labeler_weights else ()) + \
         ((("detector", args.detector),) if args.perception == "detector" else ()) + \
@@ -132,7 +134,8 @@ def main(argv=None) -> int:
     result = {"benchmark": "extract", "perception": args.perception, "recordings": len(args.recordings),
               "detector": args.detector if args.perception == "detector" else None, "blemish": args.blemish}
     frames = 0
-    for labeler in ("sanet", "rules"):
+    labelers = [name.strip() for name in args.labelers.split(",") if name.strip()]
+    for labeler in labelers:
         t0 = time.perf_counter()
         batch = extract_batch(args.recordings, Pipeline(perception=args.perception, labeler=labeler, options=options),
                               jobs=args.jobs)
@@ -153,7 +156,7 @@ def main(argv=None) -> int:
     fps = 1e9 / period
     reference = record_reference_fps(k.width, k.height, fps, seconds=10.0)
     result["record_frames_per_second"] = round(reference, 2)
-    for labeler in ("sanet", "rules"):
+    for labeler in labelers:
         result[labeler]["ratio_to_recording"] = round(result[labeler]["frames_per_second"] / reference, 2)
     print(json.dumps(result, sort_keys=True))
     return 0
