@@ -123,14 +123,15 @@ def main(argv=None) -> int:
     parser.add_argument("--labeler-weights", default=None)
     parser.add_argument("--detector", choices=("classical", "centernet"), default="classical")
     parser.add_argument("--blemish", default=None,
-                        help="the blemish classifier on the detector's onions ('shipped' or a weights file)")
+                        help="the blemish classifier on the detector's onions: 'shipped' (the default), 'none' or "
+                             "a weights file")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--train-irl", action="store_true")
     parser.add_argument("--labelers", default="sanet,rules", help="labelers to run, comma-separated")
     args = parser.parse_args(argv)
     options = ((("labeler_weights", args.labeler_weights),) if args.labeler_weights else ()) + \
         ((("detector", args.detector),) if args.perception == "detector" else ()) + \
-        ((("blemish", True if args.blemish == "shipped" else args.blemish),) if args.blemish else ())
+        ((("blemish", {"shipped": True, "none": False}.get(args.blemish, args.blemish)),) if args.blemish else ())
     result = {"benchmark": "extract", "perception": args.perception, "recordings": len(args.recordings),
               "detector": args.detector if args.perception == "detector" else None, "blemish": args.blemish}
     frames = 0
