@@ -40,7 +40,7 @@ def test_demo_records_perceives_extracts_trains_and_reports(tmp_path, capsys):
     for name in files:
         assert (out / "report" / name).stat().st_size > 0
     printed = capsys.readouterr().out
-    assert "| detection (classical) | AP@0.5 glove |" in printed and "mmap-birl (ground truth)" in printed
+    assert "| detection (classical+blemish) | AP@0.5 glove |" in printed and "mmap-birl (ground truth)" in printed
     assert (out / "report" / "report.md").read_text().strip() in printed
 
 

@@ -14,7 +14,9 @@ model, a new body - updates them and says so in its commit):
   guaranteed lamp switches and crossings, the Panda's joint velocity limits, and new
   ground-truth fields (per camera: bodies, objects, D, exposure; per onion: body);
   then longer hoods over the belt ends with a lower opening (the belt is 2.9 m long),
-  and auto-exposure metering on every 8th pixel instead of an area-resized image.
+  and auto-exposure metering on every 8th pixel instead of an area-resized image;
+- 2026-12-23: no change of code; the digests are kept per SIMD level of the machine
+  (below), after a machine without AVX-512 wrote other bytes for episode 1.
 """
 
 from __future__ import annotations
@@ -27,16 +29,43 @@ from hrcdata.recording import record_episodes
 from hrcdata.sim.cells import CellFactory
 from hrcdata.sim.cells.sorting.config import SortingCellConfig
 
+# The bytes depend on the machine's widest vector instructions as well as on the code:
+# numpy and OpenCV pick their SIMD kernels at run time, and a float rounded to a uint8
+# pixel can land one level apart between AVX-512 and AVX2 kernels (2026-12-23, an AMD
+# EPYC without AVX-512: episode 0 identical, episode 1 not, with the same code and
+# library versions). So the reference is kept per instruction level; on a machine of
+# another level the test still asserts that a seed gives the same bytes twice.
 DIGESTS = {
-    "sorting_7_000.mcap": "e0880af25339d85495aa0c52b7270aed13dc33ae5d95c23d7234b9020099fcc0",
-    "sorting_7_001.mcap": "5f4e0bd59e7438911304a9f3ca28cbd519b3a705566d44a148f884f0007c8506",
+    "avx512": {  # the development machines of issues 8-13
+        "sorting_7_000.mcap": "e0880af25339d85495aa0c52b7270aed13dc33ae5d95c23d7234b9020099fcc0",
+        "sorting_7_001.mcap": "5f4e0bd59e7438911304a9f3ca28cbd519b3a705566d44a148f884f0007c8506",
+    },
+    "avx2": {  # 2026-12-23
+        "sorting_7_000.mcap": "e0880af25339d85495aa0c52b7270aed13dc33ae5d95c23d7234b9020099fcc0",
+        "sorting_7_001.mcap": "1cbd8747d85bad974730670c7b9d8175538f4bfc4602996b7bca0f684b8e7968",
+    },
 }
+
+
+def simd_level() -> str:
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:
+        return "unknown"
+    return "avx512" if features.get("AVX512_SKX") else "avx2" if features.get("AVX2") else "unknown"
+
+
+def _record(folder) -> dict[str, str]:
+    result = record_episodes(folder, episodes=2, seconds=1.0, seed=7, jobs=1, compression="none", progress=False,
+                             cell_factory=CellFactory("sorting", SortingCellConfig(width=32, height=24)))
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in result.written}
 
 
 @pytest.mark.slow
 def test_record_writes_the_stored_bytes(tmp_path):
     pytest.importorskip("pybullet")
-    result = record_episodes(tmp_path, episodes=2, seconds=1.0, seed=7, jobs=1, compression="none", progress=False,
-                             cell_factory=CellFactory("sorting", SortingCellConfig(width=32, height=24)))
-    got = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in result.written}
-    assert got == DIGESTS
+    got = _record(tmp_path / "a")
+    assert _record(tmp_path / "b") == got                    # a seed gives the same bytes
+    level = simd_level()
+    if level in DIGESTS:
+        assert got == DIGESTS[level], f"recorded bytes changed on this {level} machine"
