@@ -332,3 +332,19 @@ def test_cameras_the_tf_tree_does_not_reach_are_shown_without_a_pose(tmp_path, c
         assert len(rrd.rows[f"/base/cameras/{camera}/image"]["EncodedImage:blob"]) == 3
         assert not rrd.rows[f"/base/cameras/{camera}"] and not rrd.rows[f"/base/clouds/{camera}"]
     assert len(rrd.rows["/base/robot/links"]["Points3D:positions"]) == 3
+
+
+def test_a_batch_tracks_file_gives_each_recording_its_own_rows(episode, tmp_path, capsys):
+    """`hrcdata perceive A B --out DIR` writes one file with a `recording` column; the
+    recording inspected keeps its rows only (the other's share stamps and track ids)."""
+    ours = tracks_from_truth(episode, CAMERA, tmp_path / "one.parquet")
+    other = ours.assign(u0=ours.u0 + 1.0)
+    batch = pd.concat([ours.assign(recording=str(episode)), other.assign(recording="elsewhere/other.mcap")])
+    batch.to_parquet(tmp_path / "tracks.parquet", index=False)
+    out = tmp_path / "view.rrd"
+    assert _inspect(episode, "--tracks", tmp_path / "tracks.parquet", "--save", out) == 0
+    per_frame = Rrd(out).rows[f"/base/cameras/{CAMERA}/image/tracks"]["Boxes2D:half_sizes"]
+    assert sum(len(v) for _, v in per_frame) == len(ours)
+    batch.assign(recording=["x/a.mcap"] * len(ours) + ["x/b.mcap"] * len(other)).to_parquet(tmp_path / "ab.parquet")
+    assert _inspect(episode, "--tracks", tmp_path / "ab.parquet", "--save", tmp_path / "no.rrd") == 2
+    assert "holds the tracks of 2 recordings (a.mcap, b.mcap), none of them" in _one_error(capsys)

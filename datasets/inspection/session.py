@@ -146,7 +146,7 @@ class Inspection:
     def open(cls, inputs: InspectInputs, options: FrameOptions = FrameOptions(), *, base_frame: str | None = None,
              episode: int | None = None) -> "Inspection":
         dataset = TrajectoryDataset.read(inputs.dataset) if inputs.dataset is not None else None
-        tracks = _merge_tracks([read_tracks(p) for p in inputs.tracks])
+        tracks = _merge_tracks([read_tracks(p, inputs.recording) for p in inputs.tracks])
         if inputs.recording is None:
             selected = select_steps(dataset, str(inputs.dataset), episode)
             return cls(inputs, options, None, dataset, None, None, selected)

@@ -76,8 +76,28 @@ class Tracks:
         return (int(stamps.min()), int(stamps.max())) if len(stamps) else None
 
 
-def read_tracks(path: str | Path) -> Tracks:
-    """Read and check a tracks.parquet file; bad input raises BadInputError (one line)."""
+def _rows_of_recording(rows: pd.DataFrame, path: Path, recording: str | Path) -> pd.DataFrame:
+    """A batch's tracks file (`hrcdata perceive A B ...`: its `recording` column names
+    several) narrowed to the rows of `recording`, matched by path, else by file name."""
+    names = rows["recording"].astype(str)
+    held = sorted(names.unique())
+    if len(held) <= 1:
+        return rows   # one recording's tracks: check_tracks_fit judges whether they fit
+    wanted = Path(recording)
+    same_path = names.map(lambda n: Path(n).resolve() == wanted.resolve())
+    keep = same_path if same_path.any() else names.map(lambda n: Path(n).name == wanted.name)
+    if not keep.any():
+        shown = ", ".join(Path(n).name for n in held[:3]) + (", ..." if len(held) > 3 else "")
+        raise BadInputError(f"{path}: holds the tracks of {len(held)} recordings ({shown}), none of them {wanted}")
+    if names[keep].nunique() > 1:
+        raise BadInputError(f"{path}: several of its recordings are called {wanted.name}; pass the recording by "
+                            f"the path the tracks name")
+    return rows[keep]
+
+
+def read_tracks(path: str | Path, recording: str | Path | None = None) -> Tracks:
+    """Read and check a tracks.parquet file; bad input raises BadInputError (one line).
+    With `recording`, a batch's file keeps only that recording's rows."""
     path = Path(path)
     if not path.is_file():
         raise BadInputError(f"{path}: no such tracks file")
@@ -89,6 +109,8 @@ def read_tracks(path: str | Path) -> Tracks:
     if missing:
         raise BadInputError(f"{path}: not a tracks file: it lacks the columns {missing} "
                             f"(tracks.parquet of `hrcdata perceive` has {', '.join(TRACK_COLUMNS)})")
+    if recording is not None and "recording" in rows.columns:
+        rows = _rows_of_recording(rows, path, recording)
     rows = rows.loc[:, list(TRACK_COLUMNS)].reset_index(drop=True)
     for col in ("stamp_ns", "track_id"):
         if not pd.api.types.is_integer_dtype(rows[col].dtype):
