@@ -44,7 +44,8 @@ STEP_ALIGNMENT = "per-agent"
 class ExtractConfig:
     """How frames become steps (their defaults are the only ones)."""
 
-    labeler: str = knob("rules", "which labeler labels the frames", choices=LABELERS)
+    labeler: str = knob("sanet", "which labeler labels the frames (sanet keeps the human's steps where the rules, "
+                               "from short-lived glove tracks, lose them; BENCHMARKS.md)", choices=LABELERS)
     min_frames: int = knob(2, "a label must last this many frames to be a decision", Range(1, 100, integer=True))
     state_frames: int = knob(3, "frames at a step's start its decision state is read from", Range(1, 100, integer=True))
     min_confidence: float = knob(0.5, "frames labelled with less confidence count as unseen", Range(0.0, 1.0))

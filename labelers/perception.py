@@ -394,11 +394,14 @@ class DetectorPerception:
         return scene_from_tracks(perceived, self.facing, T_world_base, robot_hands)
 
 
-def make_perception(detector_weights=None, calibration=None, detector="centernet", facing: dict[str, str] | None = None,
+def make_perception(detector_weights=None, calibration=None, detector=None, facing: dict[str, str] | None = None,
                     config: PerceptionConfig = PerceptionConfig(), blemish=True) -> DetectorPerception:
-    """The perception `hrcdata extract` runs: `detector` a kind (`hrcdata.detectors.loading.KINDS`) loaded with
-    `detector_weights` (default the shipped ones) and `blemish` (`load_detector`'s), or a Detector object;
+    """The perception `hrcdata extract` runs: `detector` a kind (`hrcdata.detectors.loading.KINDS`; default
+    classical, or centernet when `detector_weights` are given) loaded with `detector_weights` (default the
+    shipped ones) and `blemish` (`load_detector`'s), or a Detector object;
     `calibration` a YAML path or Calibration (default /tf_static)."""
+    if detector is None:
+        detector = "centernet" if detector_weights is not None else "classical"
     if isinstance(detector, str):
         detector = load_detector(detector, detector_weights, blemish)
     return DetectorPerception(detector, calibration, facing, config=config)
@@ -411,7 +414,7 @@ class PerceiveJob:
     loads its own detector)."""
 
     path: str
-    detector: str = "centernet"
+    detector: str = "classical"
     detector_weights: str | None = None
     calibration: str | None = None
     cameras: tuple[str, ...] | None = None

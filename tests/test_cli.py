@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 
 from hrcdata.cli import VERBS, main
 from hrcdata.errors import HrcdataError
@@ -55,3 +56,17 @@ def test_ci_runs_the_readme_test_command():
     test_cmd = next(b for b in blocks if "pytest" in b).strip()
     ci = (REPO / ".ci" / "run").read_text()
     assert test_cmd in ci.splitlines()
+
+
+def test_detector_choice_defaults_to_classical_and_weights_choose_the_learned_one():
+    from hrcdata.cli.options import detector_choice
+    from hrcdata.errors import BadInputError
+
+    assert detector_choice(None, None, False) == "classical"
+    assert detector_choice(None, "w.pt", False) == "centernet"
+    assert detector_choice("centernet", None, False) == "centernet"
+    assert detector_choice(None, None, True) == "classical"          # the old flag still works
+    for args, says in (((("classical", "w.pt", False)), "takes no --detector-weights"),
+                       ((("centernet", None, True)), "exclude each other")):
+        with pytest.raises(BadInputError, match=says):
+            detector_choice(*args)

@@ -13,8 +13,9 @@ from pathlib import Path
 
 import click
 
-from hrcdata.cli.options import (blemish_choice, blemish_options, build_config, executor_options, jobs_option,
-                                 knob_options, make_executor, overwrite_option, quiet_option, resolve_jobs_for_cli)
+from hrcdata.cli.options import (blemish_choice, blemish_options, build_config, detector_choice, detector_options,
+                                 executor_options, jobs_option, knob_options, make_executor, overwrite_option,
+                                 quiet_option, resolve_jobs_for_cli)
 from hrcdata.datasets.extract import ExtractConfig
 from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
 
@@ -44,9 +45,7 @@ def recordings_in(paths) -> list[Path]:
                    ".<OUT>.parts beside OUT until the dataset is written).")
 @click.option("--calibration", type=click.Path(path_type=Path), default=None,
               help="Calibration YAML (hrcdata calibrate) for the camera poses [default: /tf_static].")
-@click.option("--detector", "detector_weights", type=click.Path(path_type=Path), default=None,
-              help="Detector weights [default: the shipped ones].")
-@click.option("--classical", is_flag=True, help="Use the classical colour + depth detector instead of the learned one.")
+@detector_options
 @blemish_options
 @click.option("--labeler-weights", type=click.Path(path_type=Path), default=None,
               help="SA-Net labeler weights [default: the shipped ones].")
@@ -54,8 +53,8 @@ def recordings_in(paths) -> list[Path]:
 @jobs_option
 @executor_options
 @quiet_option
-def extract(recordings, out, overwrite, resume, calibration, detector_weights, classical, blemish_weights, no_blemish,
-            labeler_weights, jobs, executor, scheduler, quiet, **values):
+def extract(recordings, out, overwrite, resume, calibration, detector, detector_weights, classical, blemish_weights,
+            no_blemish, labeler_weights, jobs, executor, scheduler, quiet, **values):
     """Turn RECORDINGS (files, rosbag2 folders, folders of recordings) into a
     sorting-team trajectory DATASET: one row per decision of each agent, occluded
     steps marked, ground truth alongside where the recordings have it.
@@ -72,10 +71,9 @@ def extract(recordings, out, overwrite, resume, calibration, detector_weights, c
     paths = recordings_in(recordings)
     jobs = resolve_jobs_for_cli(jobs, len(paths))
     runner = make_executor(executor, scheduler)
-    if classical and detector_weights is not None:
-        raise BadInputError("--classical takes no --detector weights (they are the learned detector's)")
+    kind = detector_choice(detector, detector_weights, classical)
     blemish = blemish_choice(no_blemish, blemish_weights)
-    options = tuple((k, str(v)) for k, v in (("detector", "classical" if classical else None),
+    options = tuple((k, str(v)) for k, v in (("detector", kind),
                                              ("detector_weights", detector_weights), ("calibration", calibration),
                                              ("labeler_weights", labeler_weights)) if v is not None)
     if blemish is not True:  # the default is make_perception's; a choice joins the options (and the resume key)

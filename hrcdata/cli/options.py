@@ -100,6 +100,31 @@ def resolve_jobs_for_cli(jobs: int | None, items: int | None = None) -> int:
     return jobs
 
 
+def detector_options(command):
+    """`--detector classical|centernet` and `--detector-weights PATH` (the learned
+    detector's; they choose it when --detector is not given). The classical detector is
+    the default: it measured better on every figure (BENCHMARKS.md, detection and
+    perception). `--classical` is kept, hidden, for commands written before."""
+    command = click.option("--classical", is_flag=True, hidden=True)(command)
+    command = click.option("--detector-weights", type=click.Path(path_type=Path), default=None,
+                           help="Weights of the learned detector [default: the shipped ones].")(command)
+    return click.option("--detector", "detector", type=click.Choice(["classical", "centernet"]), default=None,
+                        help="Which detector perceives [default: classical; centernet with --detector-weights].")(command)
+
+
+def detector_choice(detector: str | None, detector_weights, classical: bool) -> str:
+    """The detector kind from `detector_options`' values (one line of error where they clash)."""
+    if classical:
+        if detector == "centernet":
+            raise BadInputError("--classical and --detector centernet exclude each other")
+        detector = "classical"
+    if detector_weights is not None:
+        if detector == "classical":
+            raise BadInputError("the classical detector takes no --detector-weights (they are the learned detector's)")
+        return "centernet"
+    return detector or "classical"
+
+
 def blemish_options(command):
     """`--blemish-weights PATH` and `--no-blemish`: the blemish classifier on the
     detector's onion boxes (`hrcdata.detectors.blemish`; default the shipped weights)."""

@@ -17,8 +17,8 @@ from pathlib import Path
 import click
 
 from hrcdata.cli.extract import Progress, recordings_in
-from hrcdata.cli.options import (blemish_choice, blemish_options, jobs_option, overwrite_option, quiet_option,
-                                 resolve_jobs_for_cli)
+from hrcdata.cli.options import (blemish_choice, blemish_options, detector_choice, detector_options, jobs_option,
+                                 overwrite_option, quiet_option, resolve_jobs_for_cli)
 from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
 
 TRACKS_FILE = "tracks.parquet"
@@ -41,15 +41,13 @@ def _cameras(value: str | None) -> tuple[str, ...] | None:
 @overwrite_option("an existing folder")
 @click.option("--calibration", type=click.Path(path_type=Path), default=None,
               help="Calibration YAML (hrcdata calibrate) for the camera poses [default: /tf_static].")
-@click.option("--detector-weights", type=click.Path(path_type=Path), default=None,
-              help="Weights of the learned detector [default: the shipped ones].")
-@click.option("--classical", is_flag=True, help="Use the classical colour + depth detector instead of the learned one.")
+@detector_options
 @blemish_options
 @click.option("--cameras", default=None, metavar="A,B", help="Only these cameras [default: all].")
 @jobs_option
 @quiet_option
-def perceive(recordings, out, overwrite, calibration, detector_weights, classical, blemish_weights, no_blemish, cameras,
-             jobs, quiet):
+def perceive(recordings, out, overwrite, calibration, detector, detector_weights, classical, blemish_weights, no_blemish,
+             cameras, jobs, quiet):
     """Detect, track and localise the objects RECORDINGS (files, rosbag2 folders,
     folders of recordings) show: one row per tracked detection per camera frame, its
     box, its track's class and its 3D position in the robot base frame (NaN where the
@@ -65,8 +63,7 @@ def perceive(recordings, out, overwrite, calibration, detector_weights, classica
     from hrcdata.outputs import claim_output
     from hrcdata.parallel import WorkerDied, run_pool
 
-    if classical and detector_weights is not None:
-        raise BadInputError("--classical takes no --detector-weights (they are the learned detector's)")
+    kind = detector_choice(detector, detector_weights, classical)
     blemish = blemish_choice(no_blemish, blemish_weights)
     if calibration is not None:  # a bad calibration stops the batch before any work
         from hrcdata.calibration.files import read_calibration
@@ -74,7 +71,6 @@ def perceive(recordings, out, overwrite, calibration, detector_weights, classica
     paths = recordings_in(recordings)
     chosen = _cameras(cameras)
     jobs = resolve_jobs_for_cli(jobs, len(paths))
-    kind = "classical" if classical else "centernet"
     items = [PerceiveJob(str(p), kind, None if detector_weights is None else str(detector_weights),
                          None if calibration is None else str(calibration), chosen, blemish) for p in paths]
     inputs = [*paths, *(p for p in (calibration, detector_weights, blemish_weights) if p is not None)]
