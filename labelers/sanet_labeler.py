@@ -25,11 +25,11 @@ from hrcdata.labelers.sanet_training import read_agent_frames
 from hrcdata.labelers.steps import UNKNOWN, FrameLabel
 from hrcdata.tasks.sorting.mdp import LocalState, Onion, Prediction
 
-# The weights shipped with hrcdata, reproduced by (seed 0; ~10 minutes on 2 idle cores):
+# The weights shipped with hrcdata, reproduced by (seed 0, the config's defaults: window 8,
+# 12 epochs; 412 s + 380 s on 2 idle cores, 2026-12-23):
 #   hrcdata record sorting --episodes 6 --seconds 40 --seed 100 --width 320 --height 240 --out train
 #   hrcdata labeler train train/sorting_100_00{0,1,2,3,4}.mcap --held-out train/sorting_100_005.mcap \
-#       --window 6 --epochs 6 --seed 0 --out sanet.pt
-# (window 6 and 6 epochs instead of the config's 8 and 12: the cores were shared; BENCHMARKS.md).
+#       --seed 0 --out sanet.pt
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "sanet.pt"
 
 
