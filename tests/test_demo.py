@@ -49,3 +49,16 @@ def test_demo_rejects_impossible_sizes_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc != 0 and err.startswith("hrcdata: error:") and err.count("\n") == 1
     assert not (tmp_path / "d").exists()
+
+
+def test_the_table_says_when_the_humans_steps_are_too_few_for_mmap_birl():
+    from hrcdata.cli.demo import PRIOR_REGIME_STEPS, summary_table
+
+    def report(steps):
+        return {"detection": {"detector": "classical+blemish", "ap50": {"glove": 0.9}, "blemish_accuracy": 0.9},
+                "dataset": {"agents": {"human": {"steps": steps, "occluded_share": 0.1, "accuracy": {"state": 0.5}}}},
+                "models": {"mmap-birl": {"ile": 1.0, "lba": 0.5, "feature_names": ["a"], "weights": [1.0],
+                                         "true_weights": [1.0]}}}
+
+    assert "prior outweighs the data" in summary_table(report(PRIOR_REGIME_STEPS - 1))
+    assert "prior outweighs the data" not in summary_table(report(PRIOR_REGIME_STEPS))
