@@ -254,9 +254,31 @@ class Pipeline:
         return {"perception": self.perception, "labeler": self.labeler, "extract": asdict(self.config),
                 "options": {k: str(v) for k, v in self.options}}
 
+    def weight_files(self) -> list[Path]:
+        """The network weights this pipeline loads (the shipped ones where none are given)."""
+        options, files = dict(self.options), []
+        if self.perception == "detector":
+            from hrcdata.detectors.loading import DEFAULT_BLEMISH_WEIGHTS, DEFAULT_WEIGHTS
+
+            kind = options.get("detector") or ("centernet" if options.get("detector_weights") else "classical")
+            if kind == "centernet":
+                files.append(Path(options.get("detector_weights") or DEFAULT_WEIGHTS))
+            blemish = options.get("blemish", True)
+            if blemish not in (False, "False"):
+                files.append(DEFAULT_BLEMISH_WEIGHTS if blemish in (True, "True") else Path(blemish))
+        if self.labeler == "sanet":
+            from hrcdata.labelers.sanet_labeler import DEFAULT_WEIGHTS as SANET_WEIGHTS
+
+            files.append(Path(options.get("labeler_weights") or SANET_WEIGHTS))
+        return files
+
     def key(self) -> str:
+        """What `--resume` matches done recordings by: the settings and the content of
+        the weights they load (new shipped weights are a new pipeline)."""
         import json
-        return hashlib.sha256(json.dumps(self.describe(), sort_keys=True).encode()).hexdigest()[:16]
+        weights = {str(p): sha256_file(p) for p in self.weight_files() if p.is_file()}
+        described = json.dumps({**self.describe(), "weights": weights}, sort_keys=True)
+        return hashlib.sha256(described.encode()).hexdigest()[:16]
 
 
 @dataclass(frozen=True)

@@ -134,3 +134,16 @@ def test_the_cells_true_steps_are_the_tabular_team_mdps_expert(recordings):
                 assert S.is_valid_action(state, int(a)) and policy[s] == a, (agent, k, state.names(), S.ACTIONS[a])
                 if k + 1 < len(states):
                     assert T[agent][s, a, states[k + 1]] > 0, (agent, k, state.names(), S.ACTIONS[a])
+
+
+def test_resume_tells_pipelines_apart_by_the_content_of_their_weights(tmp_path):
+    """New weights under the same name (a new release's shipped ones) make a new key,
+    so `extract --resume` never reuses steps labelled by the old network."""
+    weights = tmp_path / "sanet.pt"
+    weights.write_bytes(b"one")
+    pipeline = Pipeline(perception="detector", labeler="sanet", options=(("labeler_weights", str(weights)),))
+    assert weights in pipeline.weight_files() and len(pipeline.weight_files()) == 2   # + the blemish classifier
+    before = pipeline.key()
+    weights.write_bytes(b"two")
+    assert pipeline.key() != before
+    assert Pipeline(perception="oracle").weight_files() == []
