@@ -258,14 +258,10 @@ class Pipeline:
         """The network weights this pipeline loads (the shipped ones where none are given)."""
         options, files = dict(self.options), []
         if self.perception == "detector":
-            from hrcdata.detectors.loading import DEFAULT_BLEMISH_WEIGHTS, DEFAULT_WEIGHTS
+            from hrcdata.detectors.loading import resolve_kind, weight_files
 
-            kind = options.get("detector") or ("centernet" if options.get("detector_weights") else "classical")
-            if kind == "centernet":
-                files.append(Path(options.get("detector_weights") or DEFAULT_WEIGHTS))
-            blemish = options.get("blemish", True)
-            if blemish not in (False, "False"):
-                files.append(DEFAULT_BLEMISH_WEIGHTS if blemish in (True, "True") else Path(blemish))
+            weights = options.get("detector_weights")
+            files += weight_files(resolve_kind(options.get("detector"), weights), weights, options.get("blemish", True))
         if self.labeler == "sanet":
             from hrcdata.labelers.sanet_labeler import DEFAULT_WEIGHTS as SANET_WEIGHTS
 

@@ -269,11 +269,10 @@ class ClassifiedDetector:
 
 
 def save_classifier(path, model: BlemishNet, config: BlemishConfig, training: dict, metrics: dict, command: str) -> None:
-    from hrcdata.fileio import atomic_output_file
+    from hrcdata.fileio import write_weights_document
 
-    with atomic_output_file(path, "wb") as f:
-        torch.save({"format": WEIGHTS_FORMAT, "config": asdict(config), "training": training,
-                    "state_dict": model.state_dict(), "metrics": metrics, "command": command}, f)
+    write_weights_document(path, {"format": WEIGHTS_FORMAT, "config": asdict(config), "training": training,
+                                  "state_dict": model.state_dict(), "metrics": metrics, "command": command})
 
 
 def load_classifier(path) -> tuple[BlemishClassifier, dict]:

@@ -163,11 +163,11 @@ class CenterNetDetector:
 
 def save_weights(path, model: CenterNet, config: CenterNetConfig, training: dict, metrics: dict, command: str) -> None:
     """Weights, the configs that made them, class names and the training command, in one file."""
-    from hrcdata.fileio import atomic_output_file
+    from hrcdata.fileio import write_weights_document
 
-    with atomic_output_file(path, "wb") as f:
-        torch.save({"format": WEIGHTS_FORMAT, "config": asdict(config), "training": training, "labels": list(LABELS),
-                    "state_dict": model.state_dict(), "metrics": metrics, "command": command}, f)
+    write_weights_document(path, {"format": WEIGHTS_FORMAT, "config": asdict(config), "training": training,
+                                  "labels": list(LABELS), "state_dict": model.state_dict(), "metrics": metrics,
+                                  "command": command})
 
 
 def load_weights(path) -> tuple[CenterNet, CenterNetConfig, dict]:

@@ -6,7 +6,9 @@ colour + depth baseline (it has no weights). `blemish` puts the blemish classifi
 onion crops (`detectors.blemish`) behind either: True (the default) for the shipped
 weights (`detectors/weights/blemish.pt`), a path for others, False for the detector's
 own onion classes (it raised the held-out mAP@0.5 from 0.58 to 0.88 for CenterNet and
-from 0.76 to 0.89 for the classical detector; BENCHMARKS.md). A missing or unreadable weights file is one line of BadInputError.
+from 0.76 to 0.90 for the classical detector; BENCHMARKS.md). A missing or unreadable
+weights file is one line of BadInputError. `resolve_kind` and `weight_files` say which
+detector a choice means and which files it reads, for the CLI and `extract --resume`.
 """
 
 from __future__ import annotations
@@ -21,14 +23,33 @@ DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "centernet.pt"
 DEFAULT_BLEMISH_WEIGHTS = Path(__file__).resolve().parent / "weights" / "blemish.pt"
 
 
+def resolve_kind(kind: str | None, weights=None) -> str:
+    """The detector a choice means: `kind`, else centernet when weights are given, else
+    classical (it measured better; BENCHMARKS.md)."""
+    return kind or ("centernet" if weights is not None else "classical")
+
+
+def _blemish_file(blemish) -> Path | None:
+    if blemish is False or blemish is None:
+        return None
+    return DEFAULT_BLEMISH_WEIGHTS if blemish is True else Path(blemish)
+
+
+def weight_files(kind: str, weights=None, blemish=True) -> list[Path]:
+    """The files `load_detector(kind, weights, blemish)` reads."""
+    files = [Path(weights) if weights is not None else DEFAULT_WEIGHTS] if kind == "centernet" else []
+    return files + [p for p in (_blemish_file(blemish),) if p is not None]
+
+
 def load_detector(kind: str = "centernet", weights=None, blemish=True, **options) -> Detector:
     """A `Detector` of `kind`; `options` go to the detector (e.g. score_threshold=)."""
     detector = _base_detector(kind, weights, **options)
-    if blemish is False or blemish is None:
+    path = _blemish_file(blemish)
+    if path is None:
         return detector
     from hrcdata.detectors.blemish import ClassifiedDetector, load_classifier
 
-    classifier, _ = load_classifier(DEFAULT_BLEMISH_WEIGHTS if blemish is True else Path(blemish))
+    classifier, _ = load_classifier(path)
     return ClassifiedDetector(detector, classifier)
 
 

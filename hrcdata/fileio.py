@@ -111,6 +111,15 @@ def read_json_document(path: str | os.PathLike, fmt: str, what: str) -> dict:
     return doc
 
 
+def write_weights_document(path: str | os.PathLike, doc: dict) -> None:
+    """A network's weights and configs (`doc`, with its "format"), written atomically;
+    `read_weights_document` reads it back."""
+    import torch
+
+    with atomic_output_file(path, "wb") as f:
+        torch.save(doc, f)
+
+
 def read_weights_document(path: str | os.PathLike, fmt: str, what: str, train_hint: str) -> dict:
     """A torch-saved dict whose "format" is `fmt` (a network's weights with their
     configs), or one line of BadInputError. Weights are data, never code:

@@ -42,7 +42,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from hrcdata.detectors.base import ONION_LABELS, Detector
-from hrcdata.detectors.loading import load_detector
+from hrcdata.detectors.loading import load_detector, resolve_kind
 from hrcdata.detectors.tracking import MultiObjectTracker, TrackerConfig
 from hrcdata.errors import BadInputError
 from hrcdata.frames import WORLD_FRAME, optical_frame
@@ -400,10 +400,8 @@ def make_perception(detector_weights=None, calibration=None, detector=None, faci
     classical, or centernet when `detector_weights` are given) loaded with `detector_weights` (default the
     shipped ones) and `blemish` (`load_detector`'s), or a Detector object;
     `calibration` a YAML path or Calibration (default /tf_static)."""
-    if detector is None:
-        detector = "centernet" if detector_weights is not None else "classical"
-    if isinstance(detector, str):
-        detector = load_detector(detector, detector_weights, blemish)
+    if detector is None or isinstance(detector, str):
+        detector = load_detector(resolve_kind(detector, detector_weights), detector_weights, blemish)
     return DetectorPerception(detector, calibration, facing, config=config)
 
 

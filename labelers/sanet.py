@@ -111,11 +111,11 @@ def window_indices(n: int, centre: np.ndarray, window: int) -> np.ndarray:
 def save_weights(path, models: dict[str, SANet], config: SANetConfig, metrics: dict,
                  cameras: dict[str, str]) -> None:
     """One network per agent (each looks through its own camera) in one file."""
-    from hrcdata.fileio import atomic_output_file
+    from hrcdata.fileio import write_weights_document
 
-    with atomic_output_file(path, "wb") as f:
-        torch.save({"format": WEIGHTS_FORMAT, "config": asdict(config), "cameras": dict(cameras),
-                    "state_dicts": {agent: m.state_dict() for agent, m in models.items()}, "metrics": metrics}, f)
+    write_weights_document(path, {"format": WEIGHTS_FORMAT, "config": asdict(config), "cameras": dict(cameras),
+                                  "state_dicts": {agent: m.state_dict() for agent, m in models.items()},
+                                  "metrics": metrics})
 
 
 def load_weights(path) -> tuple[dict[str, SANet], SANetConfig, dict]:

@@ -156,3 +156,14 @@ def test_cli_trains_on_a_recording(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert "no such blemish classifier weights file" in err and "\n" not in err
         assert not (tmp_path / verb).exists()
+
+
+def test_weight_files_name_what_load_detector_reads(tmp_path):
+    from hrcdata.detectors.loading import DEFAULT_BLEMISH_WEIGHTS, DEFAULT_WEIGHTS, resolve_kind, weight_files
+
+    assert resolve_kind(None) == "classical" and resolve_kind(None, "w.pt") == "centernet"
+    assert resolve_kind("classical") == "classical"
+    assert weight_files("classical") == [DEFAULT_BLEMISH_WEIGHTS]
+    assert weight_files("classical", blemish=False) == []
+    assert weight_files("centernet", tmp_path / "w.pt", tmp_path / "b.pt") == [tmp_path / "w.pt", tmp_path / "b.pt"]
+    assert weight_files("centernet") == [DEFAULT_WEIGHTS, DEFAULT_BLEMISH_WEIGHTS]

@@ -343,6 +343,7 @@ def summary_table(report: dict) -> str:
     steps = report["dataset"]["agents"].get(AGENT, {}).get("steps", 0)
     if steps < PRIOR_REGIME_STEPS:
         lines.append(f"The {AGENT}'s extracted trajectories hold {steps} steps; below about {PRIOR_REGIME_STEPS} "
-                     "true steps MMAP-BIRL's prior outweighs the data even on the ground truth (BENCHMARKS.md, \"How many steps MMAP-BIRL "
-                     "needs\"): record longer or more episodes (--seconds, --episodes) for a learned reward.")
+                     "true steps MMAP-BIRL's prior outweighs the data even on the ground truth (BENCHMARKS.md, "
+                     "\"How many steps MMAP-BIRL needs\"): record longer or more episodes (--seconds, --episodes) "
+                     "for a learned reward.")
     return "\n".join(lines)

@@ -114,15 +114,15 @@ def detector_options(command):
 
 def detector_choice(detector: str | None, detector_weights, classical: bool) -> str:
     """The detector kind from `detector_options`' values (one line of error where they clash)."""
+    from hrcdata.detectors.loading import resolve_kind
+
     if classical:
         if detector == "centernet":
             raise BadInputError("--classical and --detector centernet exclude each other")
         detector = "classical"
-    if detector_weights is not None:
-        if detector == "classical":
-            raise BadInputError("the classical detector takes no --detector-weights (they are the learned detector's)")
-        return "centernet"
-    return detector or "classical"
+    if detector_weights is not None and detector == "classical":
+        raise BadInputError("the classical detector takes no --detector-weights (they are the learned detector's)")
+    return resolve_kind(detector, detector_weights)
 
 
 def blemish_options(command):
