@@ -18,6 +18,15 @@ Steps (each skipped when its output is already in --work, so a rerun only evalua
    the expert's policy table driven through the same channel is the reference for
    what the noise alone does.
 
+With `--robot-view perception` the robot sees through its own camera instead
+(`hrcdata.labelers.robot_senses`: cam_robot, the classical detector with the blemish
+classifier, depth-ROI localisation with /tf_static or `--calibration`), in one
+condition, "perceived" (no noisy channel on top), for every robot, the scripted one
+included; the table then also gives what perception got right against the truth:
+
+    nice -n 10 .venv/bin/python tools/bench_closed_loop.py --work /tmp/cl_bench --pairs 1000 --episodes 3 \
+        --seconds 120 --seed 100 --jobs 2 --robot-view perception --calibration CALIB.yaml --no-expert-table
+
 Prints the table (markdown) and one JSON line; the load average is recorded beside it.
 """
 
@@ -44,7 +53,7 @@ def run(cmd: list[str]) -> None:
     subprocess.run(cmd, check=True)
 
 
-def prepare(work: Path, pairs: int, train_seed: int) -> dict:
+def prepare(work: Path, pairs: int, train_seed: int, expert_table: bool = True) -> dict:
     """The expert dataset and the models; returns name -> {"dir", "lba", "fit_time_s"}."""
     work.mkdir(parents=True, exist_ok=True)
     dataset = work / f"expert_{pairs}"
@@ -61,6 +70,8 @@ def prepare(work: Path, pairs: int, train_seed: int) -> dict:
         doc = json.loads((out / "model.json").read_text())
         models[learner] = {"dir": out, "lba": {a: doc["metrics"]["lba"][a]["lba"] for a in ("robot", "human")},
                            "fit_time_s": doc["fit_time_s"], "actor_input": doc["actor_input"]}
+    if not expert_table:
+        return models
     table = work / "expert_table"
     if not table.exists():
         write_policy_model(table, expert_tables(), "expert-table")
@@ -70,6 +81,7 @@ def prepare(work: Path, pairs: int, train_seed: int) -> dict:
 
 
 CONDITIONS = {"clean": (0.0, "sensed"), "noisy-sensed": (None, "sensed"), "noisy-inferred": (None, "inferred")}
+PERCEIVED = {"perceived": (0.0, "sensed")}
 
 
 def main() -> None:
@@ -82,23 +94,32 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=100, help="first closed-loop episode seed")
     parser.add_argument("--noise", type=float, default=0.3)
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--robot-view", choices=CL.ROBOT_VIEWS, default="simulator")
+    parser.add_argument("--calibration", default=None, help="with perception: cam_robot's hand-eye calibration")
+    parser.add_argument("--width", type=int, default=320)
+    parser.add_argument("--height", type=int, default=240)
+    parser.add_argument("--no-expert-table", action="store_true", help="leave out the expert's table as a model")
     args = parser.parse_args()
 
     load0 = os.getloadavg()[0]
     t_start = time.perf_counter()
-    models = prepare(args.work, args.pairs, args.train_seed)
+    models = prepare(args.work, args.pairs, args.train_seed, not args.no_expert_table)
+    conditions = PERCEIVED if args.robot_view == "perception" else CONDITIONS
+    view = dict(robot_view=args.robot_view, calibration=args.calibration, width=args.width, height=args.height)
     results: dict[str, dict] = {}
-    baseline = CL.evaluate(models["dec-airl"]["dir"], CL.ClosedLoopSettings(args.episodes, args.seconds, args.seed),
+    baseline = CL.evaluate(models["dec-airl"]["dir"], CL.ClosedLoopSettings(args.episodes, args.seconds, args.seed,
+                                                                            **view),
                            jobs=args.jobs, robots=("expert",))["expert"]
-    results["scripted robot (cell)"] = {c: baseline for c in CONDITIONS}
+    results["scripted robot (cell)"] = {c: baseline for c in conditions}
     for name, model in models.items():
         results[name] = {}
-        for condition, (noise, interaction) in CONDITIONS.items():
+        for condition, (noise, interaction) in conditions.items():
             if condition == "noisy-sensed" and model["actor_input"] == "local":
                 results[name][condition] = results[name]["clean"]  # the channel cannot reach it (docstring)
                 continue
             settings = CL.ClosedLoopSettings(args.episodes, args.seconds, args.seed,
-                                             noise=args.noise if noise is None else noise, interaction=interaction)
+                                             noise=args.noise if noise is None else noise, interaction=interaction,
+                                             **view)
             t0 = time.perf_counter()
             results[name][condition] = CL.evaluate(model["dir"], settings, jobs=args.jobs, robots=("learned",))["learned"]
             print(f"{name} {condition}: {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
@@ -113,18 +134,23 @@ def main() -> None:
                 f"(robot's bin {fmt(t['robot_precision'])} / {fmt(t['robot_recall'])}; invalid "
                 f"{t['invalid_actions']}) <br> {' '.join(per)}")
 
+    seen_with = f" ({args.calibration or '/tf_static'}, {args.width}x{args.height})" if args.robot_view == "perception" \
+        else ""
     print(f"\nnoise {args.noise}; {args.episodes} episodes of {args.seconds:g} s, seeds {args.seed}..; "
-          f"trained on {args.pairs} pairs; cells: team precision / recall / adverse per episode "
-          f"(robot's own bin); then per episode precision/recall/adverse\n")
-    print("| robot | LBA robot / human | " + " | ".join(CONDITIONS) + " |")
-    print("| --- | --- | " + " | ".join("---" for _ in CONDITIONS) + " |")
+          f"trained on {args.pairs} pairs; robot's view: {args.robot_view}{seen_with}; "
+          f"cells: team precision / recall / adverse per episode (robot's own bin); then per episode "
+          f"precision/recall/adverse\n")
+    perceiving = args.robot_view == "perception"
+    print("| robot | LBA robot / human | " + " | ".join(conditions) + (" | perception |" if perceiving else " |"))
+    print("| --- | --- | " + " | ".join("---" for _ in conditions) + (" | --- |" if perceiving else " |"))
     for name, by_condition in results.items():
         lba = models[name]["lba"] if name in models else None
         lba_text = "–" if lba is None else f"{lba['robot']:.3f} / {lba['human']:.3f}"
-        print(f"| {name} | {lba_text} | " + " | ".join(cell(by_condition[c]) for c in CONDITIONS) + " |")
+        extra = f" | {CL.senses_text(by_condition['perceived']['total'])}" if perceiving else ""
+        print(f"| {name} | {lba_text} | " + " | ".join(cell(by_condition[c]) for c in conditions) + extra + " |")
     summary = {name: {c: r["total"] for c, r in by_condition.items()} for name, by_condition in results.items()}
     print(json.dumps({"bench": "closed_loop", "pairs": args.pairs, "episodes": args.episodes, "seconds": args.seconds,
-                      "seed": args.seed, "noise": args.noise,
+                      "seed": args.seed, "noise": args.noise, **view,
                       "models": {k: {"lba": v["lba"], "fit_time_s": v["fit_time_s"]} for k, v in models.items()},
                       "totals": summary, "wall_s": round(time.perf_counter() - t_start, 1),
                       "load_avg": [round(load0, 2), round(os.getloadavg()[0], 2)]}))

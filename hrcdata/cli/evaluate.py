@@ -2,8 +2,10 @@
 [--noise Q] [--interaction sensed|inferred] [--jobs J] [--json]`:
 a learned robot policy drives the PyBullet sorting cell beside the scripted human
 (`hrcdata.irl.closed_loop`); the sort is scored from the simulator's truth, against
-the cell's own scripted robot on the same seeds. The robot's local state comes from
-the simulator (its own truth); driving it from perception in the loop is not built.
+the cell's own scripted robot on the same seeds. `--robot-view perception` has the
+robot (learned and scripted alike) choose onions, judge blemishes and watch the human
+through its own camera and the perception pipeline (`hrcdata.labelers.robot_senses`)
+instead of reading them off the simulator.
 """
 
 from __future__ import annotations
@@ -13,7 +15,9 @@ from pathlib import Path
 
 import click
 
-from hrcdata.cli.options import jobs_option, quiet_option, resolve_jobs_for_cli
+from hrcdata.errors import BadInputError
+from hrcdata.cli.options import (blemish_choice, blemish_options, detector_choice, detector_options, jobs_option,
+                                 quiet_option, resolve_jobs_for_cli)
 
 
 
@@ -53,10 +57,21 @@ def total_line(name: str, t: dict) -> str:
 @click.option("--interaction", type=click.Choice(["sensed", "inferred"]), default="sensed", show_default=True,
               help="The robot's interaction flag: sensed (its own local state) or inferred from its noisy "
                    "view of the human.")
+@click.option("--robot-view", type=click.Choice(["simulator", "perception"]), default="simulator", show_default=True,
+              help="Where the robot's view of the onions and the human comes from: the simulator's truth, or its "
+                   "camera (cam_robot) through detection and depth-ROI localisation.")
+@detector_options
+@blemish_options
+@click.option("--calibration", type=click.Path(path_type=Path), default=None,
+              help="With --robot-view perception: the hand-eye calibration of cam_robot (hrcdata calibrate) "
+                   "[default: the camera pose on /tf_static].")
+@click.option("--width", type=int, default=320, show_default=True, help="With perception: image width.")
+@click.option("--height", type=int, default=240, show_default=True, help="With perception: image height.")
 @jobs_option
 @click.option("--json", "as_json", is_flag=True, help="Print the full result as JSON on stdout.")
 @quiet_option
-def closed_loop(model_dir, episodes, seconds, seed, noise, interaction, jobs, as_json, quiet):
+def closed_loop(model_dir, episodes, seconds, seed, noise, interaction, robot_view, detector, detector_weights,
+                classical, no_blemish, blemish_weights, calibration, width, height, jobs, as_json, quiet):
     """Run MODEL_DIR's robot policy in the sorting cell; report the sort per episode and in total.
 
     Precision = TP / (TP + FP), recall = TP / (TP + FN) (thesis Table 6.3): TP a
@@ -64,9 +79,19 @@ def closed_loop(model_dir, episodes, seconds, seed, noise, interaction, jobs, as
     past the agents on the belt. Adverse: the human's hand and the robot's gripper
     in the belt region at once. The baseline is the cell's scripted robot.
     """
-    from hrcdata.irl.closed_loop import ClosedLoopSettings, evaluate as run_closed_loop
+    from hrcdata.irl.closed_loop import ClosedLoopSettings, evaluate as run_closed_loop, senses_text
 
-    settings = ClosedLoopSettings(episodes=episodes, seconds=seconds, seed=seed, noise=noise, interaction=interaction)
+    perception = {}
+    if robot_view == "perception":
+        perception = dict(detector=detector_choice(detector, detector_weights, classical),
+                          detector_weights=None if detector_weights is None else str(detector_weights),
+                          blemish=blemish_choice(no_blemish, blemish_weights),
+                          calibration=None if calibration is None else str(calibration), width=width, height=height)
+    elif detector or detector_weights or classical or no_blemish or blemish_weights or calibration:
+        raise BadInputError("--detector, --detector-weights, --blemish-weights, --no-blemish and --calibration "
+                            "need --robot-view perception")
+    settings = ClosedLoopSettings(episodes=episodes, seconds=seconds, seed=seed, noise=noise, interaction=interaction,
+                                  robot_view=robot_view, **perception)
     jobs = resolve_jobs_for_cli(jobs, 2 * episodes)
     done = [0]
 
@@ -86,4 +111,7 @@ def closed_loop(model_dir, episodes, seconds, seed, noise, interaction, jobs, as
             click.echo(episode_line(row))
     for name in ("learned", "expert"):
         click.echo(total_line(name, result[name]["total"]))
+    if robot_view == "perception":
+        for name in ("learned", "expert"):
+            click.echo(f"{name:>7} perception: {senses_text(result[name]['total'])}")
     return 0

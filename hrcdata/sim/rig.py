@@ -215,9 +215,27 @@ class Rig:
                                                      movers_now, movers_before)
         return frames, truth
 
-    def _camera(self, name, cam: CameraModel, rgba, depth_buffer, seg, agents, objects, movers_now, movers_before):
+    def snapshot(self, name: str, lighting_kwargs: dict) -> RenderedCamera:
+        """One camera's frame now, for a consumer inside the loop (the robot's own
+        perception in the closed loop): the same sensor models as `render` (noise,
+        exposure, lens, depth degradation; they draw from the camera's streams) without
+        motion blur and without the truth. Not for recordings: `render` renders every
+        camera every tick."""
+        if self._table is None:
+            self._finalize()
+        cam = self.cameras[name]
+        kwargs = self.render_kwargs(lighting_kwargs)
+        _, _, rgba, depth_buffer, seg = self.pb.getCameraImage(cam.width, cam.height, cam.view_matrix,
+                                                               cam.projection_matrix, physicsClientId=self.client,
+                                                               **kwargs)
+        color, _, _, depth_mm = self._sensed_images(name, cam, rgba, depth_buffer, seg)
+        return RenderedCamera(name, self.color_sensors[name](self.warps[name].color(color), []), depth_mm,
+                              cam.intrinsics, cam.T_world_camera.copy())
+
+    def _sensed_images(self, name, cam: CameraModel, rgba, depth_buffer, seg):
+        """(colour as rendered, metric z as rendered, part labels as rendered, degraded depth
+        in mm in the published image) of one getCameraImage."""
         h, w = cam.height, cam.width
-        warp = self.warps[name]
         # cv2's RGBA -> RGB is ~40x faster than a numpy strided copy.
         color = cv2.cvtColor(np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4), cv2.COLOR_RGBA2RGB)
         depth_buffer = np.asarray(depth_buffer, dtype=np.float32).reshape(h, w)
@@ -227,7 +245,13 @@ class Rig:
         index = LabelTable.index(np.asarray(seg).reshape(h, w))
         labels = self._table.lookup(index)
         dropout = self._dropout.lookup(index) if self._any_dropout else None
-        depth_mm = warp.nearest(self.depth_sensors[name](z, dropout))
+        depth_mm = self.warps[name].nearest(self.depth_sensors[name](z, dropout))
+        return color, z, labels, depth_mm
+
+    def _camera(self, name, cam: CameraModel, rgba, depth_buffer, seg, agents, objects, movers_now, movers_before):
+        h, w = cam.height, cam.width
+        warp = self.warps[name]
+        color, z, labels, depth_mm = self._sensed_images(name, cam, rgba, depth_buffer, seg)
 
         T_camera_world = invert_transform(cam.T_world_camera)
         by_agent, in_frame = self._occlusion(cam, T_camera_world, z, labels, agents)

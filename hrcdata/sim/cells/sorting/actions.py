@@ -130,30 +130,45 @@ class SortingActions:
 
     # -- events
     def _finish_detect(self, s: Sorter):
-        onion = self._choose_onion(s)
+        senses = self.robot_senses if s is self.robot else None
+        if senses is not None:
+            onion, prediction = senses.choose_onion(self, s)
+        else:
+            onion = self._choose_onion(s)
+            prediction = None if onion is None else int(
+                Prediction.Bad if self._blemish_visible(onion, s.regions.eye) else Prediction.Good)
         if onion is None:
             # Nothing reachable yet: keep looking (the action stays Detect).
             s.primitive.append(Segment(s.ticks("wait", self.config.fps, 0.0), s.pose.copy(),
                                        on_end=lambda: self._finish_detect(s)))
             return
         s.focus = onion
-        s.prediction = int(Prediction.Bad if self._blemish_visible(onion, s.regions.eye) else Prediction.Good)
+        s.prediction = int(prediction)
+
+    def reachable(self, s: Sorter, position) -> bool:
+        """An onion on the belt at `position` is one `s` may choose: in its half of the belt,
+        and inside its reach window from when its hand gets there until it could have
+        waited out an interaction."""
+        lay, v = s.regions, self.config.belt_speed_m_s
+        if not lay.zone_y[0] <= position[1] <= lay.zone_y[1]:
+            return False
+        reach_time = (s.timing["above"] + s.timing["down"]) * (1 + self.config.timing_jitter)
+        x_at_grasp = position[0] + v * reach_time
+        latest = position[0] + v * (reach_time + 2.5)  # and time to wait out an interaction
+        return not (x_at_grasp < lay.pick_x[0] or latest > lay.pick_x[1])
+
+    def choosable(self, s: Sorter, onion: OnionBody) -> bool:
+        """`onion` lies on the belt, is not the other sorter's focus (the cell gives one
+        onion to one hand) and is `reachable` by `s`."""
+        other = self.human if s is self.robot else self.robot
+        return onion.present and onion.status == "on_belt" and onion is not other.focus and self.reachable(
+            s, onion.position)
 
     def _choose_onion(self, s: Sorter) -> OnionBody | None:
-        lay, v = s.regions, self.config.belt_speed_m_s
-        other = self.human if s is self.robot else self.robot
-        reach_time = (s.timing["above"] + s.timing["down"]) * (1 + self.config.timing_jitter)
+        """The most downstream onion `s` may choose (the simulator's truth), or None."""
         best = None
         for o in self.onions:
-            if not o.present or o.status != "on_belt" or o is other.focus:
-                continue
-            if not lay.zone_y[0] <= o.position[1] <= lay.zone_y[1]:
-                continue
-            x_at_grasp = o.position[0] + v * reach_time
-            latest = o.position[0] + v * (reach_time + 2.5)  # and time to wait out an interaction
-            if x_at_grasp < lay.pick_x[0] or latest > lay.pick_x[1]:
-                continue
-            if best is None or o.position[0] > best.position[0]:
+            if self.choosable(s, o) and (best is None or o.position[0] > best.position[0]):
                 best = o
         return best
 
@@ -165,6 +180,9 @@ class SortingActions:
         return float(d @ (to_eye / np.linalg.norm(to_eye))) > 0.3
 
     def _finish_inspect(self, s: Sorter):
+        if s is self.robot and self.robot_senses is not None:
+            s.prediction = int(self.robot_senses.inspect_verdict(self, s))
+            return
         truth = s.focus.shape.blemished
         if self.config.inspection_error_rate > 0 and self._inspect_rng.random() < self.config.inspection_error_rate:
             truth = not truth

@@ -60,7 +60,7 @@ Ground truth of a tick (`SimTick.groundtruth`, JSON-serialisable):
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, Iterator
+from typing import Callable, Iterator, Protocol
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -89,6 +89,24 @@ from hrcdata.types import SimTick, Transform
 RobotPolicy = Callable[[LocalState, "SortingCell"], int]
 
 
+class RobotSenses(Protocol):
+    """What the robot reads off the world, in place of the simulator's truth (the
+    closed loop with perception: `hrcdata.labelers.robot_senses`). `watch` is called
+    at the start of every tick, before any decision; `choose_onion` at the end of each
+    of the robot's Detects (the onion body to pick, or None to keep looking, and its
+    prediction); `inspect_verdict` at the end of its Inspects (the prediction);
+    `human_contends` whenever the robot contends for the belt itself (its interaction
+    flag: both contend). What the robot knows of itself stays the simulator's."""
+
+    def watch(self, cell: "SortingCell") -> None: ...
+
+    def choose_onion(self, cell: "SortingCell", sorter: Sorter) -> tuple[OnionBody | None, int | None]: ...
+
+    def inspect_verdict(self, cell: "SortingCell", sorter: Sorter) -> int: ...
+
+    def human_contends(self, cell: "SortingCell") -> bool: ...
+
+
 class SortingCell(SceneOwner, SortingActions):
     """The sorting cell (see the module docstring) on its own PyBullet DIRECT client.
 
@@ -108,13 +126,16 @@ class SortingCell(SceneOwner, SortingActions):
     camera_names = CAMERA_NAMES
 
     def __init__(self, config: SortingCellConfig | None = None, seed: int = 0,
-                 robot_policy: RobotPolicy | None = None):
+                 robot_policy: RobotPolicy | None = None, robot_senses: RobotSenses | None = None):
         self.config = config = config or SortingCellConfig()
         # None: the scripted expert decides for the robot. Otherwise called at every robot
         # decision tick with the robot's observed local state (interaction flag set) and
         # the cell; an action not valid in that state is counted
         # (`robot.invalid_actions`) and replaced by Noop, so any policy can drive the arm.
         self.robot_policy = robot_policy
+        # None: the robot reads which onion to pick, its blemish and the human's contention
+        # off the simulator's truth; otherwise off `robot_senses` (`RobotSenses`).
+        self.robot_senses = robot_senses
         if not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed must be a non-negative int, got {seed!r}")
         self.seed = int(seed)
@@ -274,6 +295,11 @@ class SortingCell(SceneOwner, SortingActions):
         self._advance()
         return truth
 
+    def snapshot(self, camera: str):
+        """`Rig.snapshot` of one camera now, in this tick's light: a frame for the robot's
+        own perception inside the loop (`robot_senses`), not for recordings."""
+        return self.rig.snapshot(camera, self.lighting.at(self.time_s).kwargs())
+
     def render_reference(self) -> dict[str, tuple]:
         """One bare getCameraImage per camera with this cell's size, renderer, flags,
         matrices and light: the cost reference for the recorder's benchmark."""
@@ -295,12 +321,21 @@ class SortingCell(SceneOwner, SortingActions):
     def _interaction(self) -> int:
         return int(self.robot.contends() and self.human.contends())
 
+    def _robot_interaction(self) -> int:
+        """The robot's interaction flag as it senses it (the truth without senses)."""
+        if self.robot_senses is None:
+            return self._interaction()
+        return int(self.robot.contends() and self.robot_senses.human_contends(self))
+
     def _decide(self):
+        if self.robot_senses is not None:
+            self.robot_senses.watch(self)
         # The human first: it has priority, and its new action is what the robot yields to.
         for sorter in (self.human, self.robot):
             sorter.decided_this_tick = False
             current = sorter.primitive
-            state = sorter.local_state().with_interaction(self._interaction())
+            flag = self._robot_interaction() if sorter is self.robot else self._interaction()
+            state = sorter.local_state().with_interaction(flag)
             preempt = sorter is self.robot and protocol.robot_yields(
                 state, sorter.action_under_way(), decided_in_interaction=bool(sorter.decision_state.interaction))
             sorter.interrupted_this_tick = bool(preempt)
