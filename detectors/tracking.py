@@ -9,7 +9,8 @@ Hungarian `linear_sum_assignment`) under gates:
 1. tracks seen in the previous frame, by Mahalanobis distance of the detection to
    the predicted box (chi-square gate, 4 degrees of freedom), blended with the
    appearance distance;
-2. tracks lost for longer (occluded: a passer-by, a hand) against what is left, by
+2. every confirmed track still unmatched (lost for longer: a passer-by, a hand; or
+   just now, its box jumping out of the tight gate) against what is left, by
    appearance first (the prediction has grown uncertain, and its gate with it), so an
    object that reappears gets its old identity instead of a new one.
 
@@ -51,7 +52,13 @@ class TrackerConfig:
     appearance_gate: float = 0.35        # cosine distance above which two are not the same object
     lost_gate_chi2: float = 4 * CHI2_95_4DOF  # round 2: the predicted box may be well off
     gallery_size: int = 20
-    measurement_std: float = 0.05        # detector box noise, share of box height (>= 1 px)
+    # Box noise, shares of the box height (>= 1 px), of the centre and of width and height.
+    # Not the detector's jitter alone: a partly hidden object's box (an arm passing in
+    # front of an onion on the belt) shrinks and shifts from one frame to the next, and a
+    # gate sized for jitter lost it (IDF1 with truth boxes, sorting cell, 4 development
+    # episodes of seed 300: 0.05 / 0.05 -> 0.863, 0.15 / 0.3 -> 0.926).
+    measurement_std: float = 0.15
+    size_std: float = 0.3
     velocity_std: float = 5.0            # change of velocity per sqrt(s), box heights/s: hands
                                          # carry onions at ~1 m/s (tools/bench_tracking.py: 0.5 lost them)
     initial_velocity_std: float = 2.0    # box heights per second
@@ -79,20 +86,35 @@ class Track:
 
     def __init__(self, detection: Detection, embedding, stamp_s: float, config: TrackerConfig):
         self.config = config
-        z = _box_to_z(detection.box)
         kf = KalmanFilter(dim_x=8, dim_z=4)
         kf.H = np.hstack([np.eye(4), np.zeros((4, 4))])
-        kf.x = np.concatenate([z, np.zeros(4)]).reshape(8, 1)
-        size = max(z[3], 1.0)
-        pos_std = max(config.measurement_std * size, 1.0)
-        kf.P = np.diag([pos_std ** 2] * 4 + [(config.initial_velocity_std * size) ** 2] * 4)
         self.kf = kf
+        self._start(detection)
         self.id = 0                      # given at confirmation
         self.hits = 1
         self.last_stamp_s = stamp_s      # last matched
         self.predicted_to_s = stamp_s    # the filter's time
         self.labels: Counter = Counter({detection.label: detection.score})
         self.gallery: deque = deque(maxlen=config.gallery_size)
+        if embedding is not None:
+            self.gallery.append(embedding)
+
+    def _start(self, detection: Detection) -> None:
+        """The filter at rest on the detection's box, with the birth uncertainty."""
+        z = _box_to_z(detection.box)
+        self.kf.x = np.concatenate([z, np.zeros(4)]).reshape(8, 1)
+        size = max(z[3], 1.0)
+        pos_std = max(self.config.measurement_std * size, 1.0)
+        self.kf.P = np.diag([pos_std ** 2] * 4 + [(self.config.initial_velocity_std * size) ** 2] * 4)
+
+    def reacquire(self, detection: Detection, embedding, stamp_s: float) -> None:
+        """Matched again after being lost: the box restarts from the detection. The jump
+        from where the filter had drifted is no velocity (updating would read one, and
+        the next prediction would fly off and lose the object again)."""
+        self._start(detection)
+        self.hits += 1
+        self.last_stamp_s = stamp_s
+        self.labels[detection.label] += detection.score
         if embedding is not None:
             self.gallery.append(embedding)
 
@@ -108,7 +130,8 @@ class Track:
     def _noise(self) -> tuple[np.ndarray, float]:
         size = max(float(self.kf.x[3, 0]), 1.0)
         r = max(self.config.measurement_std * size, 1.0) ** 2
-        return np.eye(4) * r, size
+        r_size = max(self.config.size_std * size, 1.0) ** 2
+        return np.diag([r, r, r_size, r_size]), size
 
     def predict(self, stamp_s: float) -> None:
         dt = max(stamp_s - self.predicted_to_s, 0.0)
@@ -207,25 +230,33 @@ class MultiObjectTracker:
         embeddings = self._embeddings(detections, image)
         for track in self.tracks:
             track.predict(stamp_s)
-        # Matched in the previous frame -> round 1; lost for longer -> round 2.
+        # Matched in the previous frame -> round 1; every confirmed track still unmatched
+        # (lost for longer, or just now: its box jumped out of the tight gate) -> round 2.
         recent = [t for t in self.tracks if t.last_stamp_s == self._last_stamp_s]
-        lost = [t for t in self.tracks if t not in recent and t.confirmed]
         unmatched = list(range(len(detections)))
-        matches: list[tuple[Track, int]] = []
-        for tracks, gate, appearance_first in ((recent, self.config.gate_chi2, False),
-                                               (lost, self.config.lost_gate_chi2, True)):
+        matches: list[tuple[Track, int, bool]] = []
+        for round_, gate, appearance_first in ((1, self.config.gate_chi2, False),
+                                               (2, self.config.lost_gate_chi2, True)):
+            if round_ == 1:
+                tracks = recent
+            else:
+                claimed = {id(t) for t, _, _ in matches}
+                tracks = [t for t in self.tracks if t.confirmed and id(t) not in claimed]
             if not tracks or not unmatched:
                 continue
             dets = [detections[j] for j in unmatched]
             embs = [embeddings[j] for j in unmatched]
             pairs = self._assign(self._cost(tracks, dets, embs, gate, appearance_first))
-            matches += [(tracks[r], unmatched[c]) for r, c in pairs]
+            matches += [(tracks[r], unmatched[c], appearance_first) for r, c in pairs]
             taken = {unmatched[c] for _, c in pairs}
             unmatched = [j for j in unmatched if j not in taken]
         out = []
         matched_tracks = set()
-        for track, j in matches:
-            track.update(detections[j], embeddings[j], stamp_s)
+        for track, j, was_lost in matches:
+            if was_lost:
+                track.reacquire(detections[j], embeddings[j], stamp_s)
+            else:
+                track.update(detections[j], embeddings[j], stamp_s)
             matched_tracks.add(id(track))
             if not track.confirmed and track.hits >= self.config.min_hits:
                 track.id, self._next_id = self._next_id, self._next_id + 1

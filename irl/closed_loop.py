@@ -54,6 +54,7 @@ no adverse interaction).
 from __future__ import annotations
 
 import dataclasses
+import os
 from pathlib import Path
 
 import numpy as np
@@ -192,6 +193,9 @@ def _senses(task: dict):
 
     key = (task["detector"], task["detector_weights"], task["blemish"])
     if key not in _DETECTORS:
+        import torch
+
+        torch.set_num_threads(task.get("threads", 1))  # the pool's workers share the cores
         _DETECTORS[key] = load_detector(*key)
     calibration = None
     if task.get("calibration"):
@@ -324,8 +328,9 @@ def evaluate(model_dir: str | Path, settings: ClosedLoopSettings, jobs: int = 1,
     view = {k: getattr(settings, k) for k in ("robot_view", "detector", "detector_weights", "blemish", "calibration")}
     if settings.robot_view == "perception":
         _check_perception(settings)
+    threads = max(1, (os.cpu_count() or 1) // max(1, jobs))
     tasks = [{"robot": robot, "model_dir": str(model_dir), "seed": settings.seed + k, "seconds": settings.seconds,
-              "noise": settings.noise, "interaction": settings.interaction, "cell": cell, **view}
+              "noise": settings.noise, "interaction": settings.interaction, "cell": cell, "threads": threads, **view}
              for robot in robots for k in range(settings.episodes)]
     rows: dict[tuple[str, int], dict] = {}
 

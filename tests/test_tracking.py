@@ -67,6 +67,54 @@ def test_without_memory_of_lost_tracks_identities_are_lost():
     assert metrics["num_switches"] >= 3 and metrics["idf1"] < 0.85
 
 
+def _partly_hidden_pair(config: TrackerConfig):
+    """Two discs of one colour 24 px apart on a belt moving right at 10 px/s; from
+    frame 10 an arm hides the upper part of each for three frames in five, so each box
+    jumps between the whole disc and its lower half (what an arm passing between the
+    camera and an onion does to its box). Returns the metrics and the frames' count."""
+    tracker = MultiObjectTracker(config)
+    frames = []
+    for k in range(60):
+        image = np.full((H, W, 3), 110, np.uint8)
+        boxes = []
+        for obj, y in enumerate((100.0, 124.0)):
+            x = 60.0 + 10.0 * k / FPS
+            cv2.circle(image, (int(round(x)), int(round(y))), 8, COLOURS[0], -1, lineType=cv2.LINE_AA)
+            top = y if k >= 10 and k % 5 < 3 else y - 8.0
+            boxes.append((x - 8.0, top, x + 8.0, y + 8.0))
+        out = tracker.update([Detection(b, 0.9, "onion") for b in boxes], int(round(k * 1e9 / FPS)), image)
+        frames.append(FrameTracks([0, 1], np.array(boxes), [o.track_id for o in out],
+                                  np.array([o.box for o in out]).reshape(-1, 4)))
+    return evaluate_tracking(frames)
+
+
+def test_a_partly_hidden_object_keeps_its_identity():
+    """The box jumps back from the half to the whole disc faster than the filter can
+    follow; the track that just missed it gets it back in the second round. (The tracker
+    that gave the second round only to tracks lost for longer than a frame made new ids
+    at every jump back here: IDF1 0.57.)"""
+    metrics = _partly_hidden_pair(TrackerConfig())
+    assert metrics["num_switches"] == 0 and metrics["idf1"] > 0.95, metrics
+
+
+def test_a_reacquired_track_restarts_at_rest():
+    """Lost for a second, then seen 30 px away: the same id, and no velocity read off the
+    jump (the next prediction stays where the object is)."""
+    image = np.full((H, W, 3), 110, np.uint8)
+    cv2.circle(image, (100, 100), 8, COLOURS[3], -1)
+    cv2.circle(image, (130, 100), 8, COLOURS[3], -1)
+    tracker = MultiObjectTracker(TrackerConfig(min_hits=1))
+    here, there = (92.0, 92.0, 108.0, 108.0), (122.0, 92.0, 138.0, 108.0)
+    ids = [tracker.update([Detection(here)], k * 100_000_000, image)[0].track_id for k in range(3)]
+    for k in range(3, 13):
+        tracker.update([], k * 100_000_000, image)
+    again = tracker.update([Detection(there)], 13 * 100_000_000, image)
+    assert [o.track_id for o in again] == ids[:1] and len(set(ids)) == 1
+    assert np.allclose(tracker.tracks[0].kf.x[4:, 0], 0.0)
+    tracker.tracks[0].predict(1.4)
+    assert tracker.tracks[0].box == pytest.approx(there)
+
+
 def test_a_single_false_positive_never_gets_an_id():
     tracker = MultiObjectTracker(TrackerConfig(min_hits=3))
     box = (10.0, 10.0, 22.0, 22.0)
