@@ -55,8 +55,9 @@ class TrackerConfig:
     # Box noise, shares of the box height (>= 1 px), of the centre and of width and height.
     # Not the detector's jitter alone: a partly hidden object's box (an arm passing in
     # front of an onion on the belt) shrinks and shifts from one frame to the next, and a
-    # gate sized for jitter lost it (IDF1 with truth boxes, sorting cell, 4 development
-    # episodes of seed 300: 0.05 / 0.05 -> 0.863, 0.15 / 0.3 -> 0.926).
+    # gate sized for jitter lost it (IDF1 with truth boxes on 4 development episodes of
+    # the sorting cell, seed 300, with the re-acquisition below: 0.05 / 0.05 -> 0.863,
+    # 0.15 / 0.3 -> 0.926; BENCHMARKS.md).
     measurement_std: float = 0.15
     size_std: float = 0.3
     velocity_std: float = 5.0            # change of velocity per sqrt(s), box heights/s: hands
