@@ -38,6 +38,15 @@ Evaluation reward (common to both agents, per step):
   belt (Pick or PlaceOnConveyor) in the same step - hand and gripper in the same belt
   region at once. Interaction states are where this can happen; the scripted expert
   robot waits (Noop) in them, so the expert team never collides.
+
+Not modelled here: the cell's robot also yields part-way through an action
+(`tasks.sorting.protocol.robot_yields`: a belt action it began before the human
+contended is cut short), so about 5 % of a recording's robot steps are cut actions
+(the tabular `sorting-team` domain of MMAP-BIRL has the rule, `transitions(yields=)`).
+Steps here are synchronous and atomic: a robot belt action taken in the step the human
+starts one is an adverse interaction, not a cut action - the event the robustness
+experiment counts. Expert data from this environment therefore never shows a cut
+action.
 """
 
 from __future__ import annotations
