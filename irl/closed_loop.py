@@ -10,12 +10,13 @@ cell's protocol sets it); the model folder's robot policy
 primitive. An action not valid in the state is counted and run as Noop (the cell
 does this). The human is the cell's scripted expert.
 
-The robot's view (`robot_view`): "simulator" reads which onion to pick, its blemish
-(at a Detect and after an Inspect) and whether the human contends for the belt off
-the simulator's truth; "perception" gets them from the robot's own camera
-(`hrcdata.labelers.robot_senses.PerceivedSenses`: detector, blemish classifier,
-depth-ROI localisation with /tf_static or a hand-eye calibration), for the learned
-and the scripted robot alike, so the two still differ only by the policy. Its
+The robot's view (`senses`): without, the robot reads which onion to pick, its
+blemish (at a Detect and after an Inspect) and whether the human contends for the
+belt off the simulator's truth; with senses (the cell's `RobotSenses`, made in each
+worker by a picklable factory: the robot's own camera is
+`hrcdata.labelers.robot_senses.PerceivedSensesFactory`, which the CLI composes; irl
+imports no perception) it gets them from there, the learned and the scripted robot
+alike, so the two still differ only by the policy. Its
 holding and its hand's region are proprioception, the simulator's either way; the
 senses' errors are counted against the truth of each tick (`seen_<key>` counts).
 
@@ -54,8 +55,8 @@ no adverse interaction).
 from __future__ import annotations
 
 import dataclasses
-import os
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -64,7 +65,6 @@ from hrcdata.tasks import sorting as S
 from hrcdata.tasks.sorting.regions import HUMAN_REGIONS, REGIONS, ROBOT_REGIONS, over_belt
 
 INTERACTION_SOURCES = ("sensed", "inferred")
-ROBOT_VIEWS = ("simulator", "perception")
 ROBOTS = ("learned", "expert")
 DEFAULT_SECONDS = 120.0
 # The agents' reach along the belt: onions fed in upstream of it are offered to the
@@ -180,36 +180,11 @@ def score_ticks(ticks) -> dict:
     return counts
 
 
-_DETECTORS: dict = {}
-
-
-def _senses(task: dict):
-    """The robot's senses of a task: None (the simulator's truth) or `PerceivedSenses`
-    with the task's detector (loaded once per worker process) and calibration."""
-    if task.get("robot_view", "simulator") == "simulator":
-        return None
-    from hrcdata.detectors.loading import load_detector
-    from hrcdata.labelers.robot_senses import PerceivedSenses
-
-    key = (task["detector"], task["detector_weights"], task["blemish"])
-    if key not in _DETECTORS:
-        import torch
-
-        torch.set_num_threads(task.get("threads", 1))  # the pool's workers share the cores
-        _DETECTORS[key] = load_detector(*key)
-    calibration = None
-    if task.get("calibration"):
-        from hrcdata.calibration.files import read_calibration
-        calibration = read_calibration(task["calibration"])
-    return PerceivedSenses(_DETECTORS[key], calibration=calibration)
-
-
 def run_episode(task: dict) -> dict:
     """One episode: task {"robot": "learned" | "expert", "model_dir", "seed", "seconds",
-    "noise", "interaction", "cell": SortingCellConfig kwargs, and for the robot's view
-    "robot_view", "detector", "detector_weights", "blemish", "calibration"}; returns its
-    counts and scores (with perception also the senses' counts, `seen_<key>`).
-    Picklable, for `hrcdata.parallel.run_pool`."""
+    "noise", "interaction", "cell": SortingCellConfig kwargs, "senses": None or the
+    settings' factory}; returns its counts and scores (with senses also their counts,
+    `seen_<key>`). Picklable, for `hrcdata.parallel.run_pool`."""
     from hrcdata.irl.team_model import TeamPolicy
     from hrcdata.sim.cells.sorting.cell import SortingCell, SortingCellConfig
 
@@ -217,7 +192,7 @@ def run_episode(task: dict) -> dict:
     if task["robot"] == "learned":
         channel = np.random.default_rng(np.random.SeedSequence([task["seed"], 1]))
         driver = LearnedRobot(TeamPolicy.load(task["model_dir"]), task["noise"], task["interaction"], channel)
-    senses = _senses(task)
+    senses = task["senses"]() if task.get("senses") is not None else None
     with SortingCell(SortingCellConfig(**task["cell"]), seed=task["seed"], robot_policy=driver,
                      robot_senses=senses) as cell:
         counts = score_ticks(cell.run_task(task["seconds"]))
@@ -225,20 +200,6 @@ def run_episode(task: dict) -> dict:
     if senses is not None:
         counts.update({f"seen_{k}": int(v) for k, v in senses.stats.items()})
     return {"robot": task["robot"], "seed": task["seed"], **counts, **sort_scores(counts)}
-
-
-def senses_text(t: dict) -> str:
-    """What the robot's perception got right against the simulator's truth of the same
-    ticks, from a result or total with the senses' counts (`seen_<key>`)."""
-    def share(k, of):
-        return f"{t[k] / t[of]:.3f}" if t[of] else "-"
-    return (f"{t['seen_frames']} frames | detects {t['seen_detects']}: chose {t['seen_chosen']} (another onion than "
-            f"the simulator's {t['seen_other_choice']}), nothing seen {t['seen_none_seen']} (the simulator saw one "
-            f"{t['seen_missed']}), phantoms {t['seen_phantoms']}, the human's {t['seen_not_choosable']}, blemish "
-            f"verdict wrong {share('seen_detect_verdict_wrong', 'seen_chosen')} | inspections "
-            f"{t['seen_inspections']}: unseen {t['seen_inspections_unseen']}, wrong {t['seen_inspect_verdict_wrong']} "
-            f"| human's contention wrong in {share('seen_contention_wrong', 'seen_contention_ticks')} of "
-            f"{t['seen_contention_ticks']} ticks (glove unseen {t['seen_contention_glove_unseen']})")
 
 
 def summarise(rows: list[dict]) -> dict:
@@ -257,17 +218,17 @@ class ClosedLoopSettings:
     seed: int = 0
     noise: float = 0.0
     interaction: str = "sensed"
-    # The robot's view of the onions and of the human: the simulator's truth, or its own
-    # camera through perception (`hrcdata.labelers.robot_senses`) with this detector
-    # (`hrcdata.detectors.loading`), blemish classifier and calibration, on images of
-    # width x height (the cell renders nothing without perception).
-    robot_view: str = "simulator"
-    detector: str = "classical"
-    detector_weights: str | None = None
-    blemish: bool | str = True
-    calibration: str | None = None
+    # The robot's view of the onions and of the human: None, the simulator's truth; else a
+    # picklable callable each episode calls in its worker for its `RobotSenses` (the
+    # robot's own camera: `hrcdata.labelers.robot_senses.PerceivedSensesFactory`), on
+    # images of width x height (the cell renders nothing without senses).
+    senses: Callable[[], object] | None = None
     width: int = 320
     height: int = 240
+
+    @property
+    def robot_view(self) -> str:
+        return "simulator" if self.senses is None else "perception"
 
     def __post_init__(self):
         if self.episodes < 1:
@@ -281,9 +242,7 @@ class ClosedLoopSettings:
         if self.interaction not in INTERACTION_SOURCES:
             raise BadInputError(f"--interaction must be one of {', '.join(INTERACTION_SOURCES)}, "
                                 f"got {self.interaction!r}")
-        if self.robot_view not in ROBOT_VIEWS:
-            raise BadInputError(f"--robot-view must be one of {', '.join(ROBOT_VIEWS)}, got {self.robot_view!r}")
-        if self.robot_view == "perception" and not (self.width >= 64 and self.height >= 48):
+        if self.senses is not None and not (self.width >= 64 and self.height >= 48):
             raise BadInputError(f"perception needs images of at least 64x48, got {self.width}x{self.height}")
 
     def cell(self) -> dict:
@@ -291,26 +250,6 @@ class ClosedLoopSettings:
         if self.robot_view == "perception":
             return {"width": self.width, "height": self.height}
         return {"width": 16, "height": 12}
-
-
-def _check_perception(settings: ClosedLoopSettings) -> None:
-    """Weights and calibration read once here, so a bad file is one line before any episode."""
-    from hrcdata.detectors.loading import load_detector
-
-    load_detector(settings.detector, settings.detector_weights, settings.blemish)
-    if settings.calibration is not None:
-        from hrcdata.calibration.files import read_calibration
-        from hrcdata.labelers.robot_senses import ROBOT_EYE_CAMERA
-
-        entry = read_calibration(settings.calibration).camera(ROBOT_EYE_CAMERA)
-        if entry.setup != "eye-to-hand":
-            raise BadInputError(f"{settings.calibration}: the robot's eye {ROBOT_EYE_CAMERA} is a fixed camera; the "
-                                f"calibration has it {entry.setup}")
-        known = entry.intrinsics
-        if known is not None and (known.width, known.height) != (settings.width, settings.height):
-            raise BadInputError(f"{settings.calibration}: camera {ROBOT_EYE_CAMERA!r} was calibrated at "
-                                f"{known.width}x{known.height} but the loop renders {settings.width}x{settings.height}; "
-                                "pass --width/--height of the calibration")
 
 
 def evaluate(model_dir: str | Path, settings: ClosedLoopSettings, jobs: int = 1, cell: dict | None = None,
@@ -325,12 +264,8 @@ def evaluate(model_dir: str | Path, settings: ClosedLoopSettings, jobs: int = 1,
     model_dir = Path(model_dir)
     learner = TeamPolicy.load(model_dir).learner if "learned" in robots else None
     cell = {**settings.cell(), **(cell or {})}
-    view = {k: getattr(settings, k) for k in ("robot_view", "detector", "detector_weights", "blemish", "calibration")}
-    if settings.robot_view == "perception":
-        _check_perception(settings)
-    threads = max(1, (os.cpu_count() or 1) // max(1, jobs))
     tasks = [{"robot": robot, "model_dir": str(model_dir), "seed": settings.seed + k, "seconds": settings.seconds,
-              "noise": settings.noise, "interaction": settings.interaction, "cell": cell, "threads": threads, **view}
+              "noise": settings.noise, "interaction": settings.interaction, "cell": cell, "senses": settings.senses}
              for robot in robots for k in range(settings.episodes)]
     rows: dict[tuple[str, int], dict] = {}
 
@@ -342,7 +277,9 @@ def evaluate(model_dir: str | Path, settings: ClosedLoopSettings, jobs: int = 1,
             on_episode(row)
 
     run_pool(run_episode, tasks, jobs, collect)
-    out = {"model_dir": str(model_dir), "learner": learner, "settings": dataclasses.asdict(settings), "cell": cell}
+    described = {f.name: getattr(settings, f.name) for f in dataclasses.fields(settings) if f.name != "senses"}
+    described.update(robot_view=settings.robot_view, senses=None if settings.senses is None else repr(settings.senses))
+    out = {"model_dir": str(model_dir), "learner": learner, "settings": described, "cell": cell}
     for robot in robots:
         episode_rows = [rows[robot, t["seed"]] for t in tasks if t["robot"] == robot]
         out[robot] = {"episodes": episode_rows, "total": summarise(episode_rows)}

@@ -55,6 +55,7 @@ from hrcdata.tasks.sorting.mdp import Action, Prediction
 from hrcdata.tasks.sorting.regions import BELT_TOP, BELT_X, BELT_Y, HUMAN_REGIONS
 
 ROBOT_EYE_CAMERA = "cam_robot"
+_DETECTORS: dict = {}  # per worker process: (kind, weights, blemish) -> detector
 STAT_KEYS = ("frames", "detects", "chosen", "phantoms", "not_choosable", "none_seen", "missed", "other_choice", "detect_verdict_wrong",
              "inspections", "inspections_unseen", "inspect_verdict_wrong", "contention_ticks", "contention_wrong",
              "contention_glove_unseen")
@@ -194,3 +195,64 @@ class PerceivedSenses:
         self.stats["contention_glove_unseen"] += int(self._last_distance is None)
         self.stats["contention_wrong"] += int(self._contends != cell.human.contends())
         return self._contends
+
+
+@dataclass(frozen=True)
+class PerceivedSensesFactory:
+    """What the closed loop's episodes call, each in its worker process, for a fresh
+    `PerceivedSenses` (picklable: the worker loads the detector once): the detector kind
+    and weights (`hrcdata.detectors.loading`), the blemish classifier (`load_detector`'s
+    `blemish`), cam_robot's hand-eye calibration (a YAML path; None: /tf_static) and
+    torch's threads in the worker (the pool's workers share the cores)."""
+
+    detector: str = "classical"
+    detector_weights: str | None = None
+    blemish: bool | str = True
+    calibration: str | None = None
+    threads: int = 1
+
+    def check(self, width: int, height: int) -> None:
+        """Weights and calibration read once, before any episode: a bad file is one line."""
+        from hrcdata.detectors.loading import load_detector
+
+        load_detector(self.detector, self.detector_weights, self.blemish)
+        if self.calibration is None:
+            return
+        entry = self._calibration().camera(ROBOT_EYE_CAMERA)
+        if entry.setup != "eye-to-hand":
+            raise BadInputError(f"{self.calibration}: the robot's eye {ROBOT_EYE_CAMERA} is a fixed camera; the "
+                                f"calibration has it {entry.setup}")
+        known = entry.intrinsics
+        if known is not None and (known.width, known.height) != (width, height):
+            raise BadInputError(f"{self.calibration}: camera {ROBOT_EYE_CAMERA!r} was calibrated at "
+                                f"{known.width}x{known.height} but the loop renders {width}x{height}; "
+                                "pass --width/--height of the calibration")
+
+    def _calibration(self):
+        from hrcdata.calibration.files import read_calibration
+        return read_calibration(self.calibration)
+
+    def __call__(self) -> PerceivedSenses:
+        key = (self.detector, self.detector_weights, self.blemish)
+        if key not in _DETECTORS:
+            import torch
+
+            from hrcdata.detectors.loading import load_detector
+
+            torch.set_num_threads(max(1, self.threads))
+            _DETECTORS[key] = load_detector(*key)
+        return PerceivedSenses(_DETECTORS[key], calibration=None if self.calibration is None else self._calibration())
+
+
+def stats_text(t: dict) -> str:
+    """What the robot's perception got right against the simulator's truth of the same
+    ticks, from a closed-loop result or total with the senses' counts (`seen_<key>`)."""
+    def share(k, of):
+        return f"{t[k] / t[of]:.3f}" if t[of] else "-"
+    return (f"{t['seen_frames']} frames | detects {t['seen_detects']}: chose {t['seen_chosen']} (another onion than "
+            f"the simulator's {t['seen_other_choice']}), nothing seen {t['seen_none_seen']} (the simulator saw one "
+            f"{t['seen_missed']}), phantoms {t['seen_phantoms']}, the human's {t['seen_not_choosable']}, blemish "
+            f"verdict wrong {share('seen_detect_verdict_wrong', 'seen_chosen')} | inspections "
+            f"{t['seen_inspections']}: unseen {t['seen_inspections_unseen']}, wrong {t['seen_inspect_verdict_wrong']} "
+            f"| human's contention wrong in {share('seen_contention_wrong', 'seen_contention_ticks')} of "
+            f"{t['seen_contention_ticks']} ticks (glove unseen {t['seen_contention_glove_unseen']})")

@@ -16,7 +16,8 @@ from hrcdata.geometry import invert_transform
 from hrcdata.irl import closed_loop as CL
 from hrcdata.irl.team_metrics import expert_tables
 from hrcdata.irl.team_model import write_policy_model
-from hrcdata.labelers.robot_senses import ROBOT_EYE_CAMERA, STAT_KEYS, PerceivedSenses, belt_region_distance
+from hrcdata.labelers.robot_senses import (ROBOT_EYE_CAMERA, STAT_KEYS, PerceivedSenses, PerceivedSensesFactory,
+                                           belt_region_distance, stats_text)
 from hrcdata.sim.cells.sorting.cell import SortingCell, SortingCellConfig
 from hrcdata.tasks.sorting.mdp import Prediction
 from hrcdata.tasks.sorting.regions import BELT_TOP, BELT_Y, HUMAN_REGIONS
@@ -98,10 +99,12 @@ def expert_model(tmp_path_factory):
 
 
 def test_the_closed_loop_runs_on_the_robots_own_camera(expert_model):
-    settings = CL.ClosedLoopSettings(episodes=1, seconds=15.0, seed=4, robot_view="perception", **SIZE)
+    settings = CL.ClosedLoopSettings(episodes=1, seconds=15.0, seed=4, senses=PerceivedSensesFactory(), **SIZE)
     result = CL.evaluate(expert_model, settings, robots=("expert",))
     total = result["expert"]["total"]
-    assert result["cell"] == SIZE
+    assert result["cell"] == SIZE and result["settings"]["robot_view"] == "perception"
+    json.dumps(result)  # what --json prints
+    assert "frames" in stats_text(total)
     assert total["seen_frames"] == 150  # one frame of cam_robot per tick
     assert total["seen_detects"] == total["seen_chosen"] + total["seen_none_seen"] >= 1
     assert total["seen_chosen"] >= 1

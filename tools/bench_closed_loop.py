@@ -43,6 +43,7 @@ from pathlib import Path
 from hrcdata.irl import closed_loop as CL
 from hrcdata.irl.team_metrics import expert_tables
 from hrcdata.irl.team_model import write_policy_model
+from hrcdata.labelers.robot_senses import PerceivedSensesFactory, stats_text
 
 LEARNERS = ("dec-airl", "central-airl", "bc")
 HRCDATA = str(Path(sys.executable).with_name("hrcdata"))
@@ -94,7 +95,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=100, help="first closed-loop episode seed")
     parser.add_argument("--noise", type=float, default=0.3)
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--robot-view", choices=CL.ROBOT_VIEWS, default="simulator")
+    parser.add_argument("--robot-view", choices=("simulator", "perception"), default="simulator")
     parser.add_argument("--calibration", default=None, help="with perception: cam_robot's hand-eye calibration")
     parser.add_argument("--width", type=int, default=320)
     parser.add_argument("--height", type=int, default=240)
@@ -105,7 +106,11 @@ def main() -> None:
     t_start = time.perf_counter()
     models = prepare(args.work, args.pairs, args.train_seed, not args.no_expert_table)
     conditions = PERCEIVED if args.robot_view == "perception" else CONDITIONS
-    view = dict(robot_view=args.robot_view, calibration=args.calibration, width=args.width, height=args.height)
+    senses = None
+    if args.robot_view == "perception":
+        senses = PerceivedSensesFactory(calibration=args.calibration, threads=max(1, (os.cpu_count() or 1) // args.jobs))
+        senses.check(args.width, args.height)
+    view = dict(senses=senses, width=args.width, height=args.height)
     results: dict[str, dict] = {}
     baseline = CL.evaluate(models["dec-airl"]["dir"], CL.ClosedLoopSettings(args.episodes, args.seconds, args.seed,
                                                                             **view),
@@ -146,11 +151,12 @@ def main() -> None:
     for name, by_condition in results.items():
         lba = models[name]["lba"] if name in models else None
         lba_text = "–" if lba is None else f"{lba['robot']:.3f} / {lba['human']:.3f}"
-        extra = f" | {CL.senses_text(by_condition['perceived']['total'])}" if perceiving else ""
+        extra = f" | {stats_text(by_condition['perceived']['total'])}" if perceiving else ""
         print(f"| {name} | {lba_text} | " + " | ".join(cell(by_condition[c]) for c in conditions) + extra + " |")
     summary = {name: {c: r["total"] for c, r in by_condition.items()} for name, by_condition in results.items()}
     print(json.dumps({"bench": "closed_loop", "pairs": args.pairs, "episodes": args.episodes, "seconds": args.seconds,
-                      "seed": args.seed, "noise": args.noise, **view,
+                      "seed": args.seed, "noise": args.noise, "robot_view": args.robot_view,
+                      "calibration": args.calibration, "width": args.width, "height": args.height,
                       "models": {k: {"lba": v["lba"], "fit_time_s": v["fit_time_s"]} for k, v in models.items()},
                       "totals": summary, "wall_s": round(time.perf_counter() - t_start, 1),
                       "load_avg": [round(load0, 2), round(os.getloadavg()[0], 2)]}))

@@ -11,6 +11,7 @@ instead of reading them off the simulator.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import click
@@ -79,20 +80,25 @@ def closed_loop(model_dir, episodes, seconds, seed, noise, interaction, robot_vi
     past the agents on the belt. Adverse: the human's hand and the robot's gripper
     in the belt region at once. The baseline is the cell's scripted robot.
     """
-    from hrcdata.irl.closed_loop import ClosedLoopSettings, evaluate as run_closed_loop, senses_text
+    from hrcdata.irl.closed_loop import ClosedLoopSettings, evaluate as run_closed_loop
 
-    perception = {}
+    jobs = resolve_jobs_for_cli(jobs, 2 * episodes)
+    senses = None
     if robot_view == "perception":
-        perception = dict(detector=detector_choice(detector, detector_weights, classical),
-                          detector_weights=None if detector_weights is None else str(detector_weights),
-                          blemish=blemish_choice(no_blemish, blemish_weights),
-                          calibration=None if calibration is None else str(calibration), width=width, height=height)
+        from hrcdata.labelers.robot_senses import PerceivedSensesFactory
+
+        senses = PerceivedSensesFactory(detector_choice(detector, detector_weights, classical),
+                                        None if detector_weights is None else str(detector_weights),
+                                        blemish_choice(no_blemish, blemish_weights),
+                                        None if calibration is None else str(calibration),
+                                        threads=max(1, (os.cpu_count() or 1) // jobs))
     elif detector or detector_weights or classical or no_blemish or blemish_weights or calibration:
         raise BadInputError("--detector, --detector-weights, --blemish-weights, --no-blemish and --calibration "
                             "need --robot-view perception")
     settings = ClosedLoopSettings(episodes=episodes, seconds=seconds, seed=seed, noise=noise, interaction=interaction,
-                                  robot_view=robot_view, **perception)
-    jobs = resolve_jobs_for_cli(jobs, 2 * episodes)
+                                  senses=senses, width=width, height=height)
+    if senses is not None:
+        senses.check(width, height)
     done = [0]
 
     def report(row):
@@ -111,7 +117,9 @@ def closed_loop(model_dir, episodes, seconds, seed, noise, interaction, robot_vi
             click.echo(episode_line(row))
     for name in ("learned", "expert"):
         click.echo(total_line(name, result[name]["total"]))
-    if robot_view == "perception":
+    if senses is not None:
+        from hrcdata.labelers.robot_senses import stats_text
+
         for name in ("learned", "expert"):
-            click.echo(f"{name:>7} perception: {senses_text(result[name]['total'])}")
+            click.echo(f"{name:>7} perception: {stats_text(result[name]['total'])}")
     return 0
