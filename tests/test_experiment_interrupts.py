@@ -14,7 +14,9 @@ from pathlib import Path
 
 import pytest
 
-COMMAND = "import sys; from hrcdata.cli import main; sys.exit(main(sys.argv[1:]))"
+# SIGUSR1 makes the run print every thread's stack: what a hang shows (see below).
+COMMAND = ("import faulthandler, signal, sys; faulthandler.register(signal.SIGUSR1, all_threads=True); "
+           "from hrcdata.cli import main; sys.exit(main(sys.argv[1:]))")
 
 
 def _processes_with(marker: str) -> list[int]:
@@ -52,7 +54,14 @@ def test_an_interrupt_stops_the_experiment_and_keeps_what_finished(tmp_path, sig
         assert len(workers) >= 2, "the experiment should run in worker processes"
         sent = time.monotonic()
         process.send_signal(signum)
-        _, err = process.communicate(timeout=60)
+        try:
+            _, err = process.communicate(timeout=60)
+        except subprocess.TimeoutExpired:  # seen once in CI: say where it hangs
+            process.send_signal(signal.SIGUSR1)
+            time.sleep(2.0)
+            process.kill()
+            _, err = process.communicate(timeout=30)
+            pytest.fail(f"still running 60 s after the signal; its threads:\n{err[-6000:]}")
         took = time.monotonic() - sent
     finally:
         process.kill()
