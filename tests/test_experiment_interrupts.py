@@ -14,8 +14,13 @@ from pathlib import Path
 
 import pytest
 
-# SIGUSR1 makes the run print every thread's stack: what a hang shows (see below).
-COMMAND = ("import faulthandler, signal, sys; faulthandler.register(signal.SIGUSR1, all_threads=True); "
+# The run as a terminal starts it: Ctrl-C reaches it. A process started from a
+# background job of a shell without job control inherits SIGINT ignored, and Python
+# then installs no KeyboardInterrupt handler at all (the run rightly ignores Ctrl-C;
+# a clean-clone `.ci/run` started with `&` failed here that way). SIGUSR1 makes the run
+# print every thread's stack: what a hang shows (see below).
+COMMAND = ("import faulthandler, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+           "faulthandler.register(signal.SIGUSR1, all_threads=True); "
            "from hrcdata.cli import main; sys.exit(main(sys.argv[1:]))")
 
 
@@ -56,7 +61,7 @@ def test_an_interrupt_stops_the_experiment_and_keeps_what_finished(tmp_path, sig
         process.send_signal(signum)
         try:
             _, err = process.communicate(timeout=60)
-        except subprocess.TimeoutExpired:  # seen once in CI: say where it hangs
+        except subprocess.TimeoutExpired:  # say where it hangs
             process.send_signal(signal.SIGUSR1)
             time.sleep(2.0)
             process.kill()
