@@ -36,7 +36,9 @@ What the robot knows of itself (holding, its hand's region) stays the simulator'
 that is proprioception. `stats` counts each sense against the truth of the same tick
 (`STAT_KEYS`): the choices, phantoms and misses, the verdicts the simulator's senses
 would have given (a blemish facing the robot's eye), inspections against the onion's
-class, and the human's contention tick by tick.
+class, and the human's contention tick by tick. `PerceivedSensesFactory` is what the
+closed loop (`hrcdata.irl.closed_loop`, `hrcdata evaluate closed-loop --robot-view
+perception`) takes: picklable, it makes one `PerceivedSenses` per episode in each worker.
 """
 
 from __future__ import annotations
