@@ -53,6 +53,18 @@ def load_detector(kind: str = "centernet", weights=None, blemish=True, **options
     return ClassifiedDetector(detector, classifier)
 
 
+_LOADED: dict = {}
+
+
+def loaded_detector(kind: str, weights=None, blemish=True) -> Detector:
+    """`load_detector`, once per process for each (kind, weights, blemish): a worker of a
+    batch or of the closed loop reads its weights once for all its items."""
+    key = (kind, None if weights is None else str(weights), blemish)
+    if key not in _LOADED:
+        _LOADED[key] = load_detector(kind, weights, blemish)
+    return _LOADED[key]
+
+
 def _base_detector(kind: str, weights, **options) -> Detector:
     if kind == "classical":
         if weights is not None:

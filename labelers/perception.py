@@ -42,7 +42,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from hrcdata.detectors.base import ONION_LABELS, Detector
-from hrcdata.detectors.loading import load_detector, resolve_kind
+from hrcdata.detectors.loading import load_detector, loaded_detector, resolve_kind
 from hrcdata.detectors.tracking import MultiObjectTracker, TrackerConfig
 from hrcdata.errors import BadInputError
 from hrcdata.frames import WORLD_FRAME, optical_frame
@@ -209,14 +209,16 @@ def _detect(detector: Detector, frame, min_score: float):
     return [d for d in detector.detect(frame.color, frame.depth_m) if d.score >= min_score]
 
 
-def _localise(tracked, frame, intrinsics: CameraIntrinsics, T_base_camera, config: PerceptionConfig) -> np.ndarray:
-    """[n, 3] base-frame points of the tracked boxes (gloves by their own ROI rule)."""
-    boxes = np.array([t.box for t in tracked], float).reshape(-1, 4)
-    points = np.full((len(tracked), 3), np.nan)
-    glove = np.array([t.label == GLOVE_LABEL for t in tracked], bool)
+def localise_labelled(boxed, depth_m: np.ndarray, intrinsics: CameraIntrinsics, T_base_camera,
+                      config: PerceptionConfig) -> np.ndarray:
+    """[n, 3] base-frame points of objects with `.box` and `.label` (detections or
+    tracked boxes) in one depth image: onions by `config.roi`, gloves by their own ROI rule."""
+    boxes = np.array([t.box for t in boxed], float).reshape(-1, 4)
+    points = np.full((len(boxed), 3), np.nan)
+    glove = np.array([t.label == GLOVE_LABEL for t in boxed], bool)
     for mask, roi in ((~glove, config.roi), (glove, config.glove_roi)):
         if mask.any():
-            points[mask] = localise_boxes(boxes[mask], frame.depth_m, intrinsics, T_base_camera, roi)
+            points[mask] = localise_boxes(boxes[mask], depth_m, intrinsics, T_base_camera, roi)
     return points
 
 
@@ -250,7 +252,7 @@ def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable
             if not tracked:
                 continue
             T = poses.T_base_camera(camera, frame.frame_id, frame.stamp_ns)
-            points = _localise(tracked, frame, intrinsics[camera], T, config)
+            points = localise_labelled(tracked, frame.depth_m, intrinsics[camera], T, config)
             for t, point in zip(tracked, points):
                 columns["stamp_ns"].append(frame.stamp_ns)
                 columns["camera"].append(camera)
@@ -419,9 +421,6 @@ class PerceiveJob:
     blemish: bool | str = True      # `load_detector`'s: True the shipped classifier, a path, False none
 
 
-_DETECTORS: dict = {}
-
-
 def perceive_job(job: PerceiveJob):
     """The tracks table of one recording with a `recording` column, or the one-line
     error that makes it a bad recording (the batch goes on); a bug raises."""
@@ -429,10 +428,8 @@ def perceive_job(job: PerceiveJob):
     from hrcdata.parallel import report_progress
 
     try:
-        key = (job.detector, job.detector_weights, job.blemish)
-        if key not in _DETECTORS:  # a worker loads the weights once for all its recordings
-            _DETECTORS[key] = load_detector(job.detector, job.detector_weights, job.blemish)
-        tracks = perceive_recording(job.path, _DETECTORS[key], job.calibration, job.cameras,
+        detector = loaded_detector(job.detector, job.detector_weights, job.blemish)
+        tracks = perceive_recording(job.path, detector, job.calibration, job.cameras,
                                     on_frame=lambda _: report_progress(1))
     except HrcdataError as err:
         message = str(err)

@@ -51,13 +51,11 @@ import numpy as np
 from hrcdata.detectors.base import ONION_LABELS, Detector
 from hrcdata.errors import BadInputError
 from hrcdata.geometry import depth_mm_u16_to_m
-from hrcdata.labelers.localisation import localise_boxes
-from hrcdata.labelers.perception import GLOVE_LABEL, PerceptionConfig
+from hrcdata.labelers.perception import GLOVE_LABEL, PerceptionConfig, localise_labelled
 from hrcdata.tasks.sorting.mdp import Action, Prediction
 from hrcdata.tasks.sorting.regions import BELT_TOP, BELT_X, BELT_Y, HUMAN_REGIONS
 
 ROBOT_EYE_CAMERA = "cam_robot"
-_DETECTORS: dict = {}  # per worker process: (kind, weights, blemish) -> detector
 STAT_KEYS = ("frames", "detects", "chosen", "phantoms", "not_choosable", "none_seen", "missed", "other_choice", "detect_verdict_wrong",
              "inspections", "inspections_unseen", "inspect_verdict_wrong", "contention_ticks", "contention_wrong",
              "contention_glove_unseen")
@@ -118,12 +116,7 @@ class PerceivedSenses:
         depth_m = depth_mm_u16_to_m(frame.depth_mm)
         detections = [d for d in self.detector.detect(frame.color, depth_m) if d.score >= cfg.perception.min_score]
         T, intrinsics = self._T_world_camera(cell, frame.intrinsics)
-        points = np.full((len(detections), 3), np.nan)
-        glove = np.array([d.label == GLOVE_LABEL for d in detections], bool)
-        boxes = np.array([d.box for d in detections], float).reshape(-1, 4)
-        for mask, roi in ((~glove, cfg.perception.roi), (glove, cfg.perception.glove_roi)):
-            if mask.any():
-                points[mask] = localise_boxes(boxes[mask], depth_m, intrinsics, T, roi)
+        points = localise_labelled(detections, depth_m, intrinsics, T, cfg.perception)
         self.seen = [Seen(d.label, float(d.score), p) for d, p in zip(detections, points)]
         self._update_human(cell)
         robot = cell.robot
@@ -235,15 +228,13 @@ class PerceivedSensesFactory:
         return read_calibration(self.calibration)
 
     def __call__(self) -> PerceivedSenses:
-        key = (self.detector, self.detector_weights, self.blemish)
-        if key not in _DETECTORS:
-            import torch
+        import torch
 
-            from hrcdata.detectors.loading import load_detector
+        from hrcdata.detectors.loading import loaded_detector
 
-            torch.set_num_threads(max(1, self.threads))
-            _DETECTORS[key] = load_detector(*key)
-        return PerceivedSenses(_DETECTORS[key], calibration=None if self.calibration is None else self._calibration())
+        torch.set_num_threads(max(1, self.threads))
+        detector = loaded_detector(self.detector, self.detector_weights, self.blemish)
+        return PerceivedSenses(detector, calibration=None if self.calibration is None else self._calibration())
 
 
 def stats_text(t: dict) -> str:
