@@ -7,8 +7,11 @@ Per recording (one episode):
 2. a labeler labels each frame with each agent's local state (the flat index of
    `hrcdata.tasks.sorting`) and action: the rule-based labeler from the scene
    (`labelers.rules`), or the SA-Net-style network from the facing camera's frames
-   with the prediction and interaction from the scene (`labelers.sanet`); a frame
-   labelled with less than `min_confidence` counts as unseen;
+   with the prediction and interaction from the scene (`labelers.sanet`), its frame
+   posteriors decoded into decisions under the task's grammar (`labelers.decoding`,
+   `--decoder grammar`, the default: each frame carries the decision it belongs to)
+   or taken frame by frame (`--decoder frames`); a frame labelled with less than
+   `min_confidence` counts as unseen;
 3. `labelers.steps.collapse` turns the frame labels into one step per decision (the
    rule is documented there), unseen stretches into occluded steps (-1);
 4. where the recording has /groundtruth, each step gets the ground truth of its middle
@@ -46,6 +49,9 @@ class ExtractConfig:
 
     labeler: str = knob("sanet", "which labeler labels the frames (sanet keeps the human's steps where the rules, "
                                "from short-lived glove tracks, lose them; BENCHMARKS.md)", choices=LABELERS)
+    decoder: str = knob("grammar", "how the SA-Net labeler's frame posteriors become decisions: grammar (Viterbi "
+                                   "under the task's grammar, labelers.decoding) or frames (per-frame argmax, cut "
+                                   "where the labels change)", choices=("grammar", "frames"))
     min_frames: int = knob(2, "a label must last this many frames to be a decision", Range(1, 100, integer=True))
     state_frames: int = knob(3, "frames at a step's start its decision state is read from", Range(1, 100, integer=True))
     min_confidence: float = knob(0.5, "frames labelled with less confidence count as unseen", Range(0.0, 1.0))
@@ -141,8 +147,15 @@ def extract_episode(path, perception: Perception, labeler: Labeler, config: Extr
             raise BadInputError(f"{path}: no synchronised frames to extract (an empty episode)")
         labels = labeler.label(recording, scene)
         truth = _truth_by_stamp(recording)
-    out = EpisodeSteps(str(path), sha256 or sha256_file(Path(path)), len(scene), has_groundtruth=bool(truth))
-    stamps = [f.stamp_ns for f in scene]
+    return steps_of_labels(path, sha256 or sha256_file(Path(path)), [f.stamp_ns for f in scene], labels, truth,
+                           config)
+
+
+def steps_of_labels(path, sha256: str, stamps: list[int], labels: dict[str, list[FrameLabel]], truth: dict,
+                    config: ExtractConfig = ExtractConfig()) -> EpisodeSteps:
+    """One recording's frame labels -> its steps per agent (steps 3 and 4 of the module
+    docstring); `truth`: /groundtruth/agents by stamp ({} without)."""
+    out = EpisodeSteps(str(path), sha256, len(stamps), has_groundtruth=bool(truth))
     for agent in AGENTS:
         frame_labels = [l if l.confidence >= config.min_confidence else FrameLabel(l.stamp_ns, UNKNOWN, UNKNOWN, 0.0)
                         for l in labels[agent]]
@@ -158,8 +171,16 @@ def extract_episode(path, perception: Perception, labeler: Labeler, config: Extr
             "gt_state": np.array(gt_state, np.int64), "gt_action": np.array(gt_action, np.int64),
             "stamp_ns": np.array([s.stamp_ns for s in steps], np.int64),
             "confidence": np.array([s.confidence for s in steps], np.float64),
+            **_spans(steps, stamps),
         }
     return out
+
+
+def _spans(steps, stamps) -> dict[str, np.ndarray]:
+    """The stamps of each step's first and last frame (kept with the episode's steps for
+    evaluation; the dataset itself has the middle frame's)."""
+    return {"first_ns": np.array([stamps[s.first] for s in steps], np.int64),
+            "last_ns": np.array([stamps[s.last] for s in steps], np.int64)}
 
 
 def groundtruth_episode(path, config: ExtractConfig = ExtractConfig()) -> EpisodeSteps:
@@ -185,7 +206,57 @@ def groundtruth_episode(path, config: ExtractConfig = ExtractConfig()) -> Episod
             "gt_action": np.array([m["action_index"] for m in middle], np.int64),
             "stamp_ns": np.array([s.stamp_ns for s in steps], np.int64),
             "confidence": np.ones(len(steps)),
+            **_spans(steps, stamps),
         }
+    return out
+
+
+def step_accuracy(episodes: list[EpisodeSteps]) -> dict:
+    """Per agent: steps, occluded share, and on the steps not occluded (with ground truth)
+    the share whose label matches the truth of its middle frame, per state factor, for
+    the whole state and for the action."""
+    from hrcdata.tasks.sorting.mdp import STATE_FACTORS, decode_state
+
+    out = {}
+    for agent in ("robot", "human"):
+        obs_s = np.concatenate([e.columns[agent]["obs_state"] for e in episodes])
+        obs_a = np.concatenate([e.columns[agent]["obs_action"] for e in episodes])
+        gt_s = np.concatenate([e.columns[agent]["gt_state"] for e in episodes])
+        gt_a = np.concatenate([e.columns[agent]["gt_action"] for e in episodes])
+        seen = (obs_s >= 0) & (gt_s >= 0)
+        entry = {"steps": int(len(obs_s)), "occluded_share": float(np.mean(obs_s < 0)) if len(obs_s) else 0.0,
+                 "state": float(np.mean(obs_s[seen] == gt_s[seen])) if seen.any() else None,
+                 "action": float(np.mean(obs_a[seen] == gt_a[seen])) if seen.any() else None}
+        if seen.any():
+            o = [decode_state(int(x)) for x in obs_s[seen]]
+            g = [decode_state(int(x)) for x in gt_s[seen]]
+            for name, _ in STATE_FACTORS:
+                attr = "prediction" if name == "prediction" else name
+                entry[name] = float(np.mean([getattr(a, attr) == getattr(b, attr) for a, b in zip(o, g)]))
+        out[agent] = entry
+    return out
+
+
+def decision_recall(episodes: list[EpisodeSteps], truth: list[EpisodeSteps]) -> dict:
+    """The other side of `step_accuracy`: per agent, each TRUE step (`groundtruth_episode`)
+    judged by the extracted step that holds its middle frame: found (that step is not
+    occluded), and among those the share with the true state / action. An extraction
+    that merges decisions keeps a high per-step accuracy but loses here."""
+    out = {}
+    for agent in AGENTS:
+        n = found = state = action = 0
+        for ep, gt in zip(episodes, truth):
+            cols, true = ep.columns[agent], gt.columns[agent]
+            for stamp, s, a in zip(true["stamp_ns"], true["gt_state"], true["gt_action"]):
+                n += 1
+                k = np.flatnonzero((cols["first_ns"] <= stamp) & (stamp <= cols["last_ns"]))
+                if len(k) == 0 or cols["obs_state"][k[0]] < 0:
+                    continue
+                found += 1
+                state += int(cols["obs_state"][k[0]] == s)
+                action += int(cols["obs_action"][k[0]] == a)
+        out[agent] = {"true_steps": n, "found": found / n if n else None,
+                      "state": state / found if found else None, "action": action / found if found else None}
     return out
 
 
@@ -247,7 +318,9 @@ class Pipeline:
             labeler = RuleLabeler()
         else:
             from hrcdata.labelers.sanet_labeler import SANetLabeler
-            labeler = SANetLabeler(options.get("labeler_weights"))
+            from hrcdata.labelers.decoding import DecoderConfig
+            labeler = SANetLabeler(options.get("labeler_weights"), decoder=self.config.decoder,
+                                   decoder_config=DecoderConfig(min_frames=self.config.min_frames))
         return perception, labeler
 
     def describe(self) -> dict:

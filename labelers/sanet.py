@@ -109,13 +109,16 @@ def window_indices(n: int, centre: np.ndarray, window: int) -> np.ndarray:
 
 
 def save_weights(path, models: dict[str, SANet], config: SANetConfig, metrics: dict,
-                 cameras: dict[str, str]) -> None:
-    """One network per agent (each looks through its own camera) in one file."""
+                 cameras: dict[str, str], step_models: dict | None = None) -> None:
+    """One network per agent (each looks through its own camera) in one file, with each
+    agent's step model (`labelers.decoding`, as its to_dict) when given."""
     from hrcdata.fileio import write_weights_document
 
-    write_weights_document(path, {"format": WEIGHTS_FORMAT, "config": asdict(config), "cameras": dict(cameras),
-                                  "state_dicts": {agent: m.state_dict() for agent, m in models.items()},
-                                  "metrics": metrics})
+    doc = {"format": WEIGHTS_FORMAT, "config": asdict(config), "cameras": dict(cameras),
+           "state_dicts": {agent: m.state_dict() for agent, m in models.items()}, "metrics": metrics}
+    if step_models:
+        doc["step_models"] = step_models
+    write_weights_document(path, doc)
 
 
 def load_weights(path) -> tuple[dict[str, SANet], SANetConfig, dict]:
@@ -132,4 +135,5 @@ def load_weights(path) -> tuple[dict[str, SANet], SANetConfig, dict]:
             models[agent].eval()
     except (KeyError, TypeError, RuntimeError) as err:
         raise BadInputError(f"{path}: weights do not fit the network ({' '.join(str(err).split())[:200]})") from None
-    return models, config, {"metrics": doc.get("metrics", {}), "cameras": doc.get("cameras", {})}
+    return models, config, {"metrics": doc.get("metrics", {}), "cameras": doc.get("cameras", {}),
+                            "step_models": doc.get("step_models", {})}

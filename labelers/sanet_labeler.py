@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hrcdata.labelers.decoding import DecoderConfig
 from hrcdata.labelers.rules import interaction_flags, rule_passes
 from hrcdata.labelers.sanet import load_weights, window_indices
 from hrcdata.labelers.sanet_training import read_agent_frames
@@ -30,17 +31,42 @@ from hrcdata.tasks.sorting.mdp import LocalState, Onion, Prediction
 #   hrcdata record sorting --episodes 6 --seconds 40 --seed 100 --width 320 --height 240 --out train
 #   hrcdata labeler train train/sorting_100_00{0,1,2,3,4}.mcap --held-out train/sorting_100_005.mcap \
 #       --seed 0 --out sanet.pt
+# (`labeler train` also writes the grammar decoder's step models; the shipped networks
+# predate it and got theirs from the same five recordings on 2026-12-24 with
+#   .venv/bin/python tools/add_step_models.py sanet.pt train/sorting_100_00{0,1,2,3,4}.mcap)
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "sanet.pt"
 
 
+DECODERS = ("grammar", "frames")
+
+
 class SANetLabeler:
+    """decoder "grammar": the frames' posteriors are decoded into decisions under the
+    task's grammar (`labelers.decoding`; the weights carry each agent's step model);
+    "frames": each frame is labelled with its heads' argmax and `steps.collapse` cuts
+    where the labels change (the labeler before the decoder; kept to compare)."""
+
     name = "sanet"
 
-    def __init__(self, weights: str | Path | None = None, batch: int = 64):
+    def __init__(self, weights: str | Path | None = None, batch: int = 64, decoder: str = "grammar",
+                 decoder_config: DecoderConfig = DecoderConfig(), fill_frames: int = 10):
+        from hrcdata.errors import BadInputError
+        from hrcdata.labelers.decoding import StepModel
+
+        if decoder not in DECODERS:
+            raise BadInputError(f"decoder must be one of {', '.join(DECODERS)}, got {decoder!r}")
         self.weights = Path(weights) if weights else DEFAULT_WEIGHTS
         self.models, self.config, extra = load_weights(self.weights)
         self.cameras = extra.get("cameras", {})
-        self.batch = batch
+        self.batch, self.decoder, self.decoder_config = batch, decoder, decoder_config
+        self.fill_frames = fill_frames
+        self.step_models = {}
+        if decoder == "grammar":
+            try:
+                self.step_models = {agent: StepModel.from_dict(extra["step_models"][agent]) for agent in self.models}
+            except (KeyError, ValueError, TypeError):
+                raise BadInputError(f"{self.weights}: these labeler weights carry no step model for the grammar "
+                                    "decoder; retrain them with `hrcdata labeler train` or use the frames decoder")
 
     def predict(self, recording_path, agent: str, stamps: list[int]) -> dict[str, np.ndarray]:
         """Per head, the [len(stamps), classes] probabilities at those frame stamps."""
@@ -63,37 +89,129 @@ class SANetLabeler:
 
     def label(self, recording, scene) -> dict[str, list[FrameLabel]]:
         stamps = [f.stamp_ns for f in scene]
+        return self.label_posteriors(scene, {agent: self.predict(recording.path, agent, stamps) for agent in self.models})
+
+    def label_posteriors(self, scene, probs: dict[str, dict[str, np.ndarray]]) -> dict[str, list[FrameLabel]]:
+        """Frame labels from the network's posteriors (agent -> `predict`'s output) and
+        the scene (hand visibility, the detector's verdicts, contention)."""
+        stamps = [f.stamp_ns for f in scene]
         passes = rule_passes(scene)
         actions, states, confidence = {}, {}, {}
         for agent, rules in passes.items():
-            probs = self.predict(recording.path, agent, stamps)
-            known = ~np.isnan(probs["action"][:, 0]) & rules.visible
-            action = np.where(known, np.nan_to_num(probs["action"]).argmax(axis=1), UNKNOWN)
-            onion = np.nan_to_num(probs["onion"]).argmax(axis=1)
-            eef = np.nan_to_num(probs["eef"]).argmax(axis=1)
-            confidence[agent] = np.where(known, np.nanmin(np.stack([np.nanmax(p, axis=1) for p in probs.values()]),
+            p = probs[agent]
+            known = ~np.isnan(p["action"][:, 0]) & rules.visible
+            action = np.where(known, np.nan_to_num(p["action"]).argmax(axis=1), UNKNOWN)
+            onion = np.nan_to_num(p["onion"]).argmax(axis=1)
+            eef = np.nan_to_num(p["eef"]).argmax(axis=1)
+            confidence[agent] = np.where(known, np.nanmin(np.stack([np.nanmax(q, axis=1) for q in p.values()]),
                                                          axis=0), 0.0)
             agent_states = []
             for t in range(len(scene)):
                 if not known[t]:
                     agent_states.append(None)
                     continue
-                rule_state = rules.states[t]
                 has_onion = onion[t] != Onion.Unknown
-                prediction = rule_state.prediction if has_onion and rule_state is not None else int(Prediction.Unknown)
-                if has_onion and prediction == Prediction.Unknown:
-                    prediction = int(Prediction.Good)  # an onion in focus has a prediction; the detector's default
-                agent_states.append(LocalState(int(onion[t]), int(eef[t]), int(prediction), 0))
+                agent_states.append(LocalState(int(onion[t]), int(eef[t]), _verdict(rules.states[t], has_onion), 0))
             actions[agent], states[agent] = action, agent_states
+        if self.decoder == "grammar":
+            return self._decoded(stamps, probs, actions, passes, confidence)
+        # The interaction flag of each frame, from both agents' frame labels.
         flags = interaction_flags(actions, states, passes)
+        return {agent: [FrameLabel(stamp, UNKNOWN, UNKNOWN, 0.0) if s is None else
+                        FrameLabel(stamp, s.with_interaction(int(flags[t])).index, int(actions[agent][t]),
+                                   float(confidence[agent][t]))
+                        for t, (stamp, s) in enumerate(zip(stamps, states[agent]))]
+                for agent in passes}
+
+    def _decoded(self, stamps, probs, actions, passes, confidence) -> dict[str, list[FrameLabel]]:
+        """Every frame labelled with the decision the grammar decoder puts it in, its
+        interaction flag from both agents' decisions (`decision_interactions`); a
+        decision seen in fewer than `min_frames` frames is occluded (unknown), and so
+        are unseen stretches of `fill_frames` or more inside a decision (the decoder
+        bridges them with the cheapest guess; `steps.collapse` then makes them
+        occluded steps, or part of the action where it is the same on both sides)."""
+        from hrcdata.labelers.decoding import decode
+
+        decisions, seen = {}, {}
+        for agent, rules in passes.items():
+            seen[agent] = actions[agent] >= 0
+            verdicts = np.array([0 if s is None else s.prediction for s in rules.states])
+            decisions[agent] = decode(probs[agent], seen[agent], verdicts, self.step_models[agent],
+                                      self.decoder_config)
+        flags = decision_interactions(decisions, passes)
         out = {}
         for agent in passes:
-            labels = []
-            for t, (stamp, s) in enumerate(zip(stamps, states[agent])):
-                if s is None:
-                    labels.append(FrameLabel(stamp, UNKNOWN, UNKNOWN, 0.0))
-                else:
-                    labels.append(FrameLabel(stamp, s.with_interaction(int(flags[t])).index, int(actions[agent][t]),
-                                             float(confidence[agent][t])))
+            labels = [FrameLabel(stamp, UNKNOWN, UNKNOWN, 0.0) for stamp in stamps]
+            for d, flag in zip(decisions[agent], flags[agent]):
+                span = np.arange(d.first, d.last + 1)
+                visible = span[seen[agent][span]]
+                if len(visible) < self.decoder_config.min_frames:
+                    continue
+                index = d.state.with_interaction(int(flag)).index
+                score = float(np.mean(confidence[agent][visible]))
+                for t in _filled(span, seen[agent], self.fill_frames):
+                    labels[t] = FrameLabel(stamps[t], index, d.action, score)
             out[agent] = labels
         return out
+
+
+def decision_interactions(decisions: dict[str, list], passes: dict) -> dict[str, list[bool]]:
+    """Each decision's interaction flag at the decision's first frame: the deciding agent
+    contends for the belt as its new decision state says (`contends_for_belt`), the
+    other as the decision it is in says (`protocol.contends`: a Pick until the onion is
+    lifted off the belt, a PlaceOnConveyor while it holds the onion, a Noop as its state
+    says; held and over the belt from the scene's hand track; at its own first frame as
+    its new state says). (Reading the deciding agent's contention off the action it just
+    finished, as the cell's code does, measured worse on the development episodes: the
+    decoded boundaries are a few frames off the true ones; BENCHMARKS.md.)"""
+    from hrcdata.tasks.sorting import protocol
+    from hrcdata.tasks.sorting.mdp import contends_for_belt
+
+    current = {}
+    for agent, ds in decisions.items():
+        index = np.full(len(passes[agent].held), -1, np.int64)
+        for k, d in enumerate(ds):
+            index[d.first:d.last + 1] = k
+        current[agent] = index
+    out = {}
+    for agent, ds in decisions.items():
+        other = "human" if agent == "robot" else "robot"
+        track = passes[other].track
+        flags = []
+        for d in ds:
+            t = d.first
+            j = int(current[other][t])
+            if j < 0 or not contends_for_belt(d.state):
+                flags.append(False)
+                continue
+            o = decisions[other][j]
+            action = None if o.first == t else o.action
+            flags.append(protocol.contends(action, o.state, bool(track.held[t] >= 0), bool(track.over_belt[t])))
+        out[agent] = flags
+    return out
+
+
+def _filled(span: np.ndarray, seen: np.ndarray, fill_frames: int) -> np.ndarray:
+    """The frames of `span` that are seen or in an unseen gap shorter than fill_frames."""
+    keep = seen[span].copy()
+    k = 0
+    while k < len(span):
+        if keep[k]:
+            k += 1
+            continue
+        end = k
+        while end < len(span) and not seen[span[end]]:
+            end += 1
+        if end - k < fill_frames:
+            keep[k:end] = True
+        k = end
+    return span[keep]
+
+
+def _verdict(rule_state, has_onion: bool) -> int:
+    """The prediction factor of a frame: the detector's verdict on the onion in focus
+    (an onion in focus without a verdict counts Good, the detector's default)."""
+    prediction = rule_state.prediction if has_onion and rule_state is not None else int(Prediction.Unknown)
+    if has_onion and prediction == Prediction.Unknown:
+        prediction = int(Prediction.Good)
+    return prediction

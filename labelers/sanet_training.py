@@ -170,3 +170,21 @@ def _balanced(labels: np.ndarray, n: int) -> np.ndarray:
     counts = np.bincount(labels, minlength=n).astype(float)
     w = np.where(counts > 0, counts.sum() / np.maximum(counts, 1) / n, 0.0)
     return np.sqrt(w)  # square root: balanced, without making a handful of frames dominate
+
+
+def estimate_step_models(recordings, agents=("robot", "human")) -> dict[str, dict]:
+    """Each agent's `decoding.StepModel` (as a dict) from the recordings' /groundtruth/agents
+    (one per rendered tick, i.e. per camera frame): how its decisions look and last,
+    frame by frame."""
+    from hrcdata.labelers.decoding import estimate_step_model
+    from hrcdata.recording import Recording
+
+    episodes = {agent: [] for agent in agents}
+    for path in recordings:
+        with Recording(path) as rec:
+            if "agents" not in rec.groundtruth_keys():
+                raise BadInputError(f"{path}: no /groundtruth/agents to estimate the step model from")
+            truth = [m.data for m in sorted(rec.groundtruth(["agents"]), key=lambda m: m.stamp_ns)]
+        for agent in agents:
+            episodes[agent].append([t[agent] for t in truth])
+    return {agent: estimate_step_model(frames, agent).to_dict() for agent, frames in episodes.items()}

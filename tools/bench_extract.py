@@ -31,29 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hrcdata.datasets.extract import Pipeline, extract_batch, groundtruth_episode, to_dataset
-from hrcdata.tasks.sorting.mdp import STATE_FACTORS, decode_state
-
-
-def step_accuracy(episodes) -> dict:
-    out = {}
-    for agent in ("robot", "human"):
-        obs_s = np.concatenate([e.columns[agent]["obs_state"] for e in episodes])
-        obs_a = np.concatenate([e.columns[agent]["obs_action"] for e in episodes])
-        gt_s = np.concatenate([e.columns[agent]["gt_state"] for e in episodes])
-        gt_a = np.concatenate([e.columns[agent]["gt_action"] for e in episodes])
-        seen = (obs_s >= 0) & (gt_s >= 0)
-        entry = {"steps": int(len(obs_s)), "occluded_share": float(np.mean(obs_s < 0)) if len(obs_s) else 0.0,
-                 "state": float(np.mean(obs_s[seen] == gt_s[seen])) if seen.any() else None,
-                 "action": float(np.mean(obs_a[seen] == gt_a[seen])) if seen.any() else None}
-        if seen.any():
-            o = [decode_state(int(x)) for x in obs_s[seen]]
-            g = [decode_state(int(x)) for x in gt_s[seen]]
-            for name, _ in STATE_FACTORS:
-                attr = "prediction" if name == "prediction" else name
-                entry[name] = float(np.mean([getattr(a, attr) == getattr(b, attr) for a, b in zip(o, g)]))
-        out[agent] = entry
-    return out
+from hrcdata.datasets.extract import Pipeline, extract_batch, groundtruth_episode, step_accuracy, to_dataset
 
 
 def record_reference_fps(width: int, height: int, fps: float, seconds: float) -> float:

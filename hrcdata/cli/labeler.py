@@ -48,7 +48,7 @@ def train(recordings, out, overwrite, held_out, camera_pairs, quiet, **values):
     import torch
 
     from hrcdata.labelers.sanet import save_weights
-    from hrcdata.labelers.sanet_training import collect_clips, train_sanet
+    from hrcdata.labelers.sanet_training import collect_clips, estimate_step_models, train_sanet
     from hrcdata.outputs import claim_output
 
     config = build_config(SANetConfig, values)
@@ -68,7 +68,7 @@ def train(recordings, out, overwrite, held_out, camera_pairs, quiet, **values):
             models[agent], metrics[agent] = train_sanet(clips, config, test, progress=not quiet)
         metrics["training_recordings"] = [str(r) for r in training]
         metrics["held_out_recordings"] = [str(r) for r in held_out]
-        save_weights(out, models, config, metrics, cameras)
+        save_weights(out, models, config, metrics, cameras, estimate_step_models(training))
     for agent in AGENTS:
         acc = metrics[agent].get("held_out")
         text = ", ".join(f"{k} {v:.3f}" for k, v in acc.items()) if acc else "no held-out recording"

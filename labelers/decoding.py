@@ -1,0 +1,266 @@
+"""Frame posteriors -> the most likely sequence of decisions under the task's grammar.
+
+Labelling each frame on its own and cutting the video where the label changes turns
+every mislabelled stretch into a decision of its own and reads a decision state off
+frames where the hand is between regions (BENCHMARKS.md, issue 7: 155 steps found for
+86 true ones, state right on fewer than half). An annotator instead knows the task:
+after a Pick the onion is at home, a Pick cannot follow a Pick, a PlaceInBin leaves
+the hand at the bin. `decode` applies that knowledge the way a speech recogniser
+applies a grammar: a hidden Markov model whose hidden variable in each frame is the
+agent's decision (decision state s with interaction 0, the action a under way, valid
+in s), decoded with Viterbi.
+
+- Transitions (per frame): a decision lasts at least `min_frames` frames (a chain of
+  sub-states), then ends with probability 1 / (its mean remaining duration in frames,
+  `StepModel.duration`). It is followed by a decision (s', a') with s' an outcome of
+  `mdp.transition(s, a)` (with its outcome probability; the robot may also be cut
+  short by the human, `protocol.robot_yields`, and decide again in the same state)
+  and a' uniform over the actions valid in s'. Nothing about which action an expert
+  would choose enters: the labels must not be pulled towards the expert the learners
+  are to recover.
+- Emissions: the SA-Net heads' posteriors of the frame's observed (instantaneous)
+  onion location, end-effector location and action, as scaled likelihoods q(c | x) /
+  prior(c)^prior_power (the hybrid HMM's rule), the observed factors marginalised over
+  how often each value shows during (s, a) (`StepModel.onion`, `.eef`: counts from the
+  training recordings' ground truth); the detector's verdict on the onion in focus
+  (`predictions`) as evidence for the prediction factor. All of it scaled by
+  `emission_scale` (neighbouring frames' windows overlap: their evidence is not
+  independent). A frame where the agent is not seen carries no evidence: the grammar
+  and the durations carry the decision through.
+
+The interaction factor is left to the caller (it needs both agents); `decode` returns
+the decisions with interaction 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hrcdata.tasks.sorting import protocol
+from hrcdata.tasks.sorting.mdp import (ACTIONS, EEF_LOCATIONS, N_ACTIONS, ONION_LOCATIONS, Action, LocalState,
+                                       Prediction, decode_state, is_valid_action, transition)
+
+N_ONION, N_EEF = len(ONION_LOCATIONS), len(EEF_LOCATIONS)
+MODEL_FORMAT = "hrcdata.step-model/1"
+PRIOR_FLOOR = 0.02
+
+
+def _decision_states() -> list[LocalState]:
+    return [s for s in (decode_state(i) for i in range(48)) if s.interaction == 0 and s.is_consistent()]
+
+
+DECISIONS: tuple[tuple[LocalState, int], ...] = tuple(
+    (s, a) for s in _decision_states() for a in range(N_ACTIONS) if is_valid_action(s, a))
+_INDEX = {(s.index, a): k for k, (s, a) in enumerate(DECISIONS)}
+
+
+@dataclass(frozen=True)
+class StepModel:
+    """How decisions look frame by frame, for one agent (counted from ground truth).
+
+    onion[k, o], eef[k, e]: P(observed onion o / end-effector e in a frame | decision
+    DECISIONS[k]); duration[a]: mean frames of a step of action a; priors: frame label
+    frequency per SA-Net head."""
+
+    onion: np.ndarray      # [len(DECISIONS), 4]
+    eef: np.ndarray        # [len(DECISIONS), 4]
+    duration: np.ndarray   # [6]
+    priors: dict           # head -> [classes]
+    yields: bool = False   # the agent is cut short by the other (the robot)
+
+    def to_dict(self) -> dict:
+        return {"format": MODEL_FORMAT, "decisions": [[s.index, a] for s, a in DECISIONS],
+                "onion": self.onion.tolist(), "eef": self.eef.tolist(), "duration": self.duration.tolist(),
+                "priors": {k: list(map(float, v)) for k, v in self.priors.items()}, "yields": self.yields}
+
+    @classmethod
+    def from_dict(cls, doc: dict) -> "StepModel":
+        if doc.get("format") != MODEL_FORMAT or doc.get("decisions") != [[s.index, a] for s, a in DECISIONS]:
+            raise ValueError(f"not a {MODEL_FORMAT} step model of this task")
+        return cls(np.asarray(doc["onion"], float), np.asarray(doc["eef"], float), np.asarray(doc["duration"], float),
+                   {k: np.asarray(v, float) for k, v in doc["priors"].items()}, bool(doc["yields"]))
+
+
+def estimate_step_model(truth_episodes: list[list[dict]], agent: str, smoothing: float = 1.0,
+                        prior_counts: float = 4.0) -> StepModel:
+    """A StepModel from the /groundtruth/agents entries of `agent`, frame by frame, one
+    list per episode: counts, Laplace-smoothed, plus `prior_counts` pseudo-frames that
+    split the observed factor between its value in the decision state and in the
+    action's outcome (what a decision never seen in training falls back on)."""
+    onion = np.full((len(DECISIONS), N_ONION), smoothing)
+    eef = np.full((len(DECISIONS), N_EEF), smoothing)
+    for k, (s, a) in enumerate(DECISIONS):  # the task's own prior: the hand goes from s to the outcome
+        outcomes = [n for n, _ in transition(s, a)]
+        for table, value in ((onion, lambda x: x.onion), (eef, lambda x: x.eef)):
+            table[k, value(s)] += prior_counts / 2
+            for n in outcomes:
+                table[k, value(n)] += prior_counts / 2 / len(outcomes)
+    lengths: dict[int, list[int]] = {a: [] for a in range(N_ACTIONS)}
+    heads = {"onion": np.full(N_ONION, smoothing), "eef": np.full(N_EEF, smoothing),
+             "action": np.full(N_ACTIONS, smoothing)}
+    for frames in truth_episodes:
+        run, last, prev_action = 0, None, 0
+        for t in frames:
+            s = decode_state(t["state_index"]).with_interaction(0)
+            a = int(t["action_index"])
+            k = _INDEX.get((s.index, a))
+            observed = decode_state(t["observed_state_index"])
+            if k is not None:
+                onion[k, observed.onion] += 1
+                eef[k, observed.eef] += 1
+            heads["onion"][observed.onion] += 1
+            heads["eef"][observed.eef] += 1
+            heads["action"][a] += 1
+            decision = t.get("decision_id", (s.index, a))
+            if decision == last:
+                run += 1
+            else:
+                if last is not None:
+                    lengths[prev_action].append(run)
+                run, last, prev_action = 1, decision, a
+        if last is not None:
+            lengths[prev_action].append(run)
+    duration = np.array([np.mean(lengths[a]) if lengths[a] else 10.0 for a in range(N_ACTIONS)])
+    return StepModel(onion / onion.sum(1, keepdims=True), eef / eef.sum(1, keepdims=True), duration,
+                     {k: v / v.sum() for k, v in heads.items()}, yields=agent == "robot")
+
+
+@dataclass(frozen=True)
+class DecoderConfig:
+    """The decoder's settings. emission_scale and prior_power were chosen on two held-out
+    development episodes (seed 101, `tools/bench_decoder.py --grid`; BENCHMARKS.md): at
+    0.3 and above every stretch the network mislabels becomes a decision again, at 0.04
+    and below short decisions (the robot's waits) vanish; dividing by the label prior
+    (the hybrid HMM's rule) measured worse: the network was trained class-balanced."""
+
+    min_frames: int = 2            # shortest decision, frames
+    emission_scale: float = 0.15   # weight of a frame's evidence (overlapping windows)
+    prior_power: float = 0.0       # posteriors divided by prior^power (the hybrid HMM rule at 1)
+    verdict_accuracy: float = 0.8  # P(the detector's verdict = the agent's belief)
+    yield_probability: float = 0.05
+
+
+@dataclass(frozen=True)
+class Decision:
+    first: int
+    last: int
+    state: LocalState      # interaction 0
+    action: int
+
+
+def _successors(model: StepModel, config: DecoderConfig) -> list[list[tuple[int, float]]]:
+    """For each decision k, [(k', probability)] of the decision that follows it."""
+    out = []
+    for s, a in DECISIONS:
+        outcomes = [(n, p) for n, p in transition(s, a)]
+        if model.yields and a in (Action.Pick, Action.PlaceOnConveyor) and protocol.robot_yields(
+                s.with_interaction(1), a):
+            outcomes = [(n, p * (1 - config.yield_probability)) for n, p in outcomes] + [(s, config.yield_probability)]
+        nxt: dict[int, float] = {}
+        for n, p in outcomes:
+            n = n.with_interaction(0)
+            valid = [b for b in range(N_ACTIONS) if (n.index, b) in _INDEX]
+            for b in valid:
+                k = _INDEX[(n.index, b)]
+                nxt[k] = nxt.get(k, 0.0) + p / len(valid)
+        out.append(sorted(nxt.items()))
+    return out
+
+
+def frame_log_evidence(probs: dict[str, np.ndarray], seen: np.ndarray, predictions: np.ndarray,
+                       model: StepModel, config: DecoderConfig) -> np.ndarray:
+    """[T, len(DECISIONS)] log evidence of each frame for each decision (0 where unseen)."""
+    T = len(seen)
+    out = np.zeros((T, len(DECISIONS)))
+    if not seen.any():
+        return out
+    eps = 1e-6
+
+    def scaled(head):
+        q = np.nan_to_num(probs[head][seen], nan=1.0 / probs[head].shape[1])
+        prior = np.maximum(model.priors[head], PRIOR_FLOOR)  # a class rare in training is not a sure thing
+        return (q + eps) / prior[None, :] ** config.prior_power
+
+    actions = np.array([a for _, a in DECISIONS])
+    log_e = np.log(scaled("onion") @ model.onion.T) + np.log(scaled("eef") @ model.eef.T)
+    log_e += np.log(scaled("action")[:, actions])
+    out[seen] = config.emission_scale * log_e
+    has = np.array([s.prediction != Prediction.Unknown for s, _ in DECISIONS])
+    pred = np.array([s.prediction for s, _ in DECISIONS])
+    c = config.verdict_accuracy
+    for t in np.flatnonzero(seen & (predictions > 0)):
+        match = pred == predictions[t]
+        out[t] += np.where(has, np.log(np.where(match, c, 1 - c) / 0.5), 0.0)
+    return out
+
+
+def decode(probs: dict[str, np.ndarray], seen: np.ndarray, predictions: np.ndarray, model: StepModel,
+           config: DecoderConfig = DecoderConfig()) -> list[Decision]:
+    """The most likely decisions (Viterbi) of one agent over T frames.
+
+    probs: SA-Net head -> [T, classes] posteriors (NaN rows where no camera frame);
+    seen: [T] whether the frame carries evidence; predictions: [T] the detector's
+    verdict on the onion in focus (a `Prediction`, 0 when none)."""
+    T, K, m = len(seen), len(DECISIONS), max(1, config.min_frames)
+    if T == 0:
+        return []
+    evidence = frame_log_evidence(probs, np.asarray(seen, bool), np.asarray(predictions), model, config)
+    successors = _successors(model, config)
+    # Expanded states: decision k at chain position j (0 .. m-1); j = m-1 is the free one.
+    actions = np.array([a for _, a in DECISIONS])
+    remaining = np.maximum(model.duration[actions] - (m - 1), 1.0)
+    p_end = np.clip(1.0 / remaining, 1e-3, 0.999)
+    log_stay, log_end = np.log1p(-p_end), np.log(p_end)
+    log_next = np.full((K, K), -np.inf)  # [from, to] log P(next decision | decision ends)
+    for k, nxt in enumerate(successors):
+        for j, p in nxt:
+            log_next[k, j] = np.log(p)
+    n = K * m
+    delta = np.full(n, -np.inf)
+    delta[0:n:m] = -np.log(K) + evidence[0]  # chain position 0 of every decision
+    back = np.zeros((T, n), np.int64)
+    free = np.arange(K) * m + m - 1
+    start = np.arange(K) * m
+    for t in range(1, T):
+        new = np.full(n, -np.inf)
+        arg = np.zeros(n, np.int64)
+        view = delta.reshape(K, m)
+        for j in range(1, m):  # advance along the chain
+            new[j::m] = view[:, j - 1]
+            arg[j::m] = np.arange(K) * m + j - 1
+        stay = view[:, m - 1] + log_stay  # stay at the free position
+        better = stay > new[free]
+        new[free] = np.where(better, stay, new[free])
+        arg[free] = np.where(better, free, arg[free])
+        # end a decision (from its free position) and start the next one at position 0
+        cand = (view[:, m - 1] + log_end)[:, None] + log_next
+        best, best_src = cand.max(axis=0), cand.argmax(axis=0)
+        take = best > new[start] if m == 1 else np.ones(K, bool)
+        new[start] = np.where(take, best, new[start])
+        arg[start] = np.where(take, free[best_src], arg[start])
+        delta = new + np.repeat(evidence[t], m)
+        back[t] = arg
+    # backtrack
+    path = np.zeros(T, np.int64)
+    path[-1] = int(np.argmax(delta))
+    for t in range(T - 1, 0, -1):
+        path[t - 1] = back[t, path[t]]
+    decisions, first = [], 0
+    for t in range(1, T + 1):
+        if t == T or _starts(path, t, m):
+            s, a = DECISIONS[path[t - 1] // m]
+            decisions.append(Decision(first, t - 1, s, a))
+            first = t
+    return decisions
+
+
+def _starts(path: np.ndarray, t: int, m: int) -> bool:
+    """Whether frame t starts a new decision on the decoded path (chain position 0; with
+    a chain of one, where the decision changes: Noop after Noop is then one decision)."""
+    return path[t] % m == 0 if m > 1 else path[t] != path[t - 1]
+
+
+def describe(decisions: list[Decision]) -> str:
+    return " ".join(f"{ACTIONS[d.action]}[{d.last - d.first + 1}]" for d in decisions)

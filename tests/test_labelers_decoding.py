@@ -1,0 +1,226 @@
+"""The grammar decoder (labelers.decoding): its Viterbi against a dense reference, and
+decisions recovered from noisy frame posteriors against the simulator's truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hrcdata.labelers.decoding import DECISIONS, DecoderConfig, StepModel, _successors, decode, estimate_step_model, \
+    frame_log_evidence
+from hrcdata.tasks.sorting.mdp import Action, LocalState, decode_state, is_valid_action, next_states
+
+
+def _random_model(rng, yields=False) -> StepModel:
+    k = len(DECISIONS)
+    onion, eef = rng.dirichlet(np.ones(4), k), rng.dirichlet(np.ones(4), k)
+    return StepModel(onion, eef, rng.uniform(3, 12, 6), {"onion": np.full(4, .25), "eef": np.full(4, .25),
+                                                         "action": rng.dirichlet(np.ones(6) * 5)}, yields)
+
+
+def _dense_viterbi(evidence, model, config):
+    """Textbook Viterbi over the expanded state space with an explicit transition matrix."""
+    K, m = len(DECISIONS), max(1, config.min_frames)
+    n = K * m
+    logA = np.full((n, n), -np.inf)
+    for k, nxt in enumerate(_successors(model, config)):
+        a = DECISIONS[k][1]
+        p_end = np.clip(1.0 / max(model.duration[a] - (m - 1), 1.0), 1e-3, 0.999)
+        for j in range(m - 1):
+            logA[k * m + j, k * m + j + 1] = 0.0
+        last = k * m + m - 1
+        logA[last, last] = np.log1p(-p_end)
+        for k2, p in nxt:
+            target = k2 * m
+            value = np.log(p_end) + np.log(p)
+            if m == 1 and target == last:  # staying and restarting are one state then: keep the better
+                logA[last, last] = max(logA[last, last], value)
+            else:
+                logA[last, target] = max(logA[last, target], value)
+    T = len(evidence)
+    e = np.repeat(evidence, m, axis=1)
+    delta = np.full(n, -np.inf)
+    delta[::m] = -np.log(K) + evidence[0]
+    back = np.zeros((T, n), int)
+    for t in range(1, T):
+        scores = delta[:, None] + logA
+        back[t] = scores.argmax(0)
+        delta = scores.max(0) + e[t]
+    path = [int(delta.argmax())]
+    for t in range(T - 1, 0, -1):
+        path.append(int(back[t, path[-1]]))
+    return float(delta.max()), path[::-1]
+
+
+@pytest.mark.parametrize("min_frames,yields", [(1, False), (2, True), (3, False)])
+def test_viterbi_finds_the_dense_references_best_path(min_frames, yields):
+    rng = np.random.default_rng(min_frames)
+    model = _random_model(rng, yields)
+    config = DecoderConfig(min_frames=min_frames, emission_scale=1.0)
+    T = 40
+    probs = {h: rng.dirichlet(np.ones(c) * 0.5, T) for h, c in (("onion", 4), ("eef", 4), ("action", 6))}
+    seen = rng.random(T) > 0.2
+    verdicts = rng.integers(0, 3, T)
+    evidence = frame_log_evidence(probs, seen, verdicts, model, config)
+    best, path = _dense_viterbi(evidence, model, config)
+    m = max(1, min_frames)
+    decisions = decode(probs, seen, verdicts, model, config)
+    # Decisions tile the frames; the reference's path gives the same decisions.
+    assert decisions[0].first == 0 and decisions[-1].last == T - 1
+    assert all(a.last + 1 == b.first for a, b in zip(decisions, decisions[1:]))
+    ref = [DECISIONS[p // m] for p in path]
+    ours = [None] * T
+    for d in decisions:
+        for t in range(d.first, d.last + 1):
+            ours[t] = (d.state, d.action)
+    assert ours == ref
+    # Every decision is valid, lasts at least min_frames (but the last), and follows the grammar.
+    for d in decisions[:-1]:
+        assert d.last - d.first + 1 >= m
+    for a, b in zip(decisions, decisions[1:]):
+        assert is_valid_action(b.state, b.action)
+        follows = {n.index for n in next_states(a.state, a.action)}
+        if yields and a.action in (Action.Pick, Action.PlaceOnConveyor):
+            follows.add(a.state.index)
+        assert b.state.index in follows
+
+
+def _cell_truth(path):
+    from hrcdata.recording import Recording
+    with Recording(path) as rec:
+        return [m.data for m in sorted(rec.groundtruth(["agents"]), key=lambda m: m.stamp_ns)]
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory):
+    pytest.importorskip("pybullet")
+    from hrcdata.cli import main
+
+    out = tmp_path_factory.mktemp("rec")
+    assert main(["record", "sorting", "--episodes", "2", "--seconds", "60", "--width", "16", "--height", "12",
+                 "--jobs", "2", "--quiet", "--out", str(out / "r")]) == 0
+    return sorted((out / "r").glob("*.mcap"))
+
+
+@pytest.fixture(scope="module")
+def truth(recordings):
+    return [_cell_truth(p) for p in recordings]
+
+
+def _noisy_posteriors(frames, rng, flip=0.3):
+    """One-hot posteriors of the true observed factors and action, a `flip` share of the
+    frames replaced by a confident wrong label (a detector-like error), each head alone."""
+    T = len(frames)
+    out = {}
+    for head, c in (("onion", 4), ("eef", 4), ("action", 6)):
+        if head == "action":
+            labels = np.array([f["action_index"] for f in frames])
+        else:
+            labels = np.array([getattr(decode_state(f["observed_state_index"]), head) for f in frames])
+        wrong = rng.random(T) < flip
+        labels = np.where(wrong, (labels + rng.integers(1, c, T)) % c, labels)
+        p = np.full((T, c), 0.1 / (c - 1))
+        p[np.arange(T), labels] = 0.9
+        out[head] = p
+    return out
+
+
+def _true_decisions(frames, agent):
+    out, last = [], None
+    for t, f in enumerate(frames):
+        if f["decision_id"] != last:
+            out.append((t, decode_state(f["state_index"]).with_interaction(0), f["action_index"]))
+            last = f["decision_id"]
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("agent", ["robot", "human"])
+def test_decoding_recovers_the_cells_decisions_from_noisy_frames(truth, agent):
+    """Step model from episode 0, decoding on episode 1: the decisions found at the true
+    decision frames match the truth far better than the per-frame labels do."""
+    model = estimate_step_model([[f[agent] for f in truth[0]]], agent)
+    frames = [f[agent] for f in truth[1]]
+    rng = np.random.default_rng(0)
+    probs = _noisy_posteriors(frames, rng, flip=0.2)
+    verdicts = np.array([decode_state(f["observed_state_index"]).prediction for f in frames])
+    decisions = decode(probs, np.ones(len(frames), bool), verdicts, model, DecoderConfig())
+    by_frame = {}
+    for d in decisions:
+        for t in range(d.first, d.last + 1):
+            by_frame[t] = d
+    true = _true_decisions(frames, agent)
+    # Judge each true decision at its middle frame, as the benchmarks do.
+    ends = [t for t, _, _ in true[1:]] + [len(frames)]
+    hits_state = hits_action = 0
+    for (start, state, action), end in zip(true, ends):
+        d = by_frame[(start + end - 1) // 2]
+        hits_state += d.state == state
+        hits_action += d.action == action
+    n = len(true)
+    assert n >= 12
+    assert hits_action / n >= 0.9 and hits_state / n >= 0.85
+    assert abs(len(decisions) - n) <= max(3, 0.15 * n)  # not one decision per flicker
+    # The same frames labelled one by one: their argmax is right on ~80 % of the frames only.
+    argmax_action = probs["action"].argmax(1)
+    assert np.mean(argmax_action == np.array([f["action_index"] for f in frames])) < 0.85
+
+
+def test_a_step_model_round_trips_and_refuses_another_tasks_table():
+    rng = np.random.default_rng(1)
+    model = _random_model(rng, True)
+    back = StepModel.from_dict(model.to_dict())
+    assert np.allclose(back.onion, model.onion) and back.yields
+    doc = model.to_dict()
+    doc["decisions"] = doc["decisions"][:-1]
+    with pytest.raises(ValueError, match="step model"):
+        StepModel.from_dict(doc)
+
+
+def test_unseen_frames_carry_no_evidence_and_the_grammar_bridges_them():
+    """Detect ... (hidden) ... Inspect: the hidden stretch must hold a Pick (the only way
+    from an onion on the belt to one at home), though no frame shows it."""
+    model = StepModel(np.full((len(DECISIONS), 4), .25), np.full((len(DECISIONS), 4), .25), np.full(6, 10.0),
+                      {"onion": np.full(4, .25), "eef": np.full(4, .25), "action": np.full(6, 1 / 6)})
+    T = 30
+    act = np.zeros((T, 6)) + 0.02
+    act[:10, Action.Detect] = 0.9
+    act[20:, Action.Inspect] = 0.9
+    probs = {"onion": np.full((T, 4), .25), "eef": np.full((T, 4), .25), "action": act / act.sum(1, keepdims=True)}
+    seen = np.ones(T, bool)
+    seen[10:20] = False
+    decisions = decode(probs, seen, np.zeros(T, int), model, DecoderConfig(emission_scale=1.0))
+    assert [Action(d.action).name for d in decisions] == ["Detect", "Pick", "Inspect"]
+    assert decisions[1].state == LocalState(1, 3, decisions[1].state.prediction)
+
+
+@pytest.mark.slow
+def test_the_labeler_marks_decisions_it_did_not_see_occluded(recordings, truth):
+    """The SA-Net labeler's grammar path on the oracle scene with the human out of view
+    in frames [150, 260): decisions seen in too few frames become occluded steps, the
+    rest keep their labels; the robot, seen throughout, has no occluded step."""
+    from hrcdata.datasets.extract import _truth_by_stamp, steps_of_labels
+    from hrcdata.labelers.sanet_labeler import SANetLabeler
+    from hrcdata.labelers.scene import OraclePerception, SceneFrame
+    from hrcdata.recording import Recording
+
+    with Recording(recordings[1]) as rec:
+        scene = OraclePerception().scene_frames(rec)
+        by_stamp = _truth_by_stamp(rec)
+    scene = [SceneFrame(f.stamp_ns, {**f.hands, "human": None}, f.onions) if 150 <= t < 260 else f
+             for t, f in enumerate(scene)]
+    frames = {agent: [by_stamp[f.stamp_ns][agent] for f in scene] for agent in ("robot", "human")}
+    rng = np.random.default_rng(3)
+    probs = {agent: _noisy_posteriors(frames[agent], rng, flip=0.1) for agent in frames}
+    labeler = SANetLabeler()  # the shipped weights' step models; the networks are not run here
+    labels = labeler.label_posteriors(scene, probs)
+    human = [l.action for l in labels["human"]]
+    assert all(a == -1 for a in human[160:250]) and sum(a >= 0 for a in human) > 0.6 * len(human)
+    assert all(l.action >= 0 for l in labels["robot"])
+    ep = steps_of_labels(recordings[1], "sha", [f.stamp_ns for f in scene], labels, by_stamp)
+    h = ep.columns["human"]
+    hidden = (h["first_ns"] >= scene[160].stamp_ns) & (h["last_ns"] < scene[250].stamp_ns)
+    assert hidden.any() and (h["obs_state"][hidden] == -1).all()
+    seen = h["obs_state"] >= 0
+    assert np.mean(h["obs_action"][seen] == h["gt_action"][seen]) >= 0.9
+    assert (ep.columns["robot"]["obs_state"] >= 0).all()
