@@ -2,7 +2,8 @@
 
 kind "centernet" loads the learned detector from a weights file (default: the ones
 shipped in the package, `detectors/weights/centernet.pt`); kind "classical" builds the
-colour + depth baseline (it has no weights). `blemish` puts the blemish classifier on
+colour + depth baseline (it has no weights); kind "fused" runs both and fuses their
+boxes (`detectors.fusion`; options such as score_threshold go to CenterNet). `blemish` puts the blemish classifier on
 onion crops (`detectors.blemish`) behind either: True (the default) for the shipped
 weights (`detectors/weights/blemish.pt`), a path for others, False for the detector's
 own onion classes (it raised the held-out mAP@0.5 from 0.58 to 0.88 for CenterNet and
@@ -18,7 +19,7 @@ from pathlib import Path
 from hrcdata.detectors.base import Detector
 from hrcdata.errors import BadInputError
 
-KINDS = ("centernet", "classical")
+KINDS = ("centernet", "classical", "fused")
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "centernet.pt"
 DEFAULT_BLEMISH_WEIGHTS = Path(__file__).resolve().parent / "weights" / "blemish.pt"
 
@@ -37,7 +38,7 @@ def _blemish_file(blemish) -> Path | None:
 
 def weight_files(kind: str, weights=None, blemish=True) -> list[Path]:
     """The files `load_detector(kind, weights, blemish)` reads."""
-    files = [Path(weights) if weights is not None else DEFAULT_WEIGHTS] if kind == "centernet" else []
+    files = [Path(weights) if weights is not None else DEFAULT_WEIGHTS] if kind in ("centernet", "fused") else []
     return files + [p for p in (_blemish_file(blemish),) if p is not None]
 
 
@@ -77,4 +78,8 @@ def _base_detector(kind: str, weights, **options) -> Detector:
 
         model, config, extra = load_weights(Path(weights) if weights is not None else DEFAULT_WEIGHTS)
         return CenterNetDetector(model, config, **options)
+    if kind == "fused":
+        from hrcdata.detectors.fusion import FusedDetector
+
+        return FusedDetector([_base_detector("classical", None), _base_detector("centernet", weights, **options)])
     raise BadInputError(f"unknown detector kind {kind!r}: one of {', '.join(KINDS)}")

@@ -304,3 +304,32 @@ def test_shipped_weights_load_and_travel_in_the_wheel():
     det = load_detector()   # with the shipped blemish classifier on its onions
     assert det.name == "centernet+blemish" and isinstance(det.detect(np.zeros((96, 128, 3), np.uint8)), list)
     assert load_detector(blemish=False).name == "centernet"
+
+
+def test_box_fusion_keeps_what_either_finds_and_ranks_agreement_first():
+    from hrcdata.detectors.base import Detection
+    from hrcdata.detectors.fusion import FusedDetector, fuse
+
+    a = [Detection((10, 10, 30, 30), 0.9, "onion_good"), Detection((100, 100, 120, 120), 0.8, "onion_good"),
+         Detection((50, 50, 90, 90), 0.7, "glove")]
+    b = [Detection((12, 10, 32, 30), 0.3, "onion_blemished"), Detection((52, 50, 92, 90), 0.6, "onion_good")]
+    out = fuse([a, b])
+    # The onion both saw: one box, the score-weighted mean, score (0.9 + 0.3) / 2, the best member's label.
+    both = [d for d in out if abs(d.box[0] - 10.5) < 1e-6]
+    assert len(both) == 1 and both[0].score == pytest.approx(0.6) and both[0].label == "onion_good"
+    assert both[0].box == pytest.approx((10.5, 10, 30.5, 30))
+    # An onion only one found keeps half its score; a glove and an onion never merge.
+    assert any(d.box == (100, 100, 120, 120) and d.score == pytest.approx(0.4) for d in out)
+    assert sum(d.label == "glove" for d in out) == 1 and len(out) == 4
+    assert [d.score for d in out] == sorted((d.score for d in out), reverse=True)
+
+    class Fixed:
+        def __init__(self, dets, name):
+            self.dets, self.name = dets, name
+
+        def detect(self, color, depth_m=None):
+            return self.dets
+
+    assert FusedDetector([Fixed(a, "x"), Fixed(b, "y")]).detect(None) == out
+    with pytest.raises(ValueError, match="two detectors"):
+        FusedDetector([Fixed(a, "x")])

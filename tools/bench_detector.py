@@ -41,6 +41,7 @@ def main() -> int:
     parser.add_argument("--every", type=int, default=1, help="use every n-th synchronised frame")
     parser.add_argument("--blemish", default=None,
                         help="also run both detectors with this blemish classifier ('shipped' or a weights file)")
+    parser.add_argument("--fused", action="store_true", help="with --blemish: also the fused detector")
     parser.add_argument("--render-every", type=int, default=10, help="render the reference every n-th frame")
     args = parser.parse_args()
 
@@ -69,6 +70,9 @@ def main() -> int:
             runs["centernet+blemish"] = (load_detector("centernet", args.weights, blemish, score_threshold=0.05),
                                          load_detector("centernet", args.weights, blemish, score_threshold=0.3))
             runs["classical+blemish"] = (load_detector("classical", None, blemish),) * 2
+            if args.fused:
+                runs["fused+blemish"] = (load_detector("fused", args.weights, blemish, score_threshold=0.05),
+                                         load_detector("fused", args.weights, blemish, score_threshold=0.3))
         tallies = {name: DetectionTally() for name in runs}
         perception_s = {name: 0.0 for name in runs}
         with Recording(paths[0]) as rec:

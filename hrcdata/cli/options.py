@@ -108,8 +108,9 @@ def detector_options(command):
     command = click.option("--classical", is_flag=True, hidden=True)(command)
     command = click.option("--detector-weights", type=click.Path(path_type=Path), default=None,
                            help="Weights of the learned detector [default: the shipped ones].")(command)
-    return click.option("--detector", "detector", type=click.Choice(["classical", "centernet"]), default=None,
-                        help="Which detector perceives [default: classical; centernet with --detector-weights].")(command)
+    return click.option("--detector", "detector", type=click.Choice(["classical", "centernet", "fused"]), default=None,
+                        help="Which detector perceives [default: classical; centernet with --detector-weights; "
+                             "fused: both, their boxes fused].")(command)
 
 
 def detector_choice(detector: str | None, detector_weights, classical: bool) -> str:

@@ -1,0 +1,74 @@
+"""Two detectors' boxes fused into one answer (weighted box fusion).
+
+The classical detector and the learned one fail differently (BENCHMARKS.md,
+"Detection"): the classical one merges touching onions and an onion held in a hand with
+the hand; CenterNet boxes partly hidden onions loosely and misses some gloves. Weighted
+box fusion (Solovyev et al. 2021) keeps what either finds and ranks what both find
+first: the detections of all detectors are clustered per class group (onions, of either
+class, together: the blemish classifier decides their class afterwards; gloves), greedily
+by score with IoU >= `iou`; a cluster's box is the score-weighted mean of its boxes, its
+score the sum of each detector's best score in it divided by the number of detectors
+(a box only one detector found keeps half its score), its label the best member's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hrcdata.detectors.base import ONION_LABELS, Detection, Detector
+
+
+def _group(label: str) -> str:
+    return "onion" if label in ONION_LABELS else label
+
+
+def _iou(a, b) -> float:
+    u0, v0 = max(a[0], b[0]), max(a[1], b[1])
+    u1, v1 = min(a[2], b[2]), min(a[3], b[3])
+    inter = max(0.0, u1 - u0) * max(0.0, v1 - v0)
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+def fuse(per_detector: list[list[Detection]], iou: float = 0.55) -> list[Detection]:
+    """Weighted box fusion of each detector's detections of one frame (module docstring)."""
+    n = len(per_detector)
+    items = sorted(((d, k) for k, dets in enumerate(per_detector) for d in dets), key=lambda x: -x[0].score)
+    clusters: list[dict] = []
+    for det, source in items:
+        group = _group(det.label)
+        best, best_iou = None, iou
+        for c in clusters:
+            if c["group"] != group:
+                continue
+            overlap = _iou(c["box"], det.box)
+            if overlap >= best_iou:
+                best, best_iou = c, overlap
+        if best is None:
+            clusters.append({"group": group, "members": [(det, source)], "box": det.box})
+            continue
+        best["members"].append((det, source))
+        w = np.array([m.score for m, _ in best["members"]])
+        boxes = np.array([m.box for m, _ in best["members"]])
+        best["box"] = tuple((w[:, None] * boxes).sum(0) / max(w.sum(), 1e-9))
+    out = []
+    for c in clusters:
+        top: dict[int, float] = {}
+        for m, source in c["members"]:
+            top[source] = max(top.get(source, 0.0), m.score)
+        lead = c["members"][0][0]
+        out.append(Detection(c["box"], float(sum(top.values()) / n), lead.label, lead.embedding))
+    return sorted(out, key=lambda d: -d.score)
+
+
+class FusedDetector:
+    """Several detectors on the same frame, their boxes fused (`fuse`)."""
+
+    def __init__(self, detectors: list[Detector], iou: float = 0.55):
+        if len(detectors) < 2:
+            raise ValueError("fusion needs at least two detectors")
+        self.detectors, self.iou = list(detectors), iou
+        self.name = "fused(" + ",".join(d.name for d in detectors) + ")"
+
+    def detect(self, color: np.ndarray, depth_m: np.ndarray | None = None) -> list[Detection]:
+        return fuse([d.detect(color, depth_m) for d in self.detectors], self.iou)
