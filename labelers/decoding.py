@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hrcdata.tasks.sorting import protocol
-from hrcdata.tasks.sorting.mdp import (ACTIONS, EEF_LOCATIONS, N_ACTIONS, ONION_LOCATIONS, Action, LocalState,
+from hrcdata.tasks.sorting.mdp import (EEF_LOCATIONS, N_ACTIONS, ONION_LOCATIONS, Action, LocalState,
                                        Prediction, decode_state, is_valid_action, transition)
 
 N_ONION, N_EEF = len(ONION_LOCATIONS), len(EEF_LOCATIONS)
@@ -260,7 +260,3 @@ def _starts(path: np.ndarray, t: int, m: int) -> bool:
     """Whether frame t starts a new decision on the decoded path (chain position 0; with
     a chain of one, where the decision changes: Noop after Noop is then one decision)."""
     return path[t] % m == 0 if m > 1 else path[t] != path[t - 1]
-
-
-def describe(decisions: list[Decision]) -> str:
-    return " ".join(f"{ACTIONS[d.action]}[{d.last - d.first + 1}]" for d in decisions)
