@@ -22,12 +22,23 @@ ONION_LABELS = ("onion_good", "onion_blemished")
 @dataclass(frozen=True)
 class Detection:
     """One detector output: box (u0, v0, u1, v1) pixels, score, class label, and an
-    optional unit appearance embedding (computed from the image when absent)."""
+    optional unit appearance embedding (computed from the image when absent).
+
+    `objectness`: how sure the detector is that an object is there at all, where that
+    differs from `score` (a second-stage classifier folds its class confidence into the
+    score, which ranks the class for AP; whether to track the object is the first
+    stage's call); None: the score."""
 
     box: tuple[float, float, float, float]
     score: float = 1.0
     label: str = ""
     embedding: np.ndarray | None = None
+    objectness: float | None = None
+
+    @property
+    def presence(self) -> float:
+        """The detector's confidence that the object is there (`objectness`, else `score`)."""
+        return self.score if self.objectness is None else self.objectness
 
     def __post_init__(self):
         u0, v0, u1, v1 = (float(c) for c in self.box)

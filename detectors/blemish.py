@@ -22,15 +22,20 @@ whose whole job is that decision (the two-stage design of most inspection system
   `detectors.labels` (blemished only where the blemish shows in that frame).
 - `ClassifiedDetector(detector, classifier)` wraps any `Detector`: every onion
   detection gets the class the classifier gives it, and its score is the detector's
-  times the classifier's confidence in that class (so AP ranks uncertain ones last).
+  times the classifier's confidence in that class (so AP ranks uncertain ones last);
+  the detector's own score stays as the detection's `objectness`, which is what
+  perception gates tracking on (an onion surely there but of uncertain class is still
+  tracked).
 
-The shipped weights (`detectors/weights/blemish.pt`, 0.3 MB) are reproduced by (seed 0,
-one torch thread; 791 s on a loaded 2-core machine; crops at both resolutions):
+The shipped weights (`detectors/weights/blemish.pt`, 0.3 MB; since 2026-12-24, with two
+more 640x480 episodes and 30 epochs instead of 20) are reproduced by (seed 0, one torch
+thread; 434 s on 2 shared cores; 17,584 crops at both resolutions):
 
     hrcdata record sorting --episodes 4 --seconds 12 --seed 300 --out train640
+    hrcdata record sorting --episodes 2 --seconds 12 --seed 302 --out train302
     hrcdata record sorting --episodes 3 --seconds 12 --seed 301 --width 320 --height 240 --out train320
-    hrcdata detector train-blemish train640/sorting_300_00{0,1}.mcap train320/sorting_301_00{0,1}.mcap \
-        --held-out train320/sorting_301_002.mcap --epochs 20 --seed 0 --out blemish.pt
+    hrcdata detector train-blemish train640/sorting_300_00{0,1}.mcap train302/sorting_302_00{0,1}.mcap \
+        train320/sorting_301_00{0,1}.mcap --held-out train320/sorting_301_002.mcap --epochs 30 --seed 0 --out blemish.pt
 
 (episodes 2 and 3 of seed 300 are the detectors' held-out benchmark, BENCHMARKS.md).
 """
@@ -264,7 +269,7 @@ class ClassifiedDetector:
             blemished = pk >= 0.5
             d = dets[k]
             out[k] = Detection(d.box, float(d.score) * float(pk if blemished else 1.0 - pk),
-                               "onion_blemished" if blemished else "onion_good", d.embedding)
+                               "onion_blemished" if blemished else "onion_good", d.embedding, d.presence)
         return sorted(out, key=lambda d: -d.score)
 
 

@@ -8,7 +8,10 @@ first: the detections of all detectors are clustered per class group (onions, of
 class, together: the blemish classifier decides their class afterwards; gloves), greedily
 by score with IoU >= `iou`; a cluster's box is the score-weighted mean of its boxes, its
 score the sum of each detector's best score in it divided by the number of detectors
-(a box only one detector found keeps half its score), its label the best member's.
+(a box only one detector found keeps half its score: agreement ranks first), its label
+the best member's. That score is also what perception gates tracking on: gating on the
+most confident member instead let both detectors' false positives through (held-out
+tracking IDF1 0.748 against 0.791; BENCHMARKS.md).
 """
 
 from __future__ import annotations

@@ -61,7 +61,9 @@ ROBOT_HAND_FRAME = "panda_grasptarget"
 class PerceptionConfig:
     """Detection threshold, tracker and depth-ROI settings of the pipeline."""
 
-    min_score: float = 0.3            # detections scored lower are dropped before tracking
+    min_score: float = 0.3            # detections the detector is less sure of (`Detection.presence`:
+                                      # not the blemish classifier's class confidence) are dropped
+                                      # before tracking
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     # An onion held in a gripper or hand has fingers in its ROI: its dominant depth layer
     # is the onion (sorting cell, truth boxes: the robot's held onion went from NaN in
@@ -206,7 +208,7 @@ class PerceivedRecording:
 
 
 def _detect(detector: Detector, frame, min_score: float):
-    return [d for d in detector.detect(frame.color, frame.depth_m) if d.score >= min_score]
+    return [d for d in detector.detect(frame.color, frame.depth_m) if d.presence >= min_score]
 
 
 def localise_labelled(boxed, depth_m: np.ndarray, intrinsics: CameraIntrinsics, T_base_camera,

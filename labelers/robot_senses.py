@@ -114,7 +114,7 @@ class PerceivedSenses:
         frame = cell.snapshot(cfg.camera)
         self.stats["frames"] += 1
         depth_m = depth_mm_u16_to_m(frame.depth_mm)
-        detections = [d for d in self.detector.detect(frame.color, depth_m) if d.score >= cfg.perception.min_score]
+        detections = [d for d in self.detector.detect(frame.color, depth_m) if d.presence >= cfg.perception.min_score]
         T, intrinsics = self._T_world_camera(cell, frame.intrinsics)
         points = localise_labelled(detections, depth_m, intrinsics, T, cfg.perception)
         self.seen = [Seen(d.label, float(d.score), p) for d, p in zip(detections, points)]

@@ -106,6 +106,8 @@ def test_classified_detector_relabels_onions_and_leaves_gloves():
     assert by_label["onion_blemished"].box == (2, 2, 10, 10) and by_label["onion_blemished"].score == pytest.approx(0.72)
     assert by_label["onion_good"].box == (50, 2, 60, 10) and by_label["onion_good"].score == pytest.approx(0.72)
     assert by_label["glove"].score == 0.7 and [d.score for d in out] == sorted([d.score for d in out], reverse=True)
+    # The class confidence ranks, the detector's own score still says the onion is there.
+    assert by_label["onion_blemished"].presence == pytest.approx(0.8) and by_label["glove"].presence == 0.7
 
 
 def test_weights_round_trip_and_bad_weights_are_one_line(tmp_path):
