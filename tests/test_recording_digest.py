@@ -16,7 +16,10 @@ model, a new body - updates them and says so in its commit):
   then longer hoods over the belt ends with a lower opening (the belt is 2.9 m long),
   and auto-exposure metering on every 8th pixel instead of an area-resized image;
 - 2026-12-23: no change of code; the digests are kept per SIMD level of the machine
-  (below), after a machine without AVX-512 wrote other bytes for episode 1.
+  (below), after a machine without AVX-512 wrote other bytes for episode 1;
+- 2026-12-24: no change of code; an AMD machine with AVX-512 wrote the AMD AVX2 bytes,
+  so the variants are not told apart by the SIMD level: a recording must match one of
+  the known variants.
 """
 
 from __future__ import annotations
@@ -29,30 +32,24 @@ from hrcdata.recording import record_episodes
 from hrcdata.sim.cells import CellFactory
 from hrcdata.sim.cells.sorting.config import SortingCellConfig
 
-# The bytes depend on the machine's widest vector instructions as well as on the code:
-# numpy and OpenCV pick their SIMD kernels at run time, and a float rounded to a uint8
-# pixel can land one level apart between AVX-512 and AVX2 kernels (2026-12-23, an AMD
-# EPYC without AVX-512: episode 0 identical, episode 1 not, with the same code and
-# library versions). So the reference is kept per instruction level; on a machine of
-# another level the test still asserts that a seed gives the same bytes twice.
+# The bytes depend on the machine as well as on the code: numpy and OpenCV pick their
+# SIMD kernels at run time, and a float rounded to a uint8 pixel can land one level
+# apart between kernels (episode 0 identical everywhere, episode 1 not, with the same
+# code and library versions). Which kernel a machine takes is not told by one flag: an
+# AMD EPYC with AVX-512 (2026-12-24) writes the bytes of the AVX2-only AMD EPYC of
+# 2026-12-23, not those of the development machines of issues 8-13. So the reference
+# is the set of variants seen: the recording must be one of them, and a change of code
+# that alters recordings makes a new one (and updates this list).
 DIGESTS = {
-    "avx512": {  # the development machines of issues 8-13
+    "issues 8-13 machines": {
         "sorting_7_000.mcap": "e0880af25339d85495aa0c52b7270aed13dc33ae5d95c23d7234b9020099fcc0",
         "sorting_7_001.mcap": "5f4e0bd59e7438911304a9f3ca28cbd519b3a705566d44a148f884f0007c8506",
     },
-    "avx2": {  # 2026-12-23
+    "AMD EPYC, 2026-12-23 (AVX2) and 2026-12-24 (AVX-512)": {
         "sorting_7_000.mcap": "e0880af25339d85495aa0c52b7270aed13dc33ae5d95c23d7234b9020099fcc0",
         "sorting_7_001.mcap": "1cbd8747d85bad974730670c7b9d8175538f4bfc4602996b7bca0f684b8e7968",
     },
 }
-
-
-def simd_level() -> str:
-    try:
-        from numpy._core._multiarray_umath import __cpu_features__ as features
-    except ImportError:
-        return "unknown"
-    return "avx512" if features.get("AVX512_SKX") else "avx2" if features.get("AVX2") else "unknown"
 
 
 def _record(folder) -> dict[str, str]:
@@ -66,6 +63,4 @@ def test_record_writes_the_stored_bytes(tmp_path):
     pytest.importorskip("pybullet")
     got = _record(tmp_path / "a")
     assert _record(tmp_path / "b") == got                    # a seed gives the same bytes
-    level = simd_level()
-    if level in DIGESTS:
-        assert got == DIGESTS[level], f"recorded bytes changed on this {level} machine"
+    assert got in DIGESTS.values(), f"recorded bytes match no known variant ({'; '.join(DIGESTS)}): {got}"
