@@ -33,7 +33,7 @@ from hrcdata.tasks.sorting.mdp import LocalState, Onion, Prediction
 #       --seed 0 --out sanet.pt
 # (`labeler train` also writes the grammar decoder's step models; the shipped networks
 # predate it and got theirs from the same five recordings on 2026-12-24 with
-#   .venv/bin/python tools/add_step_models.py sanet.pt train/sorting_100_00{0,1,2,3,4}.mcap)
+#   hrcdata labeler add-step-models sanet_2026-12-23.pt train/sorting_100_00{0,1,2,3,4}.mcap --out sanet.pt)
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "sanet.pt"
 
 
@@ -66,7 +66,8 @@ class SANetLabeler:
                 self.step_models = {agent: StepModel.from_dict(extra["step_models"][agent]) for agent in self.models}
             except (KeyError, ValueError, TypeError):
                 raise BadInputError(f"{self.weights}: these labeler weights carry no step model for the grammar "
-                                    "decoder; retrain them with `hrcdata labeler train` or use the frames decoder")
+                                    "decoder; add them with `hrcdata labeler add-step-models WEIGHTS "
+                                    "TRAINING_RECORDINGS... --out W2`, or use --decoder frames")
 
     def predict(self, recording_path, agent: str, stamps: list[int]) -> dict[str, np.ndarray]:
         """Per head, the [len(stamps), classes] probabilities at those frame stamps."""

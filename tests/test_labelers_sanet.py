@@ -80,6 +80,18 @@ def test_labeler_cli_trains_and_evaluates_on_tiny_recordings(tmp_path, capsys):
     from hrcdata.labelers.scene import OraclePerception
 
     episode = extract_episode(files[0], OraclePerception(), SANetLabeler(weights))
+    # Weights from before the grammar decoder: one line, then add-step-models mends them.
+    import torch
+
+    from hrcdata.errors import BadInputError
+    doc = torch.load(weights, weights_only=True)
+    doc.pop("step_models")
+    torch.save(doc, tmp_path / "old.pt")
+    with pytest.raises(BadInputError, match="no step model"):
+        SANetLabeler(tmp_path / "old.pt")
+    assert SANetLabeler(tmp_path / "old.pt", decoder="frames").decoder == "frames"
+    assert main(["labeler", "add-step-models", str(tmp_path / "old.pt"), *files, "--out", str(tmp_path / "new.pt")]) == 0
+    assert set(SANetLabeler(tmp_path / "new.pt").step_models) == {"robot", "human"}
     for agent in ("robot", "human"):
         cols = episode.columns[agent]
         assert len(cols["obs_state"]) >= 1 and ((cols["obs_state"] >= -1) & (cols["obs_state"] < 96)).all()

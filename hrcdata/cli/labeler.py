@@ -77,6 +77,28 @@ def train(recordings, out, overwrite, held_out, camera_pairs, quiet, **values):
     return 0
 
 
+@labeler.command("add-step-models")
+@click.argument("weights", type=click.Path(path_type=Path))
+@click.argument("recordings", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Weights file to write (.pt).")
+@overwrite_option("an existing weights file")
+def add_step_models(weights, recordings, out, overwrite):
+    """Give labeler WEIGHTS trained before the grammar decoder its step models, counted
+    from the /groundtruth of RECORDINGS (the ones the networks were trained on); the
+    networks are copied unchanged to OUT. `labeler train` writes them itself."""
+    from hrcdata.fileio import read_weights_document, write_weights_document
+    from hrcdata.labelers.sanet import WEIGHTS_FORMAT
+    from hrcdata.labelers.sanet_training import estimate_step_models
+    from hrcdata.outputs import claim_output
+
+    doc = read_weights_document(weights, WEIGHTS_FORMAT, "labeler weights", "hrcdata labeler train")
+    with claim_output(out, kind="file", inputs=[weights, *recordings], overwrite=overwrite):
+        doc["step_models"] = estimate_step_models(recordings, tuple(doc["state_dicts"]))
+        write_weights_document(out, doc)
+    click.echo(f"wrote {out}: step models of {', '.join(doc['step_models'])} from {len(recordings)} recordings")
+    return 0
+
+
 @labeler.command("eval")
 @click.argument("weights", type=click.Path(path_type=Path))
 @click.argument("recordings", nargs=-1, required=True, type=click.Path(path_type=Path))
