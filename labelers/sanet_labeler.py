@@ -1,17 +1,21 @@
 """The SA-Net-style labeler at work: frames of a recording -> per-frame labels.
 
-For each agent the network labels every frame from the window of the facing camera's
-frames around it (onion location, end-effector location, action). What the network
-does not learn comes from the scene, through the rule pass (`labelers.rules`):
-- the prediction is the detector's verdict on the onion the agent handles (the
-  network's onion location says whether there is one in focus);
-- the interaction flag is set where both agents contend for the belt, judged from the
-  network's states and actions (`protocol.contends`);
-- a frame where perception does not see the agent's hand is unknown (-1): occlusion
-  is marked, not guessed. The frame's confidence is the smallest of the three heads'
-  top probabilities; `extract` treats a frame below its threshold as unseen too.
+For each agent the network gives, for every frame, posteriors of the agent's onion
+location, end-effector location and action from the window of the facing camera's
+frames around it. The default decoder ("grammar", `labelers.decoding`) turns them into
+the agent's decisions under the task's grammar and labels every frame with the
+decision it belongs to; the "frames" decoder takes each frame's argmax. What the
+network does not learn comes from the scene, through the rule pass (`labelers.rules`):
+- the prediction is the detector's verdict on the onion the agent handles (evidence
+  for the decoder; the network's onion location says whether there is one in focus);
+- the interaction flag is set where both agents contend for the belt
+  (`protocol.contends`), judged from both agents' decisions (grammar) or frame labels;
+- a frame where perception does not see the agent's hand carries no evidence; a
+  decision seen in too few frames, and a long unseen stretch, are unknown (-1):
+  occlusion is marked, not guessed. A frame's confidence is the smallest of the three
+  heads' top probabilities (the mean over its decision's seen frames with the grammar
+  decoder); `extract` treats a frame below its threshold as unseen too.
 """
-
 from __future__ import annotations
 
 from pathlib import Path
