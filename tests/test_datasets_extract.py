@@ -147,3 +147,25 @@ def test_resume_tells_pipelines_apart_by_the_content_of_their_weights(tmp_path):
     weights.write_bytes(b"two")
     assert pipeline.key() != before
     assert Pipeline(perception="oracle").weight_files() == []
+
+
+def test_decision_recall_judges_each_true_step_by_the_extracted_step_at_its_middle():
+    from hrcdata.datasets.extract import decision_recall, step_accuracy
+
+    def episode(spans, states, actions):
+        cols = {"obs_state": np.array(states), "obs_action": np.array(actions),
+                "gt_state": np.array(states), "gt_action": np.array(actions),
+                "stamp_ns": np.array([(a + b) // 2 for a, b in spans]),
+                "first_ns": np.array([a for a, _ in spans]), "last_ns": np.array([b for _, b in spans])}
+        return EpisodeSteps("x", "sha", 10, {"robot": cols, "human": cols}, True)
+
+    truth = episode([(0, 9), (10, 19), (20, 29), (30, 39)], [1, 2, 3, 4], [1, 2, 3, 4])
+    # One extracted step swallows the first two true ones; the last true one falls in an occluded step.
+    merged = episode([(0, 19), (20, 29), (30, 39)], [1, 3, -1], [1, 3, -1])
+    merged.columns["robot"]["gt_state"] = np.array([1, 3, 4])
+    merged.columns["robot"]["gt_action"] = np.array([1, 3, 4])
+    got = decision_recall([merged], [truth])["robot"]
+    assert got == {"true_steps": 4, "found": 0.75, "state": 2 / 3, "action": 2 / 3}
+    # Per extracted step the same extraction looks perfect on what it shows (the swallowed step's
+    # truth at its middle frame is the first decision's): the recall is what tells.
+    assert step_accuracy([merged])["robot"]["action"] == 1.0
