@@ -19,18 +19,11 @@ from __future__ import annotations
 import numpy as np
 
 from hrcdata.detectors.base import ONION_LABELS, Detection, Detector
+from hrcdata.detectors.mot_metrics import iou_matrix
 
 
 def _group(label: str) -> str:
     return "onion" if label in ONION_LABELS else label
-
-
-def _iou(a, b) -> float:
-    u0, v0 = max(a[0], b[0]), max(a[1], b[1])
-    u1, v1 = min(a[2], b[2]), min(a[3], b[3])
-    inter = max(0.0, u1 - u0) * max(0.0, v1 - v0)
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
 
 
 def fuse(per_detector: list[list[Detection]], iou: float = 0.55) -> list[Detection]:
@@ -40,13 +33,11 @@ def fuse(per_detector: list[list[Detection]], iou: float = 0.55) -> list[Detecti
     clusters: list[dict] = []
     for det, source in items:
         group = _group(det.label)
-        best, best_iou = None, iou
-        for c in clusters:
-            if c["group"] != group:
-                continue
-            overlap = _iou(c["box"], det.box)
-            if overlap >= best_iou:
-                best, best_iou = c, overlap
+        same = [c for c in clusters if c["group"] == group]
+        overlaps = iou_matrix([det.box], [c["box"] for c in same])[0] if same else np.zeros(0)
+        best = None
+        if len(overlaps) and overlaps.max() >= iou:  # the best overlap; among equals the latest cluster
+            best = same[len(overlaps) - 1 - int(np.argmax(overlaps[::-1]))]
         if best is None:
             clusters.append({"group": group, "members": [(det, source)], "box": det.box})
             continue
