@@ -218,7 +218,7 @@ def step_accuracy(episodes: list[EpisodeSteps]) -> dict:
     from hrcdata.tasks.sorting.mdp import STATE_FACTORS, decode_state
 
     out = {}
-    for agent in ("robot", "human"):
+    for agent in AGENTS:
         obs_s = np.concatenate([e.columns[agent]["obs_state"] for e in episodes])
         obs_a = np.concatenate([e.columns[agent]["obs_action"] for e in episodes])
         gt_s = np.concatenate([e.columns[agent]["gt_state"] for e in episodes])
@@ -231,8 +231,7 @@ def step_accuracy(episodes: list[EpisodeSteps]) -> dict:
             o = [decode_state(int(x)) for x in obs_s[seen]]
             g = [decode_state(int(x)) for x in gt_s[seen]]
             for name, _ in STATE_FACTORS:
-                attr = "prediction" if name == "prediction" else name
-                entry[name] = float(np.mean([getattr(a, attr) == getattr(b, attr) for a, b in zip(o, g)]))
+                entry[name] = float(np.mean([getattr(a, name) == getattr(b, name) for a, b in zip(o, g)]))
         out[agent] = entry
     return out
 

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hrcdata.tasks.sorting import protocol
-from hrcdata.tasks.sorting.mdp import (EEF_LOCATIONS, N_ACTIONS, ONION_LOCATIONS, Action, LocalState,
+from hrcdata.tasks.sorting.mdp import (EEF_LOCATIONS, N_ACTIONS, N_LOCAL_STATES, ONION_LOCATIONS, Action, LocalState,
                                        Prediction, decode_state, is_valid_action, transition)
 
 N_ONION, N_EEF = len(ONION_LOCATIONS), len(EEF_LOCATIONS)
@@ -48,12 +48,15 @@ PRIOR_FLOOR = 0.02
 
 
 def _decision_states() -> list[LocalState]:
-    return [s for s in (decode_state(i) for i in range(48)) if s.interaction == 0 and s.is_consistent()]
+    """The consistent local states with interaction 0 (the flat index's first 48)."""
+    states = (decode_state(i) for i in range(N_LOCAL_STATES // 2))
+    return [s for s in states if s.is_consistent()]
 
 
 DECISIONS: tuple[tuple[LocalState, int], ...] = tuple(
     (s, a) for s in _decision_states() for a in range(N_ACTIONS) if is_valid_action(s, a))
 _INDEX = {(s.index, a): k for k, (s, a) in enumerate(DECISIONS)}
+_DECISION_KEYS = [[s.index, a] for s, a in DECISIONS]  # how a stored step model names its rows
 
 
 @dataclass(frozen=True)
@@ -71,13 +74,13 @@ class StepModel:
     yields: bool = False   # the agent is cut short by the other (the robot)
 
     def to_dict(self) -> dict:
-        return {"format": MODEL_FORMAT, "decisions": [[s.index, a] for s, a in DECISIONS],
+        return {"format": MODEL_FORMAT, "decisions": _DECISION_KEYS,
                 "onion": self.onion.tolist(), "eef": self.eef.tolist(), "duration": self.duration.tolist(),
                 "priors": {k: list(map(float, v)) for k, v in self.priors.items()}, "yields": self.yields}
 
     @classmethod
     def from_dict(cls, doc: dict) -> "StepModel":
-        if doc.get("format") != MODEL_FORMAT or doc.get("decisions") != [[s.index, a] for s, a in DECISIONS]:
+        if doc.get("format") != MODEL_FORMAT or doc.get("decisions") != _DECISION_KEYS:
             raise ValueError(f"not a {MODEL_FORMAT} step model of this task")
         return cls(np.asarray(doc["onion"], float), np.asarray(doc["eef"], float), np.asarray(doc["duration"], float),
                    {k: np.asarray(v, float) for k, v in doc["priors"].items()}, bool(doc["yields"]))
@@ -218,11 +221,10 @@ def decode(probs: dict[str, np.ndarray], seen: np.ndarray, predictions: np.ndarr
         for j, p in nxt:
             log_next[k, j] = np.log(p)
     n = K * m
+    start, free = np.arange(K) * m, np.arange(K) * m + m - 1
     delta = np.full(n, -np.inf)
-    delta[0:n:m] = -np.log(K) + evidence[0]  # chain position 0 of every decision
+    delta[start] = -np.log(K) + evidence[0]  # chain position 0 of every decision
     back = np.zeros((T, n), np.int64)
-    free = np.arange(K) * m + m - 1
-    start = np.arange(K) * m
     for t in range(1, T):
         new = np.full(n, -np.inf)
         arg = np.zeros(n, np.int64)
