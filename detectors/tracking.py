@@ -19,6 +19,12 @@ single false positive never gets an id); a tentative track that misses a frame
 dies, a confirmed one after `max_age_s` without a match. Ids are given at
 confirmation, counting from 1, unique within the tracker (per camera).
 
+Online, a track's first `min_hits - 1` detections are never reported: nobody knew yet
+that it was an object. Offline (a whole recording, as `hrcdata perceive` has it), they
+can be: with `report_tentative`, tentative tracks are reported too, under provisional
+negative ids, and `resolve(track_id)` tells afterwards which confirmed id each became
+(None: it died tentative, a false positive or a flicker, and its rows are dropped).
+
 Appearance: `hrcdata.detectors.appearance.colour_embedding` of the box crop, or any
 embedding the detector supplies; each track keeps a gallery of its latest ones.
 """
@@ -92,6 +98,7 @@ class Track:
         self.kf = kf
         self._start(detection)
         self.id = 0                      # given at confirmation
+        self.provisional = 0             # the negative id reported while tentative (report_tentative)
         self.hits = 1
         self.last_stamp_s = stamp_s      # last matched
         self.predicted_to_s = stamp_s    # the filter's time
@@ -178,18 +185,40 @@ class TrackedDetection:
     label: str                               # the detection's label
     track_label: str                         # the track's label (most confident over its life)
     score: float
+    confirmed: bool = True                   # False: a tentative track's provisional id (< 0)
+    embedding: np.ndarray | None = field(default=None, repr=False, compare=False)  # the detection's appearance
 
 
 @dataclass
 class MultiObjectTracker:
-    """Feed it one camera's detections frame by frame: `update(detections, stamp_ns, image)`."""
+    """Feed it one camera's detections frame by frame: `update(detections, stamp_ns, image)`.
+    `report_tentative`: report tentative tracks too, under provisional ids (module docstring)."""
 
     config: TrackerConfig = field(default_factory=TrackerConfig)
+    report_tentative: bool = False
 
     def __post_init__(self):
         self.tracks: list[Track] = []
         self._next_id = 1
+        self._next_provisional = -1
+        self._confirmed_as: dict[int, int] = {}   # provisional id -> confirmed id
         self._last_stamp_s: float | None = None
+
+    def resolve(self, track_id: int) -> int | None:
+        """The confirmed id a reported id stands for: itself when confirmed, the id its
+        tentative track was confirmed under, None when it never was (so far)."""
+        return track_id if track_id > 0 else self._confirmed_as.get(track_id)
+
+    def _confirm(self, track: Track) -> None:
+        track.id, self._next_id = self._next_id, self._next_id + 1
+        if track.provisional:
+            self._confirmed_as[track.provisional] = track.id
+
+    def _reported(self, track: Track, j: int, detection: Detection, embedding) -> TrackedDetection | None:
+        if not track.confirmed and not self.report_tentative:
+            return None
+        return TrackedDetection(track.id if track.confirmed else track.provisional, j, detection.box, detection.label,
+                                track.label, detection.score, confirmed=track.confirmed, embedding=embedding)
 
     def _embeddings(self, detections, image):
         if not self.config.use_appearance:
@@ -260,19 +289,22 @@ class MultiObjectTracker:
                 track.update(detections[j], embeddings[j], stamp_s)
             matched_tracks.add(id(track))
             if not track.confirmed and track.hits >= self.config.min_hits:
-                track.id, self._next_id = self._next_id, self._next_id + 1
-            if track.confirmed:
-                d = detections[j]
-                out.append(TrackedDetection(track.id, j, d.box, d.label, track.label, d.score))
+                self._confirm(track)
+            reported = self._reported(track, j, detections[j], embeddings[j])
+            if reported is not None:
+                out.append(reported)
         # Tentative tracks die on their first miss; confirmed ones after max_age_s.
         self.tracks = [t for t in self.tracks if id(t) in matched_tracks
                        or (t.confirmed and stamp_s - t.last_stamp_s <= self.config.max_age_s)]
         for j in unmatched:
-            self.tracks.append(Track(detections[j], embeddings[j], stamp_s, self.config))
+            track = Track(detections[j], embeddings[j], stamp_s, self.config)
+            self.tracks.append(track)
             if self.config.min_hits <= 1:
-                t = self.tracks[-1]
-                t.id, self._next_id = self._next_id, self._next_id + 1
-                d = detections[j]
-                out.append(TrackedDetection(t.id, j, d.box, d.label, t.label, d.score))
+                self._confirm(track)
+            elif self.report_tentative:
+                track.provisional, self._next_provisional = self._next_provisional, self._next_provisional - 1
+            reported = self._reported(track, j, detections[j], embeddings[j])
+            if reported is not None:
+                out.append(reported)
         self._last_stamp_s = stamp_s
         return sorted(out, key=lambda o: o.detection_index)

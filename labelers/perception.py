@@ -4,7 +4,8 @@ Reads only what a real rig records: the camera topics, /tf_static, /tf and optio
 a calibration file (`hrcdata calibrate`), never /groundtruth.
 
 `perceive_recording` runs, per camera and frame: the detector (`hrcdata.detectors`),
-one `MultiObjectTracker` per camera, and depth-ROI localisation of every tracked box
+one `MultiObjectTracker` per camera (its fragments linked over the whole recording
+afterwards, `detectors.tracklets`), and depth-ROI localisation of every tracked box
 (`labelers.localisation`, the thesis's ROI, with the camera's intrinsics: pixels are
 undistorted before deprojection) into the robot base frame. The camera's pose
 T_base_camera comes from the calibration file when given (a fixed camera's
@@ -43,7 +44,8 @@ import numpy as np
 
 from hrcdata.detectors.base import ONION_LABELS, Detector
 from hrcdata.detectors.loading import load_detector, loaded_detector, resolve_kind
-from hrcdata.detectors.tracking import MultiObjectTracker, TrackerConfig
+from hrcdata.detectors.tracking import CHI2_95_4DOF, MultiObjectTracker, TrackerConfig
+from hrcdata.detectors.tracklets import StitchConfig, stitch_tracks
 from hrcdata.errors import BadInputError
 from hrcdata.frames import WORLD_FRAME, optical_frame
 from hrcdata.geometry import CameraIntrinsics, transform_points
@@ -64,7 +66,17 @@ class PerceptionConfig:
     min_score: float = 0.3            # detections the detector is less sure of (`Detection.presence`:
                                       # not the blemish classifier's class confidence) are dropped
                                       # before tracking
-    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    # A whole recording is at hand, so identity is settled in two stages: the online
+    # tracker keeps a track only through what its filter can follow (no wide re-
+    # acquisition round, a lost track dies after 1 s), and the fragments it leaves are
+    # linked afterwards knowing the motion on both sides of each gap
+    # (`detectors.tracklets`; None leaves the tracker's ids). A confirmed track's first
+    # detections, made while it was tentative, are reported too (`report_tentative`).
+    # Chosen on the development episodes (seed 300; BENCHMARKS.md, "Tracking in two
+    # stages"): IDF1 with the classical detector 0.859 -> 0.892.
+    tracker: TrackerConfig = field(default_factory=lambda: TrackerConfig(lost_gate_chi2=CHI2_95_4DOF, max_age_s=1.0))
+    stitch: StitchConfig | None = field(default_factory=StitchConfig)
+    report_tentative: bool = True
     # An onion held in a gripper or hand has fingers in its ROI: its dominant depth layer
     # is the onion (sorting cell, truth boxes: the robot's held onion went from NaN in
     # most frames to localised, its onion factor from 0.35 to 0.94 with the rules).
@@ -77,6 +89,11 @@ class PerceptionConfig:
     def __post_init__(self):
         if not 0.0 <= self.min_score <= 1.0:
             raise ValueError(f"min_score must be in [0, 1], got {self.min_score}")
+
+
+# What perception did before the two-stage tracking: the online tracker's ids as they
+# are, a track's tentative frames unreported (a reference for benchmarks).
+ONLINE_TRACKING = PerceptionConfig(tracker=TrackerConfig(), stitch=None, report_tentative=False)
 
 
 # ----------------------------------------------------------------------------- camera poses
@@ -239,7 +256,7 @@ def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable
     timeline = TfTimeline.read(recording, static) if "/tf" in recording.topic_types() else None
     base_frame = _base_frame(recording, calibration, timeline)
     poses = _CameraPoses(recording, calibration, base_frame, static, timeline)
-    trackers = {c: MultiObjectTracker(config.tracker) for c in chosen}
+    trackers = {c: MultiObjectTracker(config.tracker, report_tentative=config.report_tentative) for c in chosen}
     intrinsics: dict[str, CameraIntrinsics] = {}
     columns: dict[str, list] = defaultdict(list)
     synced_stamps: list[int] = []
@@ -266,8 +283,12 @@ def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable
                 for name, value in zip("xyz", point):
                     columns[name].append(value)
                 columns["sync"].append(synced.stamp_ns)
+                columns["embedding"].append(t.embedding)
         if on_frame is not None:
             on_frame(synced.stamp_ns)
+    _resolve_tentative(columns, trackers)
+    if config.stitch is not None:
+        _stitch(columns, config.stitch)
     table = pd.DataFrame({
         "stamp_ns": np.asarray(columns["stamp_ns"], np.int64),
         "camera": pd.Series(columns["camera"], dtype=str),
@@ -281,6 +302,32 @@ def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable
     if len(table):
         table["label"] = pd.Series(majority_labels(table), dtype=str)
     return PerceivedRecording(table, synced_stamps, np.asarray(columns["sync"], np.int64), base_frame, static, timeline)
+
+
+def _resolve_tentative(columns: dict[str, list], trackers: dict[str, MultiObjectTracker]) -> None:
+    """Rows of tentative tracks take the id their track was confirmed under; those of
+    tracks that died tentative go (in place)."""
+    ids = [trackers[c].resolve(t) for c, t in zip(columns["camera"], columns["track_id"])]
+    keep = [i is not None for i in ids]
+    if all(keep):
+        return
+    columns["track_id"] = ids
+    for name, values in columns.items():
+        columns[name] = [v for v, k in zip(values, keep) if k]
+
+
+def _stitch(columns: dict[str, list], config: StitchConfig) -> None:
+    """Each camera's track fragments linked (in place): onions with onions, gloves with gloves."""
+    camera = np.asarray(columns["camera"], object)
+    ids = np.asarray(columns["track_id"], np.int64)
+    boxes = np.column_stack([np.asarray(columns[c], float) for c in ("u0", "v0", "u1", "v1")]).reshape(-1, 4)
+    stamps = np.asarray(columns["stamp_ns"], np.int64) * 1e-9
+    groups = np.array([label == GLOVE_LABEL for label in columns["detected_label"]], object)
+    for name in dict.fromkeys(columns["camera"]):
+        rows = np.flatnonzero(camera == name)
+        ids[rows] = stitch_tracks(stamps[rows], ids[rows], boxes[rows], groups[rows],
+                                  [columns["embedding"][r] for r in rows], config)
+    columns["track_id"] = ids.tolist()
 
 
 def majority_labels(table) -> np.ndarray:

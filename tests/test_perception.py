@@ -17,7 +17,7 @@ import pytest
 from hrcdata.calibration.files import Calibration, CameraCalibration, write_calibration
 from hrcdata.errors import BadInputError
 from hrcdata.geometry import CameraIntrinsics, transform_points
-from hrcdata.labelers.perception import TRACK_COLUMNS, make_perception, perceive_recording
+from hrcdata.labelers.perception import ONLINE_TRACKING, TRACK_COLUMNS, make_perception, perceive_recording
 from hrcdata.recording import Recording
 from hrcdata.recording.streams import transform_between
 from hrcdata.types import SyncedFrames
@@ -89,6 +89,21 @@ def test_tracked_onions_lie_where_the_simulator_put_them(tracks, truth):
     assert len(err) > 50
     # 160x120 images: a pixel is ~2 cm at 2 m; the thesis ROI holds the centre to ~1 px.
     assert np.median(err) < 0.02 and np.percentile(err, 80) < 0.03
+
+
+def test_tracks_begin_at_their_objects_first_frame(recording, detector, tracks):
+    """Offline, a track's tentative detections are reported too: the objects in view from
+    the first frame are tracked from it, where the online tracker starts min_hits - 1
+    frames late; stitching leaves rows where they were, only their ids change."""
+    online = perceive_recording(recording, detector, cameras=["cam_robot"], config=ONLINE_TRACKING)
+    offline = tracks[tracks["camera"] == "cam_robot"]
+    stamps = sorted(set(offline["stamp_ns"]))
+    late = ONLINE_TRACKING.tracker.min_hits - 1
+    assert not online["stamp_ns"].isin(stamps[:late]).any()
+    first = offline[offline["stamp_ns"] == stamps[0]]
+    assert len(first) == len(online[online["stamp_ns"] == stamps[late]]) > 0
+    both = online.merge(offline, on=["stamp_ns", "u0", "v0", "u1", "v1"])
+    assert len(both) == len(online)
 
 
 def test_tf_static_gives_the_published_poses(recording, detector, tracks, truth):

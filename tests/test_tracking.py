@@ -156,3 +156,22 @@ def test_iou_and_metrics_on_a_known_case():
     frames = [FrameTracks([1], box, [7 if k < 2 else 8], box) for k in range(4)]
     m = evaluate_tracking(frames)
     assert m["num_switches"] == 1 and m["mota"] == pytest.approx(0.75) and m["idf1"] == pytest.approx(0.5)
+
+
+def test_tentative_detections_are_reported_offline_and_resolved():
+    """With report_tentative a track's first frames come under a provisional id that
+    resolves to the id it was confirmed under; a one-frame flicker resolves to None."""
+    tracker = MultiObjectTracker(TrackerConfig(min_hits=3), report_tentative=True)
+    box = (10.0, 10.0, 22.0, 22.0)
+    out = [tracker.update([Detection(box)] + ([Detection((200.0, 100.0, 212.0, 112.0))] if k == 1 else []),
+                          k * 100_000_000) for k in range(5)]
+    ids = [[o.track_id for o in frame] for frame in out]
+    first = ids[0][0]
+    assert first < 0 and ids[1][0] == first and not out[0][0].confirmed
+    assert ids[2:] == [[1], [1], [1]] and out[2][0].confirmed
+    assert tracker.resolve(first) == 1 and tracker.resolve(1) == 1
+    flicker = ids[1][1]
+    assert flicker < 0 and flicker != first and tracker.resolve(flicker) is None
+    # Online (the default) the same sequence reports nothing before confirmation.
+    online = MultiObjectTracker(TrackerConfig(min_hits=3))
+    assert [len(online.update([Detection(box)], k * 100_000_000)) for k in range(4)] == [0, 0, 1, 1]

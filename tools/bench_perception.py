@@ -1,7 +1,7 @@
 """Benchmark: the perception pipeline with a real detector on held-out recordings.
 
     .venv/bin/python tools/bench_perception.py [RECORDING.mcap ...] [--detector centernet,classical]
-        [--weights W] [--episodes 1 --seconds 15 --seed 902 --width 640 --height 480]
+        [--weights W] [--episodes 1 --seconds 15 --seed 902 --width 640 --height 480] [--online]
 
 Without recordings it records held-out sorting episodes first (one process, timed:
 the renderer's rate in this run; --keep DIR keeps them), 6 passers-by a minute; with
@@ -27,7 +27,10 @@ Then, in this process:
    poses: the user's whole path.
 The same steps run with the true boxes as detections (`tests/perception_inputs.
 TruthDetector`: the detector's training labels) as the reference that separates the
-tracker and the localisation from the detector. Prints one JSON line.
+tracker and the localisation from the detector. With --online every run is made a
+second time with the online tracker alone (`labelers.perception.ONLINE_TRACKING`, the
+tracking of before 2026-12-24's two stages), the reference in the same run. Prints one
+JSON line.
 """
 
 from __future__ import annotations
@@ -53,7 +56,7 @@ from hrcdata.detectors.mot_metrics import FrameTracks, evaluate_tracking, iou_ma
 from hrcdata.geometry import transform_points  # noqa: E402
 from hrcdata.labelers.localisation import DepthROIConfig, depth_roi_point  # noqa: E402
 from hrcdata.detectors import load_detector  # noqa: E402
-from hrcdata.labelers.perception import perceive_recording  # noqa: E402
+from hrcdata.labelers.perception import ONLINE_TRACKING, PerceptionConfig, perceive_recording  # noqa: E402
 from hrcdata.recording.reader import Recording  # noqa: E402
 from hrcdata.recording.streams import transform_between  # noqa: E402
 
@@ -177,7 +180,8 @@ def summary(values) -> dict:
             "nan_share": round(float(np.mean(~np.isfinite(v))), 4)}
 
 
-def measure(paths, make_detector, tmp: Path, calibrated: dict[str, np.ndarray] | None = None) -> dict:
+def measure(paths, make_detector, tmp: Path, calibrated: dict[str, np.ndarray] | None = None,
+            config: PerceptionConfig = PerceptionConfig()) -> dict:
     """Tracking, localisation and perception speed of one detector over the recordings
     (`calibrated`: camera -> T_base_camera of a calibration file, localised with too)."""
     seq: dict[str, list] = {}
@@ -190,7 +194,7 @@ def measure(paths, make_detector, tmp: Path, calibrated: dict[str, np.ndarray] |
         calibration = true_calibration(path, truth, T_base_world, tmp / f"true_{k}.yaml")
         detector = make_detector(path)
         start = time.perf_counter()
-        tracks = perceive_recording(path, detector, calibration=calibration)
+        tracks = perceive_recording(path, detector, calibration=calibration, config=config)
         perceive_s += time.perf_counter() - start
         frames += camera_frames([path])
         for c, camera in enumerate(TRACKING_CAMERAS):
@@ -236,6 +240,9 @@ def main():
     parser.add_argument("--calibration", default=None,
                         help="a calibration YAML of the same rig (hrcdata calibrate hand-eye): localise with its poses too")
     parser.add_argument("--keep", default=None, help="copy the recordings made here into this folder")
+    parser.add_argument("--online", action="store_true",
+                        help="also each detector with the online tracker alone (`perception.ONLINE_TRACKING`: "
+                             "no stitching, no tentative rows), the reference for the two-stage tracking")
     args = parser.parse_args()
     kinds = [k.strip() for k in args.detector.split(",") if k.strip()]
     detectors = {k: load_detector(k, args.weights if k == "centernet" else None, not args.no_blemish) for k in kinds}
@@ -257,8 +264,13 @@ def main():
         runs = {**{k: (lambda path, d=d: d) for k, d in detectors.items()}, "truth_boxes": TruthDetector}
         result = {"bench": "perception", "detectors": kinds, "recordings": len(paths),
                   "camera_frames": camera_frames(paths), "render_camera_fps_one_core": None if render_fps is None else round(render_fps, 2)}
+        configs = {name: PerceptionConfig() for name in runs}
+        if args.online:
+            for name in list(runs):
+                runs[f"{name}_online"] = runs[name]
+                configs[f"{name}_online"] = ONLINE_TRACKING
         for name, make in runs.items():
-            result[name] = measure(paths, make, tmp, calibrated)
+            result[name] = measure(paths, make, tmp, calibrated, configs[name])
             if render_fps is not None:
                 result[name]["ratio_perception_to_render"] = round(result[name]["perception_camera_fps_one_core"] / render_fps, 3)
     print(json.dumps(result))
