@@ -308,12 +308,11 @@ def _resolve_tentative(columns: dict[str, list], trackers: dict[str, MultiObject
     """Rows of tentative tracks take the id their track was confirmed under; those of
     tracks that died tentative go (in place)."""
     ids = [trackers[c].resolve(t) for c, t in zip(columns["camera"], columns["track_id"])]
-    keep = [i is not None for i in ids]
-    if all(keep):
-        return
     columns["track_id"] = ids
-    for name, values in columns.items():
-        columns[name] = [v for v, k in zip(values, keep) if k]
+    keep = [i is not None for i in ids]
+    if not all(keep):
+        for name, values in columns.items():
+            columns[name] = [v for v, k in zip(values, keep) if k]
 
 
 def _stitch(columns: dict[str, list], config: StitchConfig) -> None:

@@ -17,7 +17,9 @@ import pytest
 from hrcdata.calibration.files import Calibration, CameraCalibration, write_calibration
 from hrcdata.errors import BadInputError
 from hrcdata.geometry import CameraIntrinsics, transform_points
-from hrcdata.labelers.perception import ONLINE_TRACKING, TRACK_COLUMNS, make_perception, perceive_recording
+from hrcdata.detectors.tracking import Detection, MultiObjectTracker, TrackerConfig
+from hrcdata.labelers.perception import (ONLINE_TRACKING, TRACK_COLUMNS, _resolve_tentative, make_perception,
+                                        perceive_recording)
 from hrcdata.recording import Recording
 from hrcdata.recording.streams import transform_between
 from hrcdata.types import SyncedFrames
@@ -106,6 +108,15 @@ def test_tracks_begin_at_their_objects_first_frame(recording, detector, tracks):
     assert len(both) == len(online)
 
 
+def test_tentative_rows_take_their_confirmed_ids_also_when_no_track_died():
+    tracker = MultiObjectTracker(TrackerConfig(min_hits=2), report_tentative=True)
+    reported = [tracker.update([Detection((10.0, 10.0, 22.0, 22.0))], k * 100_000_000) for k in range(3)]
+    columns = {"camera": ["c"] * 3, "track_id": [r[0].track_id for r in reported], "x": [0.0, 1.0, 2.0]}
+    assert columns["track_id"][0] < 0
+    _resolve_tentative(columns, {"c": tracker})
+    assert columns == {"camera": ["c"] * 3, "track_id": [1, 1, 1], "x": [0.0, 1.0, 2.0]}
+
+
 def test_tf_static_gives_the_published_poses(recording, detector, tracks, truth):
     # Without a calibration the points go through /tf_static (the rig's published
     # mounts, a few mm and ~1 deg off the true ones): the same boxes, other points.
@@ -119,6 +130,7 @@ def test_tf_static_gives_the_published_poses(recording, detector, tracks, truth)
 def test_tracks_follow_the_contract(tracks):
     assert list(tracks.columns[:len(TRACK_COLUMNS)]) == list(TRACK_COLUMNS)
     assert tracks["stamp_ns"].dtype == np.int64 and tracks["track_id"].dtype == np.int64
+    assert (tracks["track_id"] > 0).all()   # no provisional id of a tentative track is left
     for c in ("score", "u0", "v0", "u1", "v1", "x", "y", "z"):
         assert tracks[c].dtype == np.float64
     for c in ("camera", "label", "frame"):
