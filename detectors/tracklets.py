@@ -80,6 +80,56 @@ def _end(t: np.ndarray, boxes: np.ndarray, embeddings: list, config: StitchConfi
     return _End(float(t[i]), centres[i], height, velocity, emb)
 
 
+def _link_cost(end: _End, start: _End, config: StitchConfig) -> float | None:
+    """The cost of continuing the fragment that ends at `end` with the one that starts at
+    `start` (module docstring), None where the gates refuse it."""
+    gap = start.t - end.t
+    if gap <= 0 or gap > config.max_gap_s:
+        return None
+    height = 0.5 * (end.height + start.height)
+    meet_a = end.centre + end.velocity * gap / 2
+    meet_b = start.centre - start.velocity * gap / 2
+    motion = float(np.linalg.norm(meet_a - meet_b)) / (height * (config.position_gate + config.speed_gate * gap))
+    if motion > 1:
+        return None
+    appearance = 0.0
+    if end.embedding is not None and start.embedding is not None:
+        appearance = (1.0 - float(end.embedding @ start.embedding)) / config.appearance_gate
+        if appearance > 1:
+            return None
+    w = config.appearance_weight
+    return (1 - w) * motion + w * appearance
+
+
+def _assign(links: dict[tuple[int, int], float]) -> dict[int, int]:
+    """Fragment -> its successor: the optimal assignment of ends to starts over the
+    candidate links, solved apart for each group of ends and starts the links connect
+    (the same optimum as one assignment over all: no link joins two groups)."""
+    parent: dict = {}
+
+    def root(x):
+        while parent.setdefault(x, x) != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for a, b in links:
+        parent[root(("end", a))] = root(("start", b))
+    groups: dict = {}
+    for a, b in links:
+        groups.setdefault(root(("end", a)), []).append((a, b))
+    successor = {}
+    for pairs in groups.values():
+        ends = list(dict.fromkeys(a for a, _ in pairs))
+        starts = list(dict.fromkeys(b for _, b in pairs))
+        cost = np.full((len(ends), len(starts)), _INFEASIBLE)
+        for a, b in pairs:
+            cost[ends.index(a), starts.index(b)] = links[(a, b)]
+        rows, cols = linear_sum_assignment(cost)
+        successor.update({ends[r]: starts[c] for r, c in zip(rows, cols) if cost[r, c] < _INFEASIBLE})
+    return successor
+
+
 def stitch_tracks(stamps_s, track_ids, boxes, groups, embeddings=None,
                   config: StitchConfig = StitchConfig()) -> np.ndarray:
     """New track ids for one camera's rows (stamps in seconds, track ids, [n, 4] boxes,
@@ -90,41 +140,33 @@ def stitch_tracks(stamps_s, track_ids, boxes, groups, embeddings=None,
     boxes = np.asarray(boxes, float).reshape(-1, 4)
     groups = np.asarray(groups, object)
     embeddings = list(embeddings) if embeddings is not None else [None] * len(track_ids)
-    ids = list(dict.fromkeys(track_ids.tolist()))
+    order = np.lexsort((stamps_s, track_ids))          # by track, then by time
+    ids_sorted = track_ids[order]
+    unique, first = np.unique(ids_sorted, return_index=True)
+    bounds = np.append(first, len(order))
+    ids = unique.tolist()
     heads, tails, group_of = {}, {}, {}
-    for tid in ids:
-        rows = np.flatnonzero(track_ids == tid)
-        rows = rows[np.argsort(stamps_s[rows], kind="stable")]
+    for tid, lo, hi in zip(ids, bounds[:-1], bounds[1:]):
+        rows = order[lo:hi]
         embs = [embeddings[r] for r in rows]
         heads[tid] = _end(stamps_s[rows], boxes[rows], embs, config, last=False)
         tails[tid] = _end(stamps_s[rows], boxes[rows], embs, config, last=True)
         group_of[tid] = Counter(groups[rows].tolist()).most_common(1)[0][0]   # the track's majority
-    cost = np.full((len(ids), len(ids)), _INFEASIBLE)
-    for i, a in enumerate(ids):
+    # Candidate links: each end against the starts within max_gap_s after it (by time,
+    # so an hour of fragments costs what its gaps hold, not the square of its length).
+    by_start = sorted(ids, key=lambda tid: heads[tid].t)
+    start_times = np.array([heads[tid].t for tid in by_start])
+    links: dict[tuple[int, int], float] = {}
+    for a in ids:
         end = tails[a]
-        for j, b in enumerate(ids):
-            start = heads[b]
-            gap = start.t - end.t
-            if a == b or gap <= 0 or gap > config.max_gap_s or group_of[a] != group_of[b]:
-                continue
-            height = 0.5 * (end.height + start.height)
-            meet_a = end.centre + end.velocity * gap / 2
-            meet_b = start.centre - start.velocity * gap / 2
-            gate = height * (config.position_gate + config.speed_gate * gap)
-            motion = float(np.linalg.norm(meet_a - meet_b)) / gate
-            if motion > 1:
-                continue
-            appearance = 0.0
-            if end.embedding is not None and start.embedding is not None:
-                appearance = (1.0 - float(end.embedding @ start.embedding)) / config.appearance_gate
-                if appearance > 1:
-                    continue
-            w = config.appearance_weight
-            cost[i, j] = (1 - w) * motion + w * appearance
-    successor = {}
-    if ids:
-        rows, cols = linear_sum_assignment(cost)
-        successor = {ids[r]: ids[c] for r, c in zip(rows, cols) if cost[r, c] < _INFEASIBLE}
+        lo = int(np.searchsorted(start_times, end.t, side="right"))
+        hi = int(np.searchsorted(start_times, end.t + config.max_gap_s, side="right"))
+        for b in by_start[lo:hi]:
+            if b != a and group_of[a] == group_of[b]:
+                cost = _link_cost(end, heads[b], config)
+                if cost is not None:
+                    links[(a, b)] = cost
+    successor = _assign(links)
     predecessor = {b: a for a, b in successor.items()}
     chain_id = {}
     for tid in ids:

@@ -68,3 +68,18 @@ def test_bad_settings_are_refused():
         StitchConfig(max_gap_s=0)
     with pytest.raises(ValueError):
         StitchConfig(appearance_weight=2)
+
+
+def test_many_objects_each_linked_to_itself():
+    """Two hundred onions in lanes, each hidden once at its own time: every one of the
+    400 fragments finds its own continuation (the candidate links are gathered by time
+    and assigned per connected group)."""
+    fragments = []
+    for k in range(200):
+        start, lane = 2.0 * k, (40 + 30 * (k % 5), 100 + 40 * (k % 7))   # lanes 40 px apart
+        velocity = (15, 0)
+        centre0 = np.asarray(lane) - np.asarray(velocity) * start
+        fragments += [_rows(2 * k + 1, start, start + 1.5, centre0, velocity),
+                      _rows(2 * k + 2, start + 2.5, start + 4, centre0, velocity)]
+    mapping = _stitch(fragments)
+    assert mapping == {i: i if i % 2 else i - 1 for i in range(1, 401)}
