@@ -20,6 +20,19 @@ Losses are CenterNet's: the penalty-reduced focal loss on the heatmaps (Gaussian
 targets at each object's centre, zero weight inside boxes marked `ignore` and boxes
 the crop cuts to less than half), L1 on size (weight 0.1) and offset at the centre
 cells. Seeded: the same seed, recordings and threads give the same weights.
+
+The shipped weights (`detectors/weights/centernet.pt`, 0.2 MB; since 2026-12-24: four
+640x480 episodes instead of two, 80 epochs instead of 12, half the crops anywhere in
+the frame instead of a fifth, so the background - a brown shelf the earlier weights
+took for an onion in every frame - is seen) are reproduced by (seed 0, two torch
+threads, 154 s on 2 idle cores; checked: the same tensors twice):
+
+    hrcdata record sorting --episodes 4 --seconds 12 --seed 300 --out train640
+    hrcdata record sorting --episodes 2 --seconds 12 --seed 302 --out train302
+    hrcdata detector train train640/sorting_300_00{0,1}.mcap train302/sorting_302_00{0,1}.mcap \
+        --epochs 80 --object-crops 0.5 --threads 2 --seed 0 --out centernet.pt
+
+(episodes 2 and 3 of seed 300 are the detectors' held-out benchmark, BENCHMARKS.md).
 """
 
 from __future__ import annotations

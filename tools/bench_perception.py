@@ -230,7 +230,7 @@ def main():
     parser = recording_arguments(__doc__, episodes=1, seconds=15.0, seed=902)
     parser.add_argument("--detector", default="centernet,classical",
                         help="detectors to run, comma-separated (centernet, classical)")
-    parser.add_argument("--weights", default=None, help="CenterNet weights [default: the shipped ones]")
+    parser.add_argument("--weights", default=None, help="CenterNet weights, also those of the fused detector [default: the shipped ones]")
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--render-seconds", type=float, default=10.0,
@@ -245,7 +245,7 @@ def main():
                              "no stitching, no tentative rows), the reference for the two-stage tracking")
     args = parser.parse_args()
     kinds = [k.strip() for k in args.detector.split(",") if k.strip()]
-    detectors = {k: load_detector(k, args.weights if k == "centernet" else None, not args.no_blemish) for k in kinds}
+    detectors = {k: load_detector(k, args.weights if k in ("centernet", "fused") else None, not args.no_blemish) for k in kinds}
     calibrated = None
     if args.calibration:
         calibration = read_calibration(args.calibration)
