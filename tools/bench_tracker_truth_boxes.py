@@ -8,7 +8,7 @@ whole perception on development episodes.
     .venv/bin/python tools/bench_tracker_truth_boxes.py det300/sorting_300_00{0,1,2,3}.mcap
     .venv/bin/python tools/bench_tracker_truth_boxes.py REC.mcap --config '{"size_std": 0.05}'
     .venv/bin/python tools/bench_tracker_truth_boxes.py REC.mcap --detector classical --stitch none
-    .venv/bin/python tools/bench_tracker_truth_boxes.py REC.mcap --online --stitch none   # the tracking of before
+    .venv/bin/python tools/bench_tracker_truth_boxes.py REC.mcap --online   # the tracking of before
 
 --config overrides fields of perception's `TrackerConfig` (JSON), --stitch those of its
 `StitchConfig` (JSON, or "none": the tracker's ids as they are). Prints a markdown table (IDF1,
@@ -39,13 +39,19 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("recordings", nargs="+")
     parser.add_argument("--config", default="{}", help="TrackerConfig fields to override, as JSON")
-    parser.add_argument("--stitch", default="{}", help='StitchConfig fields to override, as JSON, or "none"')
+    parser.add_argument("--stitch", default=None,
+                        help='StitchConfig fields to override, as JSON, or "none" [default: the starting config\'s linking]')
     parser.add_argument("--online", action="store_true",
                         help="start from the online tracker alone (`perception.ONLINE_TRACKING`) instead of perception's default")
     parser.add_argument("--detector", default="truth", help="truth (the default: truth boxes), classical, fused, centernet")
     args = parser.parse_args()
     default = ONLINE_TRACKING if args.online else PerceptionConfig()
-    stitch = None if args.stitch == "none" else dataclasses.replace(default.stitch or StitchConfig(), **json.loads(args.stitch))
+    if args.stitch is None:
+        stitch = default.stitch
+    elif args.stitch == "none":
+        stitch = None
+    else:
+        stitch = dataclasses.replace(default.stitch or StitchConfig(), **json.loads(args.stitch))
     config = dataclasses.replace(default, tracker=dataclasses.replace(default.tracker, **json.loads(args.config)),
                                  stitch=stitch)
     detector = None if args.detector == "truth" else load_detector(args.detector)
