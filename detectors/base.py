@@ -19,6 +19,12 @@ LABELS = ("onion_good", "onion_blemished", "glove")
 ONION_LABELS = ("onion_good", "onion_blemished")
 
 
+def label_group(label: str) -> str:
+    """What an object is regardless of the class a detector gives it: onions of either
+    class are one group (a blemish shows from some sides only), any other label its own."""
+    return "onion" if label in ONION_LABELS else label
+
+
 @dataclass(frozen=True)
 class Detection:
     """One detector output: box (u0, v0, u1, v1) pixels, score, class label, and an

@@ -18,12 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hrcdata.detectors.base import ONION_LABELS, Detection, Detector
+from hrcdata.detectors.base import Detection, Detector, label_group
 from hrcdata.detectors.mot_metrics import iou_matrix
-
-
-def _group(label: str) -> str:
-    return "onion" if label in ONION_LABELS else label
 
 
 def fuse(per_detector: list[list[Detection]], iou: float = 0.55) -> list[Detection]:
@@ -32,7 +28,7 @@ def fuse(per_detector: list[list[Detection]], iou: float = 0.55) -> list[Detecti
     items = sorted(((d, k) for k, dets in enumerate(per_detector) for d in dets), key=lambda x: -x[0].score)
     clusters: list[dict] = []
     for det, source in items:
-        group = _group(det.label)
+        group = label_group(det.label)
         same = [c for c in clusters if c["group"] == group]
         overlaps = iou_matrix([det.box], [c["box"] for c in same])[0] if same else np.zeros(0)
         best = None

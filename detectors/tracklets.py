@@ -120,13 +120,14 @@ def _assign(links: dict[tuple[int, int], float]) -> dict[int, int]:
         groups.setdefault(root(("end", a)), []).append((a, b))
     successor = {}
     for pairs in groups.values():
-        ends = list(dict.fromkeys(a for a, _ in pairs))
-        starts = list(dict.fromkeys(b for _, b in pairs))
+        ends = {a: i for i, a in enumerate(dict.fromkeys(a for a, _ in pairs))}
+        starts = {b: j for j, b in enumerate(dict.fromkeys(b for _, b in pairs))}
         cost = np.full((len(ends), len(starts)), _INFEASIBLE)
         for a, b in pairs:
-            cost[ends.index(a), starts.index(b)] = links[(a, b)]
+            cost[ends[a], starts[b]] = links[(a, b)]
         rows, cols = linear_sum_assignment(cost)
-        successor.update({ends[r]: starts[c] for r, c in zip(rows, cols) if cost[r, c] < _INFEASIBLE})
+        end_of, start_of = list(ends), list(starts)
+        successor.update({end_of[r]: start_of[c] for r, c in zip(rows, cols) if cost[r, c] < _INFEASIBLE})
     return successor
 
 

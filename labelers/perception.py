@@ -42,7 +42,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from hrcdata.detectors.base import ONION_LABELS, Detector
+from hrcdata.detectors.base import ONION_LABELS, Detector, label_group
 from hrcdata.detectors.loading import load_detector, loaded_detector, resolve_kind
 from hrcdata.detectors.tracking import CHI2_95_4DOF, MultiObjectTracker, TrackerConfig
 from hrcdata.detectors.tracklets import StitchConfig, stitch_tracks
@@ -283,7 +283,8 @@ def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable
                 for name, value in zip("xyz", point):
                     columns[name].append(value)
                 columns["sync"].append(synced.stamp_ns)
-                columns["embedding"].append(t.embedding)
+                if config.stitch is not None:   # appearance, for the linking only
+                    columns["embedding"].append(t.embedding)
         if on_frame is not None:
             on_frame(synced.stamp_ns)
     _resolve_tentative(columns, trackers)
@@ -316,12 +317,13 @@ def _resolve_tentative(columns: dict[str, list], trackers: dict[str, MultiObject
 
 
 def _stitch(columns: dict[str, list], config: StitchConfig) -> None:
-    """Each camera's track fragments linked (in place): onions with onions, gloves with gloves."""
+    """Each camera's track fragments linked (in place), within a label group (`label_group`:
+    an onion of either class continues as an onion, never as a glove)."""
     camera = np.asarray(columns["camera"], object)
     ids = np.asarray(columns["track_id"], np.int64)
     boxes = np.column_stack([np.asarray(columns[c], float) for c in ("u0", "v0", "u1", "v1")]).reshape(-1, 4)
     stamps = np.asarray(columns["stamp_ns"], np.int64) * 1e-9
-    groups = np.array([label == GLOVE_LABEL for label in columns["detected_label"]], object)
+    groups = np.array([label_group(label) for label in columns["detected_label"]], object)
     for name in dict.fromkeys(columns["camera"]):
         rows = np.flatnonzero(camera == name)
         ids[rows] = stitch_tracks(stamps[rows], ids[rows], boxes[rows], groups[rows],
