@@ -3,7 +3,8 @@
 Per recording (one episode):
 1. perception turns the camera frames (and /tf for the robot's own hand) into
    `SceneFrame`s: where each agent's hand is and which onions the camera facing it
-   sees, in the world frame (`hrcdata.labelers.scene`);
+   sees, in the world frame, each with the agent's verdict on it from the camera on
+   the agent's own side (`hrcdata.labelers.scene`, `labelers.perception.verdict_cameras`);
 2. a labeler labels each frame with each agent's local state (the flat index of
    `hrcdata.tasks.sorting`) and action: the rule-based labeler from the scene
    (`labelers.rules`), or the SA-Net-style network from the facing camera's frames

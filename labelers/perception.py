@@ -27,9 +27,12 @@ one `SceneFrame` per synchronised frame in the WORLD frame of /tf_static (world 
 base gives T_world_base): the robot's hand from its own /tf (the grasp-target link),
 the human's hand from the glove track of the camera facing the human, and per agent
 the onions the camera facing that agent sees (robot -> cam_human, human -> cam_robot:
-the "observes" lists of the sorting cell's cameras), with track id and the detector's
-verdict in that frame. A hand not seen is None (occluded). Step rules live in
-`labelers.rules`, not here.
+the "observes" lists of the sorting cell's cameras), with track id and, as the agent's
+verdict on each, the class the camera on the agent's own side gave the same onion in
+that frame (`verdict_cameras`: robot -> cam_robot, human -> cam_human; a blemish shows
+from some sides only and an agent believes what its own viewpoint showed, which the
+camera across the belt does not see). A hand not seen is None (occluded). Step rules
+live in `labelers.rules`, not here.
 """
 
 from __future__ import annotations
@@ -382,32 +385,78 @@ def _to_world(static, base_frame: str, where: str) -> np.ndarray:
     return T
 
 
+def verdict_cameras() -> dict[str, str]:
+    """agent -> the camera that sees the belt from the agent's own side: of the sorting
+    cell's cameras, the one whose direction from the belt's centre is nearest the
+    direction of the agent's eye (`regions.eye`, where the agent looks from when it
+    judges a blemish). A blemish shows from some sides only, and an agent's belief is
+    what its own viewpoint showed: the camera facing the agent sees the onion from the
+    far side (robot -> cam_robot, the camera behind it; human -> cam_human)."""
+    from hrcdata.sim.cells.sorting.config import CAMERA_SPECS
+    from hrcdata.tasks.sorting.regions import BELT_TOP, REGIONS
+
+    centre = np.array([0.0, 0.0, BELT_TOP])
+
+    def direction(p):
+        d = np.asarray(p, float) - centre
+        return d / np.linalg.norm(d)
+
+    return {agent: max(CAMERA_SPECS, key=lambda spec: float(direction(spec.eye) @ direction(r.eye))).name
+            for agent, r in REGIONS.items()}
+
+
+def _own_view_verdicts(world: np.ndarray, rows: list[int], candidates: list[int], detected, radius_m: float) -> dict:
+    """row -> the verdict of the nearest onion detection among `candidates` (another
+    camera's rows of the same frame, world frame) within `radius_m`; None where that
+    camera does not see the onion."""
+    out = {}
+    if not candidates:
+        return {i: None for i in rows}
+    others = world[candidates]
+    for i in rows:
+        d = np.linalg.norm(others - world[i], axis=1)
+        k = int(np.argmin(d))
+        out[i] = (detected[candidates[k]] == "onion_blemished") if d[k] <= radius_m else None
+    return out
+
+
 def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_world_base: np.ndarray,
-                      robot_hands: dict[int, np.ndarray | None]) -> list[SceneFrame]:
+                      robot_hands: dict[int, np.ndarray | None], verdict: dict[str, str] | None = None,
+                      verdict_radius_m: float = 0.08) -> list[SceneFrame]:
     """SceneFrames (module docstring) of a perception pass: per synchronised frame, the
     robot's hand (`robot_hands`, world), the human's from its facing camera's glove
-    track (the most confident localised glove), each agent's onions from its camera."""
+    track (the most confident localised glove), each agent's onions from its camera.
+    `verdict` (agent -> camera, `verdict_cameras`): an agent's verdict on an onion is
+    that camera's class of the same onion (its nearest localised onion detection within
+    `verdict_radius_m`; unknown in a frame where it does not see it); None: the facing
+    camera's class."""
     tracks = perceived.tracks
+    verdict = verdict or {}
     rows_by_frame: dict[tuple[int, str], list[int]] = defaultdict(list)
     for i, (sync, camera) in enumerate(zip(perceived.row_synced_stamp, tracks["camera"])):
         rows_by_frame[(int(sync), camera)].append(i)
     labels, detected = tracks["label"].to_numpy(), tracks["detected_label"].to_numpy()
     ids, scores = tracks["track_id"].to_numpy(), tracks["score"].to_numpy()
     world = transform_points(T_world_base, tracks[["x", "y", "z"]].to_numpy(float)) if len(tracks) else np.empty((0, 3))
+    finite = np.isfinite(world).all(axis=1)
+    onion_rows = np.isin(labels, list(ONION_LABELS)) & finite
     frames = []
     for stamp in perceived.synced_stamps:
         hands: dict[str, np.ndarray | None] = {"robot": robot_hands.get(stamp)}
         onions: dict[str, tuple[SeenOnion, ...]] = {}
         for agent, camera in facing.items():
             rows = rows_by_frame.get((stamp, camera), [])
-            seen = []
-            for i in rows:
-                if labels[i] in ONION_LABELS and np.isfinite(world[i]).all():
-                    verdict = detected[i] == "onion_blemished" if detected[i] in ONION_LABELS else None
-                    seen.append(SeenOnion(int(ids[i]), verdict, world[i], {agent: verdict}))
-            onions[agent] = tuple(seen)
+            mine = [i for i in rows if onion_rows[i]]
+            own = verdict.get(agent, camera)
+            if own == camera:
+                verdicts = {i: (detected[i] == "onion_blemished" if detected[i] in ONION_LABELS else None) for i in mine}
+            else:
+                others = [j for j in rows_by_frame.get((stamp, own), []) if onion_rows[j] and detected[j] in ONION_LABELS]
+                verdicts = _own_view_verdicts(world, mine, others, detected, verdict_radius_m)
+            classes = {i: (detected[i] == "onion_blemished" if detected[i] in ONION_LABELS else None) for i in mine}
+            onions[agent] = tuple(SeenOnion(int(ids[i]), classes[i], world[i], {agent: verdicts[i]}) for i in mine)
             if agent == "human":
-                gloves = [i for i in rows if labels[i] == GLOVE_LABEL and np.isfinite(world[i]).all()]
+                gloves = [i for i in rows if labels[i] == GLOVE_LABEL and finite[i]]
                 hands["human"] = world[max(gloves, key=lambda i: scores[i])] if gloves else None
         frames.append(SceneFrame(int(stamp), hands, onions))
     return frames
@@ -415,35 +464,45 @@ def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_w
 
 class DetectorPerception:
     """Perception for `hrcdata extract` (module docstring): a detector, optionally a
-    calibration, and which camera faces which agent."""
+    calibration, which camera faces which agent and which camera judges each agent's
+    blemish verdicts (`verdict_cameras`; {} or None for the facing camera's own)."""
 
     def __init__(self, detector: Detector, calibration=None, facing: dict[str, str] | None = None,
-                 hand_frame: str = ROBOT_HAND_FRAME, config: PerceptionConfig = PerceptionConfig()):
+                 hand_frame: str = ROBOT_HAND_FRAME, config: PerceptionConfig = PerceptionConfig(),
+                 verdict: dict[str, str] | None = None):
         self.detector = detector
         self.calibration = _read_calibration(calibration)
         self.facing = dict(facing) if facing is not None else facing_cameras()
+        self.verdict = dict(verdict) if verdict is not None else verdict_cameras()
         self.hand_frame = hand_frame
         self.config = config
         self.name = f"detector:{getattr(detector, 'name', type(detector).__name__)}"
 
+    @property
+    def cameras(self) -> list[str]:
+        return sorted(set(self.facing.values()) | set(self.verdict.values()))
+
     def perceive(self, recording) -> PerceivedRecording:
-        return _perceive(recording, self.detector, self.calibration, sorted(set(self.facing.values())),
-                         config=self.config)
+        return _perceive(recording, self.detector, self.calibration, self.cameras, config=self.config)
 
     def scene_frames(self, recording) -> list[SceneFrame]:
-        missing = [c for c in self.facing.values() if c not in recording.camera_names]
+        missing = [c for c in self.cameras if c not in recording.camera_names]
         if missing:
             raise BadInputError(f"{recording.path}: no camera {missing[0]!r} (cameras: {', '.join(recording.camera_names)}); "
-                                f"perception needs the camera facing each agent ({self.facing})")
-        perceived = self.perceive(recording)
-        T_world_base = _to_world(perceived.static, perceived.base_frame, f"{recording.path}")
+                                f"perception needs the camera facing each agent ({self.facing}) and the one judging "
+                                f"its blemish verdicts ({self.verdict})")
+        return self.scene_of(recording.path, self.perceive(recording))
+
+    def scene_of(self, where, perceived: PerceivedRecording) -> list[SceneFrame]:
+        """The scene frames of a perception pass (`perceive`'s result)."""
+        T_world_base = _to_world(perceived.static, perceived.base_frame, f"{where}")
         if perceived.timeline is None:
-            raise BadInputError(f"{recording.path}: no /tf topic; the robot's hand comes from its own /tf")
+            raise BadInputError(f"{where}: no /tf topic; the robot's hand comes from its own /tf")
         robot_hands = {}
         for stamp in perceived.synced_stamps:
             T_base_hand = perceived.timeline.lookup(perceived.base_frame, self.hand_frame, stamp)
             robot_hands[stamp] = transform_points(T_world_base, T_base_hand[:3, 3])
-        return scene_from_tracks(perceived, self.facing, T_world_base, robot_hands)
+        return scene_from_tracks(perceived, self.facing, T_world_base, robot_hands, self.verdict)
 
 
 def make_perception(detector_weights=None, calibration=None, detector=None, facing: dict[str, str] | None = None,

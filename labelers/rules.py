@@ -22,16 +22,18 @@ its `SceneFrame`s (world frame):
 4. States: the onion is the held one (in front / at home with the hand, on the
    conveyor in transit) or, from a Pick's start until its grasp, the one it grasps
    (on the conveyor); the prediction is the detector's verdict on that onion (the
-   majority over the frames before the grasp, and after an inspection the majority
-   over the inspection's frames); the interaction flag is set where both agents
-   contend for the belt (`protocol.contends`).
+   majority over the frames before the grasp, and after an inspection the share over
+   the inspection's frames of every camera's view, `SeenOnion.views`); the interaction
+   flag is set where both agents contend for the belt (`protocol.contends`; a Pick's
+   onion counts as lifted once the hand has been over the belt and left it, seen in
+   the hand or not: `lifted`).
 A frame where the hand is not seen is unknown (-1), so the steps it falls in come out
 occluded rather than guessed (`labelers.steps.collapse`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
@@ -62,6 +64,7 @@ class _Track:
     over_belt: np.ndarray
     at_home: np.ndarray    # within REGION_RADIUS of home now (not sticky)
     at_front: np.ndarray   # within REGION_RADIUS of the inspection pose now
+    aliases: dict = field(default_factory=dict)  # held onion id -> the track ids it went by
 
 
 def _features(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions, cfg: RuleLabelerConfig) -> _Track:
@@ -90,10 +93,29 @@ def _features(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions, c
         if t > 0 and hands[t - 1] is not None:
             dt = max((frame.stamp_ns - frames[t - 1].stamp_ns) * 1e-9, 1e-6)
             speed[t] = float(np.linalg.norm(hand - hands[t - 1])) / dt
+    aliases = _continue_held_onion(held)
     for first, after, _ in _holding_intervals(held):  # an onion falling past the hand is not held
         if after - first < 2:
             held[first:after] = -1
-    return _Track(hands, eef, held, speed, belt, at_home, at_front)
+    return _Track(hands, eef, held, speed, belt, at_home, at_front, aliases)
+
+
+def _continue_held_onion(held: np.ndarray) -> dict[int, set[int]]:
+    """A hand that holds an onion in one frame and another track in the next, without
+    letting go in between, holds the same onion under a new track id (a tracker's
+    fragment: an onion turned in a hand changes its look): `held` is rewritten in place
+    to the first id; returns first id -> every track id it went by."""
+    canon: dict[int, int] = {}
+    aliases: dict[int, set[int]] = {}
+    for t in range(len(held)):
+        if held[t] < 0:
+            continue
+        held[t] = canon.get(int(held[t]), int(held[t]))
+        if t and held[t - 1] >= 0 and held[t] != held[t - 1]:
+            canon[int(held[t])] = int(held[t - 1])
+            aliases.setdefault(int(held[t - 1]), {int(held[t - 1])}).add(int(held[t]))
+            held[t] = held[t - 1]
+    return aliases
 
 
 def _departure(track: _Track, leaving: int, earliest: int, cfg: RuleLabelerConfig) -> int:
@@ -158,8 +180,16 @@ def _holding_intervals(held: np.ndarray) -> list[tuple[int, int, int]]:
     return out
 
 
-def _verdict(frames: Sequence[SceneFrame], onion: int, span: range, bad_share: float, agent: str) -> int:
-    seen = [o.verdict_for(agent) for t in span for o in frames[t].onions_for(agent) if o.track == onion]
+def _verdict(frames: Sequence[SceneFrame], onion: int, span: range, bad_share: float, agent: str,
+             every_view: bool = False, aliases: dict | None = None) -> int:
+    """The verdict on `onion` over `span`: its share of blemished votes against `bad_share`;
+    each frame votes with the agent's own verdict (`SeenOnion.verdict_for`), or with
+    every camera's class (`every_view`, an inspection); `aliases`: the onion's other
+    track ids (`_continue_held_onion`)."""
+    aliases = aliases or {}
+    ids = aliases.get(onion, {onion})
+    seen = [v for t in span for o in frames[t].onions_for(agent) if o.track in ids
+            for v in (o.views(agent) if every_view else (o.verdict_for(agent),))]
     seen = [v for v in seen if v is not None]
     if not seen:
         return int(Prediction.Unknown)
@@ -191,7 +221,8 @@ def _label_agent(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions
         onion_of[focus_from:after] = onion
         # What the agent saw when it chose the onion: the first frames of its focus.
         chosen = range(focus_from, min(first, focus_from + _CHOICE_FRAMES)) if focus_from < first else range(first, back)
-        prediction[focus_from:after] = _verdict(frames, onion, chosen, cfg.choice_bad_share, agent)
+        prediction[focus_from:after] = _verdict(frames, onion, chosen, cfg.choice_bad_share, agent,
+                                                aliases=track.aliases)
         place_from = back
         front = [t for t in range(back, after) if track.at_front[t]]
         if front:
@@ -200,7 +231,8 @@ def _label_agent(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions
                 last += 1
             leave = _departure(track, last, front[0], cfg)
             action[back:leave] = Action.Inspect
-            after_inspection = _verdict(frames, onion, range(front[0], last + 1), cfg.inspect_bad_share, agent)
+            after_inspection = _verdict(frames, onion, range(front[0], last + 1), cfg.inspect_bad_share, agent,
+                                        every_view=True, aliases=track.aliases)
             if after_inspection != Prediction.Unknown:
                 prediction[leave:after] = after_inspection
             place_from = leave
@@ -232,11 +264,23 @@ def _label_agent(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions
     return action, states, track
 
 
+def lifted(track: _Track, action: int | None, since: int, t: int) -> bool:
+    """Whether the agent's onion is off the belt at frame `t` of an action started at
+    `since`: held, or the hand of a Pick has been over the belt and left it (an onion in
+    a hand is often not seen at all: the glove hides it)."""
+    return bool(track.held[t] >= 0) or (action == Action.Pick and bool(track.over_belt[since:t].any())
+                                        and not track.over_belt[t])
+
+
 def contention(action: np.ndarray, states: list, track: _Track) -> np.ndarray:
     out = np.zeros(len(action), dtype=bool)
+    since = 0
     for t, (a, s) in enumerate(zip(action, states)):
+        if t and a != action[t - 1]:
+            since = t
         if s is not None:
-            out[t] = protocol.contends(None if a < 0 else int(a), s, bool(track.held[t] >= 0), bool(track.over_belt[t]))
+            a = None if a < 0 else int(a)
+            out[t] = protocol.contends(a, s, lifted(track, a, since, t), bool(track.over_belt[t]))
     return out
 
 

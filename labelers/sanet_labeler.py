@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from hrcdata.labelers.decoding import DecoderConfig
-from hrcdata.labelers.rules import interaction_flags, rule_passes
+from hrcdata.labelers.rules import interaction_flags, lifted, rule_passes
 from hrcdata.labelers.sanet import load_weights, window_indices
 from hrcdata.labelers.sanet_training import read_agent_frames
 from hrcdata.labelers.steps import UNKNOWN, FrameLabel
@@ -36,8 +36,10 @@ from hrcdata.tasks.sorting.mdp import LocalState, Onion, Prediction
 #   hrcdata labeler train train/sorting_100_00{0,1,2,3,4}.mcap --held-out train/sorting_100_005.mcap \
 #       --seed 0 --out sanet.pt
 # (`labeler train` also writes the grammar decoder's step models; the shipped networks
-# predate it and got theirs from the same five recordings on 2026-12-24 with
-#   hrcdata labeler add-step-models sanet_2026-12-23.pt train/sorting_100_00{0,1,2,3,4}.mcap --out sanet.pt)
+# predate it and got theirs from the same five recordings with
+#   hrcdata labeler add-step-models sanet_2026-12-23.pt train/sorting_100_00{0,1,2,3,4}.mcap --out sanet.pt
+# last on 2026-12-24 for the steps' shortest durations, `StepModel.min_duration`; the
+# networks and the other tables are unchanged, tensor for tensor.)
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "sanet.pt"
 
 
@@ -165,8 +167,9 @@ def decision_interactions(decisions: dict[str, list], passes: dict) -> dict[str,
     contends for the belt as its new decision state says (`contends_for_belt`), the
     other as the decision it is in says (`protocol.contends`: a Pick until the onion is
     lifted off the belt, a PlaceOnConveyor while it holds the onion, a Noop as its state
-    says; held and over the belt from the scene's hand track; at its own first frame as
-    its new state says). (Reading the deciding agent's contention off the action it just
+    says; held and over the belt from the scene's hand track, a Pick's onion lifted once
+    its hand has left the belt, `rules.lifted`; at its own first frame as its new state
+    says). (Reading the deciding agent's contention off the action it just
     finished, as the cell's code does, measured worse on the development episodes: the
     decoded boundaries are a few frames off the true ones; BENCHMARKS.md.)"""
     from hrcdata.tasks.sorting import protocol
@@ -191,7 +194,8 @@ def decision_interactions(decisions: dict[str, list], passes: dict) -> dict[str,
                 continue
             o = decisions[other][j]
             action = None if o.first == t else o.action
-            flags.append(protocol.contends(action, o.state, bool(track.held[t] >= 0), bool(track.over_belt[t])))
+            flags.append(protocol.contends(action, o.state, lifted(track, o.action, o.first, t),
+                                           bool(track.over_belt[t])))
         out[agent] = flags
     return out
 

@@ -23,12 +23,20 @@ class SeenOnion:
     track: int
     blemished: bool | None       # the detector's class; None: not known in this frame
     position: np.ndarray         # world frame, metres
-    # The verdict of the camera that watches each agent, where it saw the onion: an
-    # agent's prediction is what the camera facing it can tell.
+    # Each agent's verdict on the onion in this frame: what the camera on the agent's own
+    # side shows of it (perception's `verdict_cameras`), None where that camera does not
+    # see it; an agent without an entry reads `blemished`.
     verdicts: dict = field(default_factory=dict)
 
     def verdict_for(self, agent: str) -> bool | None:
         return self.verdicts.get(agent, self.blemished)
+
+    def views(self, agent: str) -> tuple[bool, ...]:
+        """Every class the cameras gave the onion in this frame: the facing camera's and
+        the agent's own side's (an onion turned in front of an agent's face shows its
+        blemish to one camera or the other)."""
+        seen = (self.blemished, self.verdicts[agent]) if agent in self.verdicts else (self.blemished,)
+        return tuple(v for v in seen if v is not None)
 
 
 @dataclass(frozen=True)

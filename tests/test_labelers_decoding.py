@@ -224,3 +224,35 @@ def test_the_labeler_marks_decisions_it_did_not_see_occluded(recordings, truth):
     seen = h["obs_state"] >= 0
     assert np.mean(h["obs_action"][seen] == h["gt_action"][seen]) >= 0.9
     assert (ep.columns["robot"]["obs_state"] >= 0).all()
+
+
+def test_a_pick_that_has_left_the_belt_no_longer_contends_though_its_onion_is_unseen():
+    """The human's hand reaches into the belt and leaves it; the onion in its hand is
+    never seen (the glove hides it). The robot waiting meanwhile contends with it until
+    the hand has left the belt (the onion is lifted: `protocol.contends`), so its Noop
+    is an interaction and its Pick, started after, is not."""
+    from types import SimpleNamespace
+
+    from hrcdata.labelers.decoding import Decision
+    from hrcdata.labelers.sanet_labeler import decision_interactions
+    from hrcdata.tasks.sorting.mdp import Eef, Onion, Prediction
+
+    n = 20
+    looking = LocalState(Onion.Unknown, Eef.AtHome, Prediction.Unknown, 0)
+    chosen = LocalState(Onion.OnConveyor, Eef.AtHome, Prediction.Good, 0)
+    over_belt = np.zeros(n, bool)
+    over_belt[8:12] = True
+
+    def passes(belt):
+        return SimpleNamespace(held=np.full(n, False), track=SimpleNamespace(held=np.full(n, -1), over_belt=belt))
+
+    decisions = {"human": [Decision(0, 4, looking, Action.Detect), Decision(5, 19, chosen, Action.Pick)],
+                 "robot": [Decision(0, 6, looking, Action.Detect), Decision(7, 12, chosen, Action.Noop),
+                           Decision(13, 19, chosen, Action.Pick)]}
+    flags = decision_interactions(decisions, {"human": passes(over_belt), "robot": passes(np.zeros(n, bool))})
+    assert flags["robot"] == [False, True, False]
+    # A hand that has not reached the belt yet, its onion unseen, still contends.
+    decisions["robot"][2] = Decision(8, 19, chosen, Action.Pick)
+    decisions["robot"][1] = Decision(7, 7, chosen, Action.Noop)
+    assert decision_interactions(decisions, {"human": passes(over_belt), "robot": passes(np.zeros(n, bool))})[
+        "robot"] == [False, True, True]

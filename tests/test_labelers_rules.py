@@ -47,3 +47,29 @@ def test_an_unseen_hand_makes_occluded_steps_not_guesses(episode):
     steps = collapse(labels, min_frames=2)
     covering = [s for s in steps if s.first <= 230 <= s.last]
     assert covering and covering[0].occluded
+
+
+def test_an_inspection_counts_every_cameras_view_of_the_onion(episode):
+    """An onion turned in front of an agent's face shows its blemish to one camera or
+    another: with the agent's own view never showing a blemish (its choices all read
+    Good), an inspection of a blemished onion still ends Bad from the other view."""
+    import dataclasses
+
+    from hrcdata.tasks.sorting.mdp import Action, Prediction, decode_state
+
+    truths, frames = episode
+    blind = [SceneFrame(f.stamp_ns, f.hands, {agent: tuple(dataclasses.replace(o, verdicts={agent: False}) for o in seen)
+                                              for agent, seen in f.onions.items()}) for f in frames]
+    for agent in ("robot", "human"):
+        labels = label_frames(blind)[agent]
+        actions = [t["agents"][agent]["action_index"] for t in truths]
+        # Frames placing into the bin right after an inspection: the truth's verdict was Bad.
+        after_inspection, previous = [], None
+        for t, a in enumerate(actions):
+            if a != (actions[t - 1] if t else None):
+                previous = actions[t - 1] if t else None
+            if a == Action.PlaceInBin and previous == Action.Inspect and labels[t].state >= 0:
+                after_inspection.append(t)
+        assert len(after_inspection) >= 5, agent
+        bad = np.mean([decode_state(labels[t].state).prediction == Prediction.Bad for t in after_inspection])
+        assert bad >= 0.8, (agent, bad)

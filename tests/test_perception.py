@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from hrcdata.detectors.labels import MIN_VISIBLE_PX
 from hrcdata.calibration.files import Calibration, CameraCalibration, write_calibration
 from hrcdata.errors import BadInputError
 from hrcdata.geometry import CameraIntrinsics, transform_points
@@ -192,10 +193,40 @@ def test_scene_frames_hold_the_hands_and_what_each_agents_camera_sees(recording,
              for f in frames if f.hands["human"] is not None]
     assert len(human) > 0.5 * len(frames) and np.median(human) < 0.04  # the glove seen by cam_robot
     seen = [o for f in frames for o in f.onions_for("human")]
-    assert seen and all(o.verdict_for("human") in (True, False) for o in seen)
+    assert seen and all(o.verdict_for("human") in (True, False, None) for o in seen)
     # World frame: onions on the belt lie near its top (0.80 m), give or take an onion.
     z = np.array([o.position[2] for f in frames for a in ("robot", "human") for o in f.onions_for(a)])
     assert np.median(np.abs(z - 0.82)) < 0.05
+
+
+def test_each_agents_verdict_is_what_the_camera_on_its_own_side_shows(recording, detector, truth):
+    """An agent believes what its own viewpoint showed: its verdict on an onion is the
+    class the camera on its side gave that onion in that frame (the truth detector's:
+    blemished where the simulator says the blemish shows in that camera), unknown where
+    that camera has no box of it; the facing camera's class stays `blemished`."""
+    by_stamp, _ = truth
+    perception = make_perception(detector=detector)
+    assert perception.verdict == {"robot": "cam_robot", "human": "cam_human"}
+    assert perception.facing == {"robot": "cam_human", "human": "cam_robot"}
+    with Recording(recording) as rec:
+        frames = perception.scene_frames(rec)
+    judged = differ = unjudged = 0
+    for f in frames:
+        objects = by_stamp[f.stamp_ns]["objects"]
+        cameras = by_stamp[f.stamp_ns]["cameras"]
+        for agent, own in perception.verdict.items():
+            facing = perception.facing[agent]
+            for o in f.onions_for(agent):
+                nearest = min(objects, key=lambda t: np.linalg.norm(np.asarray(t["position"]) - o.position))
+                seen_by = {c: {x["id"]: x for x in cameras[c]["objects"]}.get(nearest["id"], {}) for c in (own, facing)}
+                verdict = o.verdict_for(agent)
+                if verdict is None:  # that camera has no (tracked, localised) box of it
+                    unjudged += seen_by[own].get("pixels", 0) >= MIN_VISIBLE_PX
+                    continue
+                judged += 1
+                assert verdict == bool(nearest["blemished"] and seen_by[own]["blemish_visible"]), (agent, nearest["id"])
+                differ += verdict != o.blemished
+    assert judged > 50 and differ > 0 and unjudged < 0.2 * judged, (judged, differ, unjudged)
 
 
 def test_perceive_cli_end_to_end(recording, tmp_path, capsys):
