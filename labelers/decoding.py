@@ -10,8 +10,12 @@ applies a grammar: a hidden Markov model whose hidden variable in each frame is 
 agent's decision (decision state s with interaction 0, the action a under way, valid
 in s), decoded with Viterbi.
 
-- Transitions (per frame): a decision lasts at least `min_frames` frames (a chain of
-  sub-states), then ends with probability 1 / (its mean remaining duration in frames,
+- Transitions (per frame): a decision lasts at least its chain of frames
+  (`StepModel.chain_lengths`: `min_frames`, or half the shortest whole step of its
+  action in the training recordings where longer - a Detect lifts the hand, brings it
+  home and looks, which takes a second and more, never the 2 frames a mislabelled
+  stretch spans - except the robot's Pick and PlaceOnConveyor, which the human may cut
+  short), then ends with probability 1 / (its mean remaining duration in frames,
   `StepModel.duration`). It is followed by a decision (s', a') with s' an outcome of
   `mdp.transition(s, a)` (with its outcome probability; the robot may also be cut
   short by the human, `protocol.robot_yields`, and decide again in the same state)
@@ -65,25 +69,48 @@ class StepModel:
 
     onion[k, o], eef[k, e]: P(observed onion o / end-effector e in a frame | decision
     DECISIONS[k]); duration[a]: mean frames of a step of action a; priors: frame label
-    frequency per SA-Net head."""
+    frequency per SA-Net head; min_duration[a]: the 5th percentile of the frames a step
+    of action a lasts when it is not cut short (None in step models made before it)."""
 
     onion: np.ndarray      # [len(DECISIONS), 4]
     eef: np.ndarray        # [len(DECISIONS), 4]
     duration: np.ndarray   # [6]
     priors: dict           # head -> [classes]
     yields: bool = False   # the agent is cut short by the other (the robot)
+    min_duration: np.ndarray | None = None  # [6]
 
     def to_dict(self) -> dict:
-        return {"format": MODEL_FORMAT, "decisions": _DECISION_KEYS,
-                "onion": self.onion.tolist(), "eef": self.eef.tolist(), "duration": self.duration.tolist(),
-                "priors": {k: list(map(float, v)) for k, v in self.priors.items()}, "yields": self.yields}
+        doc = {"format": MODEL_FORMAT, "decisions": _DECISION_KEYS,
+               "onion": self.onion.tolist(), "eef": self.eef.tolist(), "duration": self.duration.tolist(),
+               "priors": {k: list(map(float, v)) for k, v in self.priors.items()}, "yields": self.yields}
+        if self.min_duration is not None:
+            doc["min_duration"] = self.min_duration.tolist()
+        return doc
 
     @classmethod
     def from_dict(cls, doc: dict) -> "StepModel":
         if doc.get("format") != MODEL_FORMAT or doc.get("decisions") != _DECISION_KEYS:
             raise ValueError(f"not a {MODEL_FORMAT} step model of this task")
+        shortest = doc.get("min_duration")
+        if shortest is not None and len(shortest) != N_ACTIONS:
+            raise ValueError(f"min_duration has {len(shortest)} entries for {N_ACTIONS} actions")
         return cls(np.asarray(doc["onion"], float), np.asarray(doc["eef"], float), np.asarray(doc["duration"], float),
-                   {k: np.asarray(v, float) for k, v in doc["priors"].items()}, bool(doc["yields"]))
+                   {k: np.asarray(v, float) for k, v in doc["priors"].items()}, bool(doc["yields"]),
+                   None if shortest is None else np.asarray(shortest, float))
+
+    def chain_lengths(self, config: "DecoderConfig") -> np.ndarray:
+        """[len(DECISIONS)] the fewest frames each decision lasts in decoding: `min_frames`,
+        or `min_share` of its action's `min_duration` where longer; an action the agent
+        can be cut short in (the robot's Pick and PlaceOnConveyor) keeps `min_frames`."""
+        floor = max(1, config.min_frames)
+        lengths = np.full(len(DECISIONS), floor, np.int64)
+        if self.min_duration is None or config.min_share <= 0:
+            return lengths
+        for k, (_, a) in enumerate(DECISIONS):
+            if self.yields and a in (Action.Pick, Action.PlaceOnConveyor):
+                continue
+            lengths[k] = max(floor, int(np.floor(config.min_share * self.min_duration[a])))
+        return lengths
 
 
 def estimate_step_model(truth_episodes: list[list[dict]], agent: str, smoothing: float = 1.0,
@@ -101,10 +128,11 @@ def estimate_step_model(truth_episodes: list[list[dict]], agent: str, smoothing:
             for n in outcomes:
                 table[k, value(n)] += prior_counts / 2 / len(outcomes)
     lengths: dict[int, list[int]] = {a: [] for a in range(N_ACTIONS)}
+    whole: dict[int, list[int]] = {a: [] for a in range(N_ACTIONS)}  # runs not cut short
     heads = {"onion": np.full(N_ONION, smoothing), "eef": np.full(N_EEF, smoothing),
              "action": np.full(N_ACTIONS, smoothing)}
     for frames in truth_episodes:
-        run, last, prev_action = 0, None, 0
+        run, last, prev_action, started = 0, None, 0, False
         for t in frames:
             s = decode_state(t["state_index"]).with_interaction(0)
             a = int(t["action_index"])
@@ -122,12 +150,17 @@ def estimate_step_model(truth_episodes: list[list[dict]], agent: str, smoothing:
             else:
                 if last is not None:
                     lengths[prev_action].append(run)
+                    if not t.get("interrupted", False) and started:
+                        whole[prev_action].append(run)
+                started = last is not None  # the episode's first step began before the recording
                 run, last, prev_action = 1, decision, a
+        # (the episode's last step is cut by the recording's end: a duration, not a whole one)
         if last is not None:
             lengths[prev_action].append(run)
     duration = np.array([np.mean(lengths[a]) if lengths[a] else 10.0 for a in range(N_ACTIONS)])
+    shortest = np.array([np.percentile(whole[a], 5) if whole[a] else 1.0 for a in range(N_ACTIONS)])
     return StepModel(onion / onion.sum(1, keepdims=True), eef / eef.sum(1, keepdims=True), duration,
-                     {k: v / v.sum() for k, v in heads.items()}, yields=agent == "robot")
+                     {k: v / v.sum() for k, v in heads.items()}, yields=agent == "robot", min_duration=shortest)
 
 
 @dataclass(frozen=True)
@@ -136,9 +169,14 @@ class DecoderConfig:
     development episodes (seed 101, `tools/bench_decoder.py --grid`; BENCHMARKS.md): at
     0.3 and above every stretch the network mislabels becomes a decision again, at 0.04
     and below short decisions (the robot's waits) vanish; dividing by the label prior
-    (the hybrid HMM's rule) measured worse: the network was trained class-balanced."""
+    (the hybrid HMM's rule) measured worse: the network was trained class-balanced.
+    min_share was chosen on eleven development episodes (seeds 101, 103, 102): 0 (every
+    decision at least min_frames, the decoder before) / 0.2 / 0.35 / 0.5 / 0.7 / 0.9 gave
+    the robot's step state 0.765 / 0.770 / 0.789 / 0.843 / 0.839 / 0.850, the human's
+    0.942-0.947; 0.5 leaves room for steps a little shorter than the training's."""
 
     min_frames: int = 2            # shortest decision, frames
+    min_share: float = 0.5         # and at least this share of its action's `StepModel.min_duration`
     emission_scale: float = 0.15   # weight of a frame's evidence (overlapping windows)
     prior_power: float = 0.0       # posteriors divided by prior^power (the hybrid HMM rule at 1)
     verdict_accuracy: float = 0.8  # P(the detector's verdict = the agent's belief)
@@ -206,14 +244,18 @@ def decode(probs: dict[str, np.ndarray], seen: np.ndarray, predictions: np.ndarr
     probs: SA-Net head -> [T, classes] posteriors (NaN rows where no camera frame);
     seen: [T] whether the frame carries evidence; predictions: [T] the detector's
     verdict on the onion in focus (a `Prediction`, 0 when none)."""
-    T, K, m = len(seen), len(DECISIONS), max(1, config.min_frames)
+    T, K = len(seen), len(DECISIONS)
     if T == 0:
         return []
     evidence = frame_log_evidence(probs, np.asarray(seen, bool), np.asarray(predictions), model, config)
     successors = _successors(model, config)
     # Expanded states: decision k at chain position j (0 .. m-1); j = m-1 is the free one.
+    # A decision of chain length L[k] enters at position m - L[k] and must pass through
+    # the L[k] - 1 positions after it before it may end.
+    L = model.chain_lengths(config)
+    m = int(L.max())
     actions = np.array([a for _, a in DECISIONS])
-    remaining = np.maximum(model.duration[actions] - (m - 1), 1.0)
+    remaining = np.maximum(model.duration[actions] - (L - 1), 1.0)
     p_end = np.clip(1.0 / remaining, 1e-3, 0.999)
     log_stay, log_end = np.log1p(-p_end), np.log(p_end)
     log_next = np.full((K, K), -np.inf)  # [from, to] log P(next decision | decision ends)
@@ -221,9 +263,10 @@ def decode(probs: dict[str, np.ndarray], seen: np.ndarray, predictions: np.ndarr
         for j, p in nxt:
             log_next[k, j] = np.log(p)
     n = K * m
-    start, free = np.arange(K) * m, np.arange(K) * m + m - 1
+    start, free = np.arange(K) * m + (m - L), np.arange(K) * m + m - 1
+    single = L == 1  # entering is being at the free position: a restart and a stay are one state
     delta = np.full(n, -np.inf)
-    delta[start] = -np.log(K) + evidence[0]  # chain position 0 of every decision
+    delta[start] = -np.log(K) + evidence[0]  # the entry position of every decision
     back = np.zeros((T, n), np.int64)
     for t in range(1, T):
         new = np.full(n, -np.inf)
@@ -236,10 +279,10 @@ def decode(probs: dict[str, np.ndarray], seen: np.ndarray, predictions: np.ndarr
         better = stay > new[free]
         new[free] = np.where(better, stay, new[free])
         arg[free] = np.where(better, free, arg[free])
-        # end a decision (from its free position) and start the next one at position 0
+        # end a decision (from its free position) and start the next one at its entry position
         cand = (view[:, m - 1] + log_end)[:, None] + log_next
         best, best_src = cand.max(axis=0), cand.argmax(axis=0)
-        take = best > new[start] if m == 1 else np.ones(K, bool)
+        take = np.where(single, best > new[start], True)
         new[start] = np.where(take, best, new[start])
         arg[start] = np.where(take, free[best_src], arg[start])
         delta = new + np.repeat(evidence[t], m)
@@ -251,14 +294,17 @@ def decode(probs: dict[str, np.ndarray], seen: np.ndarray, predictions: np.ndarr
         path[t - 1] = back[t, path[t]]
     decisions, first = [], 0
     for t in range(1, T + 1):
-        if t == T or _starts(path, t, m):
+        if t == T or _starts(path, t, m, L):
             s, a = DECISIONS[path[t - 1] // m]
             decisions.append(Decision(first, t - 1, s, a))
             first = t
     return decisions
 
 
-def _starts(path: np.ndarray, t: int, m: int) -> bool:
-    """Whether frame t starts a new decision on the decoded path (chain position 0; with
-    a chain of one, where the decision changes: Noop after Noop is then one decision)."""
-    return path[t] % m == 0 if m > 1 else path[t] != path[t - 1]
+def _starts(path: np.ndarray, t: int, m: int, L: np.ndarray) -> bool:
+    """Whether frame t starts a new decision on the decoded path (its entry position;
+    with a chain of one, where the decision changes: Noop after Noop is then one decision)."""
+    k = path[t] // m
+    if L[k] > 1:
+        return path[t] % m == m - L[k]
+    return path[t] != path[t - 1]

@@ -15,32 +15,37 @@ def _random_model(rng, yields=False) -> StepModel:
     k = len(DECISIONS)
     onion, eef = rng.dirichlet(np.ones(4), k), rng.dirichlet(np.ones(4), k)
     return StepModel(onion, eef, rng.uniform(3, 12, 6), {"onion": np.full(4, .25), "eef": np.full(4, .25),
-                                                         "action": rng.dirichlet(np.ones(6) * 5)}, yields)
+                                                         "action": rng.dirichlet(np.ones(6) * 5)}, yields,
+                     min_duration=rng.uniform(1, 12, 6))
 
 
 def _dense_viterbi(evidence, model, config):
-    """Textbook Viterbi over the expanded state space with an explicit transition matrix."""
-    K, m = len(DECISIONS), max(1, config.min_frames)
+    """Textbook Viterbi over the expanded state space with an explicit transition matrix:
+    decision k is a chain of its L[k] frames, the last of which it may stay in."""
+    K = len(DECISIONS)
+    L = model.chain_lengths(config)
+    m = int(L.max())
     n = K * m
+    entry = [k * m + m - L[k] for k in range(K)]
     logA = np.full((n, n), -np.inf)
     for k, nxt in enumerate(_successors(model, config)):
         a = DECISIONS[k][1]
-        p_end = np.clip(1.0 / max(model.duration[a] - (m - 1), 1.0), 1e-3, 0.999)
-        for j in range(m - 1):
+        p_end = np.clip(1.0 / max(model.duration[a] - (L[k] - 1), 1.0), 1e-3, 0.999)
+        for j in range(m - L[k], m - 1):
             logA[k * m + j, k * m + j + 1] = 0.0
         last = k * m + m - 1
         logA[last, last] = np.log1p(-p_end)
         for k2, p in nxt:
-            target = k2 * m
+            target = entry[k2]
             value = np.log(p_end) + np.log(p)
-            if m == 1 and target == last:  # staying and restarting are one state then: keep the better
+            if target == last:  # a chain of one: staying and restarting are one state, keep the better
                 logA[last, last] = max(logA[last, last], value)
             else:
                 logA[last, target] = max(logA[last, target], value)
     T = len(evidence)
     e = np.repeat(evidence, m, axis=1)
     delta = np.full(n, -np.inf)
-    delta[::m] = -np.log(K) + evidence[0]
+    delta[entry] = -np.log(K) + evidence[0]
     back = np.zeros((T, n), int)
     for t in range(1, T):
         scores = delta[:, None] + logA
@@ -52,18 +57,21 @@ def _dense_viterbi(evidence, model, config):
     return float(delta.max()), path[::-1]
 
 
-@pytest.mark.parametrize("min_frames,yields", [(1, False), (2, True), (3, False)])
-def test_viterbi_finds_the_dense_references_best_path(min_frames, yields):
+@pytest.mark.parametrize("min_frames,yields,min_share", [(1, False, 0), (2, True, 0), (3, False, 0), (2, True, 0.5),
+                                                        (1, False, 0.7)])
+def test_viterbi_finds_the_dense_references_best_path(min_frames, yields, min_share):
     rng = np.random.default_rng(min_frames)
     model = _random_model(rng, yields)
-    config = DecoderConfig(min_frames=min_frames, emission_scale=1.0)
+    config = DecoderConfig(min_frames=min_frames, emission_scale=1.0, min_share=min_share)
+    L = model.chain_lengths(config)
+    assert (L > max(1, min_frames)).any() == (min_share > 0)
     T = 40
     probs = {h: rng.dirichlet(np.ones(c) * 0.5, T) for h, c in (("onion", 4), ("eef", 4), ("action", 6))}
     seen = rng.random(T) > 0.2
     verdicts = rng.integers(0, 3, T)
     evidence = frame_log_evidence(probs, seen, verdicts, model, config)
     best, path = _dense_viterbi(evidence, model, config)
-    m = max(1, min_frames)
+    m = int(L.max())
     decisions = decode(probs, seen, verdicts, model, config)
     # Decisions tile the frames; the reference's path gives the same decisions.
     assert decisions[0].first == 0 and decisions[-1].last == T - 1
@@ -74,9 +82,10 @@ def test_viterbi_finds_the_dense_references_best_path(min_frames, yields):
         for t in range(d.first, d.last + 1):
             ours[t] = (d.state, d.action)
     assert ours == ref
-    # Every decision is valid, lasts at least min_frames (but the last), and follows the grammar.
+    # Every decision is valid, lasts at least its chain (but the last), and follows the grammar.
+    index = {(s.index, a): k for k, (s, a) in enumerate(DECISIONS)}
     for d in decisions[:-1]:
-        assert d.last - d.first + 1 >= m
+        assert d.last - d.first + 1 >= L[index[(d.state.index, d.action)]]
     for a, b in zip(decisions, decisions[1:]):
         assert is_valid_action(b.state, b.action)
         follows = {n.index for n in next_states(a.state, a.action)}
@@ -171,6 +180,13 @@ def test_a_step_model_round_trips_and_refuses_another_tasks_table():
     model = _random_model(rng, True)
     back = StepModel.from_dict(model.to_dict())
     assert np.allclose(back.onion, model.onion) and back.yields
+    assert np.allclose(back.min_duration, model.min_duration)
+    # A step model written before the shortest durations: every decision's chain is min_frames.
+    older = model.to_dict()
+    del older["min_duration"]
+    older = StepModel.from_dict(older)
+    assert older.min_duration is None and (older.chain_lengths(DecoderConfig(min_frames=3)) == 3).all()
+    assert (back.chain_lengths(DecoderConfig(min_frames=3)) > 3).any()
     doc = model.to_dict()
     doc["decisions"] = doc["decisions"][:-1]
     with pytest.raises(ValueError, match="step model"):

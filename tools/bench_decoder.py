@@ -7,7 +7,7 @@ Per recording, perception (the detector, tracking, localisation) and the network
 posteriors run once (cached in --cache by content hash, so a grid over the decoder's
 settings costs seconds); then the frames decoder (per-frame argmax, cut where the
 labels change) and the grammar decoder (`labelers.decoding`, its defaults, or with
---grid every combination of emission_scale x prior_power x verdict_accuracy) label
+--grid every combination of emission_scale x prior_power x verdict_accuracy x min_share) label
 the same frames, and `steps_of_labels` + `step_accuracy` score each against the
 ground truth, as `hrcdata extract` and tools/bench_extract.py do. Prints one JSON line
 per setting.
@@ -16,6 +16,7 @@ per setting.
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import itertools
 import json
@@ -29,20 +30,21 @@ from hrcdata.labelers.decoding import DecoderConfig
 from hrcdata.labelers.sanet_labeler import SANetLabeler
 
 
-def cached_inputs(path: Path, labeler: SANetLabeler, detector: str, cache: Path):
-    from hrcdata.labelers.perception import make_perception
+def cached_inputs(path: Path, labeler: SANetLabeler, perception, cache: Path):
+    """(sha, perception pass, posteriors, truth) of a recording: the perception pass
+    (`DetectorPerception.perceive`) is cached, not its scene frames, so settings of the
+    scene (`--verdict`) are tried without perceiving again."""
     from hrcdata.recording import Recording
 
     sha = sha256_file(path)
-    file = cache / f"{sha[:16]}_{detector}_{labeler.weights.stem}.pkl"
+    file = cache / f"{sha[:16]}_perceived_{perception.name.replace(':', '-')}_{labeler.weights.stem}.pkl"
     if file.exists():
         return pickle.loads(file.read_bytes())
     with Recording(path) as rec:
-        scene = make_perception(detector=detector).scene_frames(rec)
+        perceived = perception.perceive(rec)
         truth = _truth_by_stamp(rec)
-    stamps = [f.stamp_ns for f in scene]
-    probs = {agent: labeler.predict(path, agent, stamps) for agent in labeler.models}
-    value = (sha, scene, probs, truth)
+    probs = {agent: labeler.predict(path, agent, perceived.synced_stamps) for agent in labeler.models}
+    value = (sha, perceived, probs, truth)
     cache.mkdir(parents=True, exist_ok=True)
     file.write_bytes(pickle.dumps(value))
     return value
@@ -58,15 +60,27 @@ def main(argv=None) -> int:
     parser.add_argument("--scales", default="0.1,0.2,0.3,0.5,1.0", help="emission_scale values of the grid")
     parser.add_argument("--powers", default="0.0,0.5,1.0", help="prior_power values of the grid")
     parser.add_argument("--verdicts", default="0.7,0.8,0.9", help="verdict_accuracy values of the grid")
+    parser.add_argument("--min-shares", default="0.0", help="min_share values of the grid")
+    parser.add_argument("--verdict", choices=("own", "facing"), default="own",
+                        help="which camera judges an agent's blemish verdicts: the one on its own side "
+                             "(`verdict_cameras`, the default) or the one facing it")
     args = parser.parse_args(argv)
 
+    from hrcdata.labelers.perception import make_perception
+
     labeler = SANetLabeler(args.labeler_weights)
-    inputs = [cached_inputs(p, labeler, args.detector, args.cache) for p in args.recordings]
+    perception = make_perception(detector=args.detector)  # perceives every camera either view needs
+    view = copy.copy(perception)
+    if args.verdict == "facing":
+        view.verdict = {}
+    cached = [cached_inputs(p, labeler, perception, args.cache) for p in args.recordings]
+    inputs = [(sha, view.scene_of(p, perceived), probs, truth)
+              for p, (sha, perceived, probs, truth) in zip(args.recordings, cached)]
     settings = [("frames", None), ("grammar", DecoderConfig())]
     if args.grid:
-        settings += [("grammar", DecoderConfig(emission_scale=e, prior_power=p, verdict_accuracy=v))
-                     for e, p, v in itertools.product(*(map(float, x.split(",")) for x in
-                                                        (args.scales, args.powers, args.verdicts)))]
+        settings += [("grammar", DecoderConfig(emission_scale=e, prior_power=p, verdict_accuracy=v, min_share=ms))
+                     for e, p, v, ms in itertools.product(*(map(float, x.split(",")) for x in
+                                                            (args.scales, args.powers, args.verdicts, args.min_shares)))]
     config = ExtractConfig()
     truth_steps = [groundtruth_episode(p, config) for p in args.recordings]
     for decoder, decoder_config in settings:
