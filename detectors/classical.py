@@ -14,7 +14,11 @@ Per frame:
    GLOVE_SIZE_M, which removes heads, arms and red shirts (skin and shirt share the
    onion's hue) and the bins; without depth, its pixel area lies in a range. A
    component must also fill its box like an ellipse (fill >= MIN_FILL) and not be too
-   elongated (an arm).
+   elongated (an arm). Onions touching each other (on the belt, in the bins), or an
+   onion touching a skin-coloured arm, are one component too large for an onion: one up
+   to `split_max` onions large is cut at its necks (the cores that lie at least half the smallest onion radius inside it,
+   every pixel to its nearest core) and each part is tested in its place; a head or an
+   arm has one core and stays out.
 4. blemish: an onion is `onion_blemished` when at least BLEMISH_MIN_PX of its pixels
    are dark spots (V below BLEMISH_V_RATIO x the onion's median V) and they are at least
    BLEMISH_MIN_SHARE of its area.
@@ -30,9 +34,9 @@ hue 5-34, S >= 129 at the 5th percentile; glove hue 106-112, S >= 209, V >= 121 
 cell's onions (3.1-3.8 cm radius, elongated up to 1.4x: 6-11 cm long sides, smaller
 where partly hidden) and a hand; the blemish pair (V ratio 0.45, 4 dark pixels) is the
 best of the grid on the same recording (blemish accuracy 0.92 of matched onions).
-Known limits: onions
-touching each other (in the bins) merge into one component, which the size test
-then drops; an onion held in a skin-coloured hand merges with the hand.
+The split was chosen on the tracking development episodes (`split_core` 0.35 / 0.5 /
+0.7, `split_max` 3 / 8 / 30; BENCHMARKS.md). Known limit: an onion held in a skin-coloured hand merges with
+the hand.
 """
 
 from __future__ import annotations
@@ -73,6 +77,12 @@ class ClassicalConfig:
     blemish_min_px: int = knob(4, "blemish: fewest dark pixels", Range(1, integer=True))
     blemish_min_share: float = knob(0.0, "blemish: smallest dark share of the onion", Range(0.0, 1.0))
     fx_per_width: float = knob(0.977, "focal length over image width (the cell's cameras: 625 px / 640)", Range(0.0, lo_open=True))
+    split_max: int = knob(8, "onions touching each other (or an arm): a component up to this many onions "
+                             "large is split at its necks (1: never)", Range(1, integer=True))
+    split_core: float = knob(0.5, "split: a core is where the component is at least this share of "
+                                  "onion_radius_m away from its edge", Range(0.0, 1.0, lo_open=True))
+    onion_radius_m: float = knob(0.031, "the smallest onion radius (the cell's: 3.1-3.8 cm)", Range(0.0, lo_open=True),
+                                 unit="m")
 
     def __post_init__(self):
         check_knobs(self)
@@ -108,32 +118,81 @@ class ClassicalDetector:
         glove = cv2.morphologyEx(glove.astype(np.uint8), cv2.MORPH_CLOSE, self._glove_kernel)
         return onion, glove
 
-    def _blobs(self, mask: np.ndarray, depth_m, size_m: tuple[float, float], area_px: tuple) -> list[_Blob]:
+    def _blobs(self, mask: np.ndarray, depth_m, size_m: tuple[float, float], area_px: tuple,
+               split: bool = False) -> list[_Blob]:
+        """The components of `mask` that fit the object (module docstring, step 3); with
+        `split`, a component too large for one object but no larger than `split_max` of
+        them is cut at its necks (`_split`) and each part tested in its place."""
         c = self.config
         n, comp, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         fx = c.fx_per_width * mask.shape[1]
         out = []
         for k in range(1, n):
             x, y, w, h, area = (int(q) for q in stats[k])
-            if area < 4 or max(w, h) > c.max_aspect * min(w, h):
-                continue
-            fill = area / (w * h * _ELLIPSE_FILL)
-            if fill < c.min_fill:
-                continue
             inside = comp[y:y + h, x:x + w] == k
-            z = np.nan
-            if depth_m is not None:
-                d = depth_m[y:y + h, x:x + w][inside]
-                d = d[np.isfinite(d) & (d > 0)]
-                if len(d):
-                    z = float(np.median(d))
-            if np.isfinite(z):
-                size = max(w, h) * z / fx
-                if not size_m[0] <= size <= size_m[1]:
-                    continue
-            elif not area_px[0] <= area <= area_px[1]:
+            z = self._depth(depth_m, y, x, inside)
+            if split and np.isfinite(z) and size_m[1] < max(w, h) * z / fx <= c.split_max * size_m[1]:
+                for part, r0, c0 in self._split(inside, c.onion_radius_m * fx / z):
+                    out += self._fitting(part, r0 + y, c0 + x, depth_m, fx, size_m, area_px)
                 continue
-            out.append(_Blob((x - 0.5, y - 0.5, x + w - 0.5, y + h - 0.5), inside, y, x, float(min(fill, 1.0))))
+            out += self._fitting(inside, y, x, depth_m, fx, size_m, area_px, z)
+        return out
+
+    @staticmethod
+    def _depth(depth_m, y: int, x: int, inside: np.ndarray) -> float:
+        """The median valid depth under a component (NaN without)."""
+        if depth_m is None:
+            return np.nan
+        h, w = inside.shape
+        d = depth_m[y:y + h, x:x + w][inside]
+        d = d[np.isfinite(d) & (d > 0)]
+        return float(np.median(d)) if len(d) else np.nan
+
+    def _fitting(self, inside: np.ndarray, y: int, x: int, depth_m, fx: float, size_m, area_px,
+                 z: float | None = None) -> list[_Blob]:
+        """[the component] if it fits the object (shape, then metric size or pixel area), else []."""
+        c = self.config
+        h, w = inside.shape
+        area = int(inside.sum())
+        if area < 4 or max(w, h) > c.max_aspect * min(w, h):
+            return []
+        fill = area / (w * h * _ELLIPSE_FILL)
+        if fill < c.min_fill:
+            return []
+        z = self._depth(depth_m, y, x, inside) if z is None else z
+        if np.isfinite(z):
+            if not size_m[0] <= max(w, h) * z / fx <= size_m[1]:
+                return []
+        elif not area_px[0] <= area <= area_px[1]:
+            return []
+        return [_Blob((x - 0.5, y - 0.5, x + w - 0.5, y + h - 0.5), inside, y, x, float(min(fill, 1.0)))]
+
+    def _split(self, inside: np.ndarray, radius_px: float) -> list[tuple[np.ndarray, int, int]]:
+        """Touching onions: the component's cores (pixels at least `split_core` x
+        `radius_px`, the smallest onion's radius, from its edge: the necks between onions
+        fall out) and every
+        pixel given to its nearest core. (part mask, row, column) of each part, cropped
+        to its box; the whole component when it has fewer than two cores."""
+        padded = np.pad(inside.astype(np.uint8), 1)
+        dist = cv2.distanceTransform(padded, cv2.DIST_L2, 3)
+        cores = (dist >= self.config.split_core * radius_px).astype(np.uint8)
+        n, labels = cv2.connectedComponents(cores, connectivity=8)
+        if n <= 2:
+            return [(inside, 0, 0)]
+        # Nearest core of every pixel: the labelled distance transform of the non-core pixels.
+        _, nearest = cv2.distanceTransformWithLabels(1 - cores, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
+        # DIST_LABEL_CCOMP numbers the zero components (the cores) itself: map them to ours.
+        core_of = {}
+        for k in range(1, n):
+            ys, xs = np.nonzero(labels == k)
+            core_of[int(nearest[ys[0], xs[0]])] = k
+        owner = np.vectorize(lambda v: core_of.get(int(v), 0))(nearest) * padded
+        out = []
+        for k in range(1, n):
+            part = owner[1:-1, 1:-1] == k
+            ys, xs = np.nonzero(part)
+            if len(ys):
+                out.append((part[ys.min():ys.max() + 1, xs.min():xs.max() + 1], int(ys.min()), int(xs.min())))
         return out
 
     def dark_pixels(self, v: np.ndarray, blob: _Blob) -> int:
@@ -166,7 +225,8 @@ class ClassicalDetector:
         hsv = cv2.cvtColor(color, cv2.COLOR_RGB2HSV)
         onion_mask, glove_mask = self._masks(hsv)
         dets = []
-        for blob in self._blobs(onion_mask, depth_m, (c.onion_size_lo_m, c.onion_size_hi_m), c.onion_area_px):
+        for blob in self._blobs(onion_mask, depth_m, (c.onion_size_lo_m, c.onion_size_hi_m), c.onion_area_px,
+                                split=c.split_max > 1):
             label = "onion_blemished" if self._blemished(hsv[..., 2], blob) else "onion_good"
             dets.append(Detection(blob.box, blob.score, label))
         gloves = self._blobs(glove_mask, depth_m, (c.glove_size_lo_m, c.glove_size_hi_m), c.glove_area_px)

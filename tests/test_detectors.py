@@ -230,6 +230,28 @@ def test_classical_detector_finds_a_synthetic_onion_and_glove():
     assert len([d for d in ClassicalDetector().detect(img) if d.label.startswith("onion")]) == 2
 
 
+def test_classical_detector_splits_touching_onions_not_heads_or_arms():
+    """Two and three onions touching on the belt are one skin component, too large for an
+    onion: split at their necks, each is found in its place. A head (one disc too
+    large) and an arm (a bar) have one core and stay out."""
+    img = np.zeros((240, 320, 3), np.uint8)
+    img[:] = _hsv_colour(65, 110, 90)
+    skin = _hsv_colour(18, 160, 170)
+    pair = [(60, 60), (82, 60)]                                      # 11 px = 3.5 cm radius at 1 m
+    row = [(200, 40), (200, 62), (200, 84)]
+    for centre in pair + row:
+        cv2.circle(img, centre, 11, skin, -1)
+    cv2.circle(img, (80, 180), 30, skin, -1)                         # a head, 19 cm
+    cv2.rectangle(img, (180, 170), (274, 200), skin, -1)             # an arm, 30 x 10 cm
+    depth = np.full((240, 320), 1.0, np.float32)
+    boxes = sorted(d.box for d in ClassicalDetector().detect(img, depth) if d.label.startswith("onion"))
+    expected = sorted((x - 11.5, y - 11.5, x + 11.5, y + 11.5) for x, y in pair + row)
+    assert len(boxes) == len(expected)
+    np.testing.assert_allclose(boxes, expected, atol=2.0)
+    from hrcdata.detectors.classical import ClassicalConfig
+    assert ClassicalDetector(ClassicalConfig(split_max=1)).detect(img, depth) == []  # never split: all too large
+
+
 # ----------------------------------------------------------------------------- evaluation
 def test_evaluation_counts_against_hand_made_cases():
     labels = FrameLabels(np.array([[0, 0, 20, 20], [40, 40, 60, 60], [100, 0, 140, 40], [200, 200, 203, 203]],
