@@ -182,11 +182,9 @@ class ClassicalDetector:
         # Nearest core of every pixel: the labelled distance transform of the non-core pixels.
         _, nearest = cv2.distanceTransformWithLabels(1 - cores, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
         # DIST_LABEL_CCOMP numbers the zero components (the cores) itself: map them to ours.
-        core_of = {}
-        for k in range(1, n):
-            ys, xs = np.nonzero(labels == k)
-            core_of[int(nearest[ys[0], xs[0]])] = k
-        owner = np.vectorize(lambda v: core_of.get(int(v), 0))(nearest) * padded
+        ours = np.zeros(int(nearest.max()) + 1, np.int32)
+        ours[nearest[labels > 0]] = labels[labels > 0]
+        owner = ours[nearest] * padded
         out = []
         for k in range(1, n):
             part = owner[1:-1, 1:-1] == k
