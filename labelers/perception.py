@@ -447,13 +447,13 @@ def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_w
         for agent, camera in facing.items():
             rows = rows_by_frame.get((stamp, camera), [])
             mine = [i for i in rows if onion_rows[i]]
+            classes = {i: (detected[i] == "onion_blemished" if detected[i] in ONION_LABELS else None) for i in mine}
             own = verdict.get(agent, camera)
             if own == camera:
-                verdicts = {i: (detected[i] == "onion_blemished" if detected[i] in ONION_LABELS else None) for i in mine}
+                verdicts = classes
             else:
                 others = [j for j in rows_by_frame.get((stamp, own), []) if onion_rows[j] and detected[j] in ONION_LABELS]
                 verdicts = _own_view_verdicts(world, mine, others, detected, verdict_radius_m)
-            classes = {i: (detected[i] == "onion_blemished" if detected[i] in ONION_LABELS else None) for i in mine}
             onions[agent] = tuple(SeenOnion(int(ids[i]), classes[i], world[i], {agent: verdicts[i]}) for i in mine)
             if agent == "human":
                 gloves = [i for i in rows if labels[i] == GLOVE_LABEL and finite[i]]

@@ -73,3 +73,14 @@ def test_an_inspection_counts_every_cameras_view_of_the_onion(episode):
         assert len(after_inspection) >= 5, agent
         bad = np.mean([decode_state(labels[t].state).prediction == Prediction.Bad for t in after_inspection])
         assert bad >= 0.8, (agent, bad)
+
+
+def test_a_held_onion_keeps_its_identity_through_a_new_track_id():
+    """The tracker may give an onion turned in a hand a new id: held without letting go,
+    it is the same onion (its votes gathered under every id it went by)."""
+    from hrcdata.labelers.rules import _continue_held_onion
+
+    held = np.array([-1, 5, 5, 9, 9, -1, 9, 7, -1, 3])
+    aliases = _continue_held_onion(held)
+    assert held.tolist() == [-1, 5, 5, 5, 5, -1, 5, 5, -1, 3]
+    assert aliases == {5: {5, 9, 7}}
