@@ -296,6 +296,11 @@ def describe_config(config: ExtractConfig, perception: str, labeler: str) -> dic
 
 
 # ----------------------------------------------------------------------------- batches
+def _agent_map(text: str | None) -> dict[str, str] | None:
+    """"robot=cam_a,human=cam_b" (how Pipeline.options keeps an agent -> camera map) -> dict."""
+    return dict(pair.split("=", 1) for pair in text.split(",")) if text else None
+
+
 @dataclass(frozen=True)
 class Pipeline:
     """What to run on each recording, by name (picklable: workers build their own)."""
@@ -313,14 +318,17 @@ class Pipeline:
         else:
             from hrcdata.labelers.perception import make_perception
             perception = make_perception(**{k: options[k] for k in ("detector", "detector_weights", "calibration",
-                                                                    "blemish") if k in options})
+                                                                    "blemish") if k in options},
+                                         facing=_agent_map(options.get("facing")),
+                                         verdict=_agent_map(options.get("verdict")))
         if self.labeler == "rules":
             labeler = RuleLabeler()
         else:
             from hrcdata.labelers.sanet_labeler import SANetLabeler
             from hrcdata.labelers.decoding import DecoderConfig
             labeler = SANetLabeler(options.get("labeler_weights"), decoder=self.config.decoder,
-                                   decoder_config=DecoderConfig(min_frames=self.config.min_frames))
+                                   decoder_config=DecoderConfig(min_frames=self.config.min_frames),
+                                   cameras=_agent_map(options.get("facing")))
         return perception, labeler
 
     def describe(self) -> dict:

@@ -506,14 +506,16 @@ class DetectorPerception:
 
 
 def make_perception(detector_weights=None, calibration=None, detector=None, facing: dict[str, str] | None = None,
-                    config: PerceptionConfig = PerceptionConfig(), blemish=True) -> DetectorPerception:
+                    config: PerceptionConfig = PerceptionConfig(), blemish=True,
+                    verdict: dict[str, str] | None = None) -> DetectorPerception:
     """The perception `hrcdata extract` runs: `detector` a kind (`hrcdata.detectors.loading.KINDS`; default
     classical, or centernet when `detector_weights` are given) loaded with `detector_weights` (default the
     shipped ones) and `blemish` (`load_detector`'s), or a Detector object;
-    `calibration` a YAML path or Calibration (default /tf_static)."""
+    `calibration` a YAML path or Calibration (default /tf_static); `facing` and `verdict`
+    agent -> camera (`DetectorPerception`)."""
     if detector is None or isinstance(detector, str):
         detector = load_detector(resolve_kind(detector, detector_weights), detector_weights, blemish)
-    return DetectorPerception(detector, calibration, facing, config=config)
+    return DetectorPerception(detector, calibration, facing, config=config, verdict=verdict)
 
 
 # ----------------------------------------------------------------------------- batches

@@ -55,7 +55,8 @@ class SANetLabeler:
     name = "sanet"
 
     def __init__(self, weights: str | Path | None = None, batch: int = 64, decoder: str = "grammar",
-                 decoder_config: DecoderConfig = DecoderConfig(), fill_frames: int = 10):
+                 decoder_config: DecoderConfig = DecoderConfig(), fill_frames: int = 10,
+                 cameras: dict[str, str] | None = None):
         from hrcdata.errors import BadInputError
         from hrcdata.labelers.decoding import StepModel
 
@@ -63,7 +64,8 @@ class SANetLabeler:
             raise BadInputError(f"decoder must be one of {', '.join(DECODERS)}, got {decoder!r}")
         self.weights = Path(weights) if weights else DEFAULT_WEIGHTS
         self.models, self.config, extra = load_weights(self.weights)
-        self.cameras = extra.get("cameras", {})
+        # The camera facing each agent: the training's, or the rig's (`cameras`, agent -> name).
+        self.cameras = {**extra.get("cameras", {}), **(cameras or {})}
         self.batch, self.decoder, self.decoder_config = batch, decoder, decoder_config
         self.fill_frames = fill_frames
         self.step_models = {}

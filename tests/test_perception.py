@@ -256,6 +256,29 @@ def test_extract_cli_runs_perception_and_labelling_end_to_end(recording, tmp_pat
     assert ds.meta.provenance["perception"] == "detector" and ds.meta.provenance["options"]["detector"] == "classical"
 
 
+def test_extract_takes_a_rigs_own_camera_names(recording, tmp_path, capsys):
+    """--camera AGENT=CAMERA names the camera facing an agent on another rig (here the
+    cell's overhead camera for the robot); its verdicts then come from that camera too.
+    A malformed pair or a camera the recording lacks is one clear line, non-zero exit."""
+    from hrcdata.cli import main
+    from hrcdata.datasets.trajectories import TrajectoryDataset
+
+    out = tmp_path / "ds"
+    assert main(["extract", str(recording), "--labeler", "rules", "--camera", "robot=cam_overhead", "--jobs", "1",
+                 "--quiet", "--out", str(out)]) == 0
+    options = TrajectoryDataset.read(out).meta.provenance["options"]
+    assert options["facing"] == "human=cam_robot,robot=cam_overhead"
+    assert options["verdict"] == "human=cam_robot,robot=cam_overhead"
+    capsys.readouterr()
+    assert main(["extract", str(recording), "--camera", "robot", "--quiet", "--out", str(tmp_path / "x")]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--camera takes AGENT=CAMERA" in err[0]
+    assert main(["extract", str(recording), "--labeler", "rules", "--camera", "human=cam_nowhere", "--jobs", "1",
+                 "--quiet", "--out", str(tmp_path / "y")]) != 0
+    assert "no camera 'cam_nowhere'" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
 def _shift(x: float) -> np.ndarray:
     T = np.eye(4)
     T[0, 3] = x

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import click
 
-from hrcdata.cli.options import (blemish_choice, blemish_options, build_config, detector_choice, detector_options,
+from hrcdata.cli.options import (agent_cameras, blemish_choice, blemish_options, build_config, detector_choice,
+                                 detector_options,
                                  executor_options, jobs_option, knob_options, make_executor, overwrite_option,
                                  quiet_option, resolve_jobs_for_cli)
 from hrcdata.datasets.extract import ExtractConfig
@@ -49,12 +50,20 @@ def recordings_in(paths) -> list[Path]:
 @blemish_options
 @click.option("--labeler-weights", type=click.Path(path_type=Path), default=None,
               help="SA-Net labeler weights [default: the shipped ones].")
+@click.option("--camera", "cameras", multiple=True, metavar="AGENT=CAMERA",
+              help="The camera facing an agent (robot or human): its hand, its onions and the SA-Net "
+                   "labeler's frames; repeat per agent [default: the sorting cell's, robot=cam_human, "
+                   "human=cam_robot].")
+@click.option("--verdict-camera", "verdict_cameras", multiple=True, metavar="AGENT=CAMERA",
+              help="The camera on an agent's own side, whose view of an onion is the agent's blemish verdict; "
+                   "repeat per agent [default: the sorting cell's, robot=cam_robot, human=cam_human; with "
+                   "--camera, the facing camera of that agent].")
 @knob_options(ExtractConfig, [f.name for f in fields(ExtractConfig)])
 @jobs_option
 @executor_options
 @quiet_option
 def extract(recordings, out, overwrite, resume, calibration, detector, detector_weights, classical, blemish_weights,
-            no_blemish, labeler_weights, jobs, executor, scheduler, quiet, **values):
+            no_blemish, labeler_weights, cameras, verdict_cameras, jobs, executor, scheduler, quiet, **values):
     """Turn RECORDINGS (files, rosbag2 folders, folders of recordings) into a
     sorting-team trajectory DATASET: one row per decision of each agent, occluded
     steps marked, ground truth alongside where the recordings have it.
@@ -78,6 +87,14 @@ def extract(recordings, out, overwrite, resume, calibration, detector, detector_
                                              ("labeler_weights", labeler_weights)) if v is not None)
     if blemish is not True:  # the default is make_perception's; a choice joins the options (and the resume key)
         options += (("blemish", blemish),)
+    facing = agent_cameras(cameras, "--camera")
+    verdict = agent_cameras(verdict_cameras, "--verdict-camera")
+    if facing:  # another rig: an agent's verdict is its facing camera's unless told otherwise
+        from hrcdata.labelers.perception import facing_cameras
+        facing = {**facing_cameras(), **facing}
+        verdict = {**facing, **verdict}
+    options += tuple((key, ",".join(f"{a}={c}" for a, c in sorted(m.items())))
+                     for key, m in (("facing", facing), ("verdict", verdict)) if m)
     pipeline = Pipeline(perception="detector", labeler=config.labeler, config=config, options=options)
     inputs = [*paths, *(p for p in (calibration, detector_weights, labeler_weights, blemish_weights) if p is not None)]
     with claim_output(out, kind="dir", inputs=inputs, overwrite=overwrite or resume) as target:

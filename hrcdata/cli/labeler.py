@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from hrcdata.cli.options import build_config, knob_options, overwrite_option, quiet_option
+from hrcdata.cli.options import agent_cameras, build_config, knob_options, overwrite_option, quiet_option
 from hrcdata.errors import BadInputError
 from hrcdata.labelers.sanet import SANetConfig
 
@@ -19,13 +19,7 @@ AGENTS = ("robot", "human")
 def _cameras(pairs: tuple[str, ...]) -> dict[str, str]:
     from hrcdata.labelers.sanet_training import DEFAULT_AGENT_CAMERAS
 
-    cameras = dict(DEFAULT_AGENT_CAMERAS)
-    for pair in pairs:
-        agent, sep, camera = pair.partition("=")
-        if not sep or agent not in AGENTS or not camera:
-            raise BadInputError(f"--camera takes AGENT=CAMERA with AGENT one of {', '.join(AGENTS)}, got {pair!r}")
-        cameras[agent] = camera
-    return cameras
+    return {**DEFAULT_AGENT_CAMERAS, **agent_cameras(pairs, "--camera")}
 
 
 @click.group("labeler")

@@ -164,3 +164,17 @@ def executor_options(command):
 def make_executor(kind: str, scheduler: str | None):
     from hrcdata.parallel import Executor
     return Executor(kind, scheduler)
+
+
+def agent_cameras(values, option: str = "--camera") -> dict[str, str]:
+    """AGENT=CAMERA pairs of a repeated option -> {agent: camera}; one clear line for a bad one."""
+    from hrcdata.errors import BadInputError
+    from hrcdata.tasks.sorting.mdp import AGENTS
+
+    out = {}
+    for value in values:
+        agent, sep, camera = value.partition("=")
+        if not sep or agent not in AGENTS or not camera:
+            raise BadInputError(f"{option} takes AGENT=CAMERA with AGENT one of {', '.join(AGENTS)}, got {value!r}")
+        out[agent] = camera
+    return out
