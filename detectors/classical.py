@@ -16,9 +16,9 @@ Per frame:
    component must also fill its box like an ellipse (fill >= MIN_FILL) and not be too
    elongated (an arm). Onions touching each other (on the belt, in the bins), or an
    onion touching a skin-coloured arm, are one component too large for an onion: one up
-   to `split_max` onions large is cut at its necks (the cores that lie at least half the smallest onion radius inside it,
-   every pixel to its nearest core) and each part is tested in its place; a head or an
-   arm has one core and stays out.
+   to `split_max` onions large is cut at its necks (the cores that lie at least half
+   the smallest onion radius inside it, every pixel to its nearest core) and each part
+   is tested in its place; a head or an arm has one core and stays out.
 4. blemish: an onion is `onion_blemished` when at least BLEMISH_MIN_PX of its pixels
    are dark spots (V below BLEMISH_V_RATIO x the onion's median V) and they are at least
    BLEMISH_MIN_SHARE of its area.
@@ -35,8 +35,8 @@ cell's onions (3.1-3.8 cm radius, elongated up to 1.4x: 6-11 cm long sides, smal
 where partly hidden) and a hand; the blemish pair (V ratio 0.45, 4 dark pixels) is the
 best of the grid on the same recording (blemish accuracy 0.92 of matched onions).
 The split was chosen on the tracking development episodes (`split_core` 0.35 / 0.5 /
-0.7, `split_max` 3 / 8 / 30; BENCHMARKS.md). Known limit: an onion held in a skin-coloured hand merges with
-the hand.
+0.7, `split_max` 3 / 8 / 30; BENCHMARKS.md). Known limit: an onion held in a
+skin-coloured hand merges with the hand.
 """
 
 from __future__ import annotations
@@ -170,9 +170,9 @@ class ClassicalDetector:
     def _split(self, inside: np.ndarray, radius_px: float) -> list[tuple[np.ndarray, int, int]]:
         """Touching onions: the component's cores (pixels at least `split_core` x
         `radius_px`, the smallest onion's radius, from its edge: the necks between onions
-        fall out) and every
-        pixel given to its nearest core. (part mask, row, column) of each part, cropped
-        to its box; the whole component when it has fewer than two cores."""
+        fall out) and every pixel given to its nearest core. (part mask, row, column) of
+        each part, cropped to its box; the whole component when it has fewer than two
+        cores."""
         padded = np.pad(inside.astype(np.uint8), 1)
         dist = cv2.distanceTransform(padded, cv2.DIST_L2, 3)
         cores = (dist >= self.config.split_core * radius_px).astype(np.uint8)
