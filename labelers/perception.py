@@ -405,10 +405,10 @@ def verdict_cameras() -> dict[str, str]:
             for agent, r in REGIONS.items()}
 
 
-def _own_view_verdicts(world: np.ndarray, rows: list[int], candidates: list[int], detected, radius_m: float) -> dict:
-    """row -> the verdict of the nearest onion detection among `candidates` (another
-    camera's rows of the same frame, world frame) within `radius_m`; None where that
-    camera does not see the onion."""
+def _own_view_verdicts(world: np.ndarray, rows: list[int], candidates: list[int], blemished, radius_m: float) -> dict:
+    """row -> the class (`blemished` per row) of the nearest onion detection among
+    `candidates` (another camera's rows of the same frame, world frame) within
+    `radius_m`; None where that camera does not see the onion."""
     out = {}
     if not candidates:
         return {i: None for i in rows}
@@ -416,7 +416,7 @@ def _own_view_verdicts(world: np.ndarray, rows: list[int], candidates: list[int]
     for i in rows:
         d = np.linalg.norm(others - world[i], axis=1)
         k = int(np.argmin(d))
-        out[i] = (detected[candidates[k]] == "onion_blemished") if d[k] <= radius_m else None
+        out[i] = blemished[candidates[k]] if d[k] <= radius_m else None
     return out
 
 
@@ -440,6 +440,8 @@ def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_w
     world = transform_points(T_world_base, tracks[["x", "y", "z"]].to_numpy(float)) if len(tracks) else np.empty((0, 3))
     finite = np.isfinite(world).all(axis=1)
     onion_rows = np.isin(labels, list(ONION_LABELS)) & finite
+    # Each row's class in its own frame: blemished or not, None where the detector's box is no onion.
+    blemished = [(d == "onion_blemished") if d in ONION_LABELS else None for d in detected]
     frames = []
     for stamp in perceived.synced_stamps:
         hands: dict[str, np.ndarray | None] = {"robot": robot_hands.get(stamp)}
@@ -447,14 +449,13 @@ def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_w
         for agent, camera in facing.items():
             rows = rows_by_frame.get((stamp, camera), [])
             mine = [i for i in rows if onion_rows[i]]
-            classes = {i: (detected[i] == "onion_blemished" if detected[i] in ONION_LABELS else None) for i in mine}
             own = verdict.get(agent, camera)
             if own == camera:
-                verdicts = classes
+                verdicts = {i: blemished[i] for i in mine}
             else:
-                others = [j for j in rows_by_frame.get((stamp, own), []) if onion_rows[j] and detected[j] in ONION_LABELS]
-                verdicts = _own_view_verdicts(world, mine, others, detected, verdict_radius_m)
-            onions[agent] = tuple(SeenOnion(int(ids[i]), classes[i], world[i], {agent: verdicts[i]}) for i in mine)
+                others = [j for j in rows_by_frame.get((stamp, own), []) if onion_rows[j] and blemished[j] is not None]
+                verdicts = _own_view_verdicts(world, mine, others, blemished, verdict_radius_m)
+            onions[agent] = tuple(SeenOnion(int(ids[i]), blemished[i], world[i], {agent: verdicts[i]}) for i in mine)
             if agent == "human":
                 gloves = [i for i in rows if labels[i] == GLOVE_LABEL and finite[i]]
                 hands["human"] = world[max(gloves, key=lambda i: scores[i])] if gloves else None
