@@ -296,8 +296,13 @@ def describe_config(config: ExtractConfig, perception: str, labeler: str) -> dic
 
 
 # ----------------------------------------------------------------------------- batches
+def agent_map_text(mapping: dict[str, str]) -> str:
+    """An agent -> camera map as Pipeline.options keeps it: "human=cam_b,robot=cam_a"."""
+    return ",".join(f"{agent}={camera}" for agent, camera in sorted(mapping.items()))
+
+
 def _agent_map(text: str | None) -> dict[str, str] | None:
-    """"robot=cam_a,human=cam_b" (how Pipeline.options keeps an agent -> camera map) -> dict."""
+    """`agent_map_text`'s text -> the map (None for none)."""
     return dict(pair.split("=", 1) for pair in text.split(",")) if text else None
 
 

@@ -22,10 +22,6 @@ from hrcdata.errors import BadInputError
 from hrcdata.labelers.sanet import HEADS, SANet, SANetConfig, prepare_frames, window_indices
 from hrcdata.tasks.sorting.mdp import decode_state
 
-# The camera that faces each agent in the sorting cell (a real rig passes its own).
-DEFAULT_AGENT_CAMERAS = {"robot": "cam_human", "human": "cam_robot"}
-
-
 @dataclass
 class ClipSet:
     """One agent's frames and labels, episode after episode."""
@@ -68,7 +64,9 @@ def read_agent_frames(path, camera: str, config: SANetConfig, with_truth: bool, 
 
 
 def collect_clips(recordings, agent: str, config: SANetConfig, camera: str | None = None) -> ClipSet:
-    camera = camera or DEFAULT_AGENT_CAMERAS[agent]
+    if camera is None:  # the camera facing the agent in the sorting cell (a real rig passes its own)
+        from hrcdata.labelers.perception import facing_cameras
+        camera = facing_cameras()[agent]
     inputs, targets, episodes, stamps = [], {k: [] for k in HEADS}, [], []
     for k, path in enumerate(recordings):
         x, s, truth = read_agent_frames(path, camera, config, True, agent)

@@ -73,7 +73,7 @@ def extract(recordings, out, overwrite, resume, calibration, detector, detector_
     `hrcdata train mmap-birl DATASET --agent human --out MODEL`.
     """
     from hrcdata import __version__
-    from hrcdata.datasets.extract import Pipeline, extract_batch, to_dataset
+    from hrcdata.datasets.extract import Pipeline, agent_map_text, extract_batch, to_dataset
     from hrcdata.outputs import claim_output
 
     config = build_config(ExtractConfig, values)
@@ -93,8 +93,7 @@ def extract(recordings, out, overwrite, resume, calibration, detector, detector_
         from hrcdata.labelers.perception import facing_cameras
         facing = {**facing_cameras(), **facing}
         verdict = {**facing, **verdict}
-    options += tuple((key, ",".join(f"{a}={c}" for a, c in sorted(m.items())))
-                     for key, m in (("facing", facing), ("verdict", verdict)) if m)
+    options += tuple((key, agent_map_text(m)) for key, m in (("facing", facing), ("verdict", verdict)) if m)
     pipeline = Pipeline(perception="detector", labeler=config.labeler, config=config, options=options)
     inputs = [*paths, *(p for p in (calibration, detector_weights, labeler_weights, blemish_weights) if p is not None)]
     with claim_output(out, kind="dir", inputs=inputs, overwrite=overwrite or resume) as target:

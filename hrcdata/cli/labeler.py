@@ -12,14 +12,13 @@ import click
 from hrcdata.cli.options import agent_cameras, build_config, knob_options, overwrite_option, quiet_option
 from hrcdata.errors import BadInputError
 from hrcdata.labelers.sanet import SANetConfig
-
-AGENTS = ("robot", "human")
+from hrcdata.tasks.sorting.mdp import AGENTS
 
 
 def _cameras(pairs: tuple[str, ...]) -> dict[str, str]:
-    from hrcdata.labelers.sanet_training import DEFAULT_AGENT_CAMERAS
+    from hrcdata.labelers.perception import facing_cameras
 
-    return {**DEFAULT_AGENT_CAMERAS, **agent_cameras(pairs, "--camera")}
+    return {**facing_cameras(), **agent_cameras(pairs, "--camera")}
 
 
 @click.group("labeler")
