@@ -18,7 +18,12 @@ Per frame:
    onion touching a skin-coloured arm, are one component too large for an onion: one up
    to `split_max` onions large is cut at its necks (the cores that lie at least half
    the smallest onion radius inside it, every pixel to its nearest core) and each part
-   is tested in its place; a head or an arm has one core and stays out.
+   is tested in its place; a head or an arm has one core and stays out. An onion cut
+   off by the image border, or by something nearer the camera (its depth), shows as a
+   sliver whose short side is where it was cut: when `truncated_share` of a
+   component's outline lies outside the image or on something at least
+   `occluder_margin_m` nearer, the aspect test is not asked of it (the fill and size
+   tests are); the same sliver on the open belt stays out.
 4. blemish: an onion is `onion_blemished` when at least BLEMISH_MIN_PX of its pixels
    are dark spots (V below BLEMISH_V_RATIO x the onion's median V) and they are at least
    BLEMISH_MIN_SHARE of its area.
@@ -35,7 +40,9 @@ cell's onions (3.1-3.8 cm radius, elongated up to 1.4x: 6-11 cm long sides, smal
 where partly hidden) and a hand; the blemish pair (V ratio 0.45, 4 dark pixels) is the
 best of the grid on the same recording (blemish accuracy 0.92 of matched onions).
 The split was chosen on the tracking development episodes (`split_core` 0.35 / 0.5 /
-0.7, `split_max` 3 / 8 / 30; BENCHMARKS.md). Known limit: an onion held in a
+0.7, `split_max` 3 / 8 / 30; BENCHMARKS.md), and so was `truncated_share` (0.15 / 0.3 /
+0.5); cutting the skin mask at depth edges as well made pieces of arms and shirts that
+pass for onions there (tried, not kept). Known limit: an onion held in a
 skin-coloured hand merges with the hand.
 """
 
@@ -83,6 +90,11 @@ class ClassicalConfig:
                                   "onion_radius_m away from its edge", Range(0.0, 1.0, lo_open=True))
     onion_radius_m: float = knob(0.031, "the smallest onion radius (the cell's: 3.1-3.8 cm)", Range(0.0, lo_open=True),
                                  unit="m")
+    truncated_share: float = knob(0.3, "a component is cut off (by the image border, or by something in front of it) "
+                                       "when this share of its outline is: its short side is no aspect (1: never)",
+                                  Range(0.0, 1.0))
+    occluder_margin_m: float = knob(0.03, "something in front: nearer than the component by more than this",
+                                    Range(0.0), unit="m")
 
     def __post_init__(self):
         check_knobs(self)
@@ -106,6 +118,7 @@ class ClassicalDetector:
         self.config = config or ClassicalConfig()
         self._kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
         self._glove_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+        self._ring_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
 
     def _masks(self, hsv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         c = self.config
@@ -133,9 +146,9 @@ class ClassicalDetector:
             z = self._depth(depth_m, y, x, inside)
             if split and np.isfinite(z) and size_m[1] < max(w, h) * z / fx <= c.split_max * size_m[1]:
                 for part, r0, c0 in self._split(inside, c.onion_radius_m * fx / z):
-                    out += self._fitting(part, r0 + y, c0 + x, depth_m, fx, size_m, area_px)
+                    out += self._fitting(part, r0 + y, c0 + x, depth_m, fx, size_m, area_px, mask.shape)
                 continue
-            out += self._fitting(inside, y, x, depth_m, fx, size_m, area_px, z)
+            out += self._fitting(inside, y, x, depth_m, fx, size_m, area_px, mask.shape, z)
         return out
 
     @staticmethod
@@ -149,23 +162,49 @@ class ClassicalDetector:
         return float(np.median(d)) if len(d) else np.nan
 
     def _fitting(self, inside: np.ndarray, y: int, x: int, depth_m, fx: float, size_m, area_px,
-                 z: float | None = None) -> list[_Blob]:
+                 shape: tuple[int, int], z: float | None = None) -> list[_Blob]:
         """[the component] if it fits the object (shape, then metric size or pixel area), else []."""
         c = self.config
         h, w = inside.shape
         area = int(inside.sum())
-        if area < 4 or max(w, h) > c.max_aspect * min(w, h):
+        if area < 4:
             return []
         fill = area / (w * h * _ELLIPSE_FILL)
         if fill < c.min_fill:
             return []
         z = self._depth(depth_m, y, x, inside) if z is None else z
+        if max(w, h) > c.max_aspect * min(w, h) and not self._truncated(inside, y, x, depth_m, z, shape):
+            return []
         if np.isfinite(z):
             if not size_m[0] <= max(w, h) * z / fx <= size_m[1]:
                 return []
         elif not area_px[0] <= area <= area_px[1]:
             return []
         return [_Blob((x - 0.5, y - 0.5, x + w - 0.5, y + h - 0.5), inside, y, x, float(min(fill, 1.0)))]
+
+    def _truncated(self, inside: np.ndarray, y: int, x: int, depth_m, z: float, shape: tuple[int, int]) -> bool:
+        """Whether at least `truncated_share` of the component's outline (the pixels up to
+        two away from it) lies outside the image or on something nearer the camera than
+        the component by `occluder_margin_m`: the object goes on behind the border or
+        the occluder, and its box's short side is where it was cut, not its shape."""
+        c = self.config
+        if c.truncated_share >= 1.0:
+            return False
+        h, w = inside.shape
+        padded = np.pad(inside.astype(np.uint8), 2)
+        ring = cv2.dilate(padded, self._ring_kernel).astype(bool) & ~padded.astype(bool)
+        rows = np.arange(y - 2, y + h + 2)[:, None]
+        cols = np.arange(x - 2, x + w + 2)[None, :]
+        inside_image = (rows >= 0) & (rows < shape[0]) & (cols >= 0) & (cols < shape[1])
+        cut = ~inside_image
+        if depth_m is not None and np.isfinite(z):
+            near = np.zeros_like(cut)
+            r, q = np.nonzero(inside_image & ring)
+            d = depth_m[r + y - 2, q + x - 2]
+            near[r, q] = np.isfinite(d) & (d > 0) & (d < z - c.occluder_margin_m)
+            cut = cut | near
+        n = int(ring.sum())
+        return n > 0 and int((cut & ring).sum()) >= c.truncated_share * n
 
     def _split(self, inside: np.ndarray, radius_px: float) -> list[tuple[np.ndarray, int, int]]:
         """Touching onions: the component's cores (pixels at least `split_core` x

@@ -252,6 +252,36 @@ def test_classical_detector_splits_touching_onions_not_heads_or_arms():
     assert ClassicalDetector(ClassicalConfig(split_max=1)).detect(img, depth) == []  # never split: all too large
 
 
+def test_classical_detector_keeps_onions_cut_off_by_the_border_or_an_occluder_not_free_strips():
+    """A thin sliver is no onion shape on its own (aspect over 2.5), unless the onion
+    goes on where it is cut: at the image border, or behind something nearer the camera
+    (depth). The same strip on the open belt stays out."""
+    img = np.zeros((240, 320, 3), np.uint8)
+    img[:] = _hsv_colour(65, 110, 90)
+    skin = _hsv_colour(18, 160, 170)
+    depth = np.full((240, 320), 1.0, np.float32)
+    cv2.circle(img, (-7, 60), 12, skin, -1)                          # 5 px of it inside the left border
+    cv2.circle(img, (160, 60), 12, skin, -1)                         # an onion behind a box 30 cm nearer
+    cv2.rectangle(img, (153, 30), (200, 90), _hsv_colour(0, 0, 128), -1)
+    depth[30:91, 153:201] = 0.7
+    cv2.rectangle(img, (100, 170), (105, 193), skin, -1)             # a 6 x 24 px strip in the open
+    dets = [d for d in ClassicalDetector().detect(img, depth) if d.label.startswith("onion")]
+    boxes = sorted(d.box for d in dets)
+    assert len(boxes) == 2, boxes
+    is_skin = (img == skin).all(axis=2)
+
+    def drawn(c0, c1):                                               # the skin pixels' box in those columns
+        ys, xs = np.nonzero(is_skin[:120, c0:c1])
+        return [xs.min() + c0 - 0.5, ys.min() - 0.5, xs.max() + c0 + 0.5, ys.max() + 0.5]
+
+    np.testing.assert_allclose(boxes[0], drawn(0, 20), atol=1.0)     # the border sliver
+    np.testing.assert_allclose(boxes[1], drawn(140, 153), atol=1.0)  # left of the box
+    assert boxes[1][2] - boxes[1][0] < (boxes[1][3] - boxes[1][1]) / 2.5
+    from hrcdata.detectors.classical import ClassicalConfig
+    never = ClassicalDetector(ClassicalConfig(truncated_share=1.0))
+    assert [d for d in never.detect(img, depth) if d.label.startswith("onion")] == []
+
+
 # ----------------------------------------------------------------------------- evaluation
 def test_evaluation_counts_against_hand_made_cases():
     labels = FrameLabels(np.array([[0, 0, 20, 20], [40, 40, 60, 60], [100, 0, 140, 40], [200, 200, 203, 203]],
