@@ -325,7 +325,8 @@ class Pipeline:
             perception = make_perception(**{k: options[k] for k in ("detector", "detector_weights", "calibration",
                                                                     "blemish") if k in options},
                                          facing=_agent_map(options.get("facing")),
-                                         verdict=_agent_map(options.get("verdict")))
+                                         verdict=_agent_map(options.get("verdict")),
+                                         workspace=options.get("workspace", "sorting"))
         if self.labeler == "rules":
             labeler = RuleLabeler()
         else:

@@ -55,8 +55,17 @@ class Detection:
 
 class Detector(Protocol):
     """`detect(color, depth_m)`: color [H, W, 3] uint8 RGB, depth_m [H, W] float metres
-    (NaN = no depth) or None; returns the frame's detections, best first."""
+    (NaN = no depth) or None; returns the frame's detections, best first.
+
+    A detector may say, as `min_track_presence`, how sure of it a whole onion track must
+    be on average (`Detection.presence`, whose scale is the detector's own); perception
+    drops weaker onion tracks (`track_presence`; 0 when the detector says nothing)."""
 
     name: str
 
     def detect(self, color: np.ndarray, depth_m: np.ndarray | None = None) -> list[Detection]: ...
+
+
+def track_presence(detector) -> float:
+    """The least mean presence a detector asks of an onion track (0: any)."""
+    return float(getattr(detector, "min_track_presence", 0.0))

@@ -52,7 +52,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from hrcdata.config import Range, check_knobs, knob, positive
-from hrcdata.detectors.base import ONION_LABELS, Detection, Detector
+from hrcdata.detectors.base import ONION_LABELS, Detection, Detector, track_presence
 from hrcdata.errors import BadInputError
 
 WEIGHTS_FORMAT = "hrcdata-blemish-classifier-v1"
@@ -257,6 +257,7 @@ class ClassifiedDetector:
     def __init__(self, detector: Detector, classifier: BlemishClassifier):
         self.detector, self.classifier = detector, classifier
         self.name = f"{detector.name}+blemish"
+        self.min_track_presence = track_presence(detector)   # presence is the detector's, kept below
 
     def detect(self, color: np.ndarray, depth_m: np.ndarray | None = None) -> list[Detection]:
         dets = self.detector.detect(color, depth_m)

@@ -30,6 +30,10 @@ Per frame:
 
 The cell has one glove: of the glove components, the one with the most pixels times
 fill is kept. Score: how well the component fills its box like an ellipse (1 for a perfect one).
+Over a whole track the score tells onions from the pieces of arms and shirts that pass
+the tests in some frames (development frames: onion boxes fill 0.95 at the median,
+those others 0.63): the detector asks perception to drop onion tracks whose mean score
+is below `min_track_fill` (`Detector.min_track_presence`).
 Thresholds (`tools/classical_thresholds.py`, which prints the statistics and the
 grid): the hue, saturation and value bounds sit outside the 1st-99th percentiles of
 the HSV of pixels inside auto-labelled boxes (`hrcdata.detectors.labels`) of a
@@ -90,6 +94,9 @@ class ClassicalConfig:
                                   "onion_radius_m away from its edge", Range(0.0, 1.0, lo_open=True))
     onion_radius_m: float = knob(0.031, "the smallest onion radius (the cell's: 3.1-3.8 cm)", Range(0.0, lo_open=True),
                                  unit="m")
+    min_track_fill: float = knob(0.65, "an onion track whose boxes fill their ellipses (the score) less than this on "
+                                       "average is dropped by perception: pieces of arms and shirts that pass the "
+                                       "tests in some frames, not onions", Range(0.0, 1.0))
     truncated_share: float = knob(0.3, "a component is cut off (by the image border, or by something in front of it) "
                                        "when this share of its outline is: its short side is no aspect (1: never)",
                                   Range(0.0, 1.0))
@@ -116,6 +123,7 @@ class ClassicalDetector:
 
     def __init__(self, config: ClassicalConfig | None = None):
         self.config = config or ClassicalConfig()
+        self.min_track_presence = self.config.min_track_fill
         self._kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
         self._glove_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
         self._ring_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))

@@ -4,10 +4,13 @@ Reads only what a real rig records: the camera topics, /tf_static, /tf and optio
 a calibration file (`hrcdata calibrate`), never /groundtruth.
 
 `perceive_recording` runs, per camera and frame: the detector (`hrcdata.detectors`),
-one `MultiObjectTracker` per camera (its fragments linked over the whole recording
-afterwards, `detectors.tracklets`), and depth-ROI localisation of every tracked box
-(`labelers.localisation`, the thesis's ROI, with the camera's intrinsics: pixels are
-undistorted before deprojection) into the robot base frame. The camera's pose
+depth-ROI localisation of every detection (`labelers.localisation`, the thesis's ROI,
+with the camera's intrinsics: pixels are undistorted before deprojection) into the
+robot base frame, where a `Workspace` is given the detections localised outside it
+dropped (a passer-by between a camera and the cell), and one `MultiObjectTracker` per
+camera (its fragments linked over the whole recording afterwards,
+`detectors.tracklets`); last, the onion tracks the detector finds too weak on average
+go (`Detector.min_track_presence`: the classical detector's pieces of arms and shirts). The camera's pose
 T_base_camera comes from the calibration file when given (a fixed camera's
 T_base_camera, or a wrist camera's T_gripper_camera composed with the gripper's /tf
 at the image stamp), else from /tf_static. A calibration made for another camera or
@@ -39,13 +42,13 @@ from __future__ import annotations
 
 import os
 from collections import defaultdict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Iterable
 
 import numpy as np
 
-from hrcdata.detectors.base import ONION_LABELS, Detector, label_group
+from hrcdata.detectors.base import ONION_LABELS, Detector, label_group, track_presence
 from hrcdata.detectors.loading import load_detector, loaded_detector, resolve_kind
 from hrcdata.detectors.tracking import CHI2_95_4DOF, MultiObjectTracker, TrackerConfig
 from hrcdata.detectors.tracklets import StitchConfig, stitch_tracks
@@ -60,6 +63,68 @@ EXTRA_COLUMNS = ("detected_label",)
 GLOVE_LABEL = "glove"
 # The robot's hand: the Panda's grasp target (its TCP), as the cell publishes it on /tf.
 ROBOT_HAND_FRAME = "panda_grasptarget"
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """Where objects can be: a box `lo`..`hi` (metres) in `frame`, any frame /tf_static
+    places (the world, the robot base). A detection localised outside it (a passer-by's
+    hand between a camera and the cell, a shirt across the room) is dropped before
+    tracking; one without depth is kept (nothing says where it is)."""
+
+    frame: str
+    lo: tuple[float, float, float]
+    hi: tuple[float, float, float]
+
+    def __post_init__(self):
+        if len(self.lo) != 3 or len(self.hi) != 3 or not all(a < b for a, b in zip(self.lo, self.hi)):
+            raise ValueError(f"a workspace needs lo < hi on x, y and z, got {self.lo} .. {self.hi}")
+
+    @classmethod
+    def parse(cls, text: str) -> "Workspace":
+        """'FRAME:x0,x1,y0,y1,z0,z1' (metres), or a cell's name ('sorting')."""
+        if text in CELL_WORKSPACES:
+            return CELL_WORKSPACES[text]
+        frame, sep, numbers = text.rpartition(":")
+        try:
+            v = [float(x) for x in numbers.split(",")]
+        except ValueError:
+            v = []
+        if not sep or not frame or len(v) != 6:
+            raise BadInputError(f"--workspace {text!r}: give FRAME:x0,x1,y0,y1,z0,z1 in metres "
+                                f"(or one of: {', '.join(CELL_WORKSPACES)})")
+        try:
+            return cls(frame, (v[0], v[2], v[4]), (v[1], v[3], v[5]))
+        except ValueError as err:
+            raise BadInputError(f"--workspace {text!r}: {err}") from None
+
+    def inside(self, points_base: np.ndarray, T_frame_base: np.ndarray) -> np.ndarray:
+        """[n] False for points (base frame) that lie outside; NaN points are inside."""
+        p = transform_points(T_frame_base, np.asarray(points_base, float).reshape(-1, 3))
+        with np.errstate(invalid="ignore"):
+            out = ((p < np.asarray(self.lo)) | (p > np.asarray(self.hi))).any(axis=1)
+        return ~(out & np.isfinite(p).all(axis=1))
+
+
+def _sorting_workspace() -> Workspace:
+    """The sorting cell's: the belt's length, from beyond the robot's bin to the human's
+    eye across it, from under the bins' floors to above the inspection poses (world)."""
+    from hrcdata.tasks.sorting.regions import BELT_X, HUMAN_REGIONS, ROBOT_REGIONS
+
+    r, h = ROBOT_REGIONS, HUMAN_REGIONS
+    margin = 0.1
+    return Workspace(WORLD_FRAME, (BELT_X[0], r.bin_centre[1] - r.bin_half - margin, r.bin_floor - margin),
+                     (BELT_X[1], h.eye[1] + 2 * margin, max(h.in_front[2], r.in_front[2]) + 3 * margin))
+
+
+CELL_WORKSPACES = {"sorting": _sorting_workspace()}
+NO_WORKSPACE = "none"
+
+
+def workspace_from(text: str | None) -> Workspace | None:
+    """A workspace option's text ('FRAME:x0,x1,y0,y1,z0,z1', a cell's name, or 'none'
+    / None: anywhere) -> the Workspace; one clear line for a bad one."""
+    return None if text is None or text == NO_WORKSPACE else Workspace.parse(text)
 
 
 @dataclass(frozen=True)
@@ -88,6 +153,9 @@ class PerceptionConfig:
     # median without the spread check put it 2.3 cm from the hand's true centre in the
     # sorting cell (the thesis ROI's spread check refused 56 % of gloves; 2.8 cm on the rest).
     glove_roi: DepthROIConfig = field(default_factory=lambda: DepthROIConfig(method="median", max_spread_m=None))
+
+    # Where objects can be (`Workspace`); None: anywhere.
+    workspace: Workspace | None = None
 
     def __post_init__(self):
         if not 0.0 <= self.min_score <= 1.0:
@@ -260,6 +328,7 @@ def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable
     base_frame = _base_frame(recording, calibration, timeline)
     poses = _CameraPoses(recording, calibration, base_frame, static, timeline)
     trackers = {c: MultiObjectTracker(config.tracker, report_tentative=config.report_tentative) for c in chosen}
+    T_workspace_base = _workspace_transform(config.workspace, static, base_frame, recording.path)
     intrinsics: dict[str, CameraIntrinsics] = {}
     columns: dict[str, list] = defaultdict(list)
     synced_stamps: list[int] = []
@@ -270,17 +339,20 @@ def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable
             if camera not in intrinsics or intrinsics[camera] != frame.intrinsics:
                 intrinsics[camera] = poses.intrinsics(camera, frame.intrinsics)
             detections = _detect(detector, frame, config.min_score)
+            T = poses.T_base_camera(camera, frame.frame_id, frame.stamp_ns) if detections else None
+            points = localise_labelled(detections, frame.depth_m, intrinsics[camera], T, config) if detections else None
+            if config.workspace is not None and detections:
+                keep = config.workspace.inside(points, T_workspace_base)
+                detections, points = [d for d, k in zip(detections, keep) if k], points[keep]
             tracked = trackers[camera].update(detections, frame.stamp_ns, frame.color)
-            if not tracked:
-                continue
-            T = poses.T_base_camera(camera, frame.frame_id, frame.stamp_ns)
-            points = localise_labelled(tracked, frame.depth_m, intrinsics[camera], T, config)
-            for t, point in zip(tracked, points):
+            for t in tracked:
+                point = points[t.detection_index]
                 columns["stamp_ns"].append(frame.stamp_ns)
                 columns["camera"].append(camera)
                 columns["track_id"].append(t.track_id)
                 columns["detected_label"].append(t.label)
                 columns["score"].append(t.score)
+                columns["presence"].append(detections[t.detection_index].presence)
                 for name, value in zip(("u0", "v0", "u1", "v1"), t.box):
                     columns[name].append(value)
                 for name, value in zip("xyz", point):
@@ -293,6 +365,7 @@ def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable
     _resolve_tentative(columns, trackers)
     if config.stitch is not None:
         _stitch(columns, config.stitch)
+    _drop_weak_tracks(columns, track_presence(detector))
     table = pd.DataFrame({
         "stamp_ns": np.asarray(columns["stamp_ns"], np.int64),
         "camera": pd.Series(columns["camera"], dtype=str),
@@ -308,6 +381,18 @@ def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable
     return PerceivedRecording(table, synced_stamps, np.asarray(columns["sync"], np.int64), base_frame, static, timeline)
 
 
+def _workspace_transform(workspace: Workspace | None, static, base_frame: str, where) -> np.ndarray | None:
+    if workspace is None:
+        return None
+    from hrcdata.recording.streams import transform_between
+
+    T = np.eye(4) if workspace.frame == base_frame else transform_between(static, workspace.frame, base_frame)
+    if T is None:
+        raise BadInputError(f"{where}: /tf_static does not place the workspace's frame {workspace.frame!r} "
+                            f"beside the robot base {base_frame!r}")
+    return T
+
+
 def _resolve_tentative(columns: dict[str, list], trackers: dict[str, MultiObjectTracker]) -> None:
     """Rows of tentative tracks take the id their track was confirmed under; those of
     tracks that died tentative go (in place)."""
@@ -317,6 +402,27 @@ def _resolve_tentative(columns: dict[str, list], trackers: dict[str, MultiObject
     if not all(keep):
         for name, values in columns.items():
             columns[name] = [v for v, k in zip(values, keep) if k]
+
+
+def _drop_weak_tracks(columns: dict[str, list], min_presence: float) -> None:
+    """The rows of onion tracks whose mean presence (over the whole track, linked
+    fragments together) is below `min_presence` go (in place); the detector sets it
+    (`Detector.min_track_presence`), other labels are kept."""
+    if min_presence <= 0 or not columns["track_id"]:
+        return
+    keys = list(zip(columns["camera"], columns["track_id"]))
+    total: dict = defaultdict(float)
+    count: dict = defaultdict(int)
+    onion: dict = defaultdict(int)
+    for key, p, label in zip(keys, columns["presence"], columns["detected_label"]):
+        total[key] += p
+        count[key] += 1
+        onion[key] += label in ONION_LABELS
+    weak = {k for k in total if 2 * onion[k] > count[k] and total[k] / count[k] < min_presence}
+    if weak:
+        keep = [k not in weak for k in keys]
+        for name, values in columns.items():
+            columns[name] = [v for v, q in zip(values, keep) if q]
 
 
 def _stitch(columns: dict[str, list], config: StitchConfig) -> None:
@@ -508,14 +614,16 @@ class DetectorPerception:
 
 def make_perception(detector_weights=None, calibration=None, detector=None, facing: dict[str, str] | None = None,
                     config: PerceptionConfig = PerceptionConfig(), blemish=True,
-                    verdict: dict[str, str] | None = None) -> DetectorPerception:
+                    verdict: dict[str, str] | None = None, workspace: str | None = "sorting") -> DetectorPerception:
     """The perception `hrcdata extract` runs: `detector` a kind (`hrcdata.detectors.loading.KINDS`; default
     classical, or centernet when `detector_weights` are given) loaded with `detector_weights` (default the
     shipped ones) and `blemish` (`load_detector`'s), or a Detector object;
     `calibration` a YAML path or Calibration (default /tf_static); `facing` and `verdict`
-    agent -> camera (`DetectorPerception`)."""
+    agent -> camera (`DetectorPerception`); `workspace` `workspace_from`'s text (default the
+    sorting cell's, whose world frame the labelling needs anyway)."""
     if detector is None or isinstance(detector, str):
         detector = load_detector(resolve_kind(detector, detector_weights), detector_weights, blemish)
+    config = replace(config, workspace=workspace_from(workspace))
     return DetectorPerception(detector, calibration, facing, config=config, verdict=verdict)
 
 
@@ -531,6 +639,7 @@ class PerceiveJob:
     calibration: str | None = None
     cameras: tuple[str, ...] | None = None
     blemish: bool | str = True      # `load_detector`'s: True the shipped classifier, a path, False none
+    workspace: str | None = None    # `workspace_from`'s text; None: anywhere
 
 
 def perceive_job(job: PerceiveJob):
@@ -542,7 +651,8 @@ def perceive_job(job: PerceiveJob):
     try:
         detector = loaded_detector(job.detector, job.detector_weights, job.blemish)
         tracks = perceive_recording(job.path, detector, job.calibration, job.cameras,
-                                    on_frame=lambda _: report_progress(1))
+                                    on_frame=lambda _: report_progress(1),
+                                    config=PerceptionConfig(workspace=workspace_from(job.workspace)))
     except HrcdataError as err:
         message = str(err)
         return message if job.path in message else f"{job.path}: {message}"

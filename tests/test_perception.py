@@ -19,8 +19,9 @@ from hrcdata.calibration.files import Calibration, CameraCalibration, write_cali
 from hrcdata.errors import BadInputError
 from hrcdata.geometry import CameraIntrinsics, transform_points
 from hrcdata.detectors.tracking import Detection, MultiObjectTracker, TrackerConfig
-from hrcdata.labelers.perception import (ONLINE_TRACKING, TRACK_COLUMNS, _resolve_tentative, make_perception,
-                                        perceive_recording)
+from hrcdata.labelers.perception import (CELL_WORKSPACES, ONLINE_TRACKING, TRACK_COLUMNS, PerceptionConfig, Workspace,
+                                        _drop_weak_tracks, _resolve_tentative, make_perception, perceive_recording,
+                                        workspace_from)
 from hrcdata.recording import Recording
 from hrcdata.recording.streams import transform_between
 from hrcdata.types import SyncedFrames
@@ -116,6 +117,49 @@ def test_tentative_rows_take_their_confirmed_ids_also_when_no_track_died():
     assert columns["track_id"][0] < 0
     _resolve_tentative(columns, {"c": tracker})
     assert columns == {"camera": ["c"] * 3, "track_id": [1, 1, 1], "x": [0.0, 1.0, 2.0]}
+
+
+def test_weak_onion_tracks_go_other_labels_stay():
+    """An onion track whose mean presence is under the detector's bar goes whole (all
+    its rows, strong ones too); an onion track over it stays, and so does a glove track
+    however weak (the cell's one glove is the human's hand)."""
+    labels = ["onion_good"] * 3 + ["onion_blemished", "onion_good"] + ["glove"] * 2
+    columns = {"camera": ["c"] * 7, "track_id": [1, 1, 1, 2, 2, 3, 3], "detected_label": labels,
+               "presence": [0.9, 0.5, 0.4, 0.7, 0.8, 0.2, 0.3], "x": list(range(7))}
+    _drop_weak_tracks(columns, 0.65)
+    assert columns["track_id"] == [2, 2, 3, 3] and columns["x"] == [3, 4, 5, 6]
+    _drop_weak_tracks(columns, 0.0)
+    assert len(columns["x"]) == 4
+    from hrcdata.detectors.base import track_presence
+    from hrcdata.detectors.classical import ClassicalConfig, ClassicalDetector
+    assert track_presence(ClassicalDetector(ClassicalConfig(min_track_fill=0.6))) == 0.6
+    assert track_presence(TruthDetector.__new__(TruthDetector)) == 0.0
+
+
+def test_a_workspace_keeps_what_lies_inside_it(recording, detector, tracks, truth):
+    """Detections localised outside the workspace never become tracks: with the world's
+    x < 0 half of the belt as the workspace, every localised row lies in it, and the
+    unbounded run had rows outside (so the test can fail)."""
+    _, T_base_world = truth
+    T_world_base = np.linalg.inv(T_base_world)
+    half = Workspace("world", (-5.0, -5.0, -5.0), (0.0, 5.0, 5.0))
+    cut = perceive_recording(recording, detector, calibration=None, config=dataclasses.replace(PerceptionConfig(),
+                                                                                               workspace=half))
+    x_all = transform_points(T_world_base, tracks[["x", "y", "z"]].to_numpy(float))[:, 0]
+    x_cut = transform_points(T_world_base, cut[["x", "y", "z"]].to_numpy(float))[:, 0]
+    assert (x_all[np.isfinite(x_all)] > 0.05).sum() > 20
+    assert len(x_cut) > 20 and (x_cut[np.isfinite(x_cut)] <= 0.0).all()
+    assert Workspace.parse("sorting") == CELL_WORKSPACES["sorting"]
+    assert workspace_from("none") is None and workspace_from(None) is None
+    box = Workspace.parse("world:-5,0,-5,5,-5,5")
+    assert box == half
+    for bad in ("world:1,0,0,1,0,1", "world:1,2,3", "nowhere", "-1,1,-1,1,-1,1"):
+        with pytest.raises(BadInputError, match="--workspace") as err:
+            Workspace.parse(bad)
+        assert "\n" not in str(err.value)
+    with pytest.raises(BadInputError, match="does not place the workspace's frame 'table'"):
+        perceive_recording(recording, detector, cameras=["cam_robot"],
+                           config=PerceptionConfig(workspace=Workspace("table", (0, 0, 0), (1, 1, 1))))
 
 
 def test_tf_static_gives_the_published_poses(recording, detector, tracks, truth):

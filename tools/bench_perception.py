@@ -41,6 +41,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -56,7 +57,7 @@ from hrcdata.detectors.mot_metrics import FrameTracks, evaluate_tracking, iou_ma
 from hrcdata.geometry import transform_points  # noqa: E402
 from hrcdata.labelers.localisation import DepthROIConfig, depth_roi_point  # noqa: E402
 from hrcdata.detectors import load_detector  # noqa: E402
-from hrcdata.labelers.perception import ONLINE_TRACKING, PerceptionConfig, perceive_recording  # noqa: E402
+from hrcdata.labelers.perception import ONLINE_TRACKING, PerceptionConfig, perceive_recording, workspace_from  # noqa: E402
 from hrcdata.recording.reader import Recording  # noqa: E402
 from hrcdata.recording.streams import transform_between  # noqa: E402
 
@@ -240,6 +241,8 @@ def main():
     parser.add_argument("--calibration", default=None,
                         help="a calibration YAML of the same rig (hrcdata calibrate hand-eye): localise with its poses too")
     parser.add_argument("--keep", default=None, help="copy the recordings made here into this folder")
+    parser.add_argument("--workspace", default=None,
+                        help="perceive's --workspace (a cell's name, FRAME:x0,x1,y0,y1,z0,z1 or none) [default: anywhere]")
     parser.add_argument("--online", action="store_true",
                         help="also each detector with the online tracker alone (`perception.ONLINE_TRACKING`: "
                              "no stitching, no tentative rows), the reference for the two-stage tracking")
@@ -264,11 +267,13 @@ def main():
         runs = {**{k: (lambda path, d=d: d) for k, d in detectors.items()}, "truth_boxes": TruthDetector}
         result = {"bench": "perception", "detectors": kinds, "recordings": len(paths),
                   "camera_frames": camera_frames(paths), "render_camera_fps_one_core": None if render_fps is None else round(render_fps, 2)}
-        configs = {name: PerceptionConfig() for name in runs}
+        workspace = workspace_from(args.workspace)
+        result["workspace"] = args.workspace
+        configs = {name: PerceptionConfig(workspace=workspace) for name in runs}
         if args.online:
             for name in list(runs):
                 runs[f"{name}_online"] = runs[name]
-                configs[f"{name}_online"] = ONLINE_TRACKING
+                configs[f"{name}_online"] = replace(ONLINE_TRACKING, workspace=workspace)
         for name, make in runs.items():
             result[name] = measure(paths, make, tmp, calibrated, configs[name])
             if render_fps is not None:

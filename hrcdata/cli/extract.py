@@ -14,9 +14,9 @@ from pathlib import Path
 import click
 
 from hrcdata.cli.options import (agent_cameras, blemish_choice, blemish_options, build_config, detector_choice,
-                                 detector_options,
-                                 executor_options, jobs_option, knob_options, make_executor, overwrite_option,
-                                 quiet_option, resolve_jobs_for_cli)
+                                 detector_options, executor_options, jobs_option, knob_options, make_executor,
+                                 overwrite_option, parse_workspace, quiet_option, resolve_jobs_for_cli,
+                                 workspace_option)
 from hrcdata.datasets.extract import ExtractConfig
 from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
 
@@ -58,12 +58,14 @@ def recordings_in(paths) -> list[Path]:
               help="The camera on an agent's own side, whose view of an onion is the agent's blemish verdict; "
                    "repeat per agent [default: the sorting cell's, robot=cam_robot, human=cam_human; with "
                    "--camera, the facing camera of that agent].")
+@workspace_option("sorting")
 @knob_options(ExtractConfig, [f.name for f in fields(ExtractConfig)])
 @jobs_option
 @executor_options
 @quiet_option
 def extract(recordings, out, overwrite, resume, calibration, detector, detector_weights, classical, blemish_weights,
-            no_blemish, labeler_weights, cameras, verdict_cameras, jobs, executor, scheduler, quiet, **values):
+            no_blemish, labeler_weights, cameras, verdict_cameras, workspace, jobs, executor, scheduler, quiet,
+            **values):
     """Turn RECORDINGS (files, rosbag2 folders, folders of recordings) into a
     sorting-team trajectory DATASET: one row per decision of each agent, occluded
     steps marked, ground truth alongside where the recordings have it.
@@ -87,6 +89,8 @@ def extract(recordings, out, overwrite, resume, calibration, detector, detector_
                                              ("labeler_weights", labeler_weights)) if v is not None)
     if blemish is not True:  # the default is make_perception's; a choice joins the options (and the resume key)
         options += (("blemish", blemish),)
+    if parse_workspace(workspace) != "sorting":  # so is the workspace's
+        options += (("workspace", workspace),)
     facing = agent_cameras(cameras, "--camera")
     verdict = agent_cameras(verdict_cameras, "--verdict-camera")
     if facing:  # another rig: an agent's verdict is its facing camera's unless told otherwise

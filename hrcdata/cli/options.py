@@ -178,3 +178,20 @@ def agent_cameras(values, option: str = "--camera") -> dict[str, str]:
             raise BadInputError(f"{option} takes AGENT=CAMERA with AGENT one of {', '.join(AGENTS)}, got {value!r}")
         out[agent] = camera
     return out
+
+
+def workspace_option(default: str | None):
+    """--workspace: where objects can be (`hrcdata.labelers.perception.Workspace`)."""
+    shown = "anywhere" if default is None else f"{default!r}"
+    return click.option("--workspace", default=default, metavar="FRAME:x0,x1,y0,y1,z0,z1",
+                        help="Where objects can be: a box in metres in a frame /tf_static places (world, the "
+                             "robot base), a cell's name (sorting) or 'none'; a detection localised outside "
+                             f"it is dropped before tracking [default: {shown}].")
+
+
+def parse_workspace(text: str | None):
+    """The --workspace text checked now (one clear line for a bad one), kept as text for the workers."""
+    from hrcdata.labelers.perception import workspace_from
+
+    workspace_from(text)
+    return text

@@ -18,7 +18,8 @@ import click
 
 from hrcdata.cli.extract import Progress, recordings_in
 from hrcdata.cli.options import (blemish_choice, blemish_options, detector_choice, detector_options, jobs_option,
-                                 overwrite_option, quiet_option, resolve_jobs_for_cli)
+                                 overwrite_option, parse_workspace, quiet_option, resolve_jobs_for_cli,
+                                 workspace_option)
 from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
 
 TRACKS_FILE = "tracks.parquet"
@@ -44,10 +45,11 @@ def _cameras(value: str | None) -> tuple[str, ...] | None:
 @detector_options
 @blemish_options
 @click.option("--cameras", default=None, metavar="A,B", help="Only these cameras [default: all].")
+@workspace_option(None)
 @jobs_option
 @quiet_option
 def perceive(recordings, out, overwrite, calibration, detector, detector_weights, classical, blemish_weights, no_blemish,
-             cameras, jobs, quiet):
+             cameras, workspace, jobs, quiet):
     """Detect, track and localise the objects RECORDINGS (files, rosbag2 folders,
     folders of recordings) show: one row per tracked detection per camera frame, its
     box, its track's class and its 3D position in the robot base frame (NaN where the
@@ -68,11 +70,12 @@ def perceive(recordings, out, overwrite, calibration, detector, detector_weights
     if calibration is not None:  # a bad calibration stops the batch before any work
         from hrcdata.calibration.files import read_calibration
         read_calibration(calibration)
+    workspace = parse_workspace(workspace)
     paths = recordings_in(recordings)
     chosen = _cameras(cameras)
     jobs = resolve_jobs_for_cli(jobs, len(paths))
     items = [PerceiveJob(str(p), kind, None if detector_weights is None else str(detector_weights),
-                         None if calibration is None else str(calibration), chosen, blemish) for p in paths]
+                         None if calibration is None else str(calibration), chosen, blemish, workspace) for p in paths]
     inputs = [*paths, *(p for p in (calibration, detector_weights, blemish_weights) if p is not None)]
     with claim_output(out, kind="dir", inputs=inputs, overwrite=overwrite) as target:
         results: dict[str, object] = {}
@@ -96,6 +99,7 @@ def perceive(recordings, out, overwrite, calibration, detector, detector_weights
                     "blemish_classifier": blemish if blemish is not True else "shipped",
                     "calibration": None if calibration is None else str(calibration),
                     "cameras": list(chosen) if chosen else None,
+                    "workspace": workspace,
                     "recordings": [{"path": job.path, "sha256": sha256_file(Path(job.path)),
                                     "rows": int((tracks["recording"] == job.path).sum())}
                                    for job in items if not isinstance(results[job.path], str)],
