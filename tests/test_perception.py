@@ -286,6 +286,15 @@ def test_perceive_cli_end_to_end(recording, tmp_path, capsys):
     assert list(table.columns[1:len(TRACK_COLUMNS) + 1]) == list(TRACK_COLUMNS)
     assert set(table["recording"]) == {str(recording)} and set(table["camera"]) == {"cam_robot"} and len(table) > 0
     assert main(["perceive", str(recording), "--classical", "--quiet", "--out", str(out)]) == 2  # the --out rule
+    # A workspace that holds nothing: the (empty) table is written and the user told why.
+    capsys.readouterr()
+    far = tmp_path / "far"
+    assert main(["perceive", str(recording), "--classical", "--cameras", "cam_robot", "--jobs", "1", "--quiet",
+                 "--workspace", "world:50,51,50,51,50,51", "--out", str(far)]) == 0
+    assert len(pd.read_parquet(far / "tracks.parquet")) == 0
+    assert "nothing was tracked inside --workspace world:50,51,50,51,50,51" in capsys.readouterr().err
+    assert main(["extract", str(recording), "--workspace", "world:1,0", "--out", str(tmp_path / "ds")]) == 2
+    assert "--workspace 'world:1,0': give FRAME:x0,x1,y0,y1,z0,z1" in capsys.readouterr().err
 
 
 def test_extract_cli_runs_perception_and_labelling_end_to_end(recording, tmp_path):

@@ -112,6 +112,9 @@ def perceive(recordings, out, overwrite, calibration, detector, detector_weights
         write_dir_atomically(target, write)
     click.echo(f"wrote {out / TRACKS_FILE}: {len(tracks)} detections of {tracks.groupby(['recording', 'camera', 'track_id']).ngroups} "
                f"tracks in {len(tables)} recordings; next: `hrcdata inspect {paths[0]} --tracks {out}`")
+    if workspace is not None and not len(tracks):
+        click.echo(f"hrcdata: warning: nothing was tracked inside --workspace {workspace}: check its frame and "
+                   "bounds (x, y, z in that frame's axes)", err=True)
     if failures:
         click.echo(f"hrcdata: {len(failures)} of {len(paths)} recordings failed", err=True)
         return EXIT_PARTIAL_FAILURE
