@@ -98,7 +98,7 @@ class ClassicalConfig:
                                        "average is dropped by perception: pieces of arms and shirts that pass the "
                                        "tests in some frames, not onions", Range(0.0, 1.0))
     truncated_share: float = knob(0.3, "a component is cut off (by the image border, or by something in front of it) "
-                                       "when this share of its outline is: its short side is no aspect (1: never)",
+                                       "when this share of its outline is: its aspect is not tested (1: never)",
                                   Range(0.0, 1.0))
     occluder_margin_m: float = knob(0.03, "something in front: nearer than the component by more than this",
                                     Range(0.0), unit="m")

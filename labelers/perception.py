@@ -10,10 +10,10 @@ robot base frame, where a `Workspace` is given the detections localised outside 
 dropped (a passer-by between a camera and the cell), and one `MultiObjectTracker` per
 camera (its fragments linked over the whole recording afterwards,
 `detectors.tracklets`); last, the onion tracks the detector finds too weak on average
-go (`Detector.min_track_presence`: the classical detector's pieces of arms and shirts). The camera's pose
-T_base_camera comes from the calibration file when given (a fixed camera's
-T_base_camera, or a wrist camera's T_gripper_camera composed with the gripper's /tf
-at the image stamp), else from /tf_static. A calibration made for another camera or
+go (`Detector.min_track_presence`: the classical detector's pieces of arms and
+shirts). The camera's pose T_base_camera comes from the calibration file when given
+(a fixed camera's T_base_camera, or a wrist camera's T_gripper_camera composed with
+the gripper's /tf at the image stamp), else from /tf_static. A calibration made for another camera or
 resolution is refused in one line (`calibration.files.check_same_camera`).
 
 The result is the tracks table of DESIGN.md ("Perception outputs"), one row per
