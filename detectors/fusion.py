@@ -11,7 +11,11 @@ score the sum of each detector's best score in it divided by the number of detec
 (a box only one detector found keeps half its score: agreement ranks first), its label
 the best member's. That score is also what perception gates tracking on: gating on the
 most confident member instead let both detectors' false positives through (held-out
-tracking IDF1 0.748 against 0.791; BENCHMARKS.md).
+tracking IDF1 0.748 against 0.791; BENCHMARKS.md). Over a whole track it tells more:
+a track whose boxes one detector alone found most of the time (mean score under
+`min_track_presence`, 0.55, just over the 0.5 a lone detector's surest box gets) is
+dropped by perception (`Detector.min_track_presence`; development tracking IDF1 0.897
+-> 0.908 on seed 300 and 0.895 -> 0.907 on seed 904, BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -54,10 +58,11 @@ def fuse(per_detector: list[list[Detection]], iou: float = 0.55) -> list[Detecti
 class FusedDetector:
     """Several detectors on the same frame, their boxes fused (`fuse`)."""
 
-    def __init__(self, detectors: list[Detector], iou: float = 0.55):
+    def __init__(self, detectors: list[Detector], iou: float = 0.55, min_track_presence: float = 0.55):
         if len(detectors) < 2:
             raise ValueError("fusion needs at least two detectors")
         self.detectors, self.iou = list(detectors), iou
+        self.min_track_presence = min_track_presence
         self.name = "fused(" + ",".join(d.name for d in detectors) + ")"
 
     def detect(self, color: np.ndarray, depth_m: np.ndarray | None = None) -> list[Detection]:

@@ -134,6 +134,8 @@ def test_weak_onion_tracks_go_other_labels_stay():
     from hrcdata.detectors.classical import ClassicalConfig, ClassicalDetector
     assert track_presence(ClassicalDetector(ClassicalConfig(min_track_fill=0.6))) == 0.6
     assert track_presence(TruthDetector.__new__(TruthDetector)) == 0.0
+    from hrcdata.detectors.fusion import FusedDetector
+    assert track_presence(FusedDetector([ClassicalDetector(), ClassicalDetector()])) == 0.55
 
 
 def test_a_workspace_keeps_what_lies_inside_it(recording, detector, tracks, truth):
