@@ -61,7 +61,7 @@ def perceive(recordings, out, overwrite, calibration, detector, detector_weights
     from hrcdata import __version__
     from hrcdata.datasets.extract import sha256_file
     from hrcdata.fileio import write_dir_atomically
-    from hrcdata.labelers.perception import PerceiveJob, frames_in, perceive_job
+    from hrcdata.labelers.perception import NO_WORKSPACE, PerceiveJob, frames_in, perceive_job
     from hrcdata.outputs import claim_output
     from hrcdata.parallel import WorkerDied, run_pool
 
@@ -112,7 +112,7 @@ def perceive(recordings, out, overwrite, calibration, detector, detector_weights
         write_dir_atomically(target, write)
     click.echo(f"wrote {out / TRACKS_FILE}: {len(tracks)} detections of {tracks.groupby(['recording', 'camera', 'track_id']).ngroups} "
                f"tracks in {len(tables)} recordings; next: `hrcdata inspect {paths[0]} --tracks {out}`")
-    if workspace is not None and not len(tracks):
+    if workspace not in (None, NO_WORKSPACE) and not len(tracks):
         click.echo(f"hrcdata: warning: nothing was tracked inside --workspace {workspace}: check its frame and "
                    "bounds (x, y, z in that frame's axes)", err=True)
     if failures:
