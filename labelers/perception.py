@@ -13,8 +13,9 @@ camera (its fragments linked over the whole recording afterwards,
 go (`Detector.min_track_presence`: the classical detector's pieces of arms and
 shirts). The camera's pose T_base_camera comes from the calibration file when given
 (a fixed camera's T_base_camera, or a wrist camera's T_gripper_camera composed with
-the gripper's /tf at the image stamp), else from /tf_static. A calibration made for another camera or
-resolution is refused in one line (`calibration.files.check_same_camera`).
+the gripper's /tf at the image stamp), else from /tf_static. A calibration made for
+another camera or resolution is refused in one line
+(`calibration.files.check_same_camera`).
 
 The result is the tracks table of DESIGN.md ("Perception outputs"), one row per
 detection a confirmed track claimed, per camera frame: stamp_ns, camera, track_id,
@@ -328,7 +329,10 @@ def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable
     base_frame = _base_frame(recording, calibration, timeline)
     poses = _CameraPoses(recording, calibration, base_frame, static, timeline)
     trackers = {c: MultiObjectTracker(config.tracker, report_tentative=config.report_tentative) for c in chosen}
-    T_workspace_base = _workspace_transform(config.workspace, static, base_frame, recording.path)
+    T_workspace_base = None if config.workspace is None else _from_base(
+        static, config.workspace.frame, base_frame,
+        f"{recording.path}: /tf_static does not place the workspace's frame {config.workspace.frame!r} "
+        f"beside the robot base {base_frame!r}")
     intrinsics: dict[str, CameraIntrinsics] = {}
     columns: dict[str, list] = defaultdict(list)
     synced_stamps: list[int] = []
@@ -338,12 +342,13 @@ def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable
             frame = synced.frames[camera]
             if camera not in intrinsics or intrinsics[camera] != frame.intrinsics:
                 intrinsics[camera] = poses.intrinsics(camera, frame.intrinsics)
-            detections = _detect(detector, frame, config.min_score)
-            T = poses.T_base_camera(camera, frame.frame_id, frame.stamp_ns) if detections else None
-            points = localise_labelled(detections, frame.depth_m, intrinsics[camera], T, config) if detections else None
-            if config.workspace is not None and detections:
-                keep = config.workspace.inside(points, T_workspace_base)
-                detections, points = [d for d, k in zip(detections, keep) if k], points[keep]
+            detections, points = _detect(detector, frame, config.min_score), None
+            if detections:
+                T = poses.T_base_camera(camera, frame.frame_id, frame.stamp_ns)
+                points = localise_labelled(detections, frame.depth_m, intrinsics[camera], T, config)
+                if config.workspace is not None:
+                    keep = config.workspace.inside(points, T_workspace_base)
+                    detections, points = [d for d, k in zip(detections, keep) if k], points[keep]
             tracked = trackers[camera].update(detections, frame.stamp_ns, frame.color)
             for t in tracked:
                 point = points[t.detection_index]
@@ -379,18 +384,6 @@ def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable
     if len(table):
         table["label"] = pd.Series(majority_labels(table), dtype=str)
     return PerceivedRecording(table, synced_stamps, np.asarray(columns["sync"], np.int64), base_frame, static, timeline)
-
-
-def _workspace_transform(workspace: Workspace | None, static, base_frame: str, where) -> np.ndarray | None:
-    if workspace is None:
-        return None
-    from hrcdata.recording.streams import transform_between
-
-    T = np.eye(4) if workspace.frame == base_frame else transform_between(static, workspace.frame, base_frame)
-    if T is None:
-        raise BadInputError(f"{where}: /tf_static does not place the workspace's frame {workspace.frame!r} "
-                            f"beside the robot base {base_frame!r}")
-    return T
 
 
 def _resolve_tentative(columns: dict[str, list], trackers: dict[str, MultiObjectTracker]) -> None:
@@ -481,14 +474,20 @@ def facing_cameras() -> dict[str, str]:
     return {spec.observes[0]: spec.name for spec in CAMERA_SPECS if len(spec.observes) == 1}
 
 
-def _to_world(static, base_frame: str, where: str) -> np.ndarray:
+def _from_base(static, frame: str, base_frame: str, missing: str) -> np.ndarray:
+    """T_frame_base through /tf_static; the one-line error `missing` when no chain joins them."""
     from hrcdata.recording.streams import transform_between
 
-    T = transform_between(static, WORLD_FRAME, base_frame)
+    T = transform_between(static, frame, base_frame)
     if T is None:
-        raise BadInputError(f"{where}: /tf_static does not place the robot base {base_frame!r} in the {WORLD_FRAME!r} "
-                            "frame the cell's regions are given in")
+        raise BadInputError(missing)
     return T
+
+
+def _to_world(static, base_frame: str, where: str) -> np.ndarray:
+    return _from_base(static, WORLD_FRAME, base_frame,
+                      f"{where}: /tf_static does not place the robot base {base_frame!r} in the {WORLD_FRAME!r} "
+                      "frame the cell's regions are given in")
 
 
 def verdict_cameras() -> dict[str, str]:
@@ -515,9 +514,9 @@ def _own_view_verdicts(world: np.ndarray, rows: list[int], candidates: list[int]
     """row -> the class (`blemished` per row) of the nearest onion detection among
     `candidates` (another camera's rows of the same frame, world frame) within
     `radius_m`; None where that camera does not see the onion."""
-    out = {}
     if not candidates:
         return {i: None for i in rows}
+    out = {}
     others = world[candidates]
     for i in rows:
         d = np.linalg.norm(others - world[i], axis=1)
