@@ -21,9 +21,11 @@ its `SceneFrame`s (world frame):
    human never yields, and a still hand otherwise is looking (Detect).
 4. States: the onion is the held one (in front / at home with the hand, on the
    conveyor in transit) or, from a Pick's start until its grasp, the one it grasps
-   (on the conveyor); the prediction is the detector's verdict on that onion (the
-   majority over the frames before the grasp, and after an inspection the share over
-   the inspection's frames of every camera's view, `SeenOnion.views`); the interaction
+   (on the conveyor); the prediction is the detector's verdict on that onion (its
+   share of blemished votes over the first frames of the focus, or, where the onion
+   was not seen then, over every frame of the focus before the grasp; after an
+   inspection the share over the inspection's frames of every camera's view,
+   `SeenOnion.views`); the interaction
    flag is set where both agents contend for the belt (`protocol.contends`; a Pick's
    onion counts as lifted once the hand has been over the belt and left it, seen in
    the hand or not: `lifted`).
@@ -221,8 +223,13 @@ def _label_agent(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions
         onion_of[focus_from:after] = onion
         # What the agent saw when it chose the onion: the first frames of its focus.
         chosen = range(focus_from, min(first, focus_from + _CHOICE_FRAMES)) if focus_from < first else range(first, back)
-        prediction[focus_from:after] = _verdict(frames, onion, chosen, cfg.choice_bad_share, agent,
-                                                aliases=track.aliases)
+        choice = _verdict(frames, onion, chosen, cfg.choice_bad_share, agent, aliases=track.aliases)
+        if choice == Prediction.Unknown and focus_from < first:
+            # Not seen then (the other agent's body, or the own-side camera's view of it, in
+            # between): an onion riding the belt keeps its side to the agent until the grasp.
+            choice = _verdict(frames, onion, range(focus_from, first), cfg.choice_bad_share, agent,
+                              aliases=track.aliases)
+        prediction[focus_from:after] = choice
         place_from = back
         front = [t for t in range(back, after) if track.at_front[t]]
         if front:

@@ -13,17 +13,21 @@ from hrcdata.labelers.steps import collapse
 from hrcdata.tasks.sorting.regions import REGIONS
 
 
-@pytest.fixture(scope="module")
-def episode():
+def _oracle_episode(seed: int):
     pytest.importorskip("pybullet")
     from hrcdata.sim.cells.sorting.cell import SortingCell, SortingCellConfig
 
-    with SortingCell(SortingCellConfig(width=16, height=12), seed=1) as cell:
+    with SortingCell(SortingCellConfig(width=16, height=12), seed=seed) as cell:
         truths = list(cell.run_task(90.0))
     stamps = [int(round(k * 1e8)) for k in range(len(truths))]
     eyes = {agent: np.asarray(REGIONS[agent].eye) for agent in REGIONS}
     frames = from_groundtruth([t["agents"] for t in truths], [t["objects"] for t in truths], stamps, eyes)
     return truths, frames
+
+
+@pytest.fixture(scope="module")
+def episode():
+    return _oracle_episode(1)
 
 
 @pytest.mark.parametrize("agent, action_floor, state_floor", [("human", 0.95, 0.85), ("robot", 0.9, 0.85)])
@@ -84,3 +88,31 @@ def test_a_held_onion_keeps_its_identity_through_a_new_track_id():
     aliases = _continue_held_onion(held)
     assert held.tolist() == [-1, 5, 5, 5, 5, -1, 5, 5, -1, 3]
     assert aliases == {5: {5, 9, 7}}
+
+
+def test_a_choice_unseen_in_its_first_frames_takes_the_verdict_seen_before_the_grasp():
+    """The robot's own-side camera does not see the onion while the hand is at home (a
+    body in between): the prediction of each Pick comes from the frames of the reach,
+    before the grasp (an onion riding the belt keeps its side to the agent), not the
+    detector's default."""
+    import dataclasses
+
+    from hrcdata.tasks.sorting.mdp import Prediction, decode_state
+    from hrcdata.tasks.sorting.regions import REGION_RADIUS
+
+    truths, frames = _oracle_episode(3)  # seed 3: the robot also picks onions it saw blemished
+    home = np.asarray(REGIONS["robot"].home)
+
+    def hidden_at_home(f):
+        hand = f.hands["robot"]
+        if hand is None or np.linalg.norm(hand - home) >= REGION_RADIUS:
+            return f
+        blind = tuple(dataclasses.replace(o, verdicts={"robot": None}) for o in f.onions["robot"])
+        return SceneFrame(f.stamp_ns, f.hands, {**f.onions, "robot": blind})
+
+    labels = label_frames([hidden_at_home(f) for f in frames])["robot"]
+    picks = [(t, Prediction[a["state"]["prediction"]]) for t, a in enumerate(tr["agents"]["robot"] for tr in truths)
+             if a["action"] == "Pick" and a["state"]["prediction"] in ("Bad", "Good") and labels[t].state >= 0]
+    assert len(picks) >= 20 and any(p == Prediction.Bad for _, p in picks)
+    agree = np.mean([decode_state(labels[t].state).prediction == p for t, p in picks])
+    assert agree >= 0.9, agree
