@@ -43,6 +43,25 @@ def expected_topics() -> set[str]:
     return per_camera | {"/tf_static", "/tf", "/joint_states", "/groundtruth/cameras", "/groundtruth/objects", "/groundtruth/agents"}
 
 
+def test_every_header_stamp_is_the_log_time_from_the_episodes_start(tmp_path, ticks):
+    """Header stamps, log times and publish times are the sim clock shifted to
+    `start_ns`, on every topic (/joint_states once kept the unshifted sim clock)."""
+    start_ns = 1_767_225_600 * 10**9
+    path = tmp_path / "late.mcap"
+    write_episode(path, ticks, static_transforms=STATIC_TRANSFORMS, start_ns=start_ns)
+    topics = set()
+    with AnyReader([path]) as reader:
+        for conn, log_time, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            headers = [t.header for t in msg.transforms] if hasattr(msg, "transforms") else \
+                [msg.header] if hasattr(msg, "header") else []
+            for h in headers:
+                assert h.stamp.sec * 10**9 + h.stamp.nanosec == log_time, conn.topic
+            assert log_time - start_ns in {t.stamp_ns for t in ticks}, conn.topic
+            topics.update([conn.topic] if headers else [])
+    assert {"/joint_states", "/tf", "/tf_static"} <= topics
+
+
 @pytest.mark.parametrize("type_name", msgdefs.RECORDED_TYPES)
 def test_schemas_and_type_hashes_match_rosbags(type_name):
     store = get_typestore(Stores.ROS2_JAZZY)

@@ -98,9 +98,9 @@ def tf_message(stamp_ns: int, transforms: Iterable[Transform]) -> dict:
     return {"transforms": stamped}
 
 
-def joint_state_message(tick: SimTick) -> dict:
+def joint_state_message(stamp_ns: int, tick: SimTick) -> dict:
     return {
-        "header": header(tick.stamp_ns, ""),
+        "header": header(stamp_ns, ""),
         "name": list(tick.joint_names),
         "position": [float(x) for x in tick.joint_positions],
         "velocity": [float(x) for x in tick.joint_velocities],
@@ -245,7 +245,7 @@ class EpisodeWriter:
         if tick.tf:
             self._publish(frames.TF, msgdefs.TF_MESSAGE, tf_message(stamp, tick.tf), stamp)
         if tick.joint_names:
-            self._publish(frames.JOINT_STATES, msgdefs.JOINT_STATE, joint_state_message(tick), stamp)
+            self._publish(frames.JOINT_STATES, msgdefs.JOINT_STATE, joint_state_message(stamp, tick), stamp)
         for key in sorted(tick.groundtruth):
             self._publish(frames.groundtruth_topic(key), msgdefs.STRING, {"data": groundtruth_json(tick.groundtruth[key])}, stamp)
         self.stats.ticks += 1
