@@ -42,8 +42,9 @@ from hrcdata.sim.cells.sorting.config import SortingCellConfig
 # code and library versions; which kernel a machine takes is not told by one flag). So
 # episode 0 is held to its file's bytes, and episode 1 to everything but its pixels:
 # every message's bytes, and of each image its header, size, encoding and step
-# (`_without_pixels`): the auto-exposure meters the renderer's image before the sensor
-# model, so no SIMD rounding reaches the ground truth or any other message.
+# (`_without_pixels`). The auto-exposure meters the image before the sensor model's noise
+# and rounding, where the variants were seen to differ; should another machine's kernels
+# reach the ground truth (its exposure), this digest tells, and gets a variant.
 FILE_DIGEST = {"sorting_7_000.mcap": "e3bfcb6e77685d8a955da849aca33515b425100a428871c70d073527c31cd0c3"}
 WITHOUT_PIXELS_DIGEST = {"sorting_7_001.mcap": "3bd6dba7b87d98237b3547a4160cfff1be42b410c5e6eecf800f6e9ed1896e8b"}
 
