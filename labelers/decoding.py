@@ -30,7 +30,10 @@ in s), decoded with Viterbi.
   (`predictions`) as evidence for the prediction factor. All of it scaled by
   `emission_scale` (neighbouring frames' windows overlap: their evidence is not
   independent). A frame where the agent is not seen carries no evidence: the grammar
-  and the durations carry the decision through.
+  and the durations carry the decision through. Where the agent has a gripper (the
+  robot's /joint_states, `labelers.proprioception`), whether it is closed in a frame
+  weighs for the actions that hold an onion that long (`StepModel.gripping`, per
+  action, scaled by `gripper_scale`), seen by a camera or not.
 
 The interaction factor is left to the caller (it needs both agents); `decode` returns
 the decisions with interaction 0.
@@ -49,6 +52,7 @@ from hrcdata.tasks.sorting.mdp import (EEF_LOCATIONS, N_ACTIONS, N_LOCAL_STATES,
 N_ONION, N_EEF = len(ONION_LOCATIONS), len(EEF_LOCATIONS)
 MODEL_FORMAT = "hrcdata.step-model/1"
 PRIOR_FLOOR = 0.02
+GRIPPER_FLOOR = 0.01  # no action is sure never (or always) to close the gripper: joints misread too
 
 
 def _decision_states() -> list[LocalState]:
@@ -78,6 +82,9 @@ class StepModel:
     priors: dict           # head -> [classes]
     yields: bool = False   # the agent is cut short by the other (the robot)
     min_duration: np.ndarray | None = None  # [6]
+    # gripping[a]: P(the gripper is closed in a frame | action a), over all the action's
+    # decisions (None in step models made before it, and for an agent without a gripper)
+    gripping: np.ndarray | None = None  # [6]
 
     def to_dict(self) -> dict:
         doc = {"format": MODEL_FORMAT, "decisions": _DECISION_KEYS,
@@ -85,18 +92,22 @@ class StepModel:
                "priors": {k: list(map(float, v)) for k, v in self.priors.items()}, "yields": self.yields}
         if self.min_duration is not None:
             doc["min_duration"] = self.min_duration.tolist()
+        if self.gripping is not None:
+            doc["gripping"] = self.gripping.tolist()
         return doc
 
     @classmethod
     def from_dict(cls, doc: dict) -> "StepModel":
         if doc.get("format") != MODEL_FORMAT or doc.get("decisions") != _DECISION_KEYS:
             raise ValueError(f"not a {MODEL_FORMAT} step model of this task")
-        shortest = doc.get("min_duration")
-        if shortest is not None and len(shortest) != N_ACTIONS:
-            raise ValueError(f"min_duration has {len(shortest)} entries for {N_ACTIONS} actions")
+        shortest, gripping = doc.get("min_duration"), doc.get("gripping")
+        for name, table in (("min_duration", shortest), ("gripping", gripping)):
+            if table is not None and len(table) != N_ACTIONS:
+                raise ValueError(f"{name} has {len(table)} entries for {N_ACTIONS} actions")
         return cls(np.asarray(doc["onion"], float), np.asarray(doc["eef"], float), np.asarray(doc["duration"], float),
                    {k: np.asarray(v, float) for k, v in doc["priors"].items()}, bool(doc["yields"]),
-                   None if shortest is None else np.asarray(shortest, float))
+                   None if shortest is None else np.asarray(shortest, float),
+                   None if gripping is None else np.asarray(gripping, float))
 
     def chain_lengths(self, config: "DecoderConfig") -> np.ndarray:
         """[len(DECISIONS)] the fewest frames each decision lasts in decoding: `min_frames`,
@@ -114,11 +125,16 @@ class StepModel:
 
 
 def estimate_step_model(truth_episodes: list[list[dict]], agent: str, smoothing: float = 1.0,
-                        prior_counts: float = 4.0) -> StepModel:
+                        prior_counts: float = 4.0, gripping: list[np.ndarray] | None = None) -> StepModel:
     """A StepModel from the /groundtruth/agents entries of `agent`, frame by frame, one
     list per episode: counts, Laplace-smoothed, plus `prior_counts` pseudo-frames that
     split the observed factor between its value in the decision state and in the
-    action's outcome (what a decision never seen in training falls back on)."""
+    action's outcome (what a decision never seen in training falls back on).
+    `gripping`: per episode, the agent's gripper in each frame (1 closed, 0 open, -1 not
+    known; `proprioception.robot_gripping`), counted per action: whether the gripper
+    holds something is the action's (a Detect never, an Inspect always), and counting
+    it per decision would let the closed gripper vote on the prediction factor through
+    the training expert's habits."""
     onion = np.full((len(DECISIONS), N_ONION), smoothing)
     eef = np.full((len(DECISIONS), N_EEF), smoothing)
     for k, (s, a) in enumerate(DECISIONS):  # the task's own prior: the hand goes from s to the outcome
@@ -131,11 +147,14 @@ def estimate_step_model(truth_episodes: list[list[dict]], agent: str, smoothing:
     whole: dict[int, list[int]] = {a: [] for a in range(N_ACTIONS)}  # runs not cut short
     heads = {"onion": np.full(N_ONION, smoothing), "eef": np.full(N_EEF, smoothing),
              "action": np.full(N_ACTIONS, smoothing)}
-    for frames in truth_episodes:
+    grips = np.full((N_ACTIONS, 2), smoothing)  # [open, closed] frames per action
+    for e, frames in enumerate(truth_episodes):
         run, last, prev_action, started = 0, None, 0, False
-        for t in frames:
+        for i, t in enumerate(frames):
             s = decode_state(t["state_index"]).with_interaction(0)
             a = int(t["action_index"])
+            if gripping is not None and gripping[e][i] >= 0:
+                grips[a, int(gripping[e][i])] += 1
             k = _INDEX.get((s.index, a))
             observed = decode_state(t["observed_state_index"])
             if k is not None:
@@ -160,7 +179,8 @@ def estimate_step_model(truth_episodes: list[list[dict]], agent: str, smoothing:
     duration = np.array([np.mean(lengths[a]) if lengths[a] else 10.0 for a in range(N_ACTIONS)])
     shortest = np.array([np.percentile(whole[a], 5) if whole[a] else 1.0 for a in range(N_ACTIONS)])
     return StepModel(onion / onion.sum(1, keepdims=True), eef / eef.sum(1, keepdims=True), duration,
-                     {k: v / v.sum() for k, v in heads.items()}, yields=agent == "robot", min_duration=shortest)
+                     {k: v / v.sum() for k, v in heads.items()}, yields=agent == "robot", min_duration=shortest,
+                     gripping=None if gripping is None else grips[:, 1] / grips.sum(1))
 
 
 @dataclass(frozen=True)
@@ -173,13 +193,16 @@ class DecoderConfig:
     min_share was chosen on eleven development episodes (seeds 101, 103, 102): 0 (every
     decision at least min_frames, the decoder before) / 0.2 / 0.35 / 0.5 / 0.7 / 0.9 gave
     the robot's step state 0.765 / 0.770 / 0.789 / 0.843 / 0.839 / 0.850, the human's
-    0.942-0.947; 0.5 leaves room for steps a little shorter than the training's."""
+    0.942-0.947; 0.5 leaves room for steps a little shorter than the training's.
+    gripper_scale on the same episodes: 0 (no gripper) / 0.3 / 0.5 / 0.7 / 1 / 1.5 gave
+    the robot's step state 0.868 / 0.852 / 0.891 / 0.886 / 0.895 / 0.889."""
 
     min_frames: int = 2            # shortest decision, frames
     min_share: float = 0.5         # and at least this share of its action's `StepModel.min_duration`
     emission_scale: float = 0.15   # weight of a frame's evidence (overlapping windows)
     prior_power: float = 0.0       # posteriors divided by prior^power (the hybrid HMM rule at 1)
     verdict_accuracy: float = 0.8  # P(the detector's verdict = the agent's belief)
+    gripper_scale: float = 1.0     # weight of a frame's gripper state (where the agent has one)
     yield_probability: float = 0.05
 
 
@@ -211,10 +234,20 @@ def _successors(model: StepModel, config: DecoderConfig) -> list[list[tuple[int,
 
 
 def frame_log_evidence(probs: dict[str, np.ndarray], seen: np.ndarray, predictions: np.ndarray,
-                       model: StepModel, config: DecoderConfig) -> np.ndarray:
-    """[T, len(DECISIONS)] log evidence of each frame for each decision (0 where unseen)."""
+                       model: StepModel, config: DecoderConfig, gripping: np.ndarray | None = None) -> np.ndarray:
+    """[T, len(DECISIONS)] log evidence of each frame for each decision (0 where unseen,
+    but for the gripper); `gripping` ([T] 1 closed, 0 open, -1 not known) adds the step
+    model's `gripping` table of each decision's action, weighted by `gripper_scale` (the
+    gripper is read off the robot's joints, seen by no camera: it counts in every frame
+    it is known)."""
     T = len(seen)
     out = np.zeros((T, len(DECISIONS)))
+    actions = np.array([a for _, a in DECISIONS])
+    if gripping is not None and model.gripping is not None:
+        gripping = np.asarray(gripping)
+        closed = np.clip(model.gripping[actions], GRIPPER_FLOOR, 1.0 - GRIPPER_FLOOR)
+        out[gripping == 1] += config.gripper_scale * np.log(closed)[None, :]
+        out[gripping == 0] += config.gripper_scale * np.log(1.0 - closed)[None, :]
     if not seen.any():
         return out
     eps = 1e-6
@@ -224,10 +257,9 @@ def frame_log_evidence(probs: dict[str, np.ndarray], seen: np.ndarray, predictio
         prior = np.maximum(model.priors[head], PRIOR_FLOOR)  # a class rare in training is not a sure thing
         return (q + eps) / prior[None, :] ** config.prior_power
 
-    actions = np.array([a for _, a in DECISIONS])
     log_e = np.log(scaled("onion") @ model.onion.T) + np.log(scaled("eef") @ model.eef.T)
     log_e += np.log(scaled("action")[:, actions])
-    out[seen] = config.emission_scale * log_e
+    out[seen] += config.emission_scale * log_e
     has = np.array([s.prediction != Prediction.Unknown for s, _ in DECISIONS])
     pred = np.array([s.prediction for s, _ in DECISIONS])
     c = config.verdict_accuracy
@@ -238,16 +270,17 @@ def frame_log_evidence(probs: dict[str, np.ndarray], seen: np.ndarray, predictio
 
 
 def decode(probs: dict[str, np.ndarray], seen: np.ndarray, predictions: np.ndarray, model: StepModel,
-           config: DecoderConfig = DecoderConfig()) -> list[Decision]:
+           config: DecoderConfig = DecoderConfig(), gripping: np.ndarray | None = None) -> list[Decision]:
     """The most likely decisions (Viterbi) of one agent over T frames.
 
     probs: SA-Net head -> [T, classes] posteriors (NaN rows where no camera frame);
     seen: [T] whether the frame carries evidence; predictions: [T] the detector's
-    verdict on the onion in focus (a `Prediction`, 0 when none)."""
+    verdict on the onion in focus (a `Prediction`, 0 when none); gripping: [T] the
+    agent's gripper (1 closed, 0 open, -1 not known), or None."""
     T, K = len(seen), len(DECISIONS)
     if T == 0:
         return []
-    evidence = frame_log_evidence(probs, np.asarray(seen, bool), np.asarray(predictions), model, config)
+    evidence = frame_log_evidence(probs, np.asarray(seen, bool), np.asarray(predictions), model, config, gripping)
     successors = _successors(model, config)
     # Expanded states: decision k at chain position j (0 .. m-1); j = m-1 is the free one.
     # A decision of chain length L[k] enters at position m - L[k] and must pass through

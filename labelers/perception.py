@@ -57,7 +57,8 @@ from hrcdata.errors import BadInputError
 from hrcdata.frames import WORLD_FRAME, optical_frame
 from hrcdata.geometry import CameraIntrinsics, transform_points
 from hrcdata.labelers.localisation import DepthROIConfig, localise_boxes
-from hrcdata.labelers.scene import SceneFrame, SeenOnion
+from hrcdata.labelers.proprioception import GripperJoints, robot_gripping
+from hrcdata.labelers.scene import SceneFrame, SeenOnion, gripping_entry
 
 TRACK_COLUMNS = ("stamp_ns", "camera", "track_id", "label", "score", "u0", "v0", "u1", "v1", "x", "y", "z", "frame")
 EXTRA_COLUMNS = ("detected_label",)
@@ -527,10 +528,12 @@ def _own_view_verdicts(world: np.ndarray, rows: list[int], candidates: list[int]
 
 def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_world_base: np.ndarray,
                       robot_hands: dict[int, np.ndarray | None], verdict: dict[str, str] | None = None,
-                      verdict_radius_m: float = 0.08) -> list[SceneFrame]:
+                      verdict_radius_m: float = 0.08, gripping: np.ndarray | None = None) -> list[SceneFrame]:
     """SceneFrames (module docstring) of a perception pass: per synchronised frame, the
-    robot's hand (`robot_hands`, world), the human's from its facing camera's glove
-    track (the most confident localised glove), each agent's onions from its camera.
+    robot's hand (`robot_hands`, world) and gripper (`gripping`, per synchronised frame:
+    `proprioception.robot_gripping`, or None), the human's hand from its facing
+    camera's glove track (the most confident localised glove), each agent's onions
+    from its camera.
     `verdict` (agent -> camera, `verdict_cameras`): an agent's verdict on an onion is
     that camera's class of the same onion (its nearest localised onion detection within
     `verdict_radius_m`; unknown in a frame where it does not see it); None: the facing
@@ -548,7 +551,7 @@ def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_w
     # Each row's class in its own frame: blemished or not, None where the detector's box is no onion.
     blemished = [(d == "onion_blemished") if d in ONION_LABELS else None for d in detected]
     frames = []
-    for stamp in perceived.synced_stamps:
+    for k, stamp in enumerate(perceived.synced_stamps):
         hands: dict[str, np.ndarray | None] = {"robot": robot_hands.get(stamp)}
         onions: dict[str, tuple[SeenOnion, ...]] = {}
         for agent, camera in facing.items():
@@ -564,7 +567,7 @@ def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_w
             if agent == "human":
                 gloves = [i for i in rows if labels[i] == GLOVE_LABEL and finite[i]]
                 hands["human"] = world[max(gloves, key=lambda i: scores[i])] if gloves else None
-        frames.append(SceneFrame(int(stamp), hands, onions))
+        frames.append(SceneFrame(int(stamp), hands, onions, gripping_entry(gripping, k)))
     return frames
 
 
@@ -575,12 +578,13 @@ class DetectorPerception:
 
     def __init__(self, detector: Detector, calibration=None, facing: dict[str, str] | None = None,
                  hand_frame: str = ROBOT_HAND_FRAME, config: PerceptionConfig = PerceptionConfig(),
-                 verdict: dict[str, str] | None = None):
+                 verdict: dict[str, str] | None = None, gripper: GripperJoints | None = GripperJoints()):
         self.detector = detector
         self.calibration = _read_calibration(calibration)
         self.facing = dict(facing) if facing is not None else facing_cameras()
         self.verdict = dict(verdict) if verdict is not None else verdict_cameras()
         self.hand_frame = hand_frame
+        self.gripper = gripper
         self.config = config
         self.name = f"detector:{getattr(detector, 'name', type(detector).__name__)}"
 
@@ -597,10 +601,16 @@ class DetectorPerception:
             raise BadInputError(f"{recording.path}: no camera {missing[0]!r} (cameras: {', '.join(recording.camera_names)}); "
                                 f"perception needs the camera facing each agent ({self.facing}) and the one judging "
                                 f"its blemish verdicts ({self.verdict})")
-        return self.scene_of(recording.path, self.perceive(recording))
+        perceived = self.perceive(recording)
+        return self.scene_of(recording.path, perceived, self.gripping(recording, perceived))
 
-    def scene_of(self, where, perceived: PerceivedRecording) -> list[SceneFrame]:
-        """The scene frames of a perception pass (`perceive`'s result)."""
+    def gripping(self, recording, perceived: PerceivedRecording) -> np.ndarray | None:
+        """The robot's gripper per synchronised frame of a perception pass (None without)."""
+        return None if self.gripper is None else robot_gripping(recording, perceived.synced_stamps, self.gripper)
+
+    def scene_of(self, where, perceived: PerceivedRecording, gripping: np.ndarray | None = None) -> list[SceneFrame]:
+        """The scene frames of a perception pass (`perceive`'s result) and the robot's
+        gripper in its synchronised frames (`gripping`)."""
         T_world_base = _to_world(perceived.static, perceived.base_frame, f"{where}")
         if perceived.timeline is None:
             raise BadInputError(f"{where}: no /tf topic; the robot's hand comes from its own /tf")
@@ -608,7 +618,7 @@ class DetectorPerception:
         for stamp in perceived.synced_stamps:
             T_base_hand = perceived.timeline.lookup(perceived.base_frame, self.hand_frame, stamp)
             robot_hands[stamp] = transform_points(T_world_base, T_base_hand[:3, 3])
-        return scene_from_tracks(perceived, self.facing, T_world_base, robot_hands, self.verdict)
+        return scene_from_tracks(perceived, self.facing, T_world_base, robot_hands, self.verdict, gripping=gripping)
 
 
 def make_perception(detector_weights=None, calibration=None, detector=None, facing: dict[str, str] | None = None,

@@ -173,16 +173,22 @@ def _balanced(labels: np.ndarray, n: int) -> np.ndarray:
 def estimate_step_models(recordings, agents=("robot", "human")) -> dict[str, dict]:
     """Each agent's `decoding.StepModel` (as a dict) from the recordings' /groundtruth/agents
     (one per rendered tick, i.e. per camera frame): how its decisions look and last,
-    frame by frame."""
+    frame by frame; the robot's with its gripper per action where every recording has
+    the gripper's joints on /joint_states."""
     from hrcdata.labelers.decoding import estimate_step_model
+    from hrcdata.labelers.proprioception import robot_gripping
     from hrcdata.recording import Recording
 
     episodes = {agent: [] for agent in agents}
+    grips: list = []   # the robot's gripper per truth frame, per recording (None: no gripper joints)
     for path in recordings:
         with Recording(path) as rec:
             if "agents" not in rec.groundtruth_keys():
                 raise BadInputError(f"{path}: no /groundtruth/agents to estimate the step model from")
-            truth = [m.data for m in sorted(rec.groundtruth(["agents"]), key=lambda m: m.stamp_ns)]
+            messages = sorted(rec.groundtruth(["agents"]), key=lambda m: m.stamp_ns)
+            grips.append(robot_gripping(rec, [m.stamp_ns for m in messages]))
         for agent in agents:
-            episodes[agent].append([t[agent] for t in truth])
-    return {agent: estimate_step_model(frames, agent).to_dict() for agent, frames in episodes.items()}
+            episodes[agent].append([m.data[agent] for m in messages])
+    robot_grips = None if any(g is None for g in grips) else grips
+    return {agent: estimate_step_model(frames, agent, gripping=robot_grips if agent == "robot" else None).to_dict()
+            for agent, frames in episodes.items()}

@@ -3,8 +3,9 @@
 `SceneFrame`: each agent's hand position (None when it is not seen) and, per agent,
 the onions the camera facing that agent sees (thesis 6.2.2: each agent's state-action
 pairs come from the camera facing it), with a track id and the detector's verdict
-(blemished or not). Perception makes these from its tracks and /tf (the robot's hand
-from its own /tf, the human's from the glove track); `from_groundtruth` makes the same from the
+(blemished or not), and whether the robot's gripper is closed. Perception makes these
+from its tracks, /tf and /joint_states (the robot's hand from its own /tf, the human's
+from the glove track); `from_groundtruth` makes the same from the
 simulator's /groundtruth: an oracle perception, for evaluating a labeler on its own
 (it is never used to produce a dataset's labels).
 """
@@ -44,6 +45,9 @@ class SceneFrame:
     stamp_ns: int
     hands: dict[str, np.ndarray | None]
     onions: dict[str, tuple[SeenOnion, ...]] = field(default_factory=dict)  # agent -> what its camera sees
+    # agent -> whether its gripper is closed (the robot's /joint_states,
+    # `labelers.proprioception`); an agent without an entry: not known
+    gripping: dict[str, bool] = field(default_factory=dict)
 
     def onions_for(self, agent: str) -> tuple[SeenOnion, ...]:
         return self.onions.get(agent, ())
@@ -59,13 +63,14 @@ def blemish_faces(orientation_xyzw, blemish_direction, eye, threshold: float = 0
 
 
 def from_groundtruth(agents_truth: list[dict], objects_truth: list[list[dict]], stamps: list[int],
-                     eyes: dict[str, np.ndarray] | None = None) -> list[SceneFrame]:
+                     eyes: dict[str, np.ndarray] | None = None, gripping=None) -> list[SceneFrame]:
     """Oracle scene frames: true hand positions and onion poses; for each agent an onion
     reads blemished when its blemish faces that agent's viewpoint (`eyes`: agent ->
-    where it looks from; None: the true class)."""
+    where it looks from; None: the true class); `gripping`: [len(stamps)] the robot's
+    gripper, 1 closed, 0 open, -1 not known (`proprioception.robot_gripping`), or None."""
     frames = []
     ids: dict[str, int] = {}
-    for stamp, agents, objects in zip(stamps, agents_truth, objects_truth):
+    for k, (stamp, agents, objects) in enumerate(zip(stamps, agents_truth, objects_truth)):
         hands = {name: np.asarray(a["hand_position"], dtype=float) for name, a in agents.items()}
         seen = []
         for o in objects:
@@ -77,8 +82,24 @@ def from_groundtruth(agents_truth: list[dict], objects_truth: list[list[dict]], 
                 verdicts[agent] = bool(o["blemished"]) and blemish_faces(
                     o["orientation_xyzw"], o["blemish_direction"], to_eye / np.linalg.norm(to_eye))
             seen.append(SeenOnion(track, bool(o["blemished"]), position, verdicts))
-        frames.append(SceneFrame(int(stamp), hands, {agent: tuple(seen) for agent in hands}))
+        frames.append(SceneFrame(int(stamp), hands, {agent: tuple(seen) for agent in hands},
+                                 gripping_entry(gripping, k)))
     return frames
+
+
+def scene_gripping(frames) -> dict[str, np.ndarray]:
+    """agent -> [len(frames)] its gripper in each scene frame (1 closed, 0 open, -1 not
+    known), for the agents with a gripper in some frame."""
+    agents = sorted({agent for f in frames for agent in f.gripping})
+    return {agent: np.array([int(f.gripping[agent]) if agent in f.gripping else -1 for f in frames], np.int64)
+            for agent in agents}
+
+
+def gripping_entry(gripping, k: int) -> dict[str, bool]:
+    """A scene frame's `gripping` from the robot's per-frame gripper state (or None)."""
+    if gripping is None or gripping[k] < 0:
+        return {}
+    return {"robot": bool(gripping[k])}
 
 
 class OraclePerception:
@@ -94,6 +115,7 @@ class OraclePerception:
 
     def scene_frames(self, recording) -> list[SceneFrame]:
         from hrcdata.errors import BadInputError
+        from hrcdata.labelers.proprioception import robot_gripping
 
         keys = recording.groundtruth_keys()
         if "agents" not in keys or "objects" not in keys:
@@ -102,4 +124,5 @@ class OraclePerception:
         for message in recording.groundtruth(["agents", "objects"]):
             (agents if message.key == "agents" else objects)[message.stamp_ns] = message.data
         stamps = sorted(set(agents) & set(objects))
-        return from_groundtruth([agents[s] for s in stamps], [objects[s] for s in stamps], stamps, self.eyes)
+        return from_groundtruth([agents[s] for s in stamps], [objects[s] for s in stamps], stamps, self.eyes,
+                                robot_gripping(recording, stamps))

@@ -272,3 +272,77 @@ def test_a_pick_that_has_left_the_belt_no_longer_contends_though_its_onion_is_un
     decisions["robot"][1] = Decision(7, 7, chosen, Action.Noop)
     assert decision_interactions(decisions, {"human": passes(over_belt), "robot": passes(np.zeros(n, bool))})[
         "robot"] == [False, True, True]
+
+
+def _robot_grips(path):
+    from hrcdata.labelers.proprioception import robot_gripping
+    from hrcdata.recording import Recording
+
+    with Recording(path) as rec:
+        stamps = sorted(m.stamp_ns for m in rec.groundtruth(["agents"]))
+        return robot_gripping(rec, stamps)
+
+
+@pytest.mark.slow
+def test_the_robots_gripper_keeps_a_placement_the_frames_read_as_the_next_detect(recordings, truth):
+    """The robot's gripper from /joint_states is closed through its true Inspects and
+    open through its Detects. Frames whose action head reads the second half of every
+    placement as the Detect after it (the network's mistake on the real frames: the
+    lowering hand looks like the start of the next move) make the decoder end the
+    placement early; the closed gripper keeps it to its release. (Placements that the
+    episode's end cuts off are left out: with no decision after them, a closed gripper
+    fits an Inspect going on better than a placement - the table is per action, and an
+    Inspect is closed throughout.)"""
+    grips = [_robot_grips(p) for p in recordings]
+    frames = [[f["robot"] for f in episode] for episode in truth]
+    actions = np.array([f["action_index"] for f in frames[1]])
+    assert np.mean(grips[1][actions == Action.Inspect] == 1) >= 0.95
+    assert np.mean(grips[1][actions == Action.Detect] == 0) >= 0.95
+    counted = estimate_step_model([frames[0]], "robot", gripping=[grips[0]])
+    assert counted.gripping[Action.Detect] < 0.05 and counted.gripping[Action.Inspect] > 0.95
+    from hrcdata.labelers.sanet_labeler import SANetLabeler
+    model = SANetLabeler().step_models["robot"]   # the shipped one (60 s of episode 0 saw too few placements)
+    probs = _noisy_posteriors(frames[1], np.random.default_rng(5), flip=0.1)
+    placing = np.isin(actions, [Action.PlaceOnConveyor, Action.PlaceInBin])
+    misread = np.zeros(len(actions), bool)
+    for start in np.flatnonzero(np.diff(np.r_[0, placing.astype(int)]) == 1):
+        if placing[start:].all():
+            continue
+        end = start + int(np.argmin(placing[start:]))
+        misread[(start + end) // 2:end] = True
+    misread &= grips[1] == 1   # still holding the onion
+    probs["action"][misread] = 0.1 / 5
+    probs["action"][misread, Action.Detect] = 0.9
+    for head in ("onion", "eef"):   # and where the onion and the hand are, no head can tell
+        probs[head][misread] = 0.25
+    verdicts = np.array([decode_state(f["observed_state_index"]).prediction for f in frames[1]])
+    right = {}
+    for name, grip in (("with", grips[1]), ("without", None)):
+        found = np.full(len(actions), -1)
+        for d in decode(probs, np.ones(len(actions), bool), verdicts, model, DecoderConfig(), grip):
+            found[d.first:d.last + 1] = d.action
+        right[name] = np.mean(found[misread] == actions[misread])
+    assert misread.sum() >= 10
+    assert right["with"] >= 0.9 and right["without"] <= 0.5, right
+
+
+def test_a_step_model_without_a_gripper_table_takes_no_gripper_evidence():
+    rng = np.random.default_rng(2)
+    model = _random_model(rng, True)
+    T = 12
+    probs = {h: rng.dirichlet(np.ones(c), T) for h, c in (("onion", 4), ("eef", 4), ("action", 6))}
+    seen = np.ones(T, bool)
+    seen[4:8] = False
+    grip = np.array([1, 1, 0, -1] * 3)
+    plain = frame_log_evidence(probs, seen, np.zeros(T, int), model, DecoderConfig())
+    assert np.array_equal(frame_log_evidence(probs, seen, np.zeros(T, int), model, DecoderConfig(), grip), plain)
+    table = np.array([0.2, 0.01, 0.5, 0.99, 0.8, 0.7])
+    import dataclasses
+    gripped = dataclasses.replace(model, gripping=table)
+    assert np.allclose(StepModel.from_dict(gripped.to_dict()).gripping, table)
+    extra = frame_log_evidence(probs, seen, np.zeros(T, int), gripped, DecoderConfig(), grip) - plain
+    actions = np.array([a for _, a in DECISIONS])
+    closed = np.clip(table[actions], 0.01, 0.99)
+    for t in range(T):   # every frame the gripper is known in, seen by the camera or not
+        expected = {1: np.log(closed), 0: np.log(1 - closed), -1: np.zeros(len(DECISIONS))}[grip[t]]
+        assert np.allclose(extra[t], DecoderConfig().gripper_scale * expected)

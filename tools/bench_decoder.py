@@ -50,6 +50,15 @@ def cached_inputs(path: Path, labeler: SANetLabeler, perception, cache: Path):
     return value
 
 
+def _gripping(perception, path: Path, perceived):
+    """The robot's gripper per synchronised frame (read from the recording: the cached
+    perception pass does not hold it)."""
+    from hrcdata.recording import Recording
+
+    with Recording(path) as rec:
+        return perception.gripping(rec, perceived)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("recordings", nargs="+", type=Path)
@@ -74,7 +83,7 @@ def main(argv=None) -> int:
     if args.verdict == "facing":
         view.verdict = {}
     cached = [cached_inputs(p, labeler, perception, args.cache) for p in args.recordings]
-    inputs = [(sha, view.scene_of(p, perceived), probs, truth)
+    inputs = [(sha, view.scene_of(p, perceived, _gripping(view, p, perceived)), probs, truth)
               for p, (sha, perceived, probs, truth) in zip(args.recordings, cached)]
     settings = [("frames", None), ("grammar", DecoderConfig())]
     if args.grid:

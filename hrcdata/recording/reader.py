@@ -379,7 +379,7 @@ class Recording:
 
     def joint_states(self, topic: str = JOINT_STATES) -> Iterator[JointStates]:
         for _, log_time, msg in self._read([topic], msgdefs.JOINT_STATE):
-            yield parse_joint_states(msg, f"{self.path}: {topic} at log time {log_time} ns")
+            yield parse_joint_states(msg, f"{self.path}: {topic} at log time {log_time} ns", log_time)
 
     def groundtruth_keys(self) -> tuple[str, ...]:
         prefix = GROUNDTRUTH_PREFIX

@@ -28,11 +28,12 @@ class TimedTransforms:
 
 @dataclass(frozen=True)
 class JointStates:
-    stamp_ns: int
+    stamp_ns: int                 # the header's
     names: tuple[str, ...]
     positions: tuple[float, ...]
     velocities: tuple[float, ...]
     efforts: tuple[float, ...]
+    log_time_ns: int | None = None  # when the recorder logged it (None: not read from a file)
 
     def __post_init__(self):
         if len(self.positions) not in (0, len(self.names)):
@@ -80,9 +81,10 @@ def _floats(values) -> tuple[float, ...]:
     return tuple(float(x) for x in values)
 
 
-def parse_joint_states(msg, where: str) -> JointStates:
+def parse_joint_states(msg, where: str, log_time_ns: int | None = None) -> JointStates:
     try:
-        return JointStates(stamp_ns(msg.header), tuple(msg.name), _floats(msg.position), _floats(msg.velocity), _floats(msg.effort))
+        return JointStates(stamp_ns(msg.header), tuple(msg.name), _floats(msg.position), _floats(msg.velocity),
+                           _floats(msg.effort), log_time_ns)
     except ValueError as err:
         raise BadInputError(f"{where}: {err}; the message is corrupt") from None
 
