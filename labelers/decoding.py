@@ -195,7 +195,7 @@ class DecoderConfig:
     the robot's step state 0.765 / 0.770 / 0.789 / 0.843 / 0.839 / 0.850, the human's
     0.942-0.947; 0.5 leaves room for steps a little shorter than the training's.
     gripper_scale on the same episodes: 0 (no gripper) / 0.3 / 0.5 / 0.7 / 1 / 1.5 gave
-    the robot's step state 0.868 / 0.852 / 0.891 / 0.886 / 0.895 / 0.889."""
+    the robot's step state 0.868 / 0.882 / 0.896 / 0.896 / 0.900 / 0.894."""
 
     min_frames: int = 2            # shortest decision, frames
     min_share: float = 0.5         # and at least this share of its action's `StepModel.min_duration`

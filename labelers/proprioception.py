@@ -7,8 +7,9 @@ setting an onion down on the belt looks like reaching for one (the network's act
 head mistook the one for the other; BENCHMARKS.md, issue 7).
 
 `GripperJoints`: which joints add up to the opening (prismatic fingers, the Panda's by
-default) and below which share of the widest opening in the recording it counts as
-closed (the Panda opens to 2 x 4 cm and closes on an onion at 2 x 3.3-3.8 cm). Joint
+default) and how much narrower than the widest opening in the recording counts as
+closed (the Panda opens to 8 cm and stops on the sorting cell's onions at 6.4-7.7 cm:
+a share of 95 % of the widest took the largest onions for an open gripper). Joint
 states are paired with frames by log time, the nearest within `max_gap_s`: a rig's
 driver publishes them as it reads them, and recordings that hrcdata wrote before
 2026-12-24 stamped their headers on the simulator's clock from 0.
@@ -28,14 +29,14 @@ PANDA_FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
 @dataclass(frozen=True)
 class GripperJoints:
     joints: tuple[str, ...] = PANDA_FINGERS
-    closed_share: float = 0.95   # closed: opening below this share of the widest in the recording
-    max_gap_s: float = 0.25      # a frame without a joint state this near in time: not known
+    closed_margin_m: float = 0.002  # closed: this much narrower than the widest opening in the recording
+    max_gap_s: float = 0.25         # a frame without a joint state this near in time: not known
 
     def __post_init__(self):
         if not self.joints:
             raise ValueError("a gripper needs at least one joint")
-        if not 0.0 < self.closed_share < 1.0:
-            raise ValueError(f"closed_share must be in (0, 1), got {self.closed_share}")
+        if not self.closed_margin_m > 0.0:
+            raise ValueError(f"closed_margin_m must be positive, got {self.closed_margin_m}")
 
 
 def robot_gripping(recording, stamps_ns, gripper: GripperJoints = GripperJoints()) -> np.ndarray | None:
@@ -58,5 +59,5 @@ def robot_gripping(recording, stamps_ns, gripper: GripperJoints = GripperJoints(
     left = np.clip(right - 1, 0, len(times) - 1)
     nearest = np.where(np.abs(times[left] - stamps) <= np.abs(times[right] - stamps), left, right)
     near = np.abs(times[nearest] - stamps) <= gripper.max_gap_s * 1e9
-    closed = widths[nearest] < gripper.closed_share * widths.max()
+    closed = widths[nearest] < widths.max() - gripper.closed_margin_m
     return np.where(near, closed.astype(np.int64), -1)

@@ -31,20 +31,20 @@ def _states(half_widths, names=("panda_joint1",) + FINGERS, header_clock=0):
             for k, w in enumerate(half_widths)]
 
 
-def test_the_gripper_is_closed_below_a_share_of_its_widest_opening_paired_by_log_time():
-    # open (2 x 4 cm), closed on an onion (2 x 3.5 cm), open; headers on a clock from 0
-    bag = _Bag(_states([0.04] * 3 + [0.035] * 4 + [0.04] * 3))
+def test_the_gripper_is_closed_narrower_than_its_widest_opening_paired_by_log_time():
+    # open (2 x 4 cm), closed on onions (2 x 3.5 cm, 2 x 3.88 cm), open; headers on a clock from 0
+    bag = _Bag(_states([0.04] * 3 + [0.035] * 2 + [0.0388] * 2 + [0.04] * 3))
     stamps = [START + k * 10**8 + 10**7 for k in range(10)]   # frames 10 ms after each state
     assert robot_gripping(bag, stamps).tolist() == [0, 0, 0, 1, 1, 1, 1, 0, 0, 0]
     # a frame with no joint state within max_gap_s is not known
     assert robot_gripping(bag, [START - 10**9, START + 5 * 10**9]).tolist() == [-1, -1]
-    # a looser rule: closed only below 80 % of the widest opening
-    assert robot_gripping(bag, stamps, GripperJoints(closed_share=0.8)).tolist() == [0] * 10
+    # a wider margin takes the largest onion's grasp for open
+    assert robot_gripping(bag, stamps, GripperJoints(closed_margin_m=0.005)).tolist() == [0] * 3 + [1] * 2 + [0] * 5
 
 
 def test_no_gripper_without_its_joints_or_the_topic():
     assert robot_gripping(_Bag([], topic=False), [START]) is None
     assert robot_gripping(_Bag(_states([0.04] * 3, names=("a", "b", "c"))), [START]) is None
     with pytest.raises(ValueError):
-        GripperJoints(closed_share=1.5)
+        GripperJoints(closed_margin_m=0.0)
     assert np.array_equal(robot_gripping(_Bag(_states([0.04, 0.03])), [START + 10**8]), [1])
