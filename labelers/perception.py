@@ -528,12 +528,14 @@ def _own_view_verdicts(world: np.ndarray, rows: list[int], candidates: list[int]
 
 def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_world_base: np.ndarray,
                       robot_hands: dict[int, np.ndarray | None], verdict: dict[str, str] | None = None,
-                      verdict_radius_m: float = 0.08, gripping: np.ndarray | None = None) -> list[SceneFrame]:
+                      verdict_radius_m: float = 0.08, gripping: np.ndarray | None = None,
+                      hand_radius_m: float = 0.06) -> list[SceneFrame]:
     """SceneFrames (module docstring) of a perception pass: per synchronised frame, the
     robot's hand (`robot_hands`, world) and gripper (`gripping`, per synchronised frame:
     `proprioception.robot_gripping`, or None), the human's hand from its facing
     camera's glove track (the most confident localised glove), each agent's onions
-    from its camera.
+    from its camera, and the classes every camera gives the onions within
+    `hand_radius_m` of each agent's hand (`SceneFrame.at_hand`).
     `verdict` (agent -> camera, `verdict_cameras`): an agent's verdict on an onion is
     that camera's class of the same onion (its nearest localised onion detection within
     `verdict_radius_m`; unknown in a frame where it does not see it); None: the facing
@@ -550,6 +552,7 @@ def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_w
     onion_rows = np.isin(labels, list(ONION_LABELS)) & finite
     # Each row's class in its own frame: blemished or not, None where the detector's box is no onion.
     blemished = [(d == "onion_blemished") if d in ONION_LABELS else None for d in detected]
+    cameras = sorted(set(facing.values()) | set(verdict.values()))
     frames = []
     for k, stamp in enumerate(perceived.synced_stamps):
         hands: dict[str, np.ndarray | None] = {"robot": robot_hands.get(stamp)}
@@ -567,7 +570,14 @@ def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_w
             if agent == "human":
                 gloves = [i for i in rows if labels[i] == GLOVE_LABEL and finite[i]]
                 hands["human"] = world[max(gloves, key=lambda i: scores[i])] if gloves else None
-        frames.append(SceneFrame(int(stamp), hands, onions, gripping_entry(gripping, k)))
+        classified = [i for camera in cameras for i in rows_by_frame.get((stamp, camera), [])
+                      if onion_rows[i] and blemished[i] is not None]
+        at_hand = {}
+        for agent, hand in hands.items():
+            if hand is not None and classified:
+                near = np.linalg.norm(world[classified] - hand, axis=1) <= hand_radius_m
+                at_hand[agent] = tuple(blemished[i] for i, n in zip(classified, near) if n)
+        frames.append(SceneFrame(int(stamp), hands, onions, gripping_entry(gripping, k), at_hand))
     return frames
 
 

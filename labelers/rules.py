@@ -24,8 +24,9 @@ its `SceneFrame`s (world frame):
    (on the conveyor); the prediction is the detector's verdict on that onion (its
    share of blemished votes over the first frames of the focus, or, where the onion
    was not seen then, over every frame of the focus before the grasp; after an
-   inspection the share over the inspection's frames of every camera's view,
-   `SeenOnion.views`); the interaction
+   inspection the share over the Inspect's frames of every camera's detections at the
+   hand, `SceneFrame.at_hand`, or where none are made, of every camera's view of the
+   held onion at the inspection pose, `SeenOnion.views`); the interaction
    flag is set where both agents contend for the belt (`protocol.contends`; a Pick's
    onion counts as lifted once the hand has been over the belt and left it, seen in
    the hand or not: `lifted`).
@@ -198,6 +199,16 @@ def _verdict(frames: Sequence[SceneFrame], onion: int, span: range, bad_share: f
     return int(Prediction.Bad if np.mean(seen) >= bad_share else Prediction.Good)
 
 
+def _at_hand_verdict(frames: Sequence[SceneFrame], span: range, bad_share: float, agent: str, fallback: int) -> int:
+    """The share of blemished votes among every camera's onion detections at the agent's
+    hand over `span` (`SceneFrame.at_hand`) against `bad_share`; `fallback` where no
+    camera saw an onion there."""
+    votes = [v for t in span for v in frames[t].at_hand.get(agent, ())]
+    if not votes:
+        return fallback
+    return int(Prediction.Bad if np.mean(votes) >= bad_share else Prediction.Good)
+
+
 def _label_agent(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions, cfg: RuleLabelerConfig,
                  other_contends: np.ndarray | None) -> tuple[np.ndarray, list[LocalState | None], _Track]:
     n = len(frames)
@@ -240,6 +251,10 @@ def _label_agent(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions
             action[back:leave] = Action.Inspect
             after_inspection = _verdict(frames, onion, range(front[0], last + 1), cfg.inspect_bad_share, agent,
                                         every_view=True, aliases=track.aliases)
+            # Every camera's detections at the hand through the whole Inspect, where there are
+            # any: the onion turned in the hand fragments and changes tracks, its place does not.
+            after_inspection = _at_hand_verdict(frames, range(back, leave), cfg.inspect_bad_share, agent,
+                                                after_inspection)
             if after_inspection != Prediction.Unknown:
                 prediction[leave:after] = after_inspection
             place_from = leave

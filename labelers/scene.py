@@ -48,6 +48,10 @@ class SceneFrame:
     # agent -> whether its gripper is closed (the robot's /joint_states,
     # `labelers.proprioception`); an agent without an entry: not known
     gripping: dict[str, bool] = field(default_factory=dict)
+    # agent -> the class (blemished or not) every camera gives the onion detections at the
+    # agent's hand in this frame (within perception's `hand_radius_m`): what an onion in
+    # the hand shows, whichever camera tracks it (empty: none seen there, or not made)
+    at_hand: dict[str, tuple[bool, ...]] = field(default_factory=dict)
 
     def onions_for(self, agent: str) -> tuple[SeenOnion, ...]:
         return self.onions.get(agent, ())

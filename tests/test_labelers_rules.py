@@ -116,3 +116,39 @@ def test_a_choice_unseen_in_its_first_frames_takes_the_verdict_seen_before_the_g
     assert len(picks) >= 20 and any(p == Prediction.Bad for _, p in picks)
     agree = np.mean([decode_state(labels[t].state).prediction == p for t, p in picks])
     assert agree >= 0.9, agree
+
+
+def test_an_inspection_reads_every_cameras_detections_at_the_hand(episode):
+    """No track of the held onion shows its blemish (every onion reads unblemished in
+    every view), but a camera's detection at the agent's hand does during the Inspect:
+    the placement after it is of a bad onion. Without detections at the hand the same
+    inspections read good."""
+    import dataclasses
+
+    from hrcdata.tasks.sorting.mdp import Action, Prediction, decode_state
+
+    truths, frames = episode
+    blind = []
+    for f, truth in zip(frames, truths):
+        onions = {agent: tuple(dataclasses.replace(o, blemished=False, verdicts={agent: False}) for o in seen)
+                  for agent, seen in f.onions.items()}
+        at_hand = {}
+        for agent, a in truth["agents"].items():
+            focus = next((o for o in truth["objects"] if o["id"] == a.get("focus_onion")), None)
+            if a["action"] == "Inspect" and focus is not None:
+                at_hand[agent] = (bool(focus["blemished"]), False)   # one camera shows it, another not
+        blind.append(dataclasses.replace(f, onions=onions, at_hand=at_hand))
+    for agent in ("robot", "human"):
+        actions = [t["agents"][agent]["action_index"] for t in truths]
+        placing_after, previous = [], None   # placements right after an inspection of a bad onion
+        for t, a in enumerate(actions):
+            if a != (actions[t - 1] if t else None):
+                previous = actions[t - 1] if t else None
+            if a == Action.PlaceInBin and previous == Action.Inspect:
+                placing_after.append(t)
+        assert len(placing_after) >= 5, agent
+        for views, floor, ceiling in ((blind, 0.8, 1.0), ([dataclasses.replace(f, at_hand={}) for f in blind], 0, 0.2)):
+            labels = label_frames(views)[agent]
+            bad = np.mean([decode_state(labels[t].state).prediction == Prediction.Bad for t in placing_after
+                           if labels[t].state >= 0])
+            assert floor <= bad <= ceiling, (agent, bad)
