@@ -326,7 +326,8 @@ class Pipeline:
                                                                     "blemish") if k in options},
                                          facing=_agent_map(options.get("facing")),
                                          verdict=_agent_map(options.get("verdict")),
-                                         workspace=options.get("workspace", "sorting"))
+                                         workspace=options.get("workspace", "sorting"),
+                                         gripper=options.get("gripper"))
         if self.labeler == "rules":
             labeler = RuleLabeler()
         else:

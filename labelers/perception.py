@@ -35,8 +35,10 @@ the "observes" lists of the sorting cell's cameras), with track id and, as the a
 verdict on each, the class the camera on the agent's own side gave the same onion in
 that frame (`verdict_cameras`: robot -> cam_robot, human -> cam_human; a blemish shows
 from some sides only and an agent believes what its own viewpoint showed, which the
-camera across the belt does not see). A hand not seen is None (occluded). Step rules
-live in `labelers.rules`, not here.
+camera across the belt does not see); every camera's classes of the onions at each
+agent's hand (`SceneFrame.at_hand`), and the robot's gripper from /joint_states
+(`labelers.proprioception`). A hand not seen is None (occluded). Step rules live in
+`labelers.rules`, not here.
 """
 
 from __future__ import annotations
@@ -633,17 +635,33 @@ class DetectorPerception:
 
 def make_perception(detector_weights=None, calibration=None, detector=None, facing: dict[str, str] | None = None,
                     config: PerceptionConfig = PerceptionConfig(), blemish=True,
-                    verdict: dict[str, str] | None = None, workspace: str | None = "sorting") -> DetectorPerception:
+                    verdict: dict[str, str] | None = None, workspace: str | None = "sorting",
+                    gripper: str | None = None) -> DetectorPerception:
     """The perception `hrcdata extract` runs: `detector` a kind (`hrcdata.detectors.loading.KINDS`; default
     classical, or centernet when `detector_weights` are given) loaded with `detector_weights` (default the
     shipped ones) and `blemish` (`load_detector`'s), or a Detector object;
     `calibration` a YAML path or Calibration (default /tf_static); `facing` and `verdict`
     agent -> camera (`DetectorPerception`); `workspace` `workspace_from`'s text (default the
-    sorting cell's, whose world frame the labelling needs anyway)."""
+    sorting cell's, whose world frame the labelling needs anyway); `gripper` the robot's
+    gripper joints, comma-separated (`gripper_from`; default the Panda's fingers)."""
     if detector is None or isinstance(detector, str):
         detector = load_detector(resolve_kind(detector, detector_weights), detector_weights, blemish)
     config = replace(config, workspace=workspace_from(workspace))
-    return DetectorPerception(detector, calibration, facing, config=config, verdict=verdict)
+    return DetectorPerception(detector, calibration, facing, config=config, verdict=verdict,
+                              gripper=gripper_from(gripper))
+
+
+def gripper_from(text: str | None) -> GripperJoints | None:
+    """The robot's gripper from its joint names, "J1,J2" (None or "": the Panda's fingers;
+    "none": no gripper evidence)."""
+    if text is None or not text.strip():
+        return GripperJoints()
+    if text.strip().lower() == "none":
+        return None
+    joints = tuple(j.strip() for j in text.split(",") if j.strip())
+    if not joints:
+        raise BadInputError(f"gripper joints must be names separated by commas, or none; got {text!r}")
+    return GripperJoints(joints)
 
 
 # ----------------------------------------------------------------------------- batches

@@ -394,3 +394,24 @@ def test_a_wrist_camera_moves_with_the_gripper(recording, detector, truth, tmp_p
     there = (both["stamp_ns"] == at).to_numpy()
     assert there.any() and d[there].max() < 1e-6
     assert d.max() > 0.05
+
+
+def test_scene_frames_carry_the_robots_gripper_from_the_joints_extract_names(recording, detector, tmp_path, capsys):
+    """The robot's gripper in every scene frame from /joint_states (the Panda's finger
+    joints by default); `none`, or joints the recording lacks, give no gripper; a
+    malformed --gripper-joints is refused in one line."""
+    from hrcdata.cli import main
+    from hrcdata.labelers.proprioception import robot_gripping
+
+    with Recording(recording) as rec:
+        frames = make_perception(detector=detector).scene_frames(rec)
+        expected = robot_gripping(rec, [f.stamp_ns for f in frames])
+        none = make_perception(detector=detector, gripper="none").scene_frames(rec)
+        other = make_perception(detector=detector, gripper="left_finger, right_finger").scene_frames(rec)
+    assert (expected >= 0).all()
+    assert [f.gripping["robot"] for f in frames] == [bool(g) for g in expected]
+    assert all(f.gripping == {} for f in none + other)
+    capsys.readouterr()
+    assert main(["extract", str(recording), "--gripper-joints", " , ", "--quiet", "--out", str(tmp_path / "g")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "gripper joints must be names" in err[0] and not (tmp_path / "g").exists()

@@ -59,13 +59,17 @@ def recordings_in(paths) -> list[Path]:
                    "repeat per agent [default: the sorting cell's, robot=cam_robot, human=cam_human; with "
                    "--camera, the facing camera of that agent].")
 @workspace_option("sorting")
+@click.option("--gripper-joints", "gripper_joints", default=None, metavar="J1,J2|none",
+              help="The robot's gripper joints on /joint_states, whose opening tells the labelers when it "
+                   "holds an onion; 'none' ignores the gripper [default: the Panda's, "
+                   "panda_finger_joint1,panda_finger_joint2; a recording without them gets no gripper evidence].")
 @knob_options(ExtractConfig, [f.name for f in fields(ExtractConfig)])
 @jobs_option
 @executor_options
 @quiet_option
 def extract(recordings, out, overwrite, resume, calibration, detector, detector_weights, classical, blemish_weights,
-            no_blemish, labeler_weights, cameras, verdict_cameras, workspace, jobs, executor, scheduler, quiet,
-            **values):
+            no_blemish, labeler_weights, cameras, verdict_cameras, workspace, gripper_joints, jobs, executor, scheduler,
+            quiet, **values):
     """Turn RECORDINGS (files, rosbag2 folders, folders of recordings) into a
     sorting-team trajectory DATASET: one row per decision of each agent, occluded
     steps marked, ground truth alongside where the recordings have it.
@@ -91,6 +95,10 @@ def extract(recordings, out, overwrite, resume, calibration, detector, detector_
         options += (("blemish", blemish),)
     if parse_workspace(workspace) != "sorting":  # so is the workspace's
         options += (("workspace", workspace),)
+    if gripper_joints is not None:  # and the gripper's
+        from hrcdata.labelers.perception import gripper_from
+        gripper_from(gripper_joints)  # refused here in one line, not in every worker
+        options += (("gripper", gripper_joints),)
     facing = agent_cameras(cameras, "--camera")
     verdict = agent_cameras(verdict_cameras, "--verdict-camera")
     if facing:  # another rig: an agent's verdict is its facing camera's unless told otherwise
