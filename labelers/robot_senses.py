@@ -52,6 +52,7 @@ from hrcdata.detectors.base import ONION_LABELS, Detector
 from hrcdata.errors import BadInputError
 from hrcdata.geometry import depth_mm_u16_to_m
 from hrcdata.labelers.perception import GLOVE_LABEL, PerceptionConfig, localise_labelled
+from hrcdata.labelers.rules import share_verdict
 from hrcdata.tasks.sorting.mdp import Action, Prediction
 from hrcdata.tasks.sorting.regions import BELT_TOP, BELT_X, BELT_Y, HUMAN_REGIONS
 
@@ -181,7 +182,7 @@ class PerceivedSenses:
         if not votes:
             self.stats["inspections_unseen"] += 1
             return int(sorter.prediction)
-        verdict = int(Prediction.Bad if np.mean(votes) >= self.config.inspect_bad_share else Prediction.Good)
+        verdict = share_verdict(votes, self.config.inspect_bad_share)
         self.stats["inspect_verdict_wrong"] += int((verdict == Prediction.Bad) != bool(sorter.focus.shape.blemished))
         return verdict
 

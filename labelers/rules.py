@@ -193,19 +193,19 @@ def _verdict(frames: Sequence[SceneFrame], onion: int, span: range, bad_share: f
     ids = aliases.get(onion, {onion})
     seen = [v for t in span for o in frames[t].onions_for(agent) if o.track in ids
             for v in (o.views(agent) if every_view else (o.verdict_for(agent),))]
-    seen = [v for v in seen if v is not None]
-    if not seen:
-        return int(Prediction.Unknown)
-    return int(Prediction.Bad if np.mean(seen) >= bad_share else Prediction.Good)
+    return share_verdict([v for v in seen if v is not None], bad_share)
 
 
-def _at_hand_verdict(frames: Sequence[SceneFrame], span: range, bad_share: float, agent: str, fallback: int) -> int:
-    """The share of blemished votes among every camera's onion detections at the agent's
-    hand over `span` (`SceneFrame.at_hand`) against `bad_share`; `fallback` where no
-    camera saw an onion there."""
-    votes = [v for t in span for v in frames[t].at_hand.get(agent, ())]
+def _at_hand_verdict(frames: Sequence[SceneFrame], span: range, bad_share: float, agent: str) -> int:
+    """The verdict of every camera's onion detections at the agent's hand over `span`
+    (`SceneFrame.at_hand`); Unknown where no camera saw an onion there."""
+    return share_verdict([v for t in span for v in frames[t].at_hand.get(agent, ())], bad_share)
+
+
+def share_verdict(votes: list, bad_share: float) -> int:
+    """Bad where at least `bad_share` of the votes show a blemish, Good below, Unknown without votes."""
     if not votes:
-        return fallback
+        return int(Prediction.Unknown)
     return int(Prediction.Bad if np.mean(votes) >= bad_share else Prediction.Good)
 
 
@@ -249,12 +249,12 @@ def _label_agent(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions
                 last += 1
             leave = _departure(track, last, front[0], cfg)
             action[back:leave] = Action.Inspect
-            after_inspection = _verdict(frames, onion, range(front[0], last + 1), cfg.inspect_bad_share, agent,
-                                        every_view=True, aliases=track.aliases)
             # Every camera's detections at the hand through the whole Inspect, where there are
             # any: the onion turned in the hand fragments and changes tracks, its place does not.
-            after_inspection = _at_hand_verdict(frames, range(back, leave), cfg.inspect_bad_share, agent,
-                                                after_inspection)
+            after_inspection = _at_hand_verdict(frames, range(back, leave), cfg.inspect_bad_share, agent)
+            if after_inspection == Prediction.Unknown:
+                after_inspection = _verdict(frames, onion, range(front[0], last + 1), cfg.inspect_bad_share, agent,
+                                            every_view=True, aliases=track.aliases)
             if after_inspection != Prediction.Unknown:
                 prediction[leave:after] = after_inspection
             place_from = leave
