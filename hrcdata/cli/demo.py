@@ -292,7 +292,7 @@ def _write_report(folder: Path, report: dict, dataset, estimates) -> list[Path]:
                label=f"{agent} ({entry['occluded_share']:.0%} occluded)")
     ax.set_xticks(np.arange(len(keys)) + width * (len(agents) - 1) / 2, keys)
     ax.set(ylim=(0, 1.05), ylabel="share of visible steps seen right", title="labelling accuracy (extracted vs truth)")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=len(agents))  # below: not over bars near 1
     save(fig, "labelling_accuracy.png")
 
     models = report["models"]
