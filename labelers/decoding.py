@@ -33,7 +33,12 @@ in s), decoded with Viterbi.
   and the durations carry the decision through. Where the agent has a gripper (the
   robot's /joint_states, `labelers.proprioception`), whether it is closed in a frame
   weighs for the actions that hold an onion that long (`StepModel.gripping`, per
-  action, scaled by `gripper_scale`), seen by a camera or not.
+  action, scaled by `gripper_scale`), seen by a camera or not. And whether any camera
+  sees an onion in the agent's reach (`labelers.scene.reach_frames`, the cell's pick
+  window) weighs per action too (`StepModel.reach`, scaled by `reach_scale`; the
+  robot's only: it is the agent that waits): a robot at rest at home with no onion it
+  could take is looking (Detect), not waiting on its chosen onion (Noop) - the two
+  look alike to the network.
 
 The interaction factor is left to the caller (it needs both agents); `decode` returns
 the decisions with interaction 0.
@@ -53,6 +58,7 @@ N_ONION, N_EEF = len(ONION_LOCATIONS), len(EEF_LOCATIONS)
 MODEL_FORMAT = "hrcdata.step-model/1"
 PRIOR_FLOOR = 0.02
 GRIPPER_FLOOR = 0.01  # no action is sure never (or always) to close the gripper: joints misread too
+REACH_FLOOR = 0.05    # nor sure to have an onion in reach: the cameras miss onions (counted from the truth)
 
 
 def _decision_states() -> list[LocalState]:
@@ -85,6 +91,9 @@ class StepModel:
     # gripping[a]: P(the gripper is closed in a frame | action a), over all the action's
     # decisions (None in step models made before it, and for an agent without a gripper)
     gripping: np.ndarray | None = None  # [6]
+    # reach[a]: P(an onion is in the agent's reach in a frame | action a) (None in step
+    # models made before it)
+    reach: np.ndarray | None = None  # [6]
 
     def to_dict(self) -> dict:
         doc = {"format": MODEL_FORMAT, "decisions": _DECISION_KEYS,
@@ -94,20 +103,23 @@ class StepModel:
             doc["min_duration"] = self.min_duration.tolist()
         if self.gripping is not None:
             doc["gripping"] = self.gripping.tolist()
+        if self.reach is not None:
+            doc["reach"] = self.reach.tolist()
         return doc
 
     @classmethod
     def from_dict(cls, doc: dict) -> "StepModel":
         if doc.get("format") != MODEL_FORMAT or doc.get("decisions") != _DECISION_KEYS:
             raise ValueError(f"not a {MODEL_FORMAT} step model of this task")
-        shortest, gripping = doc.get("min_duration"), doc.get("gripping")
-        for name, table in (("min_duration", shortest), ("gripping", gripping)):
+        shortest, gripping, reach = doc.get("min_duration"), doc.get("gripping"), doc.get("reach")
+        for name, table in (("min_duration", shortest), ("gripping", gripping), ("reach", reach)):
             if table is not None and len(table) != N_ACTIONS:
                 raise ValueError(f"{name} has {len(table)} entries for {N_ACTIONS} actions")
         return cls(np.asarray(doc["onion"], float), np.asarray(doc["eef"], float), np.asarray(doc["duration"], float),
                    {k: np.asarray(v, float) for k, v in doc["priors"].items()}, bool(doc["yields"]),
                    None if shortest is None else np.asarray(shortest, float),
-                   None if gripping is None else np.asarray(gripping, float))
+                   None if gripping is None else np.asarray(gripping, float),
+                   None if reach is None else np.asarray(reach, float))
 
     def chain_lengths(self, config: "DecoderConfig") -> np.ndarray:
         """[len(DECISIONS)] the fewest frames each decision lasts in decoding: `min_frames`,
@@ -125,7 +137,8 @@ class StepModel:
 
 
 def estimate_step_model(truth_episodes: list[list[dict]], agent: str, smoothing: float = 1.0,
-                        prior_counts: float = 4.0, gripping: list[np.ndarray] | None = None) -> StepModel:
+                        prior_counts: float = 4.0, gripping: list[np.ndarray] | None = None,
+                        reach: list[np.ndarray] | None = None) -> StepModel:
     """A StepModel from the /groundtruth/agents entries of `agent`, frame by frame, one
     list per episode: counts, Laplace-smoothed, plus `prior_counts` pseudo-frames that
     split the observed factor between its value in the decision state and in the
@@ -134,7 +147,9 @@ def estimate_step_model(truth_episodes: list[list[dict]], agent: str, smoothing:
     known; `proprioception.robot_gripping`), counted per action: whether the gripper
     holds something is the action's (a Detect never, an Inspect always), and counting
     it per decision would let the closed gripper vote on the prediction factor through
-    the training expert's habits."""
+    the training expert's habits. `reach`: per episode, whether an onion was in the
+    agent's reach in each frame (`scene.onions_in_reach` of the true onion positions),
+    counted per action the same way."""
     onion = np.full((len(DECISIONS), N_ONION), smoothing)
     eef = np.full((len(DECISIONS), N_EEF), smoothing)
     for k, (s, a) in enumerate(DECISIONS):  # the task's own prior: the hand goes from s to the outcome
@@ -148,6 +163,7 @@ def estimate_step_model(truth_episodes: list[list[dict]], agent: str, smoothing:
     heads = {"onion": np.full(N_ONION, smoothing), "eef": np.full(N_EEF, smoothing),
              "action": np.full(N_ACTIONS, smoothing)}
     grips = np.full((N_ACTIONS, 2), smoothing)  # [open, closed] frames per action
+    reaches = np.full((N_ACTIONS, 2), smoothing)  # [none in reach, one in reach] frames per action
     for e, frames in enumerate(truth_episodes):
         run, last, prev_action, started = 0, None, 0, False
         for i, t in enumerate(frames):
@@ -155,6 +171,8 @@ def estimate_step_model(truth_episodes: list[list[dict]], agent: str, smoothing:
             a = int(t["action_index"])
             if gripping is not None and gripping[e][i] >= 0:
                 grips[a, int(gripping[e][i])] += 1
+            if reach is not None and reach[e][i] >= 0:
+                reaches[a, int(reach[e][i])] += 1
             k = _INDEX.get((s.index, a))
             observed = decode_state(t["observed_state_index"])
             if k is not None:
@@ -180,7 +198,8 @@ def estimate_step_model(truth_episodes: list[list[dict]], agent: str, smoothing:
     shortest = np.array([np.percentile(whole[a], 5) if whole[a] else 1.0 for a in range(N_ACTIONS)])
     return StepModel(onion / onion.sum(1, keepdims=True), eef / eef.sum(1, keepdims=True), duration,
                      {k: v / v.sum() for k, v in heads.items()}, yields=agent == "robot", min_duration=shortest,
-                     gripping=None if gripping is None else grips[:, 1] / grips.sum(1))
+                     gripping=None if gripping is None else grips[:, 1] / grips.sum(1),
+                     reach=None if reach is None else reaches[:, 1] / reaches.sum(1))
 
 
 @dataclass(frozen=True)
@@ -195,7 +214,10 @@ class DecoderConfig:
     the robot's step state 0.765 / 0.770 / 0.789 / 0.843 / 0.839 / 0.850, the human's
     0.942-0.947; 0.5 leaves room for steps a little shorter than the training's.
     gripper_scale on the same episodes: 0 (no gripper) / 0.3 / 0.5 / 0.7 / 1 / 1.5 gave
-    the robot's step state 0.868 / 0.882 / 0.896 / 0.896 / 0.900 / 0.894."""
+    the robot's step state 0.868 / 0.882 / 0.896 / 0.896 / 0.900 / 0.894.
+    reach_scale on 22 development episodes (BENCHMARKS.md, "An onion in the robot's
+    reach"): 0 / 0.3 / 0.6 / 1 gave the robot's step state 0.915 / 0.912 / 0.920 / 0.914
+    on fourteen of them and 0.857 / 0.879 / 0.879 / 0.881 on the other eight."""
 
     min_frames: int = 2            # shortest decision, frames
     min_share: float = 0.5         # and at least this share of its action's `StepModel.min_duration`
@@ -203,6 +225,7 @@ class DecoderConfig:
     prior_power: float = 0.0       # posteriors divided by prior^power (the hybrid HMM rule at 1)
     verdict_accuracy: float = 0.8  # P(the detector's verdict = the agent's belief)
     gripper_scale: float = 1.0     # weight of a frame's gripper state (where the agent has one)
+    reach_scale: float = 0.6       # weight of whether an onion is in the agent's reach in a frame
     yield_probability: float = 0.05
 
 
@@ -234,12 +257,15 @@ def _successors(model: StepModel, config: DecoderConfig) -> list[list[tuple[int,
 
 
 def frame_log_evidence(probs: dict[str, np.ndarray], seen: np.ndarray, predictions: np.ndarray,
-                       model: StepModel, config: DecoderConfig, gripping: np.ndarray | None = None) -> np.ndarray:
+                       model: StepModel, config: DecoderConfig, gripping: np.ndarray | None = None,
+                       reach: np.ndarray | None = None) -> np.ndarray:
     """[T, len(DECISIONS)] log evidence of each frame for each decision (0 where unseen,
     but for the gripper); `gripping` ([T] 1 closed, 0 open, -1 not known) adds the step
     model's `gripping` table of each decision's action, weighted by `gripper_scale` (the
     gripper is read off the robot's joints, seen by no camera: it counts in every frame
-    it is known)."""
+    it is known); `reach` ([T] 1 an onion in the agent's reach, 0 none, -1 not known)
+    the step model's `reach` table, weighted by `reach_scale` (the onions are the
+    scene's, not the agent's: it counts whether the agent is seen or not)."""
     T = len(seen)
     out = np.zeros((T, len(DECISIONS)))
     actions = np.array([a for _, a in DECISIONS])
@@ -248,6 +274,11 @@ def frame_log_evidence(probs: dict[str, np.ndarray], seen: np.ndarray, predictio
         closed = np.clip(model.gripping[actions], GRIPPER_FLOOR, 1.0 - GRIPPER_FLOOR)
         out[gripping == 1] += config.gripper_scale * np.log(closed)[None, :]
         out[gripping == 0] += config.gripper_scale * np.log(1.0 - closed)[None, :]
+    if reach is not None and model.reach is not None:
+        reach = np.asarray(reach)
+        inside = np.clip(model.reach[actions], REACH_FLOOR, 1.0 - REACH_FLOOR)
+        out[reach == 1] += config.reach_scale * np.log(inside)[None, :]
+        out[reach == 0] += config.reach_scale * np.log(1.0 - inside)[None, :]
     if not seen.any():
         return out
     eps = 1e-6
@@ -270,17 +301,20 @@ def frame_log_evidence(probs: dict[str, np.ndarray], seen: np.ndarray, predictio
 
 
 def decode(probs: dict[str, np.ndarray], seen: np.ndarray, predictions: np.ndarray, model: StepModel,
-           config: DecoderConfig = DecoderConfig(), gripping: np.ndarray | None = None) -> list[Decision]:
+           config: DecoderConfig = DecoderConfig(), gripping: np.ndarray | None = None,
+           reach: np.ndarray | None = None) -> list[Decision]:
     """The most likely decisions (Viterbi) of one agent over T frames.
 
     probs: SA-Net head -> [T, classes] posteriors (NaN rows where no camera frame);
     seen: [T] whether the frame carries evidence; predictions: [T] the detector's
     verdict on the onion in focus (a `Prediction`, 0 when none); gripping: [T] the
-    agent's gripper (1 closed, 0 open, -1 not known), or None."""
+    agent's gripper (1 closed, 0 open, -1 not known), or None; reach: [T] whether an
+    onion is in the agent's reach (1 yes, 0 no, -1 not known), or None."""
     T, K = len(seen), len(DECISIONS)
     if T == 0:
         return []
-    evidence = frame_log_evidence(probs, np.asarray(seen, bool), np.asarray(predictions), model, config, gripping)
+    evidence = frame_log_evidence(probs, np.asarray(seen, bool), np.asarray(predictions), model, config, gripping,
+                                  reach)
     successors = _successors(model, config)
     # Expanded states: decision k at chain position j (0 .. m-1); j = m-1 is the free one.
     # A decision of chain length L[k] enters at position m - L[k] and must pass through

@@ -537,7 +537,8 @@ def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_w
     `proprioception.robot_gripping`, or None), the human's hand from its facing
     camera's glove track (the most confident localised glove), each agent's onions
     from its camera, and the classes every camera gives the onions within
-    `hand_radius_m` of each agent's hand (`SceneFrame.at_hand`).
+    `hand_radius_m` of each agent's hand (`SceneFrame.at_hand`), and every camera's
+    localised onions (`SceneFrame.onion_points`).
     `verdict` (agent -> camera, `verdict_cameras`): an agent's verdict on an onion is
     that camera's class of the same onion (its nearest localised onion detection within
     `verdict_radius_m`; unknown in a frame where it does not see it); None: the facing
@@ -579,7 +580,8 @@ def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_w
             if hand is not None and classified:
                 near = np.linalg.norm(world[classified] - hand, axis=1) <= hand_radius_m
                 at_hand[agent] = tuple(blemished[i] for i, n in zip(classified, near) if n)
-        frames.append(SceneFrame(int(stamp), hands, onions, gripping_entry(gripping, k), at_hand))
+        points = world[[i for camera in cameras for i in rows_by_frame.get((stamp, camera), []) if onion_rows[i]]]
+        frames.append(SceneFrame(int(stamp), hands, onions, gripping_entry(gripping, k), at_hand, points.reshape(-1, 3)))
     return frames
 
 

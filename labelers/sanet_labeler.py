@@ -11,7 +11,9 @@ network does not learn comes from the scene, through the rule pass (`labelers.ru
 - the interaction flag is set where both agents contend for the belt
   (`protocol.contends`), judged from both agents' decisions (grammar) or frame labels;
 - the robot's gripper (closed or open, from its /joint_states) is evidence for the
-  decoder in every frame, seen by a camera or not;
+  decoder in every frame, seen by a camera or not; so is whether any camera sees an
+  onion in the robot's reach (`scene.reach_frames`: at rest at home with none, it is
+  looking, not waiting on the human);
 - a frame where perception does not see the agent's hand carries no evidence; a
   decision seen in too few frames, and a long unseen stretch, are unknown (-1):
   occlusion is marked, not guessed. A frame's confidence is the smallest of the three
@@ -29,7 +31,7 @@ from hrcdata.labelers.decoding import DecoderConfig
 from hrcdata.labelers.rules import interaction_flags, lifted, rule_passes
 from hrcdata.labelers.sanet import load_weights, window_indices
 from hrcdata.labelers.sanet_training import read_agent_frames
-from hrcdata.labelers.scene import scene_gripping
+from hrcdata.labelers.scene import reach_frames, scene_gripping
 from hrcdata.labelers.steps import UNKNOWN, FrameLabel
 from hrcdata.tasks.sorting.mdp import LocalState, Onion, Prediction
 
@@ -42,8 +44,9 @@ from hrcdata.tasks.sorting.mdp import LocalState, Onion, Prediction
 # predate it and got theirs from the same five recordings with
 #   hrcdata labeler add-step-models sanet_2026-12-23.pt train/sorting_100_00{0,1,2,3,4}.mcap --out sanet.pt
 # on 2026-12-24 for the steps' shortest durations, `StepModel.min_duration`, and again
-# for the robot's gripper per action, `StepModel.gripping`; the networks and the other
-# tables are unchanged, tensor for tensor.)
+# for the robot's gripper per action, `StepModel.gripping`, and for an onion in each
+# agent's reach per action, `StepModel.reach`; the networks and the other tables are
+# unchanged, tensor for tensor.)
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "sanet.pt"
 
 
@@ -127,7 +130,8 @@ class SANetLabeler:
                 agent_states.append(LocalState(int(onion[t]), int(eef[t]), _verdict(rules.states[t], has_onion), 0))
             actions[agent], states[agent] = action, agent_states
         if self.decoder == "grammar":
-            return self._decoded(stamps, probs, actions, passes, confidence, scene_gripping(scene))
+            reach = {agent: reach_frames(scene, agent) for agent in passes if self.step_models[agent].reach is not None}
+            return self._decoded(stamps, probs, actions, passes, confidence, scene_gripping(scene), reach)
         # The interaction flag of each frame, from both agents' frame labels.
         flags = interaction_flags(actions, states, passes)
         return {agent: [FrameLabel(stamp, UNKNOWN, UNKNOWN, 0.0) if s is None else
@@ -136,7 +140,7 @@ class SANetLabeler:
                         for t, (stamp, s) in enumerate(zip(stamps, states[agent]))]
                 for agent in passes}
 
-    def _decoded(self, stamps, probs, actions, passes, confidence, gripping) -> dict[str, list[FrameLabel]]:
+    def _decoded(self, stamps, probs, actions, passes, confidence, gripping, reach) -> dict[str, list[FrameLabel]]:
         """Every frame labelled with the decision the grammar decoder puts it in, its
         interaction flag from both agents' decisions (`decision_interactions`); a
         decision seen in fewer than `min_frames` frames is occluded (unknown), and so
@@ -150,7 +154,7 @@ class SANetLabeler:
             seen[agent] = actions[agent] >= 0
             verdicts = np.array([0 if s is None else s.prediction for s in rules.states])
             decisions[agent] = decode(probs[agent], seen[agent], verdicts, self.step_models[agent],
-                                      self.decoder_config, gripping.get(agent))
+                                      self.decoder_config, gripping.get(agent), reach.get(agent))
         flags = decision_interactions(decisions, passes)
         out = {}
         for agent in passes:

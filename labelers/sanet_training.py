@@ -174,21 +174,33 @@ def estimate_step_models(recordings, agents=("robot", "human")) -> dict[str, dic
     """Each agent's `decoding.StepModel` (as a dict) from the recordings' /groundtruth/agents
     (one per rendered tick, i.e. per camera frame): how its decisions look and last,
     frame by frame; the robot's with its gripper per action where every recording has
-    the gripper's joints on /joint_states."""
+    the gripper's joints on /joint_states, and with how often an onion is in its reach
+    per action (from /groundtruth/objects)."""
     from hrcdata.labelers.decoding import estimate_step_model
     from hrcdata.labelers.proprioception import robot_gripping
+    from hrcdata.labelers.scene import onions_in_reach
     from hrcdata.recording import Recording
 
     episodes = {agent: [] for agent in agents}
     grips: list = []   # the robot's gripper per truth frame, per recording (None: no gripper joints)
+    onions: list = []  # the onions' true positions per truth frame, per recording (None: not known)
     for path in recordings:
         with Recording(path) as rec:
-            if "agents" not in rec.groundtruth_keys():
+            keys = rec.groundtruth_keys()
+            if "agents" not in keys:
                 raise BadInputError(f"{path}: no /groundtruth/agents to estimate the step model from")
             messages = sorted(rec.groundtruth(["agents"]), key=lambda m: m.stamp_ns)
             grips.append(robot_gripping(rec, [m.stamp_ns for m in messages]))
+            objects = {m.stamp_ns: m.data for m in rec.groundtruth(["objects"])} if "objects" in keys else {}
+        onions.append([None if m.stamp_ns not in objects else
+                       np.array([o["position"] for o in objects[m.stamp_ns] if o.get("class", "onion") == "onion"],
+                                float).reshape(-1, 3) for m in messages])
         for agent in agents:
             episodes[agent].append([m.data[agent] for m in messages])
     robot_grips = None if any(g is None for g in grips) else grips
-    return {agent: estimate_step_model(frames, agent, gripping=robot_grips if agent == "robot" else None).to_dict()
+    # The reach only for the robot: it is the one that waits at home for the other
+    # (`protocol.robot_yields`), which the reach tells from looking; the human never waits.
+    return {agent: estimate_step_model(frames, agent, gripping=robot_grips if agent == "robot" else None,
+                                       reach=[onions_in_reach(points, agent) for points in onions]
+                                       if agent == "robot" else None).to_dict()
             for agent, frames in episodes.items()}

@@ -3,7 +3,8 @@
 `SceneFrame`: each agent's hand position (None when it is not seen) and, per agent,
 the onions the camera facing that agent sees (thesis 6.2.2: each agent's state-action
 pairs come from the camera facing it), with a track id and the detector's verdict
-(blemished or not), and whether the robot's gripper is closed. Perception makes these
+(blemished or not), whether the robot's gripper is closed, and where every camera
+localised an onion (`onion_points`: what `reach_frames` reads). Perception makes these
 from its tracks, /tf and /joint_states (the robot's hand from its own /tf, the human's
 from the glove track); `from_groundtruth` makes the same from the
 simulator's /groundtruth: an oracle perception, for evaluating a labeler on its own
@@ -52,6 +53,9 @@ class SceneFrame:
     # agent's hand in this frame (within perception's `hand_radius_m`): what an onion in
     # the hand shows, whichever camera tracks it (empty: none seen there, or not made)
     at_hand: dict[str, tuple[bool, ...]] = field(default_factory=dict)
+    # [n, 3] every camera's localised onion detections in this frame (world frame; one
+    # onion seen by two cameras is two points), None: not made
+    onion_points: np.ndarray | None = None
 
     def onions_for(self, agent: str) -> tuple[SeenOnion, ...]:
         return self.onions.get(agent, ())
@@ -77,7 +81,8 @@ def from_groundtruth(agents_truth: list[dict], objects_truth: list[list[dict]], 
     for k, (stamp, agents, objects) in enumerate(zip(stamps, agents_truth, objects_truth)):
         hands = {name: np.asarray(a["hand_position"], dtype=float) for name, a in agents.items()}
         seen = []
-        for o in objects:
+        onions = [o for o in objects if o.get("class", "onion") == "onion"]
+        for o in onions:
             position = np.asarray(o["position"], dtype=float)
             track = ids.setdefault(o["id"], len(ids))
             verdicts = {}
@@ -86,9 +91,47 @@ def from_groundtruth(agents_truth: list[dict], objects_truth: list[list[dict]], 
                 verdicts[agent] = bool(o["blemished"]) and blemish_faces(
                     o["orientation_xyzw"], o["blemish_direction"], to_eye / np.linalg.norm(to_eye))
             seen.append(SeenOnion(track, bool(o["blemished"]), position, verdicts))
+        points = np.array([o["position"] for o in onions], dtype=float).reshape(-1, 3)
         frames.append(SceneFrame(int(stamp), hands, {agent: tuple(seen) for agent in hands},
-                                 gripping_entry(gripping, k)))
+                                 gripping_entry(gripping, k), onion_points=points))
     return frames
+
+
+@dataclass(frozen=True)
+class ReachWindow:
+    """Where an agent can take an onion from (`regions.in_reach`): the belt's speed and
+    how long its hand takes from a choice to the grasp."""
+
+    belt_speed_m_s: float
+    reach_s: float
+
+
+def cell_reach(agent: str) -> ReachWindow:
+    """The sorting cell's reach window of `agent` with the cell's default belt speed and
+    motion timing (`hrcdata.sim.cells.sorting.config`); a rig with another belt speed
+    or arm gives its own."""
+    from hrcdata.sim.cells.sorting.config import AGENT_MOTIONS, SortingCellConfig, reach_seconds
+
+    cell = SortingCellConfig()
+    return ReachWindow(cell.belt_speed_m_s, reach_seconds(AGENT_MOTIONS[agent].timing, cell.timing_jitter))
+
+
+def reach_frames(frames, agent: str, window: ReachWindow | None = None) -> np.ndarray:
+    """[len(frames)] 1 where some camera localised an onion in `agent`'s reach
+    (`regions.in_reach`, `window` or the cell's `cell_reach`), 0 where none, -1 in
+    frames without `onion_points`."""
+    return onions_in_reach([f.onion_points for f in frames], agent, window)
+
+
+def onions_in_reach(points_per_frame, agent: str, window: ReachWindow | None = None) -> np.ndarray:
+    """`reach_frames` of onion positions ([n, 3] per frame, None: not known)."""
+    from hrcdata.tasks.sorting.regions import REGIONS, in_reach
+
+    window = window or cell_reach(agent)
+    regions = REGIONS[agent]
+    return np.array([-1 if points is None else
+                     int(any(in_reach(p, regions, window.belt_speed_m_s, window.reach_s) for p in points))
+                     for points in points_per_frame], np.int64)
 
 
 def scene_gripping(frames) -> dict[str, np.ndarray]:

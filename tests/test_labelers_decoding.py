@@ -340,9 +340,80 @@ def test_a_step_model_without_a_gripper_table_takes_no_gripper_evidence():
     import dataclasses
     gripped = dataclasses.replace(model, gripping=table)
     assert np.allclose(StepModel.from_dict(gripped.to_dict()).gripping, table)
+    assert np.allclose(StepModel.from_dict(dataclasses.replace(model, reach=table).to_dict()).reach, table)
+    inside = np.array([1, 0, -1] * 4)
+    assert np.array_equal(frame_log_evidence(probs, seen, np.zeros(T, int), model, DecoderConfig(), None, inside), plain)
     extra = frame_log_evidence(probs, seen, np.zeros(T, int), gripped, DecoderConfig(), grip) - plain
     actions = np.array([a for _, a in DECISIONS])
     closed = np.clip(table[actions], 0.01, 0.99)
     for t in range(T):   # every frame the gripper is known in, seen by the camera or not
         expected = {1: np.log(closed), 0: np.log(1 - closed), -1: np.zeros(len(DECISIONS))}[grip[t]]
         assert np.allclose(extra[t], DecoderConfig().gripper_scale * expected)
+
+
+def test_an_onion_is_in_reach_inside_the_agents_half_and_pick_window():
+    """`regions.in_reach` by hand: the robot's half of the belt is y in [-0.14, 0.05], its
+    pick window x in [-0.30, 0.30]; with the belt at 0.1 m/s and 1 s to the grasp, an
+    onion at x must reach -0.30 by the grasp (x >= -0.40) and not pass 0.30 after the
+    2.5 s wait on top (x <= -0.05)."""
+    from hrcdata.tasks.sorting.regions import ROBOT_REGIONS, in_reach
+
+    def reach(x, y):
+        return in_reach((x, y, 0.82), ROBOT_REGIONS, 0.1, 1.0)
+
+    assert reach(-0.2, 0.0) and reach(-0.399, -0.1) and reach(-0.051, 0.04)
+    assert not reach(-0.41, 0.0) and not reach(-0.04, 0.0)   # before the window / past it by the wait's end
+    assert not reach(-0.2, 0.10) and not reach(-0.2, -0.15)  # the human's half / off the belt
+    assert in_reach((0.29, 0.0, 0.82), ROBOT_REGIONS, 0.0, 1.0)   # a stopped belt: the window itself
+
+
+def _onion_points(path):
+    from hrcdata.recording import Recording
+
+    with Recording(path) as rec:
+        stamps = sorted(m.stamp_ns for m in rec.groundtruth(["agents"]))
+        objects = {m.stamp_ns: m.data for m in rec.groundtruth(["objects"])}
+    return [np.array([o["position"] for o in objects[s]], float).reshape(-1, 3) for s in stamps]
+
+
+def _still_at_home(frames):
+    from hrcdata.tasks.sorting.regions import ROBOT_REGIONS
+
+    hands = np.array([f["hand_position"] for f in frames])
+    moved = np.r_[np.inf, np.linalg.norm(np.diff(hands, axis=0), axis=1)]
+    return (np.linalg.norm(hands - np.asarray(ROBOT_REGIONS.home), axis=1) < 0.05) & (moved < 0.003)
+
+
+@pytest.mark.slow
+def test_the_onions_in_reach_tell_the_robot_looking_from_waiting(recordings, truth):
+    """At rest at home the robot looks the same when it looks for an onion (Detect:
+    none it could take yet) and when it waits on its chosen one (Noop, the human
+    contending). Frames whose action head reads every still Detect at home as a Noop
+    (the network's mistake on the real frames of a long Detect): with whether an onion
+    is in the robot's reach (the true onions, `scene.onions_in_reach`) the decoder keeps
+    them Detects; without it, most become waits."""
+    from hrcdata.labelers.sanet_labeler import SANetLabeler
+    from hrcdata.labelers.scene import onions_in_reach
+
+    frames = [[f["robot"] for f in episode] for episode in truth]
+    reach = [onions_in_reach(_onion_points(p), "robot") for p in recordings]
+    counted = estimate_step_model([frames[0]], "robot", reach=[reach[0]])
+    assert counted.reach[Action.Noop] > 0.9 and counted.reach[Action.Detect] < 0.7
+    actions = np.array([f["action_index"] for f in frames[1]])
+    looking = _still_at_home(frames[1]) & (actions == Action.Detect)
+    assert np.all(reach[1][_still_at_home(frames[1]) & (actions == Action.Noop)] == 1)  # a wait has its onion in reach
+    model = SANetLabeler().step_models["robot"]   # the shipped one, with its reach table
+    probs = _noisy_posteriors(frames[1], np.random.default_rng(7), flip=0.1)
+    probs["action"][looking] = 0.1 / 5
+    probs["action"][looking, Action.Noop] = 0.9
+    for head in ("onion", "eef"):
+        probs[head][looking] = 0.25
+    verdicts = np.array([decode_state(f["observed_state_index"]).prediction for f in frames[1]])
+    right = {}
+    for name, r in (("with", reach[1]), ("without", None)):
+        found = np.full(len(actions), -1)
+        for d in decode(probs, np.ones(len(actions), bool), verdicts, model, DecoderConfig(), None, r):
+            found[d.first:d.last + 1] = d.action
+        right[name] = np.mean(found[looking] == Action.Detect)
+    assert looking.sum() >= 10
+    assert right["with"] >= 0.8 and right["without"] <= 0.5, right

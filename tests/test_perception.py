@@ -243,6 +243,12 @@ def test_scene_frames_hold_the_hands_and_what_each_agents_camera_sees(recording,
     # World frame: onions on the belt lie near its top (0.80 m), give or take an onion.
     z = np.array([o.position[2] for f in frames for a in ("robot", "human") for o in f.onions_for(a)])
     assert np.median(np.abs(z - 0.82)) < 0.05
+    # Every perceived camera's onions, for the reach: each lies at a true onion.
+    points = np.concatenate([f.onion_points for f in frames])
+    assert len(points) >= len(z)
+    near = [min(np.linalg.norm(np.asarray(o["position"]) - q) for o in by_stamp[f.stamp_ns]["objects"])
+            for f in frames for q in f.onion_points]
+    assert np.median(near) < 0.03
 
 
 def test_each_agents_verdict_is_what_the_camera_on_its_own_side_shows(recording, detector, truth):

@@ -71,6 +71,24 @@ def in_bin(p, regions: AgentRegions) -> bool:
             and p[2] < regions.bin_top + regions.bin_region_height)
 
 
+# How long an agent may wait at the belt for the other before its chosen onion must still
+# be in reach (the protocol's wait for a contending agent).
+REACH_WAIT_S = 2.5
+
+
+def in_reach(p, regions: AgentRegions, belt_speed_m_s: float, reach_s: float, wait_s: float = REACH_WAIT_S) -> bool:
+    """An onion on the belt at `p` is one the agent may choose: in its half of the belt,
+    and inside its pick window from when its hand gets there (`reach_s` after the
+    choice, the belt carrying it on at `belt_speed_m_s`) until it could have waited
+    `wait_s` more for the other agent. The simulator's rule for a Detect's end, and
+    the labelers' for whether an agent at rest could be waiting on an onion at all."""
+    if not regions.zone_y[0] <= p[1] <= regions.zone_y[1]:
+        return False
+    at_grasp = p[0] + belt_speed_m_s * reach_s
+    latest = p[0] + belt_speed_m_s * (reach_s + wait_s)
+    return not (at_grasp < regions.pick_x[0] or latest > regions.pick_x[1])
+
+
 def eef_region(p, regions: AgentRegions, previous: int) -> int:
     """The Dec-MDP end-effector location (`Eef` index) of a hand at `p`.
 

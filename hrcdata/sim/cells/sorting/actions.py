@@ -18,13 +18,14 @@ from typing import Callable
 import numpy as np
 
 from hrcdata.geometry import quat_to_matrix
+from hrcdata.sim.cells.sorting.config import reach_seconds
 from hrcdata.sim.cells.sorting.room import BIN_WALL
 from hrcdata.sim.cells.sorting.sorter import BELT_CLEARANCE, OnionBody, Sorter, placed_onions
 from hrcdata.sim.placement import spiral_offsets
 from hrcdata.sim.primitives import Primitive, Segment
 from hrcdata.tasks.sorting import protocol
 from hrcdata.tasks.sorting.mdp import Action, Eef, Prediction
-from hrcdata.tasks.sorting.regions import BELT_TOP
+from hrcdata.tasks.sorting.regions import BELT_TOP, in_reach
 
 TWISTS = np.radians(np.arange(-90.0, 90.1, 5.0))  # gripper turns tried for the narrowest grasp
 BIN_SPOTS = 3  # per side of the grid of drop spots tried in a bin
@@ -149,13 +150,7 @@ class SortingActions:
         """An onion on the belt at `position` is one `s` may choose: in its half of the belt,
         and inside its reach window from when its hand gets there until it could have
         waited out an interaction."""
-        lay, v = s.regions, self.config.belt_speed_m_s
-        if not lay.zone_y[0] <= position[1] <= lay.zone_y[1]:
-            return False
-        reach_time = (s.timing["above"] + s.timing["down"]) * (1 + self.config.timing_jitter)
-        x_at_grasp = position[0] + v * reach_time
-        latest = position[0] + v * (reach_time + 2.5)  # and time to wait out an interaction
-        return not (x_at_grasp < lay.pick_x[0] or latest > lay.pick_x[1])
+        return in_reach(position, s.regions, self.config.belt_speed_m_s, reach_seconds(s.timing, self.config.timing_jitter))
 
     def choosable(self, s: Sorter, onion: OnionBody) -> bool:
         """`onion` lies on the belt, is not the other sorter's focus (the cell gives one

@@ -65,6 +65,14 @@ HUMAN_MOTION = AgentMotion(hand_above_onion=0.015, reach_lean=0.5, bin_lean=0.2,
     lift=0.3, home=0.8, look=0.5, above=0.8, down=0.5, grasp=0.3, up=0.4, to_front=0.7, rotate=1.4,
     place_above=0.8, place_down=0.5, release=0.2, noop=0.4, wait=0.3))
 
+AGENT_MOTIONS = {"robot": ROBOT_MOTION, "human": HUMAN_MOTION}
+
+
+def reach_seconds(timing: dict, jitter: float) -> float:
+    """The longest an agent's hand takes from its choice to the grasp: above the onion,
+    then down, each segment at its slowest under the timing jitter."""
+    return (timing["above"] + timing["down"]) * (1 + jitter)
+
 
 @dataclass(frozen=True)
 class RigConfig:
