@@ -573,15 +573,15 @@ def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_w
             if agent == "human":
                 gloves = [i for i in rows if labels[i] == GLOVE_LABEL and finite[i]]
                 hands["human"] = world[max(gloves, key=lambda i: scores[i])] if gloves else None
-        classified = [i for camera in cameras for i in rows_by_frame.get((stamp, camera), [])
-                      if onion_rows[i] and blemished[i] is not None]
+        localised = [i for camera in cameras for i in rows_by_frame.get((stamp, camera), []) if onion_rows[i]]
+        classified = [i for i in localised if blemished[i] is not None]
         at_hand = {}
         for agent, hand in hands.items():
             if hand is not None and classified:
                 near = np.linalg.norm(world[classified] - hand, axis=1) <= hand_radius_m
                 at_hand[agent] = tuple(blemished[i] for i, n in zip(classified, near) if n)
-        points = world[[i for camera in cameras for i in rows_by_frame.get((stamp, camera), []) if onion_rows[i]]]
-        frames.append(SceneFrame(int(stamp), hands, onions, gripping_entry(gripping, k), at_hand, points.reshape(-1, 3)))
+        frames.append(SceneFrame(int(stamp), hands, onions, gripping_entry(gripping, k), at_hand,
+                                 world[localised].reshape(-1, 3)))
     return frames
 
 

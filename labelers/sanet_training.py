@@ -178,7 +178,7 @@ def estimate_step_models(recordings, agents=("robot", "human")) -> dict[str, dic
     per action (from /groundtruth/objects)."""
     from hrcdata.labelers.decoding import estimate_step_model
     from hrcdata.labelers.proprioception import robot_gripping
-    from hrcdata.labelers.scene import onions_in_reach
+    from hrcdata.labelers.scene import onions_in_reach, truth_onion_points
     from hrcdata.recording import Recording
 
     episodes = {agent: [] for agent in agents}
@@ -192,9 +192,7 @@ def estimate_step_models(recordings, agents=("robot", "human")) -> dict[str, dic
             messages = sorted(rec.groundtruth(["agents"]), key=lambda m: m.stamp_ns)
             grips.append(robot_gripping(rec, [m.stamp_ns for m in messages]))
             objects = {m.stamp_ns: m.data for m in rec.groundtruth(["objects"])} if "objects" in keys else {}
-        onions.append([None if m.stamp_ns not in objects else
-                       np.array([o["position"] for o in objects[m.stamp_ns] if o.get("class", "onion") == "onion"],
-                                float).reshape(-1, 3) for m in messages])
+        onions.append([truth_onion_points(objects[m.stamp_ns]) if m.stamp_ns in objects else None for m in messages])
         for agent in agents:
             episodes[agent].append([m.data[agent] for m in messages])
     robot_grips = None if any(g is None for g in grips) else grips

@@ -70,6 +70,16 @@ def blemish_faces(orientation_xyzw, blemish_direction, eye, threshold: float = 0
     return bool(d @ eye > threshold)
 
 
+def truth_onions(objects: list[dict]) -> list[dict]:
+    """The onions among a /groundtruth/objects entry's objects."""
+    return [o for o in objects if o.get("class", "onion") == "onion"]
+
+
+def truth_onion_points(objects: list[dict]) -> np.ndarray:
+    """[n, 3] where the onions of a /groundtruth/objects entry are (world frame)."""
+    return np.array([o["position"] for o in truth_onions(objects)], dtype=float).reshape(-1, 3)
+
+
 def from_groundtruth(agents_truth: list[dict], objects_truth: list[list[dict]], stamps: list[int],
                      eyes: dict[str, np.ndarray] | None = None, gripping=None) -> list[SceneFrame]:
     """Oracle scene frames: true hand positions and onion poses; for each agent an onion
@@ -81,8 +91,7 @@ def from_groundtruth(agents_truth: list[dict], objects_truth: list[list[dict]], 
     for k, (stamp, agents, objects) in enumerate(zip(stamps, agents_truth, objects_truth)):
         hands = {name: np.asarray(a["hand_position"], dtype=float) for name, a in agents.items()}
         seen = []
-        onions = [o for o in objects if o.get("class", "onion") == "onion"]
-        for o in onions:
+        for o in truth_onions(objects):
             position = np.asarray(o["position"], dtype=float)
             track = ids.setdefault(o["id"], len(ids))
             verdicts = {}
@@ -91,9 +100,8 @@ def from_groundtruth(agents_truth: list[dict], objects_truth: list[list[dict]], 
                 verdicts[agent] = bool(o["blemished"]) and blemish_faces(
                     o["orientation_xyzw"], o["blemish_direction"], to_eye / np.linalg.norm(to_eye))
             seen.append(SeenOnion(track, bool(o["blemished"]), position, verdicts))
-        points = np.array([o["position"] for o in onions], dtype=float).reshape(-1, 3)
         frames.append(SceneFrame(int(stamp), hands, {agent: tuple(seen) for agent in hands},
-                                 gripping_entry(gripping, k), onion_points=points))
+                                 gripping_entry(gripping, k), onion_points=truth_onion_points(objects)))
     return frames
 
 

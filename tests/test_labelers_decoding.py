@@ -368,12 +368,13 @@ def test_an_onion_is_in_reach_inside_the_agents_half_and_pick_window():
 
 
 def _onion_points(path):
+    from hrcdata.labelers.scene import truth_onion_points
     from hrcdata.recording import Recording
 
     with Recording(path) as rec:
         stamps = sorted(m.stamp_ns for m in rec.groundtruth(["agents"]))
         objects = {m.stamp_ns: m.data for m in rec.groundtruth(["objects"])}
-    return [np.array([o["position"] for o in objects[s]], float).reshape(-1, 3) for s in stamps]
+    return [truth_onion_points(objects[s]) for s in stamps]
 
 
 def _still_at_home(frames):
