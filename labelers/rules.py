@@ -26,7 +26,10 @@ its `SceneFrame`s (world frame):
    was not seen then, over every frame of the focus before the grasp; after an
    inspection the share over the Inspect's frames of every camera's detections at the
    hand, `SceneFrame.at_hand`, or where none are made, of every camera's view of the
-   held onion at the inspection pose, `SeenOnion.views`); the interaction
+   held onion at the inspection pose, `SeenOnion.views`; an inspection that shows no
+   blemish is still Bad when `history_bad_share` of every view of the onion on the
+   belt before the grasp showed one: an inspection reads the onion's class, and the
+   cameras often miss a blemish turned in the hand); the interaction
    flag is set where both agents contend for the belt (`protocol.contends`; a Pick's
    onion counts as lifted once the hand has been over the belt and left it, seen in
    the hand or not: `lifted`).
@@ -54,6 +57,11 @@ class RuleLabelerConfig:
     still_speed_m_s: float = 0.03    # a hand slower than this is still
     choice_bad_share: float = 0.3    # share of the first frames of a focus that must show a blemish
     inspect_bad_share: float = 0.1   # share of the inspection's frames (turning the onion shows its blemish briefly)
+    # share of every view of the onion on the belt, from the agent's last placement to the
+    # grasp, that makes an inspection Bad though the inspection itself showed no blemish
+    # (an inspection reads the onion's class, and a blemish one camera saw on the belt is
+    # the onion's); None: the inspection's frames alone
+    history_bad_share: float | None = 0.3
 
 
 @dataclass
@@ -255,6 +263,10 @@ def _label_agent(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions
             if after_inspection == Prediction.Unknown:
                 after_inspection = _verdict(frames, onion, range(front[0], last + 1), cfg.inspect_bad_share, agent,
                                             every_view=True, aliases=track.aliases)
+            if cfg.history_bad_share is not None and after_inspection != Prediction.Bad and _verdict(
+                    frames, onion, range(cursor, first), cfg.history_bad_share, agent, every_view=True,
+                    aliases=track.aliases) == Prediction.Bad:
+                after_inspection = int(Prediction.Bad)
             if after_inspection != Prediction.Unknown:
                 prediction[leave:after] = after_inspection
             place_from = leave
@@ -287,11 +299,32 @@ def _label_agent(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions
 
 
 def lifted(track: _Track, action: int | None, since: int, t: int) -> bool:
-    """Whether the agent's onion is off the belt at frame `t` of an action started at
-    `since`: held, or the hand of a Pick has been over the belt and left it (an onion in
-    a hand is often not seen at all: the glove hides it)."""
-    return bool(track.held[t] >= 0) or (action == Action.Pick and bool(track.over_belt[since:t].any())
-                                        and not track.over_belt[t])
+    """Whether the agent holds its onion at frame `t` of an action started at `since`
+    (what `protocol.contends` asks): seen held, or the hand of a Pick has been over the
+    belt and left it, or the hand of a PlaceOnConveyor has not yet set it down (the
+    lowest point of its first belt visit, `_set_down`). An onion in a hand is often not
+    seen at all: the glove hides it."""
+    if track.held[t] >= 0:
+        return True
+    if action == Action.Pick:
+        return bool(track.over_belt[since:t].any()) and not track.over_belt[t]
+    if action == Action.PlaceOnConveyor:
+        down = _set_down(track, since)
+        return down is None or t < down
+    return False
+
+
+def _set_down(track: _Track, since: int) -> int | None:
+    """The frame a placement started at `since` sets its onion on the belt: the hand's
+    lowest point in its first visit to the belt from then (hindsight), None before any."""
+    belt = np.flatnonzero(track.over_belt[since:])
+    if not len(belt):
+        return None
+    first = last = since + int(belt[0])
+    while last + 1 < len(track.over_belt) and track.over_belt[last + 1]:
+        last += 1
+    heights = [(track.hand[u][2], u) for u in range(first, last + 1) if track.hand[u] is not None]
+    return min(heights)[1] if heights else first
 
 
 def contention(action: np.ndarray, states: list, track: _Track) -> np.ndarray:

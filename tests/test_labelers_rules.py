@@ -25,6 +25,20 @@ def _oracle_episode(seed: int):
     return truths, frames
 
 
+def _bin_placements_after_inspection(truths, agent: str) -> list[int]:
+    """The frames of `agent` placing into the bin right after an inspection (of a bad onion)."""
+    from hrcdata.tasks.sorting.mdp import Action
+
+    actions = [t["agents"][agent]["action_index"] for t in truths]
+    out, previous = [], None
+    for t, a in enumerate(actions):
+        if a != (actions[t - 1] if t else None):
+            previous = actions[t - 1] if t else None
+        if a == Action.PlaceInBin and previous == Action.Inspect:
+            out.append(t)
+    return out
+
+
 @pytest.fixture(scope="module")
 def episode():
     return _oracle_episode(1)
@@ -125,7 +139,7 @@ def test_an_inspection_reads_every_cameras_detections_at_the_hand(episode):
     inspections read good."""
     import dataclasses
 
-    from hrcdata.tasks.sorting.mdp import Action, Prediction, decode_state
+    from hrcdata.tasks.sorting.mdp import Prediction, decode_state
 
     truths, frames = episode
     blind = []
@@ -139,16 +153,63 @@ def test_an_inspection_reads_every_cameras_detections_at_the_hand(episode):
                 at_hand[agent] = (bool(focus["blemished"]), False)   # one camera shows it, another not
         blind.append(dataclasses.replace(f, onions=onions, at_hand=at_hand))
     for agent in ("robot", "human"):
-        actions = [t["agents"][agent]["action_index"] for t in truths]
-        placing_after, previous = [], None   # placements right after an inspection of a bad onion
-        for t, a in enumerate(actions):
-            if a != (actions[t - 1] if t else None):
-                previous = actions[t - 1] if t else None
-            if a == Action.PlaceInBin and previous == Action.Inspect:
-                placing_after.append(t)
+        placing_after = _bin_placements_after_inspection(truths, agent)
         assert len(placing_after) >= 5, agent
         for views, floor, ceiling in ((blind, 0.8, 1.0), ([dataclasses.replace(f, at_hand={}) for f in blind], 0, 0.2)):
             labels = label_frames(views)[agent]
             bad = np.mean([decode_state(labels[t].state).prediction == Prediction.Bad for t in placing_after
                            if labels[t].state >= 0])
             assert floor <= bad <= ceiling, (agent, bad)
+
+
+def test_an_inspection_that_shows_no_blemish_reads_the_blemish_seen_on_the_belt(episode):
+    """The cameras see each blemished onion's blemish while it rides the belt, and
+    nothing in the hand (no detections at the hand, every view of a held onion reads
+    unblemished): an inspection reads the onion's class, so the placements after the
+    inspection of a bad onion are of a bad onion (`history_bad_share`). With the
+    inspection's own frames alone (`history_bad_share=None`) they read good."""
+    import dataclasses
+
+    from hrcdata.labelers.rules import RuleLabelerConfig
+    from hrcdata.labelers.scene import truth_onions
+    from hrcdata.tasks.sorting.mdp import Prediction, decode_state
+
+    truths, frames = episode
+    views = []
+    for f, truth in zip(frames, truths):
+        onions = {}
+        for agent, seen in f.onions.items():
+            shown = [bool(o["blemished"]) and o["status"] == "on_belt" for o in truth_onions(truth["objects"])]
+            assert len(shown) == len(seen)  # the oracle scene lists the truth's onions in order
+            onions[agent] = tuple(dataclasses.replace(o, blemished=b, verdicts={agent: b}) for o, b in zip(seen, shown))
+        views.append(dataclasses.replace(f, onions=onions, at_hand={}))
+    for agent in ("robot", "human"):
+        placing_after = _bin_placements_after_inspection(truths, agent)
+        assert len(placing_after) >= 5, agent
+        for config, floor, ceiling in ((RuleLabelerConfig(), 0.8, 1.0),
+                                       (RuleLabelerConfig(history_bad_share=None), 0.0, 0.2)):
+            labels = label_frames(views, config)[agent]
+            bad = np.mean([decode_state(labels[t].state).prediction == Prediction.Bad for t in placing_after
+                           if labels[t].state >= 0])
+            assert floor <= bad <= ceiling, (agent, config.history_bad_share, bad)
+
+
+def test_a_placement_holds_its_onion_until_the_hand_sets_it_down_unseen_or_not():
+    """The glove hides the onion it carries back to the belt: a PlaceOnConveyor holds
+    it (contends for the belt) until the hand's lowest point in its belt visit, and no
+    longer after; a Pick holds its onion once the hand has left the belt."""
+    from hrcdata.labelers.rules import _Track, lifted
+    from hrcdata.tasks.sorting.mdp import Action
+
+    z = [1.2, 1.15, 1.1, 1.05, 1.02, 1.0, 1.03, 1.08, 1.15, 1.2]   # down to the belt and up again
+    over = np.array([False, False, False, True, True, True, True, False, False, False])
+    n = len(z)
+    track = _Track(hand=[np.array([0.0, 0.1, h]) for h in z], eef=np.zeros(n, int), held=np.full(n, -1),
+                   speed=np.zeros(n), over_belt=over, at_home=np.zeros(n, bool), at_front=np.zeros(n, bool))
+    place = [lifted(track, Action.PlaceOnConveyor, 0, t) for t in range(n)]
+    assert place == [True] * 5 + [False] * 5  # set down at the lowest point, frame 5
+    pick = [lifted(track, Action.Pick, 0, t) for t in range(n)]
+    assert pick == [False] * 7 + [True] * 3
+    assert not any(lifted(track, Action.Detect, 0, t) for t in range(n))
+    track.held[6] = 4   # seen in the hand: held, whatever the action
+    assert lifted(track, Action.PlaceOnConveyor, 0, 6) and lifted(track, Action.Detect, 0, 6)
