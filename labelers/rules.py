@@ -31,8 +31,9 @@ its `SceneFrame`s (world frame):
    belt before the grasp showed one: an inspection reads the onion's class, and the
    cameras often miss a blemish turned in the hand); the interaction
    flag is set where both agents contend for the belt (`protocol.contends`; a Pick's
-   onion counts as lifted once the hand has been over the belt and left it, seen in
-   the hand or not: `lifted`).
+   onion counts as lifted once the hand has been over the belt and left it, and a
+   PlaceOnConveyor's as held until the hand sets it down, seen in the hand or not:
+   `lifted`).
 A frame where the hand is not seen is unknown (-1), so the steps it falls in come out
 occluded rather than guessed (`labelers.steps.collapse`).
 """

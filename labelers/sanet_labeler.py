@@ -178,7 +178,8 @@ def decision_interactions(decisions: dict[str, list], passes: dict) -> dict[str,
     other as the decision it is in says (`protocol.contends`: a Pick until the onion is
     lifted off the belt, a PlaceOnConveyor while it holds the onion, a Noop as its state
     says; held and over the belt from the scene's hand track, a Pick's onion lifted once
-    its hand has left the belt, `rules.lifted`; at its own first frame as its new state
+    its hand has left the belt and a PlaceOnConveyor's held until the hand sets it down,
+    `rules.lifted`; at its own first frame as its new state
     says). (Reading the deciding agent's contention off the action it just
     finished, as the cell's code does, measured worse on the development episodes: the
     decoded boundaries are a few frames off the true ones; BENCHMARKS.md.)"""
