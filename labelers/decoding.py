@@ -38,7 +38,14 @@ in s), decoded with Viterbi.
   window) weighs per action too (`StepModel.reach`, scaled by `reach_scale`; the
   robot's only: it is the agent that waits): a robot at rest at home with no onion it
   could take is looking (Detect), not waiting on its chosen onion (Noop) - the two
-  look alike to the network.
+  look alike to the network. An onion put back on the belt is no onion it could take
+  (the cell lets no hand take it again; `rules.returned_onions` follows it down the
+  belt), however long it rides through the reach.
+- After decoding, `split_waits`: where the robot's hand is held still in mid-air
+  inside a Pick or a PlaceOnConveyor (`proprioception.held_still`), it yielded to the
+  human and waits there; the stretch becomes a Noop in the same state, between the
+  action and the action again (the network, trained on few such waits, reads the
+  still arm as the action going on).
 
 The interaction factor is left to the caller (it needs both agents); `decode` returns
 the decisions with interaction 0.
@@ -235,6 +242,7 @@ class Decision:
     last: int
     state: LocalState      # interaction 0
     action: int
+    yielded: bool = False  # a Noop the robot waits in after it cut its action short (`split_waits`)
 
 
 def _successors(model: StepModel, config: DecoderConfig) -> list[list[tuple[int, float]]]:
@@ -366,6 +374,33 @@ def decode(probs: dict[str, np.ndarray], seen: np.ndarray, predictions: np.ndarr
             decisions.append(Decision(first, t - 1, s, a))
             first = t
     return decisions
+
+
+def split_waits(decisions: list[Decision], waits: list[tuple[int, int]],
+                actions=(Action.Pick, Action.PlaceOnConveyor)) -> list[Decision]:
+    """Each decision of `actions` (those the robot cuts short when it yields to the
+    human, `protocol.robot_yields`) with a wait inside, (first, last) frames where its
+    hand is held still in mid-air (`proprioception.held_still`), becomes the action up
+    to the wait, a Noop in the same state through it, and the action again after it:
+    the robot that yields stops where its hand is and decides again, and the network,
+    which saw few such waits in training, reads the still arm as the action going on."""
+    out = []
+    for d in decisions:
+        pieces = [d]
+        if d.action in actions:
+            pieces, start = [], d.first
+            for w0, w1 in waits:
+                w0, w1 = max(w0, start), min(w1, d.last)
+                if w0 > w1:
+                    continue
+                if w0 > start:
+                    pieces.append(Decision(start, w0 - 1, d.state, d.action))
+                pieces.append(Decision(w0, w1, d.state, int(Action.Noop), yielded=True))
+                start = w1 + 1
+            if start <= d.last:
+                pieces.append(Decision(start, d.last, d.state, d.action))
+        out.extend(pieces)
+    return out
 
 
 def _starts(path: np.ndarray, t: int, m: int, L: np.ndarray) -> bool:

@@ -328,6 +328,48 @@ def _set_down(track: _Track, since: int) -> int | None:
     return min(heights)[1] if heights else first
 
 
+def returned_onions(frames: Sequence[SceneFrame], passes: dict[str, "RulePass"],
+                    belt_speed_m_s: float | None = None) -> list[np.ndarray]:
+    """Per frame, [k, 3] where the onions the agents have put back on the belt are
+    (world frame). Each is left where the hand set it down, and the belt carries it on
+    along +x at `belt_speed_m_s` (None: the cell's) until it runs off the belt's end.
+    Where it was set down: for an agent with a gripper (the robot's /joint_states,
+    `SceneFrame.gripping`), where the gripper opens over the belt; for another, where
+    the hand of the rule pass's PlaceOnConveyor is lowest on its belt visit
+    (`_set_down`). The cell lets no hand take such an onion again, so it is no onion
+    an agent at rest could be waiting on (`scene.reach_frames`'s `excluded`)."""
+    from hrcdata.labelers.scene import cell_reach, scene_gripping
+    from hrcdata.tasks.sorting.regions import BELT_X
+
+    speed = cell_reach("robot").belt_speed_m_s if belt_speed_m_s is None else belt_speed_m_s
+    stamps = np.array([f.stamp_ns for f in frames], np.int64)
+    gripping = scene_gripping(frames)
+    out: list[list] = [[] for _ in frames]
+    for agent, p in passes.items():
+        track = p.track
+        if agent in gripping:
+            grip, downs, closed = gripping[agent], [], False
+            for t in range(len(frames)):
+                if grip[t] < 0:
+                    continue
+                if closed and grip[t] == 0 and track.over_belt[t]:
+                    downs.append(t)
+                closed = grip[t] == 1
+        else:
+            placing = p.action == Action.PlaceOnConveyor
+            downs = [_set_down(track, int(since)) for since in np.flatnonzero(placing & ~np.r_[False, placing[:-1]])]
+        for down in downs:
+            if down is None or track.hand[down] is None:
+                continue
+            at = np.asarray(track.hand[down], float)
+            for t in range(down, len(frames)):
+                x = at[0] + speed * (stamps[t] - stamps[down]) * 1e-9
+                if x > BELT_X[1]:
+                    break
+                out[t].append((x, at[1], at[2]))
+    return [np.array(v, float).reshape(-1, 3) for v in out]
+
+
 def contention(action: np.ndarray, states: list, track: _Track) -> np.ndarray:
     out = np.zeros(len(action), dtype=bool)
     since = 0

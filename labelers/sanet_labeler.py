@@ -13,7 +13,10 @@ network does not learn comes from the scene, through the rule pass (`labelers.ru
 - the robot's gripper (closed or open, from its /joint_states) is evidence for the
   decoder in every frame, seen by a camera or not; so is whether any camera sees an
   onion in the robot's reach (`scene.reach_frames`: at rest at home with none, it is
-  looking, not waiting on the human);
+  looking, not waiting on the human; the onions put back on the belt do not count,
+  `rules.returned_onions`); where its hand (its own /tf) is held still in mid-air
+  inside a pick or placement, it waits for the human (`decoding.split_waits`: a Noop,
+  in an interaction);
 - a frame where perception does not see the agent's hand carries no evidence; a
   decision seen in too few frames, and a long unseen stretch, are unknown (-1):
   occlusion is marked, not guessed. A frame's confidence is the smallest of the three
@@ -28,10 +31,10 @@ import numpy as np
 import torch
 
 from hrcdata.labelers.decoding import DecoderConfig
-from hrcdata.labelers.rules import interaction_flags, lifted, rule_passes
+from hrcdata.labelers.rules import interaction_flags, lifted, returned_onions, rule_passes
 from hrcdata.labelers.sanet import load_weights, window_indices
 from hrcdata.labelers.sanet_training import read_agent_frames
-from hrcdata.labelers.scene import reach_frames, scene_gripping
+from hrcdata.labelers.scene import reach_frames, rest_poses, scene_gripping
 from hrcdata.labelers.steps import UNKNOWN, FrameLabel
 from hrcdata.tasks.sorting.mdp import LocalState, Onion, Prediction
 
@@ -45,8 +48,9 @@ from hrcdata.tasks.sorting.mdp import LocalState, Onion, Prediction
 #   hrcdata labeler add-step-models sanet_2026-12-23.pt train/sorting_100_00{0,1,2,3,4}.mcap --out sanet.pt
 # on 2026-12-24 for the steps' shortest durations, `StepModel.min_duration`, and again
 # for the robot's gripper per action, `StepModel.gripping`, and for an onion in each
-# agent's reach per action, `StepModel.reach`; the networks and the other tables are
-# unchanged, tensor for tensor.)
+# agent's reach per action, `StepModel.reach`, and on 2026-12-24 again for the reach
+# counting only the onions a hand may still take (not those put back on the belt); the
+# networks and the other tables are unchanged, tensor for tensor.)
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "sanet.pt"
 
 
@@ -130,8 +134,12 @@ class SANetLabeler:
                 agent_states.append(LocalState(int(onion[t]), int(eef[t]), _verdict(rules.states[t], has_onion), 0))
             actions[agent], states[agent] = action, agent_states
         if self.decoder == "grammar":
-            reach = {agent: reach_frames(scene, agent) for agent in passes if self.step_models[agent].reach is not None}
-            return self._decoded(stamps, probs, actions, passes, confidence, scene_gripping(scene), reach)
+            returned = returned_onions(scene, passes)
+            reach = {agent: reach_frames(scene, agent, excluded=returned)
+                     for agent in passes if self.step_models[agent].reach is not None}
+            # The hand of an agent with a gripper is its own /tf (`perception.scene_from_tracks`).
+            hands = {agent: [f.hands.get(agent) for f in scene] for agent in scene_gripping(scene)}
+            return self._decoded(stamps, probs, actions, passes, confidence, scene_gripping(scene), reach, hands)
         # The interaction flag of each frame, from both agents' frame labels.
         flags = interaction_flags(actions, states, passes)
         return {agent: [FrameLabel(stamp, UNKNOWN, UNKNOWN, 0.0) if s is None else
@@ -140,14 +148,15 @@ class SANetLabeler:
                         for t, (stamp, s) in enumerate(zip(stamps, states[agent]))]
                 for agent in passes}
 
-    def _decoded(self, stamps, probs, actions, passes, confidence, gripping, reach) -> dict[str, list[FrameLabel]]:
+    def _decoded(self, stamps, probs, actions, passes, confidence, gripping, reach, hands) -> dict[str, list[FrameLabel]]:
         """Every frame labelled with the decision the grammar decoder puts it in, its
         interaction flag from both agents' decisions (`decision_interactions`); a
         decision seen in fewer than `min_frames` frames is occluded (unknown), and so
         are unseen stretches of `fill_frames` or more inside a decision (the decoder
         bridges them with the cheapest guess; `steps.collapse` then makes them
         occluded steps, or part of the action where it is the same on both sides)."""
-        from hrcdata.labelers.decoding import decode
+        from hrcdata.labelers.decoding import decode, split_waits
+        from hrcdata.labelers.proprioception import held_still
 
         decisions, seen = {}, {}
         for agent, rules in passes.items():
@@ -155,6 +164,8 @@ class SANetLabeler:
             verdicts = np.array([0 if s is None else s.prediction for s in rules.states])
             decisions[agent] = decode(probs[agent], seen[agent], verdicts, self.step_models[agent],
                                       self.decoder_config, gripping.get(agent), reach.get(agent))
+            if self.step_models[agent].yields and agent in hands:
+                decisions[agent] = split_waits(decisions[agent], held_still(hands[agent], stamps, rest_poses(agent)))
         flags = decision_interactions(decisions, passes)
         out = {}
         for agent in passes:
@@ -198,6 +209,9 @@ def decision_interactions(decisions: dict[str, list], passes: dict) -> dict[str,
         track = passes[other].track
         flags = []
         for d in ds:
+            if d.yielded:  # the robot cuts an action short only in an interaction (`protocol.robot_yields`)
+                flags.append(True)
+                continue
             t = d.first
             j = int(current[other][t])
             if j < 0 or not contends_for_belt(d.state):

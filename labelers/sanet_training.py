@@ -174,8 +174,9 @@ def estimate_step_models(recordings, agents=("robot", "human")) -> dict[str, dic
     """Each agent's `decoding.StepModel` (as a dict) from the recordings' /groundtruth/agents
     (one per rendered tick, i.e. per camera frame): how its decisions look and last,
     frame by frame; the robot's with its gripper per action where every recording has
-    the gripper's joints on /joint_states, and with how often an onion is in its reach
-    per action (from /groundtruth/objects)."""
+    the gripper's joints on /joint_states, and with how often an onion it may take is in
+    its reach per action (from /groundtruth/objects; an onion put back on the belt is
+    taken by no hand again, and perception leaves it out too: `rules.returned_onions`)."""
     from hrcdata.labelers.decoding import estimate_step_model
     from hrcdata.labelers.proprioception import robot_gripping
     from hrcdata.labelers.scene import onions_in_reach, truth_onion_points
@@ -183,7 +184,9 @@ def estimate_step_models(recordings, agents=("robot", "human")) -> dict[str, dic
 
     episodes = {agent: [] for agent in agents}
     grips: list = []   # the robot's gripper per truth frame, per recording (None: no gripper joints)
-    onions: list = []  # the onions' true positions per truth frame, per recording (None: not known)
+    # the true positions of the onions a hand may still take (not those put back on the
+    # belt), per truth frame, per recording (None: not known)
+    onions: list = []
     for path in recordings:
         with Recording(path) as rec:
             keys = rec.groundtruth_keys()
@@ -192,7 +195,8 @@ def estimate_step_models(recordings, agents=("robot", "human")) -> dict[str, dic
             messages = sorted(rec.groundtruth(["agents"]), key=lambda m: m.stamp_ns)
             grips.append(robot_gripping(rec, [m.stamp_ns for m in messages]))
             objects = {m.stamp_ns: m.data for m in rec.groundtruth(["objects"])} if "objects" in keys else {}
-        onions.append([truth_onion_points(objects[m.stamp_ns]) if m.stamp_ns in objects else None for m in messages])
+        onions.append([truth_onion_points(objects[m.stamp_ns], returned=False) if m.stamp_ns in objects else None
+                       for m in messages])
         for agent in agents:
             episodes[agent].append([m.data[agent] for m in messages])
     robot_grips = None if any(g is None for g in grips) else grips

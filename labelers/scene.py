@@ -75,9 +75,12 @@ def truth_onions(objects: list[dict]) -> list[dict]:
     return [o for o in objects if o.get("class", "onion") == "onion"]
 
 
-def truth_onion_points(objects: list[dict]) -> np.ndarray:
-    """[n, 3] where the onions of a /groundtruth/objects entry are (world frame)."""
-    return np.array([o["position"] for o in truth_onions(objects)], dtype=float).reshape(-1, 3)
+def truth_onion_points(objects: list[dict], returned: bool = True) -> np.ndarray:
+    """[n, 3] where the onions of a /groundtruth/objects entry are (world frame);
+    `returned=False` leaves out those put back on the belt (status "returned_to_belt":
+    the cell lets no hand take them again)."""
+    return np.array([o["position"] for o in truth_onions(objects)
+                     if returned or o.get("status") != "returned_to_belt"], dtype=float).reshape(-1, 3)
 
 
 def from_groundtruth(agents_truth: list[dict], objects_truth: list[list[dict]], stamps: list[int],
@@ -124,22 +127,47 @@ def cell_reach(agent: str) -> ReachWindow:
     return ReachWindow(cell.belt_speed_m_s, reach_seconds(AGENT_MOTIONS[agent].timing, cell.timing_jitter))
 
 
-def reach_frames(frames, agent: str, window: ReachWindow | None = None) -> np.ndarray:
+# How far (on the belt, metres) a localised onion may lie from where an onion put back
+# on the belt is and still be taken for it (`onions_in_reach`'s `excluded`).
+RETURNED_RADIUS_M = 0.06
+
+
+def reach_frames(frames, agent: str, window: ReachWindow | None = None, excluded=None) -> np.ndarray:
     """[len(frames)] 1 where some camera localised an onion in `agent`'s reach
     (`regions.in_reach`, `window` or the cell's `cell_reach`), 0 where none, -1 in
-    frames without `onion_points`."""
-    return onions_in_reach([f.onion_points for f in frames], agent, window)
+    frames without `onion_points`; `excluded`: per frame, where the onions no agent
+    may choose are ([k, 3] or None; `rules.returned_onions`)."""
+    return onions_in_reach([f.onion_points for f in frames], agent, window, excluded)
 
 
-def onions_in_reach(points_per_frame, agent: str, window: ReachWindow | None = None) -> np.ndarray:
-    """`reach_frames` of onion positions ([n, 3] per frame, None: not known)."""
+def onions_in_reach(points_per_frame, agent: str, window: ReachWindow | None = None, excluded=None) -> np.ndarray:
+    """`reach_frames` of onion positions ([n, 3] per frame, None: not known). A point
+    within RETURNED_RADIUS_M on the belt (x, y) of one of the frame's `excluded` is
+    that onion, and does not count: an onion put back on the belt after its inspection
+    is sorted, and the cell lets no hand take it again, however long it rides in reach."""
     from hrcdata.tasks.sorting.regions import REGIONS, in_reach
 
     window = window or cell_reach(agent)
     regions = REGIONS[agent]
-    return np.array([-1 if points is None else
-                     int(any(in_reach(p, regions, window.belt_speed_m_s, window.reach_s) for p in points))
-                     for points in points_per_frame], np.int64)
+    out = np.full(len(points_per_frame), -1, np.int64)
+    for t, points in enumerate(points_per_frame):
+        if points is None:
+            continue
+        points = np.asarray(points, float).reshape(-1, 3)
+        gone = None if excluded is None else excluded[t]
+        if gone is not None and len(gone) and len(points):
+            d = np.linalg.norm(points[:, None, :2] - np.asarray(gone, float)[None, :, :2], axis=2)
+            points = points[d.min(axis=1) > RETURNED_RADIUS_M]
+        out[t] = int(any(in_reach(p, regions, window.belt_speed_m_s, window.reach_s) for p in points))
+    return out
+
+
+def rest_poses(agent: str) -> tuple:
+    """Where `agent`'s hand rests by design (`proprioception.held_still`): the sorting
+    cell's home and inspection poses."""
+    from hrcdata.tasks.sorting.regions import REGIONS
+
+    return (REGIONS[agent].home, REGIONS[agent].in_front)
 
 
 def scene_gripping(frames) -> dict[str, np.ndarray]:

@@ -418,3 +418,65 @@ def test_the_onions_in_reach_tell_the_robot_looking_from_waiting(recordings, tru
         right[name] = np.mean(found[looking] == Action.Detect)
     assert looking.sum() >= 10
     assert right["with"] >= 0.8 and right["without"] <= 0.5, right
+
+
+def test_a_wait_inside_a_yielded_action_is_split_out_as_an_interaction_noop():
+    """A robot that yields to the human part-way through a placement stops where its
+    hand is and waits: a PlaceOnConveyor with its hand held still in mid-air becomes
+    the placement up to the wait, a Noop in the same state through it (in an
+    interaction: the robot cuts an action short only there) and the placement again;
+    a Detect with the same still stretch, and a placement without one, are kept."""
+    from types import SimpleNamespace
+
+    from hrcdata.labelers.decoding import Decision, split_waits
+    from hrcdata.labelers.sanet_labeler import decision_interactions
+    from hrcdata.tasks.sorting.mdp import Eef, Onion, Prediction
+
+    front = LocalState(Onion.InFront, Eef.InFront, Prediction.Good, 0)
+    looking = LocalState(Onion.Unknown, Eef.OnConveyor, Prediction.Unknown, 0)
+    place = Decision(10, 39, front, Action.PlaceOnConveyor)
+    split = split_waits([Decision(0, 9, front, Action.Inspect), place, Decision(40, 59, looking, Action.Detect)],
+                        [(20, 29), (45, 50)])
+    assert [(d.first, d.last, d.action, d.yielded) for d in split] == [
+        (0, 9, Action.Inspect, False), (10, 19, Action.PlaceOnConveyor, False), (20, 29, Action.Noop, True),
+        (30, 39, Action.PlaceOnConveyor, False), (40, 59, Action.Detect, False)]
+    assert all(d.state == front for d in split[:4])
+    assert split_waits([place], [(5, 9), (40, 44)]) == [place]   # waits outside it
+    assert [(d.first, d.last) for d in split_waits([place], [(5, 12)])] == [(10, 12), (13, 39)]  # a wait at its start
+
+    n = 60
+    quiet = SimpleNamespace(held=np.full(n, False), track=SimpleNamespace(held=np.full(n, -1), over_belt=np.zeros(n, bool)))
+    idle = LocalState(Onion.Unknown, Eef.AtHome, Prediction.Unknown, 0)
+    flags = decision_interactions({"robot": split, "human": [Decision(0, n - 1, idle, Action.Detect)]},
+                                  {"robot": quiet, "human": quiet})
+    assert flags["robot"] == [False, False, True, False, False]  # the human is not seen contending: only the yield
+
+
+def test_the_wait_of_a_robot_that_yields_is_found_where_the_cell_holds_its_hand_still():
+    """On the sorting cell's ground truth (eight 2-minute episodes, no rendering), the
+    stretches where the robot's hand is held still away from home and the inspection
+    pose (`proprioception.held_still`) are the robot's Noops: the waits after it cut
+    a pick or placement short for the human."""
+    pytest.importorskip("pybullet")
+    from hrcdata.labelers.proprioception import held_still
+    from hrcdata.labelers.scene import rest_poses
+    from hrcdata.sim.cells.sorting.cell import SortingCell, SortingCellConfig
+
+    found_noop = found = covered = waits = stretches = 0
+    poses = np.asarray(rest_poses("robot"))
+    for seed in range(1, 9):
+        with SortingCell(SortingCellConfig(width=16, height=12), seed=seed) as cell:
+            truths = list(cell.run_task(120.0))
+        stamps = [int(round(k * 1e8)) for k in range(len(truths))]
+        hands = [np.asarray(t["agents"]["robot"]["hand_position"]) for t in truths]
+        actions = np.array([t["agents"]["robot"]["action_index"] for t in truths])
+        marked = np.zeros(len(truths), bool)
+        for first, last in held_still(hands, stamps, poses):
+            marked[first:last + 1] = True
+            stretches += 1
+        away = np.array([np.linalg.norm(poses - h, axis=1).min() >= 0.07 for h in hands])
+        wait = (actions == Action.Noop) & away
+        found_noop, found = found_noop + int((marked & (actions == Action.Noop)).sum()), found + int(marked.sum())
+        covered, waits = covered + int((marked & wait).sum()), waits + int(wait.sum())
+    assert stretches >= 3 and waits >= 30, (stretches, waits)
+    assert found_noop / found >= 0.85 and covered / waits >= 0.85, (found_noop, found, covered, waits)

@@ -213,3 +213,51 @@ def test_a_placement_holds_its_onion_until_the_hand_sets_it_down_unseen_or_not()
     assert not any(lifted(track, Action.Detect, 0, t) for t in range(n))
     track.held[6] = 4   # seen in the hand: held, whatever the action
     assert lifted(track, Action.PlaceOnConveyor, 0, 6) and lifted(track, Action.Detect, 0, 6)
+
+
+@pytest.mark.parametrize("with_gripper", [True, False])
+def test_the_onions_put_back_on_the_belt_are_followed_where_the_belt_carries_them(episode, with_gripper):
+    """Against the cell's ground truth (the onions whose status is "returned_to_belt"):
+    `returned_onions` leaves each onion a placement put back where the hand set it
+    down and moves it on with the belt. The robot's placements are read from its
+    gripper opening over the belt (a gripper from the true holding, as /joint_states
+    would give it) or, without one, from the rule pass; the human's from the rule pass."""
+    from hrcdata.labelers.rules import returned_onions, rule_passes
+    from hrcdata.labelers.scene import RETURNED_RADIUS_M
+    from hrcdata.tasks.sorting.regions import BELT_X
+
+    truths, _ = episode
+    stamps = [int(round(k * 1e8)) for k in range(len(truths))]
+    eyes = {agent: np.asarray(REGIONS[agent].eye) for agent in REGIONS}
+    gripping = np.array([int(any(o.get("status") == "held_by_robot" for o in t["objects"])) for t in truths])
+    frames = from_groundtruth([t["agents"] for t in truths], [t["objects"] for t in truths], stamps, eyes,
+                              gripping=gripping if with_gripper else None)
+    followed = returned_onions(frames, rule_passes(frames))
+    found = truth = right = made = 0
+    for t, entry in enumerate(truths):
+        back = np.array([o["position"] for o in entry["objects"] if o.get("status") == "returned_to_belt"
+                         and o["position"][0] <= BELT_X[1] and o["position"][2] > 0.7]).reshape(-1, 3)
+        for p in back:
+            truth += 1
+            found += bool(len(followed[t])) and np.linalg.norm(followed[t][:, :2] - p[:2], axis=1).min() <= RETURNED_RADIUS_M
+        for q in followed[t]:
+            made += 1
+            right += bool(len(back)) and np.linalg.norm(back[:, :2] - q[:2], axis=1).min() <= RETURNED_RADIUS_M
+    assert truth >= 300, truth  # onions ride the belt back for many frames in a 90 s episode
+    assert found / truth >= 0.95 and right / made >= 0.85, (found, truth, right, made)
+
+
+def test_an_onion_put_back_on_the_belt_is_no_onion_in_reach():
+    from hrcdata.labelers.scene import RETURNED_RADIUS_M, onions_in_reach, truth_onion_points
+
+    inside = np.array([[0.0, -0.05, 0.82]])                      # in the robot's half and pick window
+    assert list(onions_in_reach([inside, None], "robot")) == [1, -1]
+    near = [inside + [RETURNED_RADIUS_M / 2, 0.0, 0.0]]
+    assert list(onions_in_reach([inside], "robot", excluded=near)) == [0]
+    far = [inside + [3 * RETURNED_RADIUS_M, 0.0, 0.0]]
+    assert list(onions_in_reach([inside], "robot", excluded=far)) == [1]
+    assert list(onions_in_reach([np.vstack([inside, inside + [0.1, 0.0, 0.0]])], "robot", excluded=near)) == [1]
+    objects = [{"class": "onion", "position": [0.0, -0.05, 0.82], "status": "on_belt"},
+               {"class": "onion", "position": [0.1, -0.05, 0.82], "status": "returned_to_belt"}]
+    assert len(truth_onion_points(objects)) == 2 and truth_onion_points(objects, returned=False).tolist() == [
+        [0.0, -0.05, 0.82]]
