@@ -42,7 +42,7 @@ in s), decoded with Viterbi.
   (the cell lets no hand take it again; `rules.returned_onions` follows it down the
   belt), however long it rides through the reach.
 - After decoding, `split_waits`: where the robot's hand is held still in mid-air
-  inside a Pick or a PlaceOnConveyor (`proprioception.held_still`), it yielded to the
+  inside a Pick or a PlaceOnConveyor (`rules.held_still`), it yielded to the
   human and waits there; the stretch becomes a Noop in the same state, between the
   action and the action again (the network, trained on few such waits, reads the
   still arm as the action going on).
@@ -380,7 +380,7 @@ def split_waits(decisions: list[Decision], waits: list[tuple[int, int]],
                 actions=(Action.Pick, Action.PlaceOnConveyor)) -> list[Decision]:
     """Each decision of `actions` (those the robot cuts short when it yields to the
     human, `protocol.robot_yields`) with a wait inside, (first, last) frames where its
-    hand is held still in mid-air (`proprioception.held_still`), becomes the action up
+    hand is held still in mid-air (`rules.held_still`), becomes the action up
     to the wait, a Noop in the same state through it, and the action again after it:
     the robot that yields stops where its hand is and decides again, and the network,
     which saw few such waits in training, reads the still arm as the action going on."""

@@ -1,5 +1,4 @@
-"""What the robot knows of itself, from its own topics: whether its gripper is closed,
-and where its hand is held still in mid-air.
+"""What the robot knows of itself, from its own topics: whether its gripper is closed.
 
 A robot publishes its joints on /joint_states; a parallel gripper's finger joints say
 how wide it is open. The labelers take the gripper closed as the robot holding what it
@@ -14,12 +13,6 @@ a share of 95 % of the widest took the largest onions for an open gripper). Join
 states are paired with frames by log time, the nearest within `max_gap_s`: a rig's
 driver publishes them as it reads them, and recordings that hrcdata wrote before
 2026-12-24 stamped their headers on the simulator's clock from 0.
-
-`held_still`: the stretches where the hand (the robot's from its own /tf) is held
-still for `HoldStill.min_s` or longer away from the poses where it rests by design
-(home, the inspection pose). No motion of the cell's actions stops in mid-air that
-long (a release at the belt takes 0.3 s); a robot that yields to the human part-way
-through a pick or a placement does, and waits there (`labelers.decoding.split_waits`).
 """
 
 from __future__ import annotations
@@ -44,40 +37,6 @@ class GripperJoints:
             raise ValueError("a gripper needs at least one joint")
         if not self.closed_margin_m > 0.0:
             raise ValueError(f"closed_margin_m must be positive, got {self.closed_margin_m}")
-
-
-@dataclass(frozen=True)
-class HoldStill:
-    speed_m_s: float = 0.03      # slower than this since the frame before: still (the rule labeler's)
-    min_s: float = 0.5           # held still this long, at least
-    pose_radius_m: float = 0.07  # this near a pose is at it (`regions.REGION_RADIUS`)
-
-
-def held_still(hands, stamps_ns, poses, config: HoldStill = HoldStill()) -> list[tuple[int, int]]:
-    """(first, last) frame of each stretch where the hand (a position per frame, None
-    where not known) is still, away from every one of `poses`, for `config.min_s` or
-    longer: from the first frame still since the one before to the last."""
-    poses = np.asarray(poses, float).reshape(-1, 3)
-    still = np.zeros(len(hands), bool)
-    for t in range(1, len(hands)):
-        if hands[t] is None or hands[t - 1] is None:
-            continue
-        hand = np.asarray(hands[t], float)
-        dt = max((int(stamps_ns[t]) - int(stamps_ns[t - 1])) * 1e-9, 1e-6)
-        away = not len(poses) or float(np.linalg.norm(poses - hand, axis=1).min()) >= config.pose_radius_m
-        still[t] = away and float(np.linalg.norm(hand - np.asarray(hands[t - 1], float))) / dt <= config.speed_m_s
-    out, t = [], 0
-    while t < len(hands):
-        if not still[t]:
-            t += 1
-            continue
-        first = t
-        while t + 1 < len(hands) and still[t + 1]:
-            t += 1
-        if (int(stamps_ns[t]) - int(stamps_ns[first - 1])) * 1e-9 >= config.min_s:
-            out.append((first, t))
-        t += 1
-    return out
 
 
 def robot_gripping(recording, stamps_ns, gripper: GripperJoints = GripperJoints()) -> np.ndarray | None:

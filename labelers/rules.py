@@ -52,6 +52,9 @@ from hrcdata.tasks.sorting.mdp import Action, Eef, LocalState, Onion, Prediction
 from hrcdata.tasks.sorting.regions import REGION_RADIUS, REGIONS, AgentRegions, eef_region, over_belt
 
 
+HOLD_STILL_S = 0.5  # a hand still this long away from its poses is held still (`held_still`)
+
+
 @dataclass(frozen=True)
 class RuleLabelerConfig:
     hold_radius_m: float = 0.10      # hand-to-onion-centre distance of a held onion
@@ -328,13 +331,39 @@ def _set_down(track: _Track, since: int) -> int | None:
     return min(heights)[1] if heights else first
 
 
-def returned_onions(frames: Sequence[SceneFrame], passes: dict[str, "RulePass"],
+def held_still(track: _Track, stamps_ns, cfg: RuleLabelerConfig = RuleLabelerConfig(),
+               min_s: float = HOLD_STILL_S) -> list[tuple[int, int]]:
+    """(first, last) frame of each stretch where the hand of a rule pass's `track` is
+    still (slower than `still_speed_m_s` since the frame before, both seen), away from
+    home and the inspection pose, for `min_s` or longer. No motion of the cell's
+    actions stops in mid-air that long (a release at the belt takes 0.3 s); a robot
+    that yields to the human part-way through a pick or a placement does, and waits
+    there (`decoding.split_waits`)."""
+    n = len(track.hand)
+    seen = np.array([h is not None for h in track.hand])
+    still = seen & np.r_[False, seen[:-1]] & (track.speed <= cfg.still_speed_m_s) & ~track.at_home & ~track.at_front
+    out, t = [], 0
+    while t < n:
+        if not still[t]:
+            t += 1
+            continue
+        first = t
+        while t + 1 < n and still[t + 1]:
+            t += 1
+        if (int(stamps_ns[t]) - int(stamps_ns[first - 1])) * 1e-9 >= min_s:
+            out.append((first, t))
+        t += 1
+    return out
+
+
+def returned_onions(frames: Sequence[SceneFrame], passes: dict[str, "RulePass"], gripping: dict | None = None,
                     belt_speed_m_s: float | None = None) -> list[np.ndarray]:
     """Per frame, [k, 3] where the onions the agents have put back on the belt are
     (world frame). Each is left where the hand set it down, and the belt carries it on
     along +x at `belt_speed_m_s` (None: the cell's) until it runs off the belt's end.
-    Where it was set down: for an agent with a gripper (the robot's /joint_states,
-    `SceneFrame.gripping`), where the gripper opens over the belt; for another, where
+    Where it was set down: for an agent with a gripper (`gripping`, agent -> its
+    gripper per frame, None: `scene.scene_gripping(frames)`, the robot's
+    /joint_states), where the gripper opens over the belt; for another, where
     the hand of the rule pass's PlaceOnConveyor is lowest on its belt visit
     (`_set_down`). The cell lets no hand take such an onion again, so it is no onion
     an agent at rest could be waiting on (`scene.reach_frames`'s `excluded`)."""
@@ -343,7 +372,7 @@ def returned_onions(frames: Sequence[SceneFrame], passes: dict[str, "RulePass"],
 
     speed = cell_reach("robot").belt_speed_m_s if belt_speed_m_s is None else belt_speed_m_s
     stamps = np.array([f.stamp_ns for f in frames], np.int64)
-    gripping = scene_gripping(frames)
+    gripping = scene_gripping(frames) if gripping is None else gripping
     out: list[list] = [[] for _ in frames]
     for agent, p in passes.items():
         track = p.track

@@ -31,10 +31,10 @@ import numpy as np
 import torch
 
 from hrcdata.labelers.decoding import DecoderConfig
-from hrcdata.labelers.rules import interaction_flags, lifted, returned_onions, rule_passes
+from hrcdata.labelers.rules import held_still, interaction_flags, lifted, returned_onions, rule_passes
 from hrcdata.labelers.sanet import load_weights, window_indices
 from hrcdata.labelers.sanet_training import read_agent_frames
-from hrcdata.labelers.scene import reach_frames, rest_poses, scene_gripping
+from hrcdata.labelers.scene import reach_frames, scene_gripping
 from hrcdata.labelers.steps import UNKNOWN, FrameLabel
 from hrcdata.tasks.sorting.mdp import LocalState, Onion, Prediction
 
@@ -134,12 +134,11 @@ class SANetLabeler:
                 agent_states.append(LocalState(int(onion[t]), int(eef[t]), _verdict(rules.states[t], has_onion), 0))
             actions[agent], states[agent] = action, agent_states
         if self.decoder == "grammar":
-            returned = returned_onions(scene, passes)
+            gripping = scene_gripping(scene)
+            returned = returned_onions(scene, passes, gripping)
             reach = {agent: reach_frames(scene, agent, excluded=returned)
                      for agent in passes if self.step_models[agent].reach is not None}
-            # The hand of an agent with a gripper is its own /tf (`perception.scene_from_tracks`).
-            hands = {agent: [f.hands.get(agent) for f in scene] for agent in scene_gripping(scene)}
-            return self._decoded(stamps, probs, actions, passes, confidence, scene_gripping(scene), reach, hands)
+            return self._decoded(stamps, probs, actions, passes, confidence, gripping, reach)
         # The interaction flag of each frame, from both agents' frame labels.
         flags = interaction_flags(actions, states, passes)
         return {agent: [FrameLabel(stamp, UNKNOWN, UNKNOWN, 0.0) if s is None else
@@ -148,7 +147,7 @@ class SANetLabeler:
                         for t, (stamp, s) in enumerate(zip(stamps, states[agent]))]
                 for agent in passes}
 
-    def _decoded(self, stamps, probs, actions, passes, confidence, gripping, reach, hands) -> dict[str, list[FrameLabel]]:
+    def _decoded(self, stamps, probs, actions, passes, confidence, gripping, reach) -> dict[str, list[FrameLabel]]:
         """Every frame labelled with the decision the grammar decoder puts it in, its
         interaction flag from both agents' decisions (`decision_interactions`); a
         decision seen in fewer than `min_frames` frames is occluded (unknown), and so
@@ -156,7 +155,6 @@ class SANetLabeler:
         bridges them with the cheapest guess; `steps.collapse` then makes them
         occluded steps, or part of the action where it is the same on both sides)."""
         from hrcdata.labelers.decoding import decode, split_waits
-        from hrcdata.labelers.proprioception import held_still
 
         decisions, seen = {}, {}
         for agent, rules in passes.items():
@@ -164,8 +162,9 @@ class SANetLabeler:
             verdicts = np.array([0 if s is None else s.prediction for s in rules.states])
             decisions[agent] = decode(probs[agent], seen[agent], verdicts, self.step_models[agent],
                                       self.decoder_config, gripping.get(agent), reach.get(agent))
-            if self.step_models[agent].yields and agent in hands:
-                decisions[agent] = split_waits(decisions[agent], held_still(hands[agent], stamps, rest_poses(agent)))
+            # An agent with a gripper: its hand is its own /tf (`perception.scene_from_tracks`).
+            if self.step_models[agent].yields and agent in gripping:
+                decisions[agent] = split_waits(decisions[agent], held_still(rules.track, stamps))
         flags = decision_interactions(decisions, passes)
         out = {}
         for agent in passes:

@@ -162,14 +162,6 @@ def onions_in_reach(points_per_frame, agent: str, window: ReachWindow | None = N
     return out
 
 
-def rest_poses(agent: str) -> tuple:
-    """Where `agent`'s hand rests by design (`proprioception.held_still`): the sorting
-    cell's home and inspection poses."""
-    from hrcdata.tasks.sorting.regions import REGIONS
-
-    return (REGIONS[agent].home, REGIONS[agent].in_front)
-
-
 def scene_gripping(frames) -> dict[str, np.ndarray]:
     """agent -> [len(frames)] its gripper in each scene frame (1 closed, 0 open, -1 not
     known), for the agents with a gripper in some frame."""

@@ -455,15 +455,16 @@ def test_a_wait_inside_a_yielded_action_is_split_out_as_an_interaction_noop():
 def test_the_wait_of_a_robot_that_yields_is_found_where_the_cell_holds_its_hand_still():
     """On the sorting cell's ground truth (eight 2-minute episodes, no rendering), the
     stretches where the robot's hand is held still away from home and the inspection
-    pose (`proprioception.held_still`) are the robot's Noops: the waits after it cut
+    pose (`rules.held_still`) are the robot's Noops: the waits after it cut
     a pick or placement short for the human."""
     pytest.importorskip("pybullet")
-    from hrcdata.labelers.proprioception import held_still
-    from hrcdata.labelers.scene import rest_poses
+    from hrcdata.labelers.rules import RuleLabelerConfig, _features, held_still
+    from hrcdata.labelers.scene import SceneFrame
     from hrcdata.sim.cells.sorting.cell import SortingCell, SortingCellConfig
+    from hrcdata.tasks.sorting.regions import REGIONS
 
     found_noop = found = covered = waits = stretches = 0
-    poses = np.asarray(rest_poses("robot"))
+    poses = np.asarray([REGIONS["robot"].home, REGIONS["robot"].in_front])
     for seed in range(1, 9):
         with SortingCell(SortingCellConfig(width=16, height=12), seed=seed) as cell:
             truths = list(cell.run_task(120.0))
@@ -471,7 +472,9 @@ def test_the_wait_of_a_robot_that_yields_is_found_where_the_cell_holds_its_hand_
         hands = [np.asarray(t["agents"]["robot"]["hand_position"]) for t in truths]
         actions = np.array([t["agents"]["robot"]["action_index"] for t in truths])
         marked = np.zeros(len(truths), bool)
-        for first, last in held_still(hands, stamps, poses):
+        track = _features([SceneFrame(stamp, {"robot": h}) for h, stamp in zip(hands, stamps)], "robot",
+                          REGIONS["robot"], RuleLabelerConfig())
+        for first, last in held_still(track, stamps):
             marked[first:last + 1] = True
             stretches += 1
         away = np.array([np.linalg.norm(poses - h, axis=1).min() >= 0.07 for h in hands])

@@ -49,21 +49,3 @@ def test_no_gripper_without_its_joints_or_the_topic():
         GripperJoints(closed_margin_m=0.0)
     assert np.array_equal(robot_gripping(_Bag(_states([0.04, 0.03])), [START + 10**8]), [1])
 
-
-def test_a_hand_held_still_in_mid_air_is_found_and_one_at_its_poses_or_passing_through_is_not():
-    from hrcdata.labelers.proprioception import HoldStill, held_still
-
-    home, front = (0.0, -0.36, 1.1), (0.05, -0.4, 1.28)
-    path = ([(0.0, -0.36 + 0.02 * k, 1.1) for k in range(10)]        # leaves home, 0.2 m/s
-            + [(0.0, -0.18, 1.1)] * 8                                  # held still 0.8 s in mid-air
-            + [(0.0, -0.18 + 0.02 * k, 1.1) for k in range(1, 6)]
-            + [(0.0, -0.08, 1.1)] * 3                                  # still 0.3 s: a release, not a wait
-            + [(0.0, -0.08 - 0.04 * k, 1.1) for k in range(1, 8)]
-            + [home] * 20 + [front] * 10)                              # at rest at its poses
-    stamps = [k * 10**8 for k in range(len(path))]
-    hands = [np.asarray(p) for p in path]
-    assert held_still(hands, stamps, [home, front]) == [(10, 17)]
-    assert held_still(hands, stamps, [front]) == [(10, 17), (33, 52)]  # home is no pose then: 2 s there
-    assert held_still(hands, stamps, [home, front], HoldStill(min_s=1.0)) == []
-    hands[14] = None   # not known: the stretch breaks there
-    assert held_still(hands, stamps, [home, front]) == []

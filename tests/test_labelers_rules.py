@@ -261,3 +261,35 @@ def test_an_onion_put_back_on_the_belt_is_no_onion_in_reach():
                {"class": "onion", "position": [0.1, -0.05, 0.82], "status": "returned_to_belt"}]
     assert len(truth_onion_points(objects)) == 2 and truth_onion_points(objects, returned=False).tolist() == [
         [0.0, -0.05, 0.82]]
+
+
+def _hand_track(hands, stamps):
+    """The rule pass's per-frame features of a robot hand alone (`rules._features`)."""
+    from hrcdata.labelers.rules import RuleLabelerConfig, _features
+
+    frames = [SceneFrame(stamp, {"robot": None if h is None else np.asarray(h, float)}) for h, stamp in zip(hands, stamps)]
+    return _features(frames, "robot", REGIONS["robot"], RuleLabelerConfig())
+
+
+def test_a_hand_held_still_in_mid_air_is_found_and_one_at_its_poses_or_passing_through_is_not():
+    from dataclasses import replace
+
+    from hrcdata.labelers.rules import held_still
+
+    home, front = REGIONS["robot"].home, REGIONS["robot"].in_front
+    assert home == (0.0, -0.36, 1.1) and front == (0.05, -0.4, 1.28)
+    path = ([(0.0, -0.36 + 0.02 * k, 1.1) for k in range(10)]        # leaves home, 0.2 m/s
+            + [(0.0, -0.18, 1.1)] * 8                                  # held still 0.8 s in mid-air
+            + [(0.0, -0.18 + 0.02 * k, 1.1) for k in range(1, 6)]
+            + [(0.0, -0.08, 1.1)] * 3                                  # still 0.3 s: a release, not a wait
+            + [(0.0, -0.08 - 0.04 * k, 1.1) for k in range(1, 8)]
+            + [home] * 20 + [front] * 10)                              # at rest at its poses
+    stamps = [k * 10**8 for k in range(len(path))]
+    hands = [np.asarray(p) for p in path]
+    track = _hand_track(hands, stamps)
+    assert held_still(track, stamps) == [(10, 17)]
+    no_home = replace(track, at_home=np.zeros(len(path), bool))
+    assert held_still(no_home, stamps) == [(10, 17), (33, 52)]  # home is no pose then: 2 s there
+    assert held_still(track, stamps, min_s=1.0) == []
+    hands[14] = None   # not known: the stretch breaks there
+    assert held_still(_hand_track(hands, stamps), stamps) == []
