@@ -36,6 +36,7 @@ from hrcdata.config import Range, check_knobs, knob
 from hrcdata.errors import BadInputError
 from hrcdata.labelers.scene import SceneFrame
 from hrcdata.labelers.steps import UNKNOWN, FrameLabel, collapse
+from hrcdata.rigs.resolve import RigChoice, resolve_rig
 from hrcdata.tasks.sorting.mdp import AGENTS
 
 LABELERS = ("rules", "sanet")
@@ -62,23 +63,23 @@ class ExtractConfig:
 
 
 class Perception(Protocol):
-    """Turns a recording into scene frames (one per synchronised frame)."""
+    """Turns a recording into scene frames (one per synchronised frame), read with its rig."""
 
     name: str
 
-    def scene_frames(self, recording) -> list[SceneFrame]: ...
+    def scene_frames(self, recording, rig) -> list[SceneFrame]: ...
 
 
 class Labeler(Protocol):
     name: str
 
-    def label(self, recording, scene: list[SceneFrame]) -> dict[str, list[FrameLabel]]: ...
+    def label(self, recording, scene: list[SceneFrame], rig) -> dict[str, list[FrameLabel]]: ...
 
 
 class RuleLabeler:
     name = "rules"
 
-    def label(self, recording, scene):
+    def label(self, recording, scene, rig=None):
         from hrcdata.labelers.rules import label_frames
         return label_frames(scene)
 
@@ -92,6 +93,8 @@ class EpisodeSteps:
     frames: int
     columns: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # agent -> column -> values
     has_groundtruth: bool = False
+    rig: dict = field(default_factory=dict)       # which rig it was read with (`ResolvedRig.provenance`)
+    note: str | None = None                       # e.g. that the task's default rig was used
 
 
 def save_episode(path: Path, episode: EpisodeSteps) -> None:
@@ -102,7 +105,7 @@ def save_episode(path: Path, episode: EpisodeSteps) -> None:
 
     arrays = {f"{agent}/{col}": v for agent, cols in episode.columns.items() for col, v in cols.items()}
     header = json.dumps({"path": episode.path, "sha256": episode.sha256, "frames": episode.frames,
-                         "has_groundtruth": episode.has_groundtruth})
+                         "has_groundtruth": episode.has_groundtruth, "rig": episode.rig, "note": episode.note})
     with atomic_output_file(path, "wb") as f:
         np.savez(f, header=np.array(header), **arrays)
 
@@ -117,7 +120,8 @@ def load_episode(path: Path) -> EpisodeSteps:
             if "/" in name:
                 agent, col = name.split("/", 1)
                 columns.setdefault(agent, {})[col] = npz[name]
-    return EpisodeSteps(header["path"], header["sha256"], header["frames"], columns, header["has_groundtruth"])
+    return EpisodeSteps(header["path"], header["sha256"], header["frames"], columns, header["has_groundtruth"],
+                        header.get("rig", {}), header.get("note"))
 
 
 def sha256_file(path: Path) -> str:
@@ -138,18 +142,22 @@ def _truth_by_stamp(recording) -> dict[int, dict]:
 
 
 def extract_episode(path, perception: Perception, labeler: Labeler, config: ExtractConfig = ExtractConfig(),
-                    sha256: str | None = None) -> EpisodeSteps:
-    """Steps of one recording (module docstring)."""
+                    sha256: str | None = None, rig: RigChoice = RigChoice()) -> EpisodeSteps:
+    """Steps of one recording (module docstring), read with the rig `rig` picks
+    (`hrcdata.rigs.resolve_rig`: a --rig file, the recording's own, the task's default)."""
     from hrcdata.recording import Recording
 
     with Recording(path) as recording:
-        scene = perception.scene_frames(recording)
+        resolved = resolve_rig(recording, rig)
+        scene = perception.scene_frames(recording, resolved.spec)
         if not scene:
             raise BadInputError(f"{path}: no synchronised frames to extract (an empty episode)")
-        labels = labeler.label(recording, scene)
+        labels = labeler.label(recording, scene, resolved.spec)
         truth = _truth_by_stamp(recording)
-    return steps_of_labels(path, sha256 or sha256_file(Path(path)), [f.stamp_ns for f in scene], labels, truth,
-                           config)
+    out = steps_of_labels(path, sha256 or sha256_file(Path(path)), [f.stamp_ns for f in scene], labels, truth,
+                          config)
+    out.rig, out.note = resolved.provenance(), resolved.note
+    return out
 
 
 def steps_of_labels(path, sha256: str, stamps: list[int], labels: dict[str, list[FrameLabel]], truth: dict,
@@ -286,8 +294,10 @@ def to_dataset(episodes: list[EpisodeSteps], provenance: dict):
         raise BadInputError("no step was extracted from any recording: nothing to write")
     meta = DatasetMeta(domain="sorting-team", agents=AGENTS,
                        state_factors=tuple(StateFactor(n, v) for n, v in STATE_FACTORS), action_names=ACTIONS,
-                       provenance={**provenance, "step_alignment": STEP_ALIGNMENT, "recordings": [{"path": ep.path, "sha256": ep.sha256,
-                                                                  "frames": ep.frames} for ep in episodes]})
+                       provenance={**provenance, "step_alignment": STEP_ALIGNMENT,
+                                   "recordings": [{"path": ep.path, "sha256": ep.sha256, "frames": ep.frames,
+                                                   **({"rig": ep.rig} if ep.rig else {}),
+                                                   **({"note": ep.note} if ep.note else {})} for ep in episodes]})
     return TrajectoryDataset(meta, pd.concat(frames, ignore_index=True))
 
 
@@ -296,16 +306,6 @@ def describe_config(config: ExtractConfig, perception: str, labeler: str) -> dic
 
 
 # ----------------------------------------------------------------------------- batches
-def agent_map_text(mapping: dict[str, str]) -> str:
-    """An agent -> camera map as Pipeline.options keeps it: "human=cam_b,robot=cam_a"."""
-    return ",".join(f"{agent}={camera}" for agent, camera in sorted(mapping.items()))
-
-
-def _agent_map(text: str | None) -> dict[str, str] | None:
-    """`agent_map_text`'s text -> the map (None for none)."""
-    return dict(pair.split("=", 1) for pair in text.split(",")) if text else None
-
-
 @dataclass(frozen=True)
 class Pipeline:
     """What to run on each recording, by name (picklable: workers build their own)."""
@@ -314,6 +314,7 @@ class Pipeline:
     labeler: str = "rules"
     config: ExtractConfig = field(default_factory=ExtractConfig)
     options: tuple = ()            # (key, value) pairs for the perception and labeler (weights, calibration)
+    rig: RigChoice = field(default_factory=RigChoice)   # which rig each recording is read with
 
     def build(self) -> tuple[Perception, Labeler]:
         options = dict(self.options)
@@ -323,24 +324,19 @@ class Pipeline:
         else:
             from hrcdata.labelers.perception import make_perception
             perception = make_perception(**{k: options[k] for k in ("detector", "detector_weights", "calibration",
-                                                                    "blemish") if k in options},
-                                         facing=_agent_map(options.get("facing")),
-                                         verdict=_agent_map(options.get("verdict")),
-                                         workspace=options.get("workspace", "sorting"),
-                                         gripper=options.get("gripper"))
+                                                                    "blemish") if k in options})
         if self.labeler == "rules":
             labeler = RuleLabeler()
         else:
             from hrcdata.labelers.sanet_labeler import SANetLabeler
             from hrcdata.labelers.decoding import DecoderConfig
             labeler = SANetLabeler(options.get("labeler_weights"), decoder=self.config.decoder,
-                                   decoder_config=DecoderConfig(min_frames=self.config.min_frames),
-                                   cameras=_agent_map(options.get("facing")))
+                                   decoder_config=DecoderConfig(min_frames=self.config.min_frames))
         return perception, labeler
 
     def describe(self) -> dict:
         return {"perception": self.perception, "labeler": self.labeler, "extract": asdict(self.config),
-                "options": {k: str(v) for k, v in self.options}}
+                "options": {k: str(v) for k, v in self.options}, "rig_choice": self.rig.describe()}
 
     def weight_files(self) -> list[Path]:
         """The network weights this pipeline loads (the shipped ones where none are given)."""
@@ -361,6 +357,8 @@ class Pipeline:
         the weights they load (new shipped weights are a new pipeline)."""
         import json
         weights = {str(p): sha256_file(p) for p in self.weight_files() if p.is_file()}
+        if self.rig.rig_file:  # an edited rig file is a new pipeline
+            weights[self.rig.rig_file] = sha256_file(Path(self.rig.rig_file))
         described = json.dumps({**self.describe(), "weights": weights}, sort_keys=True)
         return hashlib.sha256(described.encode()).hexdigest()[:16]
 
@@ -378,7 +376,8 @@ def _run(job: _Job) -> EpisodeSteps | str:
 
     try:
         perception, labeler = job.pipeline.build()
-        return extract_episode(job.path, perception, labeler, job.pipeline.config, sha256=job.sha256)
+        return extract_episode(job.path, perception, labeler, job.pipeline.config, sha256=job.sha256,
+                               rig=job.pipeline.rig)
     except HrcdataError as err:
         return str(err)
 

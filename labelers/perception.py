@@ -61,74 +61,12 @@ from hrcdata.geometry import CameraIntrinsics, transform_points
 from hrcdata.labelers.localisation import DepthROIConfig, localise_boxes
 from hrcdata.labelers.proprioception import GripperJoints, robot_gripping
 from hrcdata.labelers.scene import SceneFrame, SeenOnion, gripping_entry
+from hrcdata.rigs.resolve import RigChoice
+from hrcdata.rigs.spec import RigSpec, Workspace
 
 TRACK_COLUMNS = ("stamp_ns", "camera", "track_id", "label", "score", "u0", "v0", "u1", "v1", "x", "y", "z", "frame")
 EXTRA_COLUMNS = ("detected_label",)
 GLOVE_LABEL = "glove"
-# The robot's hand: the Panda's grasp target (its TCP), as the cell publishes it on /tf.
-ROBOT_HAND_FRAME = "panda_grasptarget"
-
-
-@dataclass(frozen=True)
-class Workspace:
-    """Where objects can be: a box `lo`..`hi` (metres) in `frame`, any frame /tf_static
-    places (the world, the robot base). A detection localised outside it (a passer-by's
-    hand between a camera and the cell, a shirt across the room) is dropped before
-    tracking; one without depth is kept (nothing says where it is)."""
-
-    frame: str
-    lo: tuple[float, float, float]
-    hi: tuple[float, float, float]
-
-    def __post_init__(self):
-        if len(self.lo) != 3 or len(self.hi) != 3 or not all(a < b for a, b in zip(self.lo, self.hi)):
-            raise ValueError(f"a workspace needs lo < hi on x, y and z, got {self.lo} .. {self.hi}")
-
-    @classmethod
-    def parse(cls, text: str) -> "Workspace":
-        """'FRAME:x0,x1,y0,y1,z0,z1' (metres), or a cell's name ('sorting')."""
-        if text in CELL_WORKSPACES:
-            return CELL_WORKSPACES[text]
-        frame, sep, numbers = text.rpartition(":")
-        try:
-            v = [float(x) for x in numbers.split(",")]
-        except ValueError:
-            v = []
-        if not sep or not frame or len(v) != 6:
-            raise BadInputError(f"--workspace {text!r}: give FRAME:x0,x1,y0,y1,z0,z1 in metres "
-                                f"(or one of: {', '.join(CELL_WORKSPACES)})")
-        try:
-            return cls(frame, (v[0], v[2], v[4]), (v[1], v[3], v[5]))
-        except ValueError as err:
-            raise BadInputError(f"--workspace {text!r}: {err}") from None
-
-    def inside(self, points_base: np.ndarray, T_frame_base: np.ndarray) -> np.ndarray:
-        """[n] False for points (base frame) that lie outside; NaN points are inside."""
-        p = transform_points(T_frame_base, np.asarray(points_base, float).reshape(-1, 3))
-        with np.errstate(invalid="ignore"):
-            out = ((p < np.asarray(self.lo)) | (p > np.asarray(self.hi))).any(axis=1)
-        return ~(out & np.isfinite(p).all(axis=1))
-
-
-def _sorting_workspace() -> Workspace:
-    """The sorting cell's: the belt's length, from beyond the robot's bin to the human's
-    eye across it, from under the bins' floors to above the inspection poses (world)."""
-    from hrcdata.tasks.sorting.regions import BELT_X, HUMAN_REGIONS, ROBOT_REGIONS
-
-    r, h = ROBOT_REGIONS, HUMAN_REGIONS
-    margin = 0.1
-    return Workspace(WORLD_FRAME, (BELT_X[0], r.bin_centre[1] - r.bin_half - margin, r.bin_floor - margin),
-                     (BELT_X[1], h.eye[1] + 2 * margin, max(h.in_front[2], r.in_front[2]) + 3 * margin))
-
-
-CELL_WORKSPACES = {"sorting": _sorting_workspace()}
-NO_WORKSPACE = "none"
-
-
-def workspace_from(text: str | None) -> Workspace | None:
-    """A workspace option's text ('FRAME:x0,x1,y0,y1,z0,z1', a cell's name, or 'none'
-    / None: anywhere) -> the Workspace; one clear line for a bad one."""
-    return None if text is None or text == NO_WORKSPACE else Workspace.parse(text)
 
 
 @dataclass(frozen=True)
@@ -267,9 +205,16 @@ class TfTimeline:
         return roots[0] if len(roots) == 1 else None
 
 
-def _base_frame(recording, calibration, timeline: TfTimeline | None) -> str:
+def _base_frame(recording, calibration, timeline: "TfTimeline | None", static: tuple = (), rig_base: str | None = None) -> str:
     if calibration is not None:
         return calibration.base_frame
+    if rig_base is not None:
+        known = {f for tf in static for f in (tf.parent, tf.child)}
+        if timeline is not None:
+            known |= {f for _, transforms in timeline.edges.values() for tf in transforms[:1] for f in (tf.parent, tf.child)}
+        from hrcdata.rigs.resolve import check_frame
+        check_frame(rig_base, known, f"{recording.path}", "the rig's base_frame")
+        return rig_base
     if timeline is not None:
         root = timeline.root()
         if root is not None:
@@ -318,7 +263,7 @@ def localise_labelled(boxed, depth_m: np.ndarray, intrinsics: CameraIntrinsics, 
 
 def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable[str] | None = None,
               on_frame: Callable[[int], None] | None = None,
-              config: PerceptionConfig = PerceptionConfig()) -> PerceivedRecording:
+              config: PerceptionConfig = PerceptionConfig(), base_frame: str | None = None) -> PerceivedRecording:
     import pandas as pd
 
     names = recording.camera_names
@@ -329,7 +274,7 @@ def _perceive(recording, detector: Detector, calibration=None, cameras: Iterable
     calibration = _read_calibration(calibration)
     static = tuple(recording.static_transforms())
     timeline = TfTimeline.read(recording, static) if "/tf" in recording.topic_types() else None
-    base_frame = _base_frame(recording, calibration, timeline)
+    base_frame = _base_frame(recording, calibration, timeline, static, base_frame)
     poses = _CameraPoses(recording, calibration, base_frame, static, timeline)
     trackers = {c: MultiObjectTracker(config.tracker, report_tentative=config.report_tentative) for c in chosen}
     T_workspace_base = None if config.workspace is None else _from_base(
@@ -456,27 +401,20 @@ def _open(recording):
 
 def perceive_recording(recording, detector: Detector, calibration=None, cameras: Iterable[str] | None = None,
                        on_frame: Callable[[int], None] | None = None,
-                       config: PerceptionConfig = PerceptionConfig()):
+                       config: PerceptionConfig = PerceptionConfig(), base_frame: str | None = None):
     """The tracks table (module docstring) of a recording (a path or an open
     `Recording`); `calibration` a Calibration or a YAML path; `cameras` a subset
-    (default all); `on_frame(stamp_ns)` after each synchronised frame."""
+    (default all); `on_frame(stamp_ns)` after each synchronised frame; `base_frame`
+    the rig's (default the calibration's, else the root of /tf)."""
     rec, opened = _open(recording)
     try:
-        return _perceive(rec, detector, calibration, cameras, on_frame, config).tracks
+        return _perceive(rec, detector, calibration, cameras, on_frame, config, base_frame).tracks
     finally:
         if opened:
             rec.close()
 
 
 # ----------------------------------------------------------------------------- scene frames
-def facing_cameras() -> dict[str, str]:
-    """agent -> the camera facing it: the sorting cell's camera that observes that agent
-    alone (its specs' "observes" lists)."""
-    from hrcdata.sim.cells.sorting.config import CAMERA_SPECS
-
-    return {spec.observes[0]: spec.name for spec in CAMERA_SPECS if len(spec.observes) == 1}
-
-
 def _from_base(static, frame: str, base_frame: str, missing: str) -> np.ndarray:
     """T_frame_base through /tf_static; the one-line error `missing` when no chain joins them."""
     from hrcdata.recording.streams import transform_between
@@ -485,32 +423,6 @@ def _from_base(static, frame: str, base_frame: str, missing: str) -> np.ndarray:
     if T is None:
         raise BadInputError(missing)
     return T
-
-
-def _to_world(static, base_frame: str, where: str) -> np.ndarray:
-    return _from_base(static, WORLD_FRAME, base_frame,
-                      f"{where}: /tf_static does not place the robot base {base_frame!r} in the {WORLD_FRAME!r} "
-                      "frame the cell's regions are given in")
-
-
-def verdict_cameras() -> dict[str, str]:
-    """agent -> the camera that sees the belt from the agent's own side: of the sorting
-    cell's cameras, the one whose direction from the belt's centre is nearest the
-    direction of the agent's eye (`regions.eye`, where the agent looks from when it
-    judges a blemish). A blemish shows from some sides only, and an agent's belief is
-    what its own viewpoint showed: the camera facing the agent sees the onion from the
-    far side (robot -> cam_robot, the camera behind it; human -> cam_human)."""
-    from hrcdata.sim.cells.sorting.config import CAMERA_SPECS
-    from hrcdata.tasks.sorting.regions import BELT_TOP, REGIONS
-
-    centre = np.array([0.0, 0.0, BELT_TOP])
-
-    def direction(p):
-        d = np.asarray(p, float) - centre
-        return d / np.linalg.norm(d)
-
-    return {agent: max(CAMERA_SPECS, key=lambda spec: float(direction(spec.eye) @ direction(r.eye))).name
-            for agent, r in REGIONS.items()}
 
 
 def _own_view_verdicts(world: np.ndarray, rows: list[int], candidates: list[int], blemished, radius_m: float) -> dict:
@@ -531,20 +443,24 @@ def _own_view_verdicts(world: np.ndarray, rows: list[int], candidates: list[int]
 def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_world_base: np.ndarray,
                       robot_hands: dict[int, np.ndarray | None], verdict: dict[str, str] | None = None,
                       verdict_radius_m: float = 0.08, gripping: np.ndarray | None = None,
-                      hand_radius_m: float = 0.06) -> list[SceneFrame]:
+                      hand_radius_m: float = 0.06, hand_labels: dict[str, str] | None = None,
+                      gripper_agent: str = "robot") -> list[SceneFrame]:
     """SceneFrames (module docstring) of a perception pass: per synchronised frame, the
-    robot's hand (`robot_hands`, world) and gripper (`gripping`, per synchronised frame:
-    `proprioception.robot_gripping`, or None), the human's hand from its facing
-    camera's glove track (the most confident localised glove), each agent's onions
-    from its camera, and the classes every camera gives the onions within
+    hands of the agents with a /tf hand (`robot_hands`, stamp -> agent -> world point
+    or None) and the gripper of `gripper_agent` (`gripping`, per synchronised frame:
+    `proprioception.robot_gripping`, or None), the hand of each agent found by a
+    detector class (`hand_labels`, agent -> label; default the human's glove) from its
+    facing camera's most confident localised detection of that class, each agent's
+    onions from its camera, and the classes every camera gives the onions within
     `hand_radius_m` of each agent's hand (`SceneFrame.at_hand`), and every camera's
     localised onions (`SceneFrame.onion_points`).
-    `verdict` (agent -> camera, `verdict_cameras`): an agent's verdict on an onion is
+    `verdict` (agent -> camera, the rig's): an agent's verdict on an onion is
     that camera's class of the same onion (its nearest localised onion detection within
     `verdict_radius_m`; unknown in a frame where it does not see it); None: the facing
     camera's class."""
     tracks = perceived.tracks
     verdict = verdict or {}
+    hand_labels = {"human": GLOVE_LABEL} if hand_labels is None else hand_labels
     rows_by_frame: dict[tuple[int, str], list[int]] = defaultdict(list)
     for i, (sync, camera) in enumerate(zip(perceived.row_synced_stamp, tracks["camera"])):
         rows_by_frame[(int(sync), camera)].append(i)
@@ -558,7 +474,7 @@ def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_w
     cameras = sorted(set(facing.values()) | set(verdict.values()))
     frames = []
     for k, stamp in enumerate(perceived.synced_stamps):
-        hands: dict[str, np.ndarray | None] = {"robot": robot_hands.get(stamp)}
+        hands: dict[str, np.ndarray | None] = dict(robot_hands.get(stamp, {}))
         onions: dict[str, tuple[SeenOnion, ...]] = {}
         for agent, camera in facing.items():
             rows = rows_by_frame.get((stamp, camera), [])
@@ -570,9 +486,9 @@ def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_w
                 others = [j for j in rows_by_frame.get((stamp, own), []) if onion_rows[j] and blemished[j] is not None]
                 verdicts = _own_view_verdicts(world, mine, others, blemished, verdict_radius_m)
             onions[agent] = tuple(SeenOnion(int(ids[i]), blemished[i], world[i], {agent: verdicts[i]}) for i in mine)
-            if agent == "human":
-                gloves = [i for i in rows if labels[i] == GLOVE_LABEL and finite[i]]
-                hands["human"] = world[max(gloves, key=lambda i: scores[i])] if gloves else None
+            if agent in hand_labels:
+                found = [i for i in rows if labels[i] == hand_labels[agent] and finite[i]]
+                hands[agent] = world[max(found, key=lambda i: scores[i])] if found else None
         localised = [i for camera in cameras for i in rows_by_frame.get((stamp, camera), []) if onion_rows[i]]
         classified = [i for i in localised if blemished[i] is not None]
         at_hand = {}
@@ -580,90 +496,83 @@ def scene_from_tracks(perceived: PerceivedRecording, facing: dict[str, str], T_w
             if hand is not None and classified:
                 near = np.linalg.norm(world[classified] - hand, axis=1) <= hand_radius_m
                 at_hand[agent] = tuple(blemished[i] for i, n in zip(classified, near) if n)
-        frames.append(SceneFrame(int(stamp), hands, onions, gripping_entry(gripping, k), at_hand,
+        frames.append(SceneFrame(int(stamp), hands, onions, gripping_entry(gripping, k, gripper_agent), at_hand,
                                  world[localised].reshape(-1, 3)))
     return frames
 
 
 class DetectorPerception:
-    """Perception for `hrcdata extract` (module docstring): a detector, optionally a
-    calibration, which camera faces which agent and which camera judges each agent's
-    blemish verdicts (`verdict_cameras`; {} or None for the facing camera's own)."""
+    """Perception for `hrcdata extract` (module docstring): a detector and optionally a
+    calibration; the rig (`RigSpec`) each recording is read with says which camera
+    faces which agent, which camera judges each agent's blemish verdicts, each agent's
+    hand (a /tf frame or a detector class), the robot's gripper joints, the base and
+    world frames and the workspace."""
 
-    def __init__(self, detector: Detector, calibration=None, facing: dict[str, str] | None = None,
-                 hand_frame: str = ROBOT_HAND_FRAME, config: PerceptionConfig = PerceptionConfig(),
-                 verdict: dict[str, str] | None = None, gripper: GripperJoints | None = GripperJoints()):
+    def __init__(self, detector: Detector, calibration=None, config: PerceptionConfig = PerceptionConfig()):
         self.detector = detector
         self.calibration = _read_calibration(calibration)
-        self.facing = dict(facing) if facing is not None else facing_cameras()
-        self.verdict = dict(verdict) if verdict is not None else verdict_cameras()
-        self.hand_frame = hand_frame
-        self.gripper = gripper
         self.config = config
         self.name = f"detector:{getattr(detector, 'name', type(detector).__name__)}"
 
-    @property
-    def cameras(self) -> list[str]:
-        return sorted(set(self.facing.values()) | set(self.verdict.values()))
+    @staticmethod
+    def cameras(rig: RigSpec) -> list[str]:
+        return sorted(set(rig.facing().values()) | set(rig.verdict().values()))
 
-    def perceive(self, recording) -> PerceivedRecording:
-        return _perceive(recording, self.detector, self.calibration, self.cameras, config=self.config)
+    def perceive(self, recording, rig: RigSpec) -> PerceivedRecording:
+        return _perceive(recording, self.detector, self.calibration, self.cameras(rig),
+                         config=replace(self.config, workspace=rig.workspace), base_frame=rig.base_frame)
 
-    def scene_frames(self, recording) -> list[SceneFrame]:
-        missing = [c for c in self.cameras if c not in recording.camera_names]
+    def scene_frames(self, recording, rig: RigSpec) -> list[SceneFrame]:
+        missing = [c for c in self.cameras(rig) if c not in recording.camera_names]
         if missing:
             raise BadInputError(f"{recording.path}: no camera {missing[0]!r} (cameras: {', '.join(recording.camera_names)}); "
-                                f"perception needs the camera facing each agent ({self.facing}) and the one judging "
-                                f"its blemish verdicts ({self.verdict})")
-        perceived = self.perceive(recording)
-        return self.scene_of(recording.path, perceived, self.gripping(recording, perceived))
+                                f"perception needs the camera facing each agent ({rig.facing()}) and the one judging "
+                                f"its blemish verdicts ({rig.verdict()})")
+        perceived = self.perceive(recording, rig)
+        return self.scene_of(recording.path, perceived, rig, self.gripping(recording, perceived, rig))
 
-    def gripping(self, recording, perceived: PerceivedRecording) -> np.ndarray | None:
+    @staticmethod
+    def gripper_agent(rig: RigSpec) -> str | None:
+        """The agent whose gripper the rig names (None: no gripper evidence)."""
+        return next((a for a, r in rig.agents.items() if r.gripper_joints), None)
+
+    def gripping(self, recording, perceived: PerceivedRecording, rig: RigSpec) -> np.ndarray | None:
         """The robot's gripper per synchronised frame of a perception pass (None without)."""
-        return None if self.gripper is None else robot_gripping(recording, perceived.synced_stamps, self.gripper)
+        agent = self.gripper_agent(rig)
+        if agent is None:
+            return None
+        return robot_gripping(recording, perceived.synced_stamps, GripperJoints(rig.gripper_joints(agent)))
 
-    def scene_of(self, where, perceived: PerceivedRecording, gripping: np.ndarray | None = None) -> list[SceneFrame]:
+    def scene_of(self, where, perceived: PerceivedRecording, rig: RigSpec,
+                 gripping: np.ndarray | None = None) -> list[SceneFrame]:
         """The scene frames of a perception pass (`perceive`'s result) and the robot's
         gripper in its synchronised frames (`gripping`)."""
-        T_world_base = _to_world(perceived.static, perceived.base_frame, f"{where}")
-        if perceived.timeline is None:
+        T_world_base = _from_base(perceived.static, rig.world_frame, perceived.base_frame,
+                                  f"{where}: /tf_static does not place the robot base {perceived.base_frame!r} in "
+                                  f"the {rig.world_frame!r} frame the task's regions are given in (the rig's "
+                                  "world_frame)")
+        tf_hands = {a: r.hand_frame for a, r in rig.agents.items() if r.hand_frame}
+        if tf_hands and perceived.timeline is None:
             raise BadInputError(f"{where}: no /tf topic; the robot's hand comes from its own /tf")
-        robot_hands = {}
+        hands: dict[int, dict] = {}
         for stamp in perceived.synced_stamps:
-            T_base_hand = perceived.timeline.lookup(perceived.base_frame, self.hand_frame, stamp)
-            robot_hands[stamp] = transform_points(T_world_base, T_base_hand[:3, 3])
-        return scene_from_tracks(perceived, self.facing, T_world_base, robot_hands, self.verdict, gripping=gripping)
+            hands[stamp] = {agent: transform_points(T_world_base, perceived.timeline.lookup(
+                perceived.base_frame, frame, stamp)[:3, 3]) for agent, frame in tf_hands.items()}
+        hand_labels = {a: r.hand_label for a, r in rig.agents.items() if r.hand_label}
+        return scene_from_tracks(perceived, rig.facing(), T_world_base, hands, rig.verdict(), gripping=gripping,
+                                 hand_labels=hand_labels, gripper_agent=self.gripper_agent(rig) or "robot")
 
 
-def make_perception(detector_weights=None, calibration=None, detector=None, facing: dict[str, str] | None = None,
-                    config: PerceptionConfig = PerceptionConfig(), blemish=True,
-                    verdict: dict[str, str] | None = None, workspace: str | None = "sorting",
-                    gripper: str | None = None) -> DetectorPerception:
+def make_perception(detector_weights=None, calibration=None, detector=None,
+                    config: PerceptionConfig = PerceptionConfig(), blemish=True) -> DetectorPerception:
     """The perception `hrcdata extract` runs: `detector` a kind (`hrcdata.detectors.loading.KINDS`; default
     classical, or centernet when `detector_weights` are given) loaded with `detector_weights` (default the
     shipped ones) and `blemish` (`load_detector`'s), or a Detector object;
-    `calibration` a YAML path or Calibration (default /tf_static); `facing` and `verdict`
-    agent -> camera (`DetectorPerception`); `workspace` `workspace_from`'s text (default the
-    sorting cell's, whose world frame the labelling needs anyway); `gripper` the robot's
-    gripper joints, comma-separated (`gripper_from`; default the Panda's fingers)."""
+    `calibration` a YAML path or Calibration (default /tf_static). The rig of each
+    recording (`hrcdata.rigs.resolve_rig`) gives the rest."""
     if detector is None or isinstance(detector, str):
         detector = load_detector(resolve_kind(detector, detector_weights), detector_weights, blemish)
-    config = replace(config, workspace=workspace_from(workspace))
-    return DetectorPerception(detector, calibration, facing, config=config, verdict=verdict,
-                              gripper=gripper_from(gripper))
-
-
-def gripper_from(text: str | None) -> GripperJoints | None:
-    """The robot's gripper from its joint names, "J1,J2" (None or "": the Panda's fingers;
-    "none": no gripper evidence)."""
-    if text is None or not text.strip():
-        return GripperJoints()
-    if text.strip().lower() == "none":
-        return None
-    joints = tuple(j.strip() for j in text.split(",") if j.strip())
-    if not joints:
-        raise BadInputError(f"gripper joints must be names separated by commas, or none; got {text!r}")
-    return GripperJoints(joints)
+    return DetectorPerception(detector, calibration, config=config)
 
 
 # ----------------------------------------------------------------------------- batches
@@ -678,26 +587,32 @@ class PerceiveJob:
     calibration: str | None = None
     cameras: tuple[str, ...] | None = None
     blemish: bool | str = True      # `load_detector`'s: True the shipped classifier, a path, False none
-    workspace: str | None = None    # `workspace_from`'s text; None: anywhere
+    rig: RigChoice = RigChoice()    # which rig (its base frame, its workspace unless overridden)
 
 
 def perceive_job(job: PerceiveJob):
-    """The tracks table of one recording with a `recording` column, or the one-line
-    error that makes it a bad recording (the batch goes on); a bug raises."""
+    """The tracks table of one recording with a `recording` column and the rig's note
+    (None, or the line saying a default rig was used), or the one-line error that makes
+    it a bad recording (the batch goes on); a bug raises."""
     from hrcdata.errors import HrcdataError
     from hrcdata.parallel import report_progress
+    from hrcdata.recording import Recording
+    from hrcdata.rigs import resolve_rig
 
     try:
         detector = loaded_detector(job.detector, job.detector_weights, job.blemish)
-        tracks = perceive_recording(job.path, detector, job.calibration, job.cameras,
-                                    on_frame=lambda _: report_progress(1),
-                                    config=PerceptionConfig(workspace=workspace_from(job.workspace)))
+        with Recording(Path(job.path)) as recording:
+            rig = resolve_rig(recording, job.rig)
+            tracks = perceive_recording(recording, detector, job.calibration, job.cameras,
+                                        on_frame=lambda _: report_progress(1),
+                                        config=PerceptionConfig(workspace=rig.spec.workspace),
+                                        base_frame=rig.spec.base_frame)
     except HrcdataError as err:
         message = str(err)
         return message if job.path in message else f"{job.path}: {message}"
     tracks.insert(0, "recording", job.path)
     tracks["recording"] = tracks["recording"].astype(str)
-    return tracks
+    return tracks, rig.note, rig.provenance()
 
 
 def frames_in(path) -> int:

@@ -34,7 +34,7 @@ from hrcdata.labelers.decoding import DecoderConfig
 from hrcdata.labelers.rules import held_still, interaction_flags, lifted, returned_onions, rule_passes
 from hrcdata.labelers.sanet import load_weights, window_indices
 from hrcdata.labelers.sanet_training import read_agent_frames
-from hrcdata.labelers.scene import reach_frames, scene_gripping
+from hrcdata.labelers.scene import cell_reach, reach_frames, scene_gripping
 from hrcdata.labelers.steps import UNKNOWN, FrameLabel
 from hrcdata.tasks.sorting.mdp import LocalState, Onion, Prediction
 
@@ -88,9 +88,11 @@ class SANetLabeler:
                                     "decoder; add them with `hrcdata labeler add-step-models WEIGHTS "
                                     "TRAINING_RECORDINGS... --out W2`, or use --decoder frames")
 
-    def predict(self, recording_path, agent: str, stamps: list[int]) -> dict[str, np.ndarray]:
-        """Per head, the [len(stamps), classes] probabilities at those frame stamps."""
-        inputs, frame_stamps, _ = read_agent_frames(recording_path, self.cameras.get(agent), self.config, False, agent)
+    def predict(self, recording_path, agent: str, stamps: list[int], camera: str | None = None) -> dict[str, np.ndarray]:
+        """Per head, the [len(stamps), classes] probabilities at those frame stamps, from
+        `camera`'s frames (default: the one facing the agent in training, or `cameras`)."""
+        camera = camera or self.cameras.get(agent)
+        inputs, frame_stamps, _ = read_agent_frames(recording_path, camera, self.config, False, agent)
         index = {int(s): i for i, s in enumerate(frame_stamps)}
         rows = np.array([index.get(int(s), -1) for s in stamps])
         centres = np.where(rows >= 0, rows, 0)
@@ -107,13 +109,18 @@ class SANetLabeler:
             probs[head][rows < 0] = np.nan  # a scene frame without its camera frame
         return probs
 
-    def label(self, recording, scene) -> dict[str, list[FrameLabel]]:
+    def label(self, recording, scene, rig=None) -> dict[str, list[FrameLabel]]:
+        """Frame labels of a recording's scene; `rig` (`RigSpec`, None: the sorting
+        cell's) says which camera faces each agent and where its reach is."""
         stamps = [f.stamp_ns for f in scene]
-        return self.label_posteriors(scene, {agent: self.predict(recording.path, agent, stamps) for agent in self.models})
+        facing = {**self.cameras, **(rig.facing() if rig is not None else {})}
+        probs = {agent: self.predict(recording.path, agent, stamps, facing.get(agent)) for agent in self.models}
+        return self.label_posteriors(scene, probs, rig)
 
-    def label_posteriors(self, scene, probs: dict[str, dict[str, np.ndarray]]) -> dict[str, list[FrameLabel]]:
+    def label_posteriors(self, scene, probs: dict[str, dict[str, np.ndarray]], rig=None) -> dict[str, list[FrameLabel]]:
         """Frame labels from the network's posteriors (agent -> `predict`'s output) and
-        the scene (hand visibility, the detector's verdicts, contention)."""
+        the scene (hand visibility, the detector's verdicts, contention); `rig` gives the
+        belt speed and the reach windows (None: the sorting cell's defaults)."""
         stamps = [f.stamp_ns for f in scene]
         passes = rule_passes(scene)
         actions, states, confidence = {}, {}, {}
@@ -135,8 +142,9 @@ class SANetLabeler:
             actions[agent], states[agent] = action, agent_states
         if self.decoder == "grammar":
             gripping = scene_gripping(scene)
-            returned = returned_onions(scene, passes, gripping)
-            reach = {agent: reach_frames(scene, agent, excluded=returned)
+            belt = cell_reach("robot", rig).belt_speed_m_s
+            returned = returned_onions(scene, passes, gripping, belt_speed_m_s=belt)
+            reach = {agent: reach_frames(scene, agent, cell_reach(agent, rig), excluded=returned)
                      for agent in passes if self.step_models[agent].reach is not None}
             return self._decoded(stamps, probs, actions, passes, confidence, gripping, reach)
         # The interaction flag of each frame, from both agents' frame labels.

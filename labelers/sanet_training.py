@@ -65,8 +65,8 @@ def read_agent_frames(path, camera: str, config: SANetConfig, with_truth: bool, 
 
 def collect_clips(recordings, agent: str, config: SANetConfig, camera: str | None = None) -> ClipSet:
     if camera is None:  # the camera facing the agent in the sorting cell (a real rig passes its own)
-        from hrcdata.labelers.perception import facing_cameras
-        camera = facing_cameras()[agent]
+        from hrcdata.rigs import default_rig
+        camera = default_rig().facing()[agent]
     inputs, targets, episodes, stamps = [], {k: [] for k in HEADS}, [], []
     for k, path in enumerate(recordings):
         x, s, truth = read_agent_frames(path, camera, config, True, agent)

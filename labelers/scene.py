@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hrcdata.geometry import quat_to_matrix
+from hrcdata.tasks.sorting.spec import ReachWindow
 
 
 @dataclass(frozen=True)
@@ -108,23 +109,13 @@ def from_groundtruth(agents_truth: list[dict], objects_truth: list[list[dict]], 
     return frames
 
 
-@dataclass(frozen=True)
-class ReachWindow:
-    """Where an agent can take an onion from (`regions.in_reach`): the belt's speed and
-    how long its hand takes from a choice to the grasp."""
+def cell_reach(agent: str, rig=None) -> ReachWindow:
+    """`agent`'s reach window: the rig's belt speed and motion timing (its
+    task_parameters, `SortingParameters`), the sorting cell's defaults without a rig."""
+    from hrcdata.tasks.sorting.spec import SortingParameters
 
-    belt_speed_m_s: float
-    reach_s: float
-
-
-def cell_reach(agent: str) -> ReachWindow:
-    """The sorting cell's reach window of `agent` with the cell's default belt speed and
-    motion timing (`hrcdata.sim.cells.sorting.config`); a rig with another belt speed
-    or arm gives its own."""
-    from hrcdata.sim.cells.sorting.config import AGENT_MOTIONS, SortingCellConfig, reach_seconds
-
-    cell = SortingCellConfig()
-    return ReachWindow(cell.belt_speed_m_s, reach_seconds(AGENT_MOTIONS[agent].timing, cell.timing_jitter))
+    params = SortingParameters(**rig.task_parameters) if rig is not None else SortingParameters()
+    return params.reach(agent)
 
 
 # How far (on the belt, metres) a localised onion may lie from where an onion put back
@@ -170,11 +161,11 @@ def scene_gripping(frames) -> dict[str, np.ndarray]:
             for agent in agents}
 
 
-def gripping_entry(gripping, k: int) -> dict[str, bool]:
-    """A scene frame's `gripping` from the robot's per-frame gripper state (or None)."""
+def gripping_entry(gripping, k: int, agent: str = "robot") -> dict[str, bool]:
+    """A scene frame's `gripping` from `agent`'s per-frame gripper state (or None)."""
     if gripping is None or gripping[k] < 0:
         return {}
-    return {"robot": bool(gripping[k])}
+    return {agent: bool(gripping[k])}
 
 
 class OraclePerception:
@@ -188,7 +179,7 @@ class OraclePerception:
         from hrcdata.tasks.sorting.regions import REGIONS
         self.eyes = eyes if eyes is not None else {agent: np.asarray(r.eye) for agent, r in REGIONS.items()}
 
-    def scene_frames(self, recording) -> list[SceneFrame]:
+    def scene_frames(self, recording, rig=None) -> list[SceneFrame]:
         from hrcdata.errors import BadInputError
         from hrcdata.labelers.proprioception import robot_gripping
 

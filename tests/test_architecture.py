@@ -25,7 +25,11 @@ ALLOWED = {
     "irl": {"datasets"},
 }
 # Inside the core: a module group -> core groups it must not import.
-CORE_FORBIDDEN = {"tasks": {"sim", "recording", "cli"}, "sim": {"recording", "cli"}, "recording": {"cli"}}
+CORE_FORBIDDEN = {"tasks": {"sim", "recording", "cli"}, "sim": {"recording", "cli"}, "recording": {"cli"},
+                  "rigs": {"sim", "recording", "cli"}}
+# Areas that must run on a real rig's bag, where no simulator exists: they take a
+# TaskSpec and a RigSpec instead of reading the simulator's config for a constant.
+NO_SIMULATOR = ("detectors", "calibration", "labelers", "datasets")
 
 
 def _modules():
@@ -78,3 +82,9 @@ def test_no_import_runs_upward():
                 if parts[0] == "hrcdata" and len(parts) > 1 and parts[1] in CORE_FORBIDDEN[group]:
                     bad.append(f"{path.relative_to(ROOT)} ({group}) imports {name}")
     assert not bad, "imports running upward:\n" + "\n".join(sorted(set(bad)))
+
+
+def test_the_pipeline_never_imports_the_simulator():
+    bad = [f"{path.relative_to(ROOT)} imports {name}" for folder, path in _modules() if folder in NO_SIMULATOR
+           for name in _imports(path) if name == "hrcdata.sim" or name.startswith("hrcdata.sim.")]
+    assert not bad, "the pipeline must run without the simulator:\n" + "\n".join(sorted(set(bad)))

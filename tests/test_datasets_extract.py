@@ -49,8 +49,8 @@ class _HidingPerception(OraclePerception):
         super().__init__()
         self.a, self.b = a, b
 
-    def scene_frames(self, recording):
-        frames = super().scene_frames(recording)
+    def scene_frames(self, recording, rig=None):
+        frames = super().scene_frames(recording, rig)
         return [SceneFrame(f.stamp_ns, {**f.hands, "human": None}, f.onions) if self.a <= t < self.b else f
                 for t, f in enumerate(frames)]
 

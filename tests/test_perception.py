@@ -19,9 +19,9 @@ from hrcdata.calibration.files import Calibration, CameraCalibration, write_cali
 from hrcdata.errors import BadInputError
 from hrcdata.geometry import CameraIntrinsics, transform_points
 from hrcdata.detectors.tracking import Detection, MultiObjectTracker, TrackerConfig
-from hrcdata.labelers.perception import (CELL_WORKSPACES, ONLINE_TRACKING, TRACK_COLUMNS, PerceptionConfig, Workspace,
-                                        _drop_weak_tracks, _resolve_tentative, make_perception, perceive_recording,
-                                        workspace_from)
+from hrcdata.labelers.perception import (ONLINE_TRACKING, TRACK_COLUMNS, PerceptionConfig, _drop_weak_tracks,
+                                        _resolve_tentative, make_perception, perceive_recording)
+from hrcdata.rigs import RigChoice, Workspace, default_rig, resolve_rig
 from hrcdata.recording import Recording
 from hrcdata.recording.streams import transform_between
 from hrcdata.types import SyncedFrames
@@ -151,11 +151,10 @@ def test_a_workspace_keeps_what_lies_inside_it(recording, detector, tracks, trut
     x_cut = transform_points(T_world_base, cut[["x", "y", "z"]].to_numpy(float))[:, 0]
     assert (x_all[np.isfinite(x_all)] > 0.05).sum() > 20
     assert len(x_cut) > 20 and (x_cut[np.isfinite(x_cut)] <= 0.0).all()
-    assert Workspace.parse("sorting") == CELL_WORKSPACES["sorting"]
-    assert workspace_from("none") is None and workspace_from(None) is None
+    assert default_rig("sorting").workspace is not None
     box = Workspace.parse("world:-5,0,-5,5,-5,5")
     assert box == half
-    for bad in ("world:1,0,0,1,0,1", "world:1,2,3", "nowhere", "-1,1,-1,1,-1,1"):
+    for bad in ("world:1,0,0,1,0,1", "world:1,2,3", "nowhere", "-1,1,-1,1,-1,1", "sorting"):
         with pytest.raises(BadInputError, match="--workspace") as err:
             Workspace.parse(bad)
         assert "\n" not in str(err.value)
@@ -231,7 +230,7 @@ def test_scene_frames_hold_the_hands_and_what_each_agents_camera_sees(recording,
     by_stamp, _ = truth
     perception = make_perception(detector=detector)
     with Recording(recording) as rec:
-        frames = perception.scene_frames(rec)
+        frames = perception.scene_frames(rec, resolve_rig(rec).spec)
     assert [f.stamp_ns for f in frames] == sorted(by_stamp)
     robot = [np.linalg.norm(f.hands["robot"] - by_stamp[f.stamp_ns]["agents"]["robot"]["hand_position"]) for f in frames]
     assert max(robot) < 1e-4  # the robot's own /tf
@@ -258,16 +257,17 @@ def test_each_agents_verdict_is_what_the_camera_on_its_own_side_shows(recording,
     that camera has no box of it; the facing camera's class stays `blemished`."""
     by_stamp, _ = truth
     perception = make_perception(detector=detector)
-    assert perception.verdict == {"robot": "cam_robot", "human": "cam_human"}
-    assert perception.facing == {"robot": "cam_human", "human": "cam_robot"}
     with Recording(recording) as rec:
-        frames = perception.scene_frames(rec)
+        rig = resolve_rig(rec).spec
+        frames = perception.scene_frames(rec, rig)
+    assert rig.verdict() == {"robot": "cam_robot", "human": "cam_human"}
+    assert rig.facing() == {"robot": "cam_human", "human": "cam_robot"}
     judged = differ = unjudged = 0
     for f in frames:
         objects = by_stamp[f.stamp_ns]["objects"]
         cameras = by_stamp[f.stamp_ns]["cameras"]
-        for agent, own in perception.verdict.items():
-            facing = perception.facing[agent]
+        for agent, own in rig.verdict().items():
+            facing = rig.facing()[agent]
             for o in f.onions_for(agent):
                 nearest = min(objects, key=lambda t: np.linalg.norm(np.asarray(t["position"]) - o.position))
                 seen_by = {c: {x["id"]: x for x in cameras[c]["objects"]}.get(nearest["id"], {}) for c in (own, facing)}
@@ -327,9 +327,9 @@ def test_extract_takes_a_rigs_own_camera_names(recording, tmp_path, capsys):
     out = tmp_path / "ds"
     assert main(["extract", str(recording), "--labeler", "rules", "--camera", "robot=cam_overhead", "--jobs", "1",
                  "--quiet", "--out", str(out)]) == 0
-    options = TrajectoryDataset.read(out).meta.provenance["options"]
-    assert options["facing"] == "human=cam_robot,robot=cam_overhead"
-    assert options["verdict"] == "human=cam_robot,robot=cam_overhead"
+    rig = TrajectoryDataset.read(out).meta.provenance["recordings"][0]["rig"]
+    assert rig["facing"] == "human=cam_robot,robot=cam_overhead"
+    assert rig["verdict"] == "human=cam_robot,robot=cam_overhead"
     capsys.readouterr()
     assert main(["extract", str(recording), "--camera", "robot", "--quiet", "--out", str(tmp_path / "x")]) != 0
     err = capsys.readouterr().err.strip().splitlines()
@@ -409,11 +409,12 @@ def test_scene_frames_carry_the_robots_gripper_from_the_joints_extract_names(rec
     from hrcdata.cli import main
     from hrcdata.labelers.proprioception import robot_gripping
 
+    perception = make_perception(detector=detector)
     with Recording(recording) as rec:
-        frames = make_perception(detector=detector).scene_frames(rec)
+        frames = perception.scene_frames(rec, resolve_rig(rec).spec)
         expected = robot_gripping(rec, [f.stamp_ns for f in frames])
-        none = make_perception(detector=detector, gripper="none").scene_frames(rec)
-        other = make_perception(detector=detector, gripper="left_finger, right_finger").scene_frames(rec)
+        none = perception.scene_frames(rec, resolve_rig(rec, RigChoice(gripper_joints="none")).spec)
+        other = perception.scene_frames(rec, resolve_rig(rec, RigChoice(gripper_joints="left_finger, right_finger")).spec)
     assert (expected >= 0).all()
     assert [f.gripping["robot"] for f in frames] == [bool(g) for g in expected]
     assert all(f.gripping == {} for f in none + other)

@@ -24,6 +24,9 @@ model, a new body - updates them and says so in its commit):
   kept the unshifted sim clock), which changes both episodes; episode 1 is now held to
   its bytes without the pixels (below; written on the AMD EPYC: the old variants'
   other machine could not be run again, and nothing but pixels is known to differ).
+- issue 27: every recording carries its rig (the MCAP metadata record `hrcdata.rig`),
+  which changes episode 0's file; its messages are as before (episode 1's digest
+  without the pixels, which hashes the messages only, is unchanged).
 """
 
 from __future__ import annotations
@@ -45,7 +48,7 @@ from hrcdata.sim.cells.sorting.config import SortingCellConfig
 # (`_without_pixels`). The auto-exposure meters the image before the sensor model's noise
 # and rounding, where the variants were seen to differ; should another machine's kernels
 # reach the ground truth (its exposure), this digest tells, and gets a variant.
-FILE_DIGEST = {"sorting_7_000.mcap": "e3bfcb6e77685d8a955da849aca33515b425100a428871c70d073527c31cd0c3"}
+FILE_DIGEST = {"sorting_7_000.mcap": "fd831965db583ff528e2d2b8d611e56327f5ca0603d3e98506b8b9a0bfa05483"}
 WITHOUT_PIXELS_DIGEST = {"sorting_7_001.mcap": "3bd6dba7b87d98237b3547a4160cfff1be42b410c5e6eecf800f6e9ed1896e8b"}
 
 

@@ -16,7 +16,6 @@ per setting.
 from __future__ import annotations
 
 import argparse
-import copy
 import dataclasses
 import itertools
 import json
@@ -28,6 +27,7 @@ from hrcdata.datasets.extract import (ExtractConfig, _truth_by_stamp, decision_r
                                       step_accuracy, steps_of_labels)
 from hrcdata.labelers.decoding import DecoderConfig
 from hrcdata.labelers.sanet_labeler import SANetLabeler
+from hrcdata.rigs import resolve_rig
 
 
 def cached_inputs(path: Path, labeler: SANetLabeler, perception, cache: Path):
@@ -41,7 +41,7 @@ def cached_inputs(path: Path, labeler: SANetLabeler, perception, cache: Path):
     if file.exists():
         return pickle.loads(file.read_bytes())
     with Recording(path) as rec:
-        perceived = perception.perceive(rec)
+        perceived = perception.perceive(rec, resolve_rig(rec).spec)
         truth = _truth_by_stamp(rec)
     probs = {agent: labeler.predict(path, agent, perceived.synced_stamps) for agent in labeler.models}
     value = (sha, perceived, probs, truth)
@@ -50,13 +50,22 @@ def cached_inputs(path: Path, labeler: SANetLabeler, perception, cache: Path):
     return value
 
 
-def _gripping(perception, path: Path, perceived):
+def _rig(path: Path, verdict: str):
+    """The recording's rig; with `verdict` "facing", each agent's verdict from its facing camera."""
+    from hrcdata.recording import Recording
+
+    with Recording(path) as rec:
+        rig = resolve_rig(rec).spec
+    return rig.with_cameras(verdict=rig.facing()) if verdict == "facing" else rig
+
+
+def _gripping(perception, path: Path, perceived, rig):
     """The robot's gripper per synchronised frame (read from the recording: the cached
     perception pass does not hold it)."""
     from hrcdata.recording import Recording
 
     with Recording(path) as rec:
-        return perception.gripping(rec, perceived)
+        return perception.gripping(rec, perceived, rig)
 
 
 def main(argv=None) -> int:
@@ -79,12 +88,10 @@ def main(argv=None) -> int:
 
     labeler = SANetLabeler(args.labeler_weights)
     perception = make_perception(detector=args.detector)  # perceives every camera either view needs
-    view = copy.copy(perception)
-    if args.verdict == "facing":
-        view.verdict = {}
     cached = [cached_inputs(p, labeler, perception, args.cache) for p in args.recordings]
-    inputs = [(sha, view.scene_of(p, perceived, _gripping(view, p, perceived)), probs, truth)
-              for p, (sha, perceived, probs, truth) in zip(args.recordings, cached)]
+    rigs = [_rig(p, args.verdict) for p in args.recordings]
+    inputs = [(sha, perception.scene_of(p, perceived, rig, _gripping(perception, p, perceived, rig)), probs, truth, rig)
+              for p, rig, (sha, perceived, probs, truth) in zip(args.recordings, rigs, cached)]
     settings = [("frames", None), ("grammar", DecoderConfig())]
     if args.grid:
         settings += [("grammar", DecoderConfig(emission_scale=e, prior_power=p, verdict_accuracy=v, min_share=ms))
@@ -96,9 +103,9 @@ def main(argv=None) -> int:
         labeler.decoder = decoder
         if decoder_config is not None:
             labeler.decoder_config = decoder_config
-        episodes = [steps_of_labels(path, sha, [f.stamp_ns for f in scene], labeler.label_posteriors(scene, probs),
+        episodes = [steps_of_labels(path, sha, [f.stamp_ns for f in scene], labeler.label_posteriors(scene, probs, rig),
                                     truth, config)
-                    for path, (sha, scene, probs, truth) in zip(args.recordings, inputs)]
+                    for path, (sha, scene, probs, truth, rig) in zip(args.recordings, inputs)]
         print(json.dumps({"decoder": decoder,
                           "settings": dataclasses.asdict(decoder_config) if decoder_config else None,
                           "accuracy": step_accuracy(episodes), "recall": decision_recall(episodes, truth_steps)}),

@@ -57,7 +57,9 @@ from hrcdata.detectors.mot_metrics import FrameTracks, evaluate_tracking, iou_ma
 from hrcdata.geometry import transform_points  # noqa: E402
 from hrcdata.labelers.localisation import DepthROIConfig, depth_roi_point  # noqa: E402
 from hrcdata.detectors import load_detector  # noqa: E402
-from hrcdata.labelers.perception import ONLINE_TRACKING, PerceptionConfig, perceive_recording, workspace_from  # noqa: E402
+from hrcdata.labelers.perception import ONLINE_TRACKING, PerceptionConfig, perceive_recording  # noqa: E402
+from hrcdata.rigs import default_rig  # noqa: E402
+from hrcdata.rigs.spec import Workspace  # noqa: E402
 from hrcdata.recording.reader import Recording  # noqa: E402
 from hrcdata.recording.streams import transform_between  # noqa: E402
 
@@ -267,7 +269,8 @@ def main():
         runs = {**{k: (lambda path, d=d: d) for k, d in detectors.items()}, "truth_boxes": TruthDetector}
         result = {"bench": "perception", "detectors": kinds, "recordings": len(paths),
                   "camera_frames": camera_frames(paths), "render_camera_fps_one_core": None if render_fps is None else round(render_fps, 2)}
-        workspace = workspace_from(args.workspace)
+        workspace = (None if args.workspace in (None, "none") else default_rig(args.workspace).workspace
+                     if args.workspace == "sorting" else Workspace.parse(args.workspace))
         result["workspace"] = args.workspace
         configs = {name: PerceptionConfig(workspace=workspace) for name in runs}
         if args.online:

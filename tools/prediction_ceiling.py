@@ -5,7 +5,7 @@
 An agent's prediction (its belief that the onion in hand is bad or good) comes, in the
 sorting cell's ground truth, from its own eye: at a Detect, whether the blemish faces the
 agent's eye; after an Inspect, the onion's truth. The labelers read it off the cameras'
-views of that onion (`labelers.perception.verdict_cameras`). This asks what a labeler
+views of that onion (the rig's `verdict_for` cameras). This asks what a labeler
 with a PERFECT blemish detector could reach from the cameras alone: from ground truth
 only (no perception), at every decision whose true state holds a prediction, the
 verdict "bad" if the blemish of the agent's focus onion was visible (the rig's
@@ -97,10 +97,10 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("recordings", nargs="+", type=Path)
     args = parser.parse_args()
-    from hrcdata.labelers.perception import verdict_cameras
+    from hrcdata.rigs import default_rig
     from hrcdata.sim.cells.sorting.config import CAMERA_SPECS
 
-    own = verdict_cameras()
+    own = default_rig("sorting").verdict()
     every = [spec.name for spec in CAMERA_SPECS]
     camera_sets = {"own side": {a: ([own[a]], [own[a]]) for a in AGENTS},
                    "every camera": {a: (every, every) for a in AGENTS},

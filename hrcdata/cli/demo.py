@@ -195,9 +195,9 @@ def _detection_figures(recordings, detector: str, every: int = DETECTION_EVERY) 
     from hrcdata.detectors import load_detector
     from hrcdata.detectors.evaluation import evaluate_detector
     from hrcdata.detectors.labels import labelled_frames
-    from hrcdata.labelers.perception import facing_cameras
+    from hrcdata.rigs import default_rig
 
-    cameras = tuple(sorted(set(facing_cameras().values())))
+    cameras = tuple(sorted(set(default_rig().facing().values())))
     frames = itertools.chain.from_iterable(labelled_frames(p, cameras=cameras, every=every) for p in recordings)
     det = load_detector(detector)
     return {"detector": det.name, **evaluate_detector(det, frames)}
@@ -214,8 +214,13 @@ def _perceive(recording: Path, detector: str, path: Path) -> dict:
     from hrcdata.labelers.perception import perceive_recording
     from hrcdata.recording import Recording
 
+    from hrcdata.labelers.perception import PerceptionConfig
+    from hrcdata.rigs import resolve_rig
+
     with Recording(recording) as rec:
-        tracks = perceive_recording(rec, load_detector(detector))
+        rig = resolve_rig(rec).spec  # perceive's defaults: the rig's workspace and base frame
+        tracks = perceive_recording(rec, load_detector(detector), config=PerceptionConfig(workspace=rig.workspace),
+                                    base_frame=rig.base_frame)
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_output_file(path, "wb") as f:
         tracks.to_parquet(f, index=False)

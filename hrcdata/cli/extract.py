@@ -15,8 +15,7 @@ import click
 
 from hrcdata.cli.options import (agent_cameras, blemish_choice, blemish_options, build_config, detector_choice,
                                  detector_options, executor_options, jobs_option, knob_options, make_executor,
-                                 overwrite_option, parse_workspace, quiet_option, resolve_jobs_for_cli,
-                                 workspace_option)
+                                 overwrite_option, quiet_option, resolve_jobs_for_cli, rig_choice, rig_options)
 from hrcdata.datasets.extract import ExtractConfig
 from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
 
@@ -50,26 +49,26 @@ def recordings_in(paths) -> list[Path]:
 @blemish_options
 @click.option("--labeler-weights", type=click.Path(path_type=Path), default=None,
               help="SA-Net labeler weights [default: the shipped ones].")
+@rig_options
 @click.option("--camera", "cameras", multiple=True, metavar="AGENT=CAMERA",
               help="The camera facing an agent (robot or human): its hand, its onions and the SA-Net "
-                   "labeler's frames; repeat per agent [default: the sorting cell's, robot=cam_human, "
-                   "human=cam_robot].")
+                   "labeler's frames; repeat per agent [default: the rig's; the sorting cell's are "
+                   "robot=cam_human, human=cam_robot].")
 @click.option("--verdict-camera", "verdict_cameras", multiple=True, metavar="AGENT=CAMERA",
               help="The camera on an agent's own side, whose view of an onion is the agent's blemish verdict; "
-                   "repeat per agent [default: the sorting cell's, robot=cam_robot, human=cam_human; with "
-                   "--camera, the facing camera of that agent].")
-@workspace_option("sorting")
+                   "repeat per agent [default: the rig's; the sorting cell's are robot=cam_robot, "
+                   "human=cam_human; with --camera, the facing camera of that agent].")
 @click.option("--gripper-joints", "gripper_joints", default=None, metavar="J1,J2|none",
               help="The robot's gripper joints on /joint_states, whose opening tells the labelers when it "
-                   "holds an onion; 'none' ignores the gripper [default: the Panda's, "
+                   "holds an onion; 'none' ignores the gripper [default: the rig's; the sorting cell's are "
                    "panda_finger_joint1,panda_finger_joint2; a recording without them gets no gripper evidence].")
 @knob_options(ExtractConfig, [f.name for f in fields(ExtractConfig)])
 @jobs_option
 @executor_options
 @quiet_option
 def extract(recordings, out, overwrite, resume, calibration, detector, detector_weights, classical, blemish_weights,
-            no_blemish, labeler_weights, cameras, verdict_cameras, workspace, gripper_joints, jobs, executor, scheduler,
-            quiet, **values):
+            no_blemish, labeler_weights, rig_file, task, workspace, cameras, verdict_cameras, gripper_joints, jobs,
+            executor, scheduler, quiet, **values):
     """Turn RECORDINGS (files, rosbag2 folders, folders of recordings) into a
     sorting-team trajectory DATASET: one row per decision of each agent, occluded
     steps marked, ground truth alongside where the recordings have it.
@@ -79,7 +78,7 @@ def extract(recordings, out, overwrite, resume, calibration, detector, detector_
     `hrcdata train mmap-birl DATASET --agent human --out MODEL`.
     """
     from hrcdata import __version__
-    from hrcdata.datasets.extract import Pipeline, agent_map_text, extract_batch, to_dataset
+    from hrcdata.datasets.extract import Pipeline, extract_batch, to_dataset
     from hrcdata.outputs import claim_output
 
     config = build_config(ExtractConfig, values)
@@ -93,27 +92,19 @@ def extract(recordings, out, overwrite, resume, calibration, detector, detector_
                                              ("labeler_weights", labeler_weights)) if v is not None)
     if blemish is not True:  # the default is make_perception's; a choice joins the options (and the resume key)
         options += (("blemish", blemish),)
-    if parse_workspace(workspace) != "sorting":  # so is the workspace's
-        options += (("workspace", workspace),)
-    if gripper_joints is not None:  # and the gripper's
-        from hrcdata.labelers.perception import gripper_from
-        gripper_from(gripper_joints)  # refused here in one line, not in every worker
-        options += (("gripper", gripper_joints),)
-    facing = agent_cameras(cameras, "--camera")
-    verdict = agent_cameras(verdict_cameras, "--verdict-camera")
-    if facing:  # another rig: an agent's verdict is its facing camera's unless told otherwise
-        from hrcdata.labelers.perception import facing_cameras
-        facing = {**facing_cameras(), **facing}
-        verdict = {**facing, **verdict}
-    options += tuple((key, agent_map_text(m)) for key, m in (("facing", facing), ("verdict", verdict)) if m)
-    pipeline = Pipeline(perception="detector", labeler=config.labeler, config=config, options=options)
-    inputs = [*paths, *(p for p in (calibration, detector_weights, labeler_weights, blemish_weights) if p is not None)]
+    rig = rig_choice(rig_file, task, workspace, agent_cameras(cameras, "--camera"),
+                     agent_cameras(verdict_cameras, "--verdict-camera"), gripper_joints)
+    pipeline = Pipeline(perception="detector", labeler=config.labeler, config=config, options=options, rig=rig)
+    inputs = [*paths, *(p for p in (calibration, detector_weights, labeler_weights, blemish_weights, rig_file)
+                        if p is not None)]
     with claim_output(out, kind="dir", inputs=inputs, overwrite=overwrite or resume) as target:
         cache = target.parent / f".{target.name}.parts"
         bar = Progress(len(paths), quiet)
         with bar:
             batch = extract_batch(paths, pipeline, jobs=jobs, executor=runner, cache_dir=cache, resume=resume,
                                   on_done=bar.done)
+        for note in dict.fromkeys(ep.note for ep in batch.episodes if ep.note):
+            click.echo(f"hrcdata: note: {note}", err=True)
         for path, error in batch.failures:
             click.echo(f"hrcdata: error: {error if str(path) in error else f'{path}: {error}'}", err=True)
         if not batch.episodes:

@@ -16,9 +16,9 @@ from hrcdata.tasks.sorting.mdp import AGENTS
 
 
 def _cameras(pairs: tuple[str, ...]) -> dict[str, str]:
-    from hrcdata.labelers.perception import facing_cameras
+    from hrcdata.rigs import default_rig
 
-    return {**facing_cameras(), **agent_cameras(pairs, "--camera")}
+    return {**default_rig().facing(), **agent_cameras(pairs, "--camera")}
 
 
 @click.group("labeler")

@@ -180,18 +180,45 @@ def agent_cameras(values, option: str = "--camera") -> dict[str, str]:
     return out
 
 
-def workspace_option(default: str | None):
-    """--workspace: where objects can be (`hrcdata.labelers.perception.Workspace`)."""
-    shown = "anywhere" if default is None else f"{default!r}"
-    return click.option("--workspace", default=default, metavar="FRAME:x0,x1,y0,y1,z0,z1",
-                        help="Where objects can be: a box in metres in a frame /tf_static places (world, the "
-                             "robot base), a cell's name (sorting) or 'none'; a detection localised outside "
-                             f"it is dropped before tracking [default: {shown}].")
+def rig_options(f):
+    """--rig, --task and the per-field overrides of the rig (`hrcdata.rigs.RigChoice`)."""
+    f = click.option("--workspace", default="rig", metavar="FRAME:x0,x1,y0,y1,z0,z1",
+                     help="Where objects can be: a box in metres in a frame /tf_static places (world, the "
+                          "robot base), 'rig' (the rig's workspace) or 'none' (anywhere); a detection "
+                          "localised outside it is dropped before tracking [default: rig].")(f)
+    f = click.option("--task", default="sorting", show_default=True, metavar="TASK",
+                     help="The task whose default rig a recording without an hrcdata.rig record (and no "
+                          "--rig) is read with.")(f)
+    f = click.option("--rig", "rig_file", type=click.Path(path_type=Path), default=None, metavar="RIG.yaml",
+                     help="The rig the recordings were made with (docs/rig.md): cameras, frames, gripper, "
+                          "workspace, task parameters [default: each recording's own hrcdata.rig record, else "
+                          "the task's default rig, with a note].")(f)
+    return f
 
 
-def parse_workspace(text: str | None):
-    """The --workspace text checked now (one clear line for a bad one), kept as text for the workers."""
-    from hrcdata.labelers.perception import workspace_from
+def rig_choice(rig_file, task, workspace, facing: dict | None = None, verdict: dict | None = None,
+               gripper_joints: str | None = None):
+    """The rig flags as a `RigChoice`, checked now (one line for a bad rig file, task,
+    workspace or gripper), so that no worker meets the mistake."""
+    from hrcdata.rigs import RigChoice, Workspace, load_rig
+    from hrcdata.rigs.resolve import NO_WORKSPACE, WORKSPACE_OF_RIG, gripper_joints_from
+    from hrcdata.tasks import TASKS, task_spec
 
-    workspace_from(text)
-    return text
+    task_spec(task)
+    if rig_file is not None:
+        spec = load_rig(rig_file)
+        if spec.task != task and task != "sorting":
+            raise BadInputError(f"{rig_file}: the rig is for the {spec.task!r} task, not --task {task}")
+        task = spec.task
+    if workspace not in (WORKSPACE_OF_RIG, NO_WORKSPACE, *TASKS):
+        Workspace.parse(workspace)
+    if gripper_joints is not None:
+        gripper_joints_from(gripper_joints)
+
+    def text(m):
+        return ",".join(f"{a}={c}" for a, c in sorted(m.items())) if m else None
+
+    return RigChoice(rig_file=None if rig_file is None else str(rig_file), task=task, facing=text(facing),
+                     verdict=text(verdict), workspace=workspace, gripper_joints=gripper_joints)
+
+

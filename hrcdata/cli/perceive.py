@@ -18,8 +18,7 @@ import click
 
 from hrcdata.cli.extract import Progress, recordings_in
 from hrcdata.cli.options import (blemish_choice, blemish_options, detector_choice, detector_options, jobs_option,
-                                 overwrite_option, parse_workspace, quiet_option, resolve_jobs_for_cli,
-                                 workspace_option)
+                                 overwrite_option, quiet_option, resolve_jobs_for_cli, rig_choice, rig_options)
 from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
 
 TRACKS_FILE = "tracks.parquet"
@@ -45,11 +44,11 @@ def _cameras(value: str | None) -> tuple[str, ...] | None:
 @detector_options
 @blemish_options
 @click.option("--cameras", default=None, metavar="A,B", help="Only these cameras [default: all].")
-@workspace_option(None)
+@rig_options
 @jobs_option
 @quiet_option
 def perceive(recordings, out, overwrite, calibration, detector, detector_weights, classical, blemish_weights, no_blemish,
-             cameras, workspace, jobs, quiet):
+             cameras, rig_file, task, workspace, jobs, quiet):
     """Detect, track and localise the objects RECORDINGS (files, rosbag2 folders,
     folders of recordings) show: one row per tracked detection per camera frame, its
     box, its track's class and its 3D position in the robot base frame (NaN where the
@@ -61,7 +60,8 @@ def perceive(recordings, out, overwrite, calibration, detector, detector_weights
     from hrcdata import __version__
     from hrcdata.datasets.extract import sha256_file
     from hrcdata.fileio import write_dir_atomically
-    from hrcdata.labelers.perception import NO_WORKSPACE, PerceiveJob, frames_in, perceive_job
+    from hrcdata.labelers.perception import PerceiveJob, frames_in, perceive_job
+    from hrcdata.rigs.resolve import NO_WORKSPACE
     from hrcdata.outputs import claim_output
     from hrcdata.parallel import WorkerDied, run_pool
 
@@ -70,13 +70,13 @@ def perceive(recordings, out, overwrite, calibration, detector, detector_weights
     if calibration is not None:  # a bad calibration stops the batch before any work
         from hrcdata.calibration.files import read_calibration
         read_calibration(calibration)
-    workspace = parse_workspace(workspace)
+    rig = rig_choice(rig_file, task, workspace)
     paths = recordings_in(recordings)
     chosen = _cameras(cameras)
     jobs = resolve_jobs_for_cli(jobs, len(paths))
     items = [PerceiveJob(str(p), kind, None if detector_weights is None else str(detector_weights),
-                         None if calibration is None else str(calibration), chosen, blemish, workspace) for p in paths]
-    inputs = [*paths, *(p for p in (calibration, detector_weights, blemish_weights) if p is not None)]
+                         None if calibration is None else str(calibration), chosen, blemish, rig) for p in paths]
+    inputs = [*paths, *(p for p in (calibration, detector_weights, blemish_weights, rig_file) if p is not None)]
     with claim_output(out, kind="dir", inputs=inputs, overwrite=overwrite) as target:
         results: dict[str, object] = {}
 
@@ -86,9 +86,12 @@ def perceive(recordings, out, overwrite, calibration, detector, detector_weights
         with Progress(sum(frames_in(p) for p in paths), quiet, what="perceiving", unit="frames") as bar:
             run_pool(perceive_job, items, jobs, on_result=keep, on_progress=bar.advance)
         failures = [(job.path, results[job.path]) for job in items if isinstance(results[job.path], str)]
+        done = [job for job in items if not isinstance(results[job.path], str)]
+        for note in dict.fromkeys(results[job.path][1] for job in done if results[job.path][1]):
+            click.echo(f"hrcdata: note: {note}", err=True)
         for _, error in failures:
             click.echo(f"hrcdata: error: {error}", err=True)
-        tables = [results[job.path] for job in items if not isinstance(results[job.path], str)]
+        tables = [results[job.path][0] for job in done]
         if not tables:
             raise BadInputError(f"no recording could be perceived ({len(failures)} failed); nothing written")
         import pandas as pd
@@ -99,10 +102,10 @@ def perceive(recordings, out, overwrite, calibration, detector, detector_weights
                     "blemish_classifier": blemish if blemish is not True else "shipped",
                     "calibration": None if calibration is None else str(calibration),
                     "cameras": list(chosen) if chosen else None,
-                    "workspace": workspace,
+                    "workspace": workspace, "rig_choice": rig.describe(),
                     "recordings": [{"path": job.path, "sha256": sha256_file(Path(job.path)),
-                                    "rows": int((tracks["recording"] == job.path).sum())}
-                                   for job in items if not isinstance(results[job.path], str)],
+                                    "rows": int((tracks["recording"] == job.path).sum()),
+                                    "rig": results[job.path][2]} for job in done],
                     "failed": [{"path": p, "error": e} for p, e in failures]}
 
         def write(folder: Path) -> None:
@@ -112,8 +115,9 @@ def perceive(recordings, out, overwrite, calibration, detector, detector_weights
         write_dir_atomically(target, write)
     click.echo(f"wrote {out / TRACKS_FILE}: {len(tracks)} detections of {tracks.groupby(['recording', 'camera', 'track_id']).ngroups} "
                f"tracks in {len(tables)} recordings; next: `hrcdata inspect {paths[0]} --tracks {out}`")
-    if workspace not in (None, NO_WORKSPACE) and not len(tracks):
-        click.echo(f"hrcdata: warning: nothing was tracked inside --workspace {workspace}: check its frame and "
+    if workspace != NO_WORKSPACE and not len(tracks):
+        named = "the rig's workspace" if workspace == "rig" else f"--workspace {workspace}"
+        click.echo(f"hrcdata: warning: nothing was tracked inside {named}: check its frame and "
                    "bounds (x, y, z in that frame's axes)", err=True)
     if failures:
         click.echo(f"hrcdata: {len(failures)} of {len(paths)} recordings failed", err=True)

@@ -140,6 +140,10 @@ def _run_job(job: _EpisodeJob) -> EpisodeResult:
             "start_ns": str(job.start_ns),
         }
     }
+    rig = getattr(job.cell_factory, "rig", lambda: None)()
+    if rig is not None:  # the rig travels with the file: perceive and extract read it from there
+        from hrcdata.rigs.spec import RIG_RECORD
+        metadata[RIG_RECORD] = rig.metadata_record()
     try:
         stats = record_episode(job.cell_factory, job.seed, job.seconds, job.path, compression=job.compression,
                                metadata=metadata, on_tick=lambda _tick: report_progress(1), start_ns=job.start_ns)

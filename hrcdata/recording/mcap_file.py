@@ -40,9 +40,9 @@ from hrcdata.recording.integrity import RECOVER_HINT, corrupt, one_line
 from hrcdata.recording.mcap_checks import McapChecks
 from hrcdata.recording.mcap_records import (
     FOOTER_BYTES, MAGIC, MESSAGE_HEAD, MIN_BYTES, NOT_IN_DATA, OP_CHANNEL, OP_CHUNK, OP_CHUNK_INDEX, OP_DATA_END,
-    OP_FOOTER, OP_HEADER, OP_MESSAGE, OP_MESSAGE_INDEX, OP_SCHEMA, OP_STATISTICS, OP_SUMMARY_OFFSET, RECORD_HEAD,
-    SUMMARY_OPS, U16, Chunk, ChunkIndex, Cursor, Malformed, SchemaRecord, ChannelRecord, Statistics, decompress,
-    iter_records, parse_channel, parse_chunk, parse_chunk_index, parse_schema, parse_statistics,
+    OP_FOOTER, OP_HEADER, OP_MESSAGE, OP_MESSAGE_INDEX, OP_METADATA, OP_SCHEMA, OP_STATISTICS, OP_SUMMARY_OFFSET,
+    RECORD_HEAD, SUMMARY_OPS, U16, Chunk, ChunkIndex, Cursor, Malformed, SchemaRecord, ChannelRecord, Statistics, decompress,
+    iter_records, parse_channel, parse_chunk, parse_chunk_index, parse_schema, parse_statistics, string_map,
 )
 
 
@@ -60,6 +60,7 @@ class McapFile(McapChecks):
         self.chunk_indexes: list[ChunkIndex] = []
         self.chunks: list[Chunk] = []
         self.loose: list[tuple[int, int, int, int]] = []  # top-level messages: (log time, offset, end, channel)
+        self.metadata: dict[str, dict[str, str]] = {}  # Metadata records of the data section, by name
         self.has_summary = False
         self.notes: list[str] = []  # facts about a valid file worth saying (a chunk written twice)
         self._vouched: set[int] = set()  # chunks whose message indexes the summary's CRC-checked copy confirms
@@ -237,6 +238,9 @@ class McapFile(McapChecks):
                     self._register(parse_schema(c), self.schemas, "schema")
                 elif opcode == OP_CHANNEL:
                     self._register(parse_channel(c), self.channels, "channel")
+                elif opcode == OP_METADATA:
+                    name = c.string()
+                    self.metadata[name] = string_map(c)
                 elif opcode in NOT_IN_DATA:
                     raise Malformed(f"record opcode {opcode:#04x} at byte {record_at} does not belong in the data section")
             self._close_chunk_indexes(last_chunk, index_channels)

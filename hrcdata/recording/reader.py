@@ -105,6 +105,12 @@ class Recording:
         """What `recover=True` left out (empty for an intact file)."""
         return self._source.dropped
 
+    @property
+    def metadata(self) -> dict[str, dict[str, str]]:
+        """The container's MCAP Metadata records, name -> {key: value} (the `hrcdata.rig`
+        record hrcdata's cells write, `rosbag2`'s); empty for other containers."""
+        return self._source.metadata
+
     def _fail(self, what: str) -> BadInputError:
         return BadInputError(f"{self.path}: {what}")
 

@@ -65,6 +65,7 @@ class Source:
         self.topics: dict[str, TopicInfo] = {}
         self.time_range: tuple[int, int] | None = None
         self.notes: list[str] = []  # facts worth saying (no metadata.yaml, ...)
+        self.metadata: dict[str, dict[str, str]] = {}  # MCAP Metadata records by name (none in other containers)
 
     @property
     def dropped(self) -> list[str]:
@@ -102,6 +103,8 @@ class McapSource(Source):
             for file in files:
                 self._mcaps.append(self._open_file(file, recover))
                 self.notes += self._mcaps[-1].notes
+                for name, record in self._mcaps[-1].metadata.items():
+                    self.metadata.setdefault(name, record)  # a split bag's first file says it
             self._index_topics()
         except BaseException:
             self.close()

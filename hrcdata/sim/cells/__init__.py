@@ -40,11 +40,13 @@ class CellEntry:
     cell: str
     config: str
     summary: str
+    rig: str | None = None   # "module:function" config -> the RigSpec its recordings carry
 
 
 CELLS: dict[str, CellEntry] = {
     "sorting": CellEntry("hrcdata.sim.cells.sorting.cell:SortingCell", "hrcdata.sim.cells.sorting.config:SortingCellConfig",
-                         "human-robot onion sorting on a conveyor, three RGB-D cameras (thesis 6.2.2)"),
+                         "human-robot onion sorting on a conveyor, three RGB-D cameras (thesis 6.2.2)",
+                         rig="hrcdata.sim.cells.sorting.config:sorting_rig"),
     "calibration": CellEntry("hrcdata.sim.cells.calibration.cell:CalibrationCell",
                              "hrcdata.sim.cells.calibration.config:CalibrationCellConfig",
                              "a hand-eye calibration run in the sorting cell's rig: a ChArUco board on the gripper "
@@ -96,3 +98,11 @@ class CellFactory:
         """The recording metadata that says which cell and settings made it."""
         config = dataclasses.asdict(self.config) if dataclasses.is_dataclass(self.config) else {}
         return {"cell": self.name, "config": json.dumps(config, sort_keys=True, default=str)}
+
+    def rig(self):
+        """The `RigSpec` of the cell as configured (None for a cell that names none)."""
+        entry = _entry(self.name)
+        if entry.rig is None:
+            return None
+        config = self.config if self.config is not None else config_class(self.name)()
+        return _load(entry.rig)(config)

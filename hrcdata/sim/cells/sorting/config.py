@@ -13,6 +13,9 @@ from hrcdata.sim.depth import DepthSensorModel
 from hrcdata.sim.occluders import Corridor, can_be_crossed
 from hrcdata.tasks.sorting.regions import BELT_TOP
 
+if False:  # typing only
+    from hrcdata.rigs.spec import RigSpec
+
 ROBOT_BASE = (0.0, -0.62, 0.72)
 HUMAN_FEET = (0.0, 0.50, 0.0)
 ROOM_X, ROOM_Y, ROOM_HEIGHT = (-3.0, 3.0), (-2.1, 2.1), 3.2  # walls and ceiling close it
@@ -163,3 +166,43 @@ class SortingCellConfig(RigConfig):
         if bad:
             raise ValueError(f"SortingCellConfig: passerby_cameras may name {' and '.join(CROSSABLE_CAMERAS)} only, "
                              f"got {bad}")
+
+
+def sorting_rig(config: SortingCellConfig) -> "RigSpec":
+    """The `RigSpec` of the cell as `config` sets it up, written into every recording
+    (`hrcdata.rig` metadata record): which camera faces which agent (its spec's
+    `observes`), whose blemish verdict each gives (the camera nearest the direction
+    from the belt's centre to the agent's eye: an agent's belief is what its own
+    viewpoint showed), the Panda's TCP and fingers, the glove, the workspace (the belt's
+    length, beyond the bins, to above the inspection poses) and the task's parameters
+    (this config's belt speed; each agent's slowest choice-to-grasp under its jitter).
+    With the defaults it is `hrcdata/rigs/sorting-cell.yaml` (a test holds them equal)."""
+    import numpy as np
+
+    from hrcdata.frames import WORLD_FRAME
+    from hrcdata.rigs.spec import AgentRig, CameraRole, RigSpec, Workspace
+    from hrcdata.sim.agents import PandaArm
+    from hrcdata.tasks.sorting.regions import BELT_X, HUMAN_REGIONS, REGIONS, ROBOT_REGIONS
+
+    centre = np.array([0.0, 0.0, BELT_TOP])
+
+    def direction(p):
+        d = np.asarray(p, float) - centre
+        return d / np.linalg.norm(d)
+
+    verdict = {agent: max(CAMERA_SPECS, key=lambda spec: float(direction(spec.eye) @ direction(r.eye))).name
+               for agent, r in REGIONS.items()}
+    cameras = {spec.name: CameraRole(spec.observes[0] if len(spec.observes) == 1 else None,
+                                     tuple(a for a, c in verdict.items() if c == spec.name)) for spec in CAMERA_SPECS}
+    r, h, margin = ROBOT_REGIONS, HUMAN_REGIONS, 0.1
+    workspace = Workspace(WORLD_FRAME, (BELT_X[0], r.bin_centre[1] - r.bin_half - margin, r.bin_floor - margin),
+                          (BELT_X[1], h.eye[1] + 2 * margin, max(h.in_front[2], r.in_front[2]) + 3 * margin))
+    return RigSpec(
+        name="sorting-cell", task="sorting", cameras=cameras,
+        agents={"robot": AgentRig(hand_frame=PandaArm.LINK_NAMES[PandaArm.TCP_LINK],
+                                  gripper_joints=PandaArm.JOINT_NAMES[-2:]),
+                "human": AgentRig(hand_label="glove")},
+        base_frame=PandaArm.BASE_FRAME, world_frame=WORLD_FRAME, workspace=workspace,
+        task_parameters={"belt_speed_m_s": config.belt_speed_m_s,
+                         "reach_s": {agent: reach_seconds(m.timing, config.timing_jitter)
+                                     for agent, m in AGENT_MOTIONS.items()}})
