@@ -14,9 +14,12 @@ from typing import Protocol
 
 import numpy as np
 
-# The classes of the sorting cell, in the order every detector indexes them.
-LABELS = ("onion_good", "onion_blemished", "glove")
-ONION_LABELS = ("onion_good", "onion_blemished")
+from hrcdata.tasks import task_spec
+
+# The classes the shipped detectors label, in the order every detector indexes them:
+# the sorting task's objects (`TaskSpec.object_labels`), which their weights are trained on.
+LABELS = task_spec("sorting").object_labels
+ONION_LABELS = tuple(label for label in LABELS if label.startswith("onion_"))
 
 
 def label_group(label: str) -> str:

@@ -31,7 +31,7 @@ in s), decoded with Viterbi.
   `emission_scale` (neighbouring frames' windows overlap: their evidence is not
   independent). A frame where the agent is not seen carries no evidence: the grammar
   and the durations carry the decision through. Where the agent has a gripper (the
-  robot's /joint_states, `labelers.proprioception`), whether it is closed in a frame
+  robot's /joint_states, `perception.proprioception`), whether it is closed in a frame
   weighs for the actions that hold an onion that long (`StepModel.gripping`, per
   action, scaled by `gripper_scale`), seen by a camera or not. And whether any camera
   sees an onion in the agent's reach (`labelers.scene.reach_frames`, the cell's pick

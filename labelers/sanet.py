@@ -9,7 +9,7 @@ state. The window is centred on the frame it labels (offline labelling sees a li
 of the future, as an annotator scrubbing a video does). The prediction factor (bad /
 good / unknown) is not learned here: it comes from the detector's class of the onion
 the agent handles, and the interaction flag from both agents' states
-(`labelers.extract`).
+(`labelers.sanet_labeler`).
 
 Measured on this machine's two cores (NOTES.md): a 3D ResNet is far too slow, a
 ConvGRU of ~60k parameters learns a toy action task in minutes; this one has ~90k.

@@ -32,7 +32,7 @@ import torch
 
 from hrcdata.labelers.decoding import DecoderConfig
 from hrcdata.labelers.rules import held_still, interaction_flags, lifted, returned_onions, rule_passes
-from hrcdata.labelers.sanet import load_weights, window_indices
+from hrcdata.labelers.sanet import load_weights, prepare_frames, window_indices
 from hrcdata.labelers.sanet_training import read_agent_frames
 from hrcdata.labelers.scene import cell_reach, reach_frames, scene_gripping
 from hrcdata.labelers.steps import UNKNOWN, FrameLabel
@@ -88,11 +88,27 @@ class SANetLabeler:
                                     "decoder; add them with `hrcdata labeler add-step-models WEIGHTS "
                                     "TRAINING_RECORDINGS... --out W2`, or use --decoder frames")
 
+    def facing(self, rig=None) -> dict[str, str]:
+        """agent -> the camera its network looks through: the rig's facing camera, else
+        the one it was trained on."""
+        return {**self.cameras, **(rig.facing() if rig is not None else {})}
+
+    def frame_collector(self, rig=None) -> "AgentFrames":
+        """What gathers this labeler's inputs during perception's pass over a recording
+        (`extract_episode` hands it to perception), so the recording is read once."""
+        return AgentFrames({agent: self.facing(rig).get(agent) for agent in self.models}, self.config)
+
     def predict(self, recording_path, agent: str, stamps: list[int], camera: str | None = None) -> dict[str, np.ndarray]:
         """Per head, the [len(stamps), classes] probabilities at those frame stamps, from
-        `camera`'s frames (default: the one facing the agent in training, or `cameras`)."""
+        `camera`'s frames (default: the one facing the agent in training, or `cameras`),
+        read from the recording."""
         camera = camera or self.cameras.get(agent)
         inputs, frame_stamps, _ = read_agent_frames(recording_path, camera, self.config, False, agent)
+        return self.predict_inputs(agent, inputs, frame_stamps, stamps)
+
+    def predict_inputs(self, agent: str, inputs: np.ndarray, frame_stamps: np.ndarray,
+                       stamps: list[int]) -> dict[str, np.ndarray]:
+        """`predict` of the agent's prepared camera frames (`sanet.prepare_frames`)."""
         index = {int(s): i for i, s in enumerate(frame_stamps)}
         rows = np.array([index.get(int(s), -1) for s in stamps])
         centres = np.where(rows >= 0, rows, 0)
@@ -109,12 +125,17 @@ class SANetLabeler:
             probs[head][rows < 0] = np.nan  # a scene frame without its camera frame
         return probs
 
-    def label(self, recording, scene, rig=None) -> dict[str, list[FrameLabel]]:
+    def label(self, recording, scene, rig=None, frames: "AgentFrames | None" = None) -> dict[str, list[FrameLabel]]:
         """Frame labels of a recording's scene; `rig` (`RigSpec`, None: the sorting
-        cell's) says which camera faces each agent and where its reach is."""
+        cell's) says which camera faces each agent and where its reach is; `frames` the
+        inputs gathered during perception's pass (`frame_collector`; None or empty:
+        read from the recording)."""
         stamps = [f.stamp_ns for f in scene]
-        facing = {**self.cameras, **(rig.facing() if rig is not None else {})}
-        probs = {agent: self.predict(recording.path, agent, stamps, facing.get(agent)) for agent in self.models}
+        if frames is not None and frames.filled:
+            probs = {agent: self.predict_inputs(agent, *frames.of(agent, recording.path), stamps) for agent in self.models}
+        else:
+            facing = self.facing(rig)
+            probs = {agent: self.predict(recording.path, agent, stamps, facing.get(agent)) for agent in self.models}
         return self.label_posteriors(scene, probs, rig)
 
     def label_posteriors(self, scene, probs: dict[str, dict[str, np.ndarray]], rig=None) -> dict[str, list[FrameLabel]]:
@@ -256,3 +277,39 @@ def _verdict(rule_state, has_onion: bool) -> int:
     if has_onion and prediction == Prediction.Unknown:
         prediction = int(Prediction.Good)
     return prediction
+
+
+class AgentFrames:
+    """Each agent's network inputs (`sanet.prepare_frames` of the camera facing it),
+    gathered one synchronised frame at a time (`__call__`, perception's per-frame hook),
+    so that extraction reads a recording once for perception and labelling alike."""
+
+    def __init__(self, cameras: dict[str, str | None], config):
+        self.cameras, self.config = cameras, config
+        self._inputs: dict[str, list] = {agent: [] for agent in cameras}
+        self._stamps: dict[str, list] = {agent: [] for agent in cameras}
+        self.missing: dict[str, str] = {}
+
+    def __call__(self, synced) -> None:
+        for agent, camera in self.cameras.items():
+            if camera not in synced.frames:
+                self.missing[agent] = camera
+                continue
+            frame = synced.frames[camera]
+            self._inputs[agent].append(prepare_frames(frame.color[None], frame.depth_m[None], self.config)[0])
+            self._stamps[agent].append(frame.stamp_ns)
+
+    @property
+    def filled(self) -> bool:
+        return any(self._stamps.values()) or bool(self.missing)
+
+    def of(self, agent: str, where) -> tuple[np.ndarray, np.ndarray]:
+        """(inputs [N, 4, h, w], stamps [N]) of the agent's camera."""
+        from hrcdata.errors import BadInputError
+
+        if agent in self.missing:
+            raise BadInputError(f"{where}: no camera {self.missing[agent]!r} facing the {agent}; "
+                                f"pass --camera {agent}=NAME")
+        if not self._stamps[agent]:
+            raise BadInputError(f"{where}: no synchronised frames to label")
+        return np.stack(self._inputs[agent]), np.asarray(self._stamps[agent], np.int64)

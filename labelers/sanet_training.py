@@ -178,7 +178,7 @@ def estimate_step_models(recordings, agents=("robot", "human")) -> dict[str, dic
     its reach per action (from /groundtruth/objects; an onion put back on the belt is
     taken by no hand again, and perception leaves it out too: `rules.returned_onions`)."""
     from hrcdata.labelers.decoding import estimate_step_model
-    from hrcdata.labelers.proprioception import robot_gripping
+    from hrcdata.perception.proprioception import robot_gripping
     from hrcdata.labelers.scene import onions_in_reach, truth_onion_points
     from hrcdata.recording import Recording
 

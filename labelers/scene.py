@@ -48,7 +48,7 @@ class SceneFrame:
     hands: dict[str, np.ndarray | None]
     onions: dict[str, tuple[SeenOnion, ...]] = field(default_factory=dict)  # agent -> what its camera sees
     # agent -> whether its gripper is closed (the robot's /joint_states,
-    # `labelers.proprioception`); an agent without an entry: not known
+    # `perception.proprioception`); an agent without an entry: not known
     gripping: dict[str, bool] = field(default_factory=dict)
     # agent -> the class (blemished or not) every camera gives the onion detections at the
     # agent's hand in this frame (within perception's `hand_radius_m`): what an onion in
@@ -179,9 +179,10 @@ class OraclePerception:
         from hrcdata.tasks.sorting.regions import REGIONS
         self.eyes = eyes if eyes is not None else {agent: np.asarray(r.eye) for agent, r in REGIONS.items()}
 
-    def scene_frames(self, recording, rig=None) -> list[SceneFrame]:
+    def scene_frames(self, recording, rig=None, on_synced=None) -> list[SceneFrame]:
+        """`on_synced` is not called: the oracle reads no camera frame."""
         from hrcdata.errors import BadInputError
-        from hrcdata.labelers.proprioception import robot_gripping
+        from hrcdata.perception.proprioception import robot_gripping
 
         keys = recording.groundtruth_keys()
         if "agents" not in keys or "objects" not in keys:

@@ -1,7 +1,8 @@
 """The package graph has no arrow running upward (DESIGN.md, "Layout").
 
-Areas: the core (`hrcdata/` without the CLI) <- detectors, calibration <- labelers <-
-datasets <- irl; the CLI may use everything. Inside the core, the task rules and the
+Areas: the core (`hrcdata/` without the CLI) <- detectors, calibration <- perception <-
+labelers; datasets (the format) on the core alone; extraction above perception, labelers
+and datasets; irl on datasets; the CLI may use everything. Inside the core, the task rules and the
 simulator never import the recording package or the CLI. Every import counts, also
 those inside functions.
 """
@@ -12,16 +13,18 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-FOLDERS = {"hrcdata": "hrcdata", "detectors": "detectors", "calibration": "calibration", "labelers": "labelers",
-           "datasets": "datasets", "irl": "irl"}
-AREAS = ("detectors", "calibration", "labelers", "datasets", "irl")
+FOLDERS = {"hrcdata": "hrcdata", "detectors": "detectors", "calibration": "calibration", "perception": "perception",
+           "labelers": "labelers", "datasets": "datasets", "extraction": "extraction", "irl": "irl"}
+AREAS = ("detectors", "calibration", "perception", "labelers", "datasets", "extraction", "irl")
 # What each area may import besides the core and itself.
 ALLOWED = {
     "core": set(),
     "detectors": set(),
     "calibration": set(),
-    "labelers": {"detectors", "calibration"},
-    "datasets": {"detectors", "calibration", "labelers"},
+    "perception": {"detectors", "calibration"},
+    "labelers": {"detectors", "calibration", "perception"},
+    "datasets": set(),                      # the dataset format only
+    "extraction": {"detectors", "calibration", "perception", "labelers", "datasets"},
     "irl": {"datasets"},
 }
 # Inside the core: a module group -> core groups it must not import.
@@ -29,7 +32,10 @@ CORE_FORBIDDEN = {"tasks": {"sim", "recording", "cli"}, "sim": {"recording", "cl
                   "rigs": {"sim", "recording", "cli"}}
 # Areas that must run on a real rig's bag, where no simulator exists: they take a
 # TaskSpec and a RigSpec instead of reading the simulator's config for a constant.
-NO_SIMULATOR = ("detectors", "calibration", "labelers", "datasets")
+NO_SIMULATOR = ("detectors", "calibration", "perception", "labelers", "datasets", "extraction")
+# Areas that receive a TaskSpec instead of importing a task's module (the task-specific
+# labelling rules in labelers/ still do; see the closing note of issue 27).
+TASK_FREE = ("detectors", "perception", "datasets", "extraction")
 
 
 def _modules():
@@ -88,3 +94,9 @@ def test_the_pipeline_never_imports_the_simulator():
     bad = [f"{path.relative_to(ROOT)} imports {name}" for folder, path in _modules() if folder in NO_SIMULATOR
            for name in _imports(path) if name == "hrcdata.sim" or name.startswith("hrcdata.sim.")]
     assert not bad, "the pipeline must run without the simulator:\n" + "\n".join(sorted(set(bad)))
+
+
+def test_generic_stages_take_a_taskspec_not_a_tasks_module():
+    bad = [f"{path.relative_to(ROOT)} imports {name}" for folder, path in _modules() if folder in TASK_FREE
+           for name in _imports(path) if name == "hrcdata.tasks.sorting" or name.startswith("hrcdata.tasks.sorting.")]
+    assert not bad, "take a TaskSpec (hrcdata.tasks.task_spec) instead:\n" + "\n".join(sorted(set(bad)))

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hrcdata.datasets.extract import (EpisodeSteps, Pipeline, RuleLabeler, extract_batch, extract_episode,
+from hrcdata.extraction import (EpisodeSteps, Pipeline, PipelineOptions, RuleLabeler, extract_batch, extract_episode,
                                       groundtruth_episode, load_episode, save_episode, to_dataset)
 from hrcdata.datasets.trajectories import TrajectoryDataset
 from hrcdata.labelers.scene import OraclePerception, SceneFrame
@@ -49,8 +49,8 @@ class _HidingPerception(OraclePerception):
         super().__init__()
         self.a, self.b = a, b
 
-    def scene_frames(self, recording, rig=None):
-        frames = super().scene_frames(recording, rig)
+    def scene_frames(self, recording, rig=None, on_synced=None):
+        frames = super().scene_frames(recording, rig, on_synced)
         return [SceneFrame(f.stamp_ns, {**f.hands, "human": None}, f.onions) if self.a <= t < self.b else f
                 for t, f in enumerate(frames)]
 
@@ -141,7 +141,7 @@ def test_resume_tells_pipelines_apart_by_the_content_of_their_weights(tmp_path):
     so `extract --resume` never reuses steps labelled by the old network."""
     weights = tmp_path / "sanet.pt"
     weights.write_bytes(b"one")
-    pipeline = Pipeline(perception="detector", labeler="sanet", options=(("labeler_weights", str(weights)),))
+    pipeline = Pipeline(perception="detector", labeler="sanet", options=PipelineOptions(labeler_weights=str(weights)))
     assert weights in pipeline.weight_files() and len(pipeline.weight_files()) == 2   # + the blemish classifier
     before = pipeline.key()
     weights.write_bytes(b"two")
@@ -150,7 +150,7 @@ def test_resume_tells_pipelines_apart_by_the_content_of_their_weights(tmp_path):
 
 
 def test_decision_recall_judges_each_true_step_by_the_extracted_step_at_its_middle():
-    from hrcdata.datasets.extract import decision_recall, step_accuracy
+    from hrcdata.extraction import decision_recall, step_accuracy
 
     def episode(spans, states, actions):
         cols = {"obs_state": np.array(states), "obs_action": np.array(actions),

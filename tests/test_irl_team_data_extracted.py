@@ -4,7 +4,7 @@ are that agent's next decision."""
 
 import numpy as np
 
-from hrcdata.datasets.extract import EpisodeSteps, to_dataset
+from hrcdata.extraction import EpisodeSteps, to_dataset
 from hrcdata.irl.team_data import TeamDemonstrations
 
 

@@ -215,7 +215,7 @@ def test_the_labeler_marks_decisions_it_did_not_see_occluded(recordings, truth):
     """The SA-Net labeler's grammar path on the oracle scene with the human out of view
     in frames [150, 260): decisions seen in too few frames become occluded steps, the
     rest keep their labels; the robot, seen throughout, has no occluded step."""
-    from hrcdata.datasets.extract import _truth_by_stamp, steps_of_labels
+    from hrcdata.extraction.episodes import _truth_by_stamp, steps_of_labels
     from hrcdata.labelers.sanet_labeler import SANetLabeler
     from hrcdata.labelers.scene import OraclePerception, SceneFrame
     from hrcdata.recording import Recording
@@ -275,7 +275,7 @@ def test_a_pick_that_has_left_the_belt_no_longer_contends_though_its_onion_is_un
 
 
 def _robot_grips(path):
-    from hrcdata.labelers.proprioception import robot_gripping
+    from hrcdata.perception.proprioception import robot_gripping
     from hrcdata.recording import Recording
 
     with Recording(path) as rec:

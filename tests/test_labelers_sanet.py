@@ -75,7 +75,7 @@ def test_labeler_cli_trains_and_evaluates_on_tiny_recordings(tmp_path, capsys):
     assert set(doc) == {"robot", "human"} and all(0 <= v <= 1 for a in doc.values() for v in a.values())
     assert main(["labeler", "train", *files, "--out", str(weights), "--epochs", "1", "--quiet"]) == 2  # exists
     # The trained weights label a recording through the extraction.
-    from hrcdata.datasets.extract import extract_episode
+    from hrcdata.extraction import extract_episode
     from hrcdata.labelers.sanet_labeler import SANetLabeler
     from hrcdata.labelers.scene import OraclePerception
 
@@ -96,3 +96,38 @@ def test_labeler_cli_trains_and_evaluates_on_tiny_recordings(tmp_path, capsys):
         cols = episode.columns[agent]
         assert len(cols["obs_state"]) >= 1 and ((cols["obs_state"] >= -1) & (cols["obs_state"] < 96)).all()
         assert ((cols["confidence"] >= 0) & (cols["confidence"] <= 1)).all()
+
+
+@pytest.mark.slow
+def test_extraction_reads_a_recording_once_and_labels_as_a_second_read_would(tmp_path, monkeypatch):
+    """The SA-Net labeler's inputs are gathered during perception's own pass over the
+    recording (one read of its frames, not one more per agent), and they are the
+    inputs reading the recording again would give: the steps are the same."""
+    pytest.importorskip("pybullet")
+    from hrcdata.cli import main
+    from hrcdata.extraction import extract_episode
+    from hrcdata.labelers.sanet_labeler import SANetLabeler
+    from hrcdata.labelers.tracked_scene import make_perception
+    from hrcdata.recording import Recording
+
+    rec = tmp_path / "rec"
+    assert main(["record", "sorting", "--episodes", "1", "--seconds", "2", "--width", "64", "--height", "48",
+                 "--seed", "21", "--jobs", "1", "--quiet", "--out", str(rec)]) == 0
+    path = next(rec.glob("*.mcap"))
+    labeler, perception = SANetLabeler(), make_perception(detector="classical")
+    reads = []
+    frames = Recording.frames
+
+    def counted(self, *args, **kwargs):
+        reads.append(self.path)
+        return frames(self, *args, **kwargs)
+
+    monkeypatch.setattr(Recording, "frames", counted)
+    once = extract_episode(path, perception, labeler)
+    assert len(reads) == 1
+    monkeypatch.delattr(SANetLabeler, "frame_collector")  # the labeler reads the recording on its own
+    again = extract_episode(path, perception, labeler)
+    assert len(reads) == 1 + 1 + len(labeler.models)
+    for agent in ("robot", "human"):
+        for column in ("obs_state", "obs_action", "confidence"):
+            assert np.array_equal(once.columns[agent][column], again.columns[agent][column])

@@ -9,7 +9,7 @@ import pytest
 
 from hrcdata.errors import BadInputError
 from hrcdata.geometry import CameraIntrinsics, invert_transform, opengl_depth_to_metric, transform_points
-from hrcdata.labelers.localisation import (ROI_METHODS, DepthROIConfig, depth_roi_point, ellipse_roi, localise_boxes,
+from hrcdata.perception.localisation import (ROI_METHODS, DepthROIConfig, depth_roi_point, ellipse_roi, localise_boxes,
                                            require_valid_depth, roi_depth, surface_offset)
 from hrcdata.sim.bullet import connect_direct, pybullet
 from hrcdata.sim.camera import CameraSpec, make_camera_model

@@ -19,8 +19,9 @@ from hrcdata.calibration.files import Calibration, CameraCalibration, write_cali
 from hrcdata.errors import BadInputError
 from hrcdata.geometry import CameraIntrinsics, transform_points
 from hrcdata.detectors.tracking import Detection, MultiObjectTracker, TrackerConfig
-from hrcdata.labelers.perception import (ONLINE_TRACKING, TRACK_COLUMNS, PerceptionConfig, _drop_weak_tracks,
-                                        _resolve_tentative, make_perception, perceive_recording)
+from hrcdata.labelers.tracked_scene import make_perception
+from hrcdata.perception import ONLINE_TRACKING, TRACK_COLUMNS, PerceptionConfig, perceive_recording
+from hrcdata.perception.detections import TrackedDetections, drop_weak_tracks, resolve_tentative
 from hrcdata.rigs import RigChoice, Workspace, default_rig, resolve_rig
 from hrcdata.recording import Recording
 from hrcdata.recording.streams import transform_between
@@ -113,10 +114,29 @@ def test_tracks_begin_at_their_objects_first_frame(recording, detector, tracks):
 def test_tentative_rows_take_their_confirmed_ids_also_when_no_track_died():
     tracker = MultiObjectTracker(TrackerConfig(min_hits=2), report_tentative=True)
     reported = [tracker.update([Detection((10.0, 10.0, 22.0, 22.0))], k * 100_000_000) for k in range(3)]
-    columns = {"camera": ["c"] * 3, "track_id": [r[0].track_id for r in reported], "x": [0.0, 1.0, 2.0]}
-    assert columns["track_id"][0] < 0
-    _resolve_tentative(columns, {"c": tracker})
-    assert columns == {"camera": ["c"] * 3, "track_id": [1, 1, 1], "x": [0.0, 1.0, 2.0]}
+    rows = _rows(camera=["c"] * 3, track_id=[r[0].track_id for r in reported], x=[0.0, 1.0, 2.0])
+    assert rows.track_id[0] < 0
+    resolved = resolve_tentative(rows, {"c": tracker})
+    assert resolved.track_id.tolist() == [1, 1, 1] and resolved.points[:, 0].tolist() == [0.0, 1.0, 2.0]
+    assert rows.track_id[0] < 0  # a new table: the input is never edited in place
+
+
+def _rows(camera, track_id, x, label=None, presence=None) -> TrackedDetections:
+    n = len(camera)
+    return TrackedDetections(np.arange(n, dtype=np.int64), np.array(camera, object), np.array(track_id, np.int64),
+                             np.array(label or ["onion_good"] * n, object), np.ones(n),
+                             np.array(presence or [1.0] * n, float), np.zeros((n, 4)),
+                             np.column_stack([np.asarray(x, float), np.zeros(n), np.zeros(n)]), np.arange(n))
+
+
+def test_tracked_detections_are_columns_filtered_and_concatenated():
+    rows = _rows(camera=["a", "a", "b"], track_id=[1, 2, 3], x=[0.0, 1.0, 2.0])
+    assert rows[np.array([True, False, True])].track_id.tolist() == [1, 3]
+    both = TrackedDetections.concat([rows, TrackedDetections.empty(), rows])
+    assert len(both) == 6 and both.camera.tolist() == ["a", "a", "b"] * 2
+    with pytest.raises(ValueError, match="rows"):
+        TrackedDetections(*(getattr(rows, f) for f in ("stamp_ns", "camera")), rows.track_id[:2], rows.label,
+                          rows.score, rows.presence, rows.boxes, rows.points, rows.sync)
 
 
 def test_weak_onion_tracks_go_other_labels_stay():
@@ -124,12 +144,11 @@ def test_weak_onion_tracks_go_other_labels_stay():
     its rows, strong ones too); an onion track over it stays, and so does a glove track
     however weak (the cell's one glove is the human's hand)."""
     labels = ["onion_good"] * 3 + ["onion_blemished", "onion_good"] + ["glove"] * 2
-    columns = {"camera": ["c"] * 7, "track_id": [1, 1, 1, 2, 2, 3, 3], "detected_label": labels,
-               "presence": [0.9, 0.5, 0.4, 0.7, 0.8, 0.2, 0.3], "x": list(range(7))}
-    _drop_weak_tracks(columns, 0.65)
-    assert columns["track_id"] == [2, 2, 3, 3] and columns["x"] == [3, 4, 5, 6]
-    _drop_weak_tracks(columns, 0.0)
-    assert len(columns["x"]) == 4
+    rows = _rows(camera=["c"] * 7, track_id=[1, 1, 1, 2, 2, 3, 3], label=labels,
+                 presence=[0.9, 0.5, 0.4, 0.7, 0.8, 0.2, 0.3], x=list(range(7)))
+    kept = drop_weak_tracks(rows, 0.65)
+    assert kept.track_id.tolist() == [2, 2, 3, 3] and kept.points[:, 0].tolist() == [3, 4, 5, 6]
+    assert len(drop_weak_tracks(kept, 0.0)) == 4 and len(rows) == 7
     from hrcdata.detectors.base import track_presence
     from hrcdata.detectors.classical import ClassicalConfig, ClassicalDetector
     assert track_presence(ClassicalDetector(ClassicalConfig(min_track_fill=0.6))) == 0.6
@@ -363,7 +382,7 @@ class _TfOnly:
 
 
 def test_tf_edges_are_each_the_latest_at_the_stamp():
-    from hrcdata.labelers.perception import TfTimeline
+    from hrcdata.recording.tf_timeline import TfTimeline
 
     tf = TfTimeline.read(_TfOnly())
     assert tf.root() == "base"
@@ -378,7 +397,7 @@ def test_a_wrist_camera_moves_with_the_gripper(recording, detector, truth, tmp_p
     # cam_robot declared on the wrist, with T_gripper_camera chosen so that at one
     # frame it sits where it truly is: there the points agree with the fixed camera's,
     # elsewhere they follow the hand's /tf (a wrist turn swings a point 2 m away).
-    from hrcdata.labelers.perception import TfTimeline
+    from hrcdata.recording.tf_timeline import TfTimeline
 
     by_stamp, T_base_world = truth
     t0 = min(by_stamp)
@@ -407,7 +426,7 @@ def test_scene_frames_carry_the_robots_gripper_from_the_joints_extract_names(rec
     joints by default); `none`, or joints the recording lacks, give no gripper; a
     malformed --gripper-joints is refused in one line."""
     from hrcdata.cli import main
-    from hrcdata.labelers.proprioception import robot_gripping
+    from hrcdata.perception.proprioception import robot_gripping
 
     perception = make_perception(detector=detector)
     with Recording(recording) as rec:

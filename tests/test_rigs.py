@@ -223,3 +223,20 @@ def _still_scene(n):
 def _uniform_probs(labeler, n):
     heads = {"action": 6, "onion": 4, "eef": 4}
     return {h: np.full((n, k), 1.0 / k) for h, k in heads.items()}
+
+
+def test_a_hand_frame_the_tf_never_gives_is_one_line_naming_the_rig(fast_belt, tmp_path, capsys):
+    import yaml
+    from hrcdata.cli import main
+
+    doc = default_rig().to_dict()
+    doc["agents"]["robot"]["hand_frame"] = "tool0"
+    path = tmp_path / "rig.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    capsys.readouterr()
+    assert main(["extract", str(fast_belt), "--rig", str(path), "--labeler", "rules", "--jobs", "1", "--quiet",
+                 "--out", str(tmp_path / "d")]) != 0
+    err = [e for e in capsys.readouterr().err.strip().splitlines() if "error" in e]
+    assert any(f"the rig {path}: agents.robot.hand_frame 'tool0': no /tf or /tf_static transform names this frame"
+               in e and "panda_grasptarget" in e for e in err), err
+    assert not (tmp_path / "d").exists()

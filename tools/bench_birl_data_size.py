@@ -4,7 +4,7 @@ truth and on `hrcdata expert sorting-team` data of the same size, in one run.
     .venv/bin/python tools/bench_birl_data_size.py RECORDING.mcap ... [--agent human]
 
 For k = 1..N (the first k recordings): the ground-truth steps of those episodes through
-the extraction step rule (`datasets.extract.groundtruth_episode`, what a perfect labeler
+the extraction step rule (`extraction.groundtruth_episode`, what a perfect labeler
 gives), and expert joint trajectories from the team Dec-MDP with the same number of
 episodes and of the agent's steps in each, starting where the cell does (both at home).
 MMAP-BIRL with its defaults on the agent's steps of each; ILE and LBA against the
@@ -24,7 +24,7 @@ import json
 
 import pandas as pd
 
-from hrcdata.datasets.extract import groundtruth_episode, to_dataset
+from hrcdata.extraction import groundtruth_episode, to_dataset
 from hrcdata.datasets.trajectories import TrajectoryDataset
 from hrcdata.irl.metrics import evaluate
 from hrcdata.irl.mmap_birl import MMAPBIRL

@@ -7,7 +7,7 @@ ground-truth steps of the same episodes (issue 11's figure on extracted data).
 1. `hrcdata extract`'s pipeline on RECORDINGS (perception with `--detector`, the
    `--labeler`, the step rule): the extracted sorting-team dataset, noisy and occluded;
 2. the ground-truth trajectories of the same recordings through the same step rule
-   (`datasets.extract.groundtruth_episode`): the reference;
+   (`extraction.groundtruth_episode`): the reference;
 3. the team learner with its defaults on each (`TeamDemonstrations.from_dataset`: the
    agents' own decisions joined by stamp, joint steps with an occluded agent left out
    and counted), over `--seeds`. LBA per agent against the expert policy (the same
@@ -38,14 +38,14 @@ def main(argv=None) -> int:
 
     import torch
 
-    from hrcdata.datasets.extract import Pipeline, extract_batch, groundtruth_episode, to_dataset
+    from hrcdata.extraction import Pipeline, PipelineOptions, extract_batch, groundtruth_episode, to_dataset
     from hrcdata.irl.team_data import TeamDemonstrations
     from hrcdata.irl.team_learners import make_team_learner
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     batch = extract_batch(args.recordings, Pipeline(perception="detector", labeler=args.labeler,
-                                                    options=(("detector", args.detector),)), jobs=args.jobs)
+                                                    options=PipelineOptions(detector=args.detector)), jobs=args.jobs)
     if batch.failures:
         print(f"failed: {batch.failures}", file=sys.stderr)
     extract_s = time.perf_counter() - t0

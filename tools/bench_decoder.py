@@ -23,7 +23,7 @@ import pickle
 import sys
 from pathlib import Path
 
-from hrcdata.datasets.extract import (ExtractConfig, _truth_by_stamp, decision_recall, groundtruth_episode, sha256_file,
+from hrcdata.extraction.episodes import (ExtractConfig, _truth_by_stamp, decision_recall, groundtruth_episode, sha256_file,
                                       step_accuracy, steps_of_labels)
 from hrcdata.labelers.decoding import DecoderConfig
 from hrcdata.labelers.sanet_labeler import SANetLabeler
@@ -84,7 +84,7 @@ def main(argv=None) -> int:
                              "(`verdict_cameras`, the default) or the one facing it")
     args = parser.parse_args(argv)
 
-    from hrcdata.labelers.perception import make_perception
+    from hrcdata.labelers.tracked_scene import make_perception
 
     labeler = SANetLabeler(args.labeler_weights)
     perception = make_perception(detector=args.detector)  # perceives every camera either view needs

@@ -54,7 +54,7 @@ def main() -> int:
     from hrcdata.detectors.labels import labelled_frames
     from hrcdata.detectors.loading import DEFAULT_WEIGHTS, load_detector
     from hrcdata.detectors.tracking import MultiObjectTracker
-    from hrcdata.labelers.localisation import localise_boxes
+    from hrcdata.perception.localisation import localise_boxes
     from hrcdata.recording import Recording
     from hrcdata.sim.cells import CellFactory
     from hrcdata.sim.cells.sorting.config import SortingCellConfig

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hrcdata.datasets.extract import Pipeline, extract_batch, groundtruth_episode, step_accuracy, to_dataset
+from hrcdata.extraction import Pipeline, PipelineOptions, extract_batch, groundtruth_episode, step_accuracy, to_dataset
 
 
 def record_reference_fps(width: int, height: int, fps: float, seconds: float) -> float:
@@ -107,9 +107,10 @@ def main(argv=None) -> int:
     parser.add_argument("--train-irl", action="store_true")
     parser.add_argument("--labelers", default="sanet,rules", help="labelers to run, comma-separated")
     args = parser.parse_args(argv)
-    options = ((("labeler_weights", args.labeler_weights),) if args.labeler_weights else ()) + \
-        ((("detector", args.detector),) if args.perception == "detector" else ()) + \
-        ((("blemish", {"shipped": True, "none": False}.get(args.blemish, args.blemish)),) if args.blemish else ())
+    options = PipelineOptions(detector=args.detector if args.perception == "detector" else None,
+                              labeler_weights=args.labeler_weights,
+                              blemish={"shipped": True, "none": False}.get(args.blemish, args.blemish)
+                              if args.blemish else True)
     result = {"benchmark": "extract", "perception": args.perception, "recordings": len(args.recordings),
               "detector": args.detector if args.perception == "detector" else None, "blemish": args.blemish}
     frames = 0

@@ -28,7 +28,7 @@ from perception_truth import (ON_BELT, project_objects, read_groundtruth, record
 from hrcdata.calibration.extrinsics import TransformTree  # noqa: E402
 from hrcdata.frames import optical_frame  # noqa: E402
 from hrcdata.geometry import transform_points  # noqa: E402
-from hrcdata.labelers.localisation import DepthROIConfig, depth_roi_point  # noqa: E402
+from hrcdata.perception.localisation import DepthROIConfig, depth_roi_point  # noqa: E402
 from hrcdata.recording.reader import Recording  # noqa: E402
 
 BASE_FRAME = "panda_link0"

@@ -8,7 +8,7 @@ the renderer's rate in this run; --keep DIR keeps them), 6 passers-by a minute; 
 recordings it times the renderer on a short recording of the same size made now.
 Then, in this process:
 
-1. perception (`labelers.perception.perceive_recording`: decode, detect, track,
+1. perception (`perception.perceive_recording`: decode, detect, track,
    localise) over every camera, timed: camera frames per second on one core, and
    its ratio to the renderer's camera frames per second;
 2. tracking on cam_robot and cam_human (the passer-by cameras) against the truth
@@ -28,7 +28,7 @@ Then, in this process:
 The same steps run with the true boxes as detections (`tests/perception_inputs.
 TruthDetector`: the detector's training labels) as the reference that separates the
 tracker and the localisation from the detector. With --online every run is made a
-second time with the online tracker alone (`labelers.perception.ONLINE_TRACKING`, the
+second time with the online tracker alone (`perception.ONLINE_TRACKING`, the
 tracking of before 2026-12-24's two stages), the reference in the same run. Prints one
 JSON line.
 """
@@ -55,9 +55,9 @@ from hrcdata.calibration.files import Calibration, CameraCalibration, read_calib
 from hrcdata.detectors.labels import frame_labels  # noqa: E402
 from hrcdata.detectors.mot_metrics import FrameTracks, evaluate_tracking, iou_matrix  # noqa: E402
 from hrcdata.geometry import transform_points  # noqa: E402
-from hrcdata.labelers.localisation import DepthROIConfig, depth_roi_point  # noqa: E402
+from hrcdata.perception.localisation import DepthROIConfig, depth_roi_point  # noqa: E402
 from hrcdata.detectors import load_detector  # noqa: E402
-from hrcdata.labelers.perception import ONLINE_TRACKING, PerceptionConfig, perceive_recording  # noqa: E402
+from hrcdata.perception import ONLINE_TRACKING, PerceptionConfig, perceive_recording  # noqa: E402
 from hrcdata.rigs import default_rig  # noqa: E402
 from hrcdata.rigs.spec import Workspace  # noqa: E402
 from hrcdata.recording.reader import Recording  # noqa: E402

@@ -32,7 +32,7 @@ from perception_inputs import TruthDetector  # noqa: E402
 from hrcdata.detectors import load_detector  # noqa: E402
 from hrcdata.detectors.mot_metrics import evaluate_tracking  # noqa: E402
 from hrcdata.detectors.tracklets import StitchConfig  # noqa: E402
-from hrcdata.labelers.perception import ONLINE_TRACKING, PerceptionConfig, perceive_recording  # noqa: E402
+from hrcdata.perception import ONLINE_TRACKING, PerceptionConfig, perceive_recording  # noqa: E402
 
 
 def main():

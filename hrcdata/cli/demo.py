@@ -97,7 +97,7 @@ def _check_weights(cfg: DemoConfig) -> None:
 
 def _run(tmp: Path, out: Path, cfg: DemoConfig, cell_config, jobs: int, quiet: bool) -> list:
     """The six steps into `tmp`; paths in the report and on stdout are those under `out`."""
-    from hrcdata.datasets.extract import ExtractConfig, Pipeline, extract_batch, groundtruth_episode, to_dataset
+    from hrcdata.extraction import ExtractConfig, Pipeline, PipelineOptions, extract_batch, groundtruth_episode, to_dataset
     from hrcdata.errors import HrcdataError
     from hrcdata.recording import record_episodes
     from hrcdata.sim.cells import CellFactory
@@ -137,7 +137,7 @@ def _run(tmp: Path, out: Path, cfg: DemoConfig, cell_config, jobs: int, quiet: b
     click.echo(f"[3/6] extracting ({cfg.detector} detector, {cfg.labeler} labeler) ...")
     config = build_config(ExtractConfig, {"labeler": cfg.labeler})
     pipeline = Pipeline(perception="detector", labeler=cfg.labeler, config=config,
-                        options=(("detector", cfg.detector),))
+                        options=PipelineOptions(detector=cfg.detector))
     extracted = extract_batch(recordings, pipeline, jobs=jobs)
     for path, error in extracted.failures:
         click.echo(f"      failed: {error}", err=True)
@@ -211,10 +211,10 @@ def _detection_line(doc: dict) -> str:
 def _perceive(recording: Path, detector: str, path: Path) -> dict:
     from hrcdata.detectors import load_detector
     from hrcdata.fileio import atomic_output_file
-    from hrcdata.labelers.perception import perceive_recording
+    from hrcdata.perception import perceive_recording
     from hrcdata.recording import Recording
 
-    from hrcdata.labelers.perception import PerceptionConfig
+    from hrcdata.perception import PerceptionConfig
     from hrcdata.rigs import resolve_rig
 
     with Recording(recording) as rec:

@@ -3,7 +3,7 @@
 Perception (detection, tracking, depth-ROI localisation into the robot base frame),
 labelling (the SA-Net-style network or the rules) and the step rule of
 `hrcdata.labelers.steps`, per recording in parallel (`--jobs`, `--executor dask`);
-`hrcdata.datasets.extract` documents every stage.
+`hrcdata.extraction` documents every stage.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import click
 from hrcdata.cli.options import (agent_cameras, blemish_choice, blemish_options, build_config, detector_choice,
                                  detector_options, executor_options, jobs_option, knob_options, make_executor,
                                  overwrite_option, quiet_option, resolve_jobs_for_cli, rig_choice, rig_options)
-from hrcdata.datasets.extract import ExtractConfig
+from hrcdata.extraction import ExtractConfig
 from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
 
 
@@ -78,7 +78,7 @@ def extract(recordings, out, overwrite, resume, calibration, detector, detector_
     `hrcdata train mmap-birl DATASET --agent human --out MODEL`.
     """
     from hrcdata import __version__
-    from hrcdata.datasets.extract import Pipeline, extract_batch, to_dataset
+    from hrcdata.extraction import Pipeline, PipelineOptions, extract_batch, to_dataset
     from hrcdata.outputs import claim_output
 
     config = build_config(ExtractConfig, values)
@@ -87,11 +87,8 @@ def extract(recordings, out, overwrite, resume, calibration, detector, detector_
     runner = make_executor(executor, scheduler)
     kind = detector_choice(detector, detector_weights, classical)
     blemish = blemish_choice(no_blemish, blemish_weights)
-    options = tuple((k, str(v)) for k, v in (("detector", kind),
-                                             ("detector_weights", detector_weights), ("calibration", calibration),
-                                             ("labeler_weights", labeler_weights)) if v is not None)
-    if blemish is not True:  # the default is make_perception's; a choice joins the options (and the resume key)
-        options += (("blemish", blemish),)
+    options = PipelineOptions(kind, *(None if p is None else str(p) for p in (detector_weights, calibration,
+                                                                              labeler_weights)), blemish)
     rig = rig_choice(rig_file, task, workspace, agent_cameras(cameras, "--camera"),
                      agent_cameras(verdict_cameras, "--verdict-camera"), gripper_joints)
     pipeline = Pipeline(perception="detector", labeler=config.labeler, config=config, options=options, rig=rig)

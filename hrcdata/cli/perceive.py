@@ -5,7 +5,7 @@ DESIGN.md ("Perception outputs") of every recording, with a first column
 `recording` (the path as given) so one file serves a batch (select a recording's rows
 by it; `hrcdata inspect REC --tracks DIR` reads the file of a one-recording run), and
 `DIR/perceive.json`: the recordings with their sha256 and row counts, the detector,
-the calibration and the recordings that failed. `hrcdata.labelers.perception`
+the calibration and the recordings that failed. `hrcdata.perception`
 documents the pipeline and the columns.
 """
 
@@ -58,9 +58,9 @@ def perceive(recordings, out, overwrite, calibration, detector, detector_weights
     atomically. Next: `hrcdata inspect RECORDING --tracks DIR`.
     """
     from hrcdata import __version__
-    from hrcdata.datasets.extract import sha256_file
+    from hrcdata.extraction import sha256_file
     from hrcdata.fileio import write_dir_atomically
-    from hrcdata.labelers.perception import PerceiveJob, frames_in, perceive_job
+    from hrcdata.perception.batch import PerceiveJob, frames_in, perceive_job
     from hrcdata.rigs.resolve import NO_WORKSPACE
     from hrcdata.outputs import claim_output
     from hrcdata.parallel import WorkerDied, run_pool

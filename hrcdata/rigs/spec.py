@@ -116,6 +116,7 @@ class RigSpec:
     world_frame: str = "world"
     workspace: Workspace | None = None
     task_parameters: Mapping[str, Any] = field(default_factory=dict)
+    origin: str = field(default="", compare=False)   # where it was read from (errors name it)
 
     def __post_init__(self):
         object.__setattr__(self, "cameras", dict(self.cameras))
@@ -297,7 +298,7 @@ def rig_from_dict(data, where: str) -> RigSpec:
         return RigSpec(name=r.string(data["rig"], "rig"), task=task, cameras=cameras, agents=agents,
                        base_frame=r.string(data.get("base_frame"), "base_frame", optional=True),
                        world_frame=r.string(data.get("world_frame", "world"), "world_frame"),
-                       workspace=workspace, task_parameters=parameters)
+                       workspace=workspace, task_parameters=parameters, origin=where)
     except ValueError as err:
         raise r.fail("cameras", str(err)) from None
 

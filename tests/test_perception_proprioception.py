@@ -1,11 +1,11 @@
-"""The robot's gripper from /joint_states (labelers.proprioception)."""
+"""The robot's gripper from /joint_states (perception.proprioception)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from hrcdata.labelers.proprioception import GripperJoints, robot_gripping
+from hrcdata.perception.proprioception import GripperJoints, robot_gripping
 from hrcdata.recording.streams import JointStates
 
 START = 1_767_225_600 * 10**9
