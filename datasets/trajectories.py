@@ -17,6 +17,12 @@ Conventions
   ``gt_action`` are null where the truth is unknown (real recordings).
 - ``stamp_ns`` is the stamp (ns since the Unix epoch) of a frame inside the step in
   its recording, -1 where the step comes from no recording (sampled from an MDP).
+- Open teams (format version 2): ``team`` is the team id c of the oDec-MDP at the
+  row's step, a bitmask of the agents present (bit i = ``agents[i]``); ``absent`` marks
+  an agent outside the team at that step: its ``obs_state`` / ``obs_action`` are -1, its
+  ``gt_state`` / ``gt_action`` null, and it is not ``occluded`` (nobody was there to be
+  seen). A version 1 dataset (no such columns) reads with ``team`` = every agent and
+  ``absent`` false; tables built in memory without them get the same.
 
 Writing is atomic: files go to a temporary sibling folder that is renamed into place,
 so a crash never leaves a half-written dataset that looks whole.
@@ -35,13 +41,18 @@ import pandas as pd
 
 from hrcdata.errors import BadInputError
 from hrcdata.datasets.observation_models import validate_observation_model
-from hrcdata.fileio import read_json_document, write_dir_atomically
+from hrcdata.fileio import write_dir_atomically
 
-FORMAT = "hrcdata.trajectories/1"
+FORMAT = "hrcdata.trajectories/2"
+FORMAT_V1 = "hrcdata.trajectories/1"
+READABLE_FORMATS = (FORMAT_V1, FORMAT)
 STEP_COLUMNS = (
     "episode", "t", "agent", "obs_state", "obs_action", "occluded",
-    "gt_state", "gt_action", "stamp_ns", "confidence",
+    "gt_state", "gt_action", "stamp_ns", "confidence", "team", "absent",
 )
+# Columns version 2 added: a version 1 table (and one built in memory without them)
+# gets the whole team present.
+TEAM_COLUMNS = ("team", "absent")
 OBSERVATION_MODEL_FILE = "observation_model.npy"
 
 
@@ -154,10 +165,15 @@ class Trajectory:
     gt_state: np.ndarray
     gt_action: np.ndarray
     episode: int = 0
+    absent: np.ndarray | None = None  # open teams: the agent outside the team (None: never)
+    team: np.ndarray | None = None  # open teams: the team id at each step
 
     @property
     def occluded(self) -> np.ndarray:
-        return self.obs_state < 0
+        """Steps the agent was in the team but unseen (an absent step is not occluded)."""
+        if self.absent is None:
+            return self.obs_state < 0
+        return (self.obs_state < 0) & ~self.absent
 
     def __len__(self) -> int:
         return len(self.obs_state)
@@ -173,7 +189,7 @@ class TrajectoryDataset:
     def __init__(self, meta: DatasetMeta, steps: pd.DataFrame,
                  observation_model: np.ndarray | Mapping[str, np.ndarray] | None = None):
         self.meta = meta
-        self.steps = _normalise_steps(steps)
+        self.steps = _normalise_steps(steps, meta)
         _validate_steps(self.steps, meta)
         self.observation_models: dict[str, np.ndarray] | None = None
         self.shared_observation_model = True
@@ -210,8 +226,9 @@ class TrajectoryDataset:
         observation_model: np.ndarray | None = None,
     ) -> "TrajectoryDataset":
         """Build from per-episode arrays: obs_state, obs_action (-1 occluded) and optionally
-        gt_state, gt_action (-1 unknown), stamp_ns, confidence. Episodes are numbered in
-        order unless an episode mapping carries ``episode``."""
+        gt_state, gt_action (-1 unknown), stamp_ns, confidence, and for open teams
+        ``absent`` (bool) and ``team`` (the team id; default every agent). Episodes are
+        numbered in order unless an episode mapping carries ``episode``."""
         agent = agent if agent is not None else meta.agents[0]
         frames = []
         for k, ep in enumerate(episodes):
@@ -220,21 +237,27 @@ class TrajectoryDataset:
             obs_a = np.asarray(ep["obs_action"], dtype=np.int64)
             gt_s = np.asarray(ep.get("gt_state", np.full(n, -1)), dtype=np.int64)
             gt_a = np.asarray(ep.get("gt_action", np.full(n, -1)), dtype=np.int64)
-            if not (len(obs_a) == len(gt_s) == len(gt_a) == n):
-                raise ValueError(f"episode {k}: obs_state, obs_action, gt_state, gt_action differ in length")
+            absent = np.asarray(ep.get("absent", np.zeros(n, dtype=bool)), dtype=bool)
+            team = np.asarray(ep.get("team", np.full(n, (1 << len(meta.agents)) - 1)), dtype=np.int64)
+            if not (len(obs_a) == len(gt_s) == len(gt_a) == len(absent) == len(team) == n):
+                raise ValueError(f"episode {k}: obs_state, obs_action, gt_state, gt_action, absent, team "
+                                 f"differ in length")
             frames.append(pd.DataFrame({
                 "episode": np.full(n, ep.get("episode", k), dtype=np.int64),
                 "t": np.arange(n, dtype=np.int64),
                 "agent": agent,
                 "obs_state": obs_s,
                 "obs_action": obs_a,
-                "occluded": obs_s < 0,
+                "occluded": (obs_s < 0) & ~absent,
                 "gt_state": pd.array(np.where(gt_s < 0, None, gt_s), dtype="Int64"),
                 "gt_action": pd.array(np.where(gt_a < 0, None, gt_a), dtype="Int64"),
                 # A frame of the step in its recording (ns since the Unix epoch); -1 for a
                 # step that comes from no recording (sampled from an MDP).
                 "stamp_ns": np.asarray(ep.get("stamp_ns", np.full(n, -1)), dtype=np.int64),
-                "confidence": np.asarray(ep.get("confidence", np.where(obs_s < 0, 0.0, 1.0)), dtype=np.float64),
+                "confidence": np.asarray(ep.get("confidence", np.where((obs_s < 0) & ~absent, 0.0, 1.0)),
+                                         dtype=np.float64),
+                "team": team,
+                "absent": absent,
             }))
         steps = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=list(STEP_COLUMNS))
         return cls(meta, steps, observation_model)
@@ -258,6 +281,8 @@ class TrajectoryDataset:
                 gt_state=ep["gt_state"].fillna(-1).to_numpy(np.int64),
                 gt_action=ep["gt_action"].fillna(-1).to_numpy(np.int64),
                 episode=int(episode),
+                absent=ep["absent"].to_numpy(bool),
+                team=ep["team"].to_numpy(np.int64),
             ))
         return out
 
@@ -266,6 +291,7 @@ class TrajectoryDataset:
             "episodes": self.n_episodes,
             "steps": int(len(self.steps)),
             "occluded_steps": int(self.steps["occluded"].sum()),
+            "absent_steps": int(self.steps["absent"].sum()),
             "states": self.meta.n_states,
             "actions": self.meta.n_actions,
         }
@@ -303,7 +329,7 @@ class TrajectoryDataset:
         for f in (meta_file, steps_file):
             if not f.is_file():
                 raise BadInputError(f"{path}: missing {f.name}; is this an hrcdata trajectory dataset?")
-        doc = read_json_document(meta_file, FORMAT, "trajectory dataset")
+        doc = _read_dataset_json(meta_file)
         try:
             meta = DatasetMeta.from_json(doc)
         except (KeyError, TypeError, ValueError) as err:
@@ -312,6 +338,10 @@ class TrajectoryDataset:
             steps = pd.read_parquet(steps_file)
         except Exception as err:  # pyarrow raises several types for corrupt files
             raise BadInputError(f"{steps_file}: unreadable parquet ({type(err).__name__}: {err})") from None
+        if doc["format"] != FORMAT_V1:
+            missing = [c for c in TEAM_COLUMNS if c not in steps.columns]
+            if missing:
+                raise BadInputError(f"{steps_file}: a {doc['format']} steps table lacks columns {missing}")
         entry = doc.get("observation_model")
         if isinstance(entry, Mapping):
             model = {str(agent): _load_model(path, name) for agent, name in entry.items()}
@@ -321,6 +351,19 @@ class TrajectoryDataset:
             return cls(meta, steps, model)
         except BadInputError as err:
             raise BadInputError(f"{path}: {err}") from None
+
+
+def _read_dataset_json(path: Path) -> dict:
+    """dataset.json of a readable format version, or one line naming the file."""
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise BadInputError(f"{path}: not a readable trajectory dataset ({err})") from None
+    if not isinstance(doc, dict) or doc.get("format") not in READABLE_FORMATS:
+        found = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+        raise BadInputError(f"{path}: format {found!r} is not {' or '.join(map(repr, READABLE_FORMATS))}; "
+                            f"is this an hrcdata trajectory dataset?")
+    return doc
 
 
 def _safe_name(agent: str) -> str:
@@ -340,16 +383,24 @@ def _load_model(folder: Path, name) -> np.ndarray:
         raise BadInputError(f"{model_file}: unreadable observation model ({err})") from None
 
 
-def _normalise_steps(steps: pd.DataFrame) -> pd.DataFrame:
-    missing = [c for c in STEP_COLUMNS if c not in steps.columns]
+def _normalise_steps(steps: pd.DataFrame, meta: DatasetMeta) -> pd.DataFrame:
+    missing = [c for c in STEP_COLUMNS if c not in steps.columns and c not in TEAM_COLUMNS]
     if missing:
         raise BadInputError(f"steps table lacks columns {missing}")
-    steps = steps.loc[:, list(STEP_COLUMNS)].copy()
-    for col in ("episode", "t", "obs_state", "obs_action", "stamp_ns"):
+    steps = steps.copy()
+    if "team" not in steps.columns:
+        steps["team"] = np.int64((1 << len(meta.agents)) - 1)
+    if "absent" not in steps.columns:
+        steps["absent"] = False
+    steps = steps.loc[:, list(STEP_COLUMNS)]
+    for col in ("episode", "t", "obs_state", "obs_action", "stamp_ns", "team"):
         steps[col] = _whole_numbers(steps[col], col, allow_missing=False).astype(np.int64)
     for col in ("gt_state", "gt_action"):
         steps[col] = _whole_numbers(steps[col], col, allow_missing=True).astype("Int64")
     steps["occluded"] = steps["occluded"].astype(bool)
+    if steps["absent"].isna().any():
+        raise BadInputError(f"column absent has {int(steps['absent'].isna().sum())} missing values; use true or false")
+    steps["absent"] = steps["absent"].astype(bool)
     steps["confidence"] = steps["confidence"].astype(np.float64)
     steps["agent"] = steps["agent"].astype(str)
     return steps.reset_index(drop=True)
@@ -391,8 +442,11 @@ def _validate_steps(steps: pd.DataFrame, meta: DatasetMeta) -> None:
     check_range("obs_action", A, "actions", False)
     check_range("gt_state", S, "states", True)
     check_range("gt_action", A, "actions", True)
-    if (steps["occluded"].to_numpy() != (steps["obs_state"].to_numpy() < 0)).any():
-        raise BadInputError("column occluded disagrees with obs_state (-1 must mean occluded)")
+    _validate_team(steps, meta)
+    absent = steps["absent"].to_numpy()
+    if (steps["occluded"].to_numpy() != ((steps["obs_state"].to_numpy() < 0) & ~absent)).any():
+        raise BadInputError("column occluded disagrees with obs_state (-1 must mean occluded, "
+                            "unless the agent is absent)")
     if steps.duplicated(["episode", "t", "agent"]).any():
         raise BadInputError("steps repeat an (episode, t, agent) row")
     # Learners treat consecutive rows as consecutive steps: a gap in t would be read as
@@ -403,3 +457,28 @@ def _validate_steps(steps: pd.DataFrame, meta: DatasetMeta) -> None:
         (episode, agent), row = next(iter(gaps.iterrows()))
         raise BadInputError(f"episode {episode} of agent {agent!r}: t must run 0..{row['count'] - 1} without gaps "
                             f"(found {row['min']}..{row['max']}); mark unseen steps with obs_state = -1")
+
+
+def _validate_team(steps: pd.DataFrame, meta: DatasetMeta) -> None:
+    """The open-team columns: a team id is a non-empty set of the dataset's agents, an
+    agent is absent exactly where its bit is clear, and an absent row carries nothing."""
+    team = steps["team"].to_numpy(np.int64)
+    n_teams = 1 << len(meta.agents)
+    bad = (team < 1) | (team >= n_teams)
+    if bad.any():
+        raise BadInputError(f"column team has {int(bad.sum())} values that are no team of the agents "
+                            f"{list(meta.agents)} (a bitmask in [1, {n_teams}), bit i = agents[i]; first: "
+                            f"{int(team[bad][0])})")
+    bit = steps["agent"].map({a: i for i, a in enumerate(meta.agents)}).to_numpy(np.int64)
+    absent = steps["absent"].to_numpy()
+    disagree = ((team >> bit) & 1 == 1) == absent
+    if disagree.any():
+        row = steps[disagree].iloc[0]
+        raise BadInputError(f"column absent disagrees with team (episode {row['episode']}, t {row['t']}, agent "
+                            f"{row['agent']!r}: team {row['team']}, absent {bool(row['absent'])}); an agent is "
+                            f"absent exactly when its bit of the team id is clear")
+    filled = (steps["obs_state"].to_numpy() >= 0) | (steps["obs_action"].to_numpy() >= 0) | \
+        steps["gt_state"].notna().to_numpy() | steps["gt_action"].notna().to_numpy()
+    if (absent & filled).any():
+        raise BadInputError(f"{int((absent & filled).sum())} absent rows carry a state or action; an agent "
+                            f"outside the team has obs_state and obs_action -1 and no ground truth")

@@ -4,6 +4,12 @@ expert joint demonstrations of the sorting team in the trajectory-dataset format
 The scripted expert team (`hrcdata.tasks.sorting.expert_policy`) runs in the team
 Dec-MDP (`hrcdata.irl.sorting_team_env`); `hrcdata.irl.team_data.expert_team_dataset`
 documents the rows, the per-agent occlusion and noise, and the seeding.
+
+`hrcdata expert firefighting-open --episodes N --max-agents {2,3} --seed S [--occlusion P]
+--out DATASET`: the open firefighting team's scripted expert (thesis 7.3.1,
+`hrcdata.irl.firefighting_open`), one episode per team until every fire is out, with
+the team id and absent rows of format version 2
+(`hrcdata.irl.firefighting_open_data.expert_open_team_dataset` documents the rows).
 """
 
 from __future__ import annotations
@@ -44,4 +50,41 @@ def sorting_team(episodes, seed, noise, occlusion, occlusion_mode, start, steps,
     counts = ds.counts()
     click.echo(f"sorting-team: {episodes} episodes, {counts['steps'] // 2} joint pairs, "
                f"{counts['occluded_steps']} occluded agent steps, noise {noise:g} -> {out}")
+    return 0
+
+
+@expert.command("firefighting-open")
+@click.option("--episodes", type=int, required=True, help="Episodes (each until every fire is out).")
+@click.option("--max-agents", "max_agents", type=int, default=3, show_default=True,
+              help="Most agents the team may call in: 2 or 3 (the thesis's two tables).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--occlusion", type=float, default=0.0, show_default=True,
+              help="Share of each present agent's steps hidden from the camera, in [0, 1).")
+@click.option("--occlusion-mode", type=click.Choice(["random", "block"]), default="random", show_default=True,
+              help="Hidden steps at random, or one contiguous block per episode.")
+@click.option("--steps", type=int, default=100, show_default=True,
+              help="Step limit per episode (the expert finishes in 10-30).")
+@click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Dataset folder to write.")
+@click.option("--overwrite", is_flag=True, help="Replace an existing dataset folder.")
+def firefighting_open(episodes, max_agents, seed, occlusion, occlusion_mode, steps, out, overwrite):
+    """Expert joint trajectories of the open urban-firefighting team (agents called in as it pays)."""
+    from hrcdata.errors import BadInputError
+    from hrcdata.irl.firefighting_open import MAX_AGENTS_CHOICES
+    from hrcdata.irl.firefighting_open_data import expert_open_team_dataset
+    from hrcdata.outputs import claim_output
+
+    if max_agents not in MAX_AGENTS_CHOICES:
+        raise BadInputError(f"--max-agents must be 2 or 3 (the thesis's teams), got {max_agents}")
+    if episodes < 1 or steps < 1:
+        raise BadInputError(f"--episodes and --steps must be at least 1, got {episodes} and {steps}")
+    if not 0.0 <= occlusion < 1.0:
+        raise BadInputError(f"--occlusion must be in [0, 1), got {occlusion}")
+    with claim_output(out, kind="dir", overwrite=overwrite):
+        ds = expert_open_team_dataset(episodes, max_agents=max_agents, seed=seed, occlusion=occlusion,
+                                      occlusion_mode=occlusion_mode, max_steps=steps)
+        ds.write(out)
+    counts, prov = ds.counts(), ds.meta.provenance
+    click.echo(f"firefighting-open: {episodes} episodes, {counts['steps'] // max_agents} joint steps "
+               f"(mean {prov['mean_length']:.1f} per episode, return {prov['mean_return']:.2f}), "
+               f"{counts['absent_steps']} absent and {counts['occluded_steps']} occluded agent steps -> {out}")
     return 0

@@ -8,6 +8,9 @@ sorting-single  48      5        single-agent onion sorting, chapter 5.4.2
                                  (`sorting_single.py`; alias ``sorting``)
 sorting-team    96      6        one agent's local view of the cell's team Dec-MDP,
                                  chapter 6.2.2 (`sorting_team.py`, `hrcdata.tasks.sorting`)
+firefighting-  7560    6        the open firefighting team of chapter 7.3.1, one agent's
+open                             local state (`firefighting_open.py`, `hrcdata.irl.firefighting_open`);
+                                 datasets only: no tabular MDP (the module says why)
 custom          any     any      a user `.npz` MDP (DESIGN.md "Custom tabular MDPs"; `custom.py`)
 ==============  ======  =======  =====================================================
 
@@ -99,6 +102,8 @@ DOMAINS: dict[str, DomainEntry] = {
     "sorting-single": DomainEntry("hrcdata.irl.domains.sorting_single", "single-agent onion sorting (thesis 5.4.2)"),
     "sorting-team": DomainEntry("hrcdata.irl.domains.sorting_team",
                                 "one agent's local view of the sorting cell's team Dec-MDP (thesis 6.2.2)"),
+    "firefighting-open": DomainEntry("hrcdata.irl.domains.firefighting_open",
+                                     "one agent's local state in the open firefighting team (thesis 7.3.1)"),
     "custom": DomainEntry("hrcdata.irl.domains.custom", "your own MDP from an .npz (--mdp FILE.npz)"),
 }
 ALIASES = {"sorting": "sorting-single"}

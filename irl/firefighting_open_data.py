@@ -1,0 +1,127 @@
+"""Expert joint demonstrations of the open firefighting team as a trajectory dataset.
+
+``expert_open_team_dataset(episodes, max_agents, seed)`` runs the scripted expert
+(``firefighting_open.expert_action``) in the vectorised env (``firefighting_open_env``)
+until every episode ends (every fire out; the expert always gets there well inside
+``max_steps``) and returns a ``TrajectoryDataset`` of domain ``firefighting-open``, format
+version 2, with agents ``agent_0`` … ``agent_{N-1}`` (N = ``max_agents``):
+
+- one row per (episode, t, agent) for every possible agent, at every joint step t of
+  the episode (the agents step together: (episode, t) is a joint step);
+- ``team``: the team id c at step t (bit i = agent i), the same in all rows of a step;
+- an agent not yet called is ``absent``: ``obs_state`` / ``obs_action`` -1, no ground
+  truth, not ``occluded``, confidence 1 (that it is absent is known);
+- a present agent's row: its flat local state and action, the truth in ``gt_state`` /
+  ``gt_action``; with ``occlusion`` > 0 that share of each agent's steps in the team is
+  hidden (``obs_state`` -1, ``occluded``), at random or in one block per episode, with
+  the dataset layer's ``occlusion_mask``. There is no observation noise (the domain has
+  no noise model; ``domains.firefighting_open`` says why).
+
+Random draws come from two streams spawned from ``seed``: the start cells and the
+occlusion, so datasets that differ only in occlusion share the same expert episodes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from hrcdata.datasets.trajectories import TrajectoryDataset
+from hrcdata.errors import BadInputError
+from hrcdata.irl import firefighting_open as F
+from hrcdata.irl import firefighting_open_env as FE
+
+DOMAIN = F.NAME
+
+
+def expert_rollouts(episodes: int, max_agents: int, seed: int | np.random.SeedSequence = 0,
+                    max_steps: int = F.MAX_STEPS, call_rule: str = "pays") -> dict:
+    """The first episode of each of ``episodes`` teams under the scripted expert: arrays
+    [episodes, max_steps] ``team``, ``reward``, ``length`` [episodes] (its steps), ``done``
+    [episodes] (every fire out), and [episodes, max_steps, N] ``local`` (-1 absent) and
+    ``action`` (-1 absent); entries past an episode's length are -1 (team 0)."""
+    env = FE.FirefightingOpenBatchEnv(episodes, max_agents, seed=seed, max_steps=max_steps)
+    local, team = env.reset(), env.team
+    N = max_agents
+    out = {"local": np.full((episodes, max_steps, N), -1, dtype=np.int64),
+           "action": np.full((episodes, max_steps, N), -1, dtype=np.int64),
+           "team": np.zeros((episodes, max_steps), dtype=np.int64),
+           "reward": np.zeros((episodes, max_steps)),
+           "length": np.full(episodes, max_steps, dtype=np.int64),
+           "done": np.zeros(episodes, dtype=bool)}
+    running = np.ones(episodes, dtype=bool)
+    for t in range(max_steps):
+        actions = FE.expert_actions(local, team, max_agents, call_rule)
+        rows = np.flatnonzero(running)
+        out["local"][rows, t] = local[rows]
+        out["action"][rows, t] = np.where(local[rows] >= 0, actions[rows], -1)
+        out["team"][rows, t] = team[rows]
+        step = env.step(actions)
+        out["reward"][rows, t] = step["reward"][rows]
+        ended = running & (step["terminated"] | step["truncated"])
+        out["length"][ended] = t + 1
+        out["done"][ended & step["terminated"]] = True
+        running &= ~ended
+        local, team = step["local"], step["team"]
+        if not running.any():
+            break
+    return out
+
+
+def expert_open_team_dataset(episodes: int, max_agents: int = 3, seed: int = 0, occlusion: float = 0.0,
+                             occlusion_mode: str = "random", max_steps: int = F.MAX_STEPS) -> TrajectoryDataset:
+    """Expert joint trajectories of the open firefighting team (module docstring)."""
+    from hrcdata import __version__
+    from hrcdata.datasets.degrade import occlusion_mask
+    from hrcdata.irl.domains import get_domain
+
+    names = F.agents(max_agents)
+    if episodes < 1 or max_steps < 1:
+        raise BadInputError(f"need at least one episode of at least one step, got {episodes} × {max_steps}")
+    if occlusion_mode == "cover":
+        raise BadInputError(f"occlusion mode 'cover' needs cover states, which {DOMAIN} does not define; "
+                            f"use random or block")
+    if not 0.0 <= occlusion < 1.0:
+        raise BadInputError(f"occlusion must be in [0, 1), got {occlusion}")
+    trajectory_seed, occlusion_seed = np.random.SeedSequence(seed).spawn(2)
+    occlusion_rng = np.random.default_rng(occlusion_seed)
+    roll = expert_rollouts(episodes, max_agents, trajectory_seed, max_steps)
+    unfinished = np.flatnonzero(~roll["done"])
+    if unfinished.size:
+        raise BadInputError(f"{unfinished.size} expert episodes did not put every fire out in {max_steps} steps "
+                            f"(first: episode {int(unfinished[0])}); give more steps")
+    frames = []
+    for k in range(episodes):
+        n = int(roll["length"][k])
+        team = roll["team"][k, :n]
+        for i, agent in enumerate(names):
+            s, a = roll["local"][k, :n, i], roll["action"][k, :n, i]
+            absent = s < 0
+            obs_s, obs_a = s.copy(), a.copy()
+            present = np.flatnonzero(~absent)
+            if occlusion > 0 and present.size:
+                hidden = present[occlusion_mask(1, present.size, occlusion, occlusion_mode, occlusion_rng)[0]]
+                obs_s[hidden], obs_a[hidden] = -1, -1
+            occluded = (obs_s < 0) & ~absent
+            frames.append(pd.DataFrame({
+                "episode": np.full(n, k, dtype=np.int64), "t": np.arange(n, dtype=np.int64), "agent": agent,
+                "obs_state": obs_s, "obs_action": obs_a, "occluded": occluded,
+                "gt_state": pd.array(np.where(absent, None, s), dtype="Int64"),
+                "gt_action": pd.array(np.where(absent, None, a), dtype="Int64"),
+                "stamp_ns": np.full(n, -1, dtype=np.int64),
+                "confidence": np.where(occluded, 0.0, 1.0),
+                "team": team.astype(np.int64), "absent": absent}))
+    steps = pd.concat(frames, ignore_index=True)
+    steps = steps.sort_values(["episode", "t", "agent"], kind="stable").reset_index(drop=True)
+    present_rows = ~steps["absent"]
+    provenance = {"generator": "hrcdata.irl.firefighting_open_data.expert_open_team_dataset",
+                  "package_version": __version__, "domain": DOMAIN,
+                  "expert": "hrcdata.irl.firefighting_open.expert_action", "episodes": episodes,
+                  "max_agents": max_agents, "max_steps": max_steps, "occlusion": occlusion,
+                  "occlusion_mode": occlusion_mode, "seed": seed,
+                  "occluded_share": float(steps.loc[present_rows, "occluded"].mean()),
+                  "absent_share": float(steps["absent"].mean()),
+                  "mean_return": float(roll["reward"].sum(axis=1).mean()),
+                  "mean_length": float(roll["length"].mean())}
+    meta = get_domain(DOMAIN).dataset_meta(provenance, agents=names)
+    return TrajectoryDataset(meta, steps)
