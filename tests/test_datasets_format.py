@@ -121,3 +121,34 @@ def test_atomic_output_file_keeps_old_file_on_error(tmp_path):
     assert target.read_text() == "old\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report.json"]
     assert (target.stat().st_mode & 0o777) != 0o600  # not mkstemp's private mode
+
+
+def test_version_1_datasets_still_read_with_the_whole_team_present(tmp_path):
+    out = small_dataset().write(tmp_path / "ds")
+    doc = json.loads((out / "dataset.json").read_text())
+    (out / "dataset.json").write_text(json.dumps({**doc, "format": "hrcdata.trajectories/1"}))
+    v1 = pd.read_parquet(out / "steps.parquet").drop(columns=["team", "absent"])
+    v1.to_parquet(out / "steps.parquet", index=False)
+    back = TrajectoryDataset.read(out)
+    assert (back.steps["team"] == 1).all() and not back.steps["absent"].any()
+    assert back.steps["team"].dtype == np.int64 and back.counts()["occluded_steps"] == 1
+    doc["format"] = FORMAT  # a version 2 table must have the columns
+    (out / "dataset.json").write_text(json.dumps(doc))
+    with pytest.raises(BadInputError, match=r"lacks columns \['team', 'absent'\]"):
+        TrajectoryDataset.read(out)
+
+
+@pytest.mark.parametrize("mutate, message", [
+    (lambda s: s.assign(team=s["team"].where(s["t"] != 1, 0)), "no team of the agents"),
+    (lambda s: s.assign(absent=s["t"] == 1), "absent disagrees with team"),
+    (lambda s: s.assign(team=s["team"].where(s["t"] != 0, 2), absent=s["t"] == 0), "absent rows carry"),
+])
+def test_bad_team_columns_are_one_line_errors(tmp_path, mutate, message):
+    two = DatasetMeta(domain="forest", agents=("expert", "helper"), state_factors=forest_meta().state_factors,
+                      action_names=forest_meta().action_names)
+    ds = TrajectoryDataset.from_arrays(two, [{"obs_state": [0, 1], "obs_action": [1, 2]}])
+    out = ds.write(tmp_path / "ds")
+    mutate(pd.read_parquet(out / "steps.parquet")).to_parquet(out / "steps.parquet", index=False)
+    with pytest.raises(BadInputError, match=message) as err:
+        TrajectoryDataset.read(out)
+    assert "\n" not in str(err.value) and str(out) in str(err.value)
