@@ -184,12 +184,17 @@ class TrajectoryDataset:
 
     observation_model: one [S·A, S·A] model for every agent, or {agent: model} when the
     agents are seen through different cameras (an extracted team dataset); None = exact
-    observations. `observation_model_for(agent)` gives an agent's."""
+    observations. `observation_model_for(agent)` gives an agent's.
+
+    A steps table without absent rows is a closed team: its `team` is every agent of
+    `meta` (set here, so tables taken from datasets with other agents, e.g. one agent's
+    each, join into one); `strict_team` (reading a version 2 file) checks it instead."""
 
     def __init__(self, meta: DatasetMeta, steps: pd.DataFrame,
-                 observation_model: np.ndarray | Mapping[str, np.ndarray] | None = None):
+                 observation_model: np.ndarray | Mapping[str, np.ndarray] | None = None, *,
+                 strict_team: bool = False):
         self.meta = meta
-        self.steps = _normalise_steps(steps, meta)
+        self.steps = _normalise_steps(steps, meta, strict_team)
         _validate_steps(self.steps, meta)
         self.observation_models: dict[str, np.ndarray] | None = None
         self.shared_observation_model = True
@@ -348,7 +353,7 @@ class TrajectoryDataset:
         else:
             model = _load_model(path, entry) if entry else None
         try:
-            return cls(meta, steps, model)
+            return cls(meta, steps, model, strict_team=doc["format"] != FORMAT_V1)
         except BadInputError as err:
             raise BadInputError(f"{path}: {err}") from None
 
@@ -383,15 +388,16 @@ def _load_model(folder: Path, name) -> np.ndarray:
         raise BadInputError(f"{model_file}: unreadable observation model ({err})") from None
 
 
-def _normalise_steps(steps: pd.DataFrame, meta: DatasetMeta) -> pd.DataFrame:
+def _normalise_steps(steps: pd.DataFrame, meta: DatasetMeta, strict_team: bool = False) -> pd.DataFrame:
     missing = [c for c in STEP_COLUMNS if c not in steps.columns and c not in TEAM_COLUMNS]
     if missing:
         raise BadInputError(f"steps table lacks columns {missing}")
     steps = steps.copy()
-    if "team" not in steps.columns:
-        steps["team"] = np.int64((1 << len(meta.agents)) - 1)
     if "absent" not in steps.columns:
         steps["absent"] = False
+    closed = not strict_team and not steps["absent"].fillna(False).astype(bool).any()
+    if "team" not in steps.columns or closed:
+        steps["team"] = np.int64((1 << len(meta.agents)) - 1)
     steps = steps.loc[:, list(STEP_COLUMNS)]
     for col in ("episode", "t", "obs_state", "obs_action", "stamp_ns", "team"):
         steps[col] = _whole_numbers(steps[col], col, allow_missing=False).astype(np.int64)
