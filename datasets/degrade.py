@@ -101,15 +101,18 @@ def degrade_dataset(dataset, *, occlusion: float = 0.0, occlusion_mode: str = "r
     if occlusion_mode not in ("random", "block"):
         raise BadInputError(f"occlusion mode must be random or block for a dataset, got {occlusion_mode!r}")
     steps = dataset.steps.sort_values(["agent", "episode", "t"]).reset_index(drop=True)
-    has_gt = steps["gt_state"].notna().all() and steps["gt_action"].notna().all()
+    # An agent outside an open team (absent) has nothing to hide or corrupt: its rows stay as they are.
+    absent = steps["absent"].to_numpy(bool) if "absent" in steps else np.zeros(len(steps), bool)
+    present = steps[~absent]
+    has_gt = present["gt_state"].notna().all() and present["gt_action"].notna().all()
     if source == "auto":
         source = "gt" if has_gt else "obs"
     if source == "gt" and not has_gt:
-        missing = int((steps["gt_state"].isna() | steps["gt_action"].isna()).sum())
+        missing = int((present["gt_state"].isna() | present["gt_action"].isna()).sum())
         raise BadInputError(f"{missing} steps have no ground truth to degrade; use source 'obs' (--from obs)")
     A = dataset.meta.n_actions
     models = noise_model if isinstance(noise_model, dict) else {agent: noise_model for agent in dataset.meta.agents}
-    groups = list(steps.groupby(["agent", "episode"], sort=True))
+    groups = list(present.groupby(["agent", "episode"], sort=True))
     streams = np.random.SeedSequence(seed).spawn(max(1, len(groups)))
     out_s, out_a = steps["obs_state"].to_numpy().copy(), steps["obs_action"].to_numpy().copy()
     confidence = steps["confidence"].to_numpy().copy()
@@ -130,7 +133,7 @@ def degrade_dataset(dataset, *, occlusion: float = 0.0, occlusion_mode: str = "r
         out_s[idx], out_a[idx] = seen_s, seen_a
         confidence[idx] = np.where(hidden, 0.0, confidence[idx])
     new = steps.copy()
-    new["obs_state"], new["obs_action"], new["occluded"], new["confidence"] = out_s, out_a, out_s < 0, confidence
+    new["obs_state"], new["obs_action"], new["occluded"], new["confidence"] = out_s, out_a, (out_s < 0) & ~absent, confidence
     new_models, composed = {}, {}
     for agent in dataset.meta.agents:
         added, before = models.get(agent), dataset.observation_model_for(agent)

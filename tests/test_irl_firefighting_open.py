@@ -220,3 +220,20 @@ def test_cli_writes_an_expert_dataset_and_refuses_a_bad_team_size(tmp_path, caps
     assert len(err) == 1 and err[0].startswith("hrcdata: error: --max-agents must be 2 or 3"), err
     assert not (tmp_path / "bad").exists()
     assert main(["expert", "firefighting-open", "--episodes", "3", "--out", str(out)]) == 2  # --out exists
+
+
+def test_degrading_an_open_team_hides_present_steps_only(tmp_path):
+    """`hrcdata degrade` on an open-team dataset: an absent agent's rows stay absent and
+    are never counted occluded; a share of the present steps is hidden."""
+    out = tmp_path / "ff"
+    assert main(["expert", "firefighting-open", "--episodes", "4", "--max-agents", "3", "--seed", "2",
+                 "--out", str(out)]) == 0
+    assert main(["degrade", str(out), "--occlusion", "0.3", "--seed", "1", "--out", str(tmp_path / "d")]) == 0
+    before, after = TrajectoryDataset.read(out).steps, TrajectoryDataset.read(tmp_path / "d").steps
+    key = ["agent", "episode", "t"]
+    before, after = before.sort_values(key).reset_index(drop=True), after.sort_values(key).reset_index(drop=True)
+    assert before["absent"].any() and (after["absent"] == before["absent"]).all()
+    assert not after.loc[after["absent"], "occluded"].any()
+    present = ~after["absent"]
+    share = after.loc[present, "occluded"].mean()
+    assert 0.2 < share < 0.4
