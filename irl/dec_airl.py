@@ -73,18 +73,32 @@ class AIRLConfig:
 
 
 class AIRLDiscriminator(nn.Module):
-    """f(s, a, s') = g(s, a) + γ·h(s') − h(s) on one-hot codes of global states and joint actions."""
+    """f(s, a, s') = g(s, a) + γ·h(s') − h(s) on one-hot codes of global states and joint actions.
 
-    def __init__(self, hidden: tuple[int, ...], gamma: float):
+    The conditioning mechanism (open teams, ``odec_airl``): with ``n_cond`` > 0, g and h
+    also take a conditioning code (the team id c at s, and c' at s'), f(c, s, a, c', s') =
+    g(c, s, a) + γ·(1 − done)·h(c', s') − h(c, s); ``not_done`` masks h(c', s') at terminal
+    successors. Without them (the sorting team) it is the plain f above."""
+
+    def __init__(self, hidden: tuple[int, ...], gamma: float, n_state: int = 2 * E.LOCAL_FEATURES,
+                 n_action: int = 2 * E.N_ACTIONS, n_cond: int = 0):
         super().__init__()
-        n_state = 2 * E.LOCAL_FEATURES
-        self.g = mlp(n_state + 2 * E.N_ACTIONS, hidden, 1, activation=nn.ReLU)
-        self.h = mlp(n_state, hidden, 1, activation=nn.ReLU)
+        self.g = mlp(n_state + n_action + n_cond, hidden, 1, activation=nn.ReLU)
+        self.h = mlp(n_state + n_cond, hidden, 1, activation=nn.ReLU)
         self.gamma = float(gamma)
 
-    def forward(self, state: torch.Tensor, action: torch.Tensor, next_state: torch.Tensor) -> torch.Tensor:
-        g = self.g(torch.cat([state, action], dim=1)).squeeze(-1)
-        return g + self.gamma * self.h(next_state).squeeze(-1) - self.h(state).squeeze(-1)
+    def forward(self, state: torch.Tensor, action: torch.Tensor, next_state: torch.Tensor,
+                cond: torch.Tensor | None = None, next_cond: torch.Tensor | None = None,
+                not_done: torch.Tensor | None = None) -> torch.Tensor:
+        if cond is None:
+            g_in, h_in, h_next_in = torch.cat([state, action], dim=1), state, next_state
+        else:
+            g_in = torch.cat([state, action, cond], dim=1)
+            h_in, h_next_in = torch.cat([state, cond], dim=1), torch.cat([next_state, next_cond], dim=1)
+        h_next = self.h(h_next_in).squeeze(-1)
+        if not_done is not None:
+            h_next = h_next * not_done
+        return self.g(g_in).squeeze(-1) + self.gamma * h_next - self.h(h_in).squeeze(-1)
 
 
 class DecAIRL(TeamLearner):
@@ -116,26 +130,38 @@ class DecAIRL(TeamLearner):
                         (("state", demos.states), ("action", demos.actions), ("next", demos.next_states))}
 
     # ------------------------------------------------------------------ discriminator
-    def _codes(self, state: torch.Tensor, action: torch.Tensor, next_state: torch.Tensor):
+    # A batch of joint pairs is a dict of tensors: "state", "action", "next" (and, with the
+    # conditioning mechanism, "cond", "next_cond", "present", "not_done"; ``odec_airl``).
+    def _codes(self, batch: dict) -> dict:
+        """The discriminator's inputs for a batch of joint pairs."""
         codes = self.ppo_.codes
-        act = torch.cat([F.one_hot(action[:, 0], E.N_ACTIONS), F.one_hot(action[:, 1], E.N_ACTIONS)], 1).float()
-        return codes.joint(state), act, codes.joint(next_state)
+        return {"state": codes.joint(batch["state"]), "action": codes.joint_action(batch["action"]),
+                "next_state": codes.joint(batch["next"])}
 
-    def _joint_log_prob(self, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        return sum(self.ppo_.log_probs(state, i).gather(1, action[:, i:i + 1]).squeeze(1) for i in range(2))
+    def _f(self, batch: dict) -> torch.Tensor:
+        return self.discriminator_(**self._codes(batch))
 
-    def _discriminator_steps(self, state, action, next_state, log_prob) -> dict:
+    def _joint_log_prob(self, batch: dict) -> torch.Tensor:
+        """log Π_i π_i(a_i | x_i[, c]) over the agents present (all of them without a mask)."""
+        state, action, cond, present = batch["state"], batch["action"], batch.get("cond"), batch.get("present")
+        total = 0
+        for i in range(len(self.ppo_.codes.agents)):
+            lp = self.ppo_.log_probs(state, i, cond).gather(1, action[:, i:i + 1]).squeeze(1)
+            total = total + (lp if present is None else torch.where(present[:, i], lp, torch.zeros_like(lp)))
+        return total
+
+    def _discriminator_steps(self, policy: dict, log_prob: torch.Tensor) -> dict:
         cfg, dev = self.config, self.device
-        n_pol, n_exp = len(state), len(self._expert["state"])
+        n_pol, n_exp = len(policy["state"]), len(self._expert["state"])
         stats = {"disc_loss": 0.0, "disc_expert_accuracy": 0.0, "disc_policy_accuracy": 0.0}
         for _ in range(cfg.disc_updates):
             ip = torch.as_tensor(self.rng_.integers(n_pol, size=cfg.disc_batch_size), device=dev)
             ie = torch.as_tensor(self.rng_.integers(n_exp, size=cfg.disc_batch_size), device=dev)
-            es, ea, en = (self._expert[k][ie] for k in ("state", "action", "next"))
+            expert = {k: v[ie] for k, v in self._expert.items()}
             with torch.no_grad():
-                expert_log_prob = self._joint_log_prob(es, ea)
-            logit_e = self.discriminator_(*self._codes(es, ea, en)) - expert_log_prob
-            logit_p = self.discriminator_(*self._codes(state[ip], action[ip], next_state[ip])) - log_prob[ip]
+                expert_log_prob = self._joint_log_prob(expert)
+            logit_e = self._f(expert) - expert_log_prob
+            logit_p = self._f({k: v[ip] for k, v in policy.items()}) - log_prob[ip]
             loss = (F.binary_cross_entropy_with_logits(logit_e, torch.ones_like(logit_e))
                     + F.binary_cross_entropy_with_logits(logit_p, torch.zeros_like(logit_p)))
             self.disc_optimizer_.zero_grad()
@@ -147,19 +173,30 @@ class DecAIRL(TeamLearner):
         return stats
 
     # ------------------------------------------------------------------ one iteration
-    def _iteration(self) -> dict:
-        rollout = self.ppo_.collect(self.env_, self.rng_)
+    def _rollout_pairs(self, rollout) -> dict:
+        """A rollout's joint pairs as a batch (tensors [T·n, ...])."""
         dev = self.device
-        state = torch.as_tensor(rollout.flat("states"), device=dev)
-        action = torch.as_tensor(rollout.flat("actions"), device=dev)
-        next_state = torch.as_tensor(rollout.flat("next_states"), device=dev)
-        log_prob = torch.as_tensor(rollout.flat("log_probs").sum(axis=1), dtype=torch.float32, device=dev)
-        stats = self._discriminator_steps(state, action, next_state, log_prob)
+        return {"state": torch.as_tensor(rollout.flat("states"), device=dev),
+                "action": torch.as_tensor(rollout.flat("actions"), device=dev),
+                "next": torch.as_tensor(rollout.flat("next_states"), device=dev)}
+
+    def _collect(self):
+        return self.ppo_.collect(self.env_, self.rng_)
+
+    def _episode_stats(self, rollout) -> dict:
+        return rollout.episode_stats()
+
+    def _iteration(self) -> dict:
+        rollout = self._collect()
+        policy = self._rollout_pairs(rollout)
+        # log Π_i π_i of the rollout policies (an absent agent's entry is 0: left out).
+        log_prob = torch.as_tensor(rollout.flat("log_probs").sum(axis=1), dtype=torch.float32, device=self.device)
+        stats = self._discriminator_steps(policy, log_prob)
         with torch.no_grad():
-            reward = (self.discriminator_(*self._codes(state, action, next_state)) - log_prob).double().cpu().numpy()
+            reward = (self._f(policy) - log_prob).double().cpu().numpy()
         stats.update(self.ppo_.update(rollout, reward.reshape(rollout.env_reward.shape), self.rng_))
         stats["airl_reward"] = float(reward.mean())
-        stats.update({f"episode_{k}": v for k, v in rollout.episode_stats().items()})
+        stats.update({f"episode_{k}": v for k, v in self._episode_stats(rollout).items()})
         return stats
 
     def policy_tables(self) -> np.ndarray:

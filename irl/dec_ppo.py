@@ -93,7 +93,14 @@ def mlp(n_in: int, hidden: tuple[int, ...], n_out: int, activation=nn.Tanh, out_
 
 
 class StateCodes:
-    """One-hot factor codes of local and global states as torch tensors on a device."""
+    """One-hot factor codes of local and global states as torch tensors on a device: the
+    sorting team's. Another team (``odec_airl.OpenTeamCodes``) supplies an object with the
+    same members (``agents``, ``n_actions``, ``critic_width``, ``input_width``,
+    ``actor_input``, ``joint``, ``joint_action``)."""
+
+    agents = E.AGENTS
+    n_actions = E.N_ACTIONS
+    critic_width = 2 * E.LOCAL_FEATURES
 
     def __init__(self, device: torch.device):
         self.local = torch.as_tensor(E.ONEHOT, device=device)
@@ -112,6 +119,10 @@ class StateCodes:
             return torch.cat([self.local[joint[:, 0], :_NO_INTERACTION], self.local[joint[:, 1], :_NO_INTERACTION]], 1)
         return self.joint(joint)
 
+    def joint_action(self, action: torch.Tensor) -> torch.Tensor:
+        """[n, 2] actions -> [n, 12] one-hot codes (robot's, then human's)."""
+        return torch.cat([nn.functional.one_hot(action[:, i], E.N_ACTIONS) for i in range(2)], 1).float()
+
     @staticmethod
     def input_width(actor_input: str) -> int:
         return {"local": E.LOCAL_FEATURES, "global": 2 * _NO_INTERACTION,
@@ -128,9 +139,15 @@ class Rollout:
     next_states: np.ndarray  # [T, n, 2] true successors (also at truncation)
     truncated: np.ndarray    # [T, n] episode cut after this step
     env_reward: np.ndarray   # [T, n] the evaluation reward
-    adverse: np.ndarray      # [T, n]
-    correct: np.ndarray      # [T, n]
-    wrong: np.ndarray        # [T, n]
+    adverse: np.ndarray | None = None      # [T, n] (sorting team)
+    correct: np.ndarray | None = None      # [T, n] (sorting team)
+    wrong: np.ndarray | None = None        # [T, n] (sorting team)
+    # The conditioning mechanism (open teams, ``odec_airl``); None = no extra input, every
+    # agent present, no terminal states (the sorting team).
+    cond: np.ndarray | None = None         # [T, n, k] extra input of actors and critic (the team id's code)
+    next_cond: np.ndarray | None = None    # [T, n, k] the successor's
+    present: np.ndarray | None = None      # [T, n, N] agent present (absent: its terms left out)
+    terminated: np.ndarray | None = None   # [T, n] the successor is terminal (no bootstrap)
 
     def flat(self, name: str) -> np.ndarray:
         arr = getattr(self, name)
@@ -144,6 +161,14 @@ class Rollout:
                 "correct": float(self.correct.sum() * scale), "wrong": float(self.wrong.sum() * scale)}
 
 
+def masked_mean(x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """Mean of x over the rows where ``mask`` holds (no mask: all rows)."""
+    if mask is None:
+        return x.mean()
+    m = mask.to(x.dtype)
+    return (x * m).sum() / m.sum()
+
+
 def sample_rows(probs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """One categorical draw per row of probs [n, k] (inverse CDF)."""
     cdf = np.cumsum(probs, axis=1)
@@ -155,28 +180,39 @@ class DecPPO:
     """Actors and critic for the two agents, their optimiser, and the PPO update."""
 
     def __init__(self, config: DecPPOConfig = DecPPOConfig(), actor_input: str = "local", seed: int = 0,
-                 device: str | torch.device = "cpu"):
+                 device: str | torch.device = "cpu", codes=None, n_cond: int = 0):
         if actor_input not in ACTOR_INPUTS:
             raise ValueError(f"actor_input must be one of {ACTOR_INPUTS}, got {actor_input!r}")
         self.config, self.actor_input, self.device = config, actor_input, torch.device(device)
-        self.codes = StateCodes(self.device)
-        n_in = StateCodes.input_width(actor_input)
+        self.codes = StateCodes(self.device) if codes is None else codes
+        self.n_cond = int(n_cond)  # width of the conditioning input appended to actors' and critic's inputs
+        n_in = self.codes.input_width(actor_input) + self.n_cond
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            self.actors = nn.ModuleList([mlp(n_in, config.actor_hidden, E.N_ACTIONS, out_gain=0.01)
-                                         for _ in E.AGENTS]).to(self.device)
-            self.critic = mlp(2 * E.LOCAL_FEATURES, config.critic_hidden, 1, out_gain=1.0).to(self.device)
+            self.actors = nn.ModuleList([mlp(n_in, config.actor_hidden, self.codes.n_actions, out_gain=0.01)
+                                         for _ in self.codes.agents]).to(self.device)
+            self.critic = mlp(self.codes.critic_width + self.n_cond, config.critic_hidden, 1,
+                              out_gain=1.0).to(self.device)
         params = [*self.actors.parameters(), *self.critic.parameters()]
         self.optimizer = torch.optim.Adam(params, lr=config.learning_rate, eps=1e-5)
 
     # ------------------------------------------------------------------ policies
-    def logits(self, joint: torch.Tensor, agent: int) -> torch.Tensor:
-        """Action logits [n, 6] of ``agent`` for joint states [n, 2]."""
-        return self.actors[agent](self.codes.actor_input(joint, agent, self.actor_input))
+    @staticmethod
+    def _with(x: torch.Tensor, cond: torch.Tensor | None) -> torch.Tensor:
+        """An input with the conditioning appended (none: the input itself)."""
+        return x if cond is None else torch.cat([x, cond], dim=1)
 
-    def log_probs(self, joint: torch.Tensor, agent: int) -> torch.Tensor:
-        """log π_agent(· | x) [n, 6] for joint states [n, 2]."""
-        return torch.log_softmax(self.logits(joint, agent), dim=-1)
+    def logits(self, joint: torch.Tensor, agent: int, cond: torch.Tensor | None = None) -> torch.Tensor:
+        """Action logits [n, 6] of ``agent`` for joint states [n, 2] (and conditioning [n, k])."""
+        return self.actors[agent](self._with(self.codes.actor_input(joint, agent, self.actor_input), cond))
+
+    def log_probs(self, joint: torch.Tensor, agent: int, cond: torch.Tensor | None = None) -> torch.Tensor:
+        """log π_agent(· | x[, c]) [n, 6] for joint states [n, 2]."""
+        return torch.log_softmax(self.logits(joint, agent, cond), dim=-1)
+
+    def value(self, joint: torch.Tensor, cond: torch.Tensor | None = None) -> torch.Tensor:
+        """V(s[, c]) [n] of the centralised critic."""
+        return self.critic(self._with(self.codes.joint(joint), cond)).squeeze(-1)
 
     @torch.no_grad()
     def policy_tables(self) -> np.ndarray:
@@ -231,14 +267,27 @@ class DecPPO:
     def advantages(self, rollout: Rollout, rewards: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """GAE advantages and value targets [T, n] (module docstring)."""
         g, lam = self.config.gamma, self.config.gae_lambda
-        V = self.value_table()
-        v = V[rollout.states[..., 0], rollout.states[..., 1]]
-        v_next = V[rollout.next_states[..., 0], rollout.next_states[..., 1]]
-        delta = rewards + g * v_next - v
+        if rollout.cond is None:  # the sorting team: the critic tabulated over its 96 × 96 joint states
+            V = self.value_table()
+            v = V[rollout.states[..., 0], rollout.states[..., 1]]
+            v_next = V[rollout.next_states[..., 0], rollout.next_states[..., 1]]
+        else:
+            with torch.no_grad():
+                shape = rollout.env_reward.shape
+                v, v_next = (self.value(torch.as_tensor(rollout.flat(s), device=self.device),
+                                        torch.as_tensor(rollout.flat(c), dtype=torch.float32, device=self.device)
+                                        ).double().cpu().numpy().reshape(shape)
+                             for s, c in (("states", "cond"), ("next_states", "next_cond")))
+        cut = rollout.truncated
+        if rollout.terminated is None:
+            delta = rewards + g * v_next - v
+        else:  # a terminal successor has no value; the episode ends there
+            delta = rewards + g * np.where(rollout.terminated, 0.0, v_next) - v
+            cut = cut | rollout.terminated
         adv = np.zeros_like(delta)
         running = np.zeros(delta.shape[1])
         for t in range(delta.shape[0] - 1, -1, -1):
-            running = delta[t] + g * lam * (~rollout.truncated[t]) * running
+            running = delta[t] + g * lam * (~cut[t]) * running
             adv[t] = running
         return adv, adv + v
 
@@ -252,8 +301,11 @@ class DecPPO:
         old_logp = torch.as_tensor(rollout.flat("log_probs"), dtype=torch.float32, device=dev)
         adv_t = torch.as_tensor(adv.reshape(-1), dtype=torch.float32, device=dev)
         ret_t = torch.as_tensor(ret.reshape(-1), dtype=torch.float32, device=dev)
+        cond = None if rollout.cond is None else torch.as_tensor(rollout.flat("cond"), dtype=torch.float32, device=dev)
+        present = None if rollout.present is None else torch.as_tensor(rollout.flat("present"), device=dev)
+        agents = self.codes.agents
         n = len(states)
-        sums = {"policy_loss": 0.0, "value_loss": 0.0, "entropy_robot": 0.0, "entropy_human": 0.0,
+        sums = {"policy_loss": 0.0, "value_loss": 0.0, **{f"entropy_{agent}": 0.0 for agent in agents},
                 "approx_kl": 0.0, "clip_fraction": 0.0}
         steps = 0
         for _ in range(cfg.update_epochs):
@@ -263,20 +315,27 @@ class DecPPO:
                 a = adv_t[mb]
                 a = (a - a.mean()) / (a.std(unbiased=False) + 1e-8) if len(mb) > 1 else a
                 loss = torch.zeros((), device=dev)
-                for i, agent in enumerate(E.AGENTS):
-                    logp_all = self.log_probs(states[mb], i)
+                c = None if cond is None else cond[mb]
+                for i, agent in enumerate(agents):
+                    # An absent agent's rows are left out of its terms (masked mean); an agent
+                    # absent from the whole minibatch adds no term, so its actor gets no gradient.
+                    m = None if present is None else present[mb, i]
+                    if m is not None and not bool(m.any()):
+                        continue
+                    logp_all = self.log_probs(states[mb], i, c)
                     logp = logp_all.gather(1, actions[mb, i:i + 1]).squeeze(1)
                     log_ratio = logp - old_logp[mb, i]
                     ratio = log_ratio.exp()
-                    pg = torch.max(-a * ratio, -a * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
-                    entropy = -(logp_all.exp() * logp_all).sum(1).mean()
+                    pg = masked_mean(torch.max(-a * ratio, -a * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef)), m)
+                    entropy = masked_mean(-(logp_all.exp() * logp_all).sum(1), m)
                     loss = loss + pg - cfg.ent_coef * entropy
                     with torch.no_grad():
                         sums["policy_loss"] += float(pg)
                         sums[f"entropy_{agent}"] += float(entropy)
-                        sums["approx_kl"] += float(((ratio - 1) - log_ratio).mean()) / 2
-                        sums["clip_fraction"] += float(((ratio - 1).abs() > cfg.clip_coef).float().mean()) / 2
-                v = self.critic(self.codes.joint(states[mb])).squeeze(-1)
+                        sums["approx_kl"] += float(masked_mean((ratio - 1) - log_ratio, m)) / len(agents)
+                        sums["clip_fraction"] += float(masked_mean(((ratio - 1).abs() > cfg.clip_coef).float(),
+                                                                   m)) / len(agents)
+                v = self.value(states[mb], c)
                 v_loss = 0.5 * ((v - ret_t[mb]) ** 2).mean()
                 loss = loss + cfg.vf_coef * v_loss
                 sums["value_loss"] += float(v_loss.detach())

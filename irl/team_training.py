@@ -85,6 +85,10 @@ class TeamLearner:
     def policy_tables(self) -> np.ndarray:
         raise NotImplementedError
 
+    def score(self, tables: np.ndarray) -> dict:
+        """LBA per agent of policy tables ({agent: {"lba": ...}}); the sorting team's by default."""
+        return team_metrics.learned_behavior_accuracy(tables)
+
     # -------------------------------------------------------------- training loop
     def fit(self, demos: TeamDemonstrations, checkpoint: str | Path | None = None, resume: bool = False,
             checkpoint_every: int = 10, progress: Callable[[dict], None] | None = None,
@@ -112,7 +116,7 @@ class TeamLearner:
             self.n_iter_ += 1
             metrics = {"iteration": self.n_iter_, **metrics}
             if self.n_iter_ % log_every == 0 or self.n_iter_ == total:
-                for agent, m in team_metrics.learned_behavior_accuracy(self.policy_tables()).items():
+                for agent, m in self.score(self.policy_tables()).items():
                     metrics[f"lba_{agent}"] = m["lba"]
                 self.history_.append(metrics)
                 if progress is not None:
@@ -121,7 +125,7 @@ class TeamLearner:
                 self.save_checkpoint(Path(checkpoint), elapsed + time.perf_counter() - started)
         self.fit_time_ = elapsed + time.perf_counter() - started
         self.policies_ = self.policy_tables()
-        self.metrics_ = team_metrics.learned_behavior_accuracy(self.policies_)
+        self.metrics_ = self.score(self.policies_)
         return self
 
     # -------------------------------------------------------------- checkpoints
