@@ -1,4 +1,4 @@
-"""The team learners by their CLI names (``hrcdata train {dec-airl,central-airl,bc}``)."""
+"""The team learners by their CLI names (``hrcdata train {dec-airl,central-airl,bc,odec-airl}``)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ TEAM_LEARNERS = {
     "dec-airl": ("hrcdata.irl.dec_airl", "DecAIRL"),
     "central-airl": ("hrcdata.irl.dec_airl", "CentralAIRL"),
     "bc": ("hrcdata.irl.behaviour_cloning", "BehaviourCloning"),
+    "odec-airl": ("hrcdata.irl.odec_airl", "ODecAIRL"),  # open teams (firefighting-open)
 }
 
 

@@ -210,3 +210,63 @@ def write_team_model(out: str | Path, learner, dataset: str | Path | None = None
 
     write_dir_atomically(Path(out), write_into)
     return doc
+
+
+# ---------------------------------------------------------------------------- open teams
+OPEN_POLICY_ROWS = ("the (team id, local state) pairs the expert data visits with the agent present; the local "
+                    "state space has 7560 states per team id, the others are not written (checkpoint.pt holds "
+                    "the actors, which give every state)")
+
+
+def open_policy_frame(table: np.ndarray, rows: np.ndarray, action_names) -> pd.DataFrame:
+    """One agent's rows of an open-team table [2^N, S, A]: columns team, state, one per action."""
+    rows = np.asarray(rows, dtype=np.int64).reshape(-1, 2)
+    frame = pd.DataFrame({"team": rows[:, 0], "state": rows[:, 1]})
+    probs = table[rows[:, 0], rows[:, 1]]
+    for a, name in enumerate(action_names):
+        frame[name] = probs[:, a]
+    return frame
+
+
+def write_open_team_model(out: str | Path, learner, dataset: str | Path | None = None) -> dict:
+    """Write a fitted open-team learner's (``odec_airl.ODecAIRL``) model folder atomically:
+    model.json, policy_<agent>.csv (columns team, state and the action probabilities, for
+    the (team, state) pairs the demonstrations visit with the agent present) and
+    checkpoint.pt; returns model.json's content."""
+    import dataclasses
+
+    import torch
+
+    from hrcdata import __version__
+    from hrcdata.fileio import write_dir_atomically
+    from hrcdata.irl import firefighting_open as F
+
+    demos = learner.demos_
+    agents = list(demos.agents)
+    visited = {}
+    for i, agent in enumerate(agents):
+        present = demos.states[:, i] >= 0
+        visited[agent] = np.unique(np.stack([demos.team[present], demos.states[present, i]], axis=1), axis=0)
+    doc = {
+        "format": MODEL_FORMAT, "learner": learner.name, "domain": learner.domain, "agents": agents,
+        "action_names": list(F.ACTIONS), "actor_input": "local+team",
+        "conditioning": "the team id c (bitmask of the agents present, bit i = agents[i]), one-hot, "
+                        "appended to the actors', critic's and discriminator's inputs",
+        "policy_files": {a: policy_file(a) for a in agents}, "policy_rows": OPEN_POLICY_ROWS,
+        "policy_row_counts": {a: int(len(v)) for a, v in visited.items()}, "checkpoint": CHECKPOINT_FILE,
+        "dataset": None if dataset is None else str(dataset), "dataset_fingerprint": demos.fingerprint(),
+        "demonstrations": demos.counts, "config": dataclasses.asdict(learner.config),
+        "device": str(learner.device), "torch_version": torch.__version__, "package_version": __version__,
+        "iterations": int(learner.n_iter_), "fit_time_s": round(float(learner.fit_time_), 3),
+        "metrics": {"lba": learner.metrics_}, "history": learner.history_,
+    }
+
+    def write_into(tmp: Path):
+        for i, agent in enumerate(agents):
+            open_policy_frame(learner.policies_[i], visited[agent], F.ACTIONS).to_csv(
+                tmp / policy_file(agent), index=False, float_format="%.10g")
+        learner.save_checkpoint(tmp / CHECKPOINT_FILE, learner.fit_time_)
+        (tmp / MODEL_FILE).write_text(json.dumps(doc, indent=2) + "\n")
+
+    write_dir_atomically(Path(out), write_into)
+    return doc

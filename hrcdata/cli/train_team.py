@@ -1,4 +1,9 @@
-"""`hrcdata train {dec-airl,central-airl,bc} DATASET --out MODEL_DIR`: the team learners.
+"""`hrcdata train {dec-airl,central-airl,bc,odec-airl} DATASET --out MODEL_DIR`: the team learners.
+
+dec-airl, central-airl and bc train on a sorting-team dataset; odec-airl on an open
+firefighting team's (format version 2, `hrcdata expert firefighting-open`), and its model
+folder holds policy_agent_<i>.csv with the team id as a column, for the (team, state)
+pairs the demonstrations visit (`hrcdata.irl.team_model.write_open_team_model`).
 
 Each is a subcommand of `hrcdata train` (hrcdata/cli/train.py lists them beside the
 tabular learners). Kept import-light: torch is imported when a team learner runs.
@@ -21,7 +26,11 @@ TEAM_LEARNERS = {
     "dec-airl": "decentralised adversarial IRL: AIRL discriminator, Dec-PPO generator (thesis ch. 6)",
     "central-airl": "AIRL on the joint state and action (the MA-AIRL / MMDP baseline)",
     "bc": "behaviour cloning, one classifier per agent on its local state (baseline)",
+    "odec-airl": "Dec-AIRL for open teams on a firefighting-open DATASET: team id as input, absent agents "
+                 "masked (thesis 7.2)",
 }
+# The domain of each team learner's datasets.
+TEAM_DOMAINS = {"odec-airl": "firefighting-open"}
 # Flags only the team learners take (a tabular learner given one says so in one line).
 TEAM_FLAGS = ("--device", "--iterations", "--checkpoint-every", "--resume")
 
@@ -49,9 +58,10 @@ def make_team_command(learner: str) -> click.Command:
     for decorate in reversed(decorators):
         command = decorate(command)
     return click.Command(learner, callback=run, params=list(reversed(command.__click_params__)),
-                         help=f"Train {learner} on a sorting-team DATASET: {TEAM_LEARNERS[learner]}.\n\n"
-                              "LBA = the share of the joint states the expert team reaches where the learned "
-                              "policy's action is the expert's, per agent.")
+                         help=f"Train {learner} on a {TEAM_DOMAINS.get(learner, 'sorting-team')} DATASET: "
+                              f"{TEAM_LEARNERS[learner]}.\n\n"
+                              "LBA = the share of the states the expert team reaches (with the agent present) "
+                              "where the learned policy's action is the expert's, per agent.")
 
 
 def side_checkpoint(out: Path) -> Path:
@@ -63,12 +73,16 @@ def progress_line(learner: str, total: int, m: dict) -> str:
     if "disc_loss" in m:
         parts.append(f"D loss {m['disc_loss']:.3f} acc expert {m['disc_expert_accuracy']:.2f} "
                      f"policy {m['disc_policy_accuracy']:.2f}")
-        parts.append(f"reward {m['airl_reward']:+.3f} entropy {m['entropy_robot']:.2f}/{m['entropy_human']:.2f} "
-                     f"kl {m['approx_kl']:.4f}")
-        parts.append(f"episode return {m['episode_return']:.1f} adverse {m['episode_adverse']:.2f}")
+        entropies = "/".join(f"{v:.2f}" for k, v in m.items() if k.startswith("entropy_"))
+        parts.append(f"reward {m['airl_reward']:+.3f} entropy {entropies} kl {m['approx_kl']:.4f}")
+        if "episode_adverse" in m:
+            parts.append(f"episode return {m['episode_return']:.1f} adverse {m['episode_adverse']:.2f}")
+        else:
+            parts.append(f"episode return {m['episode_return']:.1f} length {m['episode_length']:.1f} "
+                         f"agents {m['episode_agents']:.2f}")
     if "bc_loss" in m:
         parts.append(f"loss {m['bc_loss']:.4f}")
-    parts.append(f"LBA robot {m['lba_robot']:.3f} human {m['lba_human']:.3f}")
+    parts.append("LBA " + " ".join(f"{k[4:]} {v:.3f}" for k, v in m.items() if k.startswith("lba_")))
     parts.append(f"{m['elapsed_s']:.0f}s")
     return " | ".join(parts)
 
@@ -106,6 +120,8 @@ def _train_team(learner, dataset, out, seed, device, iterations, checkpoint_ever
     torch.set_num_threads(1)
     overrides = {"seed": seed} if iterations is None else {"seed": seed, "iterations": iterations}
     model = make_team_learner(learner, device=device, **overrides)
+    if learner in TEAM_DOMAINS:
+        return _train_open_team(learner, model, dataset, out, checkpoint, checkpoint_every, resume, quiet)
     demos = TeamDemonstrations.from_dataset(TrajectoryDataset.read(dataset), where=str(dataset))
     total = model.config.iterations
     report = None if quiet else (lambda m: click.echo(progress_line(learner, total, m), err=True))
@@ -122,4 +138,25 @@ def _train_team(learner, dataset, out, seed, device, iterations, checkpoint_ever
     click.echo(f"trained on {c['pairs']} joint pairs ({c['pairs_with_successor']} with a seen successor) from "
                f"{c['episodes']} episodes; {c['occluded_pairs']} joint steps with an occluded agent left out"
                f"{' (agents joined by stamp_ns)' if c.get('joined_by_stamp') else ''}")
+    return 0
+
+
+def _train_open_team(learner, model, dataset, out, checkpoint, checkpoint_every, resume, quiet) -> int:
+    """An open-team learner (odec-airl): its own demonstrations and model folder."""
+    from hrcdata.irl.team_model import write_open_team_model
+
+    demos = model.read_demonstrations(dataset)
+    total = model.config.iterations
+    report = None if quiet else (lambda m: click.echo(progress_line(learner, total, m), err=True))
+    model.fit(demos, checkpoint=checkpoint, resume=resume, checkpoint_every=checkpoint_every, progress=report)
+    doc = write_open_team_model(out, model, dataset=dataset)
+    checkpoint.unlink(missing_ok=True)
+    lba = doc["metrics"]["lba"]
+    click.echo(f"{learner}: {doc['iterations']} iterations, {doc['fit_time_s']:.1f}s, LBA "
+               + " ".join(f"{agent} {m['lba']:.3f}" for agent, m in lba.items())
+               + f" (states the expert team reaches, agent present) -> {out}")
+    c = demos.counts
+    click.echo(f"trained on {c['pairs']} joint pairs ({c['pairs_with_successor']} with a successor, "
+               f"{c['terminal_pairs']} terminal) from {c['episodes']} episodes, {c['absent_agent_steps']} absent "
+               f"agent-steps masked; {c['occluded_pairs']} joint steps with an occluded agent left out")
     return 0
