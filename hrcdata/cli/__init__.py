@@ -25,7 +25,7 @@ VERBS = {
     "perceive": ("hrcdata.cli.perceive:perceive", "Detect, track and localise objects in recordings (tracks.parquet)."),
     "extract": ("hrcdata.cli.extract:extract", "Turn recordings into a trajectory dataset: perceive, label, collapse to steps."),
     "expert": ("hrcdata.cli.expert:expert", "Write expert demonstrations of a task as a trajectory dataset."),
-    "train": ("hrcdata.cli.train:train", "Train an IRL learner on a trajectory dataset."),
+    "train": ("hrcdata.cli.train_team:train", "Train an IRL learner on a trajectory dataset."),
     "info": ("hrcdata.cli.datasets:info", "Show what a trajectory dataset holds: counts, occlusion, noise, provenance."),
     "obs-model": ("hrcdata.cli.datasets:obs_model", "Estimate a dataset's observation model from its ground truth."),
     "degrade": ("hrcdata.cli.datasets:degrade", "Copy a dataset with more occlusion and noise (controlled experiments)."),

@@ -26,10 +26,14 @@ TEAM_LEARNERS = {
     "dec-airl": "decentralised adversarial IRL: AIRL discriminator, Dec-PPO generator (thesis ch. 6)",
     "central-airl": "AIRL on the joint state and action (the MA-AIRL / MMDP baseline)",
     "bc": "behaviour cloning, one classifier per agent on its local state (baseline)",
-    "odec-airl": "Dec-AIRL for open teams on a firefighting-open DATASET: team id as input, absent agents "
-                 "masked (thesis 7.2)",
 }
-# The domain of each team learner's datasets.
+# Open-team learners (format version 2 datasets): `hrcdata train` lists them in a section
+# of their own (``train`` below: train.py's group with them added).
+OPEN_TEAM_LEARNERS = {
+    "odec-airl": "Dec-AIRL for open teams: team id as an input, absent agents masked (thesis 7.2)",
+}
+ALL_TEAM_LEARNERS = {**TEAM_LEARNERS, **OPEN_TEAM_LEARNERS}
+# The domain of each open-team learner's datasets.
 TEAM_DOMAINS = {"odec-airl": "firefighting-open"}
 # Flags only the team learners take (a tabular learner given one says so in one line).
 TEAM_FLAGS = ("--device", "--iterations", "--checkpoint-every", "--resume")
@@ -59,9 +63,38 @@ def make_team_command(learner: str) -> click.Command:
         command = decorate(command)
     return click.Command(learner, callback=run, params=list(reversed(command.__click_params__)),
                          help=f"Train {learner} on a {TEAM_DOMAINS.get(learner, 'sorting-team')} DATASET: "
-                              f"{TEAM_LEARNERS[learner]}.\n\n"
+                              f"{ALL_TEAM_LEARNERS[learner]}.\n\n"
                               "LBA = the share of the states the expert team reaches (with the agent present) "
                               "where the learned policy's action is the expert's, per agent.")
+
+
+def __getattr__(name: str):
+    """``train``: the `hrcdata train` group (hrcdata/cli/__init__.py's VERBS point here)."""
+    if name == "train":
+        return _train_group()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _train_group() -> click.Group:
+    """train.py's `hrcdata train` group with the open-team learners added as subcommands."""
+    from hrcdata.cli.train import TrainGroup, train
+
+    class OpenTeamTrainGroup(TrainGroup):
+        def list_commands(self, ctx):
+            return [*super().list_commands(ctx), *OPEN_TEAM_LEARNERS]
+
+        def get_command(self, ctx, name):
+            if name in OPEN_TEAM_LEARNERS:
+                return make_team_command(name)
+            return super().get_command(ctx, name)
+
+        def format_commands(self, ctx, formatter):
+            super().format_commands(ctx, formatter)
+            with formatter.section("Open-team learners (firefighting-open joint trajectories, format 2)"):
+                formatter.write_dl(list(OPEN_TEAM_LEARNERS.items()))
+
+    return OpenTeamTrainGroup(name=train.name, callback=train.callback, params=train.params, help=train.help,
+                              short_help=train.short_help, context_settings=train.context_settings)
 
 
 def side_checkpoint(out: Path) -> Path:
