@@ -29,6 +29,11 @@ stays near the untrained discriminator's); 10 needed 28 iterations, 20 needed 16
 needed 13 and 50 needed 11. At 30 all runs ended at LBA 1. 50 and 100 cost more time
 per iteration, and one run at 50 ended at 0.967. Default: 30.
 
+The conditioning mechanism (``AIRLDiscriminator(n_cond=)``, a batch's ``cond``,
+``present`` and ``not_done``) makes this learner oDec-AIRL for open teams
+(``odec_airl``): it subclasses ``DecAIRL`` and supplies the team's codes, data, rollouts
+and scores; Dec-AIRL is the case without them.
+
 ``CentralAIRL`` is the same learner with actors on the global state: the
 MMDP / MA-AIRL view the thesis compares against (every agent's policy conditions on
 both agents' onion, eef and prediction, as in the public code's MMDP env, and not on
@@ -54,7 +59,7 @@ from hrcdata.irl.team_training import TeamLearner, load_modules_state, modules_s
 
 @dataclass(frozen=True)
 class AIRLConfig:
-    """Dec-AIRL / centralised AIRL hyperparameters (thesis 6.2.1–6.2.2 defaults)."""
+    """Dec-AIRL / centralised AIRL / oDec-AIRL hyperparameters (thesis 6.2.1–6.2.2 defaults)."""
 
     iterations: int = 100  # generator iterations of 2048 joint steps each
     seed: int = 0

@@ -29,6 +29,17 @@ GAE with truncated episodes: δ_t = r_t + γ·V(s'_t) − V(s_t) bootstraps from
 successor s'_t even where the episode was cut at its step limit (there are no
 terminal states), and Â_t = δ_t + γλ·(1 − truncated_t)·Â_{t+1}.
 
+The conditioning mechanism (open teams, thesis 7.2; ``odec_airl``): ``DecPPO(...,
+codes=, n_cond=k)`` takes another team's input codes (``StateCodes``' members) and
+appends a conditioning code of k numbers (the team id) to every actor's and the
+critic's input; a ``Rollout`` then carries ``cond`` / ``next_cond``, the agent-present
+mask ``present`` and ``terminated``. An absent agent's rows are left out of its
+surrogate and entropy (means over the rows where it is present), an agent absent from a
+whole minibatch adds no term (its actor gets no gradient), and a terminal successor
+is not bootstrapped (δ_t = r_t − V(s_t), and Â stops there). Without them (the sorting
+team: no conditioning, every agent present, no terminal states) the update is the one
+above, number for number.
+
 The policies are fixed during a rollout and the state space is small, so a rollout
 samples from the policies' probability tables in numpy; every random draw comes from
 the numpy generator passed in (network initialisation from ``seed``), which makes a

@@ -193,7 +193,6 @@ class OpenTeamDemonstrations:
         if meta.n_states != F.N_STATES or meta.n_actions != F.N_ACTIONS:
             raise BadInputError(f"{where}: {meta.n_states} states × {meta.n_actions} actions, expected "
                                 f"{F.N_STATES} × {F.N_ACTIONS} for {DOMAIN}")
-        N = len(agents)
         steps = ds.steps.sort_values(["episode", "t", "agent"], kind="stable")
         wide = steps.pivot_table(index=["episode", "t"], columns="agent",
                                  values=["obs_state", "obs_action", "team", "absent"], aggfunc="first")

@@ -22,6 +22,13 @@ the table the thesis loaded into its robot's state machine.
 state[, other_state])`` and ``action(agent, state[, other_state])`` (the first most
 probable action), so a closed-loop driver can query the robot's policy per local
 state at every decision.
+
+Open teams (``hrcdata train odec-airl``, ``write_open_team_model``): model.json has
+``actor_input`` "local+team", the team id as ``conditioning`` and ``policy_rows`` saying
+which rows are written; policy_<agent>.csv (agent_0 …) has columns ``team``, ``state``
+and one per action, one row per (team id, local state) the demonstrations visit with the
+agent present (7560 local states per team id: the rest are left to the checkpoint's
+actors). ``OpenTeamPolicy.load(MODEL_DIR)`` reads it back without torch.
 """
 
 from __future__ import annotations
@@ -270,3 +277,59 @@ def write_open_team_model(out: str | Path, learner, dataset: str | Path | None =
 
     write_dir_atomically(Path(out), write_into)
     return doc
+
+
+@dataclass(frozen=True)
+class OpenTeamPolicy:
+    """An open-team model folder read back without torch (``write_open_team_model``):
+    ``rows[agent]`` maps (team id, local state) to the action probabilities written."""
+
+    rows: dict
+    agents: tuple[str, ...]
+    action_names: tuple[str, ...]
+    learner: str = ""
+
+    @classmethod
+    def load(cls, model_dir: str | Path) -> "OpenTeamPolicy":
+        model_dir = Path(model_dir)
+        doc_path = model_dir / MODEL_FILE
+        doc = read_json_document(doc_path, MODEL_FORMAT, "team model")
+        if doc.get("actor_input") != "local+team":
+            raise BadInputError(f"{doc_path}: not an open-team model (actor_input {doc.get('actor_input')!r}); "
+                                f"read it with TeamPolicy.load")
+        try:
+            agents, names = tuple(doc["agents"]), tuple(doc["action_names"])
+            files = {a: model_dir / doc["policy_files"][a] for a in agents}
+        except (KeyError, TypeError):
+            raise BadInputError(f"{doc_path}: agents, action_names and policy_files are needed") from None
+        rows = {}
+        for agent, path in files.items():
+            try:
+                frame = pd.read_csv(path)
+            except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+                raise BadInputError(f"{path}: unreadable policy table ({type(err).__name__}: {err})") from None
+            missing = [c for c in ("team", "state", *names) if c not in frame.columns]
+            if missing:
+                raise BadInputError(f"{path}: policy table lacks columns {missing}")
+            probs = frame[list(names)].to_numpy(np.float64)
+            if not np.isfinite(probs).all() or (probs < 0).any() or \
+                    (np.abs(probs.sum(axis=1) - 1.0) > _ROW_SUM_TOL).any():
+                raise BadInputError(f"{path}: probabilities must be finite, non-negative and sum to 1 per row")
+            keys = list(zip(frame["team"].astype(int), frame["state"].astype(int)))
+            if len(set(keys)) != len(keys):
+                raise BadInputError(f"{path}: repeated (team, state) rows")
+            rows[agent] = dict(zip(keys, probs))
+        return cls(rows, agents, names, learner=str(doc.get("learner", "")))
+
+    def probabilities(self, agent: str, team: int, state: int) -> np.ndarray:
+        if agent not in self.rows:
+            raise ValueError(f"agent must be one of {self.agents}, got {agent!r}")
+        try:
+            return self.rows[agent][(int(team), int(state))].copy()
+        except KeyError:
+            raise KeyError(f"{agent} in team {team}, state {state}: not among the written rows (the states the "
+                           f"expert data visits); the model's checkpoint.pt holds the actors") from None
+
+    def action(self, agent: str, team: int, state: int) -> int:
+        """The first most probable action index."""
+        return int(np.argmax(self.probabilities(agent, team, state)))

@@ -4,7 +4,8 @@ bit-identical resumption, progress, evaluation.
 A learner (``DecAIRL``, ``CentralAIRL``, ``BehaviourCloning``) subclasses
 ``TeamLearner`` and supplies ``_setup(demos)`` (networks, optimisers, environment),
 ``_iteration()`` (one training iteration; returns its metrics), ``_state()`` /
-``_load_state(state)`` (everything a resumed run needs) and ``policy_tables()``.
+``_load_state(state)`` (everything a resumed run needs) and ``policy_tables()``, and
+may override ``score(tables)`` (LBA per agent; the sorting team's by default).
 ``fit(demos, checkpoint=PATH, resume=...)`` then runs ``config.iterations``
 iterations, saving a checkpoint every ``checkpoint_every`` of them and at the end.
 

@@ -20,6 +20,7 @@ from hrcdata.irl.dec_ppo import DecPPO, DecPPOConfig
 from hrcdata.irl.firefighting_open_data import expert_open_team_dataset
 from hrcdata.irl.odec_airl import ODecAIRL, OpenTeamDemonstrations, expert_support, open_team_lba
 from hrcdata.irl.team_data import TeamDemonstrations, expert_team_dataset
+from hrcdata.irl.team_model import OpenTeamPolicy
 
 SMALL_PPO = DecPPOConfig(n_envs=8, n_steps=32, update_epochs=2)
 
@@ -185,6 +186,12 @@ def test_cli_trains_resumes_and_writes_team_policy_tables(open_dataset, tmp_path
     assert list(table.columns) == ["team", "state", *F.ACTIONS]
     assert set(table["team"]) <= {3, 7} and len(table) == doc["policy_row_counts"]["agent_1"]
     np.testing.assert_allclose(table[list(F.ACTIONS)].sum(axis=1), 1.0, atol=1e-8)
+    policy = OpenTeamPolicy.load(straight)  # read back without torch, by (team, state)
+    row = table.iloc[len(table) // 2]
+    np.testing.assert_allclose(policy.probabilities("agent_1", row.team, row.state),
+                               row[list(F.ACTIONS)].to_numpy(float))
+    with pytest.raises(KeyError, match="not among the written rows"):
+        policy.probabilities("agent_1", 1, 0)  # agent_1 is never in team 1
     ckpt = torch.load(straight / "checkpoint.pt", weights_only=True)
     assert ckpt["learner"] == "odec-airl" and ckpt["iteration"] == 3
 
