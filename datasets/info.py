@@ -18,11 +18,15 @@ def describe_dataset(dataset) -> dict:
     agents = {}
     for agent in meta.agents:
         rows = steps[steps["agent"] == agent]
+        absent = rows["absent"].to_numpy(bool) if "absent" in rows else np.zeros(len(rows), bool)
+        rows = rows[~absent]  # an agent outside an open team has no step there: counted apart
         visible = rows[~rows["occluded"]]
         known = visible[visible["gt_state"].notna() & visible["gt_action"].notna() & (visible["obs_action"] >= 0)]
         entry = {"episodes": int(rows["episode"].nunique()), "steps": int(len(rows)),
                  "occluded_share": float(rows["occluded"].mean()) if len(rows) else 0.0,
                  "steps_with_ground_truth": int(rows["gt_state"].notna().sum()), "noise": None}
+        if absent.any():
+            entry["absent_steps"] = int(absent.sum())
         if len(known):
             true_s = known["gt_state"].to_numpy(np.int64)
             seen_s = known["obs_state"].to_numpy(np.int64)

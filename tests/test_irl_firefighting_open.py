@@ -237,3 +237,19 @@ def test_degrading_an_open_team_hides_present_steps_only(tmp_path):
     present = ~after["absent"]
     share = after.loc[present, "occluded"].mean()
     assert 0.2 < share < 0.4
+
+
+def test_info_counts_an_absent_agents_rows_apart(tmp_path):
+    from hrcdata.datasets.info import describe_dataset
+
+    out = tmp_path / "ff"
+    assert main(["expert", "firefighting-open", "--episodes", "3", "--max-agents", "3", "--seed", "4",
+                 "--out", str(out)]) == 0
+    ds = TrajectoryDataset.read(out)
+    doc = describe_dataset(ds)
+    for agent in ds.meta.agents:
+        rows = ds.steps[ds.steps["agent"] == agent]
+        assert doc["agents"][agent]["steps"] == int((~rows["absent"]).sum())
+        assert doc["agents"][agent].get("absent_steps", 0) == int(rows["absent"].sum())
+        assert doc["agents"][agent]["occluded_share"] == 0.0
+    assert any(doc["agents"][a].get("absent_steps", 0) > 0 for a in ds.meta.agents)
