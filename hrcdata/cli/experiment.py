@@ -81,3 +81,4 @@ def occlusion(domain, out, overwrite, batches, jobs, executor, scheduler, quick,
 from hrcdata.cli.experiment_team import dec_airl  # noqa: E402
 
 experiment.add_command(dec_airl)
+from hrcdata.cli.experiment_open import odec_airl as _odec_airl; experiment.add_command(_odec_airl)  # noqa: E402,E702
