@@ -37,6 +37,21 @@ episodes that put every fire out within ``max_steps``; the two scripted experts 
 measured the same way as the reference (one row each per team size: they are
 deterministic, so they have no spread over seeds).
 
+What to expect in this domain (measured, the default run of 2026-12-25 and the experts'
+rows): the called agents are active for fewer steps than agent_0 under oDec-AIRL, as in
+the thesis, but the closed team's episode reward is the HIGHER one, for the experts and
+for both learners, which follow their experts (LBA 0.91-0.96). The reason is in the
+rules, not the learners: the open expert calls agent_1 at t = 0 from every start cell
+(it enters at t = 1) and agent_2 within the first three steps, so the open team is the
+closed team a call step late. Extinguishing work is conserved (18 tenths, one per
+agent-step of Extinguish), so an agent present from t = 0 costs only its walk, and the
+closed team finishes sooner: 12.89 steps and 25.78 agent-steps against 13.89 and 26.78
+(at most 2 agents), 9.33 and 28.0 against 11.44 and 29.22 (at most 3). Fewer steps and
+fewer agent-steps: under any reward +removed − w_step·step − w_present·present with
+positive weights (choice 8) the closed team wins. The thesis's direction needs agents
+whose presence costs more than they save for part of the episode, which this domain's
+rules (choices 3, 4, 8 of ``firefighting_open``) do not give.
+
 Outputs (``run_and_write``): ``odec_airl_firefighting-open.csv`` (one row per team size,
 learner, seed; the experts' rows have an empty seed) and ``odec_airl_firefighting-open.png``
 (per team size, steps active per agent and episode reward, mean ± std over seeds).
@@ -68,7 +83,7 @@ CSV_NAME, PNG_NAME = f"{STEM}.csv", f"{STEM}.png"
 METRICS = ("active_agent_0", "active_agent_1", "active_agent_2", "reward", "length", "finished")
 COLUMNS = ("max_agents", "learner", "seed", *METRICS, "lba_min", "train_pairs", "train_start_cells",
            "iterations", "time_s")
-DEFAULT_ITERATIONS = 50  # 12 fits in ~8 min on 2 cores (module docstring of the CLI verb)
+DEFAULT_ITERATIONS = 50  # 12 fits: 600 s on 2 cores shared with other work (the CLI verb's docstring)
 DEFAULT_EPISODES = 30  # expert episodes per dataset (tools/bench_odec_airl.py's)
 
 
@@ -406,8 +421,8 @@ def plot(summary: list[dict], path: Path) -> Path:
             ax.grid(axis="y", alpha=0.3)
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), frameon=False)
-    fig.suptitle("Open firefighting (thesis Table 7.1): oDec-AIRL vs Dec-AIRL (all present); greedy rollouts "
-                 "from the 9 start cells; whiskers ± std over seeds")
+    fig.suptitle("Open firefighting (thesis Table 7.1): oDec-AIRL vs Dec-AIRL (every agent present)\n"
+                 "greedy rollouts from the 9 start cells; whiskers ± std over seeds; experts hatched")
     fig.tight_layout(rect=(0, 0.05, 1, 0.95))
     with atomic_output_file(path, "wb") as f:
         fig.savefig(f, format="png", dpi=110)

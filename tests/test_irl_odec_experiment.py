@@ -88,6 +88,9 @@ def test_rollout_metrics_on_hand_checked_cases():
     assert open_row["active_agent_1"] < open_row["active_agent_0"]
     assert closed_row["active_agent_0"] == closed_row["active_agent_1"] == pytest.approx(closed_row["length"])
     assert open_row["finished"] == closed_row["finished"] == 1.0
+    # The domain fact odec_experiments' docstring explains: the closed expert finishes
+    # sooner with fewer agent-steps, so its reward is higher (-70/9 against -167/18).
+    assert closed_row["reward"] == pytest.approx(-70 / 9) and open_row["reward"] == pytest.approx(-167 / 18)
 
 
 def test_greedy_act_of_the_experts_table_is_the_expert():

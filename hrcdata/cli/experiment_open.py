@@ -3,8 +3,10 @@
 seeds; `hrcdata.irl.odec_experiments`). Registered on the `experiment` group in
 hrcdata/cli/experiment.py.
 
-Defaults (50 iterations, 30 expert episodes, 3 seeds, both team sizes: 12 fits) keep one
-run near 8 minutes on 2 cores."""
+Defaults (50 iterations, 30 expert episodes, 3 seeds, both team sizes: 12 fits): one run
+took 600 s on 2 cores shared with another engineer's jobs (load average 7-11; a fit took
+70-136 s), so about 10 minutes at worst and less on idle cores. By 50 iterations every
+fit's LBA (on its expert's support) was 0.91-0.96 for every agent."""
 
 from __future__ import annotations
 
