@@ -14,5 +14,5 @@ from hrcdata.extraction.episodes import (  # noqa: F401
     save_episode, sha256_file, step_accuracy, steps_of_labels, to_dataset,
 )
 from hrcdata.extraction.pipeline import (  # noqa: F401
-    BatchExtract, Labeler, Perception, Pipeline, PipelineOptions, RuleLabeler, extract_batch, extract_episode,
+    BatchExtract, Labeler, Perception, Pipeline, PipelineOptions, extract_batch, extract_episode,
 )

@@ -8,9 +8,9 @@ Per recording (one episode):
    the agent's own side (`hrcdata.labelers.scene`, the rig's `verdict_for` cameras);
 2. a labeler labels each frame with each agent's local state (the flat index of
    `hrcdata.tasks.sorting`) and action: the rule-based labeler from the scene
-   (`labelers.rules`), or the SA-Net-style network from the facing camera's frames
-   with the prediction and interaction from the scene (`labelers.sanet`), its frame
-   posteriors decoded into decisions under the task's grammar (`labelers.decoding`,
+   (`labelers.sorting.rules`), or the SA-Net-style network from the facing camera's frames
+   with the prediction and interaction from the scene (`labelers.sorting.sanet`), its frame
+   posteriors decoded into decisions under the task's grammar (`labelers.sorting.decoding`,
    `--decoder grammar`, the default: each frame carries the decision it belongs to)
    or taken frame by frame (`--decoder frames`); a frame labelled with less than
    `min_confidence` counts as unseen;
@@ -50,14 +50,6 @@ class Labeler(Protocol):
     name: str
 
     def label(self, recording, scene: list[SceneFrame], rig, frames=None) -> dict[str, list[FrameLabel]]: ...
-
-
-class RuleLabeler:
-    name = "rules"
-
-    def label(self, recording, scene, rig=None, frames=None):
-        from hrcdata.labelers.rules import label_frames
-        return label_frames(scene)
 
 
 def extract_episode(path, perception: Perception, labeler: Labeler, config: ExtractConfig = ExtractConfig(),
@@ -109,21 +101,19 @@ class Pipeline:
     rig: RigChoice = field(default_factory=RigChoice)   # which rig each recording is read with
 
     def build(self) -> tuple[Perception, Labeler]:
-        options = self.options
+        """The perception and the labeler, the latter (and the oracle) from the task's
+        labelling package (`hrcdata.labelers.task_labelling`)."""
+        from hrcdata.labelers import task_labelling
+
+        options, labelling = self.options, task_labelling(self.rig.task)
         if self.perception == "oracle":
-            from hrcdata.labelers.scene import OraclePerception
-            perception = OraclePerception()
+            perception = labelling.oracle_perception()
         else:
             from hrcdata.labelers.tracked_scene import make_perception
             perception = make_perception(options.detector_weights, options.calibration, options.detector,
                                          blemish=options.blemish)
-        if self.labeler == "rules":
-            labeler = RuleLabeler()
-        else:
-            from hrcdata.labelers.sanet_labeler import SANetLabeler
-            from hrcdata.labelers.decoding import DecoderConfig
-            labeler = SANetLabeler(options.labeler_weights, decoder=self.config.decoder,
-                                   decoder_config=DecoderConfig(min_frames=self.config.min_frames))
+        labeler = labelling.make_labeler(self.labeler, weights=options.labeler_weights, decoder=self.config.decoder,
+                                         min_frames=self.config.min_frames)
         return perception, labeler
 
     def describe(self) -> dict:
@@ -138,10 +128,8 @@ class Pipeline:
 
             weights = options.detector_weights
             files += weight_files(resolve_kind(options.detector, weights), weights, options.blemish)
-        if self.labeler == "sanet":
-            from hrcdata.labelers.sanet_labeler import DEFAULT_WEIGHTS as SANET_WEIGHTS
-
-            files.append(Path(options.labeler_weights or SANET_WEIGHTS))
+        from hrcdata.labelers import task_labelling
+        files += task_labelling(self.rig.task).labeler_weight_files(self.labeler, options.labeler_weights)
         return files
 
     def key(self) -> str:

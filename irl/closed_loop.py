@@ -14,7 +14,7 @@ The robot's view (`senses`): without, the robot reads which onion to pick, its
 blemish (at a Detect and after an Inspect) and whether the human contends for the
 belt off the simulator's truth; with senses (the cell's `RobotSenses`, made in each
 worker by a picklable factory: the robot's own camera is
-`hrcdata.labelers.robot_senses.PerceivedSensesFactory`, which the CLI composes; irl
+`hrcdata.labelers.sorting.robot_senses.PerceivedSensesFactory`, which the CLI composes; irl
 imports no perception) it gets them from there, the learned and the scripted robot
 alike, so the two still differ only by the policy. Its
 holding and its hand's region are proprioception, the simulator's either way; the
@@ -220,7 +220,7 @@ class ClosedLoopSettings:
     interaction: str = "sensed"
     # The robot's view of the onions and of the human: None, the simulator's truth; else a
     # picklable callable each episode calls in its worker for its `RobotSenses` (the
-    # robot's own camera: `hrcdata.labelers.robot_senses.PerceivedSensesFactory`), on
+    # robot's own camera: `hrcdata.labelers.sorting.robot_senses.PerceivedSensesFactory`), on
     # images of width x height (the cell renders nothing without senses).
     senses: Callable[[], object] | None = None
     width: int = 320

@@ -1,11 +1,28 @@
 """hrcdata.labelers: each agent's state and action, frame by frame and decision by decision.
 
-- `scene`: the scene frames a labeler reads (hands, the onions each agent's camera sees,
-  the gripper), from the truth (`OraclePerception`) or `tracked_scene`: from
-  perception's tracks and the recording's rig;
-- `rules`: the rule-based labeler on the scene; `sanet`, `sanet_labeler`,
-  `sanet_training`: the SA-Net-style network on the facing camera's frames;
-- `decoding`: frame posteriors decoded into decisions under the task's grammar;
-  `steps`: frame labels collapsed into one step per decision;
-- `robot_senses`: the closed loop's robot seeing through its own camera.
+Generic, for every task:
+- `scene`: the scene frames a labeler reads (hands, the objects each agent's camera
+  sees, the gripper); `tracked_scene`: those frames from perception's tracks and the
+  recording's rig;
+- `steps`: frame labels collapsed into one step per decision.
+
+Per task, a labelling package written in the task's vocabulary (`labelers/<task>/`,
+found by `task_labelling(name)`): `sorting` (the rules, the grammar decoder, the SA-Net
+labeler, the oracle perception, the closed loop's robot senses).
 """
+
+from __future__ import annotations
+
+import importlib
+
+# task name -> its labelling package (LABELERS, make_labeler, labeler_weight_files, oracle_perception)
+TASK_LABELLING = {"sorting": "hrcdata.labelers.sorting"}
+
+
+def task_labelling(task: str):
+    """The labelling package of a registered task; one line naming the choices otherwise."""
+    from hrcdata.errors import BadInputError
+
+    if task not in TASK_LABELLING:
+        raise BadInputError(f"no labelling for the task {task!r}; tasks with labelling: {', '.join(TASK_LABELLING)}")
+    return importlib.import_module(TASK_LABELLING[task])

@@ -12,7 +12,7 @@ only and an agent believes what its own viewpoint showed, which the camera acros
 belt does not see); every camera's classes of the onions at each agent's hand
 (`SceneFrame.at_hand`), and the robot's gripper from /joint_states
 (`perception.proprioception`). A hand not seen is None (occluded). Step rules live in
-`labelers.rules`, not here.
+`labelers.sorting.rules`, not here.
 """
 
 from __future__ import annotations

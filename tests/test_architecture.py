@@ -33,9 +33,10 @@ CORE_FORBIDDEN = {"tasks": {"sim", "recording", "cli"}, "sim": {"recording", "cl
 # Areas that must run on a real rig's bag, where no simulator exists: they take a
 # TaskSpec and a RigSpec instead of reading the simulator's config for a constant.
 NO_SIMULATOR = ("detectors", "calibration", "perception", "labelers", "datasets", "extraction")
-# Areas that receive a TaskSpec instead of importing a task's module (the task-specific
-# labelling rules in labelers/ still do; see the closing note of issue 27).
-TASK_FREE = ("detectors", "perception", "datasets", "extraction")
+# Areas that receive a TaskSpec instead of importing a task's module. A task's own
+# labelling package, labelers/<task>/, is written in its vocabulary and may import it
+# (`hrcdata.labelers.task_labelling` is how extraction reaches it).
+TASK_FREE = ("detectors", "calibration", "perception", "labelers", "datasets", "extraction")
 
 
 def _modules():
@@ -96,7 +97,22 @@ def test_the_pipeline_never_imports_the_simulator():
     assert not bad, "the pipeline must run without the simulator:\n" + "\n".join(sorted(set(bad)))
 
 
+def _task_of(name: str) -> str | None:
+    """The task an imported module name belongs to (hrcdata.tasks.<task>...), else None."""
+    parts = name.split(".")
+    tasks = {d.name for d in (ROOT / "hrcdata" / "tasks").iterdir() if d.is_dir() and (d / "__init__.py").exists()}
+    return parts[2] if len(parts) > 2 and parts[:2] == ["hrcdata", "tasks"] and parts[2] in tasks else None
+
+
 def test_generic_stages_take_a_taskspec_not_a_tasks_module():
-    bad = [f"{path.relative_to(ROOT)} imports {name}" for folder, path in _modules() if folder in TASK_FREE
-           for name in _imports(path) if name == "hrcdata.tasks.sorting" or name.startswith("hrcdata.tasks.sorting.")]
+    bad = []
+    for folder, path in _modules():
+        if folder not in TASK_FREE:
+            continue
+        rel = path.relative_to(ROOT / folder).parts
+        own = rel[0] if folder == "labelers" and len(rel) > 1 else None   # labelers/<task>/...
+        for name in _imports(path):
+            task = _task_of(name)
+            if task is not None and task != own:
+                bad.append(f"{path.relative_to(ROOT)} imports {name}")
     assert not bad, "take a TaskSpec (hrcdata.tasks.task_spec) instead:\n" + "\n".join(sorted(set(bad)))

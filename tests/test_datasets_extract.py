@@ -7,10 +7,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hrcdata.extraction import (EpisodeSteps, Pipeline, PipelineOptions, RuleLabeler, extract_batch, extract_episode,
+from hrcdata.extraction import (EpisodeSteps, Pipeline, PipelineOptions, extract_batch, extract_episode,
                                       groundtruth_episode, load_episode, save_episode, to_dataset)
 from hrcdata.datasets.trajectories import TrajectoryDataset
-from hrcdata.labelers.scene import OraclePerception, SceneFrame
+from hrcdata.labelers.scene import SceneFrame
+from hrcdata.labelers.sorting.rules import RuleLabeler
+from hrcdata.labelers.sorting.truth import OraclePerception
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hrcdata.labelers.decoding import DECISIONS, DecoderConfig, StepModel, _successors, decode, estimate_step_model, \
+from hrcdata.labelers.sorting.decoding import DECISIONS, DecoderConfig, StepModel, _successors, decode, estimate_step_model, \
     frame_log_evidence
 from hrcdata.tasks.sorting.mdp import Action, LocalState, decode_state, is_valid_action, next_states
 
@@ -216,8 +216,9 @@ def test_the_labeler_marks_decisions_it_did_not_see_occluded(recordings, truth):
     in frames [150, 260): decisions seen in too few frames become occluded steps, the
     rest keep their labels; the robot, seen throughout, has no occluded step."""
     from hrcdata.extraction.episodes import _truth_by_stamp, steps_of_labels
-    from hrcdata.labelers.sanet_labeler import SANetLabeler
-    from hrcdata.labelers.scene import OraclePerception, SceneFrame
+    from hrcdata.labelers.sorting.sanet_labeler import SANetLabeler
+    from hrcdata.labelers.scene import SceneFrame
+    from hrcdata.labelers.sorting.truth import OraclePerception
     from hrcdata.recording import Recording
 
     with Recording(recordings[1]) as rec:
@@ -249,8 +250,8 @@ def test_a_pick_that_has_left_the_belt_no_longer_contends_though_its_onion_is_un
     is an interaction and its Pick, started after, is not."""
     from types import SimpleNamespace
 
-    from hrcdata.labelers.decoding import Decision
-    from hrcdata.labelers.sanet_labeler import decision_interactions
+    from hrcdata.labelers.sorting.decoding import Decision
+    from hrcdata.labelers.sorting.sanet_labeler import decision_interactions
     from hrcdata.tasks.sorting.mdp import Eef, Onion, Prediction
 
     n = 20
@@ -300,7 +301,7 @@ def test_the_robots_gripper_keeps_a_placement_the_frames_read_as_the_next_detect
     assert np.mean(grips[1][actions == Action.Detect] == 0) >= 0.95
     counted = estimate_step_model([frames[0]], "robot", gripping=[grips[0]])
     assert counted.gripping[Action.Detect] < 0.05 and counted.gripping[Action.Inspect] > 0.95
-    from hrcdata.labelers.sanet_labeler import SANetLabeler
+    from hrcdata.labelers.sorting.sanet_labeler import SANetLabeler
     model = SANetLabeler().step_models["robot"]   # the shipped one (60 s of episode 0 saw too few placements)
     probs = _noisy_posteriors(frames[1], np.random.default_rng(5), flip=0.1)
     placing = np.isin(actions, [Action.PlaceOnConveyor, Action.PlaceInBin])
@@ -368,7 +369,7 @@ def test_an_onion_is_in_reach_inside_the_agents_half_and_pick_window():
 
 
 def _onion_points(path):
-    from hrcdata.labelers.scene import truth_onion_points
+    from hrcdata.labelers.sorting.truth import truth_onion_points
     from hrcdata.recording import Recording
 
     with Recording(path) as rec:
@@ -391,10 +392,10 @@ def test_the_onions_in_reach_tell_the_robot_looking_from_waiting(recordings, tru
     none it could take yet) and when it waits on its chosen one (Noop, the human
     contending). Frames whose action head reads every still Detect at home as a Noop
     (the network's mistake on the real frames of a long Detect): with whether an onion
-    is in the robot's reach (the true onions, `scene.onions_in_reach`) the decoder keeps
+    is in the robot's reach (the true onions, `reach.onions_in_reach`) the decoder keeps
     them Detects; without it, most become waits."""
-    from hrcdata.labelers.sanet_labeler import SANetLabeler
-    from hrcdata.labelers.scene import onions_in_reach
+    from hrcdata.labelers.sorting.sanet_labeler import SANetLabeler
+    from hrcdata.labelers.sorting.reach import onions_in_reach
 
     frames = [[f["robot"] for f in episode] for episode in truth]
     reach = [onions_in_reach(_onion_points(p), "robot") for p in recordings]
@@ -428,8 +429,8 @@ def test_a_wait_inside_a_yielded_action_is_split_out_as_an_interaction_noop():
     a Detect with the same still stretch, and a placement without one, are kept."""
     from types import SimpleNamespace
 
-    from hrcdata.labelers.decoding import Decision, split_waits
-    from hrcdata.labelers.sanet_labeler import decision_interactions
+    from hrcdata.labelers.sorting.decoding import Decision, split_waits
+    from hrcdata.labelers.sorting.sanet_labeler import decision_interactions
     from hrcdata.tasks.sorting.mdp import Eef, Onion, Prediction
 
     front = LocalState(Onion.InFront, Eef.InFront, Prediction.Good, 0)
@@ -458,7 +459,7 @@ def test_the_wait_of_a_robot_that_yields_is_found_where_the_cell_holds_its_hand_
     pose (`rules.held_still`) are the robot's Noops: the waits after it cut
     a pick or placement short for the human."""
     pytest.importorskip("pybullet")
-    from hrcdata.labelers.rules import RuleLabelerConfig, _features, held_still
+    from hrcdata.labelers.sorting.rules import RuleLabelerConfig, _features, held_still
     from hrcdata.labelers.scene import SceneFrame
     from hrcdata.sim.cells.sorting.cell import SortingCell, SortingCellConfig
     from hrcdata.tasks.sorting.regions import REGIONS

@@ -7,8 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hrcdata.labelers.rules import label_frames
-from hrcdata.labelers.scene import SceneFrame, from_groundtruth
+from hrcdata.labelers.sorting.rules import label_frames
+from hrcdata.labelers.scene import SceneFrame
+from hrcdata.labelers.sorting.truth import from_groundtruth
 from hrcdata.labelers.steps import collapse
 from hrcdata.tasks.sorting.regions import REGIONS
 
@@ -96,7 +97,7 @@ def test_an_inspection_counts_every_cameras_view_of_the_onion(episode):
 def test_a_held_onion_keeps_its_identity_through_a_new_track_id():
     """The tracker may give an onion turned in a hand a new id: held without letting go,
     it is the same onion (its votes gathered under every id it went by)."""
-    from hrcdata.labelers.rules import _continue_held_onion
+    from hrcdata.labelers.sorting.rules import _continue_held_onion
 
     held = np.array([-1, 5, 5, 9, 9, -1, 9, 7, -1, 3])
     aliases = _continue_held_onion(held)
@@ -170,8 +171,8 @@ def test_an_inspection_that_shows_no_blemish_reads_the_blemish_seen_on_the_belt(
     inspection's own frames alone (`history_bad_share=None`) they read good."""
     import dataclasses
 
-    from hrcdata.labelers.rules import RuleLabelerConfig
-    from hrcdata.labelers.scene import truth_onions
+    from hrcdata.labelers.sorting.rules import RuleLabelerConfig
+    from hrcdata.labelers.sorting.truth import truth_onions
     from hrcdata.tasks.sorting.mdp import Prediction, decode_state
 
     truths, frames = episode
@@ -198,7 +199,7 @@ def test_a_placement_holds_its_onion_until_the_hand_sets_it_down_unseen_or_not()
     """The glove hides the onion it carries back to the belt: a PlaceOnConveyor holds
     it (contends for the belt) until the hand's lowest point in its belt visit, and no
     longer after; a Pick holds its onion once the hand has left the belt."""
-    from hrcdata.labelers.rules import _Track, lifted
+    from hrcdata.labelers.sorting.rules import _Track, lifted
     from hrcdata.tasks.sorting.mdp import Action
 
     z = [1.2, 1.15, 1.1, 1.05, 1.02, 1.0, 1.03, 1.08, 1.15, 1.2]   # down to the belt and up again
@@ -222,8 +223,8 @@ def test_the_onions_put_back_on_the_belt_are_followed_where_the_belt_carries_the
     down and moves it on with the belt. The robot's placements are read from its
     gripper opening over the belt (a gripper from the true holding, as /joint_states
     would give it) or, without one, from the rule pass; the human's from the rule pass."""
-    from hrcdata.labelers.rules import returned_onions, rule_passes
-    from hrcdata.labelers.scene import RETURNED_RADIUS_M
+    from hrcdata.labelers.sorting.rules import returned_onions, rule_passes
+    from hrcdata.labelers.sorting.reach import RETURNED_RADIUS_M
     from hrcdata.tasks.sorting.regions import BELT_X
 
     truths, _ = episode
@@ -248,7 +249,8 @@ def test_the_onions_put_back_on_the_belt_are_followed_where_the_belt_carries_the
 
 
 def test_an_onion_put_back_on_the_belt_is_no_onion_in_reach():
-    from hrcdata.labelers.scene import RETURNED_RADIUS_M, onions_in_reach, truth_onion_points
+    from hrcdata.labelers.sorting.truth import truth_onion_points
+    from hrcdata.labelers.sorting.reach import RETURNED_RADIUS_M, onions_in_reach
 
     inside = np.array([[0.0, -0.05, 0.82]])                      # in the robot's half and pick window
     assert list(onions_in_reach([inside, None], "robot")) == [1, -1]
@@ -265,7 +267,7 @@ def test_an_onion_put_back_on_the_belt_is_no_onion_in_reach():
 
 def _hand_track(hands, stamps):
     """The rule pass's per-frame features of a robot hand alone (`rules._features`)."""
-    from hrcdata.labelers.rules import RuleLabelerConfig, _features
+    from hrcdata.labelers.sorting.rules import RuleLabelerConfig, _features
 
     frames = [SceneFrame(stamp, {"robot": None if h is None else np.asarray(h, float)}) for h, stamp in zip(hands, stamps)]
     return _features(frames, "robot", REGIONS["robot"], RuleLabelerConfig())
@@ -274,7 +276,7 @@ def _hand_track(hands, stamps):
 def test_a_hand_held_still_in_mid_air_is_found_and_one_at_its_poses_or_passing_through_is_not():
     from dataclasses import replace
 
-    from hrcdata.labelers.rules import held_still
+    from hrcdata.labelers.sorting.rules import held_still
 
     home, front = REGIONS["robot"].home, REGIONS["robot"].in_front
     assert home == (0.0, -0.36, 1.1) and front == (0.05, -0.4, 1.28)

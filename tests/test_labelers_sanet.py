@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from hrcdata.labelers.sanet import HEADS, SANet, SANetConfig, load_weights, save_weights
-from hrcdata.labelers.sanet_training import ClipSet, evaluate, train_sanet
+from hrcdata.labelers.sorting.sanet import HEADS, SANet, SANetConfig, load_weights, save_weights
+from hrcdata.labelers.sorting.sanet_training import ClipSet, evaluate, train_sanet
 
 
 def _synthetic_clips(n=96, seed=0) -> ClipSet:
@@ -76,8 +76,8 @@ def test_labeler_cli_trains_and_evaluates_on_tiny_recordings(tmp_path, capsys):
     assert main(["labeler", "train", *files, "--out", str(weights), "--epochs", "1", "--quiet"]) == 2  # exists
     # The trained weights label a recording through the extraction.
     from hrcdata.extraction import extract_episode
-    from hrcdata.labelers.sanet_labeler import SANetLabeler
-    from hrcdata.labelers.scene import OraclePerception
+    from hrcdata.labelers.sorting.sanet_labeler import SANetLabeler
+    from hrcdata.labelers.sorting.truth import OraclePerception
 
     episode = extract_episode(files[0], OraclePerception(), SANetLabeler(weights))
     # Weights from before the grammar decoder: one line, then add-step-models mends them.
@@ -106,7 +106,7 @@ def test_extraction_reads_a_recording_once_and_labels_as_a_second_read_would(tmp
     pytest.importorskip("pybullet")
     from hrcdata.cli import main
     from hrcdata.extraction import extract_episode
-    from hrcdata.labelers.sanet_labeler import SANetLabeler
+    from hrcdata.labelers.sorting.sanet_labeler import SANetLabeler
     from hrcdata.labelers.tracked_scene import make_perception
     from hrcdata.recording import Recording
 

@@ -121,7 +121,7 @@ def fast_belt(tmp_path_factory):
 
 
 def test_a_recording_carries_its_rig_and_is_read_with_it(fast_belt):
-    from hrcdata.labelers.scene import cell_reach
+    from hrcdata.labelers.sorting.reach import cell_reach
     from hrcdata.recording import Recording
 
     with Recording(fast_belt) as rec:
@@ -192,7 +192,7 @@ def test_a_rig_base_frame_the_tf_never_gives_is_one_line(fast_belt, tmp_path, ca
 def test_the_reach_evidence_follows_the_rigs_belt(monkeypatch):
     """The SA-Net labeler builds each agent's reach window from the rig it is given (the
     bug: it used the cell's default 0.03 m/s for every recording)."""
-    from hrcdata.labelers import sanet_labeler
+    from hrcdata.labelers.sorting import sanet_labeler
 
     seen = {}
 
@@ -240,3 +240,13 @@ def test_a_hand_frame_the_tf_never_gives_is_one_line_naming_the_rig(fast_belt, t
     assert any(f"the rig {path}: agents.robot.hand_frame 'tool0': no /tf or /tf_static transform names this frame"
                in e and "panda_grasptarget" in e for e in err), err
     assert not (tmp_path / "d").exists()
+
+
+def test_a_named_task_refuses_a_rig_of_another_and_an_unnamed_one_takes_the_recordings(fast_belt):
+    from hrcdata.recording import Recording
+
+    with Recording(fast_belt) as rec:
+        assert resolve_rig(rec, RigChoice(task="sorting", task_given=True)).spec.task == "sorting"
+        assert resolve_rig(rec, RigChoice(task="assembly")).spec.task == "sorting"   # a fallback only
+        with pytest.raises(BadInputError, match="the rig is for the 'sorting' task, not 'assembly'"):
+            resolve_rig(rec, RigChoice(task="assembly", task_given=True))

@@ -6,7 +6,7 @@
 Per recording, perception (the detector, tracking, localisation) and the network's
 posteriors run once (cached in --cache by content hash, so a grid over the decoder's
 settings costs seconds); then the frames decoder (per-frame argmax, cut where the
-labels change) and the grammar decoder (`labelers.decoding`, its defaults, or with
+labels change) and the grammar decoder (`labelers.sorting.decoding`, its defaults, or with
 --grid every combination of emission_scale x prior_power x verdict_accuracy x min_share) label
 the same frames, and `steps_of_labels` + `step_accuracy` score each against the
 ground truth, as `hrcdata extract` and tools/bench_extract.py do. Prints one JSON line
@@ -25,8 +25,8 @@ from pathlib import Path
 
 from hrcdata.extraction.episodes import (ExtractConfig, _truth_by_stamp, decision_recall, groundtruth_episode, sha256_file,
                                       step_accuracy, steps_of_labels)
-from hrcdata.labelers.decoding import DecoderConfig
-from hrcdata.labelers.sanet_labeler import SANetLabeler
+from hrcdata.labelers.sorting.decoding import DecoderConfig
+from hrcdata.labelers.sorting.sanet_labeler import SANetLabeler
 from hrcdata.rigs import resolve_rig
 
 

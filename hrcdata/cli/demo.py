@@ -91,7 +91,7 @@ def _check_weights(cfg: DemoConfig) -> None:
     from hrcdata.detectors import load_detector
     load_detector(cfg.detector)
     if cfg.labeler == "sanet":
-        from hrcdata.labelers.sanet_labeler import SANetLabeler
+        from hrcdata.labelers.sorting.sanet_labeler import SANetLabeler
         SANetLabeler()
 
 

@@ -1,5 +1,5 @@
 """`hrcdata labeler train RECORDINGS... --out WEIGHTS` and `hrcdata labeler eval`:
-the SA-Net-style state-action labeler (hrcdata.labelers.sanet)."""
+the SA-Net-style state-action labeler (hrcdata.labelers.sorting.sanet)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import click
 
 from hrcdata.cli.options import agent_cameras, build_config, knob_options, overwrite_option, quiet_option
 from hrcdata.errors import BadInputError
-from hrcdata.labelers.sanet import SANetConfig
+from hrcdata.labelers.sorting.sanet import SANetConfig
 from hrcdata.tasks.sorting.mdp import AGENTS
 
 
@@ -40,8 +40,8 @@ def train(recordings, out, overwrite, held_out, camera_pairs, quiet, **values):
     """Train one network per agent on RECORDINGS with /groundtruth, write WEIGHTS."""
     import torch
 
-    from hrcdata.labelers.sanet import save_weights
-    from hrcdata.labelers.sanet_training import collect_clips, estimate_step_models, train_sanet
+    from hrcdata.labelers.sorting.sanet import save_weights
+    from hrcdata.labelers.sorting.sanet_training import collect_clips, estimate_step_models, train_sanet
     from hrcdata.outputs import claim_output
 
     config = build_config(SANetConfig, values)
@@ -80,8 +80,8 @@ def add_step_models(weights, recordings, out, overwrite):
     from the /groundtruth of RECORDINGS (the ones the networks were trained on); the
     networks are copied unchanged to OUT. `labeler train` writes them itself."""
     from hrcdata.fileio import read_weights_document, write_weights_document
-    from hrcdata.labelers.sanet import WEIGHTS_FORMAT
-    from hrcdata.labelers.sanet_training import estimate_step_models
+    from hrcdata.labelers.sorting.sanet import WEIGHTS_FORMAT
+    from hrcdata.labelers.sorting.sanet_training import estimate_step_models
     from hrcdata.outputs import claim_output
 
     doc = read_weights_document(weights, WEIGHTS_FORMAT, "labeler weights", "hrcdata labeler train")
@@ -100,8 +100,8 @@ def evaluate(weights, recordings, as_json):
     """Frame accuracy per head of WEIGHTS on RECORDINGS with /groundtruth."""
     import numpy as np
 
-    from hrcdata.labelers.sanet import load_weights
-    from hrcdata.labelers.sanet_training import collect_clips, evaluate as accuracy
+    from hrcdata.labelers.sorting.sanet import load_weights
+    from hrcdata.labelers.sorting.sanet_training import collect_clips, evaluate as accuracy
 
     models, config, extra = load_weights(weights)
     out = {}

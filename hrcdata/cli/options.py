@@ -186,9 +186,10 @@ def rig_options(f):
                      help="Where objects can be: a box in metres in a frame /tf_static places (world, the "
                           "robot base), 'rig' (the rig's workspace) or 'none' (anywhere); a detection "
                           "localised outside it is dropped before tracking [default: rig].")(f)
-    f = click.option("--task", default="sorting", show_default=True, metavar="TASK",
+    f = click.option("--task", default=None, metavar="TASK",
                      help="The task whose default rig a recording without an hrcdata.rig record (and no "
-                          "--rig) is read with.")(f)
+                          "--rig) is read with; a recording or rig of another task is refused [default: "
+                          "the rig file's task, else sorting].")(f)
     f = click.option("--rig", "rig_file", type=click.Path(path_type=Path), default=None, metavar="RIG.yaml",
                      help="The rig the recordings were made with (docs/rig.md): cameras, frames, gripper, "
                           "workspace, task parameters [default: each recording's own hrcdata.rig record, else "
@@ -204,12 +205,15 @@ def rig_choice(rig_file, task, workspace, facing: dict | None = None, verdict: d
     from hrcdata.rigs.resolve import NO_WORKSPACE, WORKSPACE_OF_RIG, gripper_joints_from
     from hrcdata.tasks import TASKS, task_spec
 
-    task_spec(task)
+    given = task is not None
+    if given:
+        task_spec(task)
     if rig_file is not None:
         spec = load_rig(rig_file)
-        if spec.task != task and task != "sorting":
+        if given and spec.task != task:
             raise BadInputError(f"{rig_file}: the rig is for the {spec.task!r} task, not --task {task}")
         task = spec.task
+    task = task or "sorting"
     if workspace not in (WORKSPACE_OF_RIG, NO_WORKSPACE, *TASKS):
         Workspace.parse(workspace)
     if gripper_joints is not None:
@@ -218,7 +222,8 @@ def rig_choice(rig_file, task, workspace, facing: dict | None = None, verdict: d
     def text(m):
         return ",".join(f"{a}={c}" for a, c in sorted(m.items())) if m else None
 
-    return RigChoice(rig_file=None if rig_file is None else str(rig_file), task=task, facing=text(facing),
+    return RigChoice(rig_file=None if rig_file is None else str(rig_file), task=task, task_given=given,
+                     facing=text(facing),
                      verdict=text(verdict), workspace=workspace, gripper_joints=gripper_joints)
 
 

@@ -31,6 +31,7 @@ class RigChoice:
 
     rig_file: str | None = None
     task: str = "sorting"
+    task_given: bool = False   # the user named the task: a rig of another task is refused
     facing: str | None = None
     verdict: str | None = None
     workspace: str = WORKSPACE_OF_RIG
@@ -97,7 +98,7 @@ def resolve_rig(recording, choice: RigChoice = RigChoice()) -> ResolvedRig:
             source = f"default:{spec.name}"
             note = (f"{recording.path}: no {RIG_RECORD} record and no --rig: read with the {task.name} task's "
                     f"default rig {spec.name!r} ({task.default_rig.name})")
-    if choice.task and spec.task != choice.task:
+    if choice.task_given and spec.task != choice.task:
         raise BadInputError(f"{where}: the rig is for the {spec.task!r} task, not {choice.task!r}")
     spec = spec.with_cameras(_agent_map(choice.facing, "--camera"), _agent_map(choice.verdict, "--verdict-camera"))
     if choice.workspace in TASKS:  # a task's name: its default rig's workspace ('sorting', as before rigs)

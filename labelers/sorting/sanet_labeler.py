@@ -2,17 +2,17 @@
 
 For each agent the network gives, for every frame, posteriors of the agent's onion
 location, end-effector location and action from the window of the facing camera's
-frames around it. The default decoder ("grammar", `labelers.decoding`) turns them into
+frames around it. The default decoder ("grammar", `labelers.sorting.decoding`) turns them into
 the agent's decisions under the task's grammar and labels every frame with the
 decision it belongs to; the "frames" decoder takes each frame's argmax. What the
-network does not learn comes from the scene, through the rule pass (`labelers.rules`):
+network does not learn comes from the scene, through the rule pass (`labelers.sorting.rules`):
 - the prediction is the detector's verdict on the onion the agent handles (evidence
   for the decoder; the network's onion location says whether there is one in focus);
 - the interaction flag is set where both agents contend for the belt
   (`protocol.contends`), judged from both agents' decisions (grammar) or frame labels;
 - the robot's gripper (closed or open, from its /joint_states) is evidence for the
   decoder in every frame, seen by a camera or not; so is whether any camera sees an
-  onion in the robot's reach (`scene.reach_frames`: at rest at home with none, it is
+  onion in the robot's reach (`reach.reach_frames`: at rest at home with none, it is
   looking, not waiting on the human; the onions put back on the belt do not count,
   `rules.returned_onions`); where its hand (its own /tf) is held still in mid-air
   inside a pick or placement, it waits for the human (`decoding.split_waits`: a Noop,
@@ -30,11 +30,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hrcdata.labelers.decoding import DecoderConfig
-from hrcdata.labelers.rules import held_still, interaction_flags, lifted, returned_onions, rule_passes
-from hrcdata.labelers.sanet import load_weights, prepare_frames, window_indices
-from hrcdata.labelers.sanet_training import read_agent_frames
-from hrcdata.labelers.scene import cell_reach, reach_frames, scene_gripping
+from hrcdata.labelers.sorting.decoding import DecoderConfig
+from hrcdata.labelers.sorting.rules import held_still, interaction_flags, lifted, returned_onions, rule_passes
+from hrcdata.labelers.sorting.sanet import load_weights, prepare_frames, window_indices
+from hrcdata.labelers.sorting.sanet_training import read_agent_frames
+from hrcdata.labelers.scene import scene_gripping
+from hrcdata.labelers.sorting.reach import cell_reach, reach_frames
 from hrcdata.labelers.steps import UNKNOWN, FrameLabel
 from hrcdata.tasks.sorting.mdp import LocalState, Onion, Prediction
 
@@ -51,7 +52,7 @@ from hrcdata.tasks.sorting.mdp import LocalState, Onion, Prediction
 # agent's reach per action, `StepModel.reach`, and on 2026-12-24 again for the reach
 # counting only the onions a hand may still take (not those put back on the belt); the
 # networks and the other tables are unchanged, tensor for tensor.)
-DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "sanet.pt"
+DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "sanet.pt"  # labelers/weights/
 
 
 DECODERS = ("grammar", "frames")
@@ -59,7 +60,7 @@ DECODERS = ("grammar", "frames")
 
 class SANetLabeler:
     """decoder "grammar": the frames' posteriors are decoded into decisions under the
-    task's grammar (`labelers.decoding`; the weights carry each agent's step model);
+    task's grammar (`labelers.sorting.decoding`; the weights carry each agent's step model);
     "frames": each frame is labelled with its heads' argmax and `steps.collapse` cuts
     where the labels change (the labeler before the decoder; kept to compare)."""
 
@@ -69,7 +70,7 @@ class SANetLabeler:
                  decoder_config: DecoderConfig = DecoderConfig(), fill_frames: int = 10,
                  cameras: dict[str, str] | None = None):
         from hrcdata.errors import BadInputError
-        from hrcdata.labelers.decoding import StepModel
+        from hrcdata.labelers.sorting.decoding import StepModel
 
         if decoder not in DECODERS:
             raise BadInputError(f"decoder must be one of {', '.join(DECODERS)}, got {decoder!r}")
@@ -183,7 +184,7 @@ class SANetLabeler:
         are unseen stretches of `fill_frames` or more inside a decision (the decoder
         bridges them with the cheapest guess; `steps.collapse` then makes them
         occluded steps, or part of the action where it is the same on both sides)."""
-        from hrcdata.labelers.decoding import decode, split_waits
+        from hrcdata.labelers.sorting.decoding import decode, split_waits
 
         decisions, seen = {}, {}
         for agent, rules in passes.items():

@@ -34,7 +34,7 @@ in s), decoded with Viterbi.
   robot's /joint_states, `perception.proprioception`), whether it is closed in a frame
   weighs for the actions that hold an onion that long (`StepModel.gripping`, per
   action, scaled by `gripper_scale`), seen by a camera or not. And whether any camera
-  sees an onion in the agent's reach (`labelers.scene.reach_frames`, the cell's pick
+  sees an onion in the agent's reach (`labelers.sorting.reach.reach_frames`, the cell's pick
   window) weighs per action too (`StepModel.reach`, scaled by `reach_scale`; the
   robot's only: it is the agent that waits): a robot at rest at home with no onion it
   could take is looking (Detect), not waiting on its chosen onion (Noop) - the two
@@ -155,7 +155,7 @@ def estimate_step_model(truth_episodes: list[list[dict]], agent: str, smoothing:
     holds something is the action's (a Detect never, an Inspect always), and counting
     it per decision would let the closed gripper vote on the prediction factor through
     the training expert's habits. `reach`: per episode, whether an onion was in the
-    agent's reach in each frame (`scene.onions_in_reach` of the true onion positions),
+    agent's reach in each frame (`reach.onions_in_reach` of the true onion positions),
     counted per action the same way."""
     onion = np.full((len(DECISIONS), N_ONION), smoothing)
     eef = np.full((len(DECISIONS), N_EEF), smoothing)

@@ -9,7 +9,7 @@ state. The window is centred on the frame it labels (offline labelling sees a li
 of the future, as an annotator scrubbing a video does). The prediction factor (bad /
 good / unknown) is not learned here: it comes from the detector's class of the onion
 the agent handles, and the interaction flag from both agents' states
-(`labelers.sanet_labeler`).
+(`labelers.sorting.sanet_labeler`).
 
 Measured on this machine's two cores (NOTES.md): a 3D ResNet is far too slow, a
 ConvGRU of ~60k parameters learns a toy action task in minutes; this one has ~90k.
@@ -111,7 +111,7 @@ def window_indices(n: int, centre: np.ndarray, window: int) -> np.ndarray:
 def save_weights(path, models: dict[str, SANet], config: SANetConfig, metrics: dict,
                  cameras: dict[str, str], step_models: dict | None = None) -> None:
     """One network per agent (each looks through its own camera) in one file, with each
-    agent's step model (`labelers.decoding`, as its to_dict) when given."""
+    agent's step model (`labelers.sorting.decoding`, as its to_dict) when given."""
     from hrcdata.fileio import write_weights_document
 
     doc = {"format": WEIGHTS_FORMAT, "config": asdict(config), "cameras": dict(cameras),

@@ -19,7 +19,7 @@ import torch
 from torch import nn
 
 from hrcdata.errors import BadInputError
-from hrcdata.labelers.sanet import HEADS, SANet, SANetConfig, prepare_frames, window_indices
+from hrcdata.labelers.sorting.sanet import HEADS, SANet, SANetConfig, prepare_frames, window_indices
 from hrcdata.tasks.sorting.mdp import decode_state
 
 @dataclass
@@ -177,9 +177,10 @@ def estimate_step_models(recordings, agents=("robot", "human")) -> dict[str, dic
     the gripper's joints on /joint_states, and with how often an onion it may take is in
     its reach per action (from /groundtruth/objects; an onion put back on the belt is
     taken by no hand again, and perception leaves it out too: `rules.returned_onions`)."""
-    from hrcdata.labelers.decoding import estimate_step_model
+    from hrcdata.labelers.sorting.decoding import estimate_step_model
     from hrcdata.perception.proprioception import robot_gripping
-    from hrcdata.labelers.scene import onions_in_reach, truth_onion_points
+    from hrcdata.labelers.sorting.truth import truth_onion_points
+    from hrcdata.labelers.sorting.reach import onions_in_reach
     from hrcdata.recording import Recording
 
     episodes = {agent: [] for agent in agents}

@@ -366,8 +366,9 @@ def returned_onions(frames: Sequence[SceneFrame], passes: dict[str, "RulePass"],
     /joint_states), where the gripper opens over the belt; for another, where
     the hand of the rule pass's PlaceOnConveyor is lowest on its belt visit
     (`_set_down`). The cell lets no hand take such an onion again, so it is no onion
-    an agent at rest could be waiting on (`scene.reach_frames`'s `excluded`)."""
-    from hrcdata.labelers.scene import cell_reach, scene_gripping
+    an agent at rest could be waiting on (`reach.reach_frames`'s `excluded`)."""
+    from hrcdata.labelers.scene import scene_gripping
+    from hrcdata.labelers.sorting.reach import cell_reach
     from hrcdata.tasks.sorting.regions import BELT_X
 
     speed = cell_reach("robot").belt_speed_m_s if belt_speed_m_s is None else belt_speed_m_s
@@ -462,3 +463,12 @@ def label_frames(frames: Sequence[SceneFrame], config: RuleLabelerConfig = RuleL
                 labels.append(FrameLabel(frame.stamp_ns, s.with_interaction(int(flag[t])).index, int(a), 1.0))
         out[agent] = labels
     return out
+
+
+class RuleLabeler:
+    """The rule-based labeler as `hrcdata extract` runs it (`extraction.Labeler`)."""
+
+    name = "rules"
+
+    def label(self, recording, scene, rig=None, frames=None):
+        return label_frames(scene)

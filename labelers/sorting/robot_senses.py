@@ -52,7 +52,7 @@ from hrcdata.detectors.base import ONION_LABELS, Detector
 from hrcdata.errors import BadInputError
 from hrcdata.geometry import depth_mm_u16_to_m
 from hrcdata.perception import GLOVE_LABEL, PerceptionConfig, localise_labelled
-from hrcdata.labelers.rules import share_verdict
+from hrcdata.labelers.sorting.rules import share_verdict
 from hrcdata.tasks.sorting.mdp import Action, Prediction
 from hrcdata.tasks.sorting.regions import BELT_TOP, BELT_X, BELT_Y, HUMAN_REGIONS
 
