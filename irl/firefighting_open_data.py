@@ -41,31 +41,8 @@ def expert_rollouts(episodes: int, max_agents: int, seed: int | np.random.SeedSe
     [episodes] (every fire out), and [episodes, max_steps, N] ``local`` (-1 absent) and
     ``action`` (-1 absent); entries past an episode's length are -1 (team 0)."""
     env = FE.FirefightingOpenBatchEnv(episodes, max_agents, seed=seed, max_steps=max_steps)
-    local, team = env.reset(), env.team
-    N = max_agents
-    out = {"local": np.full((episodes, max_steps, N), -1, dtype=np.int64),
-           "action": np.full((episodes, max_steps, N), -1, dtype=np.int64),
-           "team": np.zeros((episodes, max_steps), dtype=np.int64),
-           "reward": np.zeros((episodes, max_steps)),
-           "length": np.full(episodes, max_steps, dtype=np.int64),
-           "done": np.zeros(episodes, dtype=bool)}
-    running = np.ones(episodes, dtype=bool)
-    for t in range(max_steps):
-        actions = FE.expert_actions(local, team, max_agents, call_rule)
-        rows = np.flatnonzero(running)
-        out["local"][rows, t] = local[rows]
-        out["action"][rows, t] = np.where(local[rows] >= 0, actions[rows], -1)
-        out["team"][rows, t] = team[rows]
-        step = env.step(actions)
-        out["reward"][rows, t] = step["reward"][rows]
-        ended = running & (step["terminated"] | step["truncated"])
-        out["length"][ended] = t + 1
-        out["done"][ended & step["terminated"]] = True
-        running &= ~ended
-        local, team = step["local"], step["team"]
-        if not running.any():
-            break
-    return out
+    env.reset()
+    return FE.first_episodes(env, lambda local, team: FE.expert_actions(local, team, max_agents, call_rule), max_steps)
 
 
 def expert_open_team_dataset(episodes: int, max_agents: int = 3, seed: int = 0, occlusion: float = 0.0,

@@ -150,3 +150,35 @@ def expert_actions(local: np.ndarray, team: np.ndarray, max_agents: int, call_ru
     agent = np.broadcast_to(np.arange(N), (n, N))
     acts = table[np.broadcast_to(team[:, None], (n, N)), agent, np.maximum(local, 0)]
     return np.where(local >= 0, acts, 0)
+
+
+def first_episodes(env, act, max_steps: int, local=None, team=None) -> dict:
+    """The first episode of each of ``env``'s teams (reset already) under ``act(local
+    [n, N], team [n]) -> actions [n, N]``: arrays [n, max_steps] ``team``, ``reward``,
+    ``length`` [n] (its steps), ``done`` [n] (every fire out), and [n, max_steps, N]
+    ``local`` (-1 absent) and ``action`` (-1 absent); entries past an episode's length are
+    -1 (team 0). The one rollout loop of the expert's datasets and the experiments."""
+    n, N = env.n_envs, env.max_agents
+    local = env.local if local is None else local
+    team = env.team if team is None else team
+    out = {"local": np.full((n, max_steps, N), -1, dtype=np.int64),
+           "action": np.full((n, max_steps, N), -1, dtype=np.int64),
+           "team": np.zeros((n, max_steps), dtype=np.int64), "reward": np.zeros((n, max_steps)),
+           "length": np.full(n, max_steps, dtype=np.int64), "done": np.zeros(n, dtype=bool)}
+    running = np.ones(n, dtype=bool)
+    for t in range(max_steps):
+        actions = np.asarray(act(local, team), dtype=np.int64)
+        rows = np.flatnonzero(running)
+        out["local"][rows, t] = local[rows]
+        out["action"][rows, t] = np.where(local[rows] >= 0, actions[rows], -1)
+        out["team"][rows, t] = team[rows]
+        step = env.step(actions)
+        out["reward"][rows, t] = step["reward"][rows]
+        ended = running & (step["terminated"] | step["truncated"])
+        out["length"][ended] = t + 1
+        out["done"][ended & step["terminated"]] = True
+        running &= ~ended
+        local, team = step["local"], step["team"]
+        if not running.any():
+            break
+    return out

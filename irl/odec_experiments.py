@@ -119,29 +119,8 @@ def rollouts(act, max_agents: int, closed: bool, start_cells=None, episodes: int
     else:
         env = make_env(int(episodes), max_agents, closed, seed=seed, max_steps=max_steps)
         env.reset()
-    n, N = env.n_envs, max_agents
-    out = {"local": np.full((n, max_steps, N), -1, dtype=np.int64),
-           "action": np.full((n, max_steps, N), -1, dtype=np.int64),
-           "team": np.zeros((n, max_steps), dtype=np.int64), "reward": np.zeros((n, max_steps)),
-           "length": np.full(n, max_steps, dtype=np.int64), "done": np.zeros(n, dtype=bool),
-           "start": env.cells[:, 0].copy()}
-    local, team = env.local, env.team
-    running = np.ones(n, dtype=bool)
-    for t in range(max_steps):
-        actions = np.asarray(act(local, team), dtype=np.int64)
-        rows = np.flatnonzero(running)
-        out["local"][rows, t] = local[rows]
-        out["action"][rows, t] = np.where(local[rows] >= 0, actions[rows], -1)
-        out["team"][rows, t] = team[rows]
-        step = env.step(actions)
-        out["reward"][rows, t] = step["reward"][rows]
-        ended = running & (step["terminated"] | step["truncated"])
-        out["length"][ended] = t + 1
-        out["done"][ended & step["terminated"]] = True
-        running &= ~ended
-        local, team = step["local"], step["team"]
-        if not running.any():
-            break
+    start = env.cells[:, 0].copy()   # before the episodes move the agents
+    out = {**FE.first_episodes(env, act, max_steps), "start": start}
     out["active"] = (out["local"] >= 0).sum(axis=1)
     out["return"] = out["reward"].sum(axis=1)
     return out
