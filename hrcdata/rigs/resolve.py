@@ -1,7 +1,7 @@
 """Which rig a recording is read with, and the checks that it fits the recording.
 
 In order: a rig file the user gives (`--rig RIG.yaml`), else the recording's own
-`hrcdata.rig` metadata record (every recording hrcdata writes has one), else the task's
+`hrcdata.rig` metadata record (every recording of `record sorting` has one), else the task's
 default rig, with a note saying so (printed on stderr and kept in the dataset's
 provenance). Then the CLI's per-field flags (`--camera`, `--verdict-camera`,
 `--workspace`, `--gripper-joints`) override single fields. A rig that names a camera the

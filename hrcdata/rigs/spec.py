@@ -275,7 +275,7 @@ def rig_from_dict(data, where: str) -> RigSpec:
         e = r.mapping(entry or {}, f"cameras.{name}", _CAMERA)
         faces = r.string(e.get("faces"), f"cameras.{name}.faces", optional=True)
         verdict_for = r.strings(e.get("verdict_for"), f"cameras.{name}.verdict_for")
-        for i, agent in enumerate(((faces,) if faces else ()) + verdict_for):
+        for agent in ((faces,) if faces else ()) + verdict_for:
             if agent not in agents:
                 raise r.fail(f"cameras.{name}", f"names agent {agent!r}; agents: {', '.join(agents)}")
         cameras[str(name)] = CameraRole(faces, verdict_for)
