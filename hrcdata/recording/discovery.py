@@ -4,7 +4,10 @@ Topics are grouped by camera prefix over every suffix of every known layout
 (`topics.CAMERA_LAYOUTS`), and the librealsense SDK's layout is recognised by its
 `/device_<d>/sensor_<s>/<Stream>_<i>/...` names. A camera with some but not all of
 its topics raises BadInputError naming the camera and what is missing (the caller adds
-the file name); it is never dropped quietly. The camera of `/<ns>/color/...` is `<ns>`
+the file name); it is never dropped quietly. A camera whose images exist only as
+image_transport's `compressed` (colour) or `compressedDepth` (depth) CompressedImage
+topics is found as if those were the raw topics; where both exist the raw topic wins and
+`compressed_notes` says which compressed topic was left unread. The camera of `/<ns>/color/...` is `<ns>`
 without its leading slash (`/camera` -> `camera`, the RealSense ROS 2 driver's
 `/camera/camera` -> `camera/camera`); topics at the root make the camera
 `topics.ROOT_CAMERA_NAME`; an SDK device is `device_<d>`.
@@ -12,7 +15,7 @@ without its leading slash (`/camera` -> `camera`, the RealSense ROS 2 driver's
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from hrcdata.errors import BadInputError
 from hrcdata.frames import CameraTopics
@@ -91,8 +94,50 @@ def _sdk_cameras(types: dict[str, str]) -> list[CameraStreams]:
     return cameras
 
 
+def compressed_stand_ins(types: dict[str, str]) -> dict[str, str]:
+    """raw topic name -> the CompressedImage topic standing in for it, where the raw
+    topic is absent (`<raw>/compressed`, `<raw>/compressedDepth`)."""
+    out = {}
+    for topic, type_name in sorted(types.items()):
+        if type_name != msgdefs.COMPRESSED_IMAGE:
+            continue
+        for suffix in (topics.COMPRESSED_DEPTH_SUFFIX, topics.COMPRESSED_COLOR_SUFFIX):
+            if topic.endswith(suffix) and len(topic) > len(suffix):
+                raw = topic[: -len(suffix)]
+                # compressedDepth before compressed: a depth image has both transports
+                if raw not in types and not out.get(raw, "").endswith(topics.COMPRESSED_DEPTH_SUFFIX):
+                    out[raw] = topic
+                break
+    return out
+
+
+def compressed_notes(types: dict[str, str], cameras: list[CameraStreams]) -> list[str]:
+    """One note per camera image topic that also exists compressed: the raw one is read."""
+    notes = []
+    for camera in cameras:
+        for raw in (camera.topics.color, camera.topics.depth):
+            for suffix in (topics.COMPRESSED_COLOR_SUFFIX, topics.COMPRESSED_DEPTH_SUFFIX):
+                if types.get(raw + suffix) == msgdefs.COMPRESSED_IMAGE:
+                    notes.append(f"camera {camera.camera!r}: read the raw {raw}; {raw + suffix} (compressed) left unread")
+    return notes
+
+
 def discover_cameras(types: dict[str, str]) -> list[CameraStreams]:
-    """Cameras found from the topic names and types (topic -> message type)."""
+    """Cameras found from the topic names and types (topic -> message type); compressed
+    image topics stand in for absent raw ones (`compressed_stand_ins`)."""
+    stand_ins = compressed_stand_ins(types)
+    if stand_ins:
+        as_raw = dict(types)
+        as_raw.update({raw: msgdefs.IMAGE for raw in stand_ins})
+        found = _discover(as_raw)
+        return [
+            replace(c, topics=replace(c.topics, color=stand_ins.get(c.topics.color, c.topics.color), depth=stand_ins.get(c.topics.depth, c.topics.depth)))
+            for c in found
+        ]
+    return _discover(types)
+
+
+def _discover(types: dict[str, str]) -> list[CameraStreams]:
     cameras = _sdk_cameras(types)
     images = sorted(t for t, ty in types.items() if ty == msgdefs.IMAGE and not topics.SDK_IMAGE.match(t))
     infos = sorted(t for t, ty in types.items() if ty == msgdefs.CAMERA_INFO)

@@ -50,6 +50,8 @@ class CameraSummary:
     registered_on_read: bool
     depth_skew_ms: dict | None  # |depth stamp - colour stamp| of the pairs: median_ms, max_ms
     camera_skew_ms: dict | None  # |colour stamp - reference stamp| (None for the reference)
+    color_transport: str = "raw"  # raw, compressed jpeg, compressed png
+    depth_transport: str = "raw"  # raw, compressedDepth png, compressedDepth rvl
 
 
 @dataclass(frozen=True)
@@ -156,6 +158,8 @@ def _skew(label: str, skew: dict | None) -> str:
 def _camera_line(c: CameraSummary) -> str:
     rate = f"{c.rate_hz:.2f} Hz" if c.rate_hz else "one frame"
     parts = [f"{c.name}: {c.width}x{c.height} at {rate}, depth {c.depth}", _skew("colour-depth skew", c.depth_skew_ms)]
+    if (c.color_transport, c.depth_transport) != ("raw", "raw"):
+        parts.insert(1, f"colour {c.color_transport}, depth {c.depth_transport}")
     if c.camera_skew_ms is not None:
         parts.append(_skew("skew to the reference camera", c.camera_skew_ms))
     return "; ".join(parts)
@@ -220,6 +224,7 @@ def summarise(path: str | os.PathLike, *, sync_tolerance_ns: int | None = None, 
                 rec.depth_registration(s.camera), s.camera in rec.registrations,
                 skew_summary_ms(stats.depth_skews_ns.get(s.camera, [])),
                 None if s.camera == pairer.reference else skew_summary_ms(stats.camera_skews_ns.get(s.camera, [])),
+                *rec.transports(s.camera),
             ))
         topics = tuple(
             TopicSummary(t, info.type, counts[t], info.serialization) for t, info in sorted(source.topics.items())
@@ -233,5 +238,5 @@ def summarise(path: str | os.PathLike, *, sync_tolerance_ns: int | None = None, 
             synchronised_frames=synchronised, unmatched_frames=stats.unmatched_frames,
             groundtruth={t[len(GROUNDTRUTH_PREFIX):]: counts[t] for t in sorted(gt_topics)},
             tf_messages=counts[TF], tf_static_transforms=len(static_children), joint_states=counts[JOINT_STATES],
-            notes=tuple(source.notes), dropped=tuple(source.dropped),
+            notes=tuple(rec.notes), dropped=tuple(source.dropped),
         )

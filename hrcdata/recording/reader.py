@@ -12,6 +12,10 @@ per-stream extrinsics; where that extrinsic is unknown the file is refused rathe
 pixels paired that do not correspond. Messages stream in log-time order through small
 buffers, so memory stays flat whatever the file's length.
 
+Colour and depth recorded through image_transport's compressed transports
+(`.../compressed` JPEG or PNG, `.../compressedDepth` PNG or RVL; the `compressed` module) are
+found and decoded to the same frames as raw topics; raw wins where both exist.
+
 Every corruption the containers, the schemas or the images reveal raises
 `BadInputError` with one line naming the file and what to do (`integrity`).
 """
@@ -29,7 +33,8 @@ from hrcdata.errors import BadInputError
 from hrcdata.frames import GROUNDTRUTH_PREFIX, JOINT_STATES, TF, TF_STATIC, CameraTopics, groundtruth_topic
 from hrcdata.geometry import CameraIntrinsics
 from hrcdata.recording import msgdefs
-from hrcdata.recording.discovery import SDK_LAYOUT, CameraStreams, discover_cameras, looked_for
+from hrcdata.recording.compressed import color_transport, decode_compressed_color, decode_compressed_depth_m, depth_transport
+from hrcdata.recording.discovery import SDK_LAYOUT, CameraStreams, compressed_notes, discover_cameras, looked_for
 from hrcdata.recording.images import (  # noqa: F401  (COLOR_/DEPTH_ENCODINGS: importable from here, as before)
     COLOR_ENCODINGS, DEPTH_ENCODINGS, MILLIMETRE, decode_color, decode_depth_m, distortion_model, intrinsics_from_camera_info,
     stamp_ns,
@@ -111,6 +116,12 @@ class Recording:
         record hrcdata's cells write, `rosbag2`'s); empty for other containers."""
         return self._source.metadata
 
+    @property
+    def notes(self) -> list[str]:
+        """Facts about a valid recording worth saying: the container's (`source.notes`)
+        and the reader's (a raw topic read where a compressed one exists too)."""
+        return [*self._source.notes, *self._notes]
+
     def _fail(self, what: str) -> BadInputError:
         return BadInputError(f"{self.path}: {what}")
 
@@ -126,11 +137,13 @@ class Recording:
 
     def _resolve_cameras(self, cameras: Sequence[CameraTopics] | None) -> list[CameraStreams]:
         types = self.topic_types()
+        self._notes: list[str] = []
         if cameras is None:
             try:
                 streams = discover_cameras(types)
             except BadInputError as err:
                 raise self._fail(str(err)) from None
+            self._notes = compressed_notes(types, streams)
             if not streams:
                 raise self._fail(f"no camera topics (looked for {looked_for()}); pass the topics explicitly if they are named otherwise")
         else:
@@ -138,7 +151,8 @@ class Recording:
         if len({s.camera for s in streams}) != len(streams):
             raise self._fail("two cameras share a name; give each camera its own name")
         for s in streams:
-            wanted = [(s.topics.color, msgdefs.IMAGE), (s.topics.depth, msgdefs.IMAGE), (s.topics.camera_info, msgdefs.CAMERA_INFO)]
+            wanted = [(s.topics.color, _image_type(types, s.topics.color)), (s.topics.depth, _image_type(types, s.topics.depth)),
+                      (s.topics.camera_info, msgdefs.CAMERA_INFO)]
             if s.depth_info:
                 wanted.append((s.depth_info, msgdefs.CAMERA_INFO))
             for topic, want in wanted:
@@ -148,6 +162,7 @@ class Recording:
                     raise self._fail(f"camera {s.camera!r}: {topic} is {types[topic] or 'schemaless'}, expected {want}")
                 if self.message_count(topic) == 0:
                     raise self._fail(f"camera {s.camera!r}: {topic} has no messages")
+        self._compressed = {t for s in streams for t in (s.topics.color, s.topics.depth) if types[t] == msgdefs.COMPRESSED_IMAGE}
         return streams
 
     @property
@@ -175,6 +190,7 @@ class Recording:
         self._info_messages: dict[str, Any] = {}
         extra_messages: dict[str, Any] = {}
         stamps: dict[str, list[int]] = {t: [] for t in images}
+        self._formats: dict[str, str] = {}  # compressed image topic -> its first message's format
         wanted = [*infos, *depth_infos, *extras, *images]
         for topic, _, msg in self._source.messages(wanted, decode=wanted):
             if topic in infos or topic in depth_infos:
@@ -185,6 +201,8 @@ class Recording:
                 extra_messages.setdefault(topic, msg)
             elif len(stamps[topic]) < samples[topic]:
                 stamps[topic].append(stamp_ns(msg.header))
+                if topic in self._compressed:
+                    self._formats.setdefault(topic, str(msg.format))
             if (
                 len(self._info_messages) == len(infos) + len(depth_infos)
                 and extras <= set(extra_messages)
@@ -257,6 +275,16 @@ class Recording:
         except (ValueError, TypeError, AttributeError) as err:
             raise self._fail(f"{topic}: unusable camera_info ({err})") from None
 
+    def transports(self, camera: str) -> tuple[str, str]:
+        """How `camera`'s colour and depth were recorded: "raw", "compressed jpeg",
+        "compressed png", "compressedDepth png", "compressedDepth rvl"."""
+        stream = next(s for s in self._streams if s.camera == camera)
+        color, depth = stream.topics.color, stream.topics.depth
+        return (
+            color_transport(self._formats.get(color, "")) if color in self._compressed else "raw",
+            depth_transport(self._formats.get(depth, "")) if depth in self._compressed else "raw",
+        )
+
     def depth_registration(self, camera: str) -> str:
         """How `camera`'s depth reaches the colour pixels (for `record info`)."""
         registration = self.registrations.get(camera)
@@ -268,9 +296,11 @@ class Recording:
     def _camera_frame(self, stream: CameraStreams, intrinsics: CameraIntrinsics, color_msg, depth_msg) -> CameraFrame:
         cam, name = stream.topics, stream.camera
         stamp = stamp_ns(color_msg.header)
-        color = decode_color(color_msg, f"{self.path}: {cam.color} at {stamp} ns")
+        color_where = f"{self.path}: {cam.color} at {stamp} ns"
+        color = decode_compressed_color(color_msg, color_where) if cam.color in self._compressed else decode_color(color_msg, color_where)
         where = f"{self.path}: {cam.depth} at {stamp_ns(depth_msg.header)} ns"
-        depth = decode_depth_m(depth_msg, where, self._depth_units[name])
+        decode_depth = decode_compressed_depth_m if cam.depth in self._compressed else decode_depth_m
+        depth = decode_depth(depth_msg, where, self._depth_units[name])
         size = (intrinsics.height, intrinsics.width)
         if color.shape[:2] != size:
             raise self._fail(f"{cam.color} is {color.shape[1]}x{color.shape[0]} but {cam.camera_info} says {size[1]}x{size[0]}")
@@ -411,6 +441,13 @@ class Recording:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _image_type(types: dict[str, str], topic: str) -> str:
+    """The type an image topic must have: CompressedImage on image_transport's
+    compressed topics, sensor_msgs/Image elsewhere."""
+    compressed = topic.endswith("/compressed") or topic.endswith("/compressedDepth")
+    return msgdefs.COMPRESSED_IMAGE if compressed and types.get(topic) == msgdefs.COMPRESSED_IMAGE else msgdefs.IMAGE
 
 
 def _tolerance_argument(sync_tolerance_ns: int | None, tolerance_ns: int | None) -> int | None:

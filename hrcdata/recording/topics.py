@@ -59,6 +59,11 @@ CAMERA_LAYOUTS = (
 # Name of a camera whose topics sit at the root (the Azure Kinect driver's default).
 ROOT_CAMERA_NAME = "camera"
 
+# image_transport's compressed transports: sensor_msgs/CompressedImage beside (or instead
+# of) the raw topic. Colour goes on `<raw>/compressed`, depth on `<raw>/compressedDepth`.
+COMPRESSED_COLOR_SUFFIX = "/compressed"
+COMPRESSED_DEPTH_SUFFIX = "/compressedDepth"
+
 # librealsense SDK / RealSense Viewer recordings (ROS 1 bags written by librealsense):
 # /device_<d>/sensor_<s>/<Stream>_<i>/image/data, .../info/camera_info, and per-stream
 # extrinsics .../tf/<reference>; depth units (metres per Z16 unit) are a sensor option.

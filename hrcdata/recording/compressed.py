@@ -1,0 +1,197 @@
+"""sensor_msgs/CompressedImage colour and compressedDepth messages to arrays.
+
+Colour (`.../image_raw/compressed`): `format` as image_transport writes it,
+`"<encoding>; <jpeg|png> compressed <order>"` (`"rgb8; jpeg compressed bgr8"`), or just
+`"jpeg"` / `"png"` (older drivers). `<order>` is the channel order of the image that was
+encoded; OpenCV encodes and decodes as BGR, so a `bgr8` (the default) file holds true
+colours and a `rgb8` one holds them swapped. Decoded to uint8 RGB [H, W, 3].
+
+Depth (`.../image_raw/compressedDepth`, compressed_depth_image_transport): `format`
+`"16UC1; compressedDepth png"` or `"... rvl"` (no method: PNG); `data` is a 12-byte
+ConfigHeader (int32 format, float32 depthQuantA, float32 depthQuantB; only 32FC1 uses
+the quantisation) then a 16-bit PNG or an RVL payload (uint32 cols, uint32 rows, then
+Wilson's RVL stream). 16UC1 depth is lossless: the stored millimetres, pixel-exact.
+
+Every payload that does not decode raises BadInputError naming `where` (file, topic,
+stamp), as `images` does for raw images.
+"""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+from hrcdata.errors import BadInputError
+from hrcdata.recording.images import MILLIMETRE
+
+CONFIG_HEADER_BYTES = 12
+COLOR_CODECS = {"jpeg": ".jpg", "jpg": ".jpg", "png": ".png"}
+DEPTH_METHODS = ("png", "rvl")
+
+
+def _cv2():
+    import cv2  # imported on first use: reading raw bags does not need OpenCV
+
+    return cv2
+
+
+def color_format(fmt: str) -> tuple[str, str]:
+    """(codec, channel order of the encoded image) of a CompressedImage `format`."""
+    text = (fmt or "").strip().lower()
+    rest = text.split(";", 1)[1].strip() if ";" in text else text
+    words = rest.split()
+    codec = words[0] if words else ""
+    order = "bgr8"
+    if "compressed" in words and words.index("compressed") + 1 < len(words):
+        order = words[words.index("compressed") + 1]
+    return codec, order
+
+
+def depth_format(fmt: str) -> tuple[str, str]:
+    """(encoding of the original depth image, method png|rvl) of a compressedDepth `format`."""
+    text = (fmt or "").strip()
+    encoding, _, rest = text.partition(";") if ";" in text else ("16UC1", "", text)
+    words = rest.lower().split()
+    method = "png"
+    if "compresseddepth" in words and words.index("compresseddepth") + 1 < len(words):
+        method = words[words.index("compresseddepth") + 1]
+    elif words and words[-1] in DEPTH_METHODS:
+        method = words[-1]
+    return encoding.strip(), method
+
+
+def color_transport(fmt: str) -> str:
+    codec, _ = color_format(fmt)
+    return f"compressed {'jpeg' if codec == 'jpg' else codec}"
+
+
+def depth_transport(fmt: str) -> str:
+    return f"compressedDepth {depth_format(fmt)[1]}"
+
+
+def _bytes(msg) -> bytes:
+    data = msg.data
+    return data.tobytes() if isinstance(data, np.ndarray) else bytes(data)
+
+
+def _imdecode(data: bytes, where: str, what: str) -> np.ndarray:
+    cv2 = _cv2()
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) if data else None
+    if image is None or image.size == 0:
+        raise BadInputError(f"{where}: the {what} payload ({len(data)} bytes) does not decode; the image is corrupt or truncated")
+    return image
+
+
+def _check_jpeg_complete(data: bytes, where: str) -> None:
+    # libjpeg decodes a truncated stream with a warning, grey-filling what is missing:
+    # the stream must start with SOI and end with EOI to be whole.
+    body = data.rstrip(b"\x00")
+    if not body.startswith(b"\xff\xd8") or not body.endswith(b"\xff\xd9"):
+        raise BadInputError(f"{where}: the jpeg payload ({len(data)} bytes) is truncated or is no JPEG (no start/end marker); the image is corrupt")
+
+
+def decode_compressed_color(msg, where: str) -> np.ndarray:
+    """uint8 RGB [H, W, 3] of a sensor_msgs/CompressedImage (JPEG or PNG)."""
+    codec, order = color_format(msg.format)
+    if codec not in COLOR_CODECS:
+        raise BadInputError(f"{where}: compressed colour format {msg.format!r} is not supported (jpeg or png)")
+    if order not in ("bgr8", "rgb8", "bgra8", "rgba8", "mono8"):
+        raise BadInputError(f"{where}: compressed colour format {msg.format!r}: channel order {order!r} is not supported (8-bit bgr, rgb or mono)")
+    data = _bytes(msg)
+    if COLOR_CODECS[codec] == ".jpg":
+        _check_jpeg_complete(data, where)
+    image = _imdecode(data, where, "jpeg" if codec == "jpg" else codec)
+    if image.dtype != np.uint8:
+        raise BadInputError(f"{where}: compressed colour is {image.dtype} ({msg.format!r}); only 8-bit colour is supported")
+    if image.ndim == 2:
+        return np.repeat(image[:, :, None], 3, axis=2)
+    pixels = image[:, :, :3]
+    # OpenCV decodes to BGR order; a file encoded from RGB channels comes back as RGB.
+    rgb = pixels if order.startswith("rgb") else pixels[:, :, ::-1]
+    return np.ascontiguousarray(rgb)
+
+
+# ----------------------------------------------------------------------------- RVL
+def _vle_values(words: np.ndarray) -> np.ndarray:
+    """Every variable-length value of an RVL nibble stream, in order (int64).
+
+    Each 32-bit word holds 8 nibbles, most significant first; a nibble is 3 value bits
+    (least significant group first) and a continuation bit (0x8)."""
+    shifts = np.arange(28, -1, -4, dtype=np.uint32)
+    nibbles = ((words[:, None] >> shifts[None, :]) & 0xF).astype(np.int64).ravel()
+    ends = (nibbles & 0x8) == 0
+    if not ends.any():
+        return np.zeros(0, np.int64)
+    last_end = int(np.flatnonzero(ends)[-1])
+    nibbles, ends = nibbles[: last_end + 1], ends[: last_end + 1]
+    value_index = np.concatenate([[0], np.cumsum(ends)[:-1]])  # which value each nibble belongs to
+    starts = np.flatnonzero(np.concatenate([[True], ends[:-1]]))
+    position = np.arange(len(nibbles)) - starts[value_index]
+    if position.max(initial=0) > 10:  # 11 nibbles = 33 bits: no 32-bit value is that long
+        raise ValueError("a variable-length value runs past 32 bits")
+    return np.bincount(value_index, weights=(nibbles & 0x7) << (3 * position), minlength=len(starts)).astype(np.int64)
+
+
+def decode_rvl(payload: bytes, num_pixels: int) -> np.ndarray:
+    """uint16 [num_pixels] of an RVL stream (Wilson 2017): runs of zeros and of non-zeros,
+    each non-zero stored as the zigzag-coded delta from the previous non-zero value."""
+    usable = len(payload) - len(payload) % 4
+    values = _vle_values(np.frombuffer(payload[:usable], dtype="<u4").astype(np.uint32))
+    out = np.zeros(num_pixels, np.uint16)
+    delta_slices, targets = [], []
+    i = pixel = 0
+    n = len(values)
+    while pixel < num_pixels:
+        if i + 1 >= n:
+            raise ValueError(f"the stream ends after {pixel} of {num_pixels} pixels")
+        zeros, nonzeros = int(values[i]), int(values[i + 1])
+        if zeros + nonzeros == 0 or pixel + zeros + nonzeros > num_pixels or i + 2 + nonzeros > n:
+            raise ValueError(f"a run of {zeros} zeros and {nonzeros} values at pixel {pixel} of {num_pixels} does not fit")
+        pixel += zeros
+        if nonzeros:
+            delta_slices.append((i + 2, i + 2 + nonzeros))
+            targets.append((pixel, pixel + nonzeros))
+        pixel += nonzeros
+        i += 2 + nonzeros
+    if delta_slices:
+        positive = np.concatenate([values[a:b] for a, b in delta_slices])
+        deltas = (positive >> 1) ^ -(positive & 1)
+        current = np.cumsum(deltas) & 0xFFFF
+        where = np.concatenate([np.arange(a, b) for a, b in targets])
+        out[where] = current.astype(np.uint16)
+    return out
+
+
+def decode_compressed_depth_m(msg, where: str, units_m: float = MILLIMETRE) -> np.ndarray:
+    """float32 metres [H, W] of a compressedDepth CompressedImage, NaN where no depth."""
+    encoding, method = depth_format(msg.format)
+    if encoding.upper() not in ("16UC1", "MONO16"):
+        raise BadInputError(f"{where}: compressedDepth of {encoding!r} ({msg.format!r}) is not supported (16UC1 millimetres)")
+    if method not in DEPTH_METHODS:
+        raise BadInputError(f"{where}: compressedDepth method {method!r} ({msg.format!r}) is not supported (png or rvl)")
+    data = _bytes(msg)
+    if len(data) <= CONFIG_HEADER_BYTES:
+        raise BadInputError(f"{where}: compressedDepth data holds {len(data)} bytes, no more than its {CONFIG_HEADER_BYTES}-byte header; the image is corrupt or truncated")
+    payload = data[CONFIG_HEADER_BYTES:]
+    if method == "png":
+        values = _imdecode(payload, where, "compressedDepth png")
+        if values.dtype != np.uint16 or values.ndim != 2:
+            raise BadInputError(f"{where}: the compressedDepth png holds {values.dtype} with {1 if values.ndim == 2 else values.shape[2]} channels, not 16-bit grey; the image is corrupt")
+    else:
+        if len(payload) < 8:
+            raise BadInputError(f"{where}: the compressedDepth rvl payload holds {len(payload)} bytes, less than its size header; the image is corrupt or truncated")
+        cols, rows = struct.unpack_from("<II", payload)
+        if not (0 < cols <= 1 << 15 and 0 < rows <= 1 << 15):
+            raise BadInputError(f"{where}: the compressedDepth rvl payload says {cols}x{rows} pixels; the image is corrupt")
+        try:
+            values = decode_rvl(payload[8:], cols * rows).reshape(rows, cols)
+        except ValueError as err:
+            raise BadInputError(f"{where}: the compressedDepth rvl payload does not decode ({err}); the image is corrupt or truncated") from None
+    depth = values.astype(np.float32)
+    if units_m == MILLIMETRE:
+        depth /= np.float32(1000.0)  # as images.decode_depth_m: the same floats as a raw 16UC1 image
+    else:
+        depth *= np.float32(units_m)
+    depth[~(depth > 0)] = np.nan
+    return depth
