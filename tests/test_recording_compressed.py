@@ -274,3 +274,38 @@ def test_rvl_round_trips_edge_values():
         np.testing.assert_array_equal(decode_rvl(encode_rvl(values), len(values)), values)
     with pytest.raises(ValueError):
         decode_rvl(encode_rvl(cases[3])[:100], len(cases[3]))
+
+
+def test_depth_registered_on_read_from_compressed_depth(tmp_path):
+    """The RealSense ROS 2 driver's default (align_depth.enable:=false): depth on
+    depth/image_rect_raw/compressedDepth with its own camera_info, extrinsic on /tf_static."""
+    path = tmp_path / "bag"
+    prefix, color_frame, depth_frame = "/camera/camera", "camera_color_optical_frame", "camera_depth_optical_frame"
+    with Ros2Bag(path) as bag:
+        store = bag.store
+        links = [("camera_link", color_frame, np.eye(4)), ("camera_link", depth_frame, np.eye(4))]
+        bag.write("/tf_static", "tf2_msgs/msg/TFMessage", tf_message(store, T0, links), T0)
+        for i in range(FRAMES):
+            t = T0 + i * PERIOD
+            bag.write(prefix + "/color/camera_info", "sensor_msgs/msg/CameraInfo", camera_info(store, t, color_frame, K), t)
+            bag.write(prefix + "/depth/camera_info", "sensor_msgs/msg/CameraInfo", camera_info(store, t, depth_frame, K), t)
+            bag.write(prefix + "/color/image_raw/compressed", COMPRESSED, compressed_color(store, t, color_frame, color_rgb(i), "jpeg"), t)
+            msg = compressed_depth(store, t, depth_frame, np.full((K.height, K.width), 1234, np.uint16), "rvl")
+            bag.write(prefix + "/depth/image_rect_raw/compressedDepth", COMPRESSED, msg, t)
+    with Recording(path) as rec:
+        assert rec.cameras[0].depth == prefix + "/depth/image_rect_raw/compressedDepth"
+        assert "camera/camera" in rec.registrations
+        assert rec.transports("camera/camera") == ("compressed jpeg", "compressedDepth rvl")
+        frames = list(rec.frames())
+    assert len(frames) == FRAMES
+    depth = frames[0]["camera/camera"].depth_m
+    assert np.isfinite(depth).mean() > 0.9
+    np.testing.assert_allclose(depth[np.isfinite(depth)], 1.234, atol=1e-6)
+
+
+def test_32fc1_compressed_depth_is_refused_in_one_line(tmp_path):
+    path = write_bag(tmp_path / "bag", "hrcdata", "png", "png", depth_fmt="32FC1; compressedDepth png")
+    with Recording(path) as rec:
+        with pytest.raises(BadInputError, match=r"compressedDepth of '32FC1'.* is not supported") as err:
+            list(rec.frames())
+    assert "\n" not in str(err.value) and "/cam_a/depth/image_raw/compressedDepth at" in str(err.value)

@@ -138,28 +138,28 @@ def decode_rvl(payload: bytes, num_pixels: int) -> np.ndarray:
     each non-zero stored as the zigzag-coded delta from the previous non-zero value."""
     usable = len(payload) - len(payload) % 4
     values = _vle_values(np.frombuffer(payload[:usable], dtype="<u4").astype(np.uint32))
-    out = np.zeros(num_pixels, np.uint16)
-    delta_slices, targets = [], []
+    headers: list[int] = []  # index in `values` of each run's (zeros, nonzeros) pair
+    runs: list[int] = []  # zeros, nonzeros, zeros, nonzeros, ...
     i = pixel = 0
     n = len(values)
+    listed = values.tolist()
     while pixel < num_pixels:
         if i + 1 >= n:
             raise ValueError(f"the stream ends after {pixel} of {num_pixels} pixels")
-        zeros, nonzeros = int(values[i]), int(values[i + 1])
+        zeros, nonzeros = listed[i], listed[i + 1]
         if zeros + nonzeros == 0 or pixel + zeros + nonzeros > num_pixels or i + 2 + nonzeros > n:
             raise ValueError(f"a run of {zeros} zeros and {nonzeros} values at pixel {pixel} of {num_pixels} does not fit")
-        pixel += zeros
-        if nonzeros:
-            delta_slices.append((i + 2, i + 2 + nonzeros))
-            targets.append((pixel, pixel + nonzeros))
-        pixel += nonzeros
+        headers += (i, i + 1)
+        runs += (zeros, nonzeros)
+        pixel += zeros + nonzeros
         i += 2 + nonzeros
-    if delta_slices:
-        positive = np.concatenate([values[a:b] for a, b in delta_slices])
-        deltas = (positive >> 1) ^ -(positive & 1)
-        current = np.cumsum(deltas) & 0xFFFF
-        where = np.concatenate([np.arange(a, b) for a, b in targets])
-        out[where] = current.astype(np.uint16)
+    is_delta = np.ones(i, bool)
+    is_delta[headers] = False
+    positive = values[:i][is_delta]
+    deltas = (positive >> 1) ^ -(positive & 1)
+    out = np.zeros(num_pixels, np.uint16)
+    nonzero = np.repeat(np.tile(np.array([False, True]), len(runs) // 2), runs)
+    out[nonzero] = (np.cumsum(deltas) & 0xFFFF).astype(np.uint16)
     return out
 
 
