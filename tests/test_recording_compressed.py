@@ -26,7 +26,7 @@ from hrcdata.geometry import CameraIntrinsics, make_transform
 from hrcdata.recording import Recording
 from hrcdata.recording.compressed import decode_rvl
 from hrcdata.recording.info import summarise
-from rig_bags import Ros2Bag, camera_info, header, image, tf_message
+from rig_bags import Ros1Bag, Ros2Bag, camera_info, header, image, tf_message
 
 K = CameraIntrinsics(64, 48, 60.0, 60.0, 31.5, 23.5)
 FRAMES = 3
@@ -130,14 +130,17 @@ LAYOUTS = {
     # name: (camera, colour raw topic, depth raw topic, camera_info, optical frame)
     "realsense_ros2": ("camera/camera", "/camera/camera/color/image_raw", "/camera/camera/aligned_depth_to_color/image_raw",
                        "/camera/camera/color/camera_info", "camera_color_optical_frame"),
+    "realsense_ros1": ("camera", "/camera/color/image_raw", "/camera/aligned_depth_to_color/image_raw",
+                       "/camera/color/camera_info", "camera_color_optical_frame"),
     "hrcdata": ("cam_a", "/cam_a/color/image_raw", "/cam_a/depth/image_raw", "/cam_a/color/camera_info", "cam_a_color_optical_frame"),
 }
 
 
-def write_bag(path, layout, color_fmt, depth_method, *, raw_too=False, corrupt=None, depth_fmt=None):
-    """A rosbag2 (MCAP) directory; `corrupt` ("color" or "depth") truncates frame 1's payload."""
+def write_bag(path, layout, color_fmt, depth_method, *, raw_too=False, corrupt=None, depth_fmt=None, ros1=False):
+    """A rosbag2 (MCAP) directory (a ROS 1 bag with `ros1`); `corrupt` ("color" or
+    "depth") truncates frame 1's payload."""
     _, color, depth, info, frame_id = LAYOUTS[layout]
-    with Ros2Bag(path) as bag:
+    with (Ros1Bag(path) if ros1 else Ros2Bag(path)) as bag:
         store = bag.store
         links = [("camera_link", frame_id, make_transform(np.eye(3), [0.0, 0.015, 0.0]))]
         bag.write("/tf_static", "tf2_msgs/msg/TFMessage", tf_message(store, T0, links), T0)
@@ -170,7 +173,8 @@ COLOR_FORMATS = ["rgb8; jpeg compressed bgr8", "bgr8; png compressed bgr8", "jpe
     ("rgb8; png compressed rgb8", "rvl"),
 ])
 def test_compressed_bag_reads_like_raw(tmp_path, layout, color_fmt, depth_method):
-    path = write_bag(tmp_path / "bag", layout, color_fmt, depth_method)
+    ros1 = layout == "realsense_ros1"
+    path = write_bag(tmp_path / ("bag.bag" if ros1 else "bag"), layout, color_fmt, depth_method, ros1=ros1)
     camera, color, depth, info, _ = LAYOUTS[layout]
     with Recording(path) as rec:  # no options: discovery finds the compressed topics
         assert rec.camera_names == (camera,)
@@ -227,7 +231,7 @@ def test_compressed_topics_passed_explicitly(tmp_path):
     np.testing.assert_array_equal(np.nan_to_num(frame.depth_m * 1000).round().astype(np.uint16), depth_mm(0))
 
 
-@pytest.mark.parametrize("layout", sorted(LAYOUTS))
+@pytest.mark.parametrize("layout", ["hrcdata", "realsense_ros2"])
 def test_raw_wins_where_both_exist(tmp_path, layout):
     path = write_bag(tmp_path / "bag", layout, "bgr8; png compressed bgr8", "rvl", raw_too=True)
     camera, color, depth, _, _ = LAYOUTS[layout]
