@@ -253,11 +253,13 @@ def test_raw_wins_where_both_exist(tmp_path, layout):
     ("png", "png", "depth", "/depth/image_raw/compressedDepth"),
     ("png", "rvl", "depth", "/depth/image_raw/compressedDepth"),
 ])
-def test_corrupt_payload_is_one_clear_line(tmp_path, color_fmt, depth_method, corrupt, topic_suffix):
+def test_corrupt_payload_is_one_clear_line(tmp_path, capfd, color_fmt, depth_method, corrupt, topic_suffix):
     path = write_bag(tmp_path / "bag", "hrcdata", color_fmt, depth_method, corrupt=corrupt)
+    capfd.readouterr()
     with Recording(path) as rec:
         with pytest.raises(BadInputError) as err:
             list(rec.frames())
+    assert capfd.readouterr().err == ""  # our line alone: no decoder chatter on stderr
     message = str(err.value)
     stamp = T0 + PERIOD + (1000 if corrupt == "depth" else 0)
     assert "\n" not in message

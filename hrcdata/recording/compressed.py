@@ -77,7 +77,14 @@ def _bytes(msg) -> bytes:
 
 def _imdecode(data: bytes, where: str, what: str) -> np.ndarray:
     cv2 = _cv2()
-    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) if data else None
+    # OpenCV logs its own warning for a truncated file; our one line says it instead.
+    logging = cv2.utils.logging
+    level = logging.getLogLevel()
+    logging.setLogLevel(logging.LOG_LEVEL_ERROR)
+    try:
+        image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) if data else None
+    finally:
+        logging.setLogLevel(level)
     if image is None or image.size == 0:
         raise BadInputError(f"{where}: the {what} payload ({len(data)} bytes) does not decode; the image is corrupt or truncated")
     return image
