@@ -156,11 +156,8 @@ def _train_team(learner, dataset, out, seed, device, iterations, checkpoint_ever
     if learner in TEAM_DOMAINS:
         return _train_open_team(learner, model, dataset, out, checkpoint, checkpoint_every, resume, quiet)
     demos = TeamDemonstrations.from_dataset(TrajectoryDataset.read(dataset), where=str(dataset))
-    total = model.config.iterations
-    report = None if quiet else (lambda m: click.echo(progress_line(learner, total, m), err=True))
-    model.fit(demos, checkpoint=checkpoint, resume=resume, checkpoint_every=checkpoint_every, progress=report)
-    doc = write_team_model(out, model, dataset=dataset)
-    checkpoint.unlink(missing_ok=True)
+    doc = _fit_and_write(learner, model, demos, write_team_model, out, dataset, checkpoint, checkpoint_every, resume,
+                         quiet)
     lba = doc["metrics"]["lba"]
     ex = doc["metrics"]["execution"]
     click.echo(f"{learner}: {doc['iterations']} iterations, {doc['fit_time_s']:.1f}s, LBA robot "
@@ -174,16 +171,24 @@ def _train_team(learner, dataset, out, seed, device, iterations, checkpoint_ever
     return 0
 
 
+def _fit_and_write(learner, model, demos, write, out, dataset, checkpoint, checkpoint_every, resume, quiet) -> dict:
+    """Fit with progress lines and checkpoints, write the model folder with `write`, drop
+    the checkpoint beside it; the folder's model.json as a dict."""
+    total = model.config.iterations
+    report = None if quiet else (lambda m: click.echo(progress_line(learner, total, m), err=True))
+    model.fit(demos, checkpoint=checkpoint, resume=resume, checkpoint_every=checkpoint_every, progress=report)
+    doc = write(out, model, dataset=dataset)
+    checkpoint.unlink(missing_ok=True)
+    return doc
+
+
 def _train_open_team(learner, model, dataset, out, checkpoint, checkpoint_every, resume, quiet) -> int:
     """An open-team learner (odec-airl): its own demonstrations and model folder."""
     from hrcdata.irl.team_model import write_open_team_model
 
     demos = model.read_demonstrations(dataset)
-    total = model.config.iterations
-    report = None if quiet else (lambda m: click.echo(progress_line(learner, total, m), err=True))
-    model.fit(demos, checkpoint=checkpoint, resume=resume, checkpoint_every=checkpoint_every, progress=report)
-    doc = write_open_team_model(out, model, dataset=dataset)
-    checkpoint.unlink(missing_ok=True)
+    doc = _fit_and_write(learner, model, demos, write_open_team_model, out, dataset, checkpoint, checkpoint_every,
+                         resume, quiet)
     lba = doc["metrics"]["lba"]
     click.echo(f"{learner}: {doc['iterations']} iterations, {doc['fit_time_s']:.1f}s, LBA "
                + " ".join(f"{agent} {m['lba']:.3f}" for agent, m in lba.items())
