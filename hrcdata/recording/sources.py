@@ -13,7 +13,8 @@
 
 Every source gives the topics with their types and declared counts, and `messages`:
 (topic, log time, decoded message or None) in log-time order, decoded with the file's
-own schema once that schema is checked (`integrity.make_decoder`). Anything unusable
+own schema once that schema is checked (`integrity.make_decoder`; protobuf channels, as
+Foxglove's SDK writes them, by `foxglove.protobuf_decoder`). Anything unusable
 raises `BadInputError` with one line that names the file.
 """
 
@@ -28,6 +29,7 @@ from pathlib import Path, PurePath
 from typing import Any, Callable, Collection, Iterator
 
 from hrcdata.errors import BadInputError
+from hrcdata.recording.foxglove import protobuf_decoder
 from hrcdata.recording.integrity import RECOVER_HINT, cached_decoder, corrupt, one_line
 from hrcdata.recording.mcap_file import MAGIC as MCAP_MAGIC
 from hrcdata.recording.mcap_file import McapFile
@@ -244,10 +246,12 @@ class McapSource(Source):
         channel = mcap.channels[cid]
         schema = mcap.schemas.get(channel.schema_id)
         where = f"{mcap.name}: {channel.topic}"
+        if channel.message_encoding == "protobuf" and schema is not None and schema.encoding == "protobuf":
+            return protobuf_decoder(schema.name, schema.data, where)  # Foxglove's SDK writes these
         if channel.message_encoding != "cdr" or schema is None:
             raise BadInputError(
                 f"{where} holds {channel.message_encoding or 'unknown'} messages with "
-                f"{'a ' + schema.encoding if schema else 'no'} schema; hrcdata decodes ROS 2 (cdr) messages"
+                f"{'a ' + schema.encoding if schema else 'no'} schema; hrcdata decodes ROS 2 (cdr) and protobuf messages"
             )
         try:
             text = schema.data.decode("utf-8")
