@@ -10,7 +10,8 @@ topics is found as if those were the raw topics; where both exist the raw topic 
 `compressed_notes` says which compressed topic was left unread. The camera of `/<ns>/color/...` is `<ns>`
 without its leading slash (`/camera` -> `camera`, the RealSense ROS 2 driver's
 `/camera/camera` -> `camera/camera`); topics at the root make the camera
-`topics.ROOT_CAMERA_NAME`; an SDK device is `device_<d>`.
+`topics.ROOT_CAMERA_NAME`; an SDK device is `device_<d>`. Foxglove's camera messages carry no
+layout in their names; `foxglove.discover_cameras` pairs them by frame_id.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ from hrcdata.recording import msgdefs, topics
 TRANSFORM = "geometry_msgs/msg/Transform"
 SDK_LAYOUT = "librealsense SDK"
 FLOAT32 = "std_msgs/msg/Float32"
+# Foxglove's SDK names topics as its user chose: its cameras are found by frame_id (`foxglove`).
+FOXGLOVE_DESCRIPTION = "foxglove.CompressedImage or CompressedVideo colour + foxglove.RawImage depth + foxglove.CameraCalibration sharing a frame_id"
 
 
 @dataclass(frozen=True)
@@ -49,7 +52,7 @@ class CameraStreams:
 def looked_for() -> str:
     """Every layout discovery knows, for the message that says none was found."""
     layouts = "; ".join(f"{layout.name}: {layout.describe('/<ns>' if i == 0 else '')}" for i, layout in enumerate(topics.CAMERA_LAYOUTS))
-    return f"{layouts}; librealsense SDK: {topics.SDK_DESCRIPTION}"
+    return f"{layouts}; librealsense SDK: {topics.SDK_DESCRIPTION}; Foxglove: {FOXGLOVE_DESCRIPTION}"
 
 
 def _sdk_cameras(types: dict[str, str]) -> list[CameraStreams]:

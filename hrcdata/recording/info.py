@@ -50,8 +50,8 @@ class CameraSummary:
     registered_on_read: bool
     depth_skew_ms: dict | None  # |depth stamp - colour stamp| of the pairs: median_ms, max_ms
     camera_skew_ms: dict | None  # |colour stamp - reference stamp| (None for the reference)
-    color_transport: str = "raw"  # raw, compressed jpeg, compressed png
-    depth_transport: str = "raw"  # raw, compressedDepth png, compressedDepth rvl
+    color_transport: str = "raw"  # raw, compressed jpeg, compressed png, foxglove.CompressedImage <format>, foxglove.CompressedVideo <codec>
+    depth_transport: str = "raw"  # raw, compressedDepth png, compressedDepth rvl, foxglove.RawImage <encoding>
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,10 @@ buffers, so memory stays flat whatever the file's length.
 
 Colour and depth recorded through image_transport's compressed transports
 (`.../compressed` JPEG or PNG, `.../compressedDepth` PNG or RVL; the `compressed` module) are
-found and decoded to the same frames as raw topics; raw wins where both exist.
+found and decoded to the same frames as raw topics; raw wins where both exist. So are
+Foxglove's own messages as its SDK writes them (`foxglove`: CompressedImage or
+CompressedVideo colour, RawImage depth, CameraCalibration, paired by frame_id); a video
+stream is decoded in order, from its first key frame.
 
 Every corruption the containers, the schemas or the images reveal raises
 `BadInputError` with one line naming the file and what to do (`integrity`).
@@ -32,7 +35,7 @@ import numpy as np
 from hrcdata.errors import BadInputError
 from hrcdata.frames import GROUNDTRUTH_PREFIX, JOINT_STATES, TF, TF_STATIC, CameraTopics, groundtruth_topic
 from hrcdata.geometry import CameraIntrinsics
-from hrcdata.recording import msgdefs
+from hrcdata.recording import foxglove, msgdefs
 from hrcdata.recording.compressed import color_transport, decode_compressed_color, decode_compressed_depth_m, depth_transport
 from hrcdata.recording.discovery import SDK_LAYOUT, CameraStreams, compressed_notes, discover_cameras, looked_for
 from hrcdata.recording.images import (  # noqa: F401  (COLOR_/DEPTH_ENCODINGS: importable from here, as before)
@@ -141,9 +144,10 @@ class Recording:
         if cameras is None:
             try:
                 streams = discover_cameras(types)
+                streams += self._foxglove_cameras(types, streams)
             except BadInputError as err:
                 raise self._fail(str(err)) from None
-            self._notes = compressed_notes(types, streams)
+            self._notes += compressed_notes(types, streams)
             if not streams:
                 raise self._fail(f"no camera topics (looked for {looked_for()}); pass the topics explicitly if they are named otherwise")
         else:
@@ -151,10 +155,10 @@ class Recording:
         if len({s.camera for s in streams}) != len(streams):
             raise self._fail("two cameras share a name; give each camera its own name")
         for s in streams:
-            wanted = [(s.topics.color, _image_type(types, s.topics.color)), (s.topics.depth, _image_type(types, s.topics.depth)),
-                      (s.topics.camera_info, msgdefs.CAMERA_INFO)]
+            wanted = [(s.topics.color, _image_type(types, s.topics.color)), (s.topics.depth, _image_type(types, s.topics.depth, depth=True)),
+                      (s.topics.camera_info, _info_type(types, s.topics.camera_info))]
             if s.depth_info:
-                wanted.append((s.depth_info, msgdefs.CAMERA_INFO))
+                wanted.append((s.depth_info, _info_type(types, s.depth_info)))
             for topic, want in wanted:
                 if topic not in types:
                     raise self._fail(f"camera {s.camera!r}: topic {topic} is not in the file")
@@ -163,7 +167,26 @@ class Recording:
                 if self.message_count(topic) == 0:
                     raise self._fail(f"camera {s.camera!r}: {topic} has no messages")
         self._compressed = {t for s in streams for t in (s.topics.color, s.topics.depth) if types[t] == msgdefs.COMPRESSED_IMAGE}
+        self._foxglove = {t: types[t] for s in streams for t in (s.topics.color, s.topics.depth) if types[t] in foxglove.IMAGE_TYPES}
         return streams
+
+    def _foxglove_cameras(self, types: dict[str, str], ros_streams: list[CameraStreams]) -> list[CameraStreams]:
+        """Cameras of Foxglove topics, paired by the frame_id of their first messages; a
+        frame that ROS topics already give is read from those (with a note)."""
+        topics = foxglove.camera_topics(types)
+        if not topics:
+            return []
+        infos = {s.topics.camera_info: s.camera for s in ros_streams}
+        wanted = [t for t in (*topics, *infos) if self.message_count(t) != 0]
+        first: dict[str, Any] = {}
+        for topic, _, msg in self._source.messages(wanted, decode=wanted):
+            first.setdefault(topic, msg)
+            if len(first) == len(wanted):
+                break
+        ros_frames = {str(first[t].header.frame_id).strip("/"): camera for t, camera in infos.items() if t in first}
+        cameras, notes = foxglove.discover_cameras(types, {t: first[t] for t in topics if t in first}, ros_frames)
+        self._notes += notes
+        return cameras
 
     @property
     def streams(self) -> tuple[CameraStreams, ...]:
@@ -201,8 +224,8 @@ class Recording:
                 extra_messages.setdefault(topic, msg)
             elif len(stamps[topic]) < samples[topic]:
                 stamps[topic].append(stamp_ns(msg.header))
-                if topic in self._compressed:
-                    self._formats.setdefault(topic, str(msg.format))
+                if topic in self._compressed or topic in self._foxglove:
+                    self._formats.setdefault(topic, foxglove.format_of(msg))
             if (
                 len(self._info_messages) == len(infos) + len(depth_infos)
                 and extras <= set(extra_messages)
@@ -277,13 +300,17 @@ class Recording:
 
     def transports(self, camera: str) -> tuple[str, str]:
         """How `camera`'s colour and depth were recorded: "raw", "compressed jpeg",
-        "compressed png", "compressedDepth png", "compressedDepth rvl"."""
+        "compressed png", "compressedDepth png", "compressedDepth rvl", or a Foxglove type
+        with its codec or encoding ("foxglove.CompressedVideo h264", "foxglove.RawImage 16UC1")."""
         stream = next(s for s in self._streams if s.camera == camera)
-        color, depth = stream.topics.color, stream.topics.depth
-        return (
-            color_transport(self._formats.get(color, "")) if color in self._compressed else "raw",
-            depth_transport(self._formats.get(depth, "")) if depth in self._compressed else "raw",
-        )
+
+        def transport(topic: str, compressed_transport) -> str:
+            fmt = self._formats.get(topic, "")
+            if topic in self._foxglove:
+                return foxglove.transport(self._foxglove[topic], fmt)
+            return compressed_transport(fmt) if topic in self._compressed else "raw"
+
+        return transport(stream.topics.color, color_transport), transport(stream.topics.depth, depth_transport)
 
     def depth_registration(self, camera: str) -> str:
         """How `camera`'s depth reaches the colour pixels (for `record info`)."""
@@ -297,7 +324,10 @@ class Recording:
         cam, name = stream.topics, stream.camera
         stamp = stamp_ns(color_msg.header)
         color_where = f"{self.path}: {cam.color} at {stamp} ns"
-        color = decode_compressed_color(color_msg, color_where) if cam.color in self._compressed else decode_color(color_msg, color_where)
+        if cam.color in self._foxglove:
+            color = foxglove.decode_color(color_msg, color_where)
+        else:
+            color = decode_compressed_color(color_msg, color_where) if cam.color in self._compressed else decode_color(color_msg, color_where)
         where = f"{self.path}: {cam.depth} at {stamp_ns(depth_msg.header)} ns"
         decode_depth = decode_compressed_depth_m if cam.depth in self._compressed else decode_depth_m
         depth = decode_depth(depth_msg, where, self._depth_units[name])
@@ -347,11 +377,15 @@ class Recording:
         depth_infos = {s.depth_info: s for s in self._streams if s.depth_info}
         images = {t for s in self._streams for t in (s.topics.color, s.topics.depth)}
         intrinsics = dict(self.intrinsics)
+        # Video frames decode in stream order, so on arrival, not when paired.
+        videos = foxglove.VideoStreams(self.path, {t: s.camera for s in self._streams for t in (s.topics.color,) if self._foxglove.get(t) == foxglove.COMPRESSED_VIDEO})
 
         def synced(stamp: int, pairs: dict) -> SyncedFrames:
             return SyncedFrames(stamp, {n: self._camera_frame(by_stream[n], intrinsics[n], c, d) for n, (c, d) in pairs.items()})
 
         for topic, _, msg in messages:
+            if topic in videos and (msg := videos.decode(topic, msg)) is None:
+                continue  # a delta frame before the stream's first key frame
             if topic in images:
                 for stamp, pairs in pairer.add(topic, stamp_ns(msg.header), msg):
                     yield synced(stamp, pairs)
@@ -361,6 +395,8 @@ class Recording:
                 self._update_registration(depth_infos[topic], msg)
         for stamp, pairs in pairer.finish():
             yield synced(stamp, pairs)
+        videos.finish()
+        self._notes += [note for note in videos.notes if note not in self._notes]
         self.pairing = pairer.stats
         self.unmatched_frames = pairer.stats.unmatched_frames
         if pairer.stats.reference_frames and not pairer.stats.paired_frames:
@@ -443,11 +479,18 @@ class Recording:
         self.close()
 
 
-def _image_type(types: dict[str, str], topic: str) -> str:
+def _image_type(types: dict[str, str], topic: str, depth: bool = False) -> str:
     """The type an image topic must have: CompressedImage on image_transport's
-    compressed topics, sensor_msgs/Image elsewhere."""
+    compressed topics, sensor_msgs/Image elsewhere; a Foxglove image type where the topic
+    has one (depth: RawImage only)."""
+    if types.get(topic) in foxglove.IMAGE_TYPES:
+        return foxglove.RAW_IMAGE if depth else types[topic]
     compressed = topic.endswith("/compressed") or topic.endswith("/compressedDepth")
     return msgdefs.COMPRESSED_IMAGE if compressed and types.get(topic) == msgdefs.COMPRESSED_IMAGE else msgdefs.IMAGE
+
+
+def _info_type(types: dict[str, str], topic: str) -> str:
+    return foxglove.CAMERA_CALIBRATION if types.get(topic) == foxglove.CAMERA_CALIBRATION else msgdefs.CAMERA_INFO
 
 
 def _tolerance_argument(sync_tolerance_ns: int | None, tolerance_ns: int | None) -> int | None:
