@@ -37,7 +37,8 @@ from hrcdata.frames import GROUNDTRUTH_PREFIX, JOINT_STATES, TF, TF_STATIC, Came
 from hrcdata.geometry import CameraIntrinsics
 from hrcdata.recording import foxglove, msgdefs
 from hrcdata.recording.compressed import color_transport, decode_compressed_color, decode_compressed_depth_m, depth_transport
-from hrcdata.recording.discovery import SDK_LAYOUT, CameraStreams, compressed_notes, discover_cameras, looked_for
+from hrcdata.recording.camera_streams import resolve_cameras
+from hrcdata.recording.discovery import SDK_LAYOUT, CameraStreams
 from hrcdata.recording.images import (  # noqa: F401  (COLOR_/DEPTH_ENCODINGS: importable from here, as before)
     COLOR_ENCODINGS, DEPTH_ENCODINGS, MILLIMETRE, decode_color, decode_depth_m, distortion_model, intrinsics_from_camera_info,
     stamp_ns,
@@ -139,54 +140,12 @@ class Recording:
         return info.count if info else 0
 
     def _resolve_cameras(self, cameras: Sequence[CameraTopics] | None) -> list[CameraStreams]:
-        types = self.topic_types()
-        self._notes: list[str] = []
-        if cameras is None:
-            try:
-                streams = discover_cameras(types)
-                streams += self._foxglove_cameras(types, streams)
-            except BadInputError as err:
-                raise self._fail(str(err)) from None
-            self._notes += compressed_notes(types, streams)
-            if not streams:
-                raise self._fail(f"no camera topics (looked for {looked_for()}); pass the topics explicitly if they are named otherwise")
-        else:
-            streams = [CameraStreams(c, "explicit") for c in cameras]
-        if len({s.camera for s in streams}) != len(streams):
-            raise self._fail("two cameras share a name; give each camera its own name")
-        for s in streams:
-            wanted = [(s.topics.color, _image_type(types, s.topics.color)), (s.topics.depth, _image_type(types, s.topics.depth, depth=True)),
-                      (s.topics.camera_info, _info_type(types, s.topics.camera_info))]
-            if s.depth_info:
-                wanted.append((s.depth_info, _info_type(types, s.depth_info)))
-            for topic, want in wanted:
-                if topic not in types:
-                    raise self._fail(f"camera {s.camera!r}: topic {topic} is not in the file")
-                if types[topic] != want:
-                    raise self._fail(f"camera {s.camera!r}: {topic} is {types[topic] or 'schemaless'}, expected {want}")
-                if self.message_count(topic) == 0:
-                    raise self._fail(f"camera {s.camera!r}: {topic} has no messages")
-        self._compressed = {t for s in streams for t in (s.topics.color, s.topics.depth) if types[t] == msgdefs.COMPRESSED_IMAGE}
-        self._foxglove = {t: types[t] for s in streams for t in (s.topics.color, s.topics.depth) if types[t] in foxglove.IMAGE_TYPES}
-        return streams
-
-    def _foxglove_cameras(self, types: dict[str, str], ros_streams: list[CameraStreams]) -> list[CameraStreams]:
-        """Cameras of Foxglove topics, paired by the frame_id of their first messages; a
-        frame that ROS topics already give is read from those (with a note)."""
-        topics = foxglove.camera_topics(types)
-        if not topics:
-            return []
-        infos = {s.topics.camera_info: s.camera for s in ros_streams}
-        wanted = [t for t in (*topics, *infos) if self.message_count(t) != 0]
-        first: dict[str, Any] = {}
-        for topic, _, msg in self._source.messages(wanted, decode=wanted):
-            first.setdefault(topic, msg)
-            if len(first) == len(wanted):
-                break
-        ros_frames = {str(first[t].header.frame_id).strip("/"): camera for t, camera in infos.items() if t in first}
-        cameras, notes = foxglove.discover_cameras(types, {t: first[t] for t in topics if t in first}, ros_frames)
-        self._notes += notes
-        return cameras
+        resolved = resolve_cameras(self._source, self.topic_types(), cameras, self.message_count)
+        if resolved.error is not None:
+            raise self._fail(resolved.error)
+        self._notes: list[str] = list(resolved.notes)
+        self._compressed, self._foxglove = resolved.compressed, resolved.foxglove
+        return resolved.streams
 
     @property
     def streams(self) -> tuple[CameraStreams, ...]:
@@ -477,20 +436,6 @@ class Recording:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def _image_type(types: dict[str, str], topic: str, depth: bool = False) -> str:
-    """The type an image topic must have: CompressedImage on image_transport's
-    compressed topics, sensor_msgs/Image elsewhere; a Foxglove image type where the topic
-    has one (depth: RawImage only)."""
-    if types.get(topic) in foxglove.IMAGE_TYPES:
-        return foxglove.RAW_IMAGE if depth else types[topic]
-    compressed = topic.endswith("/compressed") or topic.endswith("/compressedDepth")
-    return msgdefs.COMPRESSED_IMAGE if compressed and types.get(topic) == msgdefs.COMPRESSED_IMAGE else msgdefs.IMAGE
-
-
-def _info_type(types: dict[str, str], topic: str) -> str:
-    return foxglove.CAMERA_CALIBRATION if types.get(topic) == foxglove.CAMERA_CALIBRATION else msgdefs.CAMERA_INFO
 
 
 def _tolerance_argument(sync_tolerance_ns: int | None, tolerance_ns: int | None) -> int | None:
