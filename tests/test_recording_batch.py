@@ -105,23 +105,31 @@ def test_record_sorting_end_to_end_with_the_simulator(tmp_path, capsys):
     from hrcdata.geometry import depth_mm_u16_to_m
     from hrcdata.sim.cells.sorting.cell import SortingCell, SortingCellConfig
 
-    # The file holds exactly what the cell renders for that episode's seed.
+    # The file holds what the cell renders for that episode's seed: depth exactly (PNG is
+    # lossless), colour within JPEG's error (the default, compressed transport) or
+    # exactly (--image-transport raw).
     with SortingCell(SortingCellConfig(width=32, height=24, fps=10.0), seed=episode_seeds(11, 2)[0]) as cell:
         ticks = list(cell.run(seconds=0.3))
         camera_names = cell.camera_names
-    with Recording(files[0]) as rec:
-        frames = list(rec.frames())
-        assert set(rec.camera_names) == set(camera_names)
-        assert len(frames) == len(ticks) == 3 and rec.unmatched_frames == 0
-        for synced, tick in zip(frames, ticks):
-            assert synced.stamp_ns == DEFAULT_START_NS + tick.stamp_ns  # the recording starts at a wall-clock epoch
-            for name in camera_names:
-                np.testing.assert_array_equal(synced[name].color, tick.cameras[name].color)
-                np.testing.assert_array_equal(synced[name].depth_m, depth_mm_u16_to_m(tick.cameras[name].depth_mm))
-                assert synced[name].intrinsics == tick.cameras[name].intrinsics
-        assert np.isfinite(frames[0][camera_names[0]].depth_m).any()
-        assert set(rec.groundtruth_keys()) >= {"cameras", "objects", "agents"}
-        assert rec.static_transforms()
+    assert main([*args, "--out", str(tmp_path / "raw"), "--jobs", "1", "--quiet", "--image-transport", "raw"]) == 0
+    for path, transport in ((files[0], "compressed"), (tmp_path / "raw" / files[0].name, "raw")):
+        with Recording(path) as rec:
+            frames = list(rec.frames())
+            assert set(rec.camera_names) == set(camera_names)
+            assert len(frames) == len(ticks) == 3 and rec.unmatched_frames == 0
+            for synced, tick in zip(frames, ticks):
+                assert synced.stamp_ns == DEFAULT_START_NS + tick.stamp_ns  # the recording starts at a wall-clock epoch
+                for name in camera_names:
+                    color, given = synced[name].color, tick.cameras[name].color
+                    if transport == "raw":
+                        np.testing.assert_array_equal(color, given)
+                    else:  # JPEG q90 of 32x24 noisy frames: about 4 (R and B swapped: 7 or more)
+                        assert np.abs(color.astype(int) - given).mean() < 6.0, name
+                    np.testing.assert_array_equal(synced[name].depth_m, depth_mm_u16_to_m(tick.cameras[name].depth_mm))
+                    assert synced[name].intrinsics == tick.cameras[name].intrinsics
+            assert np.isfinite(frames[0][camera_names[0]].depth_m).any()
+            assert set(rec.groundtruth_keys()) >= {"cameras", "objects", "agents"}
+            assert rec.static_transforms()
 
     # Same seed, one process: the same bytes.
     assert main([*args, "--out", str(tmp_path / "b"), "--jobs", "1", "--quiet"]) == 0

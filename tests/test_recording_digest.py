@@ -27,6 +27,11 @@ model, a new body - updates them and says so in its commit):
 - issue 27: every recording carries its rig (the MCAP metadata record `hrcdata.rig`),
   which changes episode 0's file; its messages are as before (episode 1's digest
   without the pixels, which hashes the messages only, is unchanged).
+- issue 28: `record` writes compressed image transport by default (JPEG colour on
+  `.../compressed`, compressedDepth PNG on `.../compressedDepth`); the raw layout keeps
+  its digests above (`image_transport="raw"`, unchanged bytes), and the compressed one
+  is pinned beside it (COMPRESSED_*): episode 0's file, and episode 1 without the
+  encoded images (of a CompressedImage its header and format are hashed, not its data).
 """
 
 from __future__ import annotations
@@ -50,6 +55,9 @@ from hrcdata.sim.cells.sorting.config import SortingCellConfig
 # reach the ground truth (its exposure), this digest tells, and gets a variant.
 FILE_DIGEST = {"sorting_7_000.mcap": "fd831965db583ff528e2d2b8d611e56327f5ca0603d3e98506b8b9a0bfa05483"}
 WITHOUT_PIXELS_DIGEST = {"sorting_7_001.mcap": "3bd6dba7b87d98237b3547a4160cfff1be42b410c5e6eecf800f6e9ed1896e8b"}
+# The same episodes in compressed transport (the default of `record`), JPEG quality 90.
+COMPRESSED_FILE_DIGEST = {"sorting_7_000.mcap": "5a7a3bb2e35c2844921c810fd834a1bc1b73bef193608b524a54732fc84c23f7"}
+COMPRESSED_WITHOUT_PIXELS_DIGEST = {"sorting_7_001.mcap": "62f5ffc43ab6086169bf375640b35e0e43354829d48a13d2d87fc2c0c9c371b0"}
 
 
 def _without_pixels(path) -> str:
@@ -59,6 +67,10 @@ def _without_pixels(path) -> str:
     with AnyReader([path]) as reader:
         for conn, log_time, raw in reader.messages():
             h.update(f"{conn.topic}\0{log_time}\0".encode())
+            if conn.msgtype == "sensor_msgs/msg/CompressedImage":  # its size depends on the pixels
+                m = reader.deserialize(raw, conn.msgtype)
+                h.update(f"{m.header.stamp.sec}.{m.header.stamp.nanosec} {m.header.frame_id} {m.format}".encode())
+                continue
             if conn.msgtype != "sensor_msgs/msg/Image":
                 h.update(raw)
                 continue
@@ -68,16 +80,20 @@ def _without_pixels(path) -> str:
     return h.hexdigest()
 
 
-def _record(folder) -> dict[str, tuple[str, str]]:
+def _record(folder, image_transport: str) -> dict[str, tuple[str, str]]:
     result = record_episodes(folder, episodes=2, seconds=1.0, seed=7, jobs=1, compression="none", progress=False,
-                             cell_factory=CellFactory("sorting", SortingCellConfig(width=32, height=24)))
+                             cell_factory=CellFactory("sorting", SortingCellConfig(width=32, height=24)),
+                             image_transport=image_transport)
     return {p.name: (hashlib.sha256(p.read_bytes()).hexdigest(), _without_pixels(p)) for p in result.written}
 
 
 @pytest.mark.slow
-def test_record_writes_the_stored_bytes(tmp_path):
+@pytest.mark.parametrize("image_transport", ["raw", "compressed"])
+def test_record_writes_the_stored_bytes(tmp_path, image_transport):
     pytest.importorskip("pybullet")
-    got = _record(tmp_path / "a")
-    assert _record(tmp_path / "b") == got                    # a seed gives the same bytes
-    assert {name: got[name][0] for name in FILE_DIGEST} == FILE_DIGEST, got
-    assert {name: got[name][1] for name in WITHOUT_PIXELS_DIGEST} == WITHOUT_PIXELS_DIGEST, got
+    files, without_pixels = ((FILE_DIGEST, WITHOUT_PIXELS_DIGEST) if image_transport == "raw" else
+                             (COMPRESSED_FILE_DIGEST, COMPRESSED_WITHOUT_PIXELS_DIGEST))
+    got = _record(tmp_path / "a", image_transport)
+    assert _record(tmp_path / "b", image_transport) == got  # a seed gives the same bytes
+    assert {name: got[name][0] for name in files} == files, got
+    assert {name: got[name][1] for name in without_pixels} == without_pixels, got

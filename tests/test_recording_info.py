@@ -20,7 +20,8 @@ TICKS = 6
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     path = tmp_path_factory.mktemp("info") / "episode.mcap"
-    write_episode(path, synthetic_ticks(TICKS), static_transforms=STATIC_TRANSFORMS, compression="zstd")
+    # raw transport: what is counted below is sensor_msgs/Image's topics
+    write_episode(path, synthetic_ticks(TICKS), static_transforms=STATIC_TRANSFORMS, compression="zstd", image_transport="raw")
     return path
 
 

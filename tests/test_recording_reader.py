@@ -34,7 +34,8 @@ def ticks():
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory, ticks):
     path = tmp_path_factory.mktemp("rec") / "episode.mcap"
-    write_episode(path, ticks, static_transforms=STATIC_TRANSFORMS)
+    # raw transport: the pixels come back exactly (compressed: test_recording_write_compressed.py)
+    write_episode(path, ticks, static_transforms=STATIC_TRANSFORMS, image_transport="raw")
     return path
 
 

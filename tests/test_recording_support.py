@@ -169,12 +169,15 @@ class ForeignWriter:
         self.close()
 
 
-def write_chunked(path: Path, count: int, compression: str = "lz4", chunk_size: int = 4096) -> Path:
+def write_chunked(path: Path, count: int, compression: str = "lz4", chunk_size: int = 4096,
+                  image_transport: str = "raw") -> Path:
     """`count` synthetic ticks written by hrcdata's writer in small chunks (several per
-    file, so chunk-level corruption and chunk indexes can be exercised)."""
+    file, so chunk-level corruption and chunk indexes can be exercised); raw images by
+    default, whose sizes the chunking was made for."""
     from hrcdata.recording.writer import EpisodeWriter
 
-    with EpisodeWriter(path, static_transforms=STATIC_TRANSFORMS, compression=compression, chunk_size=chunk_size) as w:
+    with EpisodeWriter(path, static_transforms=STATIC_TRANSFORMS, compression=compression, chunk_size=chunk_size,
+                       image_transport=image_transport) as w:
         for tick in synthetic_ticks(count):
             w.write_tick(tick)
     return path

@@ -1,4 +1,8 @@
-"""The writer's files open in independent readers with exactly the data given."""
+"""The writer's files open in independent readers with exactly the data given.
+
+These hold raw transport (sensor_msgs/Image) to the pixel; compressed transport, the
+default, is tested in test_recording_write_compressed.py.
+"""
 
 from __future__ import annotations
 
@@ -34,7 +38,7 @@ def ticks():
 @pytest.fixture(scope="module", params=["lz4", "zstd"])
 def recording(request, tmp_path_factory, ticks) -> Path:
     path = tmp_path_factory.mktemp("rec") / f"episode_{request.param}.mcap"
-    write_episode(path, ticks, static_transforms=STATIC_TRANSFORMS, compression=request.param)
+    write_episode(path, ticks, static_transforms=STATIC_TRANSFORMS, compression=request.param, image_transport="raw")
     return path
 
 
@@ -141,16 +145,17 @@ def test_tf_static_is_latched_like_ros2_bag(recording):
         assert all(ch.metadata["topic_type_hash"].startswith("RIHS01_") for ch in channels)
 
 
-def test_same_ticks_give_byte_identical_files(tmp_path, ticks):
+@pytest.mark.parametrize("image_transport", ["compressed", "raw"])
+def test_same_ticks_give_byte_identical_files(tmp_path, ticks, image_transport):
     a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
-    write_episode(a, ticks, static_transforms=STATIC_TRANSFORMS)
+    write_episode(a, ticks, static_transforms=STATIC_TRANSFORMS, image_transport=image_transport)
     umask = os.umask(0)
     os.umask(umask)
     assert stat.S_IMODE(a.stat().st_mode) == 0o666 & ~umask  # like any open()ed file, not mkstemp's 0600
-    write_episode(b, synthetic_ticks(N_TICKS), static_transforms=STATIC_TRANSFORMS)
+    write_episode(b, synthetic_ticks(N_TICKS), static_transforms=STATIC_TRANSFORMS, image_transport=image_transport)
     assert a.read_bytes() == b.read_bytes()
     c = tmp_path / "c.mcap"
-    write_episode(c, synthetic_ticks(N_TICKS, seed=1), static_transforms=STATIC_TRANSFORMS)
+    write_episode(c, synthetic_ticks(N_TICKS, seed=1), static_transforms=STATIC_TRANSFORMS, image_transport=image_transport)
     assert c.read_bytes() != a.read_bytes()
 
 

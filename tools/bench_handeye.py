@@ -79,7 +79,7 @@ def recorded(args) -> dict:
 
     out = {"bench": "handeye_recorded", "poses_per_camera": args.poses, "width": args.width, "height": args.height,
            "fps": args.fps, "move_seconds": args.move_seconds, "hold_frames": args.hold_frames, "rig_seed": args.rig_seed,
-           "seed": args.seed, "setups": {}}
+           "seed": args.seed, "image_transport": args.image_transport, "jpeg_quality": args.jpeg_quality, "setups": {}}
     with tempfile.TemporaryDirectory(prefix="bench_handeye_") as tmp:
         for setup in args.setups or CELL_SETUPS:
             config = CalibrationCellConfig(setup=setup, poses=args.poses, width=args.width, height=args.height,
@@ -87,7 +87,8 @@ def recorded(args) -> dict:
                                            rig_seed=args.rig_seed)
             path = Path(tmp) / f"{setup}.mcap"
             t0 = time.perf_counter()
-            stats = record_episode(CellFactory("calibration", config), args.seed, config.seconds, path)
+            stats = record_episode(CellFactory("calibration", config), args.seed, config.seconds, path,
+                                   image_transport=args.image_transport, jpeg_quality=args.jpeg_quality)
             t_record = time.perf_counter() - t0
             t0 = time.perf_counter()
             found = hand_eye_data_from_recording(path, board_target(setup, None, None, None, None))
@@ -127,6 +128,9 @@ def main():
     parser.add_argument("--hold-frames", type=int, default=3, help="recorded: frames held at each pose")
     parser.add_argument("--rig-seed", type=int, default=0, help="recorded: the rig (lenses, mount errors)")
     parser.add_argument("--setups", nargs="+", choices=SETUPS, help="recorded: only these set-ups [default: both]")
+    parser.add_argument("--image-transport", choices=("compressed", "raw"), default="compressed",
+                        help="recorded: how the images are written (as `record calibration --image-transport`)")
+    parser.add_argument("--jpeg-quality", type=int, default=90, help="recorded: JPEG quality of compressed colour")
     parser.add_argument("--poses", type=int, default=15)
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--corner-noise", type=float, default=0.3, help="px, for the projected corners")

@@ -67,6 +67,20 @@ def sorting_config(knobs: dict) -> SortingCellConfig:
     return cell_config(SortingCellConfig, knobs)
 
 
+def image_transport_options(default: str, why: str):
+    """--image-transport and --jpeg-quality; `why` says why this verb's default is what it is."""
+    from hrcdata.recording.writer import DEFAULT_JPEG_QUALITY, IMAGE_TRANSPORTS
+
+    def add(command):
+        command = click.option("--jpeg-quality", type=click.IntRange(1, 100), default=DEFAULT_JPEG_QUALITY,
+                               show_default=True, help="JPEG quality of the colour images (compressed transport).")(command)
+        return click.option("--image-transport", type=click.Choice(IMAGE_TRANSPORTS), default=default, show_default=True,
+                            help="compressed: colour as JPEG on <colour topic>/compressed, depth as lossless PNG on "
+                                 f"<depth topic>/compressedDepth, as image_transport records them; raw: "
+                                 f"sensor_msgs/Image. {why}")(command)
+    return add
+
+
 @record.command("sorting")
 @click.option("--episodes", type=int, default=1, show_default=True, help="Number of episodes (one MCAP file each), at most 100000.")
 @click.option("--seconds", type=float, default=10.0, show_default=True, help="Simulated length of each episode.")
@@ -83,9 +97,11 @@ def sorting_config(knobs: dict) -> SortingCellConfig:
 @jobs_option
 @executor_options
 @click.option("--compression", type=click.Choice(["lz4", "zstd", "none"]), default="lz4", show_default=True, help="MCAP chunk compression.")
+@image_transport_options("compressed", "Compressed files are about a quarter of raw ones "
+                         "(BENCHMARKS.md, \"Compressed recording\").")
 @quiet_option
 def sorting(episodes, seconds, seed, out_dir, overwrite, append, start_time, jobs, executor, scheduler, compression,
-            quiet, **knobs):
+            image_transport, jpeg_quality, quiet, **knobs):
     """Record onion-sorting episodes (three RGB-D cameras).
 
     Writes OUT/sorting_<seed>_<k>.mcap for k = 0..episodes-1; episode k is simulated
@@ -104,11 +120,12 @@ def sorting(episodes, seconds, seed, out_dir, overwrite, append, start_time, job
     config = sorting_config(knobs)
     return _record_batch(CellFactory("sorting", config), out_dir, episodes=episodes, seconds=seconds, seed=seed,
                          overwrite=overwrite, append=append, start_time=start_time, jobs=jobs, executor=executor,
-                         scheduler=scheduler, compression=compression, quiet=quiet)
+                         scheduler=scheduler, compression=compression, image_transport=image_transport,
+                         jpeg_quality=jpeg_quality, quiet=quiet)
 
 
 def _record_batch(factory, out_dir, *, episodes, seconds, seed, overwrite, append, start_time, jobs, executor,
-                  scheduler, compression, quiet) -> int:
+                  scheduler, compression, image_transport, jpeg_quality, quiet) -> int:
     """Record `episodes` of `factory`'s cell into OUT under the --out rule (module docstring)."""
     from hrcdata.fileio import write_dir_atomically
     from hrcdata.outputs import check_output, output_lock
@@ -118,16 +135,18 @@ def _record_batch(factory, out_dir, *, episodes, seconds, seed, overwrite, appen
     config = factory.config
     jobs = resolve_jobs_for_cli(jobs, episodes)
     runner = make_executor(executor, scheduler)
-    check_batch_arguments(episodes, seconds, seed, jobs, compression, fps=config.fps)
+    check_batch_arguments(episodes, seconds, seed, jobs, compression, fps=config.fps, image_transport=image_transport,
+                          jpeg_quality=jpeg_quality)
     start_ns = parse_start_time(start_time)
     out = check_output(out_dir, kind="dir", overwrite=overwrite, append=append, can_append=True)
-    estimate = estimate_batch(factory, episodes, seconds, compression, jobs)
+    estimate = estimate_batch(factory, episodes, seconds, compression, jobs, image_transport)
     check_disk(out, estimate)
     if estimate.wall_seconds > 60 and not quiet:
         click.echo(f"hrcdata: this batch takes about {format_duration(estimate.wall_seconds)} on {jobs} "
                    f"core{'s' * (jobs > 1)} and {format_bytes(estimate.bytes)} of disk", err=True)
     batch = dict(episodes=episodes, seconds=seconds, seed=seed, cell_factory=factory, jobs=jobs,
-                 compression=compression, progress=not quiet, start_ns=start_ns, executor=runner)
+                 compression=compression, progress=not quiet, start_ns=start_ns, executor=runner,
+                 image_transport=image_transport, jpeg_quality=jpeg_quality)
     # SIGTERM / Ctrl-C: hrcdata.cli.main turns them into a clean exit (143 / 130); the
     # batch stops its workers, which remove the episodes they were writing.
     with output_lock(out):
@@ -140,6 +159,11 @@ def _record_batch(factory, out_dir, *, episodes, seconds, seed, overwrite, appen
     return _report_batch(result)
 
 
+# Chosen by tools/bench_handeye.py --recorded, both ways (BENCHMARKS.md, "Compressed recording").
+CALIBRATION_IMAGE_TRANSPORT = "compressed"
+CALIBRATION_IMAGE_TRANSPORT_WHY = (
+    "Hand-eye holds on JPEG: every camera's error within 0.025 deg / 0.5 mm of raw's, all under 0.5 deg / 5 mm, "
+    "and the board corners reproject as well (BENCHMARKS.md, \"Compressed recording\").")
 CALIBRATION_KNOBS = ("setup", "poses", "hold_frames", "move_seconds", "width", "height", "fps", "rig_seed",
                      "mount_error_m", "mount_error_deg", "lens_distortion")
 
@@ -155,8 +179,9 @@ CALIBRATION_KNOBS = ("setup", "poses", "hold_frames", "move_seconds", "width", "
               help="Wall-clock time of the first frame, ISO 8601 or 'now' [default: 2026-01-01T00:00:00Z].")
 @click.option("--compression", type=click.Choice(["lz4", "zstd", "none"]), default="lz4", show_default=True,
               help="MCAP chunk compression.")
+@image_transport_options(CALIBRATION_IMAGE_TRANSPORT, CALIBRATION_IMAGE_TRANSPORT_WHY)
 @quiet_option
-def calibration(seed, out_dir, overwrite, start_time, compression, quiet, **knobs):
+def calibration(seed, out_dir, overwrite, start_time, compression, image_transport, jpeg_quality, quiet, **knobs):
     """Record a hand-eye calibration run in the sorting cell's rig.
 
     eye-to-hand (default): a ChArUco board on the Panda's flange is shown to each of the
@@ -172,7 +197,8 @@ def calibration(seed, out_dir, overwrite, start_time, compression, quiet, **knob
     config = cell_config(CalibrationCellConfig, knobs)
     return _record_batch(CellFactory("calibration", config), out_dir, episodes=1, seconds=config.seconds, seed=seed,
                          overwrite=overwrite, append=False, start_time=start_time, jobs=1, executor="process",
-                         scheduler=None, compression=compression, quiet=quiet)
+                         scheduler=None, compression=compression, image_transport=image_transport,
+                         jpeg_quality=jpeg_quality, quiet=quiet)
 
 
 def parse_start_time(text: str | None) -> int:

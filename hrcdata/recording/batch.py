@@ -31,7 +31,8 @@ import numpy as np
 from hrcdata.errors import BadInputError, HrcdataError
 from hrcdata.parallel import Executor, WorkerDied, live_progress, report_progress, resolve_jobs, run_pool
 from hrcdata.recording.manifest import owner_of, read_manifest, write_manifest
-from hrcdata.recording.writer import DEFAULT_COMPRESSION, COMPRESSIONS, RecordingStats, write_episode
+from hrcdata.recording.writer import (DEFAULT_COMPRESSION, DEFAULT_IMAGE_TRANSPORT, DEFAULT_JPEG_QUALITY, COMPRESSIONS,
+                                      RecordingStats, check_image_transport, write_episode)
 from hrcdata.sim.cells import Cell, CellFactory
 from hrcdata.types import SimTick
 
@@ -106,6 +107,8 @@ class _EpisodeJob:
     compression: str
     cell_factory: Callable[[int], Cell]
     start_ns: int = DEFAULT_START_NS
+    image_transport: str = DEFAULT_IMAGE_TRANSPORT
+    jpeg_quality: int = DEFAULT_JPEG_QUALITY
 
 
 def record_episode(
@@ -118,12 +121,16 @@ def record_episode(
     metadata: dict[str, dict[str, str]] | None = None,
     on_tick: Callable[[SimTick], None] | None = None,
     start_ns: int = DEFAULT_START_NS,
+    image_transport: str = DEFAULT_IMAGE_TRANSPORT,
+    jpeg_quality: int = DEFAULT_JPEG_QUALITY,
 ) -> RecordingStats:
-    """Simulate one episode of `seconds` and write it to `path`, its first frame at `start_ns`."""
+    """Simulate one episode of `seconds` and write it to `path`, its first frame at `start_ns`,
+    its images in `image_transport` ("compressed": JPEG of `jpeg_quality` and PNG depth; "raw")."""
     cell = cell_factory(seed)
     try:
         return write_episode(path, cell.run(seconds=seconds), static_transforms=cell.static_transforms(),
-                             metadata=metadata, compression=compression, on_tick=on_tick, start_ns=start_ns)
+                             metadata=metadata, compression=compression, on_tick=on_tick, start_ns=start_ns,
+                             image_transport=image_transport, jpeg_quality=jpeg_quality)
     finally:
         cell.close()
 
@@ -146,7 +153,8 @@ def _run_job(job: _EpisodeJob) -> EpisodeResult:
         metadata[RIG_RECORD] = rig.metadata_record()
     try:
         stats = record_episode(job.cell_factory, job.seed, job.seconds, job.path, compression=job.compression,
-                               metadata=metadata, on_tick=lambda _tick: report_progress(1), start_ns=job.start_ns)
+                               metadata=metadata, on_tick=lambda _tick: report_progress(1), start_ns=job.start_ns,
+                               image_transport=job.image_transport, jpeg_quality=job.jpeg_quality)
         digest = sha256_of(job.path)
     except (HrcdataError, OSError) as err:  # bad input or a full disk: one line, the batch goes on
         return EpisodeResult(job.index, job.seed, job.path, error=" ".join(f"{type(err).__name__}: {err}".split()))
@@ -179,8 +187,11 @@ def check_output_dir(out_dir: Path) -> Path:
 
 # Measured on the development machine (BENCHMARKS.md, "Recording"): file bytes per raw
 # RGB-D byte by compression (the sensor models' noise leaves little to compress), and
-# seconds per camera frame (render + sensor models) ~ a + b·pixels.
+# seconds per camera frame (render + sensor models) ~ a + b·pixels. Compressed transport
+# ("Compressed recording"): JPEG colour and PNG depth keep ~0.25 of the raw bytes, what
+# the chunk compression leaves of that hardly differs.
 _COMPRESSED_SHARE = {"lz4": 0.94, "zstd": 0.66, "none": 1.0}
+_COMPRESSED_TRANSPORT_SHARE = 0.27
 _RENDER_S = (0.01, 5.0e-7)
 
 
@@ -192,14 +203,16 @@ class BatchEstimate:
     wall_seconds: float
 
 
-def estimate_batch(cell_factory, episodes: int, seconds: float, compression: str, jobs: int) -> BatchEstimate:
+def estimate_batch(cell_factory, episodes: int, seconds: float, compression: str, jobs: int,
+                   image_transport: str = DEFAULT_IMAGE_TRANSPORT) -> BatchEstimate:
     """Rough size and time of a batch, from the cell's image size, rate and cameras."""
     config = getattr(cell_factory, "config", None)
     width, height = getattr(config, "width", 320), getattr(config, "height", 240)
     fps, cameras = getattr(config, "fps", 10.0), getattr(config, "n_cameras", 1)
     ticks = episodes * max(1, round(seconds * fps))
     raw = width * height * 5 + 4_000  # rgb8 + 16UC1 + camera_info and a share of /tf and ground truth
-    size = int(ticks * cameras * raw * _COMPRESSED_SHARE.get(compression, 1.0))
+    share = _COMPRESSED_TRANSPORT_SHARE if image_transport == "compressed" else _COMPRESSED_SHARE.get(compression, 1.0)
+    size = int(ticks * cameras * raw * share)
     cpu = ticks * cameras * (_RENDER_S[0] + _RENDER_S[1] * width * height)
     return BatchEstimate(ticks, size, cpu, cpu / max(1, min(jobs, episodes)))
 
@@ -233,7 +246,8 @@ def format_duration(s: float) -> str:
 
 
 def check_batch_arguments(
-    episodes: int, seconds: float, seed: int, jobs: int | None, compression: str, fps: float | None = None
+    episodes: int, seconds: float, seed: int, jobs: int | None, compression: str, fps: float | None = None,
+    image_transport: str = DEFAULT_IMAGE_TRANSPORT, jpeg_quality: int = DEFAULT_JPEG_QUALITY,
 ) -> int:
     """Raise one clear line for impossible batch arguments; return the number of jobs.
 
@@ -253,6 +267,10 @@ def check_batch_arguments(
         raise BadInputError(f"seed must be >= 0, got {seed}")
     if compression not in COMPRESSIONS:
         raise BadInputError(f"compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}")
+    try:
+        check_image_transport(image_transport, jpeg_quality)
+    except ValueError as err:
+        raise BadInputError(str(err)) from None
     return resolve_jobs(jobs, episodes)[0]
 
 
@@ -268,6 +286,8 @@ def record_episodes(
     progress: bool = True,
     start_ns: int = DEFAULT_START_NS,
     executor: Executor | None = None,
+    image_transport: str = DEFAULT_IMAGE_TRANSPORT,
+    jpeg_quality: int = DEFAULT_JPEG_QUALITY,
 ) -> BatchResult:
     """Record `episodes` episodes of `seconds` each into `out_dir`, and add the run to
     the folder's manifest (`hrcdata.recording.manifest`).
@@ -277,12 +297,14 @@ def record_episodes(
     jobs: worker processes (default: the available cores, at most one per episode;
     1 runs in this process; `executor` may send the episodes to a Dask cluster instead,
     `hrcdata.parallel`). start_ns: wall-clock time of each episode's first frame.
+    image_transport: "compressed" (JPEG colour of `jpeg_quality`, PNG compressedDepth) or "raw".
     A file the batch would write that already exists is refused before any work.
     Progress goes to stderr. Returns every episode's result; failures do not raise.
     """
     cell_factory = cell_factory if cell_factory is not None else CellFactory("sorting")
     fps = getattr(cell_factory, "fps", None)
-    jobs = check_batch_arguments(episodes, seconds, seed, jobs, compression, fps=fps)
+    jobs = check_batch_arguments(episodes, seconds, seed, jobs, compression, fps=fps, image_transport=image_transport,
+                                 jpeg_quality=jpeg_quality)
     out = check_output_dir(Path(out_dir))
     cell_name = getattr(cell_factory, "name", "episode")
     manifest = read_manifest(out)
@@ -295,7 +317,7 @@ def record_episodes(
     # Made as they are needed, so a large batch starts its first episode at once.
     work = (
         _EpisodeJob(k, seed, episode_seed(seed, k), float(seconds), episode_path(out, cell_name, seed, k), compression,
-                    cell_factory, start_ns)
+                    cell_factory, start_ns, image_transport, jpeg_quality)
         for k in range(episodes)
     )
     total_ticks = episodes * max(1, round(seconds * (fps or 10.0)))
@@ -312,7 +334,9 @@ def record_episodes(
 
     run = {"run": 1 + max((r["run"] for r in manifest["runs"]), default=0), "started_utc": _utc_now(),
            **getattr(cell_factory, "describe", dict)(), "seed": seed, "episodes": episodes, "seconds": float(seconds),
-           "compression": compression, "start_ns": int(start_ns), "hrcdata_version": _version()}
+           "compression": compression, "image_transport": image_transport,
+           **({"jpeg_quality": int(jpeg_quality)} if image_transport == "compressed" else {}),
+           "start_ns": int(start_ns), "hrcdata_version": _version()}
     complete = False
     try:
         with _Progress(progress, total_ticks, f"recording {episodes} episode{'s' * (episodes > 1)}") as bar:

@@ -1,4 +1,4 @@
-"""sensor_msgs/CompressedImage colour and compressedDepth messages to arrays.
+"""sensor_msgs/CompressedImage colour and compressedDepth messages to arrays, and back.
 
 Colour (`.../image_raw/compressed`): `format` as image_transport writes it,
 `"<encoding>; <jpeg|png> compressed <order>"` (`"rgb8; jpeg compressed bgr8"`), or just
@@ -14,6 +14,13 @@ Wilson's RVL stream). 16UC1 depth is lossless: the stored millimetres, pixel-exa
 
 Every payload that does not decode raises BadInputError naming `where` (file, topic,
 stamp), as `images` does for raw images.
+
+Writing (`encode_color_jpeg`, `encode_depth_png`, `encode_rgbd`): what image_transport's
+publishers write, so that this module's readers, ROS tools and Foxglove read it alike:
+colour as `"rgb8; jpeg compressed bgr8"` (the RGB image handed to OpenCV as BGR, so the
+JPEG holds true colours), depth as `"16UC1; compressedDepth png"` with the ConfigHeader
+(format 0, INV_DEPTH, as compressed_depth_image_transport writes it; quantisation 0, 0:
+only 32FC1 uses it).
 """
 
 from __future__ import annotations
@@ -25,7 +32,8 @@ import numpy as np
 from hrcdata.errors import BadInputError
 from hrcdata.recording.images import MILLIMETRE
 
-CONFIG_HEADER_BYTES = 12
+CONFIG_HEADER = struct.Struct("<iff")  # int32 format, float32 depthQuantA, float32 depthQuantB
+CONFIG_HEADER_BYTES = CONFIG_HEADER.size
 COLOR_CODECS = {"jpeg": ".jpg", "jpg": ".jpg", "png": ".png"}
 DEPTH_METHODS = ("png", "rvl")
 
@@ -202,3 +210,69 @@ def decode_compressed_depth_m(msg, where: str, units_m: float = MILLIMETRE) -> n
         depth *= np.float32(units_m)
     depth[~(depth > 0)] = np.nan
     return depth
+
+
+# ----------------------------------------------------------------------------- writing
+COLOR_JPEG_FORMAT = "rgb8; jpeg compressed bgr8"
+DEPTH_PNG_FORMAT = "16UC1; compressedDepth png"
+# Chosen by tools/bench_recording.py (BENCHMARKS.md, "Compressed recording"): above 90 the
+# colour file grows fast (x1.75 at 95) for little less error; the depth, not the colour,
+# makes most of a compressed file.
+DEFAULT_JPEG_QUALITY = 90
+# zlib level 1 with the run-length strategy: on the D435-like depth model's noisy
+# millimetres every level and strategy lands within a few % of 0.53 of the raw bytes,
+# and this is the fastest of them but Huffman-only (which does not shrink runs of 0 =
+# no depth); level 9, compressed_depth_image_transport's default, takes 12x as long.
+DEPTH_PNG_LEVEL = 1
+
+
+def encode_color_jpeg(rgb: np.ndarray, quality: int = DEFAULT_JPEG_QUALITY) -> bytes:
+    """The JPEG file of a uint8 RGB [H, W, 3] image, as `COLOR_JPEG_FORMAT` says."""
+    cv2 = _cv2()
+    ok, data = cv2.imencode(".jpg", np.ascontiguousarray(rgb[:, :, ::-1]), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise ValueError(f"OpenCV could not encode a {rgb.shape} {rgb.dtype} image as JPEG")
+    return data.tobytes()
+
+
+def encode_depth_png(depth_mm: np.ndarray) -> bytes:
+    """compressedDepth `data` of a uint16 [H, W] millimetre image: the ConfigHeader, then
+    a 16-bit grey PNG (lossless), as `DEPTH_PNG_FORMAT` says."""
+    cv2 = _cv2()
+    ok, png = cv2.imencode(".png", np.ascontiguousarray(depth_mm, dtype=np.uint16),
+                           [cv2.IMWRITE_PNG_COMPRESSION, DEPTH_PNG_LEVEL, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE])
+    if not ok:
+        raise ValueError(f"OpenCV could not encode a {depth_mm.shape} depth image as PNG")
+    return CONFIG_HEADER.pack(0, 0.0, 0.0) + png.tobytes()
+
+
+def encode_rgbd(images: list[tuple[np.ndarray, np.ndarray]], quality: int = DEFAULT_JPEG_QUALITY) -> list[tuple[bytes, bytes]]:
+    """(JPEG colour, compressedDepth PNG) of each (RGB, depth millimetres) pair, in order:
+    one tick's cameras, the unit of work the writer hands its encoding process."""
+    return [(encode_color_jpeg(rgb, quality), encode_depth_png(mm)) for rgb, mm in images]
+
+
+def serve_encoding() -> None:
+    """The writer's encoding process (`hrcdata.recording.writer`): reads pickled
+    (images, quality) requests on stdin, answers each with ("ok", encode_rgbd(...)) or
+    ("error", one line) on stdout, in order; ends when stdin closes."""
+    import os
+    import pickle
+    import signal
+    import sys
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the writer's to handle
+    requests = sys.stdin.buffer
+    answers = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)  # a stray print goes to stderr, not into the answers
+    while True:
+        try:
+            images, quality = pickle.load(requests)
+        except EOFError:
+            return
+        try:
+            answer = ("ok", encode_rgbd(images, quality))
+        except Exception as err:  # the writer raises it as the tick's error
+            answer = ("error", f"{type(err).__name__}: {err}")
+        pickle.dump(answer, answers, protocol=pickle.HIGHEST_PROTOCOL)
+        answers.flush()

@@ -18,6 +18,7 @@ _FIELDS: dict[str, str] = {
         "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\n"
         "uint8 is_bigendian\nuint32 step\nuint8[] data"
     ),
+    "sensor_msgs/CompressedImage": "std_msgs/Header header\nstring format\nuint8[] data",
     "sensor_msgs/RegionOfInterest": (
         "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify"
     ),
@@ -39,12 +40,13 @@ _FIELDS: dict[str, str] = {
 }
 
 IMAGE = "sensor_msgs/msg/Image"
-COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"  # read, not recorded (image_transport's compressed, compressedDepth)
+COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"  # image_transport's compressed and compressedDepth
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 JOINT_STATE = "sensor_msgs/msg/JointState"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 STRING = "std_msgs/msg/String"
-RECORDED_TYPES = (IMAGE, CAMERA_INFO, JOINT_STATE, TF_MESSAGE, STRING)
+# A raw recording registers the first five, in this order; a compressed one all but IMAGE.
+RECORDED_TYPES = (IMAGE, CAMERA_INFO, JOINT_STATE, TF_MESSAGE, STRING, COMPRESSED_IMAGE)
 
 _SEPARATOR = "=" * 80
 
@@ -95,6 +97,7 @@ TYPE_HASHES: dict[str, str] = {
     JOINT_STATE: "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e",
     TF_MESSAGE: "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
     STRING: "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18",
+    COMPRESSED_IMAGE: "RIHS01_15640771531571185e2efc8a100baf923961a4d15d5569652e6cb6691e8e371a",
 }
 
 

@@ -1,9 +1,19 @@
 """Write simulator ticks as a rosbag2-compatible MCAP file (ROS 2 CDR messages).
 
-One `EpisodeWriter` per file. Per camera it publishes the colour image (rgb8), the
-depth image registered to colour (16UC1 millimetres, 0 = no depth, REP 118) and the
-camera_info, all in `<cam>_color_optical_frame`; plus /tf_static (once, latched),
-/tf, /joint_states and /groundtruth/<key> (std_msgs/String JSON).
+One `EpisodeWriter` per file. Per camera it publishes the colour image, the depth image
+registered to colour (16UC1 millimetres, 0 = no depth, REP 118) and the camera_info, all
+in `<cam>_color_optical_frame`; plus /tf_static (once, latched), /tf, /joint_states and
+/groundtruth/<key> (std_msgs/String JSON). The images go in one of two transports
+(`image_transport`): "compressed" (the default, as real rigs record) publishes colour as
+a JPEG sensor_msgs/CompressedImage on `<colour topic>/compressed` and depth as a
+lossless compressedDepth PNG on `<depth topic>/compressedDepth`
+(`hrcdata.recording.compressed`); "raw" publishes sensor_msgs/Image (rgb8, 16UC1).
+
+Compressed images are encoded in a worker process where that pays (images of at least
+`WORKER_MIN_PIXELS` per tick): PyBullet holds the GIL while it renders, so a thread
+would wait for it, while a process encodes tick k while the simulator makes tick k+1.
+A tick's messages are written once its images are encoded, in tick order, so the bytes
+are the same whichever does the encoding.
 
 Every time written is the sim clock shifted to the episode's start time `start_ns`
 (header stamp = log time = publish time = start_ns + tick stamp), never the wall
@@ -14,9 +24,11 @@ complete: a crash leaves no file that looks whole.
 
 from __future__ import annotations
 
+import collections
 import json
 import math
 import os
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -28,7 +40,9 @@ from mcap_ros2.writer import Writer as Ros2Writer
 from hrcdata.fileio import commit_partial, open_partial
 from hrcdata.geometry import CameraIntrinsics, matrix_to_quat
 from hrcdata import frames
+from hrcdata.recording import compressed as compressed_images
 from hrcdata.recording import msgdefs
+from hrcdata.recording.topics import COMPRESSED_COLOR_SUFFIX, COMPRESSED_DEPTH_SUFFIX
 from hrcdata.types import SimTick, Transform
 
 COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
@@ -37,6 +51,17 @@ DEFAULT_COMPRESSION = "lz4"
 # Several ticks of 320x240 RGB-D per chunk: bigger chunks compress a little better;
 # a reader holds about one decompressed chunk per concurrently open chunk.
 DEFAULT_CHUNK_SIZE = 4 * 1024 * 1024
+IMAGE_TRANSPORTS = ("compressed", "raw")
+# What `hrcdata record` writes unless told otherwise: what real rigs record (BENCHMARKS.md,
+# "Compressed recording": about a quarter of the raw bytes).
+DEFAULT_IMAGE_TRANSPORT = "compressed"
+DEFAULT_JPEG_QUALITY = compressed_images.DEFAULT_JPEG_QUALITY
+# Below this many pixels per tick the encoding (well under a millisecond) costs less
+# than handing the images to a process.
+WORKER_MIN_PIXELS = 3 * 160 * 120
+_FORMATS = (compressed_images.COLOR_JPEG_FORMAT, compressed_images.DEPTH_PNG_FORMAT)
+# Ticks whose images may be encoding at once: the simulator runs ahead by this much.
+_MAX_PENDING_TICKS = 3
 # builtin_interfaces/Time.sec is int32.
 _MAX_STAMP_NS = (2**31 - 1) * 10**9
 
@@ -61,6 +86,11 @@ def image_message(stamp_ns: int, frame_id: str, pixels: np.ndarray, encoding: st
         "step": len(data) // height,
         "data": data,
     }
+
+
+def compressed_image_message(stamp_ns: int, frame_id: str, fmt: str, data: bytes) -> dict:
+    """sensor_msgs/CompressedImage: `format` as image_transport writes it, `data` the encoded bytes."""
+    return {"header": header(stamp_ns, frame_id), "format": fmt, "data": data}
 
 
 def camera_info_message(stamp_ns: int, frame_id: str, intrinsics: CameraIntrinsics) -> dict:
@@ -145,7 +175,7 @@ class RecordingStats:
     path: Path
     ticks: int = 0
     messages: dict[str, int] = field(default_factory=dict)
-    payload_bytes: dict[str, int] = field(default_factory=dict)  # image data bytes per image topic, uncompressed
+    payload_bytes: dict[str, int] = field(default_factory=dict)  # image data bytes per image topic (as written)
     file_bytes: int = 0
 
 
@@ -166,11 +196,148 @@ class _ChannelWriter(Ros2Writer):
         self._channel_ids[topic] = channel_id
 
 
+# ----------------------------------------------------------------------------- encoding
+class EncodingProcessDied(RuntimeError):
+    """The encoding process ended before it answered (killed, out of memory)."""
+
+
+class _EncodingProcess:
+    """`compressed.encode_rgbd` in a child Python (`compressed.serve_encoding`): one
+    request per tick, answered in order, each a Future.
+
+    A plain subprocess, not multiprocessing: a spawned multiprocessing child imports the
+    caller's main script again (running an unguarded user script twice), and a forked
+    one can deadlock on the locks of the caller's threads. The child ends when its stdin
+    closes: when this process ends, even killed. Pickles travel both ways between this
+    process and its own child only.
+    """
+
+    def __init__(self):
+        import queue
+        import subprocess
+        import sys
+
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+        self._child = subprocess.Popen(
+            [sys.executable, "-c", "from hrcdata.recording.compressed import serve_encoding; serve_encoding()"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+        self._waiting: collections.deque = collections.deque()  # Futures in request order
+        self._lock = threading.Lock()
+        self._requests: queue.Queue = queue.Queue()
+        self.alive = True
+        # Writing 1.5 MB per camera to a pipe blocks while the child encodes the tick
+        # before: a thread does it, so the simulation goes on.
+        threading.Thread(target=self._send, daemon=True, name="hrcdata-encode-send").start()
+        threading.Thread(target=self._receive, daemon=True, name="hrcdata-encode-receive").start()
+
+    def submit(self, images: list, quality: int):
+        from concurrent.futures import Future
+
+        future = Future()
+        with self._lock:
+            if not self.alive:
+                raise EncodingProcessDied("the encoding process has ended")
+            self._waiting.append(future)
+        self._requests.put((images, quality))
+        return future
+
+    def _send(self) -> None:
+        import pickle
+
+        try:
+            while True:
+                request = self._requests.get()
+                if request is None:
+                    break
+                pickle.dump(request, self._child.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+                self._child.stdin.flush()
+        except (OSError, ValueError):  # the child has gone: _receive fails what waits
+            pass
+        finally:
+            try:
+                self._child.stdin.close()
+            except OSError:
+                pass
+
+    def _receive(self) -> None:
+        import pickle
+
+        try:
+            while True:
+                status, value = pickle.load(self._child.stdout)
+                with self._lock:
+                    future = self._waiting.popleft()
+                if status == "ok":
+                    future.set_result(value)
+                else:
+                    future.set_exception(ValueError(value))
+        except (EOFError, OSError, pickle.UnpicklingError, IndexError):
+            pass
+        with self._lock:
+            self.alive = False
+            waiting, self._waiting = list(self._waiting), collections.deque()
+        for future in waiting:
+            if not future.done():
+                future.set_exception(EncodingProcessDied("the encoding process ended before it answered"))
+
+    def close(self) -> None:
+        self._requests.put(None)
+        try:
+            self._child.wait(timeout=5)
+        except Exception:
+            self._child.kill()
+
+
+_encoding_process_of_this_process: _EncodingProcess | None = None
+
+
+def _encoding_process() -> _EncodingProcess | None:
+    """This process's encoding process, started on first use (~0.4 s, beside the first
+    ticks), serving every episode the process records; None where none starts."""
+    global _encoding_process_of_this_process
+    current = _encoding_process_of_this_process
+    if current is None or not current.alive:
+        try:
+            current = _EncodingProcess()
+        except OSError:
+            return None
+        if _encoding_process_of_this_process is None:
+            import atexit
+
+            atexit.register(lambda: _encoding_process_of_this_process and _encoding_process_of_this_process.close())
+        _encoding_process_of_this_process = current
+    return current
+
+
+class _PendingTick:
+    """One tick's messages, in publishing order, waiting for its images' encoding."""
+
+    def __init__(self, stamp_ns: int, messages: list, images: list, encoded):
+        self.stamp_ns = stamp_ns
+        self.messages = messages  # (topic, type, message), (camera, 0 | 1) where an image goes
+        self.images = images  # [(rgb, depth mm)], kept to encode here should the process die
+        self.encoded = encoded  # a Future of encode_rgbd(images), or its list
+
+    def done(self) -> bool:
+        return not hasattr(self.encoded, "done") or self.encoded.done()
+
+    def result(self, quality: int) -> list[tuple[bytes, bytes]]:
+        if not hasattr(self.encoded, "result"):
+            return self.encoded
+        try:
+            return self.encoded.result()
+        except EncodingProcessDied:  # killed, out of memory: encode here instead
+            return compressed_images.encode_rgbd(self.images, quality)
+
+
 class EpisodeWriter:
     """Writes the ticks of one episode to `path` (an .mcap file), atomically.
 
     Use as a context manager: on a clean exit the file is finished and renamed into
     place; on an exception the temporary file is removed and nothing appears at `path`.
+    image_transport: "compressed" (JPEG colour of `jpeg_quality`, compressedDepth PNG
+    depth) or "raw" (sensor_msgs/Image). encoder: where compressed images are encoded,
+    "process", "inline" or "auto" (a process for ticks of at least WORKER_MIN_PIXELS).
     """
 
     def __init__(
@@ -182,11 +349,21 @@ class EpisodeWriter:
         compression: str = DEFAULT_COMPRESSION,
         chunk_size: int = DEFAULT_CHUNK_SIZE,
         start_ns: int = 0,
+        image_transport: str = DEFAULT_IMAGE_TRANSPORT,
+        jpeg_quality: int = DEFAULT_JPEG_QUALITY,
+        encoder: str = "auto",
     ):
         if compression not in COMPRESSIONS:
             raise ValueError(f"compression must be one of {sorted(COMPRESSIONS)}, got {compression!r}")
+        check_image_transport(image_transport, jpeg_quality)
+        if encoder not in ("auto", "process", "inline"):
+            raise ValueError(f"encoder must be auto, process or inline, got {encoder!r}")
         self.path = Path(path)
         self.stats = RecordingStats(self.path)
+        self.image_transport = image_transport
+        self.jpeg_quality = int(jpeg_quality)
+        self._encoder = encoder
+        self._pending: collections.deque[_PendingTick] = collections.deque()
         self._static_transforms = tuple(static_transforms)
         self._static_written = False
         self._last_stamp_ns = -1
@@ -198,7 +375,10 @@ class EpisodeWriter:
             # Chunk CRCs on, as libmcap writes by default: readers then detect corruption
             # that still decompresses (~0.4 ms per 320x240 RGB-D tick; BENCHMARKS.md).
             self._mcap = _ChannelWriter(self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression], enable_crcs=True)
-            self._schemas = {name: self._mcap.register_msgdef(name, msgdefs.schema_text(name)) for name in msgdefs.RECORDED_TYPES}
+            # Only the image type in use: a raw file's schemas are what they always were.
+            unused = msgdefs.COMPRESSED_IMAGE if image_transport == "raw" else msgdefs.IMAGE
+            self._schemas = {name: self._mcap.register_msgdef(name, msgdefs.schema_text(name))
+                             for name in msgdefs.RECORDED_TYPES if name != unused}
             self._sequence: dict[str, int] = {}
             # rosbag2 writes this record; `ros2 bag info` shows the distro. The message
             # definitions and QoS format above are those of Jazzy and later.
@@ -219,6 +399,8 @@ class EpisodeWriter:
         )
         self._sequence[topic] += 1
         self.stats.messages[topic] = self.stats.messages.get(topic, 0) + 1
+        if type_name in (msgdefs.IMAGE, msgdefs.COMPRESSED_IMAGE):
+            self.stats.payload_bytes[topic] = self.stats.payload_bytes.get(topic, 0) + len(message["data"])
 
     def _publish_static(self, stamp_ns: int) -> None:
         # Once, at the first tick's stamp (or the start for an episode without ticks).
@@ -228,36 +410,73 @@ class EpisodeWriter:
 
     def write_tick(self, tick: SimTick) -> None:
         """Publish everything one tick holds, in a fixed order, at the tick's stamp
-        (shifted by the episode's start time)."""
+        (shifted by the episode's start time). Compressed images may still be encoding
+        when this returns; `close` writes what is left."""
         stamp = self._start_ns + tick.stamp_ns
         if stamp <= self._last_stamp_ns:
             raise ValueError(f"tick stamps must increase: {stamp} after {self._last_stamp_ns}")
         if stamp > _MAX_STAMP_NS:
             raise ValueError(f"stamp {stamp} ns does not fit builtin_interfaces/Time (int32 seconds)")
         self._last_stamp_ns = stamp
-        self._publish_static(stamp)
-        for name, cam in tick.cameras.items():
+        raw = self.image_transport == "raw"
+        messages: list = []
+        for index, (name, cam) in enumerate(tick.cameras.items()):
             cam_topics = frames.hrcdata_camera_topics(name)
             frame_id = frames.optical_frame(name)
-            self._publish(cam_topics.camera_info, msgdefs.CAMERA_INFO, camera_info_message(stamp, frame_id, cam.intrinsics), stamp)
-            self._publish_image(cam_topics.color, image_message(stamp, frame_id, cam.color, "rgb8"), stamp)
-            self._publish_image(cam_topics.depth, image_message(stamp, frame_id, cam.depth_mm, "16UC1"), stamp)
+            messages.append((cam_topics.camera_info, msgdefs.CAMERA_INFO, camera_info_message(stamp, frame_id, cam.intrinsics)))
+            if raw:
+                messages.append((cam_topics.color, msgdefs.IMAGE, image_message(stamp, frame_id, cam.color, "rgb8")))
+                messages.append((cam_topics.depth, msgdefs.IMAGE, image_message(stamp, frame_id, cam.depth_mm, "16UC1")))
+            else:  # (camera, colour | depth): filled in once encoded
+                messages.append((cam_topics.color + COMPRESSED_COLOR_SUFFIX, msgdefs.COMPRESSED_IMAGE, (index, 0)))
+                messages.append((cam_topics.depth + COMPRESSED_DEPTH_SUFFIX, msgdefs.COMPRESSED_IMAGE, (index, 1)))
         if tick.tf:
-            self._publish(frames.TF, msgdefs.TF_MESSAGE, tf_message(stamp, tick.tf), stamp)
+            messages.append((frames.TF, msgdefs.TF_MESSAGE, tf_message(stamp, tick.tf)))
         if tick.joint_names:
-            self._publish(frames.JOINT_STATES, msgdefs.JOINT_STATE, joint_state_message(stamp, tick), stamp)
+            messages.append((frames.JOINT_STATES, msgdefs.JOINT_STATE, joint_state_message(stamp, tick)))
         for key in sorted(tick.groundtruth):
-            self._publish(frames.groundtruth_topic(key), msgdefs.STRING, {"data": groundtruth_json(tick.groundtruth[key])}, stamp)
-        self.stats.ticks += 1
+            messages.append((frames.groundtruth_topic(key), msgdefs.STRING, {"data": groundtruth_json(tick.groundtruth[key])}))
+        images = [] if raw else [(cam.color, cam.depth_mm) for cam in tick.cameras.values()]
+        self._pending.append(_PendingTick(stamp, messages, images, self._encode(images)))
+        self._write_encoded(wait=len(self._pending) > _MAX_PENDING_TICKS)
 
-    def _publish_image(self, topic: str, message: dict, stamp_ns: int) -> None:
-        self._publish(topic, msgdefs.IMAGE, message, stamp_ns)
-        self.stats.payload_bytes[topic] = self.stats.payload_bytes.get(topic, 0) + len(message["data"])
+    def _encode(self, images: list):
+        """encode_rgbd(images) now, or a Future of it from the encoding process."""
+        if not images:
+            return []
+        pixels = sum(rgb.shape[0] * rgb.shape[1] for rgb, _ in images)
+        if self._encoder == "process" or (self._encoder == "auto" and pixels >= WORKER_MIN_PIXELS):
+            process = _encoding_process()
+            if process is not None:
+                try:
+                    return process.submit(images, self.jpeg_quality)
+                except EncodingProcessDied:  # it died since the last tick: encode here
+                    pass
+        return compressed_images.encode_rgbd(images, self.jpeg_quality)
+
+    def _write_encoded(self, *, wait: bool) -> None:
+        """Write the pending ticks whose images are encoded, oldest first; with `wait`,
+        wait for the oldest (the simulator is _MAX_PENDING_TICKS ahead)."""
+        while self._pending and (wait or self._pending[0].done()):
+            pending = self._pending[0]
+            encoded = pending.result(self.jpeg_quality)
+            self._publish_static(pending.stamp_ns)
+            for topic, type_name, message in pending.messages:
+                if isinstance(message, tuple):  # (camera index, 0 colour | 1 depth): encoded now
+                    camera, which = message
+                    message = compressed_image_message(pending.stamp_ns, frames.optical_frame(_camera_of(topic)),
+                                                       _FORMATS[which], encoded[camera][which])
+                self._publish(topic, type_name, message, pending.stamp_ns)
+            self._pending.popleft()
+            self.stats.ticks += 1
+            wait = False
 
     # -- finishing
     def close(self) -> RecordingStats:
         """Finish the file, make it durable and move it to `path`."""
         try:
+            while self._pending:
+                self._write_encoded(wait=True)
             self._publish_static(self._start_ns)
             self._mcap.finish()
             commit_partial(self._file, self._tmp_path, self.path)
@@ -268,7 +487,11 @@ class EpisodeWriter:
         return self.stats
 
     def abort(self) -> None:
-        """Drop the partial file."""
+        """Drop the partial file (and the images still encoding)."""
+        for pending in self._pending:
+            if hasattr(pending.encoded, "cancel"):
+                pending.encoded.cancel()
+        self._pending.clear()
         try:
             self._file.close()
         except OSError:  # unflushed bytes on a full disk: the file goes anyway
@@ -286,6 +509,17 @@ class EpisodeWriter:
             self.abort()
 
 
+def _camera_of(topic: str) -> str:
+    return topic.split("/")[1]
+
+
+def check_image_transport(image_transport: str, jpeg_quality: int) -> None:
+    if image_transport not in IMAGE_TRANSPORTS:
+        raise ValueError(f"image transport must be one of {', '.join(IMAGE_TRANSPORTS)}, got {image_transport!r}")
+    if isinstance(jpeg_quality, bool) or not isinstance(jpeg_quality, int) or not 1 <= jpeg_quality <= 100:
+        raise ValueError(f"JPEG quality must be an integer in [1, 100], got {jpeg_quality!r}")
+
+
 def write_episode(
     path: str | os.PathLike,
     ticks: Iterable[SimTick],
@@ -295,10 +529,14 @@ def write_episode(
     compression: str = DEFAULT_COMPRESSION,
     on_tick=None,
     start_ns: int = 0,
+    image_transport: str = DEFAULT_IMAGE_TRANSPORT,
+    jpeg_quality: int = DEFAULT_JPEG_QUALITY,
+    encoder: str = "auto",
 ) -> RecordingStats:
     """Write all `ticks` to `path` from `start_ns`; `on_tick(tick)` is called after each (progress)."""
     with EpisodeWriter(path, static_transforms=static_transforms, metadata=metadata, compression=compression,
-                       start_ns=start_ns) as writer:
+                       start_ns=start_ns, image_transport=image_transport, jpeg_quality=jpeg_quality,
+                       encoder=encoder) as writer:
         for tick in ticks:
             writer.write_tick(tick)
             if on_tick is not None:
