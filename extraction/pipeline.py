@@ -104,15 +104,17 @@ class Pipeline:
         """The perception and the labeler, the latter (and the oracle) from the task's
         labelling package (`hrcdata.labelers.task_labelling`)."""
         from hrcdata.labelers import task_labelling
+        from hrcdata.tasks import task_spec
 
-        options, labelling = self.options, task_labelling(self.rig.task)
+        task = task_spec(self.rig.task)
+        options, labelling = self.options, task_labelling(task)
         if self.perception == "oracle":
-            perception = labelling.oracle_perception()
+            perception = labelling.oracle_perception(task)
         else:
             from hrcdata.labelers.tracked_scene import make_perception
             perception = make_perception(options.detector_weights, options.calibration, options.detector,
                                          blemish=options.blemish)
-        labeler = labelling.make_labeler(self.labeler, weights=options.labeler_weights, decoder=self.config.decoder,
+        labeler = labelling.make_labeler(self.labeler, task, weights=options.labeler_weights, decoder=self.config.decoder,
                                          min_frames=self.config.min_frames)
         return perception, labeler
 

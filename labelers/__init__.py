@@ -19,10 +19,13 @@ import importlib
 TASK_LABELLING = {"sorting": "hrcdata.labelers.sorting"}
 
 
-def task_labelling(task: str):
-    """The labelling package of a registered task; one line naming the choices otherwise."""
+def task_labelling(task):
+    """The labelling package of a registered task (its TaskSpec or name); one line
+    naming the choices otherwise. Its labelers are built with the TaskSpec
+    (`make_labeler(name, task, ...)`), in whose vocabulary they are written."""
     from hrcdata.errors import BadInputError
 
+    task = getattr(task, "name", task)
     if task not in TASK_LABELLING:
         raise BadInputError(f"no labelling for the task {task!r}; tasks with labelling: {', '.join(TASK_LABELLING)}")
     return importlib.import_module(TASK_LABELLING[task])

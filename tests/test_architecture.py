@@ -33,9 +33,9 @@ CORE_FORBIDDEN = {"tasks": {"sim", "recording", "cli"}, "sim": {"recording", "cl
 # Areas that must run on a real rig's bag, where no simulator exists: they take a
 # TaskSpec and a RigSpec instead of reading the simulator's config for a constant.
 NO_SIMULATOR = ("detectors", "calibration", "perception", "labelers", "datasets", "extraction")
-# Areas that receive a TaskSpec instead of importing a task's module. A task's own
-# labelling package, labelers/<task>/, is written in its vocabulary and may import it
-# (`hrcdata.labelers.task_labelling` is how extraction reaches it).
+# Areas that receive a TaskSpec instead of importing a task's module: a task's own
+# labelling package, labelers/<task>/, is written in its vocabulary too, and takes it
+# from the TaskSpec (`hrcdata.labelers.<task>.task`).
 TASK_FREE = ("detectors", "calibration", "perception", "labelers", "datasets", "extraction")
 
 
@@ -109,10 +109,7 @@ def test_generic_stages_take_a_taskspec_not_a_tasks_module():
     for folder, path in _modules():
         if folder not in TASK_FREE:
             continue
-        rel = path.relative_to(ROOT / folder).parts
-        own = rel[0] if folder == "labelers" and len(rel) > 1 else None   # labelers/<task>/...
         for name in _imports(path):
-            task = _task_of(name)
-            if task is not None and task != own:
+            if _task_of(name) is not None:
                 bad.append(f"{path.relative_to(ROOT)} imports {name}")
     assert not bad, "take a TaskSpec (hrcdata.tasks.task_spec) instead:\n" + "\n".join(sorted(set(bad)))

@@ -484,3 +484,32 @@ def test_the_wait_of_a_robot_that_yields_is_found_where_the_cell_holds_its_hand_
         covered, waits = covered + int((marked & wait).sum()), waits + int(wait.sum())
     assert stretches >= 3 and waits >= 30, (stretches, waits)
     assert found_noop / found >= 0.85 and covered / waits >= 0.85, (found_noop, found, covered, waits)
+
+
+def test_the_decoder_follows_the_taskspec_grammar_and_refuses_another_task():
+    """The decisions the decoder runs over are the sorting TaskSpec's grammar, brute
+    force from the MDP: every consistent state with interaction 0 and each action
+    valid in it; every outcome of a decision is a state some decision starts from."""
+    import pytest
+
+    from hrcdata.errors import BadInputError
+    from hrcdata.labelers.sorting import make_labeler, oracle_perception
+    from hrcdata.tasks import task_spec
+    from hrcdata.tasks.sorting import mdp
+
+    spec = task_spec("sorting")
+    brute = [(mdp.decode_state(i), a) for i in range(mdp.N_LOCAL_STATES)
+             for a in range(mdp.N_ACTIONS)
+             if mdp.decode_state(i).interaction == 0 and mdp.decode_state(i).is_consistent() and mdp.is_valid_action(mdp.decode_state(i), a)]
+    assert DECISIONS == spec.grammar.decisions
+    assert [(s.index, a) for s, a in DECISIONS] == [(s.index, a) for s, a in brute]
+    starts = {s.index for s, _ in DECISIONS}
+    for s, a in DECISIONS:
+        for n, p in spec.grammar.transition(s, a):
+            assert p > 0 and n.with_interaction(0).index in starts
+    assert set(spec.grammar.cut_short) == {mdp.Action.Pick, mdp.Action.PlaceOnConveyor}
+    with pytest.raises(BadInputError, match="cannot label the assembly task"):
+        make_labeler("rules", "assembly")
+    with pytest.raises(BadInputError, match="cannot label"):
+        oracle_perception("assembly")
+    assert make_labeler("rules", spec).name

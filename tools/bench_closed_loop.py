@@ -19,7 +19,7 @@ Steps (each skipped when its output is already in --work, so a rerun only evalua
    what the noise alone does.
 
 With `--robot-view perception` the robot sees through its own camera instead
-(`hrcdata.labelers.sorting.robot_senses`: cam_robot, the classical detector with the blemish
+(`hrcdata.perception.robot_senses`: cam_robot, the classical detector with the blemish
 classifier, depth-ROI localisation with /tf_static or `--calibration`), in one
 condition, "perceived" (no noisy channel on top), for every robot, the scripted one
 included; the table then also gives what perception got right against the truth:
@@ -43,7 +43,7 @@ from pathlib import Path
 from hrcdata.irl import closed_loop as CL
 from hrcdata.irl.team_metrics import expert_tables
 from hrcdata.irl.team_model import write_policy_model
-from hrcdata.labelers.sorting.robot_senses import PerceivedSensesFactory, stats_text
+from hrcdata.perception.robot_senses import PerceivedSensesFactory, stats_text
 
 LEARNERS = ("dec-airl", "central-airl", "bc")
 HRCDATA = str(Path(sys.executable).with_name("hrcdata"))

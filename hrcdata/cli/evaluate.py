@@ -4,7 +4,7 @@ a learned robot policy drives the PyBullet sorting cell beside the scripted huma
 (`hrcdata.irl.closed_loop`); the sort is scored from the simulator's truth, against
 the cell's own scripted robot on the same seeds. `--robot-view perception` has the
 robot (learned and scripted alike) choose onions, judge blemishes and watch the human
-through its own camera and the perception pipeline (`hrcdata.labelers.sorting.robot_senses`)
+through its own camera and the perception pipeline (`hrcdata.perception.robot_senses`)
 instead of reading them off the simulator.
 """
 
@@ -85,7 +85,7 @@ def closed_loop(model_dir, episodes, seconds, seed, noise, interaction, robot_vi
     jobs = resolve_jobs_for_cli(jobs, 2 * episodes)
     senses = None
     if robot_view == "perception":
-        from hrcdata.labelers.sorting.robot_senses import PerceivedSensesFactory
+        from hrcdata.perception.robot_senses import PerceivedSensesFactory
 
         senses = PerceivedSensesFactory(detector_choice(detector, detector_weights, classical),
                                         None if detector_weights is None else str(detector_weights),
@@ -118,7 +118,7 @@ def closed_loop(model_dir, episodes, seconds, seed, noise, interaction, robot_vi
     for name in ("learned", "expert"):
         click.echo(total_line(name, result[name]["total"]))
     if senses is not None:
-        from hrcdata.labelers.sorting.robot_senses import stats_text
+        from hrcdata.perception.robot_senses import stats_text
 
         for name in ("learned", "expert"):
             click.echo(f"{name:>7} perception: {stats_text(result[name]['total'])}")

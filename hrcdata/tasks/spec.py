@@ -5,8 +5,11 @@ receives a `TaskSpec` instead of importing a task's module: the agents, the loca
 factors and actions of the task's MDP, the object classes its detectors label, the
 named regions and the parameters a rig gives it (`RigSpec.task_parameters`, checked by
 `parameters`), the step grammar and the protocol, and the rig a recording without one
-is read with (`default_rig`). The learners' domains (`hrcdata.irl.domains`) build the
-task's MDP from its own module.
+is read with (`default_rig`). A task's own labelling (`hrcdata.labelers.<task>`) is
+written in the task's vocabulary, which it takes from the spec too (`vocabulary`: the
+MDP's state type, factor values and actions; `geometry`: the regions' tests;
+`protocol`). The learners' domains (`hrcdata.irl.domains`) build the task's MDP from
+its own module.
 """
 
 from __future__ import annotations
@@ -14,6 +17,31 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Callable, Mapping
+
+
+@dataclass(frozen=True)
+class Grammar:
+    """Which decision may follow which: what a decoder of frames into an agent's
+    decisions follows (the speech recogniser's grammar), as the task's MDP gives it.
+
+    - `decisions`: every decision an agent can be in, (local state with interaction 0,
+      an action valid in it), in a fixed order: how a step model's tables name their rows;
+    - `transition(state, action)`: [(next local state, probability)], the MDP's outcomes;
+    - `cut_short`: the actions an agent that yields (`yields(state, action)`, in an
+      interaction state) may be cut short in: it then decides again in the same state;
+    - `observed`: the state factors a frame shows (a step model counts, per decision,
+      how often each of their values shows).
+    A local state has `index` and `with_interaction(0 | 1)`."""
+
+    decisions: tuple[tuple[Any, int], ...]
+    transition: Callable[[Any, int], list]
+    cut_short: tuple[int, ...]
+    yields: Callable[[Any, int], bool]
+    observed: tuple[str, ...]
+
+    def index(self) -> dict[tuple[int, int], int]:
+        """(state index, action) -> the decision's row."""
+        return {(s.index, a): k for k, (s, a) in enumerate(self.decisions)}
 
 
 @dataclass(frozen=True)
@@ -29,8 +57,10 @@ class TaskSpec:
     parameters: type                                # a frozen dataclass: the rig's task_parameters
     default_rig: Path                               # the rig YAML a recording without one is read with
     decode_state: Callable[[int], Any]              # flat local state index -> the task's local state
-    grammar: Any = None                             # the step grammar (which action may follow which)
+    grammar: Grammar | None = None                  # the step grammar (which decision may follow which)
     protocol: Any = None                            # the rules both agents follow (a module)
+    vocabulary: Any = None                          # the MDP's state type, factor values and actions (a module)
+    geometry: Any = None                            # the regions' tests and dimensions (a module)
 
     @property
     def n_states(self) -> int:

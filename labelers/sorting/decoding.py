@@ -57,9 +57,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hrcdata.tasks.sorting import protocol
-from hrcdata.tasks.sorting.mdp import (EEF_LOCATIONS, N_ACTIONS, N_LOCAL_STATES, ONION_LOCATIONS, Action, LocalState,
-                                       Prediction, decode_state, is_valid_action, transition)
+from hrcdata.labelers.sorting.task import grammar, mdp
+
+Action, LocalState, Prediction, decode_state = mdp.Action, mdp.LocalState, mdp.Prediction, mdp.decode_state
+EEF_LOCATIONS, ONION_LOCATIONS, N_ACTIONS = mdp.EEF_LOCATIONS, mdp.ONION_LOCATIONS, mdp.N_ACTIONS
 
 N_ONION, N_EEF = len(ONION_LOCATIONS), len(EEF_LOCATIONS)
 MODEL_FORMAT = "hrcdata.step-model/1"
@@ -68,15 +69,10 @@ GRIPPER_FLOOR = 0.01  # no action is sure never (or always) to close the gripper
 REACH_FLOOR = 0.05    # nor sure to have an onion in reach: the cameras miss onions (counted from the truth)
 
 
-def _decision_states() -> list[LocalState]:
-    """The consistent local states with interaction 0 (the flat index's first 48)."""
-    states = (decode_state(i) for i in range(N_LOCAL_STATES // 2))
-    return [s for s in states if s.is_consistent()]
-
-
-DECISIONS: tuple[tuple[LocalState, int], ...] = tuple(
-    (s, a) for s in _decision_states() for a in range(N_ACTIONS) if is_valid_action(s, a))
-_INDEX = {(s.index, a): k for k, (s, a) in enumerate(DECISIONS)}
+# The task's grammar (`TaskSpec.grammar`): each decision (state with interaction 0, an
+# action valid in it), in the order a step model's rows follow.
+DECISIONS: tuple[tuple[LocalState, int], ...] = grammar.decisions
+_INDEX = grammar.index()
 _DECISION_KEYS = [[s.index, a] for s, a in DECISIONS]  # how a stored step model names its rows
 
 
@@ -137,7 +133,7 @@ class StepModel:
         if self.min_duration is None or config.min_share <= 0:
             return lengths
         for k, (_, a) in enumerate(DECISIONS):
-            if self.yields and a in (Action.Pick, Action.PlaceOnConveyor):
+            if self.yields and a in grammar.cut_short:
                 continue
             lengths[k] = max(floor, int(np.floor(config.min_share * self.min_duration[a])))
         return lengths
@@ -160,7 +156,7 @@ def estimate_step_model(truth_episodes: list[list[dict]], agent: str, smoothing:
     onion = np.full((len(DECISIONS), N_ONION), smoothing)
     eef = np.full((len(DECISIONS), N_EEF), smoothing)
     for k, (s, a) in enumerate(DECISIONS):  # the task's own prior: the hand goes from s to the outcome
-        outcomes = [n for n, _ in transition(s, a)]
+        outcomes = [n for n, _ in grammar.transition(s, a)]
         for table, value in ((onion, lambda x: x.onion), (eef, lambda x: x.eef)):
             table[k, value(s)] += prior_counts / 2
             for n in outcomes:
@@ -249,9 +245,8 @@ def _successors(model: StepModel, config: DecoderConfig) -> list[list[tuple[int,
     """For each decision k, [(k', probability)] of the decision that follows it."""
     out = []
     for s, a in DECISIONS:
-        outcomes = [(n, p) for n, p in transition(s, a)]
-        if model.yields and a in (Action.Pick, Action.PlaceOnConveyor) and protocol.robot_yields(
-                s.with_interaction(1), a):
+        outcomes = [(n, p) for n, p in grammar.transition(s, a)]
+        if model.yields and a in grammar.cut_short and grammar.yields(s.with_interaction(1), a):
             outcomes = [(n, p * (1 - config.yield_probability)) for n, p in outcomes] + [(s, config.yield_probability)]
         nxt: dict[int, float] = {}
         for n, p in outcomes:
@@ -377,7 +372,7 @@ def decode(probs: dict[str, np.ndarray], seen: np.ndarray, predictions: np.ndarr
 
 
 def split_waits(decisions: list[Decision], waits: list[tuple[int, int]],
-                actions=(Action.Pick, Action.PlaceOnConveyor)) -> list[Decision]:
+                actions=grammar.cut_short) -> list[Decision]:
     """Each decision of `actions` (those the robot cuts short when it yields to the
     human, `protocol.robot_yields`) with a wait inside, (first, last) frames where its
     hand is held still in mid-air (`rules.held_still`), becomes the action up

@@ -6,15 +6,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from hrcdata.tasks.sorting.spec import ReachWindow
+from hrcdata.labelers.sorting.task import TASK, regions as task_regions
 
 
-def cell_reach(agent: str, rig=None) -> ReachWindow:
-    """`agent`'s reach window: the rig's belt speed and motion timing (its
-    task_parameters, `SortingParameters`), the sorting cell's defaults without a rig."""
-    from hrcdata.tasks.sorting.spec import SortingParameters
-
-    params = SortingParameters(**rig.task_parameters) if rig is not None else SortingParameters()
+def cell_reach(agent: str, rig=None):
+    """`agent`'s reach window (a `ReachWindow`): the rig's belt speed and motion timing
+    (its task_parameters, the task's `parameters`), the task's defaults without a rig."""
+    params = TASK.parameters_of(rig) if rig is not None else TASK.parameters()
     return params.reach(agent)
 
 
@@ -23,7 +21,7 @@ def cell_reach(agent: str, rig=None) -> ReachWindow:
 RETURNED_RADIUS_M = 0.06
 
 
-def reach_frames(frames, agent: str, window: ReachWindow | None = None, excluded=None) -> np.ndarray:
+def reach_frames(frames, agent: str, window=None, excluded=None) -> np.ndarray:
     """[len(frames)] 1 where some camera localised an onion in `agent`'s reach
     (`regions.in_reach`, `window` or the cell's `cell_reach`), 0 where none, -1 in
     frames without `onion_points`; `excluded`: per frame, where the onions no agent
@@ -31,15 +29,13 @@ def reach_frames(frames, agent: str, window: ReachWindow | None = None, excluded
     return onions_in_reach([f.onion_points for f in frames], agent, window, excluded)
 
 
-def onions_in_reach(points_per_frame, agent: str, window: ReachWindow | None = None, excluded=None) -> np.ndarray:
+def onions_in_reach(points_per_frame, agent: str, window=None, excluded=None) -> np.ndarray:
     """`reach_frames` of onion positions ([n, 3] per frame, None: not known). A point
     within RETURNED_RADIUS_M on the belt (x, y) of one of the frame's `excluded` is
     that onion, and does not count: an onion put back on the belt after its inspection
     is sorted, and the cell lets no hand take it again, however long it rides in reach."""
-    from hrcdata.tasks.sorting.regions import REGIONS, in_reach
-
     window = window or cell_reach(agent)
-    regions = REGIONS[agent]
+    regions = TASK.regions[agent]
     out = np.full(len(points_per_frame), -1, np.int64)
     for t, points in enumerate(points_per_frame):
         if points is None:
@@ -49,5 +45,5 @@ def onions_in_reach(points_per_frame, agent: str, window: ReachWindow | None = N
         if gone is not None and len(gone) and len(points):
             d = np.linalg.norm(points[:, None, :2] - np.asarray(gone, float)[None, :, :2], axis=2)
             points = points[d.min(axis=1) > RETURNED_RADIUS_M]
-        out[t] = int(any(in_reach(p, regions, window.belt_speed_m_s, window.reach_s) for p in points))
+        out[t] = int(any(task_regions.in_reach(p, regions, window.belt_speed_m_s, window.reach_s) for p in points))
     return out

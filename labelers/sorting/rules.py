@@ -47,9 +47,11 @@ import numpy as np
 
 from hrcdata.labelers.scene import SceneFrame
 from hrcdata.labelers.steps import UNKNOWN, FrameLabel
-from hrcdata.tasks.sorting import protocol
-from hrcdata.tasks.sorting.mdp import Action, Eef, LocalState, Onion, Prediction
-from hrcdata.tasks.sorting.regions import REGION_RADIUS, REGIONS, AgentRegions, eef_region, over_belt
+from hrcdata.labelers.sorting.task import mdp, protocol, regions as task_regions
+
+Action, Eef, LocalState, Onion, Prediction = mdp.Action, mdp.Eef, mdp.LocalState, mdp.Onion, mdp.Prediction
+REGION_RADIUS, REGIONS, AgentRegions = task_regions.REGION_RADIUS, task_regions.REGIONS, task_regions.AgentRegions
+eef_region, over_belt = task_regions.eef_region, task_regions.over_belt
 
 
 HOLD_STILL_S = 0.5  # a hand still this long away from its poses is held still (`held_still`)
@@ -215,10 +217,12 @@ def _at_hand_verdict(frames: Sequence[SceneFrame], span: range, bad_share: float
 
 
 def share_verdict(votes: list, bad_share: float) -> int:
-    """Bad where at least `bad_share` of the votes show a blemish, Good below, Unknown without votes."""
-    if not votes:
-        return int(Prediction.Unknown)
-    return int(Prediction.Bad if np.mean(votes) >= bad_share else Prediction.Good)
+    """Bad where at least `bad_share` of the votes show a blemish, Good below, Unknown
+    without votes (`perception.robot_senses.blemish_verdict`, as the robot reads it)."""
+    from hrcdata.perception.robot_senses import blemish_verdict
+
+    bad = blemish_verdict(votes, bad_share)
+    return int(Prediction.Unknown if bad is None else Prediction.Bad if bad else Prediction.Good)
 
 
 def _label_agent(frames: Sequence[SceneFrame], agent: str, regions: AgentRegions, cfg: RuleLabelerConfig,
@@ -369,7 +373,7 @@ def returned_onions(frames: Sequence[SceneFrame], passes: dict[str, "RulePass"],
     an agent at rest could be waiting on (`reach.reach_frames`'s `excluded`)."""
     from hrcdata.labelers.scene import scene_gripping
     from hrcdata.labelers.sorting.reach import cell_reach
-    from hrcdata.tasks.sorting.regions import BELT_X
+    BELT_X = task_regions.BELT_X
 
     speed = cell_reach("robot").belt_speed_m_s if belt_speed_m_s is None else belt_speed_m_s
     stamps = np.array([f.stamp_ns for f in frames], np.int64)

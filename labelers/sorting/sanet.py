@@ -24,7 +24,9 @@ import torch
 from torch import nn
 
 from hrcdata.config import Range, check_knobs, knob, positive
-from hrcdata.tasks.sorting.mdp import ACTIONS, EEF_LOCATIONS, ONION_LOCATIONS
+from hrcdata.labelers.sorting.task import mdp
+
+ACTIONS, EEF_LOCATIONS, ONION_LOCATIONS = mdp.ACTIONS, mdp.EEF_LOCATIONS, mdp.ONION_LOCATIONS
 
 HEADS = {"onion": len(ONION_LOCATIONS), "eef": len(EEF_LOCATIONS), "action": len(ACTIONS)}
 WEIGHTS_FORMAT = "hrcdata.sanet/1"

@@ -37,7 +37,9 @@ from hrcdata.labelers.sorting.sanet_training import read_agent_frames
 from hrcdata.labelers.scene import scene_gripping
 from hrcdata.labelers.sorting.reach import cell_reach, reach_frames
 from hrcdata.labelers.steps import UNKNOWN, FrameLabel
-from hrcdata.tasks.sorting.mdp import LocalState, Onion, Prediction
+from hrcdata.labelers.sorting.task import mdp, protocol
+
+LocalState, Onion, Prediction = mdp.LocalState, mdp.Onion, mdp.Prediction
 
 # The weights shipped with hrcdata, reproduced by (seed 0, the config's defaults: window 8,
 # 12 epochs; 412 s + 380 s on 2 idle cores, 2026-12-23):
@@ -223,8 +225,7 @@ def decision_interactions(decisions: dict[str, list], passes: dict) -> dict[str,
     says). (Reading the deciding agent's contention off the action it just
     finished, as the cell's code does, measured worse on the development episodes: the
     decoded boundaries are a few frames off the true ones; BENCHMARKS.md.)"""
-    from hrcdata.tasks.sorting import protocol
-    from hrcdata.tasks.sorting.mdp import contends_for_belt
+    contends_for_belt = mdp.contends_for_belt
 
     current = {}
     for agent, ds in decisions.items():

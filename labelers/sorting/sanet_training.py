@@ -20,7 +20,9 @@ from torch import nn
 
 from hrcdata.errors import BadInputError
 from hrcdata.labelers.sorting.sanet import HEADS, SANet, SANetConfig, prepare_frames, window_indices
-from hrcdata.tasks.sorting.mdp import decode_state
+from hrcdata.labelers.sorting.task import mdp
+
+decode_state = mdp.decode_state
 
 @dataclass
 class ClipSet:

@@ -65,8 +65,8 @@ class OraclePerception:
     name = "oracle"
 
     def __init__(self, eyes: dict[str, np.ndarray] | None = None):
-        from hrcdata.tasks.sorting.regions import REGIONS
-        self.eyes = eyes if eyes is not None else {agent: np.asarray(r.eye) for agent, r in REGIONS.items()}
+        from hrcdata.labelers.sorting.task import TASK
+        self.eyes = eyes if eyes is not None else {agent: np.asarray(r.eye) for agent, r in TASK.regions.items()}
 
     def scene_frames(self, recording, rig=None, on_synced=None) -> list[SceneFrame]:
         """`on_synced` is not called: the oracle reads no camera frame."""

@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
-from hrcdata.tasks.sorting import protocol
-from hrcdata.tasks.sorting.mdp import ACTIONS, AGENTS, STATE_FACTORS, decode_state
+from hrcdata.tasks.sorting import mdp, protocol, regions
+from hrcdata.tasks.sorting.mdp import ACTIONS, AGENTS, N_ACTIONS, N_LOCAL_STATES, STATE_FACTORS, Action, decode_state
 from hrcdata.tasks.sorting.regions import REGIONS
-from hrcdata.tasks.spec import TaskSpec
+from hrcdata.tasks.spec import Grammar, TaskSpec
 
 # The sorting cell's default: the belt at 0.03 m/s; a choice to the grasp (the hand
 # above the onion, then down) at its slowest under the cell's 20 % timing jitter:
@@ -60,6 +60,18 @@ class SortingParameters:
         return ReachWindow(self.belt_speed_m_s, self.reach_s[agent])
 
 
+def sorting_grammar() -> Grammar:
+    """The sorting task's decisions: each consistent local state with interaction 0 (the
+    flat index's first 48) and each action valid in it; the robot yields
+    (`protocol.robot_yields`) in a Pick or a PlaceOnConveyor; a frame shows the onion's
+    and the end-effector's location."""
+    states = (decode_state(i) for i in range(N_LOCAL_STATES // 2))
+    decisions = tuple((s, a) for s in states if s.is_consistent() for a in range(N_ACTIONS) if mdp.is_valid_action(s, a))
+    return Grammar(decisions=decisions, transition=mdp.transition,
+                   cut_short=(int(Action.Pick), int(Action.PlaceOnConveyor)),
+                   yields=protocol.robot_yields, observed=("onion", "eef"))
+
+
 SORTING = TaskSpec(
     name="sorting",
     summary="human-robot onion sorting on a conveyor (thesis 6.2.2)",
@@ -72,5 +84,8 @@ SORTING = TaskSpec(
     parameters=SortingParameters,
     default_rig=Path(__file__).resolve().parents[2] / "rigs" / "sorting-cell.yaml",
     decode_state=decode_state,
+    grammar=sorting_grammar(),
     protocol=protocol,
+    vocabulary=mdp,
+    geometry=regions,
 )

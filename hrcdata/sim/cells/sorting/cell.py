@@ -91,7 +91,7 @@ RobotPolicy = Callable[[LocalState, "SortingCell"], int]
 
 class RobotSenses(Protocol):
     """What the robot reads off the world, in place of the simulator's truth (the
-    closed loop with perception: `hrcdata.labelers.sorting.robot_senses`). `watch` is called
+    closed loop with perception: `hrcdata.perception.robot_senses`). `watch` is called
     at the start of every tick, before any decision; `choose_onion` at the end of each
     of the robot's Detects (the onion body to pick, or None to keep looking, and its
     prediction); `inspect_verdict` at the end of its Inspects (the prediction);

@@ -32,6 +32,11 @@ its eye), frame by frame as the loop runs:
   a hand reaching for the belt, or carrying an onion back to it); a glove not seen
   keeps the last verdict for `hold_s`, then counts as not contending.
 
+The cell's questions are the sorting task's (`hrcdata.tasks.task_spec("sorting")`, or
+the spec the factory is given): its actions and predictions (`TaskSpec.vocabulary`) and
+the human's belt region (`TaskSpec.geometry`); nothing here imports a task's module or
+the simulator (the cell comes in as the object asking).
+
 What the robot knows of itself (holding, its hand's region) stays the simulator's:
 that is proprioception. `stats` counts each sense against the truth of the same tick
 (`STAT_KEYS`): the choices, phantoms and misses, the verdicts the simulator's senses
@@ -52,9 +57,7 @@ from hrcdata.detectors.base import ONION_LABELS, Detector
 from hrcdata.errors import BadInputError
 from hrcdata.geometry import depth_mm_u16_to_m
 from hrcdata.perception import GLOVE_LABEL, PerceptionConfig, localise_labelled
-from hrcdata.labelers.sorting.rules import share_verdict
-from hrcdata.tasks.sorting.mdp import Action, Prediction
-from hrcdata.tasks.sorting.regions import BELT_TOP, BELT_X, BELT_Y, HUMAN_REGIONS
+from hrcdata.tasks import task_spec
 
 ROBOT_EYE_CAMERA = "cam_robot"
 STAT_KEYS = ("frames", "detects", "chosen", "phantoms", "not_choosable", "none_seen", "missed", "other_choice", "detect_verdict_wrong",
@@ -73,11 +76,19 @@ class SensesConfig:
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
 
 
-def belt_region_distance(p, height: float = HUMAN_REGIONS.belt_region_height) -> float:
+def blemish_verdict(votes: list, bad_share: float) -> bool | None:
+    """Whether a blemish shows: in at least `bad_share` of the votes (True: blemished),
+    None without votes. The rule labeler reads a verdict this way too."""
+    return None if not votes else bool(np.mean(votes) >= bad_share)
+
+
+def belt_region_distance(p, geometry=None, height: float | None = None) -> float:
     """Distance (m) from `p` to the human's belt region (the box `regions.over_belt`
-    tests), 0 inside."""
-    lo = np.array([BELT_X[0], BELT_Y[0], BELT_TOP])
-    hi = np.array([BELT_X[1], BELT_Y[1], BELT_TOP + height])
+    tests, of the task's `geometry`: the sorting task's by default), 0 inside."""
+    g = geometry if geometry is not None else task_spec("sorting").geometry
+    height = g.HUMAN_REGIONS.belt_region_height if height is None else height
+    lo = np.array([g.BELT_X[0], g.BELT_Y[0], g.BELT_TOP])
+    hi = np.array([g.BELT_X[1], g.BELT_Y[1], g.BELT_TOP + height])
     p = np.asarray(p, float)
     return float(np.linalg.norm(np.maximum(0.0, np.maximum(lo - p, p - hi))))
 
@@ -92,9 +103,10 @@ class Seen:
 class PerceivedSenses:
     """The robot's senses from its camera (module docstring); one per episode."""
 
-    def __init__(self, detector: Detector, config: SensesConfig = SensesConfig(), calibration=None):
+    def __init__(self, detector: Detector, config: SensesConfig = SensesConfig(), calibration=None, task="sorting"):
         self.detector, self.config = detector, config
         self.calibration = calibration
+        self.task = task_spec(task) if isinstance(task, str) else task
         self.stats: Counter = Counter({k: 0 for k in STAT_KEYS})
         self.seen: list[Seen] = []
         self._contends, self._seen_at, self._last_distance = False, -np.inf, None
@@ -121,7 +133,7 @@ class PerceivedSenses:
         self.seen = [Seen(d.label, float(d.score), p) for d, p in zip(detections, points)]
         self._update_human(cell)
         robot = cell.robot
-        if robot.action_under_way() != Action.Inspect or not robot.held:
+        if robot.action_under_way() != self.task.vocabulary.Action.Inspect or not robot.held:
             self._votes = []  # (an Inspect's votes are read at its last tick, before this)
             return
         held = self._nearest_onion(robot.body.tcp_position(), cfg.held_radius_m)
@@ -144,7 +156,7 @@ class PerceivedSenses:
                 self._contends = False
             return
         glove = max(gloves, key=lambda s: s.score)
-        distance = belt_region_distance(glove.position)
+        distance = belt_region_distance(glove.position, self.task.geometry)
         approaching = self._last_distance is not None and self._last_distance - distance >= self.config.approach_m
         self._contends = distance == 0.0 or approaching
         self._seen_at, self._last_distance = cell.time_s, distance
@@ -166,6 +178,7 @@ class PerceivedSenses:
             if not cell.choosable(sorter, onion):  # the human's, or not on the belt after all
                 self.stats["not_choosable"] += 1
                 continue
+            Prediction = self.task.vocabulary.Prediction
             prediction = int(Prediction.Bad if seen.label == "onion_blemished" else Prediction.Good)
             simulated = cell._blemish_visible(onion, sorter.regions.eye)
             self.stats["chosen"] += 1
@@ -182,9 +195,10 @@ class PerceivedSenses:
         if not votes:
             self.stats["inspections_unseen"] += 1
             return int(sorter.prediction)
-        verdict = share_verdict(votes, self.config.inspect_bad_share)
-        self.stats["inspect_verdict_wrong"] += int((verdict == Prediction.Bad) != bool(sorter.focus.shape.blemished))
-        return verdict
+        Prediction = self.task.vocabulary.Prediction
+        bad = blemish_verdict(votes, self.config.inspect_bad_share)
+        self.stats["inspect_verdict_wrong"] += int(bad != bool(sorter.focus.shape.blemished))
+        return int(Prediction.Bad if bad else Prediction.Good)
 
     def human_contends(self, cell) -> bool:
         self.stats["contention_ticks"] += 1
@@ -206,6 +220,7 @@ class PerceivedSensesFactory:
     blemish: bool | str = True
     calibration: str | None = None
     threads: int = 1
+    task: str = "sorting"     # the registered task whose questions the cell asks
 
     def check(self, width: int, height: int) -> None:
         """Weights and calibration read once, before any episode: a bad file is one line."""
@@ -235,7 +250,8 @@ class PerceivedSensesFactory:
 
         torch.set_num_threads(max(1, self.threads))
         detector = loaded_detector(self.detector, self.detector_weights, self.blemish)
-        return PerceivedSenses(detector, calibration=None if self.calibration is None else self._calibration())
+        return PerceivedSenses(detector, calibration=None if self.calibration is None else self._calibration(),
+                               task=self.task)
 
 
 def stats_text(t: dict) -> str:

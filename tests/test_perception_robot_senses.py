@@ -1,4 +1,4 @@
-"""The robot's senses in the closed loop (`hrcdata.labelers.sorting.robot_senses`, the cell's
+"""The robot's senses in the closed loop (`hrcdata.perception.robot_senses`, the cell's
 `robot_senses` hook, `hrcdata evaluate closed-loop --robot-view perception`): checked
 against the simulator's truth of the same tick."""
 
@@ -16,7 +16,7 @@ from hrcdata.geometry import invert_transform
 from hrcdata.irl import closed_loop as CL
 from hrcdata.irl.team_metrics import expert_tables
 from hrcdata.irl.team_model import write_policy_model
-from hrcdata.labelers.sorting.robot_senses import (ROBOT_EYE_CAMERA, STAT_KEYS, PerceivedSenses, PerceivedSensesFactory,
+from hrcdata.perception.robot_senses import (ROBOT_EYE_CAMERA, STAT_KEYS, PerceivedSenses, PerceivedSensesFactory,
                                            belt_region_distance, stats_text)
 from hrcdata.sim.cells.sorting.cell import SortingCell, SortingCellConfig
 from hrcdata.tasks.sorting.mdp import Prediction
