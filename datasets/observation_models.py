@@ -123,7 +123,8 @@ def estimate_observation_model(factor_names: Sequence[str], factor_sizes: Sequen
     s, a, o_s, o_a = s[keep], a[keep], o_s[keep], o_a[keep]
     if len(s) == 0:
         raise BadInputError("no step has both its ground truth and an observation: nothing to estimate "
-                            "an observation model from (record with ground truth, or pass a model)")
+                            "an observation model from (record with ground truth, or carry a model over from "
+                            "another dataset: `hrcdata obs-model DATASET --from OTHER_DATASET`)")
     if alpha is not None and not alpha > 0:
         raise BadInputError(f"alpha must be positive, got {alpha}")
     sizes = tuple(int(n) for n in factor_sizes)
@@ -239,37 +240,181 @@ def estimate_dataset_models(dataset, agents: Sequence[str] | None = None, alpha:
     ground truth: (the dataset with the models stored and their summary in its
     provenance, {agent: ObservationModelEstimate}). The `hrcdata obs-model` verb and
     the demo both go through here."""
+    agents = _agents_of(dataset.meta, agents, where)
+    estimates = {agent: _estimate_agent(dataset, agent, alpha, where) for agent in agents}
+    updated = _with_models(dataset, {agent: e.model for agent, e in estimates.items()},
+                           {agent: _estimate_record(e) for agent, e in estimates.items()})
+    return updated, estimates
+
+
+def _agents_of(meta, agents, where: str) -> tuple[str, ...]:
+    agents = tuple(agents or meta.agents)
+    unknown = [a for a in agents if a not in meta.agents]
+    if unknown:
+        raise BadInputError(f"agent {unknown[0]!r} is not in {where} (agents: {', '.join(meta.agents)})")
+    return agents
+
+
+def _estimate_agent(dataset, agent: str, alpha, where: str) -> ObservationModelEstimate:
+    meta, rows = dataset.meta, dataset.steps[dataset.steps["agent"] == agent]
+    try:
+        return estimate_observation_model([f.name for f in meta.state_factors], meta.factor_sizes, meta.n_actions,
+                                          rows["gt_state"].fillna(-1).to_numpy(),
+                                          rows["gt_action"].fillna(-1).to_numpy(),
+                                          rows["obs_state"].to_numpy(), rows["obs_action"].to_numpy(), alpha=alpha)
+    except BadInputError as err:
+        raise BadInputError(f"{where}, agent {agent!r}: {err}") from None
+
+
+def _estimate_record(e: ObservationModelEstimate) -> dict:
+    return {"carried_over": False, "estimated_from_steps": e.steps, "error_rates": e.error_rates,
+            "rows_from_data": e.rows_from_data, "alpha_median": float(sorted(e.alpha)[len(e.alpha) // 2])}
+
+
+def _with_models(dataset, models: dict, records: dict):
+    """`dataset` with `models` ({agent: model}) in place of those agents' models and
+    `records` merged into its provenance's "observation_model" (other agents' kept)."""
     from dataclasses import replace
 
     from hrcdata.datasets.trajectories import TrajectoryDataset
 
     meta = dataset.meta
-    agents = tuple(agents or meta.agents)
-    unknown = [a for a in agents if a not in meta.agents]
-    if unknown:
-        raise BadInputError(f"agent {unknown[0]!r} is not in {where} (agents: {', '.join(meta.agents)})")
-    factor_names = [f.name for f in meta.state_factors]
-    models = dict(dataset.observation_models or {})
-    estimates = {}
-    for agent in agents:
-        rows = dataset.steps[dataset.steps["agent"] == agent]
-        try:
-            est = estimate_observation_model(factor_names, meta.factor_sizes, meta.n_actions,
-                                             rows["gt_state"].fillna(-1).to_numpy(),
-                                             rows["gt_action"].fillna(-1).to_numpy(),
-                                             rows["obs_state"].to_numpy(), rows["obs_action"].to_numpy(), alpha=alpha)
-        except BadInputError as err:
-            raise BadInputError(f"{where}, agent {agent!r}: {err}") from None
-        estimates[agent], models[agent] = est, est.model
+    models = {**(dataset.observation_models or {}), **models}
     single = len(meta.agents) == 1
     updated = TrajectoryDataset(meta, dataset.steps, models[meta.agents[0]] if single else models)
     provenance = dict(meta.provenance)
-    provenance["observation_model"] = {agent: {"estimated_from_steps": e.steps, "error_rates": e.error_rates,
-                                               "rows_from_data": e.rows_from_data,
-                                               "alpha_median": float(sorted(e.alpha)[len(e.alpha) // 2])}
-                                       for agent, e in estimates.items()}
+    before = provenance.get("observation_model")
+    provenance["observation_model"] = {**(before if isinstance(before, dict) else {}), **records}
     updated.meta = replace(meta, provenance=provenance)
-    return updated, estimates
+    return updated
+
+
+# ----------------------------------------------------------------------------- models from elsewhere
+# A real rig's dataset has no ground truth to estimate its model from: the model of the
+# same rig's simulated cell, or of a few hand-labelled episodes, is carried over.
+def check_carry_over(source_meta, target_meta, agents: Sequence[str], source: str, target: str) -> None:
+    """One line when `source`'s observation models cannot serve `target`'s `agents`:
+    another domain, other state or action sizes or names, an agent `source` lacks."""
+    if source_meta.domain != target_meta.domain:
+        raise BadInputError(f"{source} is a {source_meta.domain!r} dataset and {target} a {target_meta.domain!r} one: "
+                            f"an observation model carries over only within one domain")
+    for what, theirs, mine in (("states", source_meta.n_states, target_meta.n_states),
+                               ("actions", source_meta.n_actions, target_meta.n_actions)):
+        if theirs != mine:
+            raise BadInputError(f"{source} has {theirs} {what} and {target} {mine}: its observation model does not "
+                                f"fit (a model carries over only between datasets of the same states and actions)")
+    if source_meta.state_factors != target_meta.state_factors or source_meta.action_names != target_meta.action_names:
+        raise BadInputError(f"{source} and {target} name their state factors or actions differently: its observation "
+                            f"model would be read against other states")
+    missing = [a for a in agents if a not in source_meta.agents]
+    if missing:
+        raise BadInputError(f"{source} has no agent {missing[0]!r} (agents: {', '.join(source_meta.agents)}); "
+                            f"pick the agents both have with --agent")
+
+
+def model_digest(model: np.ndarray) -> str:
+    """sha256 of a model's float64 bytes: the same model gives the same digest wherever it is stored."""
+    import hashlib
+    return hashlib.sha256(np.ascontiguousarray(model, dtype="<f8").tobytes()).hexdigest()
+
+
+def file_sha256(path) -> str:
+    import hashlib
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
+
+
+def file_digests(folder) -> dict[str, str]:
+    """sha256 of each file a dataset folder is made of (dataset.json, steps.parquet, models)."""
+    from pathlib import Path
+    return {file.name: file_sha256(file) for file in sorted(Path(folder).iterdir())
+            if file.is_file() and file.suffix in (".json", ".parquet", ".npy")}
+
+
+@dataclass(frozen=True)
+class CarriedModel:
+    """An agent's model carried over from another dataset: the model, its provenance
+    record, and the estimate where it was estimated from that dataset's ground truth."""
+
+    model: np.ndarray
+    record: dict
+    estimate: ObservationModelEstimate | None
+
+
+def _truth_steps(dataset, agent: str) -> int:
+    rows = dataset.steps[dataset.steps["agent"] == agent]
+    return int((rows["gt_state"].notna() & rows["gt_action"].notna() & (rows["obs_state"] >= 0)
+                & (rows["obs_action"] >= 0)).sum())
+
+
+def _stored_record(source, agent: str) -> dict | None:
+    records = source.meta.provenance.get("observation_model")
+    return records.get(agent) if isinstance(records, dict) else None
+
+
+def carry_over_models(target, source, source_path, agents: Sequence[str] | None = None, alpha: float | None = None,
+                      where: str = "the dataset"):
+    """Each agent's model taken from another dataset `source` (read from `source_path`)
+    of the same domain, for `target`, which needs no ground truth (a real rig's steps):
+    estimated from `source`'s ground truth where it has some for the agent, else
+    `source`'s stored model. (target with the models stored and provenance saying where
+    each came from, {agent: CarriedModel}); one line when `source` cannot serve."""
+    source_where = str(source_path)
+    agents = _agents_of(target.meta, agents, where)
+    check_carry_over(source.meta, target.meta, agents, source_where, where)
+    base = {"carried_over": True, "from_dataset": source_where, "from_sha256": file_digests(source_path)}
+    carried = {}
+    for agent in agents:
+        estimate, record = None, {**base, "from_agent": agent}
+        if _truth_steps(source, agent):
+            estimate = _estimate_agent(source, agent, alpha, source_where)
+            model = estimate.model
+            record.update(_estimate_record(estimate), carried_over=True, model_from="its ground truth")
+        elif (model := source.observation_model_for(agent)) is not None:
+            record.update(model_from="its stored model", stored_model_provenance=_stored_record(source, agent))
+        else:
+            raise BadInputError(f"{source_where}, agent {agent!r}: neither steps with ground truth nor a stored "
+                                f"observation model to carry over; give a dataset with either")
+        record["model_sha256"] = model_digest(model)
+        carried[agent] = CarriedModel(model, record, estimate)
+    updated = _with_models(target, {a: c.model for a, c in carried.items()}, {a: c.record for a, c in carried.items()})
+    return updated, carried
+
+
+def read_model_file(path, n_states: int, n_actions: int) -> np.ndarray:
+    """An [S·A, S·A] model from a .npy file (data only, no pickles), checked."""
+    try:
+        model = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as err:
+        raise BadInputError(f"{path}: unreadable observation model ({err}); expected an [S·A, S·A] .npy") from None
+    if not isinstance(model, np.ndarray):
+        raise BadInputError(f"{path}: holds several arrays; an observation model is one [S·A, S·A] .npy")
+    return validate_observation_model(model, n_states, n_actions, where=str(path))
+
+
+def observation_model_from(path, meta, agent: str, where: str = "the dataset") -> tuple[np.ndarray, dict]:
+    """`agent`'s model from `path`, for a dataset of `meta`: the stored model of a dataset
+    folder (checked as `check_carry_over`), or an [S·A, S·A] .npy; (model, a provenance
+    record naming the source, its sha256 and the model's)."""
+    from pathlib import Path
+
+    path = Path(path)
+    if path.is_dir():
+        from hrcdata.datasets.trajectories import TrajectoryDataset
+
+        source = TrajectoryDataset.read(path)
+        check_carry_over(source.meta, meta, [agent], str(path), where)
+        model = source.observation_model_for(agent)
+        if model is None:
+            raise BadInputError(f"{path} has no observation model for agent {agent!r}; store one first with "
+                                f"`hrcdata obs-model {path}` (or `--from` a dataset with ground truth)")
+        record = {"from_dataset": str(path), "from_sha256": file_digests(path), "from_agent": agent,
+                  "stored_model_provenance": _stored_record(source, agent)}
+    else:
+        model = read_model_file(path, meta.n_states, meta.n_actions)
+        record = {"from_file": str(path), "from_sha256": file_sha256(path)}
+    record["model_sha256"] = model_digest(model)
+    return model, record
 
 
 def confusion_plot_path(dataset_dir, agent: str, single: bool):

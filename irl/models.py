@@ -50,10 +50,13 @@ def read_model(path: str | Path) -> dict:
 
 
 def fit_and_write(learner: str, dataset: TrajectoryDataset, out: Path, *, hyperparameters: dict | None = None,
-                  dataset_path: Path | str | None = None, mdp_path=None, agent: str | None = None) -> dict:
+                  dataset_path: Path | str | None = None, mdp_path=None, agent: str | None = None,
+                  observation_model: dict | None = None) -> dict:
     """Fit ``learner`` (a registered name) with ``hyperparameters`` (the fields of its
     config; the config's defaults for the rest) on ``agent``'s trajectories, write
-    ``out``/model.json and policy.csv, and return the model document."""
+    ``out``/model.json and policy.csv, and return the model document.
+    ``observation_model``: where the agent's model came from when it is not the
+    dataset's own (`train --observation-model`), recorded in model.json."""
     from hrcdata.irl.common import learning_agent
     from hrcdata.irl.metrics import evaluate
 
@@ -84,6 +87,8 @@ def fit_and_write(learner: str, dataset: TrajectoryDataset, out: Path, *, hyperp
         "started_unix": started,
         "metrics": None,
     }
+    if observation_model is not None:
+        doc["observation_model"] = observation_model
     if fitted_mdp.true_weights is not None:
         doc["true_weights"] = [float(w) for w in fitted_mdp.true_weights]
         doc["metrics"] = evaluate(fitted_mdp, model.weights_, policy=model.policy_)

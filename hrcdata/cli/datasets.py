@@ -34,30 +34,51 @@ def info(dataset, as_json):
 @click.option("--agent", "agents", multiple=True, help="Estimate for this agent only (repeatable) [default: each].")
 @click.option("--alpha", type=float, default=None,
               help="Weight of the factored prior per row [default: chosen from the data].")
-def obs_model(dataset, agents, alpha):
+@click.option("--from", "source", type=click.Path(path_type=Path), default=None, metavar="OTHER_DATASET",
+              help="Carry the model over from OTHER_DATASET (same domain and agents): estimated from its ground "
+                   "truth, or its stored model where it has none; DATASET then needs no ground truth.")
+def obs_model(dataset, agents, alpha, source):
     """Estimate P(o | s, a) from the DATASET's steps with ground truth and store it there.
 
     Counts per (s, a) smoothed towards a factored model (each state factor and the
     action seen independently, Laplace-smoothed) where data is thin. Writes the
     model(s) into the dataset (atomically) and a confusion heatmap per agent,
     DATASET/observation_model[_<agent>].png, and prints the noise per factor.
+
+    A real rig's dataset has no ground truth: `--from OTHER_DATASET` takes each agent's
+    model from another dataset of the same rig and task (its simulated cell, or a few
+    hand-labelled episodes), and the provenance records where it came from.
     """
-    from hrcdata.datasets.observation_models import confusion_plot_path, estimate_dataset_models, plot_confusions
+    from hrcdata.datasets.observation_models import (carry_over_models, confusion_plot_path,
+                                                     estimate_dataset_models, plot_confusions)
     from hrcdata.outputs import output_lock
 
     ds = _read(dataset)
-    updated, estimates = estimate_dataset_models(ds, agents, alpha=alpha, where=str(dataset))
+    if source is None:
+        updated, estimates = estimate_dataset_models(ds, agents, alpha=alpha, where=str(dataset))
+        origin = {agent: f"from {est.steps} steps" for agent, est in estimates.items()}
+    else:
+        updated, carried = carry_over_models(ds, _read(source), source, agents, alpha=alpha, where=str(dataset))
+        estimates = {agent: c.estimate for agent, c in carried.items()}
+        origin = {agent: f"carried over from {source}, " + (f"estimated there from {est.steps} steps" if est else
+                                                           "its stored model") for agent, est in estimates.items()}
     value_names = {f.name: f.values for f in ds.meta.state_factors} | {"action": ds.meta.action_names}
     plots = {}
     with output_lock(dataset):
         updated.write(dataset)
         for agent, est in estimates.items():
             png = confusion_plot_path(dataset, agent, single=len(ds.meta.agents) == 1)
-            plot_confusions(est, value_names, png, title=f"{dataset.name} {agent}: P(seen | true) from {est.steps} steps")
+            if est is None:  # a stored model has no confusions of its own to draw; an older plot would mislead
+                png.unlink(missing_ok=True)
+                continue
+            plot_confusions(est, value_names, png, title=f"{dataset.name} {agent}: P(seen | true) {origin[agent]}")
             plots[agent] = png
     for agent, est in estimates.items():
+        if est is None:
+            click.echo(f"{agent}: {origin[agent]}")
+            continue
         noise = ", ".join(f"{k} {v:.1%}" for k, v in est.error_rates.items())
-        click.echo(f"{agent}: {est.steps} steps with ground truth; seen wrong: {noise}; {est.rows_from_data} of "
+        click.echo(f"{agent}: {origin[agent]} with ground truth; seen wrong: {noise}; {est.rows_from_data} of "
                    f"{len(est.alpha)} (s, a) rows follow their own counts -> {plots[agent]}")
     return 0
 
@@ -78,8 +99,6 @@ def obs_model(dataset, agents, alpha):
 @click.option("--seed", type=int, default=0, show_default=True)
 def degrade(dataset, out, overwrite, occlusion, occlusion_mode, noise, model, source, seed):
     """Write a copy of DATASET with more occlusion and noise, for controlled experiments."""
-    import numpy as np
-
     from hrcdata.datasets.degrade import degrade_dataset
     from hrcdata.outputs import claim_output
 
@@ -100,12 +119,8 @@ def degrade(dataset, out, overwrite, occlusion, occlusion_mode, noise, model, so
                 raise BadInputError(f"{dataset} has no observation model; run `hrcdata obs-model {dataset}` first")
             noise_model = dict(ds.observation_models)
         elif model is not None:
-            from hrcdata.datasets.observation_models import validate_observation_model
-            try:
-                noise_model = np.load(model, allow_pickle=False)
-            except (OSError, ValueError) as err:
-                raise BadInputError(f"--model {model}: unreadable ({err})") from None
-            noise_model = validate_observation_model(noise_model, ds.meta.n_states, ds.meta.n_actions, where=model)
+            from hrcdata.datasets.observation_models import read_model_file
+            noise_model = read_model_file(model, ds.meta.n_states, ds.meta.n_actions)
         record = {"from_dataset": str(dataset), "noise_level": noise, "noise_model": model}
         new = degrade_dataset(ds, occlusion=occlusion, occlusion_mode=occlusion_mode, noise_model=noise_model,
                               source=source, seed=seed, provenance=record)

@@ -21,6 +21,9 @@ from hrcdata.irl.learners import LEARNERS, config_class
 
 # Fields of a learner config that are not options (set from other flags).
 _NOT_OPTIONS = ("verbose",)
+# The learners that model observation noise through the agent's P(o | s, a) (MAP-BIRL
+# takes the observations as true): they take `--observation-model PATH`.
+OBSERVATION_MODEL_LEARNERS = ("mmap-birl", "hidden-data-em")
 
 
 def _knob_fields(learner: str) -> list[dataclasses.Field]:
@@ -44,6 +47,8 @@ class LearnerCommand(click.Command):
                       and err.option_name in {cli_flag(f) for f in _knob_fields(name)}]
             if err.option_name in TEAM_FLAGS:
                 takers += [name for name in TEAM_LEARNERS if name != self.name]
+            if err.option_name == "--observation-model":
+                takers += [name for name in OBSERVATION_MODEL_LEARNERS if name != self.name]
             if takers:
                 raise BadInputError(f"{err.option_name} applies to {_and_list(takers)}, not {self.name} "
                                     f"(see `hrcdata train {self.name} --help`)") from None
@@ -53,7 +58,7 @@ class LearnerCommand(click.Command):
 def make_train_command(learner: str) -> click.Command:
     knobs = _knob_fields(learner)
 
-    def run(dataset, out, overwrite, mdp_path, agent, quiet, **values):
+    def run(dataset, out, overwrite, mdp_path, agent, quiet, observation_model=None, **values):
         from hrcdata.datasets.trajectories import TrajectoryDataset
         from hrcdata.irl.models import fit_and_write
         from hrcdata.outputs import claim_output
@@ -61,13 +66,19 @@ def make_train_command(learner: str) -> click.Command:
         config = build_config(config_class(learner), values)
         hyperparameters = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
         hyperparameters["verbose"] = not quiet
-        inputs = [dataset] + ([mdp_path] if mdp_path else [])
+        inputs = [dataset] + [p for p in (mdp_path, observation_model) if p]
         with claim_output(out, kind="dir", inputs=inputs, overwrite=overwrite):
             ds = TrajectoryDataset.read(dataset)
+            record = None
+            if observation_model is not None:
+                ds, record = with_observation_model(ds, observation_model, agent, where=str(dataset))
             doc = fit_and_write(learner, ds, out, hyperparameters=hyperparameters, dataset_path=dataset,
-                                mdp_path=mdp_path, agent=agent)
+                                mdp_path=mdp_path, agent=agent, observation_model=record)
         click.echo(f"{learner} ({doc['agent']}): weights [{summarise_weights(doc)}], log posterior "
                    f"{doc['log_posterior']:.4f}, {doc['iterations']} iterations, {doc['fit_time_s']:.2f}s -> {out}")
+        if record is not None:
+            click.echo(f"observation model of {doc['agent']} from {observation_model} (in place of "
+                       f"{record['replaces']})")
         if doc["metrics"] is not None:
             m = doc["metrics"]
             click.echo(f"ILE {m['ile']:.4f}  LBA {m['lba']:.4f}  (ILE of the learned Boltzmann policy "
@@ -84,6 +95,12 @@ def make_train_command(learner: str) -> click.Command:
         click.option("--mdp", "mdp_path", type=click.Path(path_type=Path), default=None,
                      help="Custom MDP .npz (default: the dataset's registered domain)."),
         *(knob_option(config_class(learner), f.name) for f in knobs),
+        *([click.option("--observation-model", "observation_model", type=click.Path(path_type=Path), default=None,
+                        metavar="DATASET|FILE.npy",
+                        help="The agent's observation model from elsewhere: a dataset folder's stored model "
+                             "(same domain; e.g. the rig's simulated cell after `hrcdata obs-model`) or an "
+                             "[S·A, S·A] .npy, in place of DATASET's own; recorded in model.json.")]
+          if learner in OBSERVATION_MODEL_LEARNERS else []),
         click.option("--quiet", is_flag=True, help="No progress on stderr."),
     ]
     command = run
@@ -95,6 +112,20 @@ def make_train_command(learner: str) -> click.Command:
            "under the true reward; LBA = the share of states where πL's action is optimal for the "
            "true reward (both need a domain with true weights).")
     return LearnerCommand(learner, callback=run, params=params, help=doc)
+
+
+def with_observation_model(ds, path: Path, agent: str | None, where: str):
+    """`ds` with its learning agent's observation model taken from `path` (a dataset
+    folder or a .npy), and the provenance record model.json keeps of it."""
+    from hrcdata.datasets.observation_models import observation_model_from
+    from hrcdata.datasets.trajectories import TrajectoryDataset
+    from hrcdata.irl.common import learning_agent
+
+    agent = learning_agent(ds, agent)
+    model, record = observation_model_from(path, ds.meta, agent, where=where)
+    record["replaces"] = ("the dataset's own model" if ds.observation_model_for(agent) is not None
+                          else "none: the dataset's observations would have been taken as exact")
+    return TrajectoryDataset(ds.meta, ds.steps, {**(ds.observation_models or {}), agent: model}), record
 
 
 def _and_list(names) -> str:
