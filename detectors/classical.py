@@ -43,6 +43,11 @@ hue 5-34, S >= 129 at the 5th percentile; glove hue 106-112, S >= 209, V >= 121 
 cell's onions (3.1-3.8 cm radius, elongated up to 1.4x: 6-11 cm long sides, smaller
 where partly hidden) and a hand; the blemish pair (V ratio 0.45, 4 dark pixels) is the
 best of the grid on the same recording (blemish accuracy 0.92 of matched onions).
+An onion component whose skin pixels' median saturation is above `onion_s_max_median`
+is dropped: on a 12 s development recording (`--seconds 12 --seed 8`) the components
+that match a true onion have medians 135-169 (1st-99th percentile) and those that match
+none 154-204, most of them 201-204: the human's red sleeve seen from above, an onion's
+size and fill end-on (`tools/classical_thresholds.py ... --components`).
 The split was chosen on the tracking development episodes (`split_core` 0.35 / 0.5 /
 0.7, `split_max` 3 / 8 / 30; BENCHMARKS.md), and so was `truncated_share` (0.15 / 0.3 /
 0.5); cutting the skin mask at depth edges as well made pieces of arms and shirts that
@@ -71,6 +76,9 @@ class ClassicalConfig:
     onion_hue_wrap: int = knob(170, "onion skin: smallest hue of red skins (wraps to 180)", Range(0, 180, integer=True))
     onion_s_min: int = knob(110, "onion skin: smallest saturation", Range(0, 255, integer=True))
     onion_v_min: int = knob(40, "onion skin: smallest value", Range(0, 255, integer=True))
+    onion_s_max_median: int = knob(185, "onion: largest median saturation of a component's skin pixels; above it "
+                                        "is dyed cloth (the human's sleeve: 201-204), not onion skin (135-169)",
+                                   Range(0, 255, integer=True))
     glove_hue_lo: int = knob(100, "glove: smallest hue", Range(0, 180, integer=True))
     glove_hue_hi: int = knob(118, "glove: largest hue", Range(0, 180, integer=True))
     glove_s_min: int = knob(200, "glove: smallest saturation (the bins are duller)", Range(0, 255, integer=True))
@@ -272,6 +280,9 @@ class ClassicalDetector:
         dets = []
         for blob in self._blobs(onion_mask, depth_m, (c.onion_size_lo_m, c.onion_size_hi_m), c.onion_area_px,
                                 split=c.split_max > 1):
+            h, w = blob.mask.shape
+            if np.median(hsv[blob.r0:blob.r0 + h, blob.c0:blob.c0 + w, 1][blob.mask]) > c.onion_s_max_median:
+                continue
             label = "onion_blemished" if self._blemished(hsv[..., 2], blob) else "onion_good"
             dets.append(Detection(blob.box, blob.score, label))
         gloves = self._blobs(glove_mask, depth_m, (c.glove_size_lo_m, c.glove_size_hi_m), c.glove_area_px)

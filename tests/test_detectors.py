@@ -230,6 +230,24 @@ def test_classical_detector_finds_a_synthetic_onion_and_glove():
     assert len([d for d in ClassicalDetector().detect(img) if d.label.startswith("onion")]) == 2
 
 
+def test_classical_detector_takes_a_dyed_sleeve_end_on_for_no_onion():
+    """The human's sleeve seen from above, an arm hanging down: an onion's size and
+    fill, red skin hue, but a dye's saturation (204, the cell's shirt) that no onion
+    skin has (135-169). A red onion (hue 3, S 158) beside it is kept."""
+    from hrcdata.detectors.classical import ClassicalConfig
+
+    img = np.zeros((240, 320, 3), np.uint8)
+    img[:] = _hsv_colour(0, 0, 120)                                  # the grey floor
+    cv2.circle(img, (80, 100), 13, _hsv_colour(1, 204, 121), -1)     # the sleeve end-on, 8 cm at 1 m
+    cv2.circle(img, (200, 100), 12, _hsv_colour(3, 158, 130), -1)    # a red onion
+    depth = np.full((240, 320), 1.0, np.float32)
+    boxes = [d.box for d in ClassicalDetector().detect(img, depth) if d.label.startswith("onion")]
+    assert len(boxes) == 1 and abs(0.5 * (boxes[0][0] + boxes[0][2]) - 200) < 2, boxes
+    # The gate is what drops it: without it both are onions.
+    ungated = ClassicalDetector(ClassicalConfig(onion_s_max_median=255)).detect(img, depth)
+    assert len([d for d in ungated if d.label.startswith("onion")]) == 2
+
+
 def test_classical_detector_splits_touching_onions_not_heads_or_arms():
     """Two and three onions touching on the belt are one skin component, too large for an
     onion: split at their necks, each is found in its place. A head (one disc too

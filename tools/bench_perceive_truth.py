@@ -17,6 +17,9 @@ Against /groundtruth (never read by perceive), per run:
 - recall: of the true onions a camera sees in a frame (/groundtruth/cameras: visible,
   at least --min-pixels pixels), the share with a localised onion row of that camera
   and frame within --radius-m;
+- scene recall: of the true onions at least one camera sees in a frame (as above), the
+  share with a localised onion row of any camera in that frame within --radius-m (what
+  the labelers read: one scene per frame, from every camera);
 - median error: of the onion rows within --radius-m, the distance to the nearest true
   onion (and over every localised onion row, for reference).
 Prints one JSON line.
@@ -81,9 +84,12 @@ def score(tracks_file: Path, recording: Path, radius_m: float, min_pixels: int) 
         d = np.linalg.norm(points[:, None, :] - true_base[None, :, :], axis=2)
         dist_all.extend(d.min(axis=1).tolist())
     rows_by_frame = {k: v[["x", "y", "z"]].to_numpy(float) for k, v in onion_rows.groupby(["stamp_ns", "camera"])}
+    rows_by_stamp = {int(k): v[["x", "y", "z"]].to_numpy(float) for k, v in onion_rows.groupby("stamp_ns")}
     cameras = sorted(set(tracks["camera"]))
+    scene_seen, scene_found = 0, 0
     for stamp, truth in by_stamp.items():
         onions = _onions(truth.get("objects", []))
+        in_view = set()
         for camera in cameras:
             view = truth.get("cameras", {}).get(camera, {})
             for obj in view.get("objects", []):
@@ -93,15 +99,23 @@ def score(tracks_file: Path, recording: Path, radius_m: float, min_pixels: int) 
                 if oid not in onions:
                     continue
                 seen += 1
+                in_view.add(oid)
                 points = rows_by_frame.get((stamp, camera))
                 if points is not None and len(points):
                     target = transform_points(T_base_world, onions[oid][None])[0]
                     if np.linalg.norm(points - target, axis=1).min() <= radius_m:
                         found += 1
+        points = rows_by_stamp.get(int(stamp))
+        for oid in in_view:
+            scene_seen += 1
+            target = transform_points(T_base_world, onions[oid][None])[0]
+            if points is not None and np.linalg.norm(points - target, axis=1).min() <= radius_m:
+                scene_found += 1
     dist_all = np.asarray(dist_all)
     near = dist_all[dist_all <= radius_m]
     return {"onion_rows": int(len(dist_all)), "precision": round(float(len(near) / len(dist_all)), 4) if len(dist_all) else None,
             "recall": round(found / seen, 4) if seen else None, "visible_onions": seen,
+            "scene_recall": round(scene_found / scene_seen, 4) if scene_seen else None, "scene_onions": scene_seen,
             "median_error_mm": round(float(np.median(near)) * 1000, 2) if len(near) else None,
             "median_error_all_rows_mm": round(float(np.median(dist_all)) * 1000, 2) if len(dist_all) else None}
 

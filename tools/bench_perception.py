@@ -248,9 +248,16 @@ def main():
     parser.add_argument("--online", action="store_true",
                         help="also each detector with the online tracker alone (`perception.ONLINE_TRACKING`: "
                              "no stitching, no tentative rows), the reference for the two-stage tracking")
+    parser.add_argument("--classical", action="append", default=[], metavar="KNOB=VALUE",
+                        help="also the classical detector with this ClassicalConfig knob changed (an int or a float), "
+                             "as its own run in the same run: the reference for a change of a threshold (repeatable)")
     args = parser.parse_args()
     kinds = [k.strip() for k in args.detector.split(",") if k.strip()]
     detectors = {k: load_detector(k, args.weights if k in ("centernet", "fused") else None, not args.no_blemish) for k in kinds}
+    for change in args.classical:
+        knob, _, value = change.partition("=")
+        detectors[f"classical[{change}]"] = load_detector("classical", None, not args.no_blemish,
+                                                          **{knob: float(value) if "." in value else int(value)})
     calibrated = None
     if args.calibration:
         calibration = read_calibration(args.calibration)

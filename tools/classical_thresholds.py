@@ -9,6 +9,9 @@ the bins, shirts - the same; the glove's S and V bounds are set between the two.
 for every true onion (not ignored) that an onion component of the classical detector
 matches at IoU >= 0.5, whether it counts as blemished under each (V ratio, fewest dark
 pixels) pair, and the accuracy against the labels; the best pair is printed.
+With --components: the median saturation of the skin pixels of each onion component
+the detector finds (every --every-th frame), split by whether it matches a true onion
+or ghost box (IoU >= 0.3) or none, at the same percentiles (`onion_s_max_median`).
 Prints one JSON line.
 """
 
@@ -57,18 +60,40 @@ def _blemish_grid(lf, detectors: dict, grid: dict) -> None:
                 grid[(r, n)][1] += 1
 
 
+def _component_saturation(lf, finder: ClassicalDetector, out: dict) -> None:
+    """The median skin saturation of each onion component, matched to a true onion box or not."""
+    c = finder.config
+    dets = [d for d in finder.detect(lf.color, lf.depth_m) if d.label.startswith("onion")]
+    if not dets:
+        return
+    hsv = cv2.cvtColor(lf.color, cv2.COLOR_RGB2HSV)
+    true = np.array([b for b, cls in zip(lf.labels.boxes, lf.labels.classes) if LABELS[cls] != "glove"]).reshape(-1, 4)
+    iou = iou_matrix(np.array([d.box for d in dets]), true) if len(true) else np.zeros((len(dets), 0))
+    for d, row in zip(dets, iou):
+        u0, v0, u1, v1 = (int(round(x)) for x in d.box)
+        h, s = hsv[v0:v1 + 1, u0:u1 + 1, 0].ravel(), hsv[v0:v1 + 1, u0:u1 + 1, 1].ravel()
+        skin = ((h <= c.onion_hue_max) | (h >= c.onion_hue_wrap)) & (s >= c.onion_s_min)
+        if skin.any():
+            out["matched" if row.size and row.max() >= 0.3 else "unmatched"].append(float(np.median(s[skin])))
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("recording")
     parser.add_argument("--every", type=int, default=3)
+    parser.add_argument("--components", action="store_true")
     args = parser.parse_args()
     inside = {k: [] for k in range(len(LABELS))}
     other_blue = []
     grid = {(r, n): [0, 0] for r in V_RATIOS for n in MIN_PX}   # (right, total)
+    component_s = {"matched": [], "unmatched": []}
+    finder = ClassicalDetector(ClassicalConfig(onion_s_max_median=255))
     detectors = {r: ClassicalDetector(ClassicalConfig(blemish_v_ratio=r, blemish_min_px=1, blemish_min_share=0.0))
                  for r in V_RATIOS}
     for lf in labelled_frames(args.recording, every=args.every):
         _blemish_grid(lf, detectors, grid)
+        if args.components:
+            _component_saturation(lf, finder, component_s)
         hsv = cv2.cvtColor(lf.color, cv2.COLOR_RGB2HSV)
         h, w = hsv.shape[:2]
         glove_area = np.zeros((h, w), bool)
@@ -96,6 +121,9 @@ def main() -> int:
            **{LABELS[k]: summary(v) for k, v in inside.items()}, "blue_not_glove": summary(other_blue),
            "blemish_accuracy_by_v_ratio_and_min_px": accuracy,
            "best": max(accuracy, key=accuracy.get) if accuracy else None}
+    if args.components:
+        out["component_median_s"] = {k: {"components": len(v), "percentiles": np.percentile(v, PERCENTILES).round(1).tolist()}
+                                     for k, v in component_s.items() if v}
     print(json.dumps(out))
     return 0
 
