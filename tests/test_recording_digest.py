@@ -31,7 +31,9 @@ model, a new body - updates them and says so in its commit):
   `.../compressed`, compressedDepth PNG on `.../compressedDepth`); the raw layout keeps
   its digests above (`image_transport="raw"`, unchanged bytes), and the compressed one
   is pinned beside it (COMPRESSED_*): episode 0's file, and episode 1 without the
-  encoded images (of a CompressedImage its header and format are hashed, not its data).
+  encoded images (of a CompressedImage its header and format are hashed, not its data);
+  then the depth PNG with the "up" filter on every row (faster to encode), which changes
+  episode 0's file (episode 1 without the pixels is unchanged).
 """
 
 from __future__ import annotations
@@ -56,7 +58,7 @@ from hrcdata.sim.cells.sorting.config import SortingCellConfig
 FILE_DIGEST = {"sorting_7_000.mcap": "fd831965db583ff528e2d2b8d611e56327f5ca0603d3e98506b8b9a0bfa05483"}
 WITHOUT_PIXELS_DIGEST = {"sorting_7_001.mcap": "3bd6dba7b87d98237b3547a4160cfff1be42b410c5e6eecf800f6e9ed1896e8b"}
 # The same episodes in compressed transport (the default of `record`), JPEG quality 90.
-COMPRESSED_FILE_DIGEST = {"sorting_7_000.mcap": "5a7a3bb2e35c2844921c810fd834a1bc1b73bef193608b524a54732fc84c23f7"}
+COMPRESSED_FILE_DIGEST = {"sorting_7_000.mcap": "77fcb6e8d934072b664b34b1216d7488812c44a991ca9062f972dbd98993ddc4"}
 COMPRESSED_WITHOUT_PIXELS_DIGEST = {"sorting_7_001.mcap": "62f5ffc43ab6086169bf375640b35e0e43354829d48a13d2d87fc2c0c9c371b0"}
 
 

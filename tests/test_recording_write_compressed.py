@@ -138,6 +138,8 @@ def test_the_encoding_process_writes_the_bytes_of_inline_encoding_even_when_it_d
             if k == 2:  # killed with ticks in flight: they and the rest are encoded here
                 writer_module._encoding_process_of_this_process._child.kill()
             w.write_tick(tick)
+        w.flush()  # every tick given is written once flush returns
+        assert w.stats.ticks == len(ticks)
     assert hashlib.sha256(killed.read_bytes()).digest() == hashlib.sha256(inline.read_bytes()).digest()
 
 

@@ -1,25 +1,36 @@
-"""Recording throughput against a bare getCameraImage loop, and bytes per frame.
+"""Recording throughput against a bare getCameraImage loop, and bytes per minute, by image transport.
 
-    .venv/bin/python tools/bench_recording.py            # 640x480 (the default D435 mode), 10 Hz, 3 cameras
-    .venv/bin/python tools/bench_recording.py --width 320 --height 240
-    .venv/bin/python tools/bench_recording.py --profile  # + cProfile of one recording
+    nice .venv/bin/python tools/bench_recording.py            # 640x480 (the default D435 mode), 10 Hz, 3 cameras
+    nice .venv/bin/python tools/bench_recording.py --width 320 --height 240
+    nice .venv/bin/python tools/bench_recording.py --profile  # + cProfile of one recording
 
 The cell runs with its default configuration: every sensor model on (colour noise,
 exposure, blur, motion blur, vignetting, lens distortion; D435-like depth), the
-ground truth of what each camera sees included.
+ground truth of what each camera sees included. Chunk compression lz4 (the default).
 
-Each repeat records one episode with each chunk compression; after every tick the
-same cell renders the reference right away (`cell.render_reference()`: every camera
-once with a bare p.getCameraImage, same size / renderer / flags / matrices / light),
-so load changes on a shared machine hit both sides alike:
-- t_record = cell.step() (decide, render, sensor models, ground truth) + the writer
-  (messages, CDR, chunk compression, file, finish);
-- t_render = the reference renders.
-overhead = median over repeats of t_record / t_render - 1 (budget: <= 0.25); step and
-write milliseconds per tick say which side the overhead comes from.
-Bytes: per camera frame, colour and depth separately (raw, and compressed as the
-writer's chunks would be), and file bytes / (frames * cameras); crc_ms_per_tick is the
-part of the writer's time spent on chunk CRCs. Prints one JSON line.
+Each repeat records one episode per image transport (--transports: compressed, the
+default of `record`, and raw), in an order that rotates from repeat to repeat. After
+every tick the same cell renders the reference (`cell.render_reference()`: every camera
+once with a bare p.getCameraImage, same size / renderer / flags / matrices / light), so
+load changes on a shared machine hit both sides alike. Per tick, in this order:
+1. `cell.step()` (decide, render, sensor models, ground truth) -> t_step; meanwhile the
+   writer's encoding process encodes the previous tick's images (compressed), as in a
+   real recording, where it runs beside the simulation;
+2. `writer.flush()`: the wait for that encoding, if the step was the quicker, and the
+   writing of that tick -> t_write;
+3. the reference render, while no encoding runs -> t_render;
+4. `writer.write_tick()`: messages (raw: CDR, chunk compression, file; compressed: the
+   images handed to the encoding process) -> t_write.
+The finish (close, fsync) counts to t_write. t_record = t_step + t_write; overhead =
+t_record / t_render - 1, median over repeats (budget: <= 0.25). The flush each tick
+keeps at most one tick encoding (the writer itself lets the simulation run 3 ahead).
+
+Size: file bytes per minute of simulated time, per transport, and the ratio compressed /
+raw from the same run (target <= 1/8); colour and depth bytes per camera frame. Colour
+error: the mean absolute error of the compressed recording's colour against the raw
+one's (same seed, same pixels before encoding), and for each --jpeg-qualities the size
+and error of the raw frames encoded at that quality, to choose the default. Prints one
+JSON line.
 """
 
 from __future__ import annotations
@@ -33,19 +44,17 @@ import statistics
 import sys
 import tempfile
 import time
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
-import lz4.frame
-import zstandard
-from mcap.reader import make_reader
+import cv2
+import numpy as np
 
+from hrcdata.recording import Recording
 from hrcdata.recording.batch import record_episode
+from hrcdata.recording.compressed import encode_color_jpeg
+from hrcdata.recording.writer import DEFAULT_JPEG_QUALITY, EpisodeWriter, _encoding_process
 from hrcdata.sim.cells import CellFactory
-from hrcdata.recording.writer import DEFAULT_CHUNK_SIZE, EpisodeWriter
-
-COMPRESSORS = {"lz4": lz4.frame.compress, "zstd": zstandard.compress}
 
 
 @dataclass
@@ -53,7 +62,7 @@ class Timing:
     """Seconds summed over the ticks of one interleaved episode."""
 
     step_s: float = 0.0    # cell.step(): decide, render, degrade, ground truth
-    write_s: float = 0.0   # EpisodeWriter: messages, CDR, compression, file (incl. finish)
+    write_s: float = 0.0   # EpisodeWriter: messages, CDR, encoding waits, compression, file (incl. finish)
     render_s: float = 0.0  # cell.render_reference(): the bare getCameraImage loop
 
     @property
@@ -61,27 +70,30 @@ class Timing:
         return (self.step_s + self.write_s) / self.render_s - 1
 
 
-def time_interleaved(factory: CellFactory, seed: int, ticks: int, path: Path, compression: str) -> tuple[Timing, int]:
-    """Record `ticks` ticks, rendering the reference right after each one (same scene,
-    same moment, so load changes on a shared machine hit both sides alike)."""
+def time_interleaved(factory: CellFactory, seed: int, ticks: int, path: Path, transport: str,
+                     quality: int) -> tuple[Timing, int]:
+    """Record `ticks` ticks, rendering the reference after each (module docstring)."""
     timing = Timing()
     clock = time.perf_counter
     with factory(seed) as cell:
         cell.render_reference()  # warm-up: the first render builds TinyRenderer's caches
         t0 = clock()
-        writer = EpisodeWriter(path, static_transforms=cell.static_transforms(), compression=compression)
+        writer = EpisodeWriter(path, static_transforms=cell.static_transforms(), image_transport=transport,
+                               jpeg_quality=quality)
         timing.write_s += clock() - t0
         ticks_iter = cell.run(seconds=ticks / cell.config.fps)
         for _ in range(ticks):
             t0 = clock()
             tick = next(ticks_iter)
             t1 = clock()
-            writer.write_tick(tick)
+            writer.flush()
             t2 = clock()
             cell.render_reference()
             t3 = clock()
+            writer.write_tick(tick)
+            t4 = clock()
             timing.step_s += t1 - t0
-            timing.write_s += t2 - t1
+            timing.write_s += (t2 - t1) + (t4 - t3)
             timing.render_s += t3 - t2
         t0 = clock()
         writer.close()
@@ -89,34 +101,47 @@ def time_interleaved(factory: CellFactory, seed: int, ticks: int, path: Path, co
         return timing, len(cell.camera_names)
 
 
-def image_bytes(path: Path, compression: str) -> dict[str, float]:
-    """Raw and chunk-compressed bytes per camera frame of colour and depth images."""
-    payload: dict[str, list[bytes]] = {"color": [], "depth": []}
+def image_bytes(path: Path) -> dict[str, float]:
+    """Mean bytes per camera frame of the colour and the depth payloads."""
+    from mcap.reader import make_reader
+
+    sizes: dict[str, list[int]] = {"color": [], "depth": []}
     with open(path, "rb") as f:
         for _, channel, message in make_reader(f).iter_messages():
-            kind = "color" if channel.topic.endswith("/color/image_raw") else "depth" if channel.topic.endswith("/depth/image_raw") else None
-            if kind:
-                payload[kind].append(message.data)
+            if "/color/image_raw" in channel.topic:
+                sizes["color"].append(len(message.data))
+            elif "/depth/image_raw" in channel.topic:
+                sizes["depth"].append(len(message.data))
+    return {kind: statistics.mean(v) for kind, v in sizes.items()}
+
+
+def colour_frames(path: Path) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(colour, depth metres) of every camera frame, in order."""
+    with Recording(path) as rec:
+        return [(synced[c].color, synced[c].depth_m) for synced in rec.frames() for c in sorted(synced.frames)]
+
+
+def colour_error(raw_path: Path, compressed_path: Path) -> dict[str, float]:
+    raw, compressed = colour_frames(raw_path), colour_frames(compressed_path)
+    errors = [np.abs(c.astype(np.int16) - r.astype(np.int16)).mean() for (r, _), (c, _) in zip(raw, compressed)]
+    depth_exact = all(np.array_equal(rd, cd, equal_nan=True) for (_, rd), (_, cd) in zip(raw, compressed))
+    return {"color_mae_mean": round(float(np.mean(errors)), 3), "color_mae_max": round(float(np.max(errors)), 3),
+            "depth_pixel_exact": depth_exact}
+
+
+def quality_sweep(raw_path: Path, qualities: list[int]) -> dict[str, dict[str, float]]:
+    """Per JPEG quality: bytes per colour frame and mean absolute error, over the raw frames."""
+    frames = [color for color, _ in colour_frames(raw_path)]
     out = {}
-    for kind, messages in payload.items():
-        blob = b"".join(messages)
-        compressed = sum(len(COMPRESSORS[compression](blob[i : i + DEFAULT_CHUNK_SIZE])) for i in range(0, len(blob), DEFAULT_CHUNK_SIZE))
-        out[f"{kind}_raw_bytes_per_frame"] = len(blob) / len(messages)
-        out[f"{kind}_{compression}_bytes_per_frame"] = compressed / len(messages)
+    for q in qualities:
+        sizes, errors = [], []
+        for rgb in frames:
+            data = encode_color_jpeg(rgb, q)
+            back = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)[:, :, ::-1]
+            sizes.append(len(data))
+            errors.append(np.abs(back.astype(np.int16) - rgb.astype(np.int16)).mean())
+        out[str(q)] = {"color_bytes_per_frame": round(float(np.mean(sizes))), "color_mae": round(float(np.mean(errors)), 3)}
     return out
-
-
-def crc_ms_per_tick(path: Path, ticks: int) -> float:
-    """Milliseconds per tick of the chunk CRCs (crc32 over the uncompressed message
-    bytes, as the writer computes them), median of 5."""
-    with open(path, "rb") as f:
-        blob = b"".join(message.data for _, _, message in make_reader(f).iter_messages())
-    runs = []
-    for _ in range(5):
-        t0 = time.perf_counter()
-        zlib.crc32(blob)
-        runs.append(time.perf_counter() - t0)
-    return 1000 * statistics.median(runs) / ticks
 
 
 def main() -> int:
@@ -127,43 +152,55 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=3.0)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--compression", default="lz4,zstd", help="comma-separated: lz4, zstd, none")
-    parser.add_argument("--profile", action="store_true", help="cProfile one lz4 recording; top functions to stderr")
+    parser.add_argument("--transports", default="compressed,raw", help="comma-separated: compressed, raw")
+    parser.add_argument("--jpeg-quality", type=int, default=DEFAULT_JPEG_QUALITY)
+    parser.add_argument("--jpeg-qualities", default="70,80,85,90,95", help="the colour sweep (size and error)")
+    parser.add_argument("--profile", action="store_true", help="cProfile one compressed recording; top functions to stderr")
     args = parser.parse_args()
 
     from hrcdata.sim.cells.sorting.config import SortingCellConfig
 
     factory = CellFactory("sorting", SortingCellConfig(width=args.width, height=args.height, fps=args.fps))
-    compressions = args.compression.split(",")
+    transports = args.transports.split(",")
     ticks = int(round(args.seconds * args.fps))
-    timings: dict[str, list[Timing]] = {c: [] for c in compressions}
+    minutes = ticks / args.fps / 60
+    t0 = time.perf_counter()  # started before timing: a batch's worker starts it once for all its episodes
+    _encoding_process().submit([(np.zeros((2, 2, 3), np.uint8), np.zeros((2, 2), np.uint16))], 90).result()
+    encoder_start_s = time.perf_counter() - t0
+    timings: dict[str, list[Timing]] = {t: [] for t in transports}
     result: dict[str, object] = {}
     with tempfile.TemporaryDirectory() as tmp:
+        paths = {t: Path(tmp) / f"{t}.mcap" for t in transports}
         for repeat in range(args.repeats):
-            for c in compressions[repeat % len(compressions):] + compressions[: repeat % len(compressions)]:
-                timing, cameras = time_interleaved(factory, args.seed, ticks, Path(tmp) / f"{c}.mcap", c)
-                timings[c].append(timing)
-        for c in compressions:
-            path = Path(tmp) / f"{c}.mcap"
-            result[f"overhead_{c}"] = round(statistics.median(t.overhead for t in timings[c]), 4)
-            result[f"overhead_{c}_repeats"] = [round(t.overhead, 4) for t in timings[c]]
-            result[f"write_ms_per_tick_{c}"] = round(1000 * statistics.median(t.write_s for t in timings[c]) / ticks, 2)
-            result[f"file_bytes_per_camera_frame_{c}"] = round(path.stat().st_size / (ticks * cameras))
-            if c in COMPRESSORS:
-                result.update({k: round(v) for k, v in image_bytes(path, c).items()})
-        every = [t for c in compressions for t in timings[c]]
-        result["render_ms_per_tick"] = round(1000 * statistics.median(t.render_s for t in every) / ticks, 2)
-        result["step_ms_per_tick"] = round(1000 * statistics.median(t.step_s for t in every) / ticks, 2)
-        result["crc_ms_per_tick"] = round(crc_ms_per_tick(Path(tmp) / f"{compressions[0]}.mcap", ticks), 2)
+            for t in transports[repeat % len(transports):] + transports[: repeat % len(transports)]:
+                paths[t].unlink(missing_ok=True)
+                timing, cameras = time_interleaved(factory, args.seed, ticks, paths[t], t, args.jpeg_quality)
+                timings[t].append(timing)
+        for t in transports:
+            result[f"overhead_{t}"] = round(statistics.median(x.overhead for x in timings[t]), 4)
+            result[f"overhead_{t}_repeats"] = [round(x.overhead, 4) for x in timings[t]]
+            result[f"step_ms_per_tick_{t}"] = round(1000 * statistics.median(x.step_s for x in timings[t]) / ticks, 1)
+            result[f"write_ms_per_tick_{t}"] = round(1000 * statistics.median(x.write_s for x in timings[t]) / ticks, 2)
+            size = paths[t].stat().st_size
+            result[f"file_mb_per_minute_{t}"] = round(size / minutes / 1e6, 1)
+            result[f"file_bytes_per_camera_frame_{t}"] = round(size / (ticks * cameras))
+            result.update({f"{kind}_bytes_per_camera_frame_{t}": round(v) for kind, v in image_bytes(paths[t]).items()})
+        every = [x for t in transports for x in timings[t]]
+        result["render_ms_per_tick"] = round(1000 * statistics.median(x.render_s for x in every) / ticks, 1)
+        if {"compressed", "raw"} <= set(transports):
+            result["size_ratio_compressed_to_raw"] = round(paths["compressed"].stat().st_size / paths["raw"].stat().st_size, 4)
+            result.update(colour_error(paths["raw"], paths["compressed"]))
+            result["jpeg_sweep"] = quality_sweep(paths["raw"], [int(q) for q in args.jpeg_qualities.split(",")])
         if args.profile:
             profiler = cProfile.Profile()
             profiler.enable()
-            record_episode(factory, args.seed, args.seconds, Path(tmp) / "profile.mcap", compression="lz4")
+            record_episode(factory, args.seed, args.seconds, Path(tmp) / "profile.mcap", image_transport="compressed")
             profiler.disable()
             pstats.Stats(profiler, stream=sys.stderr).sort_stats("cumulative").print_stats(30)
     result.update(
         benchmark="recording", width=args.width, height=args.height, fps=args.fps, cameras=cameras, ticks=ticks,
-        repeats=args.repeats, budget=0.25, load_average=[round(x, 2) for x in os.getloadavg()],
+        repeats=args.repeats, jpeg_quality=args.jpeg_quality, compression="lz4", budget=0.25, size_target=0.125,
+        encoder_start_s=round(encoder_start_s, 2), load_average=[round(x, 2) for x in os.getloadavg()],
     )
     print(json.dumps(result, sort_keys=True))
     return 0

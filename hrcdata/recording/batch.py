@@ -188,10 +188,10 @@ def check_output_dir(out_dir: Path) -> Path:
 # Measured on the development machine (BENCHMARKS.md, "Recording"): file bytes per raw
 # RGB-D byte by compression (the sensor models' noise leaves little to compress), and
 # seconds per camera frame (render + sensor models) ~ a + b·pixels. Compressed transport
-# ("Compressed recording"): JPEG colour and PNG depth keep ~0.25 of the raw bytes, what
-# the chunk compression leaves of that hardly differs.
+# ("Compressed recording"): JPEG colour and PNG depth files hold 0.24 (640x480) to 0.26
+# (320x240) of the raw RGB-D bytes, whatever the chunk compression (it finds little left).
 _COMPRESSED_SHARE = {"lz4": 0.94, "zstd": 0.66, "none": 1.0}
-_COMPRESSED_TRANSPORT_SHARE = 0.27
+_COMPRESSED_TRANSPORT_SHARE = 0.26
 _RENDER_S = (0.01, 5.0e-7)
 
 

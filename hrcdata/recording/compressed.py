@@ -219,10 +219,13 @@ DEPTH_PNG_FORMAT = "16UC1; compressedDepth png"
 # colour file grows fast (x1.75 at 95) for little less error; the depth, not the colour,
 # makes most of a compressed file.
 DEFAULT_JPEG_QUALITY = 90
-# zlib level 1 with the run-length strategy: on the D435-like depth model's noisy
-# millimetres every level and strategy lands within a few % of 0.53 of the raw bytes,
-# and this is the fastest of them but Huffman-only (which does not shrink runs of 0 =
-# no depth); level 9, compressed_depth_image_transport's default, takes 12x as long.
+# zlib level 1, the run-length strategy and PNG's "up" filter on every row: on the
+# D435-like depth model's noisy millimetres every level, strategy and filter lands
+# between 0.53 and 0.59 of the raw bytes (0.69 unfiltered), and this one takes 9 ms for
+# 640x480 where libpng's adaptive filter choice takes 18 ms for 0.53 and level 9,
+# compressed_depth_image_transport's default, 190 ms for 0.536: the encoding shares the
+# machine with the simulation, so time wins over 6 % of the depth bytes. The run-length
+# strategy (unlike Huffman-only) shrinks long runs of 0 = no depth.
 DEPTH_PNG_LEVEL = 1
 
 
@@ -239,8 +242,10 @@ def encode_depth_png(depth_mm: np.ndarray) -> bytes:
     """compressedDepth `data` of a uint16 [H, W] millimetre image: the ConfigHeader, then
     a 16-bit grey PNG (lossless), as `DEPTH_PNG_FORMAT` says."""
     cv2 = _cv2()
-    ok, png = cv2.imencode(".png", np.ascontiguousarray(depth_mm, dtype=np.uint16),
-                           [cv2.IMWRITE_PNG_COMPRESSION, DEPTH_PNG_LEVEL, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE])
+    params = [cv2.IMWRITE_PNG_COMPRESSION, DEPTH_PNG_LEVEL, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
+    if hasattr(cv2, "IMWRITE_PNG_FILTER"):  # OpenCV >= 4.11; before, libpng picks a filter per row
+        params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP]
+    ok, png = cv2.imencode(".png", np.ascontiguousarray(depth_mm, dtype=np.uint16), params)
     if not ok:
         raise ValueError(f"OpenCV could not encode a {depth_mm.shape} depth image as PNG")
     return CONFIG_HEADER.pack(0, 0.0, 0.0) + png.tobytes()

@@ -471,12 +471,16 @@ class EpisodeWriter:
             self.stats.ticks += 1
             wait = False
 
+    def flush(self) -> None:
+        """Write every tick given so far, waiting for its images' encoding."""
+        while self._pending:
+            self._write_encoded(wait=True)
+
     # -- finishing
     def close(self) -> RecordingStats:
         """Finish the file, make it durable and move it to `path`."""
         try:
-            while self._pending:
-                self._write_encoded(wait=True)
+            self.flush()
             self._publish_static(self._start_ns)
             self._mcap.finish()
             commit_partial(self._file, self._tmp_path, self.path)
