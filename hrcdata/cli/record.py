@@ -34,8 +34,9 @@ def record():
 # configs (options named by their knob's `cli`, e.g. --depth-noise, --color-blur).
 SORTING_KNOBS = ("width", "height", "fps", "n_onions", "blemished_fraction", "lighting_variation",
                  "lighting_switches_per_episode", "belt_speed_m_s", "passerby_rate_per_min",
-                 "passerby_crossings_per_episode", "shadows", "rig_seed", "mount_error_m", "mount_error_deg",
-                 "lens_distortion")
+                 "passerby_crossings_per_episode", "passerby_stop_s", "screen_camera", "screen_side", "screen_share",
+                 "shadows", "rig_seed", "mount_error_m", "mount_error_deg",
+                 "lens_distortion", "cameras")
 SENSOR_KNOBS = {
     "depth": (DepthSensorModel, ("noise_at_1m_m", "occlusion_shadows", "flying_pixel_probability",
                                  "range_falloff_start_m", "surface_dropout")),
@@ -97,8 +98,8 @@ def image_transport_options(default: str, why: str):
 @jobs_option
 @executor_options
 @click.option("--compression", type=click.Choice(["lz4", "zstd", "none"]), default="lz4", show_default=True, help="MCAP chunk compression.")
-@image_transport_options("compressed", "Compressed files are about a quarter of raw ones "
-                         "(BENCHMARKS.md, \"Compressed recording\").")
+@image_transport_options("compressed", "Compressed files hold 0.27-0.29 of raw ones' bytes, colour within "
+                         "about 2 grey levels, depth exact (BENCHMARKS.md, \"Compressed recording\").")
 @quiet_option
 def sorting(episodes, seconds, seed, out_dir, overwrite, append, start_time, jobs, executor, scheduler, compression,
             image_transport, jpeg_quality, quiet, **knobs):

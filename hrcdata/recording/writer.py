@@ -53,7 +53,7 @@ DEFAULT_COMPRESSION = "lz4"
 DEFAULT_CHUNK_SIZE = 4 * 1024 * 1024
 IMAGE_TRANSPORTS = ("compressed", "raw")
 # What `hrcdata record` writes unless told otherwise: what real rigs record (BENCHMARKS.md,
-# "Compressed recording": about a quarter of the raw bytes).
+# "Compressed recording": 0.27-0.29 of the raw bytes).
 DEFAULT_IMAGE_TRANSPORT = "compressed"
 DEFAULT_JPEG_QUALITY = compressed_images.DEFAULT_JPEG_QUALITY
 # Below this many pixels per tick the encoding (well under a millisecond) costs less
