@@ -220,12 +220,12 @@ DEPTH_PNG_FORMAT = "16UC1; compressedDepth png"
 # makes most of a compressed file.
 DEFAULT_JPEG_QUALITY = 90
 # zlib level 1, the run-length strategy and PNG's "up" filter on every row: on the
-# D435-like depth model's noisy millimetres every level, strategy and filter lands
-# between 0.53 and 0.59 of the raw bytes (0.69 unfiltered), and this one takes 9 ms for
-# 640x480 where libpng's adaptive filter choice takes 18 ms for 0.53 and level 9,
-# compressed_depth_image_transport's default, 190 ms for 0.536: the encoding shares the
-# machine with the simulation, so time wins over 6 % of the depth bytes. The run-length
-# strategy (unlike Huffman-only) shrinks long runs of 0 = no depth.
+# D435-like depth model's noisy millimetres levels, strategies and filters land between
+# 0.53 and 0.59 of the raw bytes (0.69-0.70 unfiltered or with fixed Huffman codes), and
+# this one takes 9 ms for 640x480 where libpng's adaptive filter choice takes 18 ms for
+# 0.53 and level 9, compressed_depth_image_transport's default, 190 ms for 0.536: the
+# encoding shares the machine with the simulation, so time wins over 6 % of the depth
+# bytes. The run-length strategy (unlike Huffman-only) shrinks long runs of 0 = no depth.
 DEPTH_PNG_LEVEL = 1
 
 
