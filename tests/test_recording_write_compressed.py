@@ -164,3 +164,19 @@ def test_the_manifest_says_how_the_images_were_written(tmp_path):
     (raw,) = json.loads((tmp_path / "r" / "manifest.json").read_text())["runs"]
     assert (compressed["image_transport"], compressed["jpeg_quality"]) == ("compressed", 75)
     assert raw["image_transport"] == "raw" and "jpeg_quality" not in raw
+
+
+def test_without_an_encoding_process_the_writer_encodes_itself(tmp_path, monkeypatch):
+    ticks = synthetic_ticks(4, width=160, height=120)
+    write_episode(tmp_path / "inline.mcap", ticks, static_transforms=STATIC_TRANSFORMS, encoder="inline")
+    monkeypatch.setattr(writer_module, "_encoding_process_of_this_process", None)
+    for executable in ("/nonexistent/python", "false"):  # cannot start; starts, dies before answering
+        import shutil
+
+        monkeypatch.setattr("sys.executable", shutil.which(executable) or executable)
+        path = tmp_path / f"{executable.strip('/').replace('/', '_')}.mcap"
+        write_episode(path, ticks, static_transforms=STATIC_TRANSFORMS, encoder="process")
+        assert path.read_bytes() == (tmp_path / "inline.mcap").read_bytes()
+    dead = writer_module._encoding_process_of_this_process
+    assert dead is not None and not dead.alive and not dead.answered
+    assert writer_module._encoding_process() is None  # and it is not started again for every tick

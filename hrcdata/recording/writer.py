@@ -225,6 +225,7 @@ class _EncodingProcess:
         self._lock = threading.Lock()
         self._requests: queue.Queue = queue.Queue()
         self.alive = True
+        self.answered = False  # one that dies before its first answer cannot start here
         # Writing 1.5 MB per camera to a pipe blocks while the child encodes the tick
         # before: a thread does it, so the simulation goes on.
         threading.Thread(target=self._send, daemon=True, name="hrcdata-encode-send").start()
@@ -267,6 +268,7 @@ class _EncodingProcess:
                 status, value = pickle.load(self._child.stdout)
                 with self._lock:
                     future = self._waiting.popleft()
+                self.answered = True
                 if status == "ok":
                     future.set_result(value)
                 else:
@@ -292,10 +294,14 @@ _encoding_process_of_this_process: _EncodingProcess | None = None
 
 
 def _encoding_process() -> _EncodingProcess | None:
-    """This process's encoding process, started on first use (~0.4 s, beside the first
-    ticks), serving every episode the process records; None where none starts."""
+    """This process's encoding process, started on first use (~0.5 s, beside the first
+    ticks), serving every episode the process records, and started again should it die
+    (killed); None where none starts, or where one died before its first answer (it
+    cannot import hrcdata, say): encoding then stays in the writer."""
     global _encoding_process_of_this_process
     current = _encoding_process_of_this_process
+    if current is not None and not current.alive and not current.answered:
+        return None
     if current is None or not current.alive:
         try:
             current = _EncodingProcess()
