@@ -23,7 +23,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from hrcdata.cli import main
 from hrcdata.recording import Recording, record_episodes, write_episode
-from hrcdata.recording import writer as writer_module
+from hrcdata.recording import encoding as encoding_module
 from hrcdata.recording.writer import EpisodeWriter
 from test_recording_support import CAMERAS, STATIC_TRANSFORMS, FakeCellFactory, synthetic_ticks
 
@@ -131,12 +131,12 @@ def test_the_encoding_process_writes_the_bytes_of_inline_encoding_even_when_it_d
     inline, process, killed = tmp_path / "inline.mcap", tmp_path / "process.mcap", tmp_path / "killed.mcap"
     write_episode(inline, ticks, static_transforms=STATIC_TRANSFORMS, encoder="inline")
     write_episode(process, ticks, static_transforms=STATIC_TRANSFORMS, encoder="process")
-    assert writer_module._encoding_process_of_this_process is not None  # it did run there
+    assert encoding_module._encoding_process_of_this_process is not None  # it did run there
     assert process.read_bytes() == inline.read_bytes()
     with EpisodeWriter(killed, static_transforms=STATIC_TRANSFORMS, encoder="process") as w:
         for k, tick in enumerate(ticks):
             if k == 2:  # killed with ticks in flight: they and the rest are encoded here
-                writer_module._encoding_process_of_this_process._child.kill()
+                encoding_module._encoding_process_of_this_process._child.kill()
             w.write_tick(tick)
         w.flush()  # every tick given is written once flush returns
         assert w.stats.ticks == len(ticks)
@@ -169,7 +169,7 @@ def test_the_manifest_says_how_the_images_were_written(tmp_path):
 def test_without_an_encoding_process_the_writer_encodes_itself(tmp_path, monkeypatch):
     ticks = synthetic_ticks(4, width=160, height=120)
     write_episode(tmp_path / "inline.mcap", ticks, static_transforms=STATIC_TRANSFORMS, encoder="inline")
-    monkeypatch.setattr(writer_module, "_encoding_process_of_this_process", None)
+    monkeypatch.setattr(encoding_module, "_encoding_process_of_this_process", None)
     for executable in ("/nonexistent/python", "false"):  # cannot start; starts, dies before answering
         import shutil
 
@@ -177,6 +177,6 @@ def test_without_an_encoding_process_the_writer_encodes_itself(tmp_path, monkeyp
         path = tmp_path / f"{executable.strip('/').replace('/', '_')}.mcap"
         write_episode(path, ticks, static_transforms=STATIC_TRANSFORMS, encoder="process")
         assert path.read_bytes() == (tmp_path / "inline.mcap").read_bytes()
-    dead = writer_module._encoding_process_of_this_process
+    dead = encoding_module._encoding_process_of_this_process
     assert dead is not None and not dead.alive and not dead.answered
-    assert writer_module._encoding_process() is None  # and it is not started again for every tick
+    assert encoding_module.encoding_process() is None  # and it is not started again for every tick

@@ -53,7 +53,8 @@ import numpy as np
 from hrcdata.recording import Recording
 from hrcdata.recording.batch import record_episode
 from hrcdata.recording.compressed import encode_color_jpeg
-from hrcdata.recording.writer import DEFAULT_JPEG_QUALITY, EpisodeWriter, _encoding_process
+from hrcdata.recording.encoding import encoding_process as _encoding_process
+from hrcdata.recording.writer import DEFAULT_JPEG_QUALITY, EpisodeWriter
 from hrcdata.sim.cells import CellFactory
 
 

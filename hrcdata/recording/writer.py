@@ -28,7 +28,6 @@ import collections
 import json
 import math
 import os
-import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -42,6 +41,7 @@ from hrcdata.geometry import CameraIntrinsics, matrix_to_quat
 from hrcdata import frames
 from hrcdata.recording import compressed as compressed_images
 from hrcdata.recording import msgdefs
+from hrcdata.recording.encoding import EncodingProcessDied, PendingTick, encoding_process  # noqa: F401
 from hrcdata.recording.topics import COMPRESSED_COLOR_SUFFIX, COMPRESSED_DEPTH_SUFFIX
 from hrcdata.types import SimTick, Transform
 
@@ -196,146 +196,6 @@ class _ChannelWriter(Ros2Writer):
         self._channel_ids[topic] = channel_id
 
 
-# ----------------------------------------------------------------------------- encoding
-class EncodingProcessDied(RuntimeError):
-    """The encoding process ended before it answered (killed, out of memory)."""
-
-
-class _EncodingProcess:
-    """`compressed.encode_rgbd` in a child Python (`compressed.serve_encoding`): one
-    request per tick, answered in order, each a Future.
-
-    A plain subprocess, not multiprocessing: a spawned multiprocessing child imports the
-    caller's main script again (running an unguarded user script twice), and a forked
-    one can deadlock on the locks of the caller's threads. The child ends when its stdin
-    closes: when this process ends, even killed. Pickles travel both ways between this
-    process and its own child only.
-    """
-
-    def __init__(self):
-        import queue
-        import subprocess
-        import sys
-
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-        self._child = subprocess.Popen(
-            [sys.executable, "-c", "from hrcdata.recording.compressed import serve_encoding; serve_encoding()"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
-        self._waiting: collections.deque = collections.deque()  # Futures in request order
-        self._lock = threading.Lock()
-        self._requests: queue.Queue = queue.Queue()
-        self.alive = True
-        self.answered = False  # one that dies before its first answer cannot start here
-        # Writing 1.5 MB per camera to a pipe blocks while the child encodes the tick
-        # before: a thread does it, so the simulation goes on.
-        threading.Thread(target=self._send, daemon=True, name="hrcdata-encode-send").start()
-        threading.Thread(target=self._receive, daemon=True, name="hrcdata-encode-receive").start()
-
-    def submit(self, images: list, quality: int):
-        from concurrent.futures import Future
-
-        future = Future()
-        with self._lock:
-            if not self.alive:
-                raise EncodingProcessDied("the encoding process has ended")
-            self._waiting.append(future)
-        self._requests.put((images, quality))
-        return future
-
-    def _send(self) -> None:
-        import pickle
-
-        try:
-            while True:
-                request = self._requests.get()
-                if request is None:
-                    break
-                pickle.dump(request, self._child.stdin, protocol=pickle.HIGHEST_PROTOCOL)
-                self._child.stdin.flush()
-        except (OSError, ValueError):  # the child has gone: _receive fails what waits
-            pass
-        finally:
-            try:
-                self._child.stdin.close()
-            except OSError:
-                pass
-
-    def _receive(self) -> None:
-        import pickle
-
-        try:
-            while True:
-                status, value = pickle.load(self._child.stdout)
-                with self._lock:
-                    future = self._waiting.popleft()
-                self.answered = True
-                if status == "ok":
-                    future.set_result(value)
-                else:
-                    future.set_exception(ValueError(value))
-        except (EOFError, OSError, pickle.UnpicklingError, IndexError):
-            pass
-        with self._lock:
-            self.alive = False
-            waiting, self._waiting = list(self._waiting), collections.deque()
-        for future in waiting:
-            if not future.done():
-                future.set_exception(EncodingProcessDied("the encoding process ended before it answered"))
-
-    def close(self) -> None:
-        self._requests.put(None)
-        try:
-            self._child.wait(timeout=5)
-        except Exception:
-            self._child.kill()
-
-
-_encoding_process_of_this_process: _EncodingProcess | None = None
-
-
-def _encoding_process() -> _EncodingProcess | None:
-    """This process's encoding process, started on first use (~0.5 s, beside the first
-    ticks), serving every episode the process records, and started again should it die
-    (killed); None where none starts, or where one died before its first answer (it
-    cannot import hrcdata, say): encoding then stays in the writer."""
-    global _encoding_process_of_this_process
-    current = _encoding_process_of_this_process
-    if current is not None and not current.alive and not current.answered:
-        return None
-    if current is None or not current.alive:
-        try:
-            current = _EncodingProcess()
-        except OSError:
-            return None
-        if _encoding_process_of_this_process is None:
-            import atexit
-
-            atexit.register(lambda: _encoding_process_of_this_process and _encoding_process_of_this_process.close())
-        _encoding_process_of_this_process = current
-    return current
-
-
-class _PendingTick:
-    """One tick's messages, in publishing order, waiting for its images' encoding."""
-
-    def __init__(self, stamp_ns: int, messages: list, images: list, encoded):
-        self.stamp_ns = stamp_ns
-        self.messages = messages  # (topic, type, message), (camera, 0 | 1) where an image goes
-        self.images = images  # [(rgb, depth mm)], kept to encode here should the process die
-        self.encoded = encoded  # a Future of encode_rgbd(images), or its list
-
-    def done(self) -> bool:
-        return not hasattr(self.encoded, "done") or self.encoded.done()
-
-    def result(self, quality: int) -> list[tuple[bytes, bytes]]:
-        if not hasattr(self.encoded, "result"):
-            return self.encoded
-        try:
-            return self.encoded.result()
-        except EncodingProcessDied:  # killed, out of memory: encode here instead
-            return compressed_images.encode_rgbd(self.images, quality)
-
-
 class EpisodeWriter:
     """Writes the ticks of one episode to `path` (an .mcap file), atomically.
 
@@ -369,7 +229,7 @@ class EpisodeWriter:
         self.image_transport = image_transport
         self.jpeg_quality = int(jpeg_quality)
         self._encoder = encoder
-        self._pending: collections.deque[_PendingTick] = collections.deque()
+        self._pending: collections.deque[PendingTick] = collections.deque()
         self._static_transforms = tuple(static_transforms)
         self._static_written = False
         self._last_stamp_ns = -1
@@ -443,7 +303,7 @@ class EpisodeWriter:
         for key in sorted(tick.groundtruth):
             messages.append((frames.groundtruth_topic(key), msgdefs.STRING, {"data": groundtruth_json(tick.groundtruth[key])}))
         images = [] if raw else [(cam.color, cam.depth_mm) for cam in tick.cameras.values()]
-        self._pending.append(_PendingTick(stamp, messages, images, self._encode(images)))
+        self._pending.append(PendingTick(stamp, messages, images, self._encode(images)))
         self._write_encoded(wait=len(self._pending) > _MAX_PENDING_TICKS)
 
     def _encode(self, images: list):
@@ -452,7 +312,7 @@ class EpisodeWriter:
             return []
         pixels = sum(rgb.shape[0] * rgb.shape[1] for rgb, _ in images)
         if self._encoder == "process" or (self._encoder == "auto" and pixels >= WORKER_MIN_PIXELS):
-            process = _encoding_process()
+            process = encoding_process()
             if process is not None:
                 try:
                     return process.submit(images, self.jpeg_quality)
