@@ -34,6 +34,9 @@ model, a new body - updates them and says so in its commit):
   encoded images (of a CompressedImage its header and format are hashed, not its data);
   then the depth PNG with the "up" filter on every row (faster to encode), which changes
   episode 0's file (episode 1 without the pixels is unchanged).
+- issue 29 (occlusion the cell makes): every episode's first guaranteed passer-by stops
+  in front of cam_robot on a step there (a new body) for `passerby_stop_s` (15 s), which
+  changes both episodes in both layouts (the 1 s episodes are inside the stop).
 """
 
 from __future__ import annotations
@@ -55,11 +58,11 @@ from hrcdata.sim.cells.sorting.config import SortingCellConfig
 # (`_without_pixels`). The auto-exposure meters the image before the sensor model's noise
 # and rounding, where the variants were seen to differ; should another machine's kernels
 # reach the ground truth (its exposure), this digest tells, and gets a variant.
-FILE_DIGEST = {"sorting_7_000.mcap": "fd831965db583ff528e2d2b8d611e56327f5ca0603d3e98506b8b9a0bfa05483"}
-WITHOUT_PIXELS_DIGEST = {"sorting_7_001.mcap": "3bd6dba7b87d98237b3547a4160cfff1be42b410c5e6eecf800f6e9ed1896e8b"}
+FILE_DIGEST = {"sorting_7_000.mcap": "d155929db3820a9ee06dcdc74c0c3c75d1988f5f252ba6c44897853302bb4de0"}
+WITHOUT_PIXELS_DIGEST = {"sorting_7_001.mcap": "3255a5e17ff62e68509fe8d2b82e5b0533e90e80cd02271ef126f19f4ccc5013"}
 # The same episodes in compressed transport (the default of `record`), JPEG quality 90.
-COMPRESSED_FILE_DIGEST = {"sorting_7_000.mcap": "77fcb6e8d934072b664b34b1216d7488812c44a991ca9062f972dbd98993ddc4"}
-COMPRESSED_WITHOUT_PIXELS_DIGEST = {"sorting_7_001.mcap": "62f5ffc43ab6086169bf375640b35e0e43354829d48a13d2d87fc2c0c9c371b0"}
+COMPRESSED_FILE_DIGEST = {"sorting_7_000.mcap": "a42c8eb8c157033fa4da39a4c336017fbfd31a453b156aca5cc3dcfc05132189"}
+COMPRESSED_WITHOUT_PIXELS_DIGEST = {"sorting_7_001.mcap": "95a7a41ecc71006818abd93fcca881b56c4494fb8e6a1f3de28d162b8644868b"}
 
 
 def _without_pixels(path) -> str:

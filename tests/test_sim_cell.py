@@ -367,7 +367,8 @@ def test_blemish_can_hide_on_the_belt(episode):
 
 # ----------------------------------------------------------------------------- realism
 def test_passerby_occludes_and_ground_truth_says_so():
-    cfg = SortingCellConfig(width=32, height=24, passerby_rate_per_min=60.0, passerby_cameras=("cam_robot",))
+    cfg = SortingCellConfig(width=32, height=24, passerby_rate_per_min=60.0, passerby_cameras=("cam_robot",),
+                            passerby_stop_s=0.0)  # people walking past (the stop: tests/test_occlusion_truth.py)
     with SortingCell(cfg, seed=2) as cell:
         ticks = list(cell.run(6.0))
     fractions = np.array([t.groundtruth["cameras"]["cam_robot"]["passerby_pixel_fraction"] for t in ticks])

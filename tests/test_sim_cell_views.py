@@ -31,10 +31,13 @@ def test_overhead_keeps_both_agents_in_frame_and_side_cameras_their_agent(render
         overhead = tick.groundtruth["cameras"]["cam_overhead"]["bodies"]
         assert overhead["robot"]["keypoints_in_frame"] == 1.0 and overhead["human"]["keypoints_in_frame"] == 1.0
     for camera, agent in FACING.items():
-        seen = [t.groundtruth["cameras"][camera]["bodies"][agent] for t in ticks]
+        # (but while the episode's passer-by stands in front of the camera, on its step)
+        clear = [t for t in ticks if t.groundtruth["cameras"][camera]["passerby_pixel_fraction"] < 0.3]
+        assert len(clear) >= 0.2 * len(ticks), camera
+        seen = [t.groundtruth["cameras"][camera]["bodies"][agent] for t in clear]
         assert np.mean([s["visible"] for s in seen]) == 1.0, camera
         assert np.mean([s["keypoints_in_frame"] for s in seen]) >= 0.95, camera
-        occlusion = [t.groundtruth["cameras"][camera]["occlusion_by_agent"][agent] for t in ticks]
+        occlusion = [t.groundtruth["cameras"][camera]["occlusion_by_agent"][agent] for t in clear]
         assert np.median([o for o in occlusion if o is not None]) <= 0.35, camera
     # (At 16x12 the glove and the gripper are a pixel at most: seen now and then.)
     assert any(t.groundtruth["cameras"]["cam_robot"]["bodies"]["glove"]["visible"] for t in ticks)

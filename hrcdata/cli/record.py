@@ -34,7 +34,8 @@ def record():
 # configs (options named by their knob's `cli`, e.g. --depth-noise, --color-blur).
 SORTING_KNOBS = ("width", "height", "fps", "n_onions", "blemished_fraction", "lighting_variation",
                  "lighting_switches_per_episode", "belt_speed_m_s", "passerby_rate_per_min",
-                 "passerby_crossings_per_episode", "shadows", "rig_seed", "mount_error_m", "mount_error_deg",
+                 "passerby_crossings_per_episode", "passerby_stop_s", "screen_camera", "screen_side", "screen_share",
+                 "shadows", "rig_seed", "mount_error_m", "mount_error_deg",
                  "lens_distortion")
 SENSOR_KNOBS = {
     "depth": (DepthSensorModel, ("noise_at_1m_m", "occlusion_shadows", "flying_pixel_probability",

@@ -15,7 +15,11 @@ closed loop, `hrcdata.irl.closed_loop`); the human's are always the expert's. Th
 RGB-D cameras (`config.CAMERA_SPECS`, D435-like sensor models in `hrcdata.sim.rig`):
 `cam_robot` behind the robot looking past it at the human, `cam_human` behind the
 human looking over its shoulder at the robot, `cam_overhead` above the belt. Onions
-are textured meshes (`hrcdata.sim.onions`).
+are textured meshes (`hrcdata.sim.onions`). What gets between a camera and the work
+(`hrcdata.sim.occluders`): the other agent's arm, a passer-by walking across the side
+cameras' views and, once an episode, standing on a step in front of cam_robot for
+`passerby_stop_s`, blinding it to the human's hands; and, with `screen_camera`, a
+board that hides part of one camera's view.
 
 Ground truth is derived from the simulator state every frame, never replayed from a
 script. An agent that finds no reachable onion keeps detecting (looking from home);
@@ -70,11 +74,12 @@ from hrcdata.geometry import invert_transform
 from hrcdata.sim.agents import HumanProxy, PandaArm
 from hrcdata.sim.cells.sorting.actions import SortingActions
 from hrcdata.sim.cells.sorting.config import (CAMERA_NAMES, CAMERA_SPECS, HUMAN_FEET, HUMAN_MOTION,
-                                              PASSERBY_CORRIDORS, ROBOT_BASE, ROBOT_MOTION, SortingCellConfig)
+                                              PASSERBY_CORRIDORS, ROBOT_BASE, ROBOT_MOTION,
+                                              SortingCellConfig)
 from hrcdata.sim.cells.sorting.room import DROPOUT, build_room
 from hrcdata.sim.cells.sorting.sorter import BELT_CLEARANCE, LANE_Y, OnionBody, Sorter, onion_id, placed_onions
 from hrcdata.sim.lighting import LightingSchedule
-from hrcdata.sim.occluders import Passerby
+from hrcdata.sim.occluders import Passerby, screen_box, step_box
 from hrcdata.sim.onions import create_onion_body, make_onion_shape
 from hrcdata.sim.placement import Placer
 from hrcdata.sim.rig import Rig, WatchedAgent, draw_rig_errors
@@ -151,11 +156,13 @@ class SortingCell(SceneOwner, SortingActions):
         self.placer = Placer(self.pb, self.client)
         try:
             self.room = build_room(self.scene)
+            self._build_screen()
             self._build_agents()
             self._build_onions()
             by_name = {s.name: s for s in CAMERA_SPECS}
             self.passerby = Passerby(self.pb, rng_passerby, config.passerby_rate_per_min,
                                      [by_name[name] for name in config.passerby_cameras], PASSERBY_CORRIDORS)
+            self._build_steps()
             self.rig = self._build_rig(sensor_seeds)
         except Exception:
             self.close()
@@ -188,6 +195,27 @@ class SortingCell(SceneOwner, SortingActions):
         for s in (self.robot, self.human):
             s.body.set_pose(s.pose)
             s.update_region()
+
+    def _build_steps(self):
+        """The step in front of each camera a passer-by may stop at (when stops can happen)."""
+        cfg = self.config
+        if cfg.passerby_stop_s <= 0 or cfg.passerby_crossings_per_episode <= 0:
+            return
+        for camera in cfg.passerby_stop_cameras:
+            if camera in self.passerby.cameras:
+                half, centre = step_box(*self.passerby.stop_spot(camera))
+                self.room.surfaces.setdefault("step", []).append(self.scene.box(half, centre, [0.45, 0.36, 0.25, 1.0]))
+
+    def _build_screen(self):
+        """The board in front of `screen_camera` (config), if any: a surface without depth
+        dropouts that hides part of the camera's view (`occluders.screen_box`)."""
+        cfg = self.config
+        if not cfg.screen_camera or cfg.screen_share <= 0:
+            return
+        spec = {s.name: s for s in CAMERA_SPECS}[cfg.screen_camera]
+        half, centre, orientation = screen_box(spec, cfg.width / cfg.height, cfg.screen_side, cfg.screen_share)
+        self.room.surfaces.setdefault("screen", []).append(
+            self.scene.box(half, centre, [0.32, 0.30, 0.27, 1.0], orientation=orientation))
 
     def _build_onions(self):
         cfg, rng = self.config, self._rng_layout
@@ -251,7 +279,7 @@ class SortingCell(SceneOwner, SortingActions):
                 rig.register(f"blemish:{onion.index}", onion.uid, links=[0], mover=True)
         for material, uids in self.room.surfaces.items():
             for uid in uids:
-                rig.register("static", uid, dropout=DROPOUT[material])
+                rig.register("static", uid, dropout=DROPOUT.get(material, 0.0))
         return rig
 
     def _apply_onion(self, onion: OnionBody):
@@ -284,7 +312,8 @@ class SortingCell(SceneOwner, SortingActions):
             self._episode_planned = True
             t0, t1 = self.time_s, self.time_s + n / self.config.fps
             self.lighting.guarantee_switches(t0, t1, self.config.lighting_switches_per_episode)
-            self.passerby.guarantee_crossings(t0, t1, self.config.passerby_crossings_per_episode)
+            self.passerby.guarantee_crossings(t0, t1, self.config.passerby_crossings_per_episode,
+                                              self.config.passerby_stop_s, self.config.passerby_stop_cameras)
         return (step() for _ in range(n))
 
     def _step_task(self) -> dict:

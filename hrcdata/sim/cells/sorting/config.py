@@ -10,7 +10,7 @@ from hrcdata.config import Range, check_knobs, knob
 from hrcdata.sim.camera import CameraSpec
 from hrcdata.sim.color import ColorSensorModel
 from hrcdata.sim.depth import DepthSensorModel
-from hrcdata.sim.occluders import Corridor, can_be_crossed
+from hrcdata.sim.occluders import SCREEN_SIDES, Corridor, can_be_crossed
 from hrcdata.tasks.sorting.regions import BELT_TOP
 
 if False:  # typing only
@@ -131,7 +131,11 @@ class SortingCellConfig(RigConfig):
     times a minute and at least `lighting_switches_per_episode` times per episode; a
     passer-by crosses the side cameras `passerby_rate_per_min` times a minute and at
     least `passerby_crossings_per_episode` times per episode (an episode: one `run`
-    or `run_task` call, as the recorder makes).
+    or `run_task` call, as the recorder makes), the first guaranteed one stopping for
+    `passerby_stop_s` in front of the camera, between it and the agent it faces
+    (`occluders.Passerby.stop_spot`, on a step there). `screen_camera` (none by default) gets a board
+    hung in front of it that hides `screen_share` of its image from its `screen_side`
+    edge: a view of part of the agent only.
     """
 
     n_onions: int = knob(12, "onions on the belt (what fits on it)", Range(1, 14, integer=True), cli="--onions")
@@ -152,7 +156,17 @@ class SortingCellConfig(RigConfig):
                                         Range(0.0), unit="/min", cli="--passerby-rate")
     passerby_crossings_per_episode: int = knob(1, "passer-by crossings every episode has at least (0 = only the "
                                                   "rate's)", Range(0, 20, integer=True), cli="--passerby-crossings")
+    passerby_stop_s: float = knob(15.0, "the first guaranteed passer-by stops this long in front of the camera it "
+                                        "crosses, hiding the agent it faces (0 = walks through)", Range(0.0, 60.0),
+                                  unit="s", cli="--passerby-stop")
     passerby_cameras: tuple[str, ...] = ("cam_robot", "cam_human")
+    passerby_stop_cameras: tuple[str, ...] = ("cam_robot",)  # those a stop may be in front of
+    screen_camera: str = knob("", "a camera with a board in front of it that hides part of its view (empty = none)",
+                              choices=("", *CAMERA_NAMES))
+    screen_side: str = knob("right", "the edge of the screened camera's image the board hides from",
+                            choices=SCREEN_SIDES)
+    screen_share: float = knob(0.4, "share of the screened camera's image (across from its edge) the board hides",
+                               Range(0.0, 1.0))
     shadows: bool = knob(False, "TinyRenderer shadows (slower)")
 
     @property
@@ -162,6 +176,11 @@ class SortingCellConfig(RigConfig):
     def __post_init__(self):
         super().__post_init__()
         object.__setattr__(self, "passerby_cameras", tuple(self.passerby_cameras))
+        object.__setattr__(self, "passerby_stop_cameras", tuple(self.passerby_stop_cameras))
+        stray = [c for c in self.passerby_stop_cameras if c not in CROSSABLE_CAMERAS]
+        if stray:
+            raise ValueError(f"SortingCellConfig: passerby_stop_cameras may name {' and '.join(CROSSABLE_CAMERAS)} "
+                             f"only, got {stray}")
         bad = [c for c in self.passerby_cameras if c not in CROSSABLE_CAMERAS]
         if bad:
             raise ValueError(f"SortingCellConfig: passerby_cameras may name {' and '.join(CROSSABLE_CAMERAS)} only, "
