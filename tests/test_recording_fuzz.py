@@ -9,6 +9,14 @@ flipped chunk and chunk index times, flipped statistics) and valid files the rea
 must accept (a chunk written twice, chunks without message indexes); then the same for
 the file without its summary. Without any CRC (writers that leave them out) only chunk
 payload bytes can pass unnoticed: a changed pixel is valid data to any reader.
+
+Compressed recordings (`record`'s default) also get their images corrupted inside an
+intact container (hrcdata.recording.payload_fuzzing): JPEG colour and compressedDepth PNG
+payloads flipped, zeroed, cut into and cut short, compressedDepth config headers flipped
+and cut. Each is one clean error line (nothing else on stderr, not even the decoders' own
+lines on fd 2) or reads identically; a JPEG, which has no checksum, may also decode to
+other pixels. `record info --recover` reads every refused one whole but its one frame,
+which it lists with its topic and stamp.
 """
 
 from __future__ import annotations
@@ -20,8 +28,11 @@ import pytest
 
 from hrcdata.cli import main
 from hrcdata.recording.fuzzing import (
-    BAD_OUTCOMES, GOOD_OUTCOMES, STRUCTURAL_KINDS, campaign, regions, structural_variants, variants, without_crcs, without_summary,
+    BAD_OUTCOMES, GOOD_OUTCOMES, STRUCTURAL_KINDS, campaign, digest, judge, regions, structural_variants, variants, without_crcs,
+    without_summary,
 )
+from hrcdata.recording.info import summarise
+from hrcdata.recording.payload_fuzzing import PAYLOAD_KINDS, payload_variants, recovered_as_expected, rewrite
 from test_recording_support import write_chunked
 
 SEED = 20240611
@@ -62,3 +73,33 @@ def test_without_a_summary(recording, tmp_path):
 def test_without_crcs_only_payload_bytes_can_pass(recording, tmp_path):
     results = run(tmp_path, without_crcs(recording.read_bytes()), 100, SEED + 2, structural=27)
     assert not bad(results, allowed_regions=("chunk payload",)), bad(results, ("chunk payload",))[:5]
+
+
+@pytest.fixture(scope="module")
+def compressed(tmp_path_factory):
+    return write_chunked(tmp_path_factory.mktemp("fuzz") / "compressed.mcap", 6, image_transport="compressed")
+
+
+def test_corrupt_image_payloads_are_clean_errors_and_recover_drops_just_their_frame(compressed, tmp_path):
+    original = tmp_path / "original.mcap"
+    original.write_bytes(rewrite(compressed.read_bytes()))
+    reference, info = digest(original), summarise(original)
+    assert reference == digest(compressed)  # the rewrite alone changes nothing read
+    outcomes, unrecovered = collections.Counter(), []
+    for i, v in enumerate(payload_variants(compressed.read_bytes(), SEED, 72)):
+        path = tmp_path / f"variant_{i}.mcap"
+        path.write_bytes(v.data)
+        outcome, detail = judge(path, reference, info.to_json(), main, 60, expect=v.expect)
+        outcomes[v.region, v.kind, outcome] += 1
+        assert outcome in GOOD_OUTCOMES, (v.name, outcome, detail)
+        if outcome == "clean error":
+            assert " ns: " in detail and "/compressed" in detail, detail  # the file, the topic, the stamp
+            if why := recovered_as_expected(path, info.synchronised_frames, main):
+                unrecovered.append((v.name, why))
+        path.unlink()
+    assert not unrecovered, unrecovered[:5]
+    regions_kinds = {(r, k.split()[-1]) for r, k, _ in outcomes}
+    assert regions_kinds == {(r, k) for r in ("jpeg", "png", "compressedDepth header") for k in PAYLOAD_KINDS}
+    # Only a JPEG (no checksum) may decode to other pixels; a cut-short one never does.
+    assert all(r == "jpeg" and k != "payload truncate" for r, k, o in outcomes if o == "other pixels")
+    assert sum(n for (r, k, o), n in outcomes.items() if o == "clean error") > 50

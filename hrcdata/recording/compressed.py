@@ -31,6 +31,7 @@ import numpy as np
 
 from hrcdata.errors import BadInputError
 from hrcdata.recording.images import MILLIMETRE
+from hrcdata.recording.integrity import corruption_said, native_stderr
 
 CONFIG_HEADER = struct.Struct("<iff")  # int32 format, float32 depthQuantA, float32 depthQuantB
 CONFIG_HEADER_BYTES = CONFIG_HEADER.size
@@ -90,9 +91,12 @@ def _imdecode(data: bytes, where: str, what: str) -> np.ndarray:
     level = logging.getLogLevel()
     logging.setLogLevel(logging.LOG_LEVEL_ERROR)
     try:
-        image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) if data else None
+        with native_stderr() as said:  # libjpeg and libpng print to fd 2: no line beside ours
+            image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) if data else None
     finally:
         logging.setLogLevel(level)
+    if (warning := corruption_said(said)) is not None:
+        raise BadInputError(f"{where}: the {what} payload ({len(data)} bytes) does not decode cleanly ({warning}); the image is corrupt")
     if image is None or image.size == 0:
         raise BadInputError(f"{where}: the {what} payload ({len(data)} bytes) does not decode; the image is corrupt or truncated")
     return image

@@ -247,6 +247,7 @@ class _Video:
     codec: Any = None
     packets: int = 0
     skipped: int = 0
+    broken: bool = False  # a packet did not decode: nothing does until the next key frame (--recover reads on)
 
 
 class VideoStreams:
@@ -280,8 +281,11 @@ class VideoStreams:
         video.packets += 1
         if video.codec is None:
             if not is_key_frame(fmt, data):
+                if video.broken:
+                    raise BadInputError(f"{where}: a {fmt} delta frame after a packet that did not decode; nothing decodes before the next key frame")
                 video.skipped += 1
                 return None
+            video.broken = False
             video.codec = _open_decoder(fmt, where)
             if video.skipped:
                 self.notes.append(
@@ -291,9 +295,11 @@ class VideoStreams:
         try:
             pictures = video.codec.decode(av.Packet(data)) if data else None
         except av.FFmpegError as err:
+            video.codec, video.broken = None, True
             why = getattr(err, "strerror", None) or one_line(err)
             raise BadInputError(f"{where}: the {fmt} packet ({len(data)} bytes) does not decode ({why}); the video is corrupt") from None
         if not pictures or len(pictures) != 1:
+            video.codec, video.broken = None, True
             got = "no picture" if not pictures else f"{len(pictures)} pictures"
             raise BadInputError(f"{where}: the {fmt} packet ({len(data)} bytes) decodes to {got}, not one frame; the video is corrupt or has B-frames")
         msg.image = pictures[0].to_ndarray(format="rgb24")
@@ -301,7 +307,7 @@ class VideoStreams:
 
     def finish(self) -> None:
         for topic, video in self._videos.items():
-            if video.packets and video.codec is None:
+            if video.packets and video.codec is None and not video.broken:
                 raise BadInputError(f"{self.path}: {topic} holds {video.packets} video packets and no key frame; nothing decodes (record with key frames)")
 
 

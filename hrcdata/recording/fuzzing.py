@@ -9,12 +9,17 @@ second time, and a valid chunk written over another. `structural_variants` rewri
 the file whole (`McapLayout`) so that one declaration lies consistently (message
 indexes emptied, dropped or pointing elsewhere, a chunk replaced and re-indexed, chunk
 and statistics fields flipped) or so that it stays valid (a chunk written twice, no
-message indexes). `judge` runs `hrcdata record info` on a variant and sorts the outcome:
+message indexes). `payload_variants` leaves the container intact (written again by the
+`mcap` library, every CRC right) and corrupts one image payload: a JPEG or a PNG
+flipped, zeroed, cut short or cut into, a compressedDepth config header flipped, cut
+short or cut into. `judge` runs `hrcdata record info` on a variant and sorts the outcome:
 
 - "clean error": exit code != 0 and exactly one `hrcdata: error:` line on stderr;
 - "identical": exit 0 and everything the reader yields equals the original's;
 - "valid, read": a valid variant read as the `mcap` library reads it ("valid, refused",
   a defect, where it was refused);
+- "other pixels": a JPEG changed where no checksum covers it (its entropy-coded data,
+  its tables), decoded to other pixels of the same frames: JPEG cannot tell;
 - "different data": exit 0 but something read differs from the original (a defect);
 - "messy error": a non-zero exit with more or other stderr (a defect);
 - "traceback": an exception escaped (a defect); "hang": no verdict in time (a defect).
@@ -41,7 +46,7 @@ from hrcdata.recording.mcap_records import (
 )
 
 _REPEATED = "repeats the chunk at byte"  # record info's note on a chunk written twice
-GOOD_OUTCOMES = ("clean error", "identical", "valid, read")
+GOOD_OUTCOMES = ("clean error", "identical", "valid, read", "other pixels")
 BAD_OUTCOMES = ("different data", "messy error", "traceback", "hang", "valid, refused")
 _REGION_NAMES = {
     1: "header", 3: "data schema", 4: "data channel", 5: "data message", 7: "message index", 9: "attachment",
@@ -58,7 +63,8 @@ class Variant:
     data: bytes
     # "corrupt": refused, or read identically to the original; "valid": a valid file,
     # read as the `mcap` library reads it (`reference_counts`), never refused; "either":
-    # nothing in the file can tell it from a valid one: refused, or read as a valid one.
+    # nothing in the file can tell it from a valid one: refused, or read as a valid one;
+    # "pixels": a JPEG payload changed: refused, identical, or read as other pixels.
     expect: str = "corrupt"
     note: str = ""  # what record info must say (in its notes) when it reads the variant
 
@@ -223,6 +229,24 @@ def _time_limit(seconds: float):
         signal.signal(signal.SIGALRM, previous)
 
 
+@contextlib.contextmanager
+def _fd2_into(lines: list[str]):
+    """The lines written to fd 2 (by C code, past sys.stderr) while the block runs."""
+    import os
+    import tempfile
+
+    with tempfile.TemporaryFile() as capture:
+        saved = os.dup(2)
+        os.dup2(capture.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            capture.seek(0)
+            lines += capture.read().decode(errors="replace").splitlines()
+
+
 def _comparable_info(text: str) -> dict:
     info = json.loads(text)
     for key in ("path", "files", "size_bytes"):
@@ -243,13 +267,14 @@ def judge(path: str | Path, original_digest: str, original_info: str, cli, time_
     module stays below the CLI in the package graph. `expect`: see `Variant.expect`; a
     file read as a valid one is "valid, read", a valid one refused "valid, refused";
     `note`: what its notes must say when it is read as a valid one."""
-    valid = expect != "corrupt"
+    valid = expect in ("valid", "either")
     from hrcdata.errors import HrcdataError
 
-    out, err = io.StringIO(), io.StringIO()
+    out, err, native = io.StringIO(), io.StringIO(), []
     try:
         with _time_limit(time_limit_s), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            code = cli(["record", "info", "--json", str(path)])
+            with _fd2_into(native):  # what C code (a decoder) prints beside the error line
+                code = cli(["record", "info", "--json", str(path)])
             same = None
             if code == 0 and valid:
                 try:
@@ -270,13 +295,15 @@ def judge(path: str | Path, original_digest: str, original_info: str, cli, time_
         return "hang", f"no verdict in {time_limit_s:g} s"
     except Exception as error:  # the defect this tool looks for
         return "traceback", f"{type(error).__name__}: {error}"
-    lines = [line for line in err.getvalue().splitlines() if line.strip()]
+    lines = [line for line in [*err.getvalue().splitlines(), *native] if line.strip()]
     if code != 0 and expect == "valid":
         return "valid, refused", " | ".join(lines)[:500]
     if code != 0:
         if len(lines) == 1 and lines[0].startswith("hrcdata: error: "):
             return "clean error", lines[0][len("hrcdata: error: "):]
         return "messy error", " | ".join(lines)[:500]
+    if not same and expect == "pixels" and _comparable_info(out.getvalue()) == _comparable_info(original_info):
+        return "other pixels", "the JPEG decodes to other pixels (no checksum covers them)"
     if not same:
         return "different data", "exit 0 but the data read differs from the original"
     return "identical", ""
@@ -402,3 +429,4 @@ def campaign(data: bytes, directory: Path, variants_of: Iterator[Variant], cli, 
             path.unlink()
         results.append((dataclasses.replace(v, data=b""), outcome, detail))  # the bytes are not kept
     return results
+

@@ -238,5 +238,5 @@ def summarise(path: str | os.PathLike, *, sync_tolerance_ns: int | None = None, 
             synchronised_frames=synchronised, unmatched_frames=stats.unmatched_frames,
             groundtruth={t[len(GROUNDTRUTH_PREFIX):]: counts[t] for t in sorted(gt_topics)},
             tf_messages=counts[TF], tf_static_transforms=len(static_children), joint_states=counts[JOINT_STATES],
-            notes=tuple(rec.notes), dropped=tuple(source.dropped),
+            notes=tuple(rec.notes), dropped=tuple(rec.dropped),
         )

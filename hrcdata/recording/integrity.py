@@ -14,8 +14,13 @@ librealsense SDK's own StreamInfo.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import io
+import os
+import sys
+import tempfile
+import threading
 from contextlib import redirect_stderr
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -26,6 +31,8 @@ from hrcdata.errors import BadInputError
 
 # What to tell the user whose file is corrupt.
 RECOVER_HINT = "re-record it, or read what is intact with `hrcdata record info --recover`"
+# ... and of an image that does not decode in an intact file (every reading verb has the flag).
+FRAME_HINT = "--recover (record info, perceive, extract, inspect) drops that frame and reads on"
 # A corrupt length prefix must not make the decoder loop over billions of elements.
 _MAX_SEQUENCE_LENGTH = 2**28
 _IDL_SEPARATOR = "=" * 80 + "\n"
@@ -193,3 +200,69 @@ def _decoder(type_name: str, definition: str, encoding: str, ros1: bool) -> Mess
 
 def cached_decoder(type_name: str, definition: str, encoding: str, ros1: bool, where: str) -> MessageDecoder:
     return make_decoder(type_name, definition, encoding, ros1=ros1, where=where)
+
+
+class FrameDrops:
+    """What `--recover` does with a frame whose image does not decode (a corrupt JPEG,
+    PNG, compressedDepth or video packet in an intact container): without `recover`
+    the one-line error stands; with it the synchronised frame is dropped and the error
+    kept in `lines`, which `Recording.dropped` lists beside what the container lost."""
+
+    def __init__(self, recover: bool):
+        self.recover = recover
+        self.lines: list[str] = []
+
+    def attempt(self, stamp_ns: int, make: Callable[[], Any]) -> Any:
+        """`make()`, or None for a frame dropped in recover mode."""
+        try:
+            return make()
+        except BadInputError as err:
+            if not self.recover:
+                if "corrupt" in str(err) and "--recover" not in str(err):
+                    raise BadInputError(f"{err}; {FRAME_HINT}") from None
+                raise
+            self.drop(stamp_ns, err)
+            return None
+
+    def drop(self, stamp_ns: int, err: BadInputError) -> None:
+        self.lines.append(f"dropped the frame at {stamp_ns} ns: {err}")
+
+
+# What the C image libraries print to the process's stderr (fd 2) while they decode:
+# libjpeg's warnings ("Corrupt JPEG data: ...", "Premature end of JPEG file": it decodes on,
+# filling in what it could not read), libpng's errors, OpenCV's own log. Said instead by
+# the one line of the error; a warning that says the data is corrupt is that error.
+CORRUPTION_WARNINGS = ("Corrupt JPEG data", "Premature end of JPEG file", "libpng error", "libpng warning")
+_native = threading.local()
+_native_lock = threading.Lock()
+
+
+@contextlib.contextmanager
+def native_stderr():
+    """Collect what C code writes to fd 2 while the block runs (a list of lines, filled
+    on exit) instead of letting it reach the terminal. One fd is swapped process-wide,
+    so blocks take a lock; the capture file is kept and reused (a few syscalls a call)."""
+    said: list[str] = []
+    with _native_lock:
+        if getattr(_native, "file", None) is None:
+            _native.file = tempfile.TemporaryFile()
+        capture = _native.file.fileno()
+        sys.stderr.flush()
+        saved = os.dup(2)
+        os.dup2(capture, 2)
+        try:
+            yield said
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            size = os.lseek(capture, 0, os.SEEK_END)
+            if size:
+                os.lseek(capture, 0, os.SEEK_SET)
+                said += os.read(capture, min(size, 1 << 16)).decode(errors="replace").splitlines()
+                os.ftruncate(capture, 0)
+            os.lseek(capture, 0, os.SEEK_SET)
+
+
+def corruption_said(lines: list[str]) -> str | None:
+    """The first line a decoder wrote that says its data is corrupt (None: none did)."""
+    return next((line.strip() for line in lines if line.strip().startswith(CORRUPTION_WARNINGS)), None)

@@ -39,6 +39,7 @@ from hrcdata.recording import foxglove, msgdefs
 from hrcdata.recording.compressed import color_transport, decode_compressed_color, decode_compressed_depth_m, depth_transport
 from hrcdata.recording.camera_streams import resolve_cameras
 from hrcdata.recording.discovery import SDK_LAYOUT, CameraStreams
+from hrcdata.recording.integrity import FrameDrops
 from hrcdata.recording.images import (  # noqa: F401  (COLOR_/DEPTH_ENCODINGS: importable from here, as before)
     COLOR_ENCODINGS, DEPTH_ENCODINGS, MILLIMETRE, decode_color, decode_depth_m, distortion_model, intrinsics_from_camera_info,
     stamp_ns,
@@ -69,7 +70,8 @@ class Recording:
     sync_tolerance_ns: how far a frame may be from its partner's stamp to be paired
     with it; default half the period of the slowest image stream.
     recover: read what is provably intact of a corrupt MCAP file instead of refusing
-    it; what was dropped is listed in `dropped`.
+    it, and drop the synchronised frames whose images do not decode (a corrupt JPEG,
+    PNG, compressedDepth or video packet); what was dropped is listed in `dropped`.
 
     Opening reads the container's index and the first few messages of each camera; it
     checks that every camera has its topics with messages. After opening: `cameras`,
@@ -93,6 +95,7 @@ class Recording:
         if sync_tolerance_ns is not None and sync_tolerance_ns < 0:
             raise BadInputError(f"{self.path}: sync tolerance must be >= 0 ns, got {sync_tolerance_ns}")
         self._source = open_source(self.path, recover=recover)
+        self._frame_drops = FrameDrops(recover)
         try:
             self._streams = self._resolve_cameras(cameras)
             self.cameras = tuple(s.topics for s in self._streams)
@@ -111,8 +114,9 @@ class Recording:
 
     @property
     def dropped(self) -> list[str]:
-        """What `recover=True` left out (empty for an intact file)."""
-        return self._source.dropped
+        """What `recover=True` left out (empty for an intact file): the container's
+        dropped chunks and the frames dropped for an image that does not decode."""
+        return [*self._source.dropped, *self._frame_drops.lines]
 
     @property
     def metadata(self) -> dict[str, dict[str, str]]:
@@ -339,21 +343,27 @@ class Recording:
         # Video frames decode in stream order, so on arrival, not when paired.
         videos = foxglove.VideoStreams(self.path, {t: s.camera for s in self._streams for t in (s.topics.color,) if self._foxglove.get(t) == foxglove.COMPRESSED_VIDEO})
 
-        def synced(stamp: int, pairs: dict) -> SyncedFrames:
-            return SyncedFrames(stamp, {n: self._camera_frame(by_stream[n], intrinsics[n], c, d) for n, (c, d) in pairs.items()})
+        def synced(stamp: int, pairs: dict) -> SyncedFrames | None:  # None: dropped (recover)
+            return self._frame_drops.attempt(stamp, lambda: SyncedFrames(
+                stamp, {n: self._camera_frame(by_stream[n], intrinsics[n], c, d) for n, (c, d) in pairs.items()}))
 
         for topic, _, msg in messages:
-            if topic in videos and (msg := videos.decode(topic, msg)) is None:
-                continue  # a delta frame before the stream's first key frame
+            if topic in videos:
+                decoded = self._frame_drops.attempt(stamp_ns(msg.header), lambda: videos.decode(topic, msg))
+                if decoded is None:
+                    continue  # a delta frame before the stream's first key frame, or a bad packet dropped
+                msg = decoded
             if topic in images:
                 for stamp, pairs in pairer.add(topic, stamp_ns(msg.header), msg):
-                    yield synced(stamp, pairs)
+                    if (frame := synced(stamp, pairs)) is not None:
+                        yield frame
             elif topic in infos:
                 intrinsics[infos[topic]] = self._intrinsics_of(msg, topic)
             elif topic in depth_infos:
                 self._update_registration(depth_infos[topic], msg)
         for stamp, pairs in pairer.finish():
-            yield synced(stamp, pairs)
+            if (frame := synced(stamp, pairs)) is not None:
+                yield frame
         videos.finish()
         self._notes += [note for note in videos.notes if note not in self._notes]
         self.pairing = pairer.stats
