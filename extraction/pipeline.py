@@ -53,12 +53,14 @@ class Labeler(Protocol):
 
 
 def extract_episode(path, perception: Perception, labeler: Labeler, config: ExtractConfig = ExtractConfig(),
-                    sha256: str | None = None, rig: RigChoice = RigChoice()) -> EpisodeSteps:
+                    sha256: str | None = None, rig: RigChoice = RigChoice(), recover: bool = False) -> EpisodeSteps:
     """Steps of one recording (module docstring), read with the rig `rig` picks
-    (`hrcdata.rigs.resolve_rig`: a --rig file, the recording's own, the task's default)."""
+    (`hrcdata.rigs.resolve_rig`: a --rig file, the recording's own, the task's default).
+    With `recover`, frames whose images do not decode are dropped and listed in the
+    episode's note (which the dataset's provenance keeps)."""
     from hrcdata.recording import Recording
 
-    with Recording(path) as recording:
+    with Recording(path, recover=recover) as recording:
         resolved = resolve_rig(recording, rig)
         # A labeler that reads camera frames gathers them in perception's pass: one read.
         collector = labeler.frame_collector(resolved.spec) if hasattr(labeler, "frame_collector") else None
@@ -67,9 +69,11 @@ def extract_episode(path, perception: Perception, labeler: Labeler, config: Extr
             raise BadInputError(f"{path}: no synchronised frames to extract (an empty episode)")
         labels = labeler.label(recording, scene, resolved.spec, frames=collector)
         truth = _truth_by_stamp(recording)
+        dropped = list(dict.fromkeys(recording.dropped))
     out = steps_of_labels(path, sha256 or sha256_file(Path(path)), [f.stamp_ns for f in scene], labels, truth,
                           config, task=resolved.spec.task)
-    out.rig, out.note = resolved.provenance(), resolved.note
+    recovered = f"--recover dropped {len(dropped)}: " + " | ".join(dropped) if dropped else None
+    out.rig, out.note = resolved.provenance(), "; ".join(n for n in (resolved.note, recovered) if n) or None
     return out
 
 
@@ -84,10 +88,12 @@ class PipelineOptions:
     calibration: str | None = None       # a calibration YAML (hrcdata calibrate); None: /tf_static
     labeler_weights: str | None = None   # SA-Net weights
     blemish: bool | str = True           # the blemish classifier: True the shipped one, a path, False none
+    recover: bool = False                # --recover: drop the frames that do not decode, listed in the provenance
 
     def given(self) -> dict[str, str]:
         """The options that differ from the defaults, as text (the provenance's)."""
-        return {k: str(v) for k, v in asdict(self).items() if v is not None and not (k == "blemish" and v is True)}
+        return {k: str(v) for k, v in asdict(self).items()
+                if v is not None and not (k == "blemish" and v is True) and not (k == "recover" and v is False)}
 
 
 @dataclass(frozen=True)
@@ -159,7 +165,7 @@ def _run(job: _Job) -> EpisodeSteps | str:
     try:
         perception, labeler = job.pipeline.build()
         return extract_episode(job.path, perception, labeler, job.pipeline.config, sha256=job.sha256,
-                               rig=job.pipeline.rig)
+                               rig=job.pipeline.rig, recover=job.pipeline.options.recover)
     except HrcdataError as err:
         return str(err)
 

@@ -23,12 +23,14 @@ class PerceiveJob:
     cameras: tuple[str, ...] | None = None
     blemish: bool | str = True      # `load_detector`'s: True the shipped classifier, a path, False none
     rig: RigChoice = RigChoice()    # which rig (its base frame, its workspace unless overridden)
+    recover: bool = False           # --recover: drop the frames that do not decode (and what a corrupt MCAP lost)
 
 
 def perceive_job(job: PerceiveJob):
-    """The tracks table of one recording with a `recording` column and the rig's note
-    (None, or the line saying a default rig was used), or the one-line error that makes
-    it a bad recording (the batch goes on); a bug raises."""
+    """The tracks table of one recording with a `recording` column, the rig's note
+    (None, or the line saying a default rig was used), the rig's provenance and what
+    `recover` dropped (`Recording.dropped`), or the one-line error that makes it a bad
+    recording (the batch goes on); a bug raises."""
     from hrcdata.errors import HrcdataError
     from hrcdata.parallel import report_progress
     from hrcdata.recording import Recording
@@ -36,18 +38,19 @@ def perceive_job(job: PerceiveJob):
 
     try:
         detector = loaded_detector(job.detector, job.detector_weights, job.blemish)
-        with Recording(Path(job.path)) as recording:
+        with Recording(Path(job.path), recover=job.recover) as recording:
             rig = resolve_rig(recording, job.rig)
             tracks = perceive_recording(recording, detector, job.calibration, job.cameras,
                                         on_frame=lambda _: report_progress(1),
                                         config=PerceptionConfig(workspace=rig.spec.workspace),
                                         base_frame=rig.spec.base_frame)
+            dropped = list(dict.fromkeys(recording.dropped))
     except HrcdataError as err:
         message = str(err)
         return message if job.path in message else f"{job.path}: {message}"
     tracks.insert(0, "recording", job.path)
     tracks["recording"] = tracks["recording"].astype(str)
-    return tracks, rig.note, rig.provenance()
+    return tracks, rig.note, rig.provenance(), dropped
 
 
 def frames_in(path) -> int:

@@ -4,6 +4,7 @@ is provably intact and says what it dropped (issue: fuzzing found these cases)."
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import struct
 import zlib
 
@@ -285,3 +286,67 @@ def test_a_flipped_statistic_is_refused_where_the_summary_crc_holds(original, tm
     value = int.from_bytes(stats[at : at + width], "little") ^ (1 << bit)
     stats[at : at + width] = value.to_bytes(width, "little")
     info_error(variant(tmp_path, layout.build(statistics=bytes(stats))), capsys, "statistics")
+
+
+# ----------------------------------------------------------------------------- --recover on every verb
+@pytest.fixture(scope="module")
+def jpeg_cut(tmp_path_factory):
+    """A compressed sorting-cell episode (64x48, 2 s) whose cam_robot JPEG of frame 2 is
+    cut short inside an intact container, and the stamp of that frame."""
+    pytest.importorskip("pybullet")
+    from rosbags.typesys import Stores, get_typestore
+
+    from hrcdata.recording import record_episodes
+    from hrcdata.recording.payload_fuzzing import rewrite
+    from hrcdata.sim.cells import CellFactory
+    from hrcdata.sim.cells.sorting.config import SortingCellConfig
+
+    folder = tmp_path_factory.mktemp("recover")
+    (path,) = record_episodes(folder / "rec", episodes=1, seconds=2.0, seed=5, jobs=1, progress=False,
+                              cell_factory=CellFactory("sorting", SortingCellConfig(width=64, height=48))).written
+    store, seen, cut = get_typestore(Stores.ROS2_JAZZY), [], {}
+
+    def edit(_, topic, schema, raw):
+        if topic != "/cam_robot/color/image_raw/compressed":
+            return raw
+        seen.append(topic)
+        if len(seen) != 3:
+            return raw
+        msg = store.deserialize_cdr(raw, schema)
+        msg.data = msg.data[: len(msg.data) // 2]
+        cut["stamp"] = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        return store.serialize_cdr(msg, schema)
+
+    corrupt = folder / "cut.mcap"
+    corrupt.write_bytes(rewrite(Path(path).read_bytes(), edit))
+    return corrupt, cut["stamp"]
+
+
+def recovered_lines(err: str, stamp: int) -> list[str]:
+    lines = [line for line in err.splitlines() if "recover" in line]
+    assert lines and all("Traceback" not in line for line in err.splitlines()), err
+    assert any(f"/cam_robot/color/image_raw/compressed at {stamp} ns" in line for line in lines), err
+    return lines
+
+
+@pytest.mark.parametrize("verb", ["perceive", "extract", "inspect"])
+def test_every_verb_that_reads_recordings_recovers_a_corrupt_jpeg(jpeg_cut, tmp_path, capsys, verb):
+    path, stamp = jpeg_cut
+    out = tmp_path / ("out.rrd" if verb == "inspect" else "out")
+    args = {"perceive": ["perceive", str(path), "--out", str(out), "--quiet"],
+            "extract": ["extract", str(path), "--out", str(out), "--labeler", "rules", "--jobs", "1", "--quiet"],
+            "inspect": ["inspect", str(path), "--save", str(out), "--cloud-points", "0", "--quiet"]}[verb]
+    assert main(args) != 0
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if line.startswith("hrcdata: error: ")]
+    assert any(f"/cam_robot/color/image_raw/compressed at {stamp} ns" in line and "--recover" in line for line in errors), err
+    assert main([*args, "--recover"]) == 0, capsys.readouterr().err
+    recovered_lines(capsys.readouterr().err, stamp)
+    if verb == "perceive":
+        (entry,) = json.loads((out / "perceive.json").read_text())["recordings"]
+        assert len(entry["dropped"]) == 1 and f"at {stamp} ns" in entry["dropped"][0]
+    if verb == "extract":
+        provenance = json.loads((out / "dataset.json").read_text())["provenance"]
+        assert provenance["options"]["recover"] == "True"
+        (entry,) = provenance["recordings"]
+        assert f"/cam_robot/color/image_raw/compressed at {stamp} ns" in entry["note"]

@@ -74,9 +74,9 @@ def classify_inputs(paths: Iterable[Path], tracks: Iterable[Path] = (), dataset:
     return InspectInputs(recordings[0] if recordings else None, datasets[0] if datasets else None, tuple(track_files))
 
 
-def _open_recording(path: Path) -> Recording:
+def _open_recording(path: Path, recover: bool = False) -> Recording:
     try:
-        return Recording(path)
+        return Recording(path, recover=recover)
     except BadInputError as err:
         if path.is_dir() or path.name.endswith(_RECORDING_SUFFIXES):
             raise
@@ -144,13 +144,13 @@ class Inspection:
 
     @classmethod
     def open(cls, inputs: InspectInputs, options: FrameOptions = FrameOptions(), *, base_frame: str | None = None,
-             episode: int | None = None) -> "Inspection":
+             episode: int | None = None, recover: bool = False) -> "Inspection":
         dataset = TrajectoryDataset.read(inputs.dataset) if inputs.dataset is not None else None
         tracks = _merge_tracks([read_tracks(p, inputs.recording) for p in inputs.tracks])
         if inputs.recording is None:
             selected = select_steps(dataset, str(inputs.dataset), episode)
             return cls(inputs, options, None, dataset, None, None, selected)
-        recording = _open_recording(inputs.recording)
+        recording = _open_recording(inputs.recording, recover)  # recover: frames that do not decode are dropped
         try:
             where = str(inputs.recording)
             first_tf = next(iter(recording.transforms()), None)

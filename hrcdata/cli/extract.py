@@ -15,7 +15,8 @@ import click
 
 from hrcdata.cli.options import (agent_cameras, blemish_choice, blemish_options, build_config, detector_choice,
                                  detector_options, executor_options, jobs_option, knob_options, make_executor,
-                                 overwrite_option, quiet_option, resolve_jobs_for_cli, rig_choice, rig_options)
+                                 overwrite_option, quiet_option, recover_option, resolve_jobs_for_cli, rig_choice,
+                                 rig_options)
 from hrcdata.extraction import ExtractConfig
 from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
 
@@ -63,12 +64,13 @@ def recordings_in(paths) -> list[Path]:
                    "holds an onion; 'none' ignores the gripper [default: the rig's; the sorting cell's are "
                    "panda_finger_joint1,panda_finger_joint2; a recording without them gets no gripper evidence].")
 @knob_options(ExtractConfig, [f.name for f in fields(ExtractConfig)])
+@recover_option
 @jobs_option
 @executor_options
 @quiet_option
 def extract(recordings, out, overwrite, resume, calibration, detector, detector_weights, classical, blemish_weights,
-            no_blemish, labeler_weights, rig_file, task, workspace, cameras, verdict_cameras, gripper_joints, jobs,
-            executor, scheduler, quiet, **values):
+            no_blemish, labeler_weights, rig_file, task, workspace, cameras, verdict_cameras, gripper_joints, recover,
+            jobs, executor, scheduler, quiet, **values):
     """Turn RECORDINGS (files, rosbag2 folders, folders of recordings) into a
     sorting-team trajectory DATASET: one row per decision of each agent, occluded
     steps marked, ground truth alongside where the recordings have it.
@@ -88,7 +90,7 @@ def extract(recordings, out, overwrite, resume, calibration, detector, detector_
     kind = detector_choice(detector, detector_weights, classical)
     blemish = blemish_choice(no_blemish, blemish_weights)
     options = PipelineOptions(kind, *(None if p is None else str(p) for p in (detector_weights, calibration,
-                                                                              labeler_weights)), blemish)
+                                                                              labeler_weights)), blemish, recover)
     rig = rig_choice(rig_file, task, workspace, agent_cameras(cameras, "--camera"),
                      agent_cameras(verdict_cameras, "--verdict-camera"), gripper_joints)
     pipeline = Pipeline(perception="detector", labeler=config.labeler, config=config, options=options, rig=rig)

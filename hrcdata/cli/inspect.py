@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from hrcdata.cli.options import overwrite_option, quiet_option
+from hrcdata.cli.options import overwrite_option, quiet_option, recover_option
 from hrcdata.errors import BadInputError
 
 
@@ -30,9 +30,10 @@ from hrcdata.errors import BadInputError
               help="The frame of the 3D view [default: the tracks' frame, else the root of /tf, else of /tf_static].")
 @click.option("--episode", type=int, default=None, metavar="E",
               help="The dataset episode to show [default: the one recorded in RECORDING; without a recording, all].")
+@recover_option
 @quiet_option
 def inspect(inputs, tracks, dataset, save, spawn, overwrite, every, max_frames, cloud_points, jpeg_quality,
-            base_frame, episode, quiet):
+            base_frame, episode, recover, quiet):
     """Show a recording, its tracks and a trajectory dataset in rerun, on one timeline.
 
     INPUTS: a recording (MCAP file, rosbag2 folder or ROS 1 bag), a dataset folder
@@ -72,12 +73,15 @@ def inspect(inputs, tracks, dataset, save, spawn, overwrite, every, max_frames, 
     rule = dict(kind="file", inputs=picked.paths, overwrite=overwrite, flag="--save")
     if save is not None:
         check_output(save, **rule)  # before any reading; checked again under the lock
-    with Inspection.open(picked, options, base_frame=base_frame, episode=episode) as inspection:
+    with Inspection.open(picked, options, base_frame=base_frame, episode=episode, recover=recover) as inspection:
         if save is None:
             summary = _log(inspection, None, spawn, quiet)
         else:
             with claim_output(save, **rule) as out:
                 summary = _log(inspection, out, spawn, quiet)
+        dropped = list(dict.fromkeys(inspection.recording.dropped)) if inspection.recording is not None else []
+    for line in dropped:
+        click.echo(f"hrcdata: recovered: {line}", err=True)
     for note in summary.notes:
         click.echo(f"hrcdata: note: {note}", err=True)
     where = f"wrote {save} ({save.stat().st_size / 1e6:.1f} MB)" if save is not None else "streamed to the viewer"

@@ -79,6 +79,13 @@ def quiet_option(command):
     return click.option("--quiet", is_flag=True, help="No progress bars or progress lines on stderr.")(command)
 
 
+def recover_option(command):
+    """`--recover`, as `record info` has it, for the verbs that read recordings."""
+    return click.option("--recover", is_flag=True,
+                        help="Read what is intact of a corrupt recording: the frames whose images do not decode "
+                             "(and what a corrupt MCAP file lost) are dropped and listed on stderr, not refused.")(command)
+
+
 def overwrite_option(what: str = "an existing --out"):
     return click.option("--overwrite", is_flag=True,
                         help=f"Replace {what} (the new output takes its place only once complete).")

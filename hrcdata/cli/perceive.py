@@ -18,7 +18,8 @@ import click
 
 from hrcdata.cli.extract import Progress, recordings_in
 from hrcdata.cli.options import (blemish_choice, blemish_options, detector_choice, detector_options, jobs_option,
-                                 overwrite_option, quiet_option, resolve_jobs_for_cli, rig_choice, rig_options)
+                                 overwrite_option, quiet_option, recover_option, resolve_jobs_for_cli, rig_choice,
+                                 rig_options)
 from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
 
 TRACKS_FILE = "tracks.parquet"
@@ -45,10 +46,11 @@ def _cameras(value: str | None) -> tuple[str, ...] | None:
 @blemish_options
 @click.option("--cameras", default=None, metavar="A,B", help="Only these cameras [default: all].")
 @rig_options
+@recover_option
 @jobs_option
 @quiet_option
 def perceive(recordings, out, overwrite, calibration, detector, detector_weights, classical, blemish_weights, no_blemish,
-             cameras, rig_file, task, workspace, jobs, quiet):
+             cameras, rig_file, task, workspace, recover, jobs, quiet):
     """Detect, track and localise the objects RECORDINGS (files, rosbag2 folders,
     folders of recordings) show: one row per tracked detection per camera frame, its
     box, its track's class and its 3D position in the robot base frame (NaN where the
@@ -75,7 +77,7 @@ def perceive(recordings, out, overwrite, calibration, detector, detector_weights
     chosen = _cameras(cameras)
     jobs = resolve_jobs_for_cli(jobs, len(paths))
     items = [PerceiveJob(str(p), kind, None if detector_weights is None else str(detector_weights),
-                         None if calibration is None else str(calibration), chosen, blemish, rig) for p in paths]
+                         None if calibration is None else str(calibration), chosen, blemish, rig, recover) for p in paths]
     inputs = [*paths, *(p for p in (calibration, detector_weights, blemish_weights, rig_file) if p is not None)]
     with claim_output(out, kind="dir", inputs=inputs, overwrite=overwrite) as target:
         results: dict[str, object] = {}
@@ -89,6 +91,9 @@ def perceive(recordings, out, overwrite, calibration, detector, detector_weights
         done = [job for job in items if not isinstance(results[job.path], str)]
         for note in dict.fromkeys(results[job.path][1] for job in done if results[job.path][1]):
             click.echo(f"hrcdata: note: {note}", err=True)
+        for job in done:
+            for line in results[job.path][3]:
+                click.echo(f"hrcdata: recovered: {line}", err=True)
         for _, error in failures:
             click.echo(f"hrcdata: error: {error}", err=True)
         tables = [results[job.path][0] for job in done]
@@ -105,7 +110,8 @@ def perceive(recordings, out, overwrite, calibration, detector, detector_weights
                     "workspace": workspace, "rig_choice": rig.describe(),
                     "recordings": [{"path": job.path, "sha256": sha256_file(Path(job.path)),
                                     "rows": int((tracks["recording"] == job.path).sum()),
-                                    "rig": results[job.path][2]} for job in done],
+                                    "rig": results[job.path][2],
+                                    **({"dropped": results[job.path][3]} if results[job.path][3] else {})} for job in done],
                     "failed": [{"path": p, "error": e} for p, e in failures]}
 
         def write(folder: Path) -> None:
