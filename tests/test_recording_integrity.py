@@ -350,3 +350,21 @@ def test_every_verb_that_reads_recordings_recovers_a_corrupt_jpeg(jpeg_cut, tmp_
         assert provenance["options"]["recover"] == "True"
         (entry,) = provenance["recordings"]
         assert f"/cam_robot/color/image_raw/compressed at {stamp} ns" in entry["note"]
+
+
+@pytest.mark.parametrize("color", ["jpeg", "h264"])
+def test_recover_drops_a_corrupt_foxglove_frame_and_a_video_reads_on_from_its_next_key_frame(tmp_path, color):
+    pytest.importorskip("foxglove")
+    from test_recording_foxglove import stamp, write_foxglove
+
+    # 8 frames, key frames at 0 and 4; frame 1's packet cut short.
+    path = write_foxglove(tmp_path / "fox.mcap", color, frames=8, gop=4, corrupt=1)
+    with pytest.raises(BadInputError, match="--recover"):
+        frames_by_stamp(path)
+    kept, dropped = frames_by_stamp(path, recover=True)
+    lost = [1] if color == "jpeg" else [1, 2, 3]  # a video's deltas after the bad packet until its next key frame
+    assert sorted(kept) == [stamp(i) for i in range(8) if i not in lost]
+    assert [f"/front/rgb at {stamp(i)} ns" in d for d, i in zip(dropped, lost)] == [True] * len(lost), dropped
+    whole, _ = frames_by_stamp(write_foxglove(tmp_path / "whole.mcap", color, frames=8, gop=4))
+    for stamp_ns, synced in kept.items():  # what is kept is what an intact file gives
+        np.testing.assert_array_equal(synced.frames["front"].color, whole[stamp_ns].frames["front"].color)
