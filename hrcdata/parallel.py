@@ -106,9 +106,25 @@ def resolve_jobs(jobs: int | None, items: int | None = None, flag: str = "--jobs
     return jobs, None
 
 
+def _one_thread_each() -> None:
+    """A pool's workers share the cores: each runs its math libraries on one thread
+    (OpenMP / BLAS, torch, OpenCV), or two workers' threads fight over two cores (the
+    demo's extraction ran 1.8x its recording's time that way on a loaded machine)."""
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    import sys
+
+    import cv2
+
+    cv2.setNumThreads(1)
+    if "torch" in sys.modules:  # else torch reads OMP_NUM_THREADS when it is imported
+        sys.modules["torch"].set_num_threads(1)
+
+
 def _init_worker(progress_queue) -> None:
     global _progress_sink, _in_worker
     _in_worker = True
+    _one_thread_each()
     _progress_sink = progress_queue.put if progress_queue is not None else None
     exit_on_sigterm()
     signal.signal(signal.SIGINT, signal.SIG_IGN)

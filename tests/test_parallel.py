@@ -21,6 +21,14 @@ def die_on_three(x):
     return x
 
 
+def threads(_):
+    import os
+
+    import cv2
+    import torch
+    return torch.get_num_threads(), os.environ.get("OMP_NUM_THREADS"), cv2.getNumThreads()
+
+
 def _collect(fn, items, jobs, executor=None):
     out = {}
     run_pool(fn, items, jobs, on_result=lambda item, result: out.__setitem__(item, result), executor=executor)
@@ -87,3 +95,9 @@ def test_experiment_on_dask_writes_the_same_results(tmp_path):
                 for r in csv.DictReader(open(folder / "occlusion_forest.csv"))]
 
     assert rows(tmp_path / "local") == rows(tmp_path / "dask")
+
+
+def test_pool_workers_run_their_math_libraries_on_one_thread_each():
+    """Two workers on two cores: each on one thread (torch, OpenMP, OpenCV), not two
+    threads each fighting over the same cores."""
+    assert _collect(threads, [0, 1], 2) == {0: (1, "1", 1), 1: (1, "1", 1)}
