@@ -77,22 +77,31 @@ class AgentVisibility:
         return np.array([occluded[int(d)] for d in self.decision[k]], bool)
 
 
-def deciding_cameras(rig, agent: str) -> tuple[str, ...]:
+CAMERA_CHOICES = ("deciding", "facing")
+
+
+def deciding_cameras(rig, agent: str, which: str = "deciding") -> tuple[str, ...]:
     """The cameras that decide `agent` in `rig` (a `RigSpec`): its facing camera, then its
-    verdict camera where that is another."""
-    cameras = [c for c in (rig.facing().get(agent), rig.verdict().get(agent)) if c]
+    verdict camera where that is another; `which` "facing": the facing camera only (a
+    diagnostic: what the SA-Net network looks through)."""
+    if which not in CAMERA_CHOICES:
+        raise BadInputError(f"cameras must be one of {', '.join(CAMERA_CHOICES)}, got {which!r}")
+    verdict = rig.verdict().get(agent) if which == "deciding" else None
+    cameras = [c for c in (rig.facing().get(agent), verdict) if c]
     return tuple(dict.fromkeys(cameras))
 
 
-def visibility_truth(recording, rig=None, min_pixels: int = MIN_PIXELS) -> dict[str, AgentVisibility]:
+def visibility_truth(recording, rig=None, min_pixels: int = MIN_PIXELS,
+                     cameras_of: str = "deciding") -> dict[str, AgentVisibility]:
     """agent -> its `AgentVisibility` in `recording` (a path or an open `Recording` with
     /groundtruth/cameras, /agents and /objects), the deciding cameras from `rig` (a
-    `RigSpec`; None: the one the recording is read with, `rigs.resolve_rig`)."""
+    `RigSpec`; None: the one the recording is read with, `rigs.resolve_rig`; `cameras_of`:
+    `deciding_cameras`' `which`)."""
     from hrcdata.recording import Recording
 
     if isinstance(recording, (str, Path)):
         with Recording(recording) as opened:
-            return visibility_truth(opened, rig, min_pixels)
+            return visibility_truth(opened, rig, min_pixels, cameras_of)
     missing = [k for k in KEYS if k not in recording.groundtruth_keys()]
     if missing:
         raise BadInputError(f"{recording.path}: no /groundtruth/{missing[0]}: the visibility truth needs a simulated "
@@ -107,7 +116,7 @@ def visibility_truth(recording, rig=None, min_pixels: int = MIN_PIXELS) -> dict[
     stamps = sorted(s for s, d in by_stamp.items() if all(k in d for k in KEYS))
     out = {}
     for agent in HAND_BODIES:
-        cameras = deciding_cameras(rig, agent)
+        cameras = deciding_cameras(rig, agent, cameras_of)
         if not cameras:
             continue
         hand = np.zeros((len(stamps), len(cameras)), np.int64)
@@ -140,13 +149,14 @@ def flag_counts(flagged, truth) -> dict:
             "recall": tp / (tp + fn) if tp + fn else None}
 
 
-def score_steps(steps, recordings, min_pixels: int = MIN_PIXELS, rigs=None) -> dict:
+def score_steps(steps, recordings, min_pixels: int = MIN_PIXELS, rigs=None, cameras_of: str = "deciding") -> dict:
     """The `occluded` flag of `steps` (a steps table: episode, agent, stamp_ns, occluded,
     and optionally absent) scored against the visibility truth of `recordings` (episode
     k's recording is recordings[k]; `rigs`: a RigSpec per recording, None: each
     recording's own). Returns {"min_pixels", "agents": {agent: counts}, "all": counts,
     "decisions": {agent: {"decisions", "truly_occluded", "flagged"}}, "decision_recall"}
-    (`flag_counts`' counts; module docstring)."""
+    (`flag_counts`' counts; module docstring); `cameras_of`: which cameras' views count
+    (`deciding_cameras`)."""
     steps = steps[~steps["absent"].astype(bool)] if "absent" in steps.columns else steps
     flagged: dict[str, list] = {}
     truth: dict[str, list] = {}
@@ -154,7 +164,8 @@ def score_steps(steps, recordings, min_pixels: int = MIN_PIXELS, rigs=None) -> d
     for episode, rows in steps.groupby("episode"):
         if not 0 <= int(episode) < len(recordings):
             raise BadInputError(f"steps of episode {episode}, but {len(recordings)} recordings to score them against")
-        vis = visibility_truth(recordings[int(episode)], None if rigs is None else rigs[int(episode)], min_pixels)
+        vis = visibility_truth(recordings[int(episode)], None if rigs is None else rigs[int(episode)], min_pixels,
+                               cameras_of)
         for agent, mine in rows.groupby("agent"):
             if agent not in vis:
                 continue
@@ -177,11 +188,11 @@ def score_steps(steps, recordings, min_pixels: int = MIN_PIXELS, rigs=None) -> d
     pooled = flag_counts(np.concatenate([np.concatenate(f) for f in flagged.values()]) if flagged else [],
                          np.concatenate([np.concatenate(t) for t in truth.values()]) if truth else [])
     n_occ = sum(d["truly_occluded"] for d in decisions.values())
-    return {"min_pixels": int(min_pixels), "agents": agents, "all": pooled, "decisions": decisions,
+    return {"min_pixels": int(min_pixels), "cameras": cameras_of, "agents": agents, "all": pooled, "decisions": decisions,
             "decision_recall": sum(d["flagged"] for d in decisions.values()) / n_occ if n_occ else None}
 
 
-def score_dataset(dataset, recordings=None, min_pixels: int = MIN_PIXELS) -> dict:
+def score_dataset(dataset, recordings=None, min_pixels: int = MIN_PIXELS, cameras_of: str = "deciding") -> dict:
     """`score_steps` of an extracted dataset (a folder or a `TrajectoryDataset`) against
     its source recordings (provenance `recordings`, in episode order; `recordings`
     overrides their paths, e.g. where the files have moved)."""
@@ -193,4 +204,4 @@ def score_dataset(dataset, recordings=None, min_pixels: int = MIN_PIXELS) -> dic
         recordings = [r["path"] for r in sources]
         if not recordings:
             raise BadInputError("the dataset names no source recordings (provenance 'recordings'); pass them")
-    return score_steps(ds.steps, [str(p) for p in recordings], min_pixels)
+    return score_steps(ds.steps, [str(p) for p in recordings], min_pixels, cameras_of=cameras_of)

@@ -51,12 +51,13 @@ def test_the_deciding_cameras_are_the_facing_and_the_verdict_camera():
                   cameras={"a": CameraRole("human", ("robot",)), "b": CameraRole("robot"), "c": CameraRole()})
     assert deciding_cameras(rig, "human") == ("a",)
     assert deciding_cameras(rig, "robot") == ("b", "a")
+    assert deciding_cameras(rig, "robot", "facing") == ("b",)
 
 
 def test_score_steps_on_hand_built_truth(monkeypatch):
     import hrcdata.extraction.occlusion_truth as ot
 
-    monkeypatch.setattr(ot, "visibility_truth", lambda recording, rig, min_pixels: {"human": _visibility()})
+    monkeypatch.setattr(ot, "visibility_truth", lambda recording, rig, min_pixels, cameras: {"human": _visibility()})
     steps = pd.DataFrame({"episode": 0, "agent": "human", "stamp_ns": [100, 500, 900, 1100],
                           "occluded": [False, True, True, False], "absent": False})
     s = score_steps(steps, ["fake.mcap"], min_pixels=10)

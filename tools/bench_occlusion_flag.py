@@ -2,7 +2,7 @@
 
     .venv/bin/python tools/bench_occlusion_flag.py --out runs/occlusion [--episodes 4 --seconds 40]
         [--seed 8300] [--width 320 --height 240] [--labeler sanet] [--jobs 2] [--min-pixels 20]
-        [--record-args "--screen-camera cam_robot"] [--name DATASET] [RECORDINGS...]
+        [--record-args "--screen-camera cam_robot"] [--name DATASET] [--cameras deciding|facing] [RECORDINGS...]
 
 Records `--episodes` episodes with `hrcdata record sorting` (the cell's defaults: every
 episode has a passer-by who stops in front of a camera; `--record-args` adds options),
@@ -14,7 +14,9 @@ a step is truly occluded when its agent's hand and held onion show fewer than
 at the step's middle frame). Prints one JSON line: per agent and pooled, steps,
 flagged, truly occluded, TP / FP / FN, precision and recall; per true decision the
 share of the truly occluded ones whose step is flagged; the wall times and the load
-average. Recordings and the dataset under --out are kept (delete them to measure anew).
+average. `--cameras facing` scores against the facing camera's view alone (a
+diagnostic: the network's camera). Recordings and the dataset under --out are kept
+(delete them to measure anew).
 """
 
 from __future__ import annotations
@@ -50,6 +52,9 @@ def main(argv=None) -> dict:
     p.add_argument("--labeler", default="sanet")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--min-pixels", type=int, default=None)
+    p.add_argument("--cameras", default="deciding", choices=("deciding", "facing"),
+                   help="whose views the truth counts: the cameras that decide each agent (its facing and its "
+                        "verdict camera), or, as a diagnostic, its facing camera only")
     p.add_argument("--record-args", default="", help="more `hrcdata record sorting` options, one string")
     p.add_argument("--extract-args", default="", help="more `hrcdata extract` options, one string")
     p.add_argument("--name", default=None, help="the dataset's folder under --out [default: dataset-LABELER]")
@@ -71,7 +76,7 @@ def main(argv=None) -> dict:
     if not dataset.exists():
         times["extract_s"] = _run(["extract", *recordings, "--labeler", a.labeler, "--jobs", str(a.jobs), "--out",
                                    str(dataset), *shlex.split(a.extract_args)])
-    scores = score_dataset(dataset, recordings, a.min_pixels if a.min_pixels is not None else MIN_PIXELS)
+    scores = score_dataset(dataset, recordings, a.min_pixels if a.min_pixels is not None else MIN_PIXELS, a.cameras)
     result = {"recordings": recordings, "labeler": a.labeler, "record_args": a.record_args, **scores,
               **{k: round(v, 1) for k, v in times.items()},
               "load_before": [round(x, 2) for x in load_before], "load_after": [round(x, 2) for x in os.getloadavg()]}
