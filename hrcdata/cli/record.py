@@ -36,7 +36,7 @@ SORTING_KNOBS = ("width", "height", "fps", "n_onions", "blemished_fraction", "li
                  "lighting_switches_per_episode", "belt_speed_m_s", "passerby_rate_per_min",
                  "passerby_crossings_per_episode", "passerby_stop_s", "screen_camera", "screen_side", "screen_share",
                  "shadows", "rig_seed", "mount_error_m", "mount_error_deg",
-                 "lens_distortion")
+                 "lens_distortion", "cameras")
 SENSOR_KNOBS = {
     "depth": (DepthSensorModel, ("noise_at_1m_m", "occlusion_shadows", "flying_pixel_probability",
                                  "range_falloff_start_m", "surface_dropout")),

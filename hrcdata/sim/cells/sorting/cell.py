@@ -133,6 +133,7 @@ class SortingCell(SceneOwner, SortingActions):
     def __init__(self, config: SortingCellConfig | None = None, seed: int = 0,
                  robot_policy: RobotPolicy | None = None, robot_senses: RobotSenses | None = None):
         self.config = config = config or SortingCellConfig()
+        self.camera_names = tuple(spec.name for spec in config.camera_specs)
         # None: the scripted expert decides for the robot. Otherwise called at every robot
         # decision tick with the robot's observed local state (interaction flag set) and
         # the cell; an action not valid in that state is counted
@@ -259,7 +260,7 @@ class SortingCell(SceneOwner, SortingActions):
         # In a fixed order: camera k's lens and mount are the same for every episode.
         distortions, errors = draw_rig_errors(cfg.rig_seed, CAMERA_NAMES, cfg.lens_distortion, cfg.mount_error_m,
                                               cfg.mount_error_deg)
-        rig = Rig(self.pb, CAMERA_SPECS, cfg.width, cfg.height, depth=cfg.depth, color=cfg.color, fps=cfg.fps,
+        rig = Rig(self.pb, cfg.camera_specs, cfg.width, cfg.height, depth=cfg.depth, color=cfg.color, fps=cfg.fps,
                   seeds=sensor_seeds, distortions=distortions, mount_errors=errors, client=self.client,
                   shadows=cfg.shadows)
         arm = self.robot.body

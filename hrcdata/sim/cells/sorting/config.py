@@ -4,6 +4,8 @@ motion style and primitive timing. The task's regions are in `hrcdata.tasks.sort
 
 from __future__ import annotations
 
+import dataclasses
+
 from dataclasses import dataclass, field
 
 from hrcdata.config import Range, check_knobs, knob
@@ -168,10 +170,20 @@ class SortingCellConfig(RigConfig):
     screen_share: float = knob(0.4, "share of the screened camera's image (across from its edge) the board hides",
                                Range(0.0, 1.0))
     shadows: bool = knob(False, "TinyRenderer shadows (slower)")
+    cameras: str = knob("all", "the cameras rendered and recorded: all, or a comma list of "
+                               + ", ".join(CAMERA_NAMES) + " (extraction reads cam_robot and cam_human only)")
+
+    @property
+    def camera_specs(self) -> tuple:
+        """The specs of the cameras this cell renders, in the rig's order."""
+        if self.cameras == "all":
+            return CAMERA_SPECS
+        wanted = {c.strip() for c in self.cameras.split(",")}
+        return tuple(spec for spec in CAMERA_SPECS if spec.name in wanted)
 
     @property
     def n_cameras(self) -> int:
-        return len(CAMERA_SPECS)
+        return len(self.camera_specs)
 
     def __post_init__(self):
         super().__post_init__()
@@ -181,6 +193,13 @@ class SortingCellConfig(RigConfig):
         if stray:
             raise ValueError(f"SortingCellConfig: passerby_stop_cameras may name {' and '.join(CROSSABLE_CAMERAS)} "
                              f"only, got {stray}")
+        if self.cameras != "all":
+            named = [c.strip() for c in self.cameras.split(",") if c.strip()]
+            unknown = [c for c in named if c not in CAMERA_NAMES]
+            if unknown or not named:
+                from hrcdata.config import KnobError
+                f = next(f for f in dataclasses.fields(self) if f.name == "cameras")
+                raise KnobError(type(self).__name__, f, self.cameras, "all or a comma list of " + ", ".join(CAMERA_NAMES))
         bad = [c for c in self.passerby_cameras if c not in CROSSABLE_CAMERAS]
         if bad:
             raise ValueError(f"SortingCellConfig: passerby_cameras may name {' and '.join(CROSSABLE_CAMERAS)} only, "
@@ -209,10 +228,11 @@ def sorting_rig(config: SortingCellConfig) -> "RigSpec":
         d = np.asarray(p, float) - centre
         return d / np.linalg.norm(d)
 
-    verdict = {agent: max(CAMERA_SPECS, key=lambda spec: float(direction(spec.eye) @ direction(r.eye))).name
+    specs = config.camera_specs
+    verdict = {agent: max(specs, key=lambda spec: float(direction(spec.eye) @ direction(r.eye))).name
                for agent, r in REGIONS.items()}
     cameras = {spec.name: CameraRole(spec.observes[0] if len(spec.observes) == 1 else None,
-                                     tuple(a for a, c in verdict.items() if c == spec.name)) for spec in CAMERA_SPECS}
+                                     tuple(a for a, c in verdict.items() if c == spec.name)) for spec in specs}
     r, h, margin = ROBOT_REGIONS, HUMAN_REGIONS, 0.1
     workspace = Workspace(WORLD_FRAME, (BELT_X[0], r.bin_centre[1] - r.bin_half - margin, r.bin_floor - margin),
                           (BELT_X[1], h.eye[1] + 2 * margin, max(h.in_front[2], r.in_front[2]) + 3 * margin))
