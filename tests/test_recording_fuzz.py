@@ -28,11 +28,10 @@ import pytest
 
 from hrcdata.cli import main
 from hrcdata.recording.fuzzing import (
-    BAD_OUTCOMES, GOOD_OUTCOMES, STRUCTURAL_KINDS, campaign, digest, judge, regions, structural_variants, variants, without_crcs,
+    BAD_OUTCOMES, GOOD_OUTCOMES, STRUCTURAL_KINDS, campaign, digest, regions, structural_variants, variants, without_crcs,
     without_summary,
 )
-from hrcdata.recording.info import summarise
-from hrcdata.recording.payload_fuzzing import PAYLOAD_KINDS, payload_variants, recovered_as_expected, rewrite
+from hrcdata.recording.payload_fuzzing import PAYLOAD_KINDS, payload_campaign, rewrite
 from test_recording_support import write_chunked
 
 SEED = 20240611
@@ -81,25 +80,19 @@ def compressed(tmp_path_factory):
 
 
 def test_corrupt_image_payloads_are_clean_errors_and_recover_drops_just_their_frame(compressed, tmp_path):
-    original = tmp_path / "original.mcap"
-    original.write_bytes(rewrite(compressed.read_bytes()))
-    reference, info = digest(original), summarise(original)
-    assert reference == digest(compressed)  # the rewrite alone changes nothing read
-    outcomes, unrecovered = collections.Counter(), []
-    for i, v in enumerate(payload_variants(compressed.read_bytes(), SEED, 72)):
-        path = tmp_path / f"variant_{i}.mcap"
-        path.write_bytes(v.data)
-        outcome, detail = judge(path, reference, info.to_json(), main, 60, expect=v.expect)
-        outcomes[v.region, v.kind, outcome] += 1
-        assert outcome in GOOD_OUTCOMES, (v.name, outcome, detail)
-        if outcome == "clean error":
-            assert " ns: " in detail and "/compressed" in detail, detail  # the file, the topic, the stamp
-            if why := recovered_as_expected(path, info.synchronised_frames, main):
-                unrecovered.append((v.name, why))
-        path.unlink()
-    assert not unrecovered, unrecovered[:5]
-    regions_kinds = {(r, k.split()[-1]) for r, k, _ in outcomes}
-    assert regions_kinds == {(r, k) for r in ("jpeg", "png", "compressedDepth header") for k in PAYLOAD_KINDS}
+    assert digest(compressed) == digest(_rewritten(compressed, tmp_path))  # the rewrite alone changes nothing read
+    result = payload_campaign(compressed, 72, SEED, tmp_path, main)
+    assert result["defects"] == 0, result["first_defects"]
+    assert result["recover_failures"] == 0, result["first_recover_failures"]
+    outcomes = {tuple(key.rsplit(": ", 1)): n for key, n in result["outcomes"].items()}  # ("region kind", outcome)
+    assert {where for where, _ in outcomes} == {f"{r} {k}" for r in ("jpeg", "png", "compressedDepth header") for k in PAYLOAD_KINDS}
+    assert {o for _, o in outcomes} <= set(GOOD_OUTCOMES)
     # Only a JPEG (no checksum) may decode to other pixels; a cut-short one never does.
-    assert all(r == "jpeg" and k != "payload truncate" for r, k, o in outcomes if o == "other pixels")
-    assert sum(n for (r, k, o), n in outcomes.items() if o == "clean error") > 50
+    assert all(where.startswith("jpeg") and where != "jpeg truncate" for where, o in outcomes if o == "other pixels")
+    assert sum(n for (_, o), n in outcomes.items() if o == "clean error") > 50
+
+
+def _rewritten(path, tmp_path):
+    out = tmp_path / "rewritten.mcap"
+    out.write_bytes(rewrite(path.read_bytes()))
+    return out

@@ -127,3 +127,33 @@ def recovered_as_expected(path: str | Path, original_frames: int, cli) -> str:
     if info["synchronised_frames"] != original_frames - 1:
         return f"--recover read {info['synchronised_frames']} of {original_frames} frames, not all but one"
     return ""
+
+
+def payload_campaign(source: str | Path, count: int, seed: int, directory: Path, cli, time_limit_s: float = 60.0) -> dict:
+    """`count` payload variants of the recording `source`, each judged (`fuzzing.judge`,
+    against `rewrite` of the original) and, where refused, read with `--recover`
+    (`recovered_as_expected`) in `directory`: outcomes per region, kind and verdict, the
+    first defects. `cli` is `hrcdata.cli.main` (this module stays below the CLI)."""
+    from collections import Counter
+
+    from hrcdata.recording.fuzzing import BAD_OUTCOMES, digest, judge
+    from hrcdata.recording.info import summarise
+
+    data = Path(source).read_bytes()
+    original = Path(directory) / "original.mcap"
+    original.write_bytes(rewrite(data))
+    reference, info = digest(original), summarise(original)
+    outcomes: Counter = Counter()
+    bad, unrecovered = [], []
+    path = Path(directory) / "variant.mcap"
+    for v in payload_variants(data, seed, count):
+        path.write_bytes(v.data)
+        outcome, detail = judge(path, reference, info.to_json(), cli, time_limit_s, expect=v.expect)
+        outcomes[f"{v.region} {v.kind.split()[-1]}: {outcome}"] += 1
+        if outcome in BAD_OUTCOMES:
+            bad.append((v.name, outcome, detail))
+        if outcome == "clean error" and (why := recovered_as_expected(path, info.synchronised_frames, cli)):
+            unrecovered.append((v.name, why))
+    path.unlink(missing_ok=True)
+    return {"file": str(source), "variants": sum(outcomes.values()), "outcomes": dict(sorted(outcomes.items())),
+            "defects": len(bad), "first_defects": bad[:5], "recover_failures": len(unrecovered), "first_recover_failures": unrecovered[:5]}
