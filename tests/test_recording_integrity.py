@@ -368,3 +368,12 @@ def test_recover_drops_a_corrupt_foxglove_frame_and_a_video_reads_on_from_its_ne
     whole, _ = frames_by_stamp(write_foxglove(tmp_path / "whole.mcap", color, frames=8, gop=4))
     for stamp_ns, synced in kept.items():  # what is kept is what an intact file gives
         np.testing.assert_array_equal(synced.frames["front"].color, whole[stamp_ns].frames["front"].color)
+
+
+def test_recover_drops_corruption_only_not_a_format_it_cannot_read(tmp_path):
+    """32FC1 compressedDepth fails every frame alike: still the recording's one error."""
+    from test_recording_compressed import write_bag
+
+    path = write_bag(tmp_path / "bag", "hrcdata", "png", "png", depth_fmt="32FC1; compressedDepth png")
+    with pytest.raises(BadInputError, match=r"compressedDepth of '32FC1'.* is not supported"):
+        frames_by_stamp(path, recover=True)

@@ -282,7 +282,7 @@ class VideoStreams:
         if video.codec is None:
             if not is_key_frame(fmt, data):
                 if video.broken:
-                    raise BadInputError(f"{where}: a {fmt} delta frame after a packet that did not decode; nothing decodes before the next key frame")
+                    raise BadInputError(f"{where}: a {fmt} delta frame after a packet that did not decode; nothing decodes before the next key frame; the video is corrupt")
                 video.skipped += 1
                 return None
             video.broken = False

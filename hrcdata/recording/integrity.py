@@ -206,7 +206,10 @@ class FrameDrops:
     """What `--recover` does with a frame whose image does not decode (a corrupt JPEG,
     PNG, compressedDepth or video packet in an intact container): without `recover`
     the one-line error stands; with it the synchronised frame is dropped and the error
-    kept in `lines`, which `Recording.dropped` lists beside what the container lost."""
+    kept in `lines`, which `Recording.dropped` lists beside what the container lost.
+    Only corruption is dropped (an error that says the data is corrupt): a format
+    hrcdata does not read, or depth it cannot register, fails every frame alike and
+    stays the recording's error."""
 
     def __init__(self, recover: bool):
         self.recover = recover
@@ -217,8 +220,9 @@ class FrameDrops:
         try:
             return make()
         except BadInputError as err:
-            if not self.recover:
-                if "corrupt" in str(err) and "--recover" not in str(err):
+            corrupt_data = "is corrupt" in str(err).rsplit(": ", 1)[-1]  # the verdict, not a path that says "corrupt"
+            if not (self.recover and corrupt_data):
+                if corrupt_data and "--recover" not in str(err):
                     raise BadInputError(f"{err}; {FRAME_HINT}") from None
                 raise
             self.drop(stamp_ns, err)
