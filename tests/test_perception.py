@@ -40,7 +40,7 @@ def recording(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("rec") / "r"
     assert main(["record", "sorting", "--episodes", "1", "--seconds", "4", "--width", str(W), "--height", str(H),
-                 "--seed", "3", "--jobs", "1", "--quiet", "--out", str(out)]) == 0
+                 "--seed", "3", "--passerby-stop", "0", "--jobs", "1", "--quiet", "--out", str(out)]) == 0
     return next(out.glob("*.mcap"))
 
 

@@ -46,6 +46,10 @@ DETECTION_EVERY = 5  # frames between those the detector is scored on (the score
 # The cameras the demo's cell renders: the ones extraction reads (each agent's facing
 # camera, which also gives the other's verdict); cam_overhead serves no stage here.
 DEMO_CAMERAS = "cam_robot,cam_human"
+# How long the passer-by of each episode stands in front of cam_robot (the cell's default,
+# 15 s, blinds half of a 30 s episode to the human's hands): some whole decisions
+# unseen, so the dataset has occluded steps and the observation model measures them.
+DEMO_PASSERBY_STOP_S = 5.0
 
 
 @dataclass(frozen=True)
@@ -85,7 +89,8 @@ def demo(out, overwrite, jobs, quiet, **values):
     from hrcdata.sim.cells.sorting.config import SortingCellConfig
 
     cfg = build_config(DemoConfig, values)
-    cell_config = build_config(SortingCellConfig, {"width": cfg.width, "height": cfg.height, "cameras": DEMO_CAMERAS})
+    cell_config = build_config(SortingCellConfig, {"width": cfg.width, "height": cfg.height, "cameras": DEMO_CAMERAS,
+                                                      "passerby_stop_s": DEMO_PASSERBY_STOP_S})
     jobs = resolve_jobs_for_cli(jobs, cfg.episodes)
     _check_weights(cfg)
     out = check_output(out, kind="dir", overwrite=overwrite)
@@ -121,6 +126,7 @@ def _run(tmp: Path, out: Path, cfg: DemoConfig, cell_config, jobs: int, quiet: b
         return out / Path(path).relative_to(tmp)
 
     report: dict = {"config": {f.name: getattr(cfg, f.name) for f in fields(cfg)}, "cameras": DEMO_CAMERAS,
+                    "passerby_stop_s": DEMO_PASSERBY_STOP_S,
                     "seconds": {}, "worker_seconds": {}}
     clock = time.perf_counter()
 
