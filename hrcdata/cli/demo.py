@@ -141,7 +141,7 @@ def _run(tmp: Path, out: Path, cfg: DemoConfig, cell_config, jobs: int, quiet: b
     config = build_config(ExtractConfig, {"labeler": cfg.labeler})
     pipeline = Pipeline(perception="detector", labeler=cfg.labeler, config=config,
                         options=PipelineOptions(detector=cfg.detector))
-    scratch = Path(tempfile.mkdtemp(prefix="hrcdata-demo-", dir=_scratch_root()))
+    scratch = Path(tempfile.mkdtemp(prefix="hrcdata-demo-", dir=_scratch_root(jobs * _raw_episode_bytes(cfg, cell_config))))
     try:
         batch = SimulatedBatch(CellFactory("sorting", cell_config), pipeline, cfg.episodes, cfg.seconds, cfg.seed,
                                keep_dir=tmp / "recordings", scratch_dir=scratch, scorers=_scorers())
@@ -232,11 +232,23 @@ def _run(tmp: Path, out: Path, cfg: DemoConfig, cell_config, jobs: int, quiet: b
     return failures
 
 
-def _scratch_root() -> str | None:
+def _scratch_root(need_bytes: int) -> str | None:
     """Where the recordings not kept live while their worker reads them: memory
-    (/dev/shm) where the machine has it, else the system's temporary folder."""
+    (/dev/shm) where the machine has it with twice `need_bytes` free (a container's
+    default /dev/shm is 64 MB), else the system's temporary folder."""
     import os
-    return "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
+    import shutil
+
+    shm = "/dev/shm"
+    if not (os.path.isdir(shm) and os.access(shm, os.W_OK)):
+        return None
+    return shm if shutil.disk_usage(shm).free >= 2 * need_bytes else None
+
+
+def _raw_episode_bytes(cfg: "DemoConfig", cell_config) -> int:
+    """A raw episode's image bytes: RGB and 16-bit depth per camera frame."""
+    frames = cfg.seconds * cell_config.fps * cell_config.n_cameras
+    return int(frames * cfg.width * cfg.height * 5)
 
 
 def _scorers() -> tuple:
