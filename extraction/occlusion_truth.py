@@ -140,13 +140,26 @@ def visibility_truth(recording, rig=None, min_pixels: int = MIN_PIXELS,
     return out
 
 
+COUNTS = ("steps", "flagged", "truly_occluded", "tp", "fp", "fn")
+
+
+def _with_scores(counts: dict) -> dict:
+    tp, fp, fn = counts["tp"], counts["fp"], counts["fn"]
+    return {**counts, "precision": tp / (tp + fp) if tp + fp else None, "recall": tp / (tp + fn) if tp + fn else None}
+
+
 def flag_counts(flagged, truth) -> dict:
     """Counts and scores of a flag against the truth (two bool arrays of one length)."""
     flagged, truth = np.asarray(flagged, bool), np.asarray(truth, bool)
-    tp, fp, fn = int(np.sum(flagged & truth)), int(np.sum(flagged & ~truth)), int(np.sum(~flagged & truth))
-    return {"steps": int(len(flagged)), "flagged": int(flagged.sum()), "truly_occluded": int(truth.sum()),
-            "tp": tp, "fp": fp, "fn": fn, "precision": tp / (tp + fp) if tp + fp else None,
-            "recall": tp / (tp + fn) if tp + fn else None}
+    return _with_scores({"steps": int(len(flagged)), "flagged": int(flagged.sum()), "truly_occluded": int(truth.sum()),
+                         "tp": int(np.sum(flagged & truth)), "fp": int(np.sum(flagged & ~truth)),
+                         "fn": int(np.sum(~flagged & truth))})
+
+
+def pooled_counts(parts) -> dict:
+    """`flag_counts` of several sets of steps (e.g. episodes scored apart), pooled."""
+    parts = list(parts)
+    return _with_scores({k: sum(int(p.get(k, 0)) for p in parts) for k in COUNTS})
 
 
 def score_steps(steps, recordings, min_pixels: int = MIN_PIXELS, rigs=None, cameras_of: str = "deciding") -> dict:

@@ -141,9 +141,13 @@ def _run(tmp: Path, out: Path, cfg: DemoConfig, cell_config, jobs: int, quiet: b
     config = build_config(ExtractConfig, {"labeler": cfg.labeler})
     pipeline = Pipeline(perception="detector", labeler=cfg.labeler, config=config,
                         options=PipelineOptions(detector=cfg.detector))
-    scratch = Path(tempfile.mkdtemp(prefix="hrcdata-demo-", dir=_scratch_root(jobs * _raw_episode_bytes(cfg, cell_config))))
+    from hrcdata.recording.batch import estimate_batch
+
+    factory = CellFactory("sorting", cell_config)
+    in_flight = estimate_batch(factory, jobs, cfg.seconds, "none", jobs, image_transport="raw").bytes
+    scratch = Path(tempfile.mkdtemp(prefix="hrcdata-demo-", dir=_scratch_root(in_flight)))
     try:
-        batch = SimulatedBatch(CellFactory("sorting", cell_config), pipeline, cfg.episodes, cfg.seconds, cfg.seed,
+        batch = SimulatedBatch(factory, pipeline, cfg.episodes, cfg.seconds, cfg.seed,
                                keep_dir=tmp / "recordings", scratch_dir=scratch, scorers=_scorers())
 
         def done(ep) -> None:
@@ -245,12 +249,6 @@ def _scratch_root(need_bytes: int) -> str | None:
     return shm if shutil.disk_usage(shm).free >= 2 * need_bytes else None
 
 
-def _raw_episode_bytes(cfg: "DemoConfig", cell_config) -> int:
-    """A raw episode's image bytes: RGB and 16-bit depth per camera frame."""
-    frames = cfg.seconds * cell_config.fps * cell_config.n_cameras
-    return int(frames * cfg.width * cfg.height * 5)
-
-
 def _scorers() -> tuple:
     """What each worker scores on its recording before it goes: the occlusion flag
     against the cell's visibility truth."""
@@ -272,17 +270,15 @@ def occlusion_scorer(path, steps) -> dict:
     return {"occlusion": scores["all"], "occlusion_by_agent": scores["agents"]}
 
 
-OCCLUSION_COUNTS = ("steps", "flagged", "truly_occluded", "tp", "fp", "fn")
-
-
 def _occlusion_totals(scores: list[dict]) -> dict:
     """The episodes' occlusion counts pooled: precision and recall of the flag."""
-    if not any(s.get("occlusion") for s in scores):
+    from hrcdata.extraction.occlusion_truth import pooled_counts
+
+    parts = [s["occlusion"] for s in scores if s.get("occlusion")]
+    if not parts:
         return {}
-    total = {k: sum(int(s.get("occlusion", {}).get(k, 0)) for s in scores) for k in OCCLUSION_COUNTS}
-    tp, fp, fn = total["tp"], total["fp"], total["fn"]
-    return {**total, "true_occluded": total["truly_occluded"],
-            "precision": tp / (tp + fp) if tp + fp else None, "recall": tp / (tp + fn) if tp + fn else None}
+    total = pooled_counts(parts)
+    return {**total, "true_occluded": total["truly_occluded"]}
 
 
 def _folder_bytes(folder: Path) -> int:
