@@ -63,7 +63,7 @@ class _Item:
 
 def _episode(item: _Item) -> SimulatedEpisode:
     from hrcdata.errors import HrcdataError
-    from hrcdata.recording.batch import DEFAULT_COMPRESSION, _EpisodeJob, _run_job, episode_path, episode_seed
+    from hrcdata.recording.batch import DEFAULT_COMPRESSION, EpisodeJob, episode_path, episode_seed, run_episode_job
 
     b, k = item.batch, item.index
     kept = k in b.keep
@@ -75,9 +75,9 @@ def _episode(item: _Item) -> SimulatedEpisode:
     out = SimulatedEpisode(k, seed)
     clock = time.perf_counter()
     try:
-        job = _EpisodeJob(k, b.seed, seed, float(b.seconds), path, DEFAULT_COMPRESSION if kept else "none",
+        job = EpisodeJob(k, b.seed, seed, float(b.seconds), path, DEFAULT_COMPRESSION if kept else "none",
                           b.cell_factory, image_transport=b.image_transport if kept else "raw")
-        recorded = _run_job(job)
+        recorded = run_episode_job(job)
         out.seconds["record"] = round(time.perf_counter() - clock, 2)
         if recorded.error:
             out.error = f"{path}: {recorded.error}"

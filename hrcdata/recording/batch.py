@@ -98,7 +98,11 @@ def episode_path(out_dir: Path, cell_name: str, seed: int, index: int) -> Path:
 
 # ----------------------------------------------------------------------------- one episode
 @dataclass(frozen=True)
-class _EpisodeJob:
+class EpisodeJob:
+    """One episode of a batch: what `run_episode_job` records, with the batch's metadata
+    (the cell, seeds, the rig record), wherever it runs (a worker of `record_episodes`,
+    or `hrcdata.extraction.simulated`, which extracts it in the same worker)."""
+
     index: int
     batch_seed: int
     seed: int
@@ -135,7 +139,7 @@ def record_episode(
         cell.close()
 
 
-def _run_job(job: _EpisodeJob) -> EpisodeResult:
+def run_episode_job(job: EpisodeJob) -> EpisodeResult:
     describe = getattr(job.cell_factory, "describe", dict)()
     metadata = {
         "hrcdata": {
@@ -316,7 +320,7 @@ def record_episodes(
                                 f"record with another --seed, or into another folder")
     # Made as they are needed, so a large batch starts its first episode at once.
     work = (
-        _EpisodeJob(k, seed, episode_seed(seed, k), float(seconds), episode_path(out, cell_name, seed, k), compression,
+        EpisodeJob(k, seed, episode_seed(seed, k), float(seconds), episode_path(out, cell_name, seed, k), compression,
                     cell_factory, start_ns, image_transport, jpeg_quality)
         for k in range(episodes)
     )
@@ -325,7 +329,7 @@ def record_episodes(
 
     live = live_progress(executor, jobs)
 
-    def keep(job: _EpisodeJob, result) -> None:
+    def keep(job: EpisodeJob, result) -> None:
         if isinstance(result, WorkerDied):
             result = EpisodeResult(job.index, job.seed, job.path, error=result.error)
         results.append(result)
@@ -341,7 +345,7 @@ def record_episodes(
     try:
         with _Progress(progress, total_ticks, f"recording {episodes} episode{'s' * (episodes > 1)}") as bar:
             # Ctrl-C / SIGTERM: run_pool stops the workers, which remove the episodes they were writing.
-            run_pool(_run_job, work, jobs, on_result=keep, on_progress=bar.advance if live else None,
+            run_pool(run_episode_job, work, jobs, on_result=keep, on_progress=bar.advance if live else None,
                      executor=executor)
         complete = True
     finally:  # also when interrupted: the manifest lists what was finished
