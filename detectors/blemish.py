@@ -83,11 +83,19 @@ class BlemishTrainingConfig:
     every: int = knob(1, "use every n-th synchronised frame of a recording", Range(1, 1000, integer=True))
     min_pixels: int = knob(40, "onions with fewer visible pixels are not trained on", Range(0, integer=True), unit="px")
     augment: bool = knob(True, "lighting, blur, occlusion patches, shifts, flips and turns while training")
+    jpeg_copies: int = knob(1, "JPEG re-encodings of each training frame whose crops are trained on too (the "
+                            "compression a rig's image_transport applies; 0: the frames as recorded only)",
+                            Range(0, 8, integer=True))
+    jpeg_quality_min: int = knob(60, "lowest JPEG quality of a re-encoding (drawn uniformly up to jpeg_quality_max)",
+                                 Range(1, 100, integer=True))
+    jpeg_quality_max: int = knob(95, "highest JPEG quality of a re-encoding", Range(1, 100, integer=True))
     threads: int = knob(1, "torch CPU threads", Range(1, 256, integer=True))
     seed: int = knob(0, "seed of initialisation, order and augmentation", Range(0, integer=True))
 
     def __post_init__(self):
         check_knobs(self)
+        if self.jpeg_quality_min > self.jpeg_quality_max:
+            raise ValueError(f"jpeg_quality_min {self.jpeg_quality_min} is above jpeg_quality_max {self.jpeg_quality_max}")
 
 
 class BlemishNet(nn.Module):
@@ -149,12 +157,25 @@ class CropSet:
         return len(self.blemished)
 
 
+def jpeg_copy(rgb: np.ndarray, quality: int) -> np.ndarray:
+    """`rgb` (uint8 [H, W, 3]) as a rig's image_transport would publish it at `quality`:
+    encoded as JPEG the way `record` writes colour (`recording.compressed`), decoded back."""
+    from hrcdata.recording.compressed import decode_color_jpeg, encode_color_jpeg
+
+    return decode_color_jpeg(encode_color_jpeg(rgb, quality))
+
+
 def collect_crops(recordings, config: BlemishConfig, training: BlemishTrainingConfig) -> CropSet:
-    """Crops of every true onion (at least `min_pixels` visible) of every `every`-th frame."""
+    """Crops of every true onion (at least `min_pixels` visible) of every `every`-th
+    frame, and of `jpeg_copies` JPEG re-encodings of that frame at qualities drawn
+    (seeded by `seed`) from [jpeg_quality_min, jpeg_quality_max]: JPEG's 8x8 blocks and
+    halved chroma blur and displace a blemish of a few pixels, which a classifier that
+    saw only raw frames reads as one on a good onion's skin (BENCHMARKS.md, issue 28)."""
     from hrcdata.detectors.labels import CLASS_INDEX, labelled_frames
 
     crops, labels = [], []
     onion = [CLASS_INDEX[n] for n in ONION_LABELS]
+    rng = np.random.default_rng(training.seed)
     for path in recordings:
         n_before = len(labels)
         for lf in labelled_frames(path, every=training.every, min_visible_px=training.min_pixels):
@@ -162,8 +183,11 @@ def collect_crops(recordings, config: BlemishConfig, training: BlemishTrainingCo
             if not keep.any():
                 continue
             boxes = lf.labels.boxes[keep] + np.array([0.5, 0.5, -0.5, -0.5], np.float32)  # edges -> pixel centres
-            crops.append(onion_crops(lf.color, boxes, config))
-            labels.append(lf.labels.classes[keep] == CLASS_INDEX["onion_blemished"])
+            blemished = lf.labels.classes[keep] == CLASS_INDEX["onion_blemished"]
+            qualities = rng.integers(training.jpeg_quality_min, training.jpeg_quality_max + 1, training.jpeg_copies)
+            for color in (lf.color, *(jpeg_copy(lf.color, int(q)) for q in qualities)):
+                crops.append(onion_crops(color, boxes, config))
+                labels.append(blemished)
         if len(labels) == n_before:
             raise BadInputError(f"{path}: no onion of at least {training.min_pixels} px in any labelled frame")
     return CropSet(np.concatenate(crops), np.concatenate(labels))

@@ -72,6 +72,24 @@ def test_training_separates_spotted_from_clean_onions():
     assert all(np.array_equal(a, b) for a, b in zip(again.state_dict().values(), twice.state_dict().values()))
 
 
+def test_jpeg_copy_is_the_recorded_jpeg_round_trip():
+    """A training frame's JPEG copy is what a compressed recording holds: the same
+    pixels as OpenCV's own encode/decode of the BGR image at that quality."""
+    from hrcdata.detectors.blemish import jpeg_copy
+
+    rng = np.random.default_rng(0)
+    rgb = cv2.GaussianBlur(rng.integers(0, 256, (48, 64, 3), dtype=np.uint8), (0, 0), 2.0)
+    for quality in (60, 95):
+        ok, data = cv2.imencode(".jpg", rgb[:, :, ::-1].copy(), [cv2.IMWRITE_JPEG_QUALITY, quality])
+        expected = cv2.imdecode(data, cv2.IMREAD_COLOR)[:, :, ::-1]
+        assert ok and np.array_equal(jpeg_copy(rgb, quality), expected)
+    # Lossy, and more so at the lower quality.
+    err = {q: np.abs(jpeg_copy(rgb, q).astype(int) - rgb).mean() for q in (60, 95)}
+    assert 0 < err[95] < err[60]
+    with pytest.raises(ValueError, match="jpeg_quality_min"):
+        BlemishTrainingConfig(jpeg_quality_min=90, jpeg_quality_max=80)
+
+
 def test_training_refuses_one_class():
     data = synthetic_onions(10, seed=0)
     with pytest.raises(BadInputError, match="both classes"):
@@ -145,6 +163,14 @@ def test_cli_trains_on_a_recording(tmp_path, capsys):
     assert code == 0 and "held-out crops:" in out and weights.exists()
     _, extra = load_classifier(weights)
     assert extra["metrics"]["train_crops"] > 0 and "--crop 16" in extra["command"]
+    # Each frame's crops once as recorded and once per JPEG copy (the default: one).
+    from hrcdata.detectors.blemish import BlemishConfig as BC, collect_crops
+
+    small = BC(crop=16, channels=4)
+    plain = collect_crops([path], small, BlemishTrainingConfig(min_pixels=10, jpeg_copies=0))
+    doubled = collect_crops([path], small, BlemishTrainingConfig(min_pixels=10))
+    assert len(doubled) == 2 * len(plain) == extra["metrics"]["train_crops"]
+    assert doubled.blemished.sum() == 2 * plain.blemished.sum()
     # The verbs that detect take the trained weights, or none, not both.
     assert main(["detector", "eval", str(path), "--classical", "--blemish-weights", str(weights), "--json",
                  "--quiet"]) == 0

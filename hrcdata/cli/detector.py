@@ -95,6 +95,7 @@ def train(recordings, out, overwrite, held_out, quiet, **values):
 @quiet_option
 def train_blemish(recordings, out, overwrite, held_out, quiet, **values):
     """Train the blemish classifier on the onion crops of RECORDINGS with /groundtruth/cameras."""
+    import dataclasses
     from dataclasses import asdict
 
     from hrcdata.detectors.blemish import BlemishClassifier, collect_crops, save_classifier, train_classifier
@@ -109,7 +110,9 @@ def train_blemish(recordings, out, overwrite, held_out, quiet, **values):
         model, metrics = train_classifier(data, config, training, progress=not quiet)
         metrics["training_recordings"] = [Path(r).name for r in recordings]
         if held_out:
-            result = BlemishClassifier(model, config).accuracy(collect_crops(held_out, config, training))
+            # Measured on the frames as recorded, without the training's JPEG copies.
+            as_recorded = dataclasses.replace(training, jpeg_copies=0)
+            result = BlemishClassifier(model, config).accuracy(collect_crops(held_out, config, as_recorded))
             metrics["held_out"] = {"recordings": [Path(r).name for r in held_out], **result}
             click.echo(f"held-out crops: {result['crops']}, accuracy {result['accuracy']:.3f}, recall blemished "
                        f"{result['recall_blemished']}, good {result['recall_good']}")

@@ -245,6 +245,12 @@ def encode_color_jpeg(rgb: np.ndarray, quality: int = DEFAULT_JPEG_QUALITY) -> b
     return data.tobytes()
 
 
+def decode_color_jpeg(data: bytes, where: str = "jpeg") -> np.ndarray:
+    """uint8 RGB [H, W, 3] of a JPEG file that `encode_color_jpeg` wrote (BGR channels)."""
+    cv2 = _cv2()
+    return cv2.cvtColor(_imdecode(data, where, "jpeg"), cv2.COLOR_BGR2RGB)
+
+
 def encode_depth_png(depth_mm: np.ndarray) -> bytes:
     """compressedDepth `data` of a uint16 [H, W] millimetre image: the ConfigHeader, then
     a 16-bit grey PNG (lossless), as `DEPTH_PNG_FORMAT` says."""
