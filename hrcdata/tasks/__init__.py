@@ -6,6 +6,8 @@ expert), the named regions of the work cell, the protocol both agents follow, an
 `TaskSpec` (`hrcdata.tasks.spec`), the data the pipeline's stages receive.
 
 - `sorting`: human-robot onion sorting on a conveyor (thesis 6.2.2).
+- `assembly`: human-robot table assembly as an open team, the human called in for the
+  screwings (thesis 7.3.2; the oDec-MDP of 7.2.1).
 
 `task_spec(name)` imports the task's spec module only when asked.
 """
@@ -19,6 +21,7 @@ from hrcdata.errors import BadInputError
 # name -> "module:attribute" of its TaskSpec
 TASKS: dict[str, str] = {
     "sorting": "hrcdata.tasks.sorting.spec:SORTING",
+    "assembly": "hrcdata.tasks.assembly.spec:ASSEMBLY",
 }
 
 
