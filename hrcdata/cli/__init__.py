@@ -29,6 +29,7 @@ VERBS = {
     "info": ("hrcdata.cli.datasets:info", "Show what a trajectory dataset holds: counts, occlusion, noise, provenance."),
     "obs-model": ("hrcdata.cli.datasets:obs_model", "Estimate a dataset's observation model from its ground truth."),
     "degrade": ("hrcdata.cli.datasets:degrade", "Copy a dataset with more occlusion and noise (controlled experiments)."),
+    "export": ("hrcdata.cli.export:export", "Write a dataset for other learners: Minari, imitation or Hugging Face datasets."),
     "inspect": ("hrcdata.cli.inspect:inspect", "Show a recording, its tracks and a dataset's labels in rerun (.rrd or viewer)."),
     "detector": ("hrcdata.cli.detector:detector", "Train and evaluate the object detectors (onions, glove) on recordings."),
     "labeler": ("hrcdata.cli.labeler:labeler", "Train and evaluate the SA-Net-style state-action labeler."),
