@@ -60,6 +60,11 @@ class AgentVisibility:
         """[T] whether the frame shows its hand or its held onion in a deciding camera."""
         return ((self.hand_pixels >= self.min_pixels) | (self.held_pixels >= self.min_pixels)).any(axis=1)
 
+    def seen_in(self, camera: str) -> np.ndarray:
+        """[T] whether the frame shows its hand or its held onion in `camera` alone."""
+        c = self.cameras.index(camera)
+        return (self.hand_pixels[:, c] >= self.min_pixels) | (self.held_pixels[:, c] >= self.min_pixels)
+
     def decisions(self) -> dict[int, bool]:
         """decision_id -> truly occluded (no frame of it seen)."""
         seen = self.seen
@@ -162,18 +167,52 @@ def pooled_counts(parts) -> dict:
     return _with_scores({k: sum(int(p.get(k, 0)) for p in parts) for k in COUNTS})
 
 
+# Why a flagged step's decision was not truly occluded (`score_steps`' "false_positives"):
+# - "other_camera": its facing camera never shows the agent in that decision, another
+#   camera that decides it does (evidence the labeler does not read);
+# - "long_decision": the facing camera shows the agent in part of the decision, and the
+#   decision is over 3x the agent's median decision (a long wait: the unseen part
+#   became steps of its own);
+# - "partly_seen": the facing camera shows part of the decision (its start or end
+#   beside the unseen stretch);
+# - "seen": the facing camera shows the agent at the step's own middle frame (a flag
+#   perception, not the view, caused).
+WRONG_FLAG_CAUSES = ("other_camera", "long_decision", "partly_seen", "seen")
+
+
+def _wrong_flag_causes(v: AgentVisibility, stamps: np.ndarray, flagged: np.ndarray, truth: np.ndarray) -> list[str]:
+    facing = v.seen_in(v.cameras[0])
+    ids, lengths = np.unique(v.decision, return_counts=True)
+    long = 3 * float(np.median(lengths))
+    length = dict(zip(ids.tolist(), lengths.tolist()))
+    k = np.clip(np.searchsorted(v.stamps, stamps, side="right") - 1, 0, len(v.stamps) - 1)
+    out = []
+    for i in np.flatnonzero(flagged & ~truth):
+        d = int(v.decision[k[i]])
+        mine = v.decision == d
+        if facing[k[i]]:
+            out.append("seen")
+        elif not facing[mine].any():
+            out.append("other_camera")
+        else:
+            out.append("long_decision" if length[d] > long else "partly_seen")
+    return out
+
+
 def score_steps(steps, recordings, min_pixels: int = MIN_PIXELS, rigs=None, cameras_of: str = "deciding") -> dict:
     """The `occluded` flag of `steps` (a steps table: episode, agent, stamp_ns, occluded,
     and optionally absent) scored against the visibility truth of `recordings` (episode
     k's recording is recordings[k]; `rigs`: a RigSpec per recording, None: each
     recording's own). Returns {"min_pixels", "agents": {agent: counts}, "all": counts,
     "decisions": {agent: {"decisions", "truly_occluded", "flagged"}}, "decision_recall"}
-    (`flag_counts`' counts; module docstring); `cameras_of`: which cameras' views count
-    (`deciding_cameras`)."""
+    (`flag_counts`' counts; module docstring), and "false_positives": {agent: {cause:
+    count}}, why each wrongly flagged step's decision was not truly occluded
+    (`WRONG_FLAG_CAUSES`); `cameras_of`: which cameras' views count (`deciding_cameras`)."""
     steps = steps[~steps["absent"].astype(bool)] if "absent" in steps.columns else steps
     flagged: dict[str, list] = {}
     truth: dict[str, list] = {}
     decisions: dict[str, dict] = {}
+    wrong: dict[str, dict] = {}
     for episode, rows in steps.groupby("episode"):
         if not 0 <= int(episode) < len(recordings):
             raise BadInputError(f"steps of episode {episode}, but {len(recordings)} recordings to score them against")
@@ -186,6 +225,9 @@ def score_steps(steps, recordings, min_pixels: int = MIN_PIXELS, rigs=None, came
             flags = mine["occluded"].to_numpy(bool)
             flagged.setdefault(agent, []).append(flags)
             truth.setdefault(agent, []).append(vis[agent].occluded_at(mine["stamp_ns"].to_numpy(np.int64)))
+            why = wrong.setdefault(agent, dict.fromkeys(WRONG_FLAG_CAUSES, 0))
+            for cause in _wrong_flag_causes(vis[agent], mine["stamp_ns"].to_numpy(np.int64), flags, truth[agent][-1]):
+                why[cause] += 1
             entry = decisions.setdefault(agent, {"decisions": 0, "truly_occluded": 0, "flagged": 0})
             step_stamps = mine["stamp_ns"].to_numpy(np.int64)
             v = vis[agent]
@@ -202,7 +244,7 @@ def score_steps(steps, recordings, min_pixels: int = MIN_PIXELS, rigs=None, came
                          np.concatenate([np.concatenate(t) for t in truth.values()]) if truth else [])
     n_occ = sum(d["truly_occluded"] for d in decisions.values())
     return {"min_pixels": int(min_pixels), "cameras": cameras_of, "agents": agents, "all": pooled, "decisions": decisions,
-            "decision_recall": sum(d["flagged"] for d in decisions.values()) / n_occ if n_occ else None}
+            "false_positives": wrong, "decision_recall": sum(d["flagged"] for d in decisions.values()) / n_occ if n_occ else None}
 
 
 def score_dataset(dataset, recordings=None, min_pixels: int = MIN_PIXELS, cameras_of: str = "deciding") -> dict:

@@ -65,6 +65,30 @@ def test_score_steps_on_hand_built_truth(monkeypatch):
                                     "precision": 0.5, "recall": 1.0}
     assert s["decisions"]["human"] == {"decisions": 3, "truly_occluded": 1, "flagged": 1}
     assert s["decision_recall"] == 1.0 and s["all"]["steps"] == 4
+    # The wrong flag (stamp 900: decision 3's frame 9, which only cam_b shows) is in a
+    # decision cam_a, the facing camera, shows in its other frames.
+    assert s["false_positives"]["human"] == {"other_camera": 0, "long_decision": 0, "partly_seen": 1, "seen": 0}
+
+
+def test_wrong_flags_are_explained_by_what_each_camera_saw():
+    """Decision 1 only cam_b shows; decision 2 cam_a shows at its end; decision 3 is long
+    (13 frames, median 4) and cam_a shows its last frames; decision 4 cam_a shows."""
+    from hrcdata.extraction.occlusion_truth import _wrong_flag_causes
+
+    n = [4, 4, 13, 4, 4]
+    decision = np.repeat([1, 2, 3, 4, 5], n)
+    hand = np.zeros((sum(n), 2), np.int64)
+    hand[1, 1] = 50                      # decision 1: cam_b only
+    hand[7, 0] = 50                      # decision 2: cam_a, last frame
+    hand[19:21, 0] = 50                  # decision 3: cam_a, last two frames
+    hand[21:25, 0] = 50                  # decision 4: cam_a throughout
+    v = AgentVisibility("human", ("cam_a", "cam_b"), np.arange(sum(n), dtype=np.int64), decision, hand,
+                        np.zeros_like(hand), 10)
+    stamps = np.array([0, 4, 10, 22, 26])   # a step in each decision (frame = stamp)
+    flagged = np.ones(5, bool)
+    truth = v.occluded_at(stamps)
+    assert truth.tolist() == [False, False, False, False, True]
+    assert _wrong_flag_causes(v, stamps, flagged, truth) == ["other_camera", "partly_seen", "long_decision", "seen"]
 
 
 # ----------------------------------------------------------------------------- a tiny recording

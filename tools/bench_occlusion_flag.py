@@ -12,8 +12,10 @@ against the visibility truth of the recordings (`hrcdata.extraction.occlusion_tr
 a step is truly occluded when its agent's hand and held onion show fewer than
 `--min-pixels` pixels in every camera that decides it, in every frame of the decision
 at the step's middle frame). Prints one JSON line: per agent and pooled, steps,
-flagged, truly occluded, TP / FP / FN, precision and recall; per true decision the
-share of the truly occluded ones whose step is flagged; the wall times and the load
+flagged, truly occluded, TP / FP / FN, precision and recall; per agent, why each
+wrongly flagged step's decision was not truly occluded (`false_positives`:
+`occlusion_truth.WRONG_FLAG_CAUSES`); per true decision the share of the truly occluded
+ones whose step is flagged; the wall times and the load
 average. `--cameras facing` scores against the facing camera's view alone (a
 diagnostic: the network's camera). Recordings and the dataset under --out are kept
 (delete them to measure anew).
