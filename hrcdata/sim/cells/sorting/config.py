@@ -6,13 +6,12 @@ from __future__ import annotations
 
 import dataclasses
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-from hrcdata.config import Range, check_knobs, knob
+from hrcdata.config import Range, knob
 from hrcdata.sim.camera import CameraSpec
-from hrcdata.sim.color import ColorSensorModel
-from hrcdata.sim.depth import DepthSensorModel
 from hrcdata.sim.occluders import SCREEN_SIDES, Corridor, can_be_crossed
+from hrcdata.sim.rig_config import CAMERA_FAR_M, CAMERA_NEAR_M, RigConfig  # noqa: F401  (RigConfig: re-exported)
 from hrcdata.tasks.sorting.regions import BELT_TOP
 
 if False:  # typing only
@@ -21,7 +20,6 @@ if False:  # typing only
 ROBOT_BASE = (0.0, -0.62, 0.72)
 HUMAN_FEET = (0.0, 0.50, 0.0)
 ROOM_X, ROOM_Y, ROOM_HEIGHT = (-3.0, 3.0), (-2.1, 2.1), 3.2  # walls and ceiling close it
-CAMERA_NEAR_M, CAMERA_FAR_M = 0.1, 8.0
 # D435 colour imager at 640x480: 42° vertical field of view (54° across). Behind each
 # agent, high and beside it, looking over its shoulder at the other agent and the belt
 # in front of that one (thesis Fig. 6.4): cam_human over the human's left shoulder (its
@@ -77,38 +75,6 @@ def reach_seconds(timing: dict, jitter: float) -> float:
     """The longest an agent's hand takes from its choice to the grasp: above the onion,
     then down, each segment at its slowest under the timing jitter."""
     return (timing["above"] + timing["down"]) * (1 + jitter)
-
-
-@dataclass(frozen=True)
-class RigConfig:
-    """The sorting rig's knobs, shared by every cell recorded with it (the sorting cell,
-    the calibration cell): image size and rate, the sensor models, the lenses and the
-    mount errors (drawn from `rig_seed`, so one rig seed is one rig whatever the cell)."""
-
-    width: int = knob(640, "image width of every camera", Range(8, 4096, integer=True), unit="px")
-    height: int = knob(480, "image height of every camera", Range(8, 4096, integer=True), unit="px")
-    fps: float = knob(10.0, "camera frame rate (recording ticks per second)", Range(0.5, 120), unit="Hz")
-    depth: DepthSensorModel = field(default_factory=DepthSensorModel)
-    color: ColorSensorModel = field(default_factory=ColorSensorModel)
-    lens_distortion: float = knob(1.0, "lens distortion of the cameras (0 = pinhole, 1 = a typical small lens)",
-                                  Range(0.0, 3.0))
-    rig_seed: int = knob(0, "seed of the rig's mount errors and lenses (the same in every episode of a rig)",
-                         Range(0, None, integer=True), cli="--rig-seed")
-    mount_error_m: float = knob(0.004, "distance of each camera's true mount from the published one",
-                                Range(0.0, 0.1), unit="m", cli="--mount-error")
-    mount_error_deg: float = knob(1.0, "rotation of each camera's true mount from the published one",
-                                  Range(0.0, 10.0), unit="°", cli="--mount-error-deg")
-
-    def __post_init__(self):
-        name = type(self).__name__
-        check_knobs(self)
-        if not isinstance(self.depth, DepthSensorModel):
-            raise ValueError(f"{name}: depth must be a DepthSensorModel")
-        if not isinstance(self.color, ColorSensorModel):
-            raise ValueError(f"{name}: color must be a ColorSensorModel")
-        if self.depth.max_range_m >= CAMERA_FAR_M:
-            raise ValueError(f"{name}: depth.max_range_m must be below the cameras' far plane "
-                             f"({CAMERA_FAR_M} m), got {self.depth.max_range_m}")
 
 
 @dataclass(frozen=True)
