@@ -9,6 +9,8 @@ Shared by every cell:
   and the D435-like depth sensor (disparity noise, occlusion shadows, flying pixels,
   range fall-off, surface dropouts);
 - `lighting`: TinyRenderer's light and its schedule (drift, a lamp switched);
+- `rig_config`: a rig's knobs (image size and rate, sensor models, lenses, mount
+  errors), the base of every cell's config;
 - `rig`: cameras placed in a scene with their sensors and mount errors, rendered,
   with per-camera truth of what each sees (`visibility`: segmentation labels, boxes);
 - `occluders`: a person walking across camera views;
@@ -18,7 +20,8 @@ Shared by every cell:
   an object) and the kinematic human proxy with a gloved hand (`hand`);
 - `onions`: irregular, textured onion meshes with one-sided blemishes.
 
-Cells (`cells`, a registry): `cells.sorting` (`SortingCell`, `SortingCellConfig`).
+Cells (`cells`, a registry): `cells.sorting` (`SortingCell`, `SortingCellConfig`),
+`cells.calibration`, `cells.assembly` (`AssemblyCell`, `AssemblyCellConfig`).
 
 Modules are imported on demand: importing `hrcdata.sim` does not start PyBullet.
 """

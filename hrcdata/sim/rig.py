@@ -94,6 +94,16 @@ def draw_rig_errors(rig_seed: int, names, lens_distortion: float, mount_error_m:
     return distortions, errors
 
 
+def register_panda(rig: "Rig", arm) -> None:
+    """Label a `hrcdata.sim.agents.PandaArm`: its base and arm links "robot", its hand and
+    fingers "gripper", each moving link blurred with its own motion."""
+    rig.register("robot", arm.uid, links=[-1])
+    for link in range(arm.HAND_LINK):
+        rig.register("robot", arm.uid, links=[link], mover=True, motion_link=link)
+    rig.register("gripper", arm.uid, links=[arm.HAND_LINK, *arm.FINGER_LINKS, arm.TCP_LINK], mover=True,
+                 motion_link=arm.HAND_LINK)
+
+
 class Rig:
     """Cameras of `specs`, rendered at width x height (module docstring).
 

@@ -51,6 +51,11 @@ CELLS: dict[str, CellEntry] = {
                              "hrcdata.sim.cells.calibration.config:CalibrationCellConfig",
                              "a hand-eye calibration run in the sorting cell's rig: a ChArUco board on the gripper "
                              "(eye-to-hand) or a wrist camera over a board on the belt (eye-in-hand)"),
+    "assembly": CellEntry("hrcdata.sim.cells.assembly.cell:AssemblyCell",
+                          "hrcdata.sim.cells.assembly.config:AssemblyCellConfig",
+                          "human-robot table assembly on a bench: AprilTag-marked parts, the human called in "
+                          "for the screwings, three RGB-D cameras (thesis 7.3.2)",
+                          rig="hrcdata.sim.cells.assembly.config:assembly_rig"),
 }
 
 
