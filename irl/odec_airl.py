@@ -23,6 +23,12 @@ update and training harness, given
 Dec-AIRL on the sorting team is the special case with no conditioning, every agent
 present and no terminal states (``tests/test_irl_odec_airl.py`` holds the two equal).
 
+Open teams (``OPEN_TEAMS``, an ``OpenTeam`` each): ``firefighting-open`` and
+``assembly-open`` (``assembly_open.ASSEMBLY_TEAM``: the table-assembly team of thesis
+7.3.2, ``hrcdata.tasks.assembly``). The learner takes the team from its
+demonstrations' domain: its local states' factor sizes (the one-hot codes), its batch
+env, its terminal rule and its expert's support for LBA; nothing else differs.
+
 Data: ``OpenTeamDemonstrations.from_dataset`` reads a ``firefighting-open`` dataset of
 format version 2 (``hrcdata expert firefighting-open``): joint pairs at the steps where
 every present agent was seen, with the team id, the successor joint step (and its team
@@ -44,6 +50,7 @@ from __future__ import annotations
 import functools
 import hashlib
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 import torch
@@ -61,25 +68,67 @@ DOMAIN = F.NAME
 DATASET_FORMAT = "hrcdata.trajectories/2"
 
 
-def _local_onehot() -> np.ndarray:
-    """[N_STATES + 1, 33] one-hot factor codes of the local states; the last row (index -1:
-    an absent agent) is zero."""
-    n = sum(F.FACTOR_SIZES)
-    table = np.zeros((F.N_STATES + 1, n), dtype=np.float32)
-    s = np.arange(F.N_STATES)
-    offset = 0
-    for radix, size in zip(F.RADIX, F.FACTOR_SIZES):
-        table[s, offset + (s // radix) % size] = 1.0
-        offset += size
-    return table
+@dataclass(frozen=True)
+class OpenTeam:
+    """What oDec-AIRL needs of an open-team domain (module docstring): its agents and the
+    team sizes its datasets may have, its local states' factor sizes (first fastest), its
+    action names, ``make_env(n_envs, max_agents, seed)`` (a batch env with ``local``,
+    ``team``, ``n_envs``, ``rng`` and ``step``), ``env_state(env)`` / ``load_env_state(env,
+    state)`` (checkpoints: tensors and generator states), ``terminal(states, actions)``
+    (whether a dataset's last joint pair ends the episode), ``expert_table(max_agents)``
+    [2^N, N, S] and ``expert_support(max_agents)`` (triples, weights), and the command
+    that writes its datasets."""
 
+    name: str
+    all_agents: tuple[str, ...]
+    team_sizes: tuple[int, ...]
+    factor_sizes: tuple[int, ...]
+    action_names: tuple[str, ...]
+    make_env: Callable
+    env_state: Callable
+    load_env_state: Callable
+    terminal: Callable
+    expert_table: Callable
+    expert_support: Callable
+    writes_datasets: str
 
-LOCAL_FEATURES = sum(F.FACTOR_SIZES)
+    @property
+    def n_states(self) -> int:
+        return int(np.prod(self.factor_sizes))
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.action_names)
+
+    @property
+    def local_features(self) -> int:
+        return int(sum(self.factor_sizes))
+
+    def agents(self, max_agents: int) -> tuple[str, ...]:
+        return self.all_agents[:max_agents]
+
+    def local_onehot(self) -> np.ndarray:
+        """[S + 1, Σ sizes] one-hot factor codes of the local states; the last row (index
+        -1: an absent agent) is zero."""
+        n_states = self.n_states
+        table = np.zeros((n_states + 1, self.local_features), dtype=np.float32)
+        s = np.arange(n_states)
+        offset, radix = 0, 1
+        for size in self.factor_sizes:
+            table[s, offset + (s // radix) % size] = 1.0
+            offset += size
+            radix *= size
+        return table
 
 
 def feasible_teams(max_agents: int) -> tuple[int, ...]:
-    """The team ids an open team can have: agents enter in order (1, 3[, 7])."""
+    """The team ids an open team can have: agents enter in order (1, 3[, 7]); in the
+    assembly team the robot is always in and the human comes and goes (1, 3)."""
     return tuple((1 << k) - 1 for k in range(1, max_agents + 1))
+
+
+def team_members(team: int, max_agents: int) -> tuple[int, ...]:
+    return tuple(i for i in range(max_agents) if team >> i & 1)
 
 
 def team_code(team: np.ndarray, max_agents: int) -> np.ndarray:
@@ -92,22 +141,22 @@ def team_code(team: np.ndarray, max_agents: int) -> np.ndarray:
 
 class OpenTeamCodes:
     """The open team's input codes (``dec_ppo.StateCodes``' members): an agent's local
-    state as the one-hot codes of its five factors, zero while it is absent (state -1)."""
+    state as the one-hot codes of its factors, zero while it is absent (state -1)."""
 
-    n_actions = F.N_ACTIONS
-
-    def __init__(self, max_agents: int, device: torch.device):
-        self.agents = F.agents(max_agents)
+    def __init__(self, max_agents: int, device: torch.device, team: "OpenTeam | None" = None):
+        team = open_team(DOMAIN) if team is None else team
+        self.agents = team.agents(max_agents)
         self.max_agents = max_agents
-        self.local = torch.as_tensor(_local_onehot(), device=device)
-        self.critic_width = max_agents * LOCAL_FEATURES
+        self.n_actions = team.n_actions
+        self.local = torch.as_tensor(team.local_onehot(), device=device)
+        self.local_features = team.local_features
+        self.critic_width = max_agents * team.local_features
         self.device = device
 
-    @staticmethod
-    def input_width(actor_input: str) -> int:
+    def input_width(self, actor_input: str) -> int:
         if actor_input != "local":
             raise ValueError("open-team actors condition on the agent's local state and the team id only")
-        return LOCAL_FEATURES
+        return self.local_features
 
     def actor_input(self, joint: torch.Tensor, agent: int, actor_input: str) -> torch.Tensor:
         return self.local[joint[:, agent]]
@@ -117,8 +166,8 @@ class OpenTeamCodes:
         return torch.cat([self.local[joint[:, i]] for i in range(self.max_agents)], dim=1)
 
     def joint_action(self, action: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
-        """[n, N] actions -> [n, 6·N] one-hot codes, an absent agent's block zero."""
-        hot = nn.functional.one_hot(action.clamp(min=0), F.N_ACTIONS).float() * present[..., None].float()
+        """[n, N] actions -> [n, A·N] one-hot codes, an absent agent's block zero."""
+        hot = nn.functional.one_hot(action.clamp(min=0), self.n_actions).float() * present[..., None].float()
         return hot.reshape(len(action), -1)
 
 
@@ -138,6 +187,7 @@ class OpenTeamDemonstrations:
     terminal: np.ndarray
     agents: tuple[str, ...]
     counts: dict = field(default_factory=dict)
+    domain: str = DOMAIN
 
     def __len__(self) -> int:
         return len(self.states)
@@ -177,22 +227,26 @@ class OpenTeamDemonstrations:
     def from_dataset(cls, ds, where: str = "dataset", format_version: str | None = DATASET_FORMAT
                      ) -> "OpenTeamDemonstrations":
         meta = ds.meta
-        if meta.domain != DOMAIN:
-            raise BadInputError(f"{where}: domain {meta.domain!r}; odec-airl needs a {DOMAIN!r} dataset "
-                                f"(`hrcdata expert firefighting-open` writes one)")
+        if meta.domain not in OPEN_TEAMS:
+            raise BadInputError(f"{where}: domain {meta.domain!r}; odec-airl needs an open-team dataset, one of "
+                                f"{', '.join(OPEN_TEAMS)} (`hrcdata expert firefighting-open` or "
+                                f"`hrcdata expert assembly-open` writes one)")
+        team_domain = open_team(meta.domain)
+        verb = team_domain.writes_datasets
         if format_version != DATASET_FORMAT:
             raise BadInputError(f"{where}: format {format_version!r} has no team column; odec-airl needs "
-                                f"{DATASET_FORMAT!r} (write it again with `hrcdata expert firefighting-open`)")
+                                f"{DATASET_FORMAT!r} (write it again with `{verb}`)")
         agents = tuple(meta.agents)
-        if len(agents) not in F.MAX_AGENTS_CHOICES or agents != F.agents(len(agents)):
-            unknown = [a for a in agents if a not in F.ALL_AGENTS]
-            what = f"agent {', '.join(map(repr, unknown))} is not one of {DOMAIN}'s" if unknown else \
-                f"agents {', '.join(agents)} are not {DOMAIN}'s agents in order"
-            raise BadInputError(f"{where}: {what} ({', '.join(F.ALL_AGENTS)}, the first 2 or 3); "
-                                f"write the dataset with `hrcdata expert firefighting-open`")
-        if meta.n_states != F.N_STATES or meta.n_actions != F.N_ACTIONS:
+        if len(agents) not in team_domain.team_sizes or agents != team_domain.agents(len(agents)):
+            unknown = [a for a in agents if a not in team_domain.all_agents]
+            what = f"agent {', '.join(map(repr, unknown))} is not one of {meta.domain}'s" if unknown else \
+                f"agents {', '.join(agents)} are not {meta.domain}'s agents in order"
+            sizes = " or ".join(map(str, team_domain.team_sizes))
+            raise BadInputError(f"{where}: {what} ({', '.join(team_domain.all_agents)}, the first {sizes}); "
+                                f"write the dataset with `{verb}`")
+        if meta.n_states != team_domain.n_states or meta.n_actions != team_domain.n_actions:
             raise BadInputError(f"{where}: {meta.n_states} states × {meta.n_actions} actions, expected "
-                                f"{F.N_STATES} × {F.N_ACTIONS} for {DOMAIN}")
+                                f"{team_domain.n_states} × {team_domain.n_actions} for {meta.domain}")
         steps = ds.steps.sort_values(["episode", "t", "agent"], kind="stable")
         wide = steps.pivot_table(index=["episode", "t"], columns="agent",
                                  values=["obs_state", "obs_action", "team", "absent"], aggfunc="first")
@@ -215,14 +269,15 @@ class OpenTeamDemonstrations:
         nxt[follows], nxt_team[follows] = s[np.flatnonzero(follows) + 1], team[np.flatnonzero(follows) + 1]
         last = np.ones(len(s), dtype=bool)
         last[:-1] = ep[1:] != ep[:-1]
-        terminal = last & seen & _puts_out_the_last_fire(s, a)
+        terminal = last & seen & team_domain.terminal(s, a)
         counts = {"joint_steps": int(len(s)), "occluded_pairs": int((~seen).sum()), "pairs": int(seen.sum()),
                   "pairs_with_successor": int((seen & (follows | terminal)).sum()),
                   "terminal_pairs": int(terminal.sum()), "episodes": int(len(np.unique(ep))),
                   "absent_agent_steps": int(absent[seen].sum())}
         if not seen.any():
             raise BadInputError(f"{where}: no joint expert pairs: every step has an occluded agent")
-        return cls(s[seen], a[seen], team[seen], nxt[seen], nxt_team[seen], terminal[seen], agents, counts)
+        return cls(s[seen], a[seen], team[seen], nxt[seen], nxt_team[seen], terminal[seen], agents, counts,
+                   meta.domain)
 
 
 def _puts_out_the_last_fire(states: np.ndarray, actions: np.ndarray) -> np.ndarray:
@@ -259,17 +314,18 @@ def expert_support(max_agents: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def open_team_lba(tables: np.ndarray, max_agents: int, triples: np.ndarray | None = None,
-                  weights: np.ndarray | None = None) -> dict:
-    """LBA per agent of policy tables [N, 2^N, N_STATES, 6] on (team, agent, state)
-    triples (default: ``expert_support``; module docstring)."""
+                  weights: np.ndarray | None = None, domain: str = DOMAIN) -> dict:
+    """LBA per agent of policy tables [N, 2^N, S, A] on (team, agent, state) triples
+    (default: the domain's expert support; module docstring)."""
+    team_domain = open_team(domain)
     if triples is None:
-        triples, weights = expert_support(max_agents)
+        triples, weights = team_domain.expert_support(max_agents)
     weights = np.ones(len(triples)) if weights is None else np.asarray(weights, dtype=np.float64)
-    expert = F.expert_table(max_agents)[triples[:, 0], triples[:, 1], triples[:, 2]]
+    expert = team_domain.expert_table(max_agents)[triples[:, 0], triples[:, 1], triples[:, 2]]
     learned = np.argmax(tables[triples[:, 1], triples[:, 0], triples[:, 2]], axis=1)
     hit = learned == expert
     out = {}
-    for i, agent in enumerate(F.agents(max_agents)):
+    for i, agent in enumerate(team_domain.agents(max_agents)):
         rows = triples[:, 1] == i
         out[agent] = {"lba": float(hit[rows].mean()) if rows.any() else float("nan"),
                       "lba_occupancy": float(np.average(hit[rows], weights=weights[rows])) if rows.any()
@@ -306,16 +362,18 @@ class ODecAIRL(DecAIRL):
                                 f"got {type(demos).__name__}")
         cfg, dev = self.config, self.device
         N = self.max_agents_ = demos.max_agents
+        self.team_ = team = open_team(demos.domain)
+        self.domain = team.name
         init, env_seed, rng_seed = np.random.SeedSequence(cfg.seed).spawn(3)
         init_seed = int(init.generate_state(1)[0])
-        codes = OpenTeamCodes(N, dev)
+        codes = OpenTeamCodes(N, dev, team)
         self.ppo_ = DecPPO(cfg.ppo, "local", seed=init_seed, device=dev, codes=codes, n_cond=1 << N)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(init_seed + 1)
             self.discriminator_ = AIRLDiscriminator(cfg.disc_hidden, cfg.ppo.gamma, n_state=codes.critic_width,
-                                                    n_action=N * F.N_ACTIONS, n_cond=1 << N).to(dev)
+                                                    n_action=N * team.n_actions, n_cond=1 << N).to(dev)
         self.disc_optimizer_ = torch.optim.Adam(self.discriminator_.parameters(), lr=cfg.disc_learning_rate)
-        self.env_ = FE.FirefightingOpenBatchEnv(cfg.ppo.n_envs, N, seed=env_seed)
+        self.env_ = self._make_env(cfg.ppo.n_envs, N, env_seed)
         self.env_.reset()
         self.rng_ = np.random.default_rng(rng_seed)
         usable = demos.has_next
@@ -325,6 +383,11 @@ class ODecAIRL(DecAIRL):
         nxt_team = np.where(demos.terminal, 0, demos.next_team)[usable]
         self._expert = self._batch(demos.states[usable], demos.actions[usable], demos.team[usable], nxt, nxt_team,
                                    demos.terminal[usable])
+
+    def _make_env(self, n_envs: int, max_agents: int, seed):
+        """The batch env the rollouts run in (the open team's; ``odec_experiments``'
+        closed-team baselines override it)."""
+        return self.team_.make_env(n_envs, max_agents, seed)
 
     def _batch(self, states, actions, team, next_states, next_team, terminal) -> dict:
         dev, N = self.device, self.max_agents_
@@ -395,35 +458,65 @@ class ODecAIRL(DecAIRL):
     # ------------------------------------------------------------------ policies and scores
     @torch.no_grad()
     def policy_tables(self) -> np.ndarray:
-        N = self.max_agents_
-        tables = np.full((N, 1 << N, F.N_STATES, F.N_ACTIONS), np.nan)
-        states = torch.arange(F.N_STATES, device=self.device)
-        joint = states[:, None].expand(F.N_STATES, N)
+        N, S = self.max_agents_, self.team_.n_states
+        tables = np.full((N, 1 << N, S, self.team_.n_actions), np.nan)
+        states = torch.arange(S, device=self.device)
+        joint = states[:, None].expand(S, N)
         for team in feasible_teams(N):
-            c = torch.as_tensor(team_code(np.full(F.N_STATES, team), N), device=self.device)
-            for i in F.team_members(team):
+            c = torch.as_tensor(team_code(np.full(S, team), N), device=self.device)
+            for i in team_members(team, N):
                 tables[i, team] = torch.softmax(self.ppo_.logits(joint, i, c).double(), -1).cpu().numpy()
         return tables
 
     def score(self, tables: np.ndarray) -> dict:
-        return open_team_lba(tables, self.max_agents_)
+        return open_team_lba(tables, self.max_agents_, domain=self.team_.name)
 
     # ------------------------------------------------------------------ checkpoints
     def _state(self) -> dict:
-        env = self.env_
         return {"ppo": self.ppo_.state_dict(),
                 **modules_state(discriminator=self.discriminator_, disc_optimizer=self.disc_optimizer_),
-                "rng": E.rng_state(self.rng_), "env_rng": E.rng_state(env.rng),
-                "env_cells": torch.as_tensor(env.cells), "env_levels": torch.as_tensor(env.levels),
-                "env_t": torch.as_tensor(env.t)}
+                "rng": E.rng_state(self.rng_), "env_rng": E.rng_state(self.env_.rng),
+                **self.team_.env_state(self.env_)}
 
     def _load_state(self, state: dict) -> None:
         self.ppo_.load_state_dict(state["ppo"])
         load_modules_state(state, discriminator=self.discriminator_, disc_optimizer=self.disc_optimizer_)
         E.set_rng_state(self.rng_, state["rng"])
-        env = self.env_
-        cells, levels, t = (state[k].cpu().numpy().astype(np.int64) for k in ("env_cells", "env_levels", "env_t"))
-        if cells.shape != env.cells.shape or levels.shape != env.levels.shape or t.shape != env.t.shape:
-            raise ValueError(f"environment state of shape {cells.shape}, expected {env.cells.shape}")
-        env.cells, env.levels, env.t = cells.copy(), levels.copy(), t.copy()
-        E.set_rng_state(env.rng, state["env_rng"])
+        self.team_.load_env_state(self.env_, state)
+        E.set_rng_state(self.env_.rng, state["env_rng"])
+
+
+# ---------------------------------------------------------------------------- the open teams
+def _firefighting_env_state(env) -> dict:
+    return {"env_cells": torch.as_tensor(env.cells), "env_levels": torch.as_tensor(env.levels),
+            "env_t": torch.as_tensor(env.t)}
+
+
+def _load_firefighting_env_state(env, state: dict) -> None:
+    cells, levels, t = (state[k].cpu().numpy().astype(np.int64) for k in ("env_cells", "env_levels", "env_t"))
+    if cells.shape != env.cells.shape or levels.shape != env.levels.shape or t.shape != env.t.shape:
+        raise ValueError(f"environment state of shape {cells.shape}, expected {env.cells.shape}")
+    env.cells, env.levels, env.t = cells.copy(), levels.copy(), t.copy()
+
+
+FIREFIGHTING_TEAM = OpenTeam(
+    name=DOMAIN, all_agents=F.ALL_AGENTS, team_sizes=F.MAX_AGENTS_CHOICES, factor_sizes=F.FACTOR_SIZES,
+    action_names=F.ACTIONS, make_env=lambda n, N, seed: FE.FirefightingOpenBatchEnv(n, N, seed=seed),
+    env_state=_firefighting_env_state, load_env_state=_load_firefighting_env_state,
+    terminal=lambda s, a: _puts_out_the_last_fire(s, a), expert_table=F.expert_table,
+    expert_support=lambda N: expert_support(N), writes_datasets="hrcdata expert firefighting-open")
+# name -> "module:attribute" of the OpenTeam, or the OpenTeam itself
+OPEN_TEAMS: dict = {DOMAIN: FIREFIGHTING_TEAM, "assembly-open": "hrcdata.irl.assembly_open:ASSEMBLY_TEAM"}
+
+
+def open_team(name: str) -> OpenTeam:
+    """The registered open team ``name``; one line naming the choices otherwise."""
+    import importlib
+
+    entry = OPEN_TEAMS.get(name)
+    if entry is None:
+        raise BadInputError(f"no open team {name!r}; registered: {', '.join(OPEN_TEAMS)}")
+    if isinstance(entry, str):
+        module, attr = entry.split(":")
+        entry = OPEN_TEAMS[name] = getattr(importlib.import_module(module), attr)
+    return entry

@@ -327,8 +327,9 @@ def _run_indexed(item):
     return run_task(item[1])
 
 
-def summarise(rows: list[dict]) -> list[dict]:
-    """Mean and std (ddof 1; 0 with one row) over seeds per (team size, learner)."""
+def summarise(rows: list[dict], metrics: tuple[str, ...] = METRICS) -> list[dict]:
+    """Mean and std (ddof 1; 0 with one row) over seeds per (team size, learner), of
+    ``metrics`` (Table 7.1's by default; ``assembly_open_experiments`` gives Table 7.2's)."""
     order = LEARNERS + EXPERTS
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
@@ -336,7 +337,7 @@ def summarise(rows: list[dict]) -> list[dict]:
     out = []
     for (n, learner), rs in sorted(groups.items(), key=lambda kv: (kv[0][0], order.index(kv[0][1]))):
         entry = {"max_agents": n, "learner": learner, "seeds": len(rs)}
-        for key in METRICS:
+        for key in metrics:
             if rs[0][key] is None:
                 entry[f"{key}_mean"] = entry[f"{key}_std"] = None
                 continue
@@ -359,9 +360,9 @@ def table(summary: list[dict]) -> list[str]:
     return lines
 
 
-def write_csv(path: Path, rows: list[dict]) -> None:
+def write_csv(path: Path, rows: list[dict], columns: tuple[str, ...] = COLUMNS) -> None:
     with atomic_output_file(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(COLUMNS), extrasaction="ignore")
+        w = csv.DictWriter(f, fieldnames=list(columns), extrasaction="ignore")
         w.writeheader()
         for r in rows:
             w.writerow({k: ("" if v is None else f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})

@@ -27,8 +27,9 @@ Open teams (``hrcdata train odec-airl``, ``write_open_team_model``): model.json 
 ``actor_input`` "local+team", the team id as ``conditioning`` and ``policy_rows`` saying
 which rows are written; policy_<agent>.csv (agent_0 …) has columns ``team``, ``state``
 and one per action, one row per (team id, local state) the demonstrations visit with the
-agent present (7560 local states per team id: the rest are left to the checkpoint's
-actors). ``OpenTeamPolicy.load(MODEL_DIR)`` reads it back without torch.
+agent present (7560 local states per team id in firefighting-open, 231 in assembly-open:
+the rest are left to the checkpoint's actors). ``OpenTeamPolicy.load(MODEL_DIR)`` reads it
+back without torch.
 """
 
 from __future__ import annotations
@@ -246,9 +247,9 @@ def write_open_team_model(out: str | Path, learner, dataset: str | Path | None =
 
     from hrcdata import __version__
     from hrcdata.fileio import write_dir_atomically
-    from hrcdata.irl import firefighting_open as F
 
     demos = learner.demos_
+    actions = learner.team_.action_names
     agents = list(demos.agents)
     visited = {}
     for i, agent in enumerate(agents):
@@ -256,7 +257,7 @@ def write_open_team_model(out: str | Path, learner, dataset: str | Path | None =
         visited[agent] = np.unique(np.stack([demos.team[present], demos.states[present, i]], axis=1), axis=0)
     doc = {
         "format": MODEL_FORMAT, "learner": learner.name, "domain": learner.domain, "agents": agents,
-        "action_names": list(F.ACTIONS), "actor_input": "local+team",
+        "action_names": list(actions), "actor_input": "local+team",
         "conditioning": "the team id c (bitmask of the agents present, bit i = agents[i]), one-hot, "
                         "appended to the actors', critic's and discriminator's inputs",
         "policy_files": {a: policy_file(a) for a in agents}, "policy_rows": OPEN_POLICY_ROWS,
@@ -270,7 +271,7 @@ def write_open_team_model(out: str | Path, learner, dataset: str | Path | None =
 
     def write_into(tmp: Path):
         for i, agent in enumerate(agents):
-            open_policy_frame(learner.policies_[i], visited[agent], F.ACTIONS).to_csv(
+            open_policy_frame(learner.policies_[i], visited[agent], actions).to_csv(
                 tmp / policy_file(agent), index=False, float_format="%.10g")
         learner.save_checkpoint(tmp / CHECKPOINT_FILE, learner.fit_time_)
         (tmp / MODEL_FILE).write_text(json.dumps(doc, indent=2) + "\n")

@@ -6,7 +6,12 @@ hrcdata/cli/experiment.py.
 Defaults (50 iterations, 30 expert episodes, 3 seeds, both team sizes: 12 fits): one run
 took 600 s on 2 cores shared with another engineer's jobs (load average 7-11; a fit took
 70-136 s), so about 10 minutes at worst and less on idle cores. By 50 iterations every
-fit's LBA (on its expert's support) was 0.91-0.96 for every agent."""
+fit's LBA (on its expert's support) was 0.91-0.96 for every agent.
+
+`--domain assembly-open`: the thesis's Table 7.2 (robot steps, human steps, episode reward;
+oDec-AIRL against Dec-AIRL with the human always present; `hrcdata.irl.
+assembly_open_experiments`). Defaults 40 iterations, 30 expert episodes, 3 seeds (6 fits);
+--max-agents does not apply (one robot, one human)."""
 
 from __future__ import annotations
 
@@ -49,16 +54,18 @@ def _sizes(text: str) -> tuple[int, ...]:
 
 
 @click.command("odec-airl")
-@click.option("--domain", type=click.Choice(["firefighting-open"]), default="firefighting-open", show_default=True,
-              help="The open team (thesis 7.3.1).")
+@click.option("--domain", type=click.Choice(["firefighting-open", "assembly-open"]), default="firefighting-open",
+              show_default=True, help="The open team: urban firefighting (7.3.1, Table 7.1) or table assembly "
+                                      "(7.3.2, Table 7.2).")
 @click.option("--out", "out", type=click.Path(path_type=Path), default=Path("experiments"), show_default=True,
-              help="Folder for odec_airl_firefighting-open.csv and .png (it may hold other results; this run's "
+              help="Folder for odec_airl_<domain>.csv and .png (it may hold other results; this run's "
                    "files are refused unless --overwrite).")
 @click.option("--max-agents", "max_agents", cls=_ValuesOption, default="2 3", show_default=True, metavar="N [N]",
               help="Team sizes: at most 2 and/or at most 3 agents.")
 @click.option("--seeds", type=int, default=3, show_default=True, help="Seeds (datasets and initialisations).")
 @click.option("--seed", type=int, default=0, show_default=True, help="First seed.")
-@click.option("--iterations", type=int, default=None, help="Training iterations per fit [default: 50].")
+@click.option("--iterations", type=int, default=None,
+              help="Training iterations per fit [default: 50; assembly-open 40].")
 @click.option("--episodes", type=int, default=None, help="Expert episodes per training dataset [default: 30].")
 @click.option("--jobs", type=int, default=None, help="Worker processes [default: the available cores].")
 @click.option("--overwrite", is_flag=True, help="Replace this run's existing files in --out.")
@@ -69,6 +76,9 @@ def odec_airl(domain, out, max_agents, seeds, seed, iterations, episodes, jobs, 
     from hrcdata.irl import odec_experiments as X
     from hrcdata.outputs import claim_output
 
+    if domain == "assembly-open":
+        return _assembly(out, seeds, seed, iterations, episodes, jobs, overwrite, quiet)
+
     exp = X.OpenTeamExperiment(max_agents=_sizes(max_agents), seeds=seeds, seed=seed,
                                iterations=X.DEFAULT_ITERATIONS if iterations is None else iterations,
                                episodes=X.DEFAULT_EPISODES if episodes is None else episodes)
@@ -76,6 +86,28 @@ def odec_airl(domain, out, max_agents, seeds, seed, iterations, episodes, jobs, 
     with claim_output(out, kind="files", names=(X.CSV_NAME, X.PNG_NAME), overwrite=overwrite) as path:
         result = X.run_and_write(exp, path, jobs=jobs, progress=not quiet)
     click.echo(f"{domain}: greedy rollouts from the 9 start cells; mean ± std over {seeds} seed(s), "
+               f"{exp.iterations} iterations, {exp.episodes} expert episodes per dataset")
+    for line in X.table(result["summary"]):
+        click.echo(line)
+    click.echo(f"wall {result['wall_s']:.0f}s")
+    for f in result["files"]:
+        click.echo(f"wrote {f}")
+    return 0
+
+
+def _assembly(out, seeds, seed, iterations, episodes, jobs, overwrite, quiet) -> int:
+    """Table 7.2 (the module docstring)."""
+    from hrcdata.cli.options import resolve_jobs_for_cli
+    from hrcdata.irl import assembly_open_experiments as X
+    from hrcdata.outputs import claim_output
+
+    exp = X.AssemblyExperiment(seeds=seeds, seed=seed,
+                               iterations=X.DEFAULT_ITERATIONS if iterations is None else iterations,
+                               episodes=X.DEFAULT_EPISODES if episodes is None else episodes)
+    jobs = resolve_jobs_for_cli(jobs, len(exp.tasks()))
+    with claim_output(out, kind="files", names=(X.CSV_NAME, X.PNG_NAME), overwrite=overwrite) as path:
+        result = X.run_and_write(exp, path, jobs=jobs, progress=not quiet)
+    click.echo(f"assembly-open: greedy rollouts from the 70 valid orders; mean ± std over {seeds} seed(s), "
                f"{exp.iterations} iterations, {exp.episodes} expert episodes per dataset")
     for line in X.table(result["summary"]):
         click.echo(line)

@@ -10,6 +10,13 @@ documents the rows, the per-agent occlusion and noise, and the seeding.
 `hrcdata.irl.firefighting_open`), one episode per team until every fire is out, with
 the team id and absent rows of format version 2
 (`hrcdata.irl.firefighting_open_data.expert_open_team_dataset` documents the rows).
+
+`hrcdata expert assembly-open --episodes N --seed S [--order task1|task2] [--closed]
+[--occlusion P] --out DATASET`: the table-assembly team's scripted expert (thesis 7.3.2,
+`hrcdata.tasks.assembly`), one episode per team with its own seeded valid order (or a
+study order) until the table is assembled, the human absent until called in, with the
+team id and absent rows of format version 2 (`hrcdata.irl.assembly_open_data` documents
+the rows; `--closed`: the human present throughout, Dec-AIRL's data).
 """
 
 from __future__ import annotations
@@ -86,5 +93,42 @@ def firefighting_open(episodes, max_agents, seed, occlusion, occlusion_mode, ste
     counts, prov = ds.counts(), ds.meta.provenance
     click.echo(f"firefighting-open: {episodes} episodes, {counts['steps'] // max_agents} joint steps "
                f"(mean {prov['mean_length']:.1f} per episode, return {prov['mean_return']:.2f}), "
+               f"{counts['absent_steps']} absent and {counts['occluded_steps']} occluded agent steps -> {out}")
+    return 0
+
+
+@expert.command("assembly-open")
+@click.option("--episodes", type=int, required=True, help="Episodes (each until the table is assembled).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the orders (and the occlusion).")
+@click.option("--order", type=click.Choice(["random", "task1", "task2"]), default="random", show_default=True,
+              help="Each episode's subtask order: drawn from the 70 valid ones, or the pilot study's task 1 / 2.")
+@click.option("--closed", is_flag=True, help="The closed team: the human present from the start, never leaving.")
+@click.option("--occlusion", type=float, default=0.0, show_default=True,
+              help="Share of each present agent's steps hidden from the camera, in [0, 1).")
+@click.option("--occlusion-mode", type=click.Choice(["random", "block"]), default="random", show_default=True,
+              help="Hidden steps at random, or one contiguous block per episode.")
+@click.option("--steps", type=int, default=60, show_default=True,
+              help="Step limit per episode (the expert assembles the table in 21-29).")
+@click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Dataset folder to write.")
+@click.option("--overwrite", is_flag=True, help="Replace an existing dataset folder.")
+def assembly_open(episodes, seed, order, closed, occlusion, occlusion_mode, steps, out, overwrite):
+    """Expert joint trajectories of the open table-assembly team (the human called in for the screwings)."""
+    from hrcdata.errors import BadInputError
+    from hrcdata.irl.assembly_open_data import expert_assembly_dataset
+    from hrcdata.outputs import claim_output
+    from hrcdata.tasks.assembly import STUDY_ORDERS
+
+    if episodes < 1 or steps < 1:
+        raise BadInputError(f"--episodes and --steps must be at least 1, got {episodes} and {steps}")
+    if not 0.0 <= occlusion < 1.0:
+        raise BadInputError(f"--occlusion must be in [0, 1), got {occlusion}")
+    with claim_output(out, kind="dir", overwrite=overwrite):
+        ds = expert_assembly_dataset(episodes, seed=seed, occlusion=occlusion, occlusion_mode=occlusion_mode,
+                                     max_steps=steps, closed=closed, order=STUDY_ORDERS.get(order))
+        ds.write(out)
+    counts, prov = ds.counts(), ds.meta.provenance
+    click.echo(f"assembly-open{' (closed team)' if closed else ''}: {episodes} episodes, {counts['steps'] // 2} joint "
+               f"steps (mean {prov['mean_length']:.1f} per episode, human present {prov['mean_human_steps']:.1f}, "
+               f"return {prov['mean_return']:.2f}), {prov['distinct_orders']} distinct orders, "
                f"{counts['absent_steps']} absent and {counts['occluded_steps']} occluded agent steps -> {out}")
     return 0

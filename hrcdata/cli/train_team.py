@@ -1,7 +1,8 @@
 """`hrcdata train {dec-airl,central-airl,bc,odec-airl} DATASET --out MODEL_DIR`: the team learners.
 
 dec-airl, central-airl and bc train on a sorting-team dataset; odec-airl on an open
-firefighting team's (format version 2, `hrcdata expert firefighting-open`), and its model
+team's, firefighting-open or assembly-open (format version 2, `hrcdata expert
+firefighting-open` / `hrcdata expert assembly-open`), and its model
 folder holds policy_agent_<i>.csv with the team id as a column, for the (team, state)
 pairs the demonstrations visit (`hrcdata.irl.team_model.write_open_team_model`).
 
@@ -34,7 +35,7 @@ OPEN_TEAM_LEARNERS = {
 }
 ALL_TEAM_LEARNERS = {**TEAM_LEARNERS, **OPEN_TEAM_LEARNERS}
 # The domain of each open-team learner's datasets.
-TEAM_DOMAINS = {"odec-airl": "firefighting-open"}
+TEAM_DOMAINS = {"odec-airl": "firefighting-open or assembly-open"}
 # Flags only the team learners take (a tabular learner given one says so in one line).
 TEAM_FLAGS = ("--device", "--iterations", "--checkpoint-every", "--resume")
 
@@ -90,7 +91,7 @@ def _train_group() -> click.Group:
 
         def format_commands(self, ctx, formatter):
             super().format_commands(ctx, formatter)
-            with formatter.section("Open-team learners (firefighting-open joint trajectories, format 2)"):
+            with formatter.section("Open-team learners (firefighting-open, assembly-open joint trajectories, format 2)"):
                 formatter.write_dl(list(OPEN_TEAM_LEARNERS.items()))
 
     return OpenTeamTrainGroup(name=train.name, callback=train.callback, params=train.params, help=train.help,

@@ -11,6 +11,9 @@ sorting-team    96      6        one agent's local view of the cell's team Dec-M
 firefighting-  7560    6        the open firefighting team of chapter 7.3.1, one agent's
 open                             local state (`firefighting_open.py`, `hrcdata.irl.firefighting_open`);
                                  datasets only: no tabular MDP (the module says why)
+assembly-open   231     8        the open table-assembly team of chapter 7.3.2, one agent's
+                                 local state (`assembly_open.py`, `hrcdata.tasks.assembly`);
+                                 datasets only, as firefighting-open
 custom          any     any      a user `.npz` MDP (DESIGN.md "Custom tabular MDPs"; `custom.py`)
 ==============  ======  =======  =====================================================
 
@@ -104,6 +107,8 @@ DOMAINS: dict[str, DomainEntry] = {
                                 "one agent's local view of the sorting cell's team Dec-MDP (thesis 6.2.2)"),
     "firefighting-open": DomainEntry("hrcdata.irl.domains.firefighting_open",
                                      "one agent's local state in the open firefighting team (thesis 7.3.1)"),
+    "assembly-open": DomainEntry("hrcdata.irl.domains.assembly_open",
+                                 "one agent's local state in the open table-assembly team (thesis 7.3.2)"),
     "custom": DomainEntry("hrcdata.irl.domains.custom", "your own MDP from an .npz (--mdp FILE.npz)"),
 }
 ALIASES = {"sorting": "sorting-single"}

@@ -112,7 +112,7 @@ import numpy as np
 
 __all__ = [
     "AGENTS", "ROBOT", "HUMAN", "PARTS", "SCREWS", "SUBTASKS", "TASK_NAMES", "TASK_STATUSES", "COLLABS",
-    "ACTIONS", "STATE_FACTORS", "N_LOCAL_STATES", "N_ACTIONS", "N_SUBTASKS", "Subtask", "Name", "Status",
+    "ACTIONS", "STATE_FACTORS", "N_LOCAL_STATES", "N_ACTIONS", "N_SUBTASKS", "N_NAMES", "N_STATUSES", "N_COLLABS", "Subtask", "Name", "Status",
     "Collab", "Action", "LocalState", "encode_state", "decode_state", "PRECONDITION", "SUBTASK_PART",
     "is_placing", "is_screwing", "valid_orders", "STUDY_ORDERS", "JointState", "StepOutcome", "team_id",
     "TEAMS", "start_state", "team_step", "next_team", "is_valid_action", "expert_action", "expert_actions",

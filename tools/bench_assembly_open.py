@@ -1,0 +1,82 @@
+"""oDec-AIRL on the open assembly team: LBA per agent against the scripted expert on
+held-out episodes, and the wall time to LBA >= 0.9, over seeds. Prints one JSON line.
+
+    nice -n 5 .venv/bin/python tools/bench_assembly_open.py [--seeds 0 1 2] [--iterations 40]
+        [--episodes 30]
+
+Training data: ``--episodes`` expert episodes of dataset seed 0 (each its own order drawn
+from the 70 valid ones); held-out: as many episodes of dataset seed 1000 (other orders
+drawn). LBA on held-out episodes = per agent, the share of the distinct (team id, local
+state) pairs of the held-out episodes with the agent present where the learned policy's
+first most probable action is the expert's (``odec_airl.open_team_lba`` on
+``odec_airl.dataset_triples``); ``lba_support`` is the same on every state the expert
+team reaches from the 70 orders. Time to target: the elapsed fit time at the first
+iteration (checked every iteration) where every agent's held-out LBA is >= 0.9 (null: not
+reached). One thread (as ``hrcdata train`` runs), one process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--iterations", type=int, default=40)
+    ap.add_argument("--episodes", type=int, default=30)
+    ap.add_argument("--target", type=float, default=0.9)
+    args = ap.parse_args()
+
+    import numpy as np
+    import torch
+
+    from hrcdata.irl.assembly_open_data import expert_assembly_dataset
+    from hrcdata.irl.dec_airl import AIRLConfig
+    from hrcdata.irl.odec_airl import ODecAIRL, OpenTeamDemonstrations, dataset_triples, open_team_lba
+
+    torch.set_num_threads(1)
+    train = expert_assembly_dataset(args.episodes, seed=0)
+    held = expert_assembly_dataset(args.episodes, seed=1000)
+    demos = OpenTeamDemonstrations.from_dataset(train)
+    held_triples = dataset_triples(held)
+    train_set = {tuple(r) for r in dataset_triples(train)}
+    runs = []
+    for seed in args.seeds:
+        learner = ODecAIRL(AIRLConfig(iterations=args.iterations, seed=seed))
+        curve = []
+
+        def progress(m, curve=curve, learner=learner):
+            lba = open_team_lba(learner.policy_tables(), 2, held_triples, domain="assembly-open")
+            curve.append((m["iteration"], m["elapsed_s"], {a: v["lba"] for a, v in lba.items()}))
+
+        started = time.perf_counter()
+        learner.fit(demos, progress=progress, log_every=1)
+        wall = time.perf_counter() - started
+        hit = next(((it, t) for it, t, lba in curve if min(lba.values()) >= args.target), None)
+        final = open_team_lba(learner.policies_, 2, held_triples, domain="assembly-open")
+        runs.append({"seed": seed, "lba_heldout": {a: round(v["lba"], 4) for a, v in final.items()},
+                     "lba_support": {a: round(v["lba"], 4) for a, v in learner.metrics_.items()},
+                     "iterations_to_target": None if hit is None else hit[0],
+                     "time_to_target_s": None if hit is None else round(hit[1], 1),
+                     "fit_time_s": round(learner.fit_time_, 1), "wall_s": round(wall, 1)})
+    times = [r["time_to_target_s"] for r in runs]
+    print(json.dumps({
+        "bench": "assembly_open_odec_airl", "domain": "assembly-open", "train_episodes": args.episodes,
+        "train_pairs": len(demos), "train_orders": train.meta.provenance["distinct_orders"],
+        "heldout_episodes": args.episodes, "heldout_orders": held.meta.provenance["distinct_orders"],
+        "heldout_states": int(len(held_triples)),
+        "heldout_states_unseen_in_training": int(sum(tuple(r) not in train_set for r in held_triples)),
+        "iterations": args.iterations, "target": args.target, "runs": runs,
+        "reached": sum(t is not None for t in times),
+        "median_time_to_target_s": None if any(t is None for t in times) else float(np.median(times)),
+        "threads": 1, "cpus": os.cpu_count(), "load_average": [round(x, 2) for x in os.getloadavg()],
+        "python": platform.python_version(), "torch": torch.__version__}))
+
+
+if __name__ == "__main__":
+    main()
