@@ -37,6 +37,27 @@ VALID = np.array([[[A.is_valid_action(A.decode_state(s), a, i) for a in range(N_
 PRE = np.array([8 if p is None else int(p) for p in A.PRECONDITION], dtype=np.int64)
 PLACING = np.array([A.is_placing(k) for k in range(A.N_SUBTASKS)] + [False])
 SCREWING = np.array([A.is_screwing(k) for k in range(A.N_SUBTASKS)] + [False])
+
+
+def _own_table() -> np.ndarray:
+    """[2, 231, 8] an agent's next local state after its own Pick, Place or plain
+    ResetTask (the task's choice 5); every other entry (ChooseTask, an interrupted reset,
+    the joint screwing, the call, an invalid action) is the state itself, and
+    ``batch_step`` applies those rules."""
+    table = np.tile(np.arange(N_STATES)[None, :, None], (MAX_AGENTS, 1, N_ACTIONS))
+    for i in range(MAX_AGENTS):
+        for s in range(N_STATES):
+            x = A.decode_state(s)
+            if A.is_valid_action(x, A.Action.Pick, i):
+                table[i, s, A.Action.Pick] = A.encode_state(x.name, A.Status.Picked, x.collab)
+            if A.is_valid_action(x, A.Action.Place, i):
+                table[i, s, A.Action.Place] = A.encode_state(x.name, A.Status.Placed, x.collab)
+            if A.is_valid_action(x, A.Action.ResetTask, i) and x.status != A.Status.Interrupted:
+                table[i, s, A.Action.ResetTask] = A.encode_state(A.Name.None_, A.Status.NotStarted, x.collab)
+    return table
+
+
+OWN = _own_table()
 St, Nm, Co, Ac = A.Status, A.Name, A.Collab, A.Action
 
 
@@ -81,7 +102,7 @@ def batch_step(order, done, local, actions, closed: bool = False):
     a_h = np.where(hp, actions[:, 1], Ac.NoOp).astype(np.int64)
     if ((a_r < 0) | (a_r >= N_ACTIONS) | (a_h < 0) | (a_h >= N_ACTIONS)).any():
         raise ValueError(f"actions must be in [0, {N_ACTIONS})")
-    rn, rs, rc = decode(local[:, 0])
+    rn, rs, _ = decode(local[:, 0])
     hn, hs, hc = decode(local[:, 1])
     valid_r = VALID[0, local[:, 0], a_r]
     valid_h = hp & VALID[1, np.maximum(local[:, 1], 0), a_h]
@@ -93,27 +114,25 @@ def batch_step(order, done, local, actions, closed: bool = False):
     taken[:, 8] = False
     completed = np.zeros(n, dtype=np.int64)
     new = {}
-    for who, (nm, st, co, a, valid) in enumerate(((rn, rs, rc, a_r, valid_r), (hn, hs, hc, a_h, valid_h))):
-        nm, st, co = nm.copy(), st.copy(), co.copy()
-        k = _subtask(nm)
-        m = valid & (a == Ac.ChooseTask)
-        got = _choose(order, before, taken, human=who == 1)
-        gm = m & (got < 8)
-        nm = np.where(m, np.where(got < 8, got + 1, Nm.Wait), nm)
-        st = np.where(m, St.NotStarted, st)
-        if who == 1:
-            co = np.where(gm, Co.partial, co)
-        taken[rows[gm], got[gm]] = True
-        st = np.where(valid & (a == Ac.Pick), St.Picked, st)
+    for who, (loc, a, valid) in enumerate(((local[:, 0], a_r, valid_r), (np.maximum(local[:, 1], 0), a_h, valid_h))):
+        # Pick, Place and a plain ResetTask by table; ChooseTask and an interrupted reset below.
+        nm, st, co = decode(OWN[who, loc, a])
         m = valid & (a == Ac.Place)
-        st = np.where(m, St.Placed, st)
-        done9[rows[m], k[m]] = True
-        completed += m
-        m = valid & (a == Ac.ResetTask)
-        inter = m & (st == St.Interrupted)
-        nm = np.where(inter, rn, np.where(m, Nm.None_, nm))
-        st = np.where(inter, St.Called, np.where(m, St.NotStarted, st))
-        co = np.where(inter, Co.full, co)
+        if m.any():
+            done9[rows[m], _subtask(nm[m])] = True
+            completed += m
+        m = valid & (a == Ac.ChooseTask)
+        if m.any():
+            got = _choose(order, before, taken, human=who == 1)
+            gm = m & (got < 8)
+            nm = np.where(m, np.where(got < 8, got + 1, Nm.Wait), nm)
+            st = np.where(m, St.NotStarted, st)
+            if who == 1:
+                co = np.where(gm, Co.partial, co)
+            taken[rows[gm], got[gm]] = True
+        inter = valid & (a == Ac.ResetTask) & (decode(loc)[1] == St.Interrupted)
+        if inter.any():
+            nm, st, co = np.where(inter, rn, nm), np.where(inter, St.Called, st), np.where(inter, Co.full, co)
         new[who] = [nm, st, co]
     (nrn, nrs, nrc), (nhn, nhs, nhc) = new[0], new[1]
     # The screwing: both on it, one holds and the other screws.
