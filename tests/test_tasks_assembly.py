@@ -91,7 +91,11 @@ def test_a_call_brings_the_absent_human_in_for_the_screwing():
     order = A.STUDY_ORDERS["task1"]
     s = _at(order, A.LocalState(N.ScrewSupport2, St.NotStarted, Co.unavailable), None, done={K.PlaceSupport2})
     out = A.team_step(s, (Act.CallAgent, Act.NoOp))
-    assert out.entered and out.state.team == 3 and A.next_team(s, (Act.CallAgent, Act.NoOp)) == 3
+    assert out.entered and out.state.team == 3 and A.team_transition(s, (Act.CallAgent, Act.NoOp)) == {3: 1.0}
+    # Γ moves the team to c' = 3: the inter-team transition gives the entrant's state, c' = 1 has none.
+    assert A.state_transition(s, (Act.CallAgent, Act.NoOp), 3) == {out.state: 1.0}
+    assert A.state_transition(s, (Act.CallAgent, Act.NoOp), 1) == {}
+    assert A.team_transition(s, (Act.Pick, Act.NoOp)) == {1: 1.0}  # an invalid action: c stays
     assert out.state.human == A.LocalState(N.ScrewSupport2, St.Called, Co.full)
     assert out.state.robot == A.LocalState(N.ScrewSupport2, St.Called, Co.full)
     # Holding alone does nothing; hold + screw twice drives both screws.

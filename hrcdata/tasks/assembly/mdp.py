@@ -78,7 +78,8 @@ Choices the thesis leaves open (each answers the thesis's words quoted):
    the human leaves at the next step when it does NoOp with Collab unavailable ("may
    leave after that"), its local state gone and the robot's Collab unavailable; a call in
    the same step keeps it in (it is called for the screwing). Everything else is the
-   intra-team transition T_c with c' = c. The closed team (Dec-AIRL's, `closed=True`):
+   intra-team transition T_c with c' = c (`team_transition` gives Γ, `state_transition`
+   T_c or T'_c given c'). The closed team (Dec-AIRL's, `closed=True`):
    both agents present from t = 0 and nobody leaves.
 9. Step order within a joint step: each agent's own action on the state before the step
    (ChooseTask: robot first), then the screwing's progress, then a call (which finds the
@@ -115,7 +116,7 @@ __all__ = [
     "ACTIONS", "STATE_FACTORS", "N_LOCAL_STATES", "N_ACTIONS", "N_SUBTASKS", "N_NAMES", "N_STATUSES", "N_COLLABS", "Subtask", "Name", "Status",
     "Collab", "Action", "LocalState", "encode_state", "decode_state", "PRECONDITION", "SUBTASK_PART",
     "is_placing", "is_screwing", "valid_orders", "STUDY_ORDERS", "JointState", "StepOutcome", "team_id",
-    "TEAMS", "start_state", "team_step", "next_team", "is_valid_action", "expert_action", "expert_actions",
+    "TEAMS", "start_state", "team_step", "next_team", "team_transition", "state_transition", "is_valid_action", "expert_action", "expert_actions",
     "expert_table", "rollout", "check_order", "available", "REWARD_WEIGHTS", "FEATURES", "MAX_STEPS",
 ]
 
@@ -487,6 +488,20 @@ def team_step(state: JointState, actions) -> StepOutcome:
 def next_team(state: JointState, actions) -> int:
     """Γ(c, a, ·) as the team id it puts all its mass on (choice 8: deterministic)."""
     return team_step(state, actions).state.team
+
+
+def team_transition(state: JointState, actions) -> dict[int, float]:
+    """Γ(c, a, c') of 7.2.1 as {c': probability} for the team of ``state`` (choice 8)."""
+    return {next_team(state, actions): 1.0}
+
+
+def state_transition(state: JointState, actions, new_team: int) -> dict[JointState, float]:
+    """The next state's distribution given the next team id c' (7.2.1): the intra-team
+    T_c(s, a, s') where c' = c, the inter-team T'_c(s, c', s') where the team changes (the
+    human enters called for the robot's screwing, or leaves with its local state). Empty
+    where Γ gives c' no mass (choice 8: every transition is deterministic)."""
+    out = team_step(state, actions).state
+    return {out: 1.0} if out.team == new_team else {}
 
 
 # ----------------------------------------------------------------------- expert
