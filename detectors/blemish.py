@@ -18,7 +18,8 @@ whose whole job is that decision (the two-stage design of most inspection system
 - Training: binary cross-entropy weighted by the classes' inverse frequency (about one
   onion in six shows a blemish), AdamW with a one-cycle schedule; augmentation by
   `detectors.training.augment_crop` (lighting, blur, occlusion patches), the random
-  window, flips and 90° turns (a blemish has no up). Labels from
+  window, flips and 90° turns (a blemish has no up), and a JPEG copy of every training
+  frame at a quality drawn from 60-95 (`jpeg_copies`). Labels from
   `detectors.labels` (blemished only where the blemish shows in that frame).
 - `ClassifiedDetector(detector, classifier)` wraps any `Detector`: every onion
   detection gets the class the classifier gives it, and its score is the detector's
@@ -27,13 +28,15 @@ whose whole job is that decision (the two-stage design of most inspection system
   perception gates tracking on (an onion surely there but of uncertain class is still
   tracked).
 
-The shipped weights (`detectors/weights/blemish.pt`, 0.3 MB; since 2026-12-24, with two
-more 640x480 episodes and 30 epochs instead of 20) are reproduced by (seed 0, one torch
-thread; 434 s on 2 shared cores; 17,584 crops at both resolutions):
+The shipped weights (`detectors/weights/blemish.pt`, 0.3 MB; since 2026-12-25, trained
+on each frame as recorded and on a JPEG copy of it, `jpeg_copies`, so that they serve
+compressed recordings: BENCHMARKS.md, "The blemish classifier retrained for JPEG") are
+reproduced by (seed 0, one torch thread; 967 s on 2 shared cores; 26,614 crops at both
+resolutions, half of them JPEG copies):
 
-    hrcdata record sorting --episodes 4 --seconds 12 --seed 300 --out train640
-    hrcdata record sorting --episodes 2 --seconds 12 --seed 302 --out train302
-    hrcdata record sorting --episodes 3 --seconds 12 --seed 301 --width 320 --height 240 --out train320
+    hrcdata record sorting --episodes 2 --seconds 12 --seed 300 --image-transport raw --out train640
+    hrcdata record sorting --episodes 2 --seconds 12 --seed 302 --image-transport raw --out train302
+    hrcdata record sorting --episodes 3 --seconds 12 --seed 301 --width 320 --height 240 --image-transport raw --out train320
     hrcdata detector train-blemish train640/sorting_300_00{0,1}.mcap train302/sorting_302_00{0,1}.mcap \
         train320/sorting_301_00{0,1}.mcap --held-out train320/sorting_301_002.mcap --epochs 30 --seed 0 --out blemish.pt
 
