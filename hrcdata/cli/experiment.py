@@ -82,3 +82,4 @@ from hrcdata.cli.experiment_team import dec_airl  # noqa: E402
 
 experiment.add_command(dec_airl)
 from hrcdata.cli.experiment_open import odec_airl as _odec_airl; experiment.add_command(_odec_airl)  # noqa: E402,E702
+from hrcdata.cli.experiment_pixels import occlusion_from_pixels as _pixels; experiment.add_command(_pixels)  # noqa: E402,E702
