@@ -104,6 +104,11 @@ def test_expert_dataset_has_team_ids_and_absent_rows_and_reads_as_demonstrations
     assert not terminal_pairs(last, np.array([[A.Action.HoldInPlace, A.Action.NoOp]])).any()
     closed = expert_assembly_dataset(4, seed=3, closed=True)
     assert not closed.steps["absent"].any() and set(closed.steps["team"]) == {3}
+    # Occlusion hides present steps only, and the same seed keeps the same episodes.
+    hidden = expert_assembly_dataset(12, seed=3, occlusion=0.3).steps
+    assert not (hidden["occluded"] & hidden["absent"]).any()
+    assert 0.2 < hidden.loc[~hidden.absent, "occluded"].mean() < 0.4
+    np.testing.assert_array_equal(hidden["gt_state"].fillna(-1), steps["gt_state"].fillna(-1))
 
 
 def test_cli_writes_trains_resumes_and_refuses(tmp_path, capsys):
@@ -173,3 +178,21 @@ def test_a_short_fit_learns_the_expert_on_held_out_episodes():
     random_lba = open_team_lba(np.full_like(learner.policies_, 1 / 8), 2, held, domain="assembly-open")
     assert lba["robot"]["lba"] >= 0.8 > random_lba["robot"]["lba"]
     assert np.isnan(learner.policies_[1, 1]).all()  # the human is never in team 1
+
+
+def test_table_7_2_command_writes_csv_and_png_with_the_experts_rows(tmp_path, capsys):
+    out = tmp_path / "exp"
+    assert main(["experiment", "odec-airl", "--domain", "assembly-open", "--out", str(out), "--seeds", "1",
+                 "--iterations", "1", "--episodes", "3", "--jobs", "1", "--quiet"]) == 0
+    rows = pd.read_csv(out / "odec_airl_assembly-open.csv")
+    assert list(rows["learner"]) == ["odec-airl", "dec-airl", "expert-open", "expert-closed"]
+    assert (out / "odec_airl_assembly-open.png").read_bytes()[:4] == b"\x89PNG"
+    # The experts' rows against the task's scalar rollouts over the 70 orders, computed apart.
+    for closed, name in ((False, "expert-open"), (True, "expert-closed")):
+        eps = [A.rollout(A.start_state(order=o, closed=closed)) for o in A.valid_orders()]
+        row = rows[rows.learner == name].iloc[0]
+        assert row.robot_steps == pytest.approx(np.mean([len(e) for e in eps]), abs=1e-4)
+        assert row.human_steps == pytest.approx(np.mean([sum(s.human is not None for s, _, _ in e) for e in eps]),
+                                                abs=1e-4)
+        assert row.reward == pytest.approx(np.mean([sum(o.reward for *_, o in e) for e in eps]), abs=1e-4)
+    assert "thesis" in capsys.readouterr().out
