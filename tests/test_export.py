@@ -250,6 +250,7 @@ def expert(tmp_path_factory) -> Path:
 
 
 def test_bad_input_is_one_line_and_writes_nothing(expert, tmp_path, capsys, monkeypatch):
+    pytest.importorskip("minari")  # the agent is checked once the format's extra is known to be there
     out = tmp_path / "x"
     _one_line_error(capsys, _export(expert, "--format", "lerobot", "--out", out), "'lerobot'", "minari, imitation, hf")
     _one_line_error(capsys, _export(expert, "--format", "minari", "--agent", "cat", "--out", out),
@@ -294,3 +295,18 @@ def test_a_domain_without_true_rewards_exports_zeros_and_says_so(tmp_path, monke
     rows = ds.steps[ds.steps["agent"] == ds.meta.agents[0]]
     absent = np.concatenate([e.infos["absent"][:-1] for e in episodes])
     assert absent.sum() == rows["absent"].sum() and doc["counts"]["absent_steps"] == rows["absent"].sum()
+
+
+def test_an_agent_without_steps_is_refused_by_name_and_left_out_by_default(tmp_path, capsys):
+    datasets = pytest.importorskip("datasets")
+    from hrcdata.irl.domains import get_domain
+
+    meta = get_domain("sorting-team").dataset_meta()
+    ds = TrajectoryDataset.from_arrays(meta, [{"obs_state": [12, 13], "obs_action": [1, -1]}], agent="robot")
+    path = ds.write(tmp_path / "ds")
+    _one_line_error(capsys, _export(path, "--format", "hf", "--agent", "human", "--out", tmp_path / "h"), "no steps")
+    assert _export(path, "--format", "hf", "--out", tmp_path / "h") == 0
+    loaded = datasets.load_from_disk(str(tmp_path / "h"))
+    assert loaded.features["agent"].names == ["robot"] and loaded["obs_action"] == [1, -1]
+    # An action not seen in a seen state earns no reward.
+    assert loaded["reward"][1] == 0.0

@@ -29,7 +29,7 @@ import importlib.util
 from dataclasses import dataclass
 from pathlib import Path
 
-from hrcdata.datasets.exports.episodes import STATE_ENCODINGS, TEAM, JoinByStamp, Rewards, check_agent
+from hrcdata.datasets.exports.episodes import STATE_ENCODINGS, TEAM, JoinByStamp, Rewards, agents_to_export
 from hrcdata.datasets.trajectories import TrajectoryDataset
 from hrcdata.errors import BadInputError
 from hrcdata.fileio import write_dir_atomically
@@ -81,7 +81,7 @@ def export_dataset(ds: TrajectoryDataset, fmt: str, out: str | Path, *, agent: s
     check_format(fmt)
     if state not in STATE_ENCODINGS:
         raise BadInputError(f"--state {state!r} is not one of {', '.join(STATE_ENCODINGS)}")
-    check_agent(ds.meta, agent)
+    agents_to_export(ds, agent)
     if agent == TEAM and fmt == "hf":
         agent = None  # the table holds every agent's rows: the team is the whole table
     rewards = rewards or Rewards(None, "none: no true reward was given; every reward is 0")

@@ -105,6 +105,16 @@ def check_agent(meta: DatasetMeta, agent: str | None) -> tuple[str, ...]:
     return (agent,)
 
 
+def agents_to_export(ds: TrajectoryDataset, agent: str | None) -> tuple[str, ...]:
+    """``check_agent``'s agents that have steps: a named agent without any is refused,
+    the default (each agent) leaves such agents out."""
+    present = set(ds.steps["agent"])
+    agents = check_agent(ds.meta, agent)
+    if agent not in (None, TEAM) and agent not in present:
+        raise BadInputError(f"--agent {agent!r}: the dataset has no steps of that agent; nothing to export")
+    return tuple(a for a in agents if a in present)
+
+
 def agent_episodes(ds: TrajectoryDataset, agent: str, rewards: Rewards) -> list[AgentEpisode]:
     rows = ds.steps[ds.steps["agent"] == agent].sort_values(["episode", "t"])
     return [_episode_of(int(episode), agent, ep, rewards, ds.meta, np.ones(len(ep), bool))

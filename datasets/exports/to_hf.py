@@ -108,7 +108,7 @@ def _agent_order(agents):
 def write_hf(ds: TrajectoryDataset, out: Path, *, agent: str | None, rewards: E.Rewards, source: str) -> list[dict]:
     """Save the dataset into ``out`` (a new, empty folder); returns its counts."""
     hf = hf_datasets()
-    agents = E.check_agent(ds.meta, agent)
+    agents = E.agents_to_export(ds, agent)
     names = [f"{p}_{f.name}" for p in ("obs", "gt") for f in ds.meta.state_factors]
     clash = {n for n in names if names.count(n) > 1 or n in ("obs_state", "gt_state", "obs_action", "gt_action")}
     if clash:

@@ -83,7 +83,7 @@ def write_imitation(ds: TrajectoryDataset, out: Path, *, agent: str | None, rewa
     if agent == E.TEAM:
         raise BadInputError("--format imitation takes one agent's trajectories (its learners are single-agent); "
                             "export the joint team with --format minari --agent team")
-    agents = E.check_agent(ds.meta, agent)
+    agents = E.agents_to_export(ds, agent)
     python = python or imitation_python()
     table, episodes = prepare(ds, agents, rewards, encoding)
     prepared = out / ".prepared"

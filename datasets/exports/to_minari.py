@@ -133,7 +133,7 @@ def write_minari(ds: TrajectoryDataset, root: Path, *, agent: str | None, reward
                      {**E.counts_of(flat), "steps": int(sum(len(next(iter(t.values()))) for t in team)),
                       "agent_steps": len(flat) and int(sum(len(e) for e in flat))}))
     else:
-        for name in E.check_agent(meta, agent):
+        for name in E.agents_to_export(ds, agent):
             episodes = E.agent_episodes(ds, name, rewards)
             jobs.append((name, (name,), agent_buffers(meta, episodes, encoding), observation, action,
                          E.counts_of(episodes)))

@@ -63,7 +63,7 @@ def export(dataset, fmt, out, overwrite, agent, state):
     from the domain's true weights (zeros, said in the metadata, where it has none).
     """
     from hrcdata.datasets.exports import TEAM, check_format, export_dataset
-    from hrcdata.datasets.exports.episodes import check_agent
+    from hrcdata.datasets.exports.episodes import agents_to_export
     from hrcdata.datasets.trajectories import TrajectoryDataset
     from hrcdata.outputs import claim_output
 
@@ -73,7 +73,7 @@ def export(dataset, fmt, out, overwrite, agent, state):
                             "export the joint team with --format minari --agent team")
     with claim_output(out, kind="dir", inputs=[dataset], overwrite=overwrite) as path:
         ds = TrajectoryDataset.read(dataset)
-        check_agent(ds.meta, agent)
+        agents_to_export(ds, agent)
         rewards = true_rewards(ds)
         join = None
         if agent == TEAM and fmt == "minari":
