@@ -310,3 +310,10 @@ def test_an_agent_without_steps_is_refused_by_name_and_left_out_by_default(tmp_p
     assert loaded.features["agent"].names == ["robot"] and loaded["obs_action"] == [1, -1]
     # An action not seen in a seen state earns no reward.
     assert loaded["reward"][1] == 0.0
+
+
+def test_the_export_code_imports_no_format_library_unless_asked():
+    code = ("import sys; import hrcdata.datasets.exports, hrcdata.datasets.exports.episodes, hrcdata.cli.export; "
+            "print(sorted(m for m in ('minari', 'datasets', 'imitation', 'h5py') if m in sys.modules))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT.parent)
+    assert run.stdout.strip().splitlines()[-1] == "[]"
