@@ -19,6 +19,8 @@ leaves (the task's choice 8).
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from hrcdata.tasks import assembly as A
@@ -58,7 +60,10 @@ def _own_table() -> np.ndarray:
 
 
 OWN = _own_table()
-St, Nm, Co, Ac = A.Status, A.Name, A.Collab, A.Action
+# The enums' values as plain ints (an IntEnum's attribute lookup costs a Python call a
+# time, and a batch step makes hundreds of them).
+St, Nm, Co, Ac = (SimpleNamespace(**{m.name: int(m.value) for m in enum})
+                  for enum in (A.Status, A.Name, A.Collab, A.Action))
 
 
 def decode(local: np.ndarray):
