@@ -68,6 +68,19 @@ def write_text_atomically(path: str | os.PathLike, text: str) -> Path:
     return Path(path)
 
 
+def write_csv_rows(path: str | os.PathLike, rows, columns, float_digits: int = 10) -> Path:
+    """A CSV of `rows` (dicts; keys outside `columns` left out, missing ones empty) with
+    the header `columns`, floats at `float_digits` significant digits, written atomically."""
+    import csv
+
+    with atomic_output_file(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(columns), extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.{float_digits}g}" if isinstance(v, float) else v) for k, v in r.items()})
+    return Path(path)
+
+
 def write_dir_atomically(target: str | os.PathLike, write_into: Callable[[Path], None]) -> Path:
     """Call ``write_into(tmp_dir)`` and rename the folder to ``target`` on success.
 

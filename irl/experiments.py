@@ -34,7 +34,7 @@ import numpy as np
 
 from hrcdata.errors import BadInputError, Interrupted
 from hrcdata.interrupts import EXIT_SIGTERM
-from hrcdata.fileio import atomic_output_file
+from hrcdata.fileio import atomic_output_file, write_csv_rows
 from hrcdata.irl.learners import TABULAR_LEARNERS
 from hrcdata.parallel import WorkerDied, run_pool
 
@@ -212,14 +212,6 @@ def summarise(rows: list[dict]) -> list[dict]:
     return out
 
 
-def _write_csv(path: Path, rows: list[dict], columns) -> None:
-    with atomic_output_file(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(columns))
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in r.items() if k in columns})
-
-
 def plot(summary: list[dict], stem: str, out_dir: Path) -> list[Path]:
     """PNG plots of the summary: ILE vs occlusion, ILE vs noise, time vs occlusion;
     ``stem`` (``OcclusionExperiment.stem``) names the files and titles.
@@ -316,7 +308,7 @@ def run_and_write(experiment: OcclusionExperiment, out_dir: str | Path, jobs: in
         finished = [r for r in rows if r is not None]
         partial = out_dir / f"occlusion_{stem}_incomplete.csv"
         if finished:
-            _write_csv(partial, finished, COLUMNS)
+            write_csv_rows(partial, finished, COLUMNS)
         kept = f"; the {len(finished)} finished rows are in {partial}" if finished else ""
         raise Interrupted(EXIT_SIGTERM if isinstance(stop, SystemExit) else 130,
                           f"interrupted after {len(finished)}/{len(rows)} fits{kept}") from None
@@ -324,7 +316,7 @@ def run_and_write(experiment: OcclusionExperiment, out_dir: str | Path, jobs: in
     summary = summarise(rows)
     raw = out_dir / f"occlusion_{stem}.csv"
     summ = out_dir / f"occlusion_{stem}_summary.csv"
-    _write_csv(raw, rows, COLUMNS)
-    _write_csv(summ, summary, list(summary[0].keys()))
+    write_csv_rows(raw, rows, COLUMNS)
+    write_csv_rows(summ, summary, list(summary[0].keys()))
     pngs = plot(summary, stem, out_dir)
     return {"rows": rows, "summary": summary, "files": [raw, summ, *pngs]}

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from hrcdata.errors import BadInputError
-from hrcdata.fileio import atomic_output_file
+from hrcdata.fileio import atomic_output_file, write_csv_rows
 from hrcdata.parallel import WorkerDied, run_pool
 
 LEARNERS = ("dec-airl", "central-airl", "bc")
@@ -169,14 +169,6 @@ def summarise(rows: list[dict]) -> list[dict]:
     return out
 
 
-def _write_csv(path: Path, rows: list[dict], columns) -> None:
-    with atomic_output_file(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(columns), extrasaction="ignore")
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-
-
 def read_summary(path: str | Path) -> list[dict]:
     """A summary CSV back as rows (numbers as numbers), e.g. to redraw its PNG."""
     with open(path, newline="") as f:
@@ -238,8 +230,8 @@ def run_and_write(experiment: TeamExperiment, out_dir: str | Path, jobs: int, pr
     rows = run(experiment, jobs=jobs, progress=progress)
     summary = summarise(rows)
     raw, summ, png = out_dir / "dec_airl.csv", out_dir / "dec_airl_summary.csv", out_dir / "dec_airl.png"
-    _write_csv(raw, rows, COLUMNS)
-    _write_csv(summ, summary, list(summary[0].keys()))
+    write_csv_rows(raw, rows, COLUMNS, float_digits=6)
+    write_csv_rows(summ, summary, list(summary[0].keys()), float_digits=6)
     plot(summary, png, experiment.channel)
     return {"rows": rows, "summary": summary, "files": [raw, summ, png], "wall_s": time.perf_counter() - t0,
             "load_average": {"start": load_before, "end": os.getloadavg()}}

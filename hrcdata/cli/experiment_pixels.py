@@ -23,7 +23,6 @@ ILE(MAP-BIRL) is a claim to test here, not an assumption.
 
 from __future__ import annotations
 
-import csv
 import time
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -84,6 +83,7 @@ class PixelsExperimentConfig:
 def occlusion_from_pixels(out, overwrite, jobs, quiet, **values):
     """MMAP-BIRL, HiddenDataEM and MAP-BIRL on the human's steps extracted from recordings
     at several occlusion levels (the thesis's Fig. 5.3/5.6 from pixels)."""
+    from hrcdata.fileio import write_csv_rows
     from hrcdata.irl.learners import TABULAR_LEARNERS
     from hrcdata.outputs import check_output
 
@@ -102,8 +102,8 @@ def occlusion_from_pixels(out, overwrite, jobs, quiet, **values):
             rows += run_condition(cfg, share, cell, batch, jobs, quiet)
     out.mkdir(parents=True, exist_ok=True)
     summary = summarise(rows)
-    write_csv(out / names[0], rows, COLUMNS)
-    write_csv(out / names[1], summary, list(summary[0]) if summary else ["stop_share"])
+    write_csv_rows(out / names[0], rows, COLUMNS)
+    write_csv_rows(out / names[1], summary, list(summary[0]) if summary else ["stop_share"])
     plot(summary, out / names[2])
     click.echo(summary_table(summary))
     click.echo(f"{len(rows)} fits in {time.perf_counter() - started:.0f} s -> {', '.join(str(out / n) for n in names)}")
@@ -199,15 +199,6 @@ def summarise(rows: list[dict]) -> list[dict]:
             entry[f"{col}_std"] = float(values.std()) if len(values) else None
         out.append(entry)
     return out
-
-
-def write_csv(path: Path, rows: list[dict], columns) -> None:
-    from hrcdata.fileio import atomic_output_file
-
-    with atomic_output_file(path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(columns))
-        writer.writeheader()
-        writer.writerows(rows)
 
 
 def summary_table(summary: list[dict]) -> str:
