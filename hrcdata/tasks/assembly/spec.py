@@ -59,12 +59,13 @@ class AssemblyParameters:
     """A rig's motion timing for the assembly task (seconds): how long one decision's
     motion takes the robot and the human (a pick, a place, a hold or a screw), and how
     long the human takes to walk in once called or out once it leaves. Defaults: the
-    pilot study's ~350 s for a table of ~26 decisions (7.3.2, Fig. 7.7) put a decision at
-    ~13 s of a person's pace; the cell runs faster and says its own."""
+    simulated cell's pace (its rig, hrcdata/rigs/assembly-cell.yaml, gives its own walk);
+    a real rig gives its own (the pilot study's tables took 348-387 s, Fig. 7.7: with
+    ~26 decisions, some 13 s a decision at a person's pace)."""
 
-    robot_step_s: float = 4.0
-    human_step_s: float = 3.0
-    human_walk_s: float = 4.0
+    robot_step_s: float = 2.5
+    human_step_s: float = 2.0
+    human_walk_s: float = 2.0
 
     def __post_init__(self):
         for f in fields(self):
