@@ -52,7 +52,8 @@ from hrcdata.irl.assembly_open import expert_support
 from hrcdata.irl.assembly_open_data import expert_assembly_dataset
 from hrcdata.irl.firefighting_open_env import first_episodes
 from hrcdata.irl.odec_airl import ODecAIRL, OpenTeamDemonstrations, open_team_lba
-from hrcdata.irl.odec_experiments import EXPERTS, LEARNERS, greedy_act, summarise, write_csv
+from hrcdata.irl.odec_experiments import EXPERTS, LEARNERS, greedy_act
+from hrcdata.irl.odec_experiments import run_and_write as odec_run_and_write
 from hrcdata.parallel import WorkerDied, run_pool
 from hrcdata.tasks import assembly as A
 
@@ -228,12 +229,6 @@ def plot(summary: list[dict], path: Path) -> Path:
 
 
 def run_and_write(experiment: AssemblyExperiment, out_dir: str | Path, jobs: int, progress: bool = True) -> dict:
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    rows = run(experiment, jobs=jobs, progress=progress)
-    summary = summarise(rows, METRICS)
-    csv_path, png_path = out_dir / CSV_NAME, out_dir / PNG_NAME
-    write_csv(csv_path, rows, COLUMNS)
-    plot(summary, png_path)
-    return {"rows": rows, "summary": summary, "files": [csv_path, png_path], "wall_s": time.perf_counter() - t0}
+    """Run, then write the CSV and the PNG into ``out_dir`` (``odec_experiments.run_and_write``)."""
+    return odec_run_and_write(experiment, out_dir, jobs, progress, run_fn=run, metrics=METRICS, columns=COLUMNS,
+                              plot_fn=plot, names=(CSV_NAME, PNG_NAME))

@@ -410,14 +410,18 @@ def plot(summary: list[dict], path: Path) -> Path:
     return path
 
 
-def run_and_write(experiment: OpenTeamExperiment, out_dir: str | Path, jobs: int, progress: bool = True) -> dict:
-    """Run, then write the CSV and the PNG into ``out_dir``."""
+def run_and_write(experiment, out_dir: str | Path, jobs: int, progress: bool = True, *, run_fn=None,
+                  metrics: tuple[str, ...] = METRICS, columns: tuple[str, ...] = COLUMNS, plot_fn=None,
+                  names: tuple[str, str] = (CSV_NAME, PNG_NAME)) -> dict:
+    """Run, then write the CSV and the PNG into ``out_dir``: Table 7.1's by default;
+    another open-team experiment (``assembly_open_experiments``, Table 7.2) passes its own
+    ``run_fn``, metrics, columns, ``plot_fn`` and file names."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    rows = run(experiment, jobs=jobs, progress=progress)
-    summary = summarise(rows)
-    csv_path, png_path = out_dir / CSV_NAME, out_dir / PNG_NAME
-    write_csv(csv_path, rows)
-    plot(summary, png_path)
+    rows = (run if run_fn is None else run_fn)(experiment, jobs=jobs, progress=progress)
+    summary = summarise(rows, metrics)
+    csv_path, png_path = out_dir / names[0], out_dir / names[1]
+    write_csv(csv_path, rows, columns)
+    (plot if plot_fn is None else plot_fn)(summary, png_path)
     return {"rows": rows, "summary": summary, "files": [csv_path, png_path], "wall_s": time.perf_counter() - t0}
