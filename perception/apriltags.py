@@ -44,14 +44,15 @@ import numpy as np
 
 from hrcdata.errors import BadInputError
 from hrcdata.geometry import CameraIntrinsics
+from hrcdata.rigs.spec import TAGS_RECORD
 
 TAG_FAMILIES = ("DICT_APRILTAG_36h11", "DICT_APRILTAG_36h10", "DICT_APRILTAG_25h9", "DICT_APRILTAG_16h5")
-LAYOUT_RECORD = "hrcdata.tags"
+LAYOUT_RECORD = TAGS_RECORD   # the MCAP metadata record a recording's tag layout travels in
 # The contour aruco fits a quad to runs through the centres of the dark region's boundary
 # pixels, half a pixel inside the printed edge: its corners sit ~0.5 px towards the tag's
 # centre along each edge's normal (measured on the assembly cell's renders: -0.7 px
 # along the diagonal, at every tag size). Moving each edge out by half a pixel undoes it.
-EDGE_OFFSET_PX = 0.5   # the MCAP metadata record a recording's tag layout travels in
+EDGE_OFFSET_PX = 0.5
 
 
 # ----------------------------------------------------------------------------- the layout
@@ -142,6 +143,20 @@ def load_tag_layout(path: str | Path) -> TagLayout:
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
         raise BadInputError(f"{path}: not a readable tag layout ({' '.join(str(err).split())[:120]})") from None
     return TagLayout.from_dict(doc, str(path))
+
+
+def tag_layout_from_metadata(metadata: Mapping[str, Mapping[str, str]], where: str) -> TagLayout:
+    """The tag layout a recording carries (its `LAYOUT_RECORD` metadata record, as
+    `hrcdata.recording.Recording.metadata` gives it back); one line when it has none."""
+    record = metadata.get(LAYOUT_RECORD)
+    if record is None or "layout" not in record:
+        raise BadInputError(f"{where}: no {LAYOUT_RECORD} metadata record (the tag layout); "
+                            f"pass the layout file of the rig's tags")
+    try:
+        doc = json.loads(record["layout"])
+    except ValueError as err:
+        raise BadInputError(f"{where}: the {LAYOUT_RECORD} record is not JSON ({err})") from None
+    return TagLayout.from_dict(doc, f"{where} ({LAYOUT_RECORD} record)")
 
 
 # ----------------------------------------------------------------------------- detection

@@ -103,7 +103,9 @@ def test_ground_truth_of_parts_team_and_cameras(default_frame):
     for name, p in parts.items():
         position, q = cell.pb.getBasePositionAndOrientation(cell.parts[name].uid)
         assert np.allclose(position, p["position"], atol=1e-6) and np.allclose(p["T_world_part"], cell.T_world_part(name))
-    assert truth["team"] == ["robot"] and truth["human_presence"] == "outside" and not truth["lamp_on"]
+    team = truth["team"]
+    assert team["members"] == ["robot"] and team["team_id"] == 1 and team["human_presence"] == "outside"
+    assert not team["lamp_on"] and "task" not in truth   # no driver: nothing says the task's state
     front = {o["id"]: o for o in truth["cameras"]["cam_front"]["objects"]}
     assert set(front) == set(parts) and all(o["visible"] for o in front.values())
     assert len(truth["screws"]) == 8 and {s["state"] for s in truth["screws"]} == {"in_tray"}
@@ -122,7 +124,7 @@ def test_the_human_is_called_in_and_walks_out_again():
             seen.append(cell.presence)
         assert "walking_in" in seen and seen[-1] == "present" and cell.team == ("robot", "human")
         assert np.allclose(cell.human.position, HUMAN_WORK)
-        assert cell.task_truth()["lamp_on"]
+        assert cell.task_truth()["team"]["lamp_on"]
         cell.dismiss_human()
         assert cell.team == ("robot",)
         for _ in range(30):

@@ -155,6 +155,7 @@ def run_episode_job(job: EpisodeJob) -> EpisodeResult:
     if rig is not None:  # the rig travels with the file: perceive and extract read it from there
         from hrcdata.rigs.spec import RIG_RECORD
         metadata[RIG_RECORD] = rig.metadata_record()
+    metadata.update(getattr(job.cell_factory, "records", dict)())  # e.g. the assembly parts' tag layout
     try:
         stats = record_episode(job.cell_factory, job.seed, job.seconds, job.path, compression=job.compression,
                                metadata=metadata, on_tick=lambda _tick: report_progress(1), start_ns=job.start_ns,

@@ -16,4 +16,6 @@ workspace:                       # the bench top, up to above a standing leg
   frame: world
   box: [-0.6, 0.6, -0.4, 0.4, 0.7, 1.35]
 task_parameters:
-  human_walk_s: 1.62             # from the waiting spot outside the cell to the bench, at 1 m/s
+  robot_step_s: 2.5              # one of the robot's decisions played (a pick, a place, a hold)
+  human_step_s: 2.0              # one of the human's (a pick, a place, a screw)
+  human_walk_s: 1.69             # from the waiting spot by the door to the bench, at 1 m/s

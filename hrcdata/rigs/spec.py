@@ -27,6 +27,9 @@ from hrcdata.geometry import transform_points
 
 # The MCAP metadata record a recording's rig travels in (keys: "task", "spec").
 RIG_RECORD = "hrcdata.rig"
+# The MCAP metadata record the markers on a task's objects travel in (key "layout": the
+# JSON of a tag layout, `hrcdata.perception.apriltags.TagLayout`; the assembly cell's parts).
+TAGS_RECORD = "hrcdata.tags"
 
 
 @dataclass(frozen=True)

@@ -41,6 +41,7 @@ class CellEntry:
     config: str
     summary: str
     rig: str | None = None   # "module:function" config -> the RigSpec its recordings carry
+    records: str | None = None  # "module:function" config -> further metadata records {name: {key: value}}
 
 
 CELLS: dict[str, CellEntry] = {
@@ -55,7 +56,8 @@ CELLS: dict[str, CellEntry] = {
                           "hrcdata.sim.cells.assembly.config:AssemblyCellConfig",
                           "human-robot table assembly on a bench: AprilTag-marked parts, the human called in "
                           "for the screwings, three RGB-D cameras (thesis 7.3.2)",
-                          rig="hrcdata.sim.cells.assembly.config:assembly_rig"),
+                          rig="hrcdata.sim.cells.assembly.config:assembly_rig",
+                          records="hrcdata.sim.cells.assembly.config:recording_records"),
 }
 
 
@@ -111,3 +113,12 @@ class CellFactory:
             return None
         config = self.config if self.config is not None else config_class(self.name)()
         return _load(entry.rig)(config)
+
+    def records(self) -> dict[str, dict[str, str]]:
+        """The cell's own MCAP metadata records besides the rig (the assembly cell's tag
+        layout); empty for a cell that writes none."""
+        entry = _entry(self.name)
+        if entry.records is None:
+            return {}
+        config = self.config if self.config is not None else config_class(self.name)()
+        return _load(entry.records)(config)

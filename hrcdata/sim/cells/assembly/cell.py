@@ -12,6 +12,13 @@ participant show it, 7.3.2); otherwise its plate lies face down. Three RGB-D cam
 (`config.CAMERA_SPECS`) with the sorting rig's D435-grade colour and depth models, its
 lenses and mount errors (`hrcdata.sim.rig`).
 
+The task's team drives the bodies (`run`; `expert.TaskDriver`, motions in `motions`):
+the subtasks' order drawn per episode from the seed (or the pilot study's task1 /
+task2), each joint step of `hrcdata.tasks.assembly` played as one motion per agent in
+the team; the robot picks and places the parts and calls the human for each screwing,
+the human walks in, screws while the robot holds, places parts in parallel or waits,
+and walks out once it has nothing to do.
+
 Ground truth is derived from the simulator state every frame. Of a tick
 (`SimTick.groundtruth`, JSON-serialisable):
 - "cameras": the rig's truth per camera (`hrcdata.sim.rig`), "objects" there being the
@@ -19,13 +26,18 @@ Ground truth is derived from the simulator state every frame. Of a tick
 - "parts": per part {"id", "kind", "position", "orientation_xyzw" (the part frame of
   `config.PartSpec`, at the box's centre), "T_world_part" (4x4), "state" (in_stock |
   held_by_robot | held_by_human | placed | screwed; the base: fixed), "screws_in"};
-- "screws": per screw {"id", "position", "state" (in_tray | held_by_human | screwed),
-  "joint"} (which part it fastens, None in the tray);
-- "team": the agents in the cell's team now (the robot always; the human from the
-  moment it reaches the bench until it turns to leave), "human_presence" (outside |
-  walking_in | present | walking_out), "lamp_on", "completion_tag_shown";
-- "agents": per agent {"hand_position", "action" (the cell's current motion, or the
-  driving expert's action name)};
+- "screws": per screw {"id", "position", "orientation_xyzw", "state" (in_tray |
+  held_by_robot | held_by_human | screwed), "joint" (the part it fastens, None before),
+  "site" (which of the part's `config.SCREW_SITES`)};
+- "team": "members" (the agents in the task's team: the robot always, the human from
+  the step it is called in until the step it leaves), "team_id" (the oDec-MDP's c,
+  `hrcdata.tasks.assembly.team_id`), "human_presence" (outside | walking_in | present |
+  walking_out), "lamp_on", "completion_tag_shown";
+- "task" (driven only): "order" (the episode's subtasks), "done", "step" (joint steps
+  so far), "finished";
+- "agents": per agent "hand_position" (the human's also "feet") and, driven, the task's
+  view (`expert.TaskDriver`): "in_team", "state" {task_name, task_status, collab},
+  "state_index", "action", "action_index", "decision", "decision_id", "focus_part";
 - "lighting", "time_s".
 
 Frames: /tf_static world -> panda_link0 and world -> <cam>_color_optical_frame (the
@@ -48,10 +60,12 @@ from hrcdata.sim.cells.assembly.bench import DROPOUT, build_bench, completion_pl
 from hrcdata.sim.cells.assembly.config import (BASE_POSE, CAMERA_NAMES, COMPLETION_TAG_ID, COMPLETION_TAG_M, HUMAN_WAIT,
                                                HUMAN_WORK, N_SCREWS, PARTS, ROBOT_BASE, STOCK_POSES,
                                                AssemblyCellConfig, tag_layout)
+from hrcdata.sim.cells.assembly.expert import TaskDriver
 from hrcdata.sim.cells.assembly.parts import create_part_body, create_screw_body, create_tag_plate
 from hrcdata.sim.lighting import LightingSchedule
 from hrcdata.sim.rig import Rig, WatchedAgent, draw_rig_errors, register_panda
 from hrcdata.sim.scene import Scene, SceneOwner
+from hrcdata.tasks.assembly import STUDY_ORDERS
 from hrcdata.types import SimTick, Transform
 
 PART_STATES = ("fixed", "in_stock", "held_by_robot", "held_by_human", "placed", "screwed")
@@ -61,7 +75,23 @@ PRESENCE = ("outside", "walking_in", "present", "walking_out")
 
 class Collaborator(HumanProxy):
     """The human proxy that can stand anywhere: `stand_at` moves its feet (and turns it),
-    so it can walk in and out of the cell (a glide: the legs do not swing)."""
+    so it can walk in and out of the cell (a glide: the legs do not swing); it leans
+    over the bench as far as a reach needs (`lean_to_reach`)."""
+
+    MAX_LEAN = 0.9
+
+    def lean_to_reach(self, palm) -> float:
+        """The least forward lean (radians, in steps of 0.05) at which the right arm
+        reaches a palm position, with the hand as `set_pose` holds it."""
+        palm = np.asarray(palm, float)
+        R_hand = quat_to_matrix(self.hand_orientation(0.0, 0.0))
+        wrist = palm - R_hand[:, 0] * self.WRIST_TO_PALM + R_hand[:, 2] * 0.01
+        for lean in np.arange(0.0, self.MAX_LEAN + 1e-9, 0.05):
+            q, hip = self._torso_frame(lean)
+            shoulder = hip + quat_to_matrix(q) @ [0.0, -0.2, 0.48]
+            if np.linalg.norm(wrist - shoulder) <= self.UPPER_ARM + self.FOREARM - 0.01:
+                return float(lean)
+        return self.MAX_LEAN
 
     def stand_at(self, position, facing_yaw: float) -> None:
         self.position = np.asarray(position, float)
@@ -81,6 +111,7 @@ class PartBody:
     T_world: np.ndarray
     state: str
     screws_in: int = 0
+    T_start: np.ndarray | None = None   # where it started (in the stock area): a ResetTask puts it back
 
 
 @dataclasses.dataclass
@@ -91,6 +122,7 @@ class ScrewBody:
     orientation: np.ndarray
     state: str = "in_tray"
     joint: str | None = None
+    site: int | None = None
 
 
 def _yaw_of(from_point, to_point) -> float:
@@ -140,11 +172,13 @@ class AssemblyCell(SceneOwner):
         self.lamp_on = False
         self.presence = "outside"
         self._completion_until = -1.0
-        self._actions = {"robot": "NoOp", "human": "NoOp"}
         self._last_q = np.array(self.robot.q)
         self._robot_velocity = np.zeros_like(self._last_q)
         self._episode_planned = False
         self._show_completion(False)
+        self._driving = None
+        # The task's team drives the bodies in `run` (the order drawn from the seed unless a preset).
+        self.driver = TaskDriver(self, order=STUDY_ORDERS.get(config.order), rng=np.random.default_rng(streams[2]))
 
     def __del__(self):
         try:
@@ -166,7 +200,7 @@ class AssemblyCell(SceneOwner):
                 T[:3, :3] = Rotation.from_euler("z", rng.uniform(-1, 1) * cfg.stock_jitter_deg,
                                                 degrees=True).as_matrix() @ T[:3, :3]
                 state = "in_stock"
-            self.parts[spec.name] = PartBody(spec, uid, T, state)
+            self.parts[spec.name] = PartBody(spec, uid, T, state, T_start=T.copy())
             self._apply_part(self.parts[spec.name])
         self.screws = []
         for k, slot in enumerate(tray_slots(N_SCREWS)):
@@ -219,12 +253,38 @@ class AssemblyCell(SceneOwner):
             part.state = state
         self._apply_part(part)
 
+    def set_screw_pose(self, index: int, T_world_screw: np.ndarray, state: str | None = None) -> None:
+        """Put screw `index` at a pose (4x4, world), optionally with a new state."""
+        screw = self.screws[index]
+        if state is not None and state not in SCREW_STATES:
+            raise ValueError(f"screw state must be one of {', '.join(SCREW_STATES)}, got {state!r}")
+        screw.position = np.asarray(T_world_screw, float)[:3, 3].copy()
+        screw.orientation = np.asarray(matrix_to_quat(np.asarray(T_world_screw)[:3, :3]))
+        if state is not None:
+            screw.state = state
+        self.pb.resetBasePositionAndOrientation(screw.uid, screw.position.tolist(), screw.orientation.tolist(),
+                                                physicsClientId=self.client)
+
+    def drive_screw(self, index: int, part: str, site: int, T_world_screw: np.ndarray) -> None:
+        """Screw `index` is in at `site` of `part`; with both in, the part is screwed."""
+        self.set_screw_pose(index, T_world_screw, "screwed")
+        screw, body = self.screws[index], self.parts[part]
+        screw.joint, screw.site = part, int(site)
+        body.screws_in += 1
+        if body.screws_in >= 2:
+            body.state = "screwed"
+
     def call_human(self) -> None:
         """Light the lamp: the human walks in (from the next tick on)."""
         self.lamp_on = True
         set_lamp(self.scene, self.bench, True)
         if self.presence in ("outside", "walking_out"):
             self.presence = "walking_in"
+
+    def answer_call(self) -> None:
+        """The call is answered: the lamp goes dark (the human stays)."""
+        self.lamp_on = False
+        set_lamp(self.scene, self.bench, False)
 
     def dismiss_human(self) -> None:
         """The human walks out of the cell (the lamp goes dark)."""
@@ -252,7 +312,7 @@ class AssemblyCell(SceneOwner):
         reach = self.config.human_walk_speed_m_s * dt
         if distance <= reach:
             # Arrived: at the bench it faces the robot across it; outside it faces the cell.
-            yaw = -np.pi / 2 if self.presence == "walking_in" else _yaw_of(HUMAN_WAIT, HUMAN_WORK)
+            yaw = _yaw_of(HUMAN_WORK, BASE_POSE[:3, 3]) if self.presence == "walking_in" else _yaw_of(HUMAN_WAIT, HUMAN_WORK)
             self.human.stand_at(goal, yaw)
             self.presence = "present" if self.presence == "walking_in" else "outside"
         else:
@@ -273,7 +333,9 @@ class AssemblyCell(SceneOwner):
 
     def run(self, seconds: float, driver: Callable[["AssemblyCell"], None] | None = None) -> Iterator[SimTick]:
         """Yield ticks at cfg.fps for `seconds` of simulated time; `driver(cell)` is
-        called at the start of every tick (the expert's motion, a test's script)."""
+        called at the start of every tick (default: `self.driver`, the task's scripted
+        expert team; a test's script)."""
+        driver = self.driver if driver is None else driver
         if not seconds >= 0:
             raise ValueError(f"seconds must be >= 0, got {seconds}")
         n = int(round(seconds * self.config.fps))
@@ -284,8 +346,11 @@ class AssemblyCell(SceneOwner):
         return (self.step(driver) for _ in range(n))
 
     def step(self, driver: Callable[["AssemblyCell"], None] | None = None) -> SimTick:
+        """One tick; `driver(cell)` first (none: the scene stays as it is)."""
         if driver is not None:
             driver(self)
+            if hasattr(driver, "truth"):
+                self._driving = driver
         tick = self._record()
         self._advance()
         return tick
@@ -334,14 +399,21 @@ class AssemblyCell(SceneOwner):
             parts.append({"id": name, "kind": p.spec.kind, "position": position.tolist(),
                           "orientation_xyzw": list(orientation), "T_world_part": p.T_world.tolist(),
                           "state": p.state, "screws_in": p.screws_in})
-        screws = [{"id": f"screw_{s.index}", "position": s.position.tolist(), "state": s.state, "joint": s.joint}
-                  for s in self.screws]
-        agents = {"robot": {"hand_position": self.robot.tcp_position().tolist(), "action": self._actions["robot"]},
-                  "human": {"hand_position": self.human.tcp_position().tolist(), "action": self._actions["human"],
-                            "feet": self.human.position.tolist()}}
-        return {"parts": parts, "screws": screws, "team": list(self.team), "human_presence": self.presence,
-                "lamp_on": self.lamp_on, "completion_tag_shown": self._completion_shown, "agents": agents,
-                "time_s": self.time_s}
+        screws = [{"id": f"screw_{s.index}", "position": s.position.tolist(),
+                   "orientation_xyzw": [float(v) for v in s.orientation], "state": s.state, "joint": s.joint,
+                   "site": s.site} for s in self.screws]
+        agents = {"robot": {"hand_position": self.robot.tcp_position().tolist()},
+                  "human": {"hand_position": self.human.tcp_position().tolist(), "feet": self.human.position.tolist()}}
+        team = {"members": list(self.team), "team_id": 3 if self.presence == "present" else 1}
+        out = {"parts": parts, "screws": screws}
+        if self._driving is not None:  # the task's state: the team, each agent's local state and action
+            driven = self._driving.truth()
+            for agent, truth in driven["agents"].items():
+                agents[agent].update(truth)
+            team = {"members": driven["members"], "team_id": driven["team_id"]}
+            out["task"] = driven["task"]
+        team.update(human_presence=self.presence, lamp_on=self.lamp_on, completion_tag_shown=self._completion_shown)
+        return {**out, "team": team, "agents": agents, "time_s": self.time_s}
 
     def T_world_part(self, name: str) -> np.ndarray:
         return self.parts[name].T_world.copy()

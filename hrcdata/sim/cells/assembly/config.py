@@ -3,8 +3,10 @@ where each part starts and where it goes, the cameras, the lamp and the completi
 Importing it loads no simulator.
 
 Frames: world z up, metres. The bench top is at BENCH_TOP; the Panda stands on the
-bench's far edge (y < 0) facing +y, the human works from the near side (y > 0) and
-waits outside the cell (HUMAN_WAIT) until the lamp calls it in.
+bench's far edge (y < 0) facing +y, the human works from the near side (y > 0), at the
+stock area's corner facing the base (HUMAN_WORK: clear of cam_front's line of sight to
+the base, its right hand towards the stock), and waits outside the cell by the door
+(HUMAN_WAIT) until the lamp calls it in.
 
 The parts are the thesis's table (7.1.1, Fig. 7.2c / 7.6): a base (the table top, lying
 upside down in the assembly area: it never moves), two leg-supports screwed across it,
@@ -36,8 +38,8 @@ BENCH_CENTRE = (0.0, 0.0)
 BENCH_HALF = (0.60, 0.40)
 ROOM_X, ROOM_Y, ROOM_HEIGHT = (-2.5, 2.5), (-2.0, 2.5), 3.0
 ROBOT_BASE = (0.0, -0.46, BENCH_TOP)
-HUMAN_WORK = (0.12, 0.78, 0.0)      # feet, facing -y, at the bench's near edge
-HUMAN_WAIT = (1.55, 1.55, 0.0)      # feet, outside the cell, facing it
+HUMAN_WORK = (-0.22, 0.62, 0.0)     # feet, at the bench's near edge, facing the base
+HUMAN_WAIT = (-1.20, 2.00, 0.0)     # feet, outside the cell by the door, facing it
 LAMP = (0.56, 0.36, BENCH_TOP)      # the call lamp's post on the bench's corner
 LAMP_HEIGHT = 0.42
 COMPLETION_TAG_ID = 200
@@ -101,7 +103,7 @@ PARTS = (BASE, _support("support_1"), _support("support_2"), _leg("leg_1"), _leg
 PART_NAMES = tuple(p.name for p in PARTS)
 N_SCREWS = 8
 SCREW_RADIUS_M, SCREW_LENGTH_M = 0.004, 0.03
-SCREW_TRAY = (-0.40, -0.12)          # centre of the screw tray on the bench
+SCREW_TRAY = (-0.14, 0.30)           # centre of the screw tray: within both agents' reach
 SCREW_TRAY_HALF = (0.06, 0.035, 0.012)
 
 
@@ -160,6 +162,21 @@ STOCK_POSES = {
     "leg_1": _pose(-0.44, -0.02, BENCH_TOP + 0.15), "leg_2": _pose(-0.30, -0.02, BENCH_TOP + 0.15),
 }
 
+# Where each part's two screws go in (part frame): toe-screwed at 45° downwards through
+# the face towards the human, in the strip no tag covers (a support's +y end face, a
+# leg's +y face below its lowest tag), into the base or the support below. Per screw:
+# (entry point on the face, unit axis from the head into the hole).
+_TOE = (0.0, -np.sqrt(0.5), -np.sqrt(0.5))
+SCREW_SITES = {
+    **{name: (((-0.015, 0.09, 0.0), _TOE), ((0.015, 0.09, 0.0), _TOE)) for name in ("support_1", "support_2")},
+    **{name: (((-0.015, 0.03, -0.138), _TOE), ((0.015, 0.03, -0.138), _TOE)) for name in ("leg_1", "leg_2")},
+}
+SCREW_HEAD_HALF_M = 0.002            # half the head's thickness: a driven screw's head sits on the face
+# Where the agents' hands rest between actions (world): the Panda's TCP over its side of
+# the bench, its survey pose over the stock; the human's from its own stance.
+ROBOT_HOME = (0.0, -0.16, 1.08)
+ROBOT_SURVEY = (-0.24, 0.02, 1.12)
+
 # D435 colour imagers, 42° vertical field of view, ~1.1-1.2 m from the parts: cam_front
 # from the human's side over the bench at the robot, cam_side from the robot's right,
 # cam_overhead above the stock and assembly areas, 22° off vertical: a camera that
@@ -177,6 +194,9 @@ CAMERA_SPECS = (
 CAMERA_NAMES = tuple(spec.name for spec in CAMERA_SPECS)
 
 
+ORDERS = ("random", "task1", "task2")
+
+
 @dataclass(frozen=True)
 class AssemblyCellConfig(RigConfig):
     """Everything that shapes an assembly episode; every random part is drawn from the
@@ -187,7 +207,10 @@ class AssemblyCellConfig(RigConfig):
     `stock_jitter_m` and turned by up to `stock_jitter_deg` about the vertical. The light
     varies as in the sorting cell (`lighting_*`). The human waits outside the cell until
     called and walks at `human_walk_speed_m_s`; the completion tag shows for
-    `completion_signal_s` after each finished step.
+    `completion_signal_s` after each of the human's steps. The task's scripted expert
+    drives both agents (`expert`), the subtasks in `order`; a decision's motion takes
+    `robot_step_s` (the robot) or `human_step_s` (the human), and a joint step lasts
+    until both have played theirs (and a called human has walked in).
     """
 
     stock_jitter_m: float = knob(0.015, "how far each part starts from its nominal stock spot", Range(0.0, 0.04),
@@ -198,6 +221,12 @@ class AssemblyCellConfig(RigConfig):
                                        unit="m/s")
     completion_signal_s: float = knob(1.0, "how long the completion tag shows after a finished step",
                                       Range(0.0, 10.0), unit="s")
+    order: str = knob("random", "the order of the subtasks: random (drawn per episode from the seed), or the "
+                      "pilot study's task1 or task2 (thesis 7.3.2)", choices=ORDERS)
+    robot_step_s: float = knob(2.5, "how long one of the robot's decisions takes to play (a pick, a place, a hold)",
+                               Range(0.2, 60.0), unit="s")
+    human_step_s: float = knob(2.0, "how long one of the human's decisions takes to play (a pick, a place, a screw)",
+                               Range(0.2, 60.0), unit="s")
     lighting_variation: float = knob(1.0, "0 = fixed light, 1 = full seeded variation", Range(0.0, 1.0))
     lighting_drift_period_s: float = knob(40.0, "period of the slow light drift", Range(0.0, None, lo_open=True),
                                           unit="s")
@@ -206,6 +235,10 @@ class AssemblyCellConfig(RigConfig):
                                               Range(0, 20, integer=True), cli="--lighting-switches")
     shadows: bool = knob(False, "TinyRenderer shadows (slower)")
     cameras: str = knob("all", "the cameras rendered and recorded: all, or a comma list of " + ", ".join(CAMERA_NAMES))
+
+    @property
+    def n_cameras(self) -> int:
+        return len(self.camera_specs)
 
     @property
     def camera_specs(self) -> tuple[CameraSpec, ...]:
@@ -228,8 +261,8 @@ def assembly_rig(config: AssemblyCellConfig) -> "RigSpec":
     """The `RigSpec` of the cell as `config` sets it up (with the defaults it is
     `hrcdata/rigs/assembly-cell.yaml`): which camera faces which agent, the Panda's TCP
     and fingers, the glove, the workspace (the bench top up to above a standing leg),
-    and the task's parameters the cell sets (the human's walk; the motion timing of a
-    decision is the task's default until the cell's expert-driven motion sets it)."""
+    and the task's parameters the cell sets (the motion timing of a decision, the
+    human's walk)."""
     from hrcdata.frames import WORLD_FRAME
     from hrcdata.rigs.spec import AgentRig, CameraRole, RigSpec, Workspace
     from hrcdata.sim.agents import PandaArm
@@ -245,10 +278,22 @@ def assembly_rig(config: AssemblyCellConfig) -> "RigSpec":
                 "human": AgentRig(hand_label="glove")},
         base_frame=PandaArm.BASE_FRAME, world_frame=WORLD_FRAME,
         workspace=Workspace(WORLD_FRAME, (x0, y0, BENCH_TOP - 0.05), (x1, y1, BENCH_TOP + 0.60)),
-        task_parameters={"human_walk_s": human_walk_seconds(config)})
+        task_parameters={"robot_step_s": config.robot_step_s, "human_step_s": config.human_step_s,
+                         "human_walk_s": human_walk_seconds(config)})
 
 
 def human_walk_seconds(config: AssemblyCellConfig) -> float:
     """How long the human takes from the waiting spot to the bench (or back)."""
     return round(float(np.hypot(HUMAN_WORK[0] - HUMAN_WAIT[0], HUMAN_WORK[1] - HUMAN_WAIT[1]))
                  / config.human_walk_speed_m_s, 2)
+
+
+def recording_records(config: AssemblyCellConfig) -> dict[str, dict[str, str]]:
+    """The MCAP metadata records an assembly recording carries besides the rig: the tag
+    layout (`hrcdata.rigs.spec.TAGS_RECORD`, read back by
+    `hrcdata.perception.apriltags.tag_layout_from_metadata`)."""
+    import json
+
+    from hrcdata.rigs.spec import TAGS_RECORD
+
+    return {TAGS_RECORD: {"layout": json.dumps(tag_layout(), sort_keys=True)}}
