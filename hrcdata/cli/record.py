@@ -1,6 +1,7 @@
 """`hrcdata record`: simulate cells into rosbag2-compatible MCAP files, and check files.
 
     hrcdata record sorting --episodes 4 --seconds 10 --seed 0 --out recordings/
+    hrcdata record assembly --episodes 2 --seconds 75 --seed 0 --out recordings/
     hrcdata record info recordings/*.mcap
 
 Impossible arguments end with one line on stderr and exit code 2; a batch with
@@ -18,6 +19,7 @@ from hrcdata.cli.options import (build_config, executor_options, jobs_option, kn
                                  overwrite_option, quiet_option, resolve_jobs_for_cli)
 from hrcdata.cli.record_info import info
 from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
+from hrcdata.sim.cells.assembly.config import AssemblyCellConfig
 from hrcdata.sim.cells.calibration.config import CalibrationCellConfig
 from hrcdata.sim.cells.sorting.config import SortingCellConfig
 from hrcdata.sim.color import ColorSensorModel
@@ -54,7 +56,7 @@ def sensor_options(command):
 
 
 def cell_config(config_cls, knobs: dict):
-    """A cell's config (SortingCellConfig, CalibrationCellConfig) of the CLI's values
+    """A cell's config (SortingCellConfig, AssemblyCellConfig, CalibrationCellConfig) of the CLI's values
     (None = the default), the sensor models' among them under `<model>__<field>`."""
     nested = {}
     for model, (sensor_cls, names) in SENSOR_KNOBS.items():
@@ -82,22 +84,44 @@ def image_transport_options(default: str, why: str):
     return add
 
 
+def episode_batch_options(seconds_default: float, seconds_help: str):
+    """--episodes, --seconds, --seed, --out, --overwrite, --append: a batch of a cell's episodes."""
+    def add(command):
+        for option in reversed((
+            click.option("--episodes", type=int, default=1, show_default=True,
+                         help="Number of episodes (one MCAP file each), at most 100000."),
+            click.option("--seconds", type=float, default=seconds_default, show_default=True, help=seconds_help),
+            click.option("--seed", type=int, default=0, show_default=True,
+                         help="Batch seed; episode k uses SeedSequence(seed).spawn(n)[k]."),
+            click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True,
+                         help="Output folder (created if missing; OUT/manifest.json says which run wrote which file)."),
+            overwrite_option("an existing OUT folder, all of it"),
+            click.option("--append", is_flag=True, help="Add this run's episodes to an existing OUT (use another --seed)."),
+        )):
+            command = option(command)
+        return command
+    return add
+
+
+def batch_run_options(command):
+    """--start-time, --jobs, --executor / --scheduler, --compression: how a batch runs and writes."""
+    for option in reversed((
+        click.option("--start-time", default=None, metavar="ISO|now",
+                     help="Wall-clock time of each episode's first frame, ISO 8601 (UTC unless it says) or 'now' "
+                          "[default: 2026-01-01T00:00:00Z: fixed, so that a seed gives the same bytes]."),
+        jobs_option, executor_options,
+        click.option("--compression", type=click.Choice(["lz4", "zstd", "none"]), default="lz4", show_default=True,
+                     help="MCAP chunk compression."),
+    )):
+        command = option(command)
+    return command
+
+
 @record.command("sorting")
-@click.option("--episodes", type=int, default=1, show_default=True, help="Number of episodes (one MCAP file each), at most 100000.")
-@click.option("--seconds", type=float, default=10.0, show_default=True, help="Simulated length of each episode.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Batch seed; episode k uses SeedSequence(seed).spawn(n)[k].")
-@click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True,
-              help="Output folder (created if missing; OUT/manifest.json says which run wrote which file).")
-@overwrite_option("an existing OUT folder, all of it")
-@click.option("--append", is_flag=True, help="Add this run's episodes to an existing OUT (use another --seed).")
+@episode_batch_options(10.0, "Simulated length of each episode.")
 @knob_options(SortingCellConfig, SORTING_KNOBS)
 @sensor_options
-@click.option("--start-time", default=None, metavar="ISO|now",
-              help="Wall-clock time of each episode's first frame, ISO 8601 (UTC unless it says) or 'now' "
-                   "[default: 2026-01-01T00:00:00Z: fixed, so that a seed gives the same bytes].")
-@jobs_option
-@executor_options
-@click.option("--compression", type=click.Choice(["lz4", "zstd", "none"]), default="lz4", show_default=True, help="MCAP chunk compression.")
+@batch_run_options
 @image_transport_options("compressed", "Compressed files hold 0.27-0.29 of raw ones' bytes, colour within "
                          "about 2 grey levels, depth exact (BENCHMARKS.md, \"Compressed recording\").")
 @quiet_option
@@ -120,6 +144,46 @@ def sorting(episodes, seconds, seed, out_dir, overwrite, append, start_time, job
         raise BadInputError("--overwrite replaces OUT and --append adds to it: pass one of them")
     config = sorting_config(knobs)
     return _record_batch(CellFactory("sorting", config), out_dir, episodes=episodes, seconds=seconds, seed=seed,
+                         overwrite=overwrite, append=append, start_time=start_time, jobs=jobs, executor=executor,
+                         scheduler=scheduler, compression=compression, image_transport=image_transport,
+                         jpeg_quality=jpeg_quality, quiet=quiet)
+
+
+# The assembly cell's knobs, in the order --help lists them (from AssemblyCellConfig).
+ASSEMBLY_KNOBS = ("width", "height", "fps", "order", "robot_step_s", "human_step_s", "human_walk_speed_m_s",
+                  "stock_jitter_m", "stock_jitter_deg", "completion_signal_s", "lighting_variation",
+                  "lighting_switches_per_episode", "shadows", "rig_seed", "mount_error_m", "mount_error_deg",
+                  "lens_distortion", "cameras")
+
+
+@record.command("assembly")
+@episode_batch_options(75.0, "Simulated length of each episode (the expert team assembles the table in about 70 s "
+                             "at the default step times).")
+@knob_options(AssemblyCellConfig, ASSEMBLY_KNOBS)
+@sensor_options
+@batch_run_options
+@image_transport_options("compressed", "As `record sorting`: real rigs record compressed.")
+@quiet_option
+def assembly(episodes, seconds, seed, out_dir, overwrite, append, start_time, jobs, executor, scheduler, compression,
+             image_transport, jpeg_quality, quiet, **knobs):
+    """Record table-assembly episodes (three RGB-D cameras, thesis 7.3.2).
+
+    Writes OUT/assembly_<seed>_<k>.mcap for k = 0..episodes-1 (seeds as `record
+    sorting`). The task's scripted expert team assembles the table: the robot picks and
+    places the parts and calls the human (the lamp) for each screwing; the human walks
+    in, screws while the robot holds, and walks out when it has nothing to do. The
+    subtasks' order is drawn per episode from its seed (--order random) or is the pilot
+    study's task1 / task2. Every file carries the rig (hrcdata.rig), the parts' AprilTag
+    layout (hrcdata.tags) and the ground truth under /groundtruth (parts, screws, the
+    team and each agent's TaskName, TaskStatus, Collab and action).
+    An existing OUT is refused unless --overwrite or --append.
+    """
+    from hrcdata.sim.cells import CellFactory
+
+    if overwrite and append:
+        raise BadInputError("--overwrite replaces OUT and --append adds to it: pass one of them")
+    config = cell_config(AssemblyCellConfig, knobs)
+    return _record_batch(CellFactory("assembly", config), out_dir, episodes=episodes, seconds=seconds, seed=seed,
                          overwrite=overwrite, append=append, start_time=start_time, jobs=jobs, executor=executor,
                          scheduler=scheduler, compression=compression, image_transport=image_transport,
                          jpeg_quality=jpeg_quality, quiet=quiet)
