@@ -137,3 +137,34 @@ def test_bad_config_is_one_line():
 
     with pytest.raises(BadInputError, match="cameras must be all or a comma list"):
         AssemblyCellConfig(cameras="cam_nowhere")
+
+
+def test_the_human_places_in_parallel_and_puts_the_part_back_when_called():
+    # Order 4 of valid_orders: after the first screwing the human takes a leg in parallel,
+    # is called for the next screwing with it in hand, puts it back (ResetTask) and screws.
+    from hrcdata.sim.cells.assembly.cell import AssemblyCell
+    from hrcdata.sim.cells.assembly.expert import TaskDriver
+    from hrcdata.tasks import assembly as A
+
+    config = AssemblyCellConfig(width=16, height=12, cameras="cam_front", robot_step_s=0.3, human_step_s=0.3,
+                                human_walk_speed_m_s=2.5)
+    with AssemblyCell(config, seed=2) as cell:
+        order = A.valid_orders()[4]
+        cell.driver = TaskDriver(cell, order=order)
+        start = {name: part.T_start.copy() for name, part in cell.parts.items()}
+        seen, actions, after_reset = set(), [], None
+        for tick in cell.run(12.0):
+            truth = tick.groundtruth
+            human = truth["agents"]["human"]
+            if human["decision"]:
+                if actions and actions[-1] == "ResetTask" and after_reset is None:
+                    after_reset = {p["id"]: p for p in truth["parts"]}["leg_1"]
+                actions.append(human["action"])
+            seen |= {(p["id"], p["state"]) for p in truth["parts"]}
+        assert "ResetTask" in actions and actions.count("Place") >= 1
+        assert ("leg_1", "held_by_human") in seen
+        # The leg the human held went back exactly where it had started.
+        assert after_reset["state"] == "in_stock" and np.allclose(after_reset["T_world_part"], start["leg_1"])
+        assert truth["task"]["finished"] and truth["team"]["members"] == ["robot"]
+        assert {p["id"]: p["state"] for p in truth["parts"]} == {"base": "fixed", **{
+            name: "screwed" for name in ("support_1", "support_2", "leg_1", "leg_2")}}
