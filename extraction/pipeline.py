@@ -53,18 +53,22 @@ class Labeler(Protocol):
 
 
 def extract_episode(path, perception: Perception, labeler: Labeler, config: ExtractConfig = ExtractConfig(),
-                    sha256: str | None = None, rig: RigChoice = RigChoice(), recover: bool = False) -> EpisodeSteps:
+                    sha256: str | None = None, rig: RigChoice = RigChoice(), recover: bool = False,
+                    on_perceived=None) -> EpisodeSteps:
     """Steps of one recording (module docstring), read with the rig `rig` picks
     (`hrcdata.rigs.resolve_rig`: a --rig file, the recording's own, the task's default).
     With `recover`, frames whose images do not decode are dropped and listed in the
-    episode's note (which the dataset's provenance keeps)."""
+    episode's note (which the dataset's provenance keeps). `on_perceived` (a perception
+    that tracks, e.g. `DetectorPerception`, only) sees the perception pass's
+    `PerceivedRecording`: the tracks the steps were labelled from, without a second pass."""
     from hrcdata.recording import Recording
 
     with Recording(path, recover=recover) as recording:
         resolved = resolve_rig(recording, rig)
         # A labeler that reads camera frames gathers them in perception's pass: one read.
         collector = labeler.frame_collector(resolved.spec) if hasattr(labeler, "frame_collector") else None
-        scene = perception.scene_frames(recording, resolved.spec, on_synced=collector)
+        extra = {} if on_perceived is None else {"on_perceived": on_perceived}
+        scene = perception.scene_frames(recording, resolved.spec, on_synced=collector, **extra)
         if not scene:
             raise BadInputError(f"{path}: no synchronised frames to extract (an empty episode)")
         labels = labeler.label(recording, scene, resolved.spec, frames=collector)

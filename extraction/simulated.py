@@ -6,7 +6,8 @@ episodes; a worker records its episode (`hrcdata.recording.batch`, the same file
 `hrcdata record` writes for that seed and index), extracts it through the `Pipeline`,
 builds its ground-truth trajectories, runs the `scorers` on it while the file is at
 hand (each `scorer(recording_path, steps) -> dict`), and deletes the file unless the
-episode is one to keep. Kept episodes are written to `keep_dir` in the batch's image
+episode is one to keep (with `keep_tracks`, a kept episode's perception tracks, those
+its steps were labelled from, are written beside it: no second perception pass). Kept episodes are written to `keep_dir` in the batch's image
 transport; the others go raw (nothing to encode or decode) to `scratch_dir` and live
 there only while their worker reads them. Nothing is read twice: the extraction reads
 each recording once (`extract_episode`).
@@ -24,6 +25,7 @@ from typing import Callable
 
 from hrcdata.extraction.episodes import EpisodeSteps, groundtruth_episode
 from hrcdata.extraction.pipeline import Pipeline, extract_episode
+from hrcdata.fileio import atomic_output_file
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,7 @@ class SimulatedBatch:
     keep: tuple[int, ...] = (0,)       # indices of the episodes whose recording is kept
     image_transport: str = "compressed"
     scorers: tuple = ()                # scorer(recording path, EpisodeSteps) -> dict, before the file goes
+    keep_tracks: bool = False          # a kept episode's perception tracks too, beside its recording
 
 
 @dataclass
@@ -50,6 +53,7 @@ class SimulatedEpisode:
     truth: EpisodeSteps | None = None   # the ground truth through the same step rule
     scores: dict = field(default_factory=dict)
     recording: Path | None = None       # where it is kept (None: deleted)
+    tracks: Path | None = None          # its tracks.parquet (`keep_tracks`, kept episodes)
     file_bytes: int = 0
     seconds: dict = field(default_factory=dict)   # record, extract, score: wall seconds in the worker
     error: str | None = None
@@ -85,8 +89,14 @@ def _episode(item: _Item) -> SimulatedEpisode:
         out.file_bytes = int(recorded.file_bytes or 0)
         clock = time.perf_counter()
         perception, labeler = b.pipeline.build()
+        perceived = []
+        keep_tracks = kept and b.keep_tracks
         out.steps = extract_episode(path, perception, labeler, b.pipeline.config, sha256=recorded.sha256,
-                                    rig=b.pipeline.rig)
+                                    rig=b.pipeline.rig, on_perceived=perceived.append if keep_tracks else None)
+        if keep_tracks and perceived:
+            out.tracks = tracks_path(path)
+            with atomic_output_file(out.tracks, "wb") as f:
+                perceived[0].tracks.to_parquet(f, index=False)
         out.truth = groundtruth_episode(path, b.pipeline.config, task=out.steps.task)
         out.seconds["extract"] = round(time.perf_counter() - clock, 2)
         clock = time.perf_counter()
@@ -100,6 +110,11 @@ def _episode(item: _Item) -> SimulatedEpisode:
         if not kept:
             path.unlink(missing_ok=True)
     return out
+
+
+def tracks_path(recording: Path) -> Path:
+    """Where `keep_tracks` puts a kept recording's tracks: beside it, `<stem>.tracks.parquet`."""
+    return Path(recording).with_suffix(".tracks.parquet")
 
 
 def simulate_and_extract(batch: SimulatedBatch, jobs: int = 1, on_done: Callable[[SimulatedEpisode], None] | None = None

@@ -133,15 +133,19 @@ class DetectorPerception:
                              config=replace(self.config, workspace=rig.workspace), base_frame=rig.base_frame,
                              on_synced=on_synced)
 
-    def scene_frames(self, recording, rig: RigSpec, on_synced=None) -> list[SceneFrame]:
+    def scene_frames(self, recording, rig: RigSpec, on_synced=None, on_perceived=None) -> list[SceneFrame]:
         """The scene frames (module docstring); `on_synced` sees every synchronised frame
-        of the one pass over the recording (`perception.pipeline.perceive_pass`)."""
+        of the one pass over the recording (`perception.pipeline.perceive_pass`),
+        `on_perceived` the pass's `PerceivedRecording` (its tracks: what `hrcdata
+        perceive` writes) before the scene is made of it."""
         missing = [c for c in self.cameras(rig) if c not in recording.camera_names]
         if missing:
             raise BadInputError(f"{recording.path}: no camera {missing[0]!r} (cameras: {', '.join(recording.camera_names)}); "
                                 f"perception needs the camera facing each agent ({rig.facing()}) and the one judging "
                                 f"its blemish verdicts ({rig.verdict()})")
         perceived = self.perceive(recording, rig, on_synced)
+        if on_perceived is not None:
+            on_perceived(perceived)
         return self.scene_of(recording.path, perceived, rig, self.gripping(recording, perceived, rig))
 
     @staticmethod

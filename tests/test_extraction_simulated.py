@@ -38,3 +38,27 @@ def test_each_episode_is_the_recorded_one_extracted_and_only_the_kept_one_stays(
         # and the ground truth through the same step rule is there, for both agents
         assert set(ep.truth.columns) == {"robot", "human"} and ep.truth.has_groundtruth
     assert episodes[1].seconds["record"] > 0 and episodes[1].seconds["extract"] > 0
+
+
+def test_a_kept_episode_keeps_the_tracks_its_steps_came_from(tmp_path):
+    """`keep_tracks`: the kept episode's tracks, written by its worker from the extraction's
+    one perception pass, are the tracks a second, separate pass over the kept file gives."""
+    import pandas as pd
+
+    from hrcdata.detectors import load_detector
+    from hrcdata.perception import PerceptionConfig, perceive_recording
+    from hrcdata.recording import Recording
+    from hrcdata.rigs import resolve_rig
+
+    factory = CellFactory("sorting", SortingCellConfig(width=160, height=120, cameras="cam_robot,cam_human"))
+    batch = SimulatedBatch(factory, Pipeline(labeler="rules"), episodes=2, seconds=2.0, seed=12,
+                           keep_dir=tmp_path / "keep", scratch_dir=tmp_path / "scratch", keep=(0,), keep_tracks=True)
+    episodes = simulate_and_extract(batch, jobs=1)
+    assert episodes[0].tracks == episodes[0].recording.with_suffix(".tracks.parquet") and episodes[1].tracks is None
+    written = pd.read_parquet(episodes[0].tracks)
+    with Recording(episodes[0].recording) as rec:
+        rig = resolve_rig(rec).spec
+        again = perceive_recording(rec, load_detector("classical"), cameras=sorted(set(rig.facing().values())),
+                                   config=PerceptionConfig(workspace=rig.workspace), base_frame=rig.base_frame)
+    assert len(written) > 0
+    pd.testing.assert_frame_equal(written.reset_index(drop=True), again.reset_index(drop=True))

@@ -9,8 +9,9 @@
              the cell's visibility truth where the recording has it. Only the first
              episode's recording is kept (for inspection), the others are deleted once
              read;
-2. perceive  tracks.parquet of the kept episode, and the detector against its
-             ground truth;
+2. perceive  tracks.parquet of the kept episode (the tracks its steps were labelled
+             from, written by its worker: no second perception pass), and the detector
+             against its ground truth;
 3. obs-model estimate P(o | s, a) per agent from the extracted steps' ground truth;
 4. train     MMAP-BIRL and MAP-BIRL on the human's extracted trajectories with that
              model, MMAP-BIRL on the ground-truth trajectories as the reference, the
@@ -148,7 +149,7 @@ def _run(tmp: Path, out: Path, cfg: DemoConfig, cell_config, jobs: int, quiet: b
     scratch = Path(tempfile.mkdtemp(prefix="hrcdata-demo-", dir=_scratch_root(in_flight)))
     try:
         batch = SimulatedBatch(factory, pipeline, cfg.episodes, cfg.seconds, cfg.seed,
-                               keep_dir=tmp / "recordings", scratch_dir=scratch, scorers=_scorers())
+                               keep_dir=tmp / "recordings", scratch_dir=scratch, scorers=_scorers(), keep_tracks=True)
 
         def done(ep) -> None:
             if not quiet:
@@ -185,9 +186,10 @@ def _run(tmp: Path, out: Path, cfg: DemoConfig, cell_config, jobs: int, quiet: b
     click.echo(f"      kept {final(kept[0])}; the other recordings were read in their workers and deleted")
     lap("record+extract")
 
-    click.echo("[2/5] perceiving the kept episode: tracks, and the detector against its ground truth ...")
+    click.echo("[2/5] the kept episode's tracks (its extraction's perception pass), and the detector against its "
+               "ground truth ...")
     report["detection"] = _detection_figures(kept, cfg.detector)
-    tracks = _perceive(kept[0], cfg.detector, tmp / "tracks" / "tracks.parquet")
+    tracks = _tracks(next(ep.tracks for ep in good if ep.recording == kept[0]), tmp / "tracks" / "tracks.parquet")
     report["tracks"] = {"path": str(final(tracks["path"])), **{k: v for k, v in tracks.items() if k != "path"}}
     click.echo(f"      {_detection_line(report['detection'])}")
     click.echo(f"      {tracks['rows']} detections in {tracks['tracks']} tracks -> {final(tracks['path'])}")
@@ -307,22 +309,14 @@ def _detection_line(doc: dict) -> str:
     return f"{doc['detector']} detector AP@0.5: {aps} (mAP {doc['map50']:.2f}); blemish accuracy {doc['blemish_accuracy']:.0%}"
 
 
-def _perceive(recording: Path, detector: str, path: Path) -> dict:
-    from hrcdata.detectors import load_detector
-    from hrcdata.fileio import atomic_output_file
-    from hrcdata.perception import perceive_recording
-    from hrcdata.recording import Recording
+def _tracks(written: Path, path: Path) -> dict:
+    """The kept episode's tracks (written by its worker beside the recording, from the
+    perception pass its steps were labelled from), moved to `path`, and their counts."""
+    import pandas as pd
 
-    from hrcdata.perception import PerceptionConfig
-    from hrcdata.rigs import resolve_rig
-
-    with Recording(recording) as rec:
-        rig = resolve_rig(rec).spec  # perceive's defaults: the rig's workspace and base frame
-        tracks = perceive_recording(rec, load_detector(detector), config=PerceptionConfig(workspace=rig.workspace),
-                                    base_frame=rig.base_frame)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_output_file(path, "wb") as f:
-        tracks.to_parquet(f, index=False)
+    Path(written).replace(path)
+    tracks = pd.read_parquet(path)
     return {"path": path, "rows": int(len(tracks)), "tracks": int(tracks.groupby(["camera", "track_id"]).ngroups),
             "labels": {k: int(v) for k, v in tracks["label"].value_counts().items()}}
 
