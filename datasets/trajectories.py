@@ -23,6 +23,12 @@ Conventions
   ``gt_state`` / ``gt_action`` null, and it is not ``occluded`` (nobody was there to be
   seen). A version 1 dataset (no such columns) reads with ``team`` = every agent and
   ``absent`` false; tables built in memory without them get the same.
+- Typed teams (format version 3, ``sorting-typed``): ``type`` is the agent's own type at
+  the row's step (a name, e.g. ``Fatigued``; null where unknown) and ``gesture`` the
+  signal it gave (``ThumbsUp``, ``SpeedUp``, ...; ``none`` where it gave none; null where
+  unknown). Only a steps table with these columns is written as version 3; every other
+  dataset is still written as version 2, and versions 1 and 2 read as before (no such
+  columns: ``TrajectoryDataset.has_types`` is false).
 
 Writing is atomic: files go to a temporary sibling folder that is renamed into place,
 so a crash never leaves a half-written dataset that looks whole.
@@ -45,7 +51,8 @@ from hrcdata.fileio import write_dir_atomically
 
 FORMAT = "hrcdata.trajectories/2"
 FORMAT_V1 = "hrcdata.trajectories/1"
-READABLE_FORMATS = (FORMAT_V1, FORMAT)
+FORMAT_TYPED = "hrcdata.trajectories/3"  # version 2 + the type and gesture columns
+READABLE_FORMATS = (FORMAT_V1, FORMAT, FORMAT_TYPED)
 STEP_COLUMNS = (
     "episode", "t", "agent", "obs_state", "obs_action", "occluded",
     "gt_state", "gt_action", "stamp_ns", "confidence", "team", "absent",
@@ -53,6 +60,8 @@ STEP_COLUMNS = (
 # Columns version 2 added: a version 1 table (and one built in memory without them)
 # gets the whole team present.
 TEAM_COLUMNS = ("team", "absent")
+# Columns version 3 added (typed teams); present only in typed steps tables.
+TYPE_COLUMNS = ("type", "gesture")
 OBSERVATION_MODEL_FILE = "observation_model.npy"
 
 
@@ -269,6 +278,16 @@ class TrajectoryDataset:
 
     # ------------------------------------------------------------------ access
     @property
+    def has_types(self) -> bool:
+        """The steps carry the type and gesture columns (format version 3)."""
+        return all(c in self.steps.columns for c in TYPE_COLUMNS)
+
+    @property
+    def format(self) -> str:
+        """The format version ``write`` writes: 3 for a typed steps table, else 2."""
+        return FORMAT_TYPED if self.has_types else FORMAT
+
+    @property
     def n_episodes(self) -> int:
         return int(self.steps["episode"].nunique())
 
@@ -308,7 +327,7 @@ class TrajectoryDataset:
 
         def write_into(tmp: Path):
             self.steps.to_parquet(tmp / "steps.parquet", index=False)
-            doc = {"format": FORMAT, **self.meta.to_json(), "counts": self.counts(),
+            doc = {"format": self.format, **self.meta.to_json(), "counts": self.counts(),
                    "observation_model": None}
             if self.observation_models is not None:
                 if self.shared_observation_model:
@@ -344,7 +363,8 @@ class TrajectoryDataset:
         except Exception as err:  # pyarrow raises several types for corrupt files
             raise BadInputError(f"{steps_file}: unreadable parquet ({type(err).__name__}: {err})") from None
         if doc["format"] != FORMAT_V1:
-            missing = [c for c in TEAM_COLUMNS if c not in steps.columns]
+            needed = TEAM_COLUMNS + (TYPE_COLUMNS if doc["format"] == FORMAT_TYPED else ())
+            missing = [c for c in needed if c not in steps.columns]
             if missing:
                 raise BadInputError(f"{steps_file}: a {doc['format']} steps table lacks columns {missing}")
         entry = doc.get("observation_model")
@@ -398,7 +418,13 @@ def _normalise_steps(steps: pd.DataFrame, meta: DatasetMeta, strict_team: bool =
     closed = not strict_team and not steps["absent"].fillna(False).astype(bool).any()
     if "team" not in steps.columns or closed:
         steps["team"] = np.int64((1 << len(meta.agents)) - 1)
-    steps = steps.loc[:, list(STEP_COLUMNS)]
+    typed = [c for c in TYPE_COLUMNS if c in steps.columns]
+    if typed and len(typed) != len(TYPE_COLUMNS):
+        raise BadInputError(f"steps table has column {typed[0]!r} without {set(TYPE_COLUMNS) - set(typed)}; a typed "
+                            f"table has both {' and '.join(TYPE_COLUMNS)}")
+    steps = steps.loc[:, list(STEP_COLUMNS) + typed]
+    for col in typed:
+        steps[col] = steps[col].astype("string")
     for col in ("episode", "t", "obs_state", "obs_action", "stamp_ns", "team"):
         steps[col] = _whole_numbers(steps[col], col, allow_missing=False).astype(np.int64)
     for col in ("gt_state", "gt_action"):

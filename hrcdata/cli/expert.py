@@ -17,6 +17,10 @@ the team id and absent rows of format version 2
 study order) until the table is assembled, the human absent until called in, with the
 team id and absent rows of format version 2 (`hrcdata.irl.assembly_open_data` documents
 the rows; `--closed`: the human present throughout, Dec-AIRL's data).
+
+`hrcdata expert sorting-typed --episodes N --seed S [--occlusion P] --out DATASET`: the
+typed sorting team's scripted expert (thesis ch. 8, `hrcdata.irl.sorting_typed`), format
+version 3 with each agent's type and gesture (`hrcdata.irl.sorting_typed_data`).
 """
 
 from __future__ import annotations
@@ -131,4 +135,36 @@ def assembly_open(episodes, seed, order, closed, occlusion, occlusion_mode, step
                f"steps (mean {prov['mean_length']:.1f} per episode, human present {prov['mean_human_steps']:.1f}, "
                f"return {prov['mean_return']:.2f}), {prov['distinct_orders']} distinct orders, "
                f"{counts['absent_steps']} absent and {counts['occluded_steps']} occluded agent steps -> {out}")
+    return 0
+
+
+@expert.command("sorting-typed")
+@click.option("--episodes", type=int, required=True, help="Episodes (of --steps joint steps each).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--occlusion", type=float, default=0.0, show_default=True,
+              help="Share of each agent's steps hidden from its camera, in [0, 1).")
+@click.option("--occlusion-mode", type=click.Choice(["random", "block"]), default="random", show_default=True,
+              help="Hidden steps at random, or one contiguous block per episode.")
+@click.option("--steps", type=int, default=100, show_default=True, help="Joint steps per episode.")
+@click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Dataset folder to write.")
+@click.option("--overwrite", is_flag=True, help="Replace an existing dataset folder.")
+def sorting_typed(episodes, seed, occlusion, occlusion_mode, steps, out, overwrite):
+    """Expert joint trajectories of the typed sorting team (thesis ch. 8: the human tires and
+    signals it, the robot speeds up meanwhile), format 3 with type and gesture columns."""
+    from hrcdata.errors import BadInputError
+    from hrcdata.irl.sorting_typed_data import expert_typed_dataset
+    from hrcdata.outputs import claim_output
+
+    if episodes < 1 or steps < 1:
+        raise BadInputError(f"--episodes and --steps must be at least 1, got {episodes} and {steps}")
+    if not 0.0 <= occlusion < 1.0:
+        raise BadInputError(f"--occlusion must be in [0, 1), got {occlusion}")
+    with claim_output(out, kind="dir", overwrite=overwrite):
+        ds = expert_typed_dataset(episodes, seed=seed, occlusion=occlusion, occlusion_mode=occlusion_mode,
+                                  max_steps=steps)
+        ds.write(out)
+    counts, prov = ds.counts(), ds.meta.provenance
+    click.echo(f"sorting-typed: {episodes} episodes, {counts['steps'] // 2} joint steps, {prov['mean_placed']:.1f} "
+               f"onions sorted and return {prov['mean_return']:.2f} per episode, human fatigued "
+               f"{prov['human_fatigued_share']:.0%} of steps, {counts['occluded_steps']} occluded agent steps -> {out}")
     return 0

@@ -14,6 +14,9 @@ open                             local state (`firefighting_open.py`, `hrcdata.i
 assembly-open   231     8        the open table-assembly team of chapter 7.3.2, one agent's
                                  local state (`assembly_open.py`, `hrcdata.tasks.assembly`);
                                  datasets only, as firefighting-open
+sorting-typed   384     10       the sorting team with types, gestures and the robot's two
+                                 modes, chapter 8 (`sorting_typed.py`, `hrcdata.irl.sorting_typed`);
+                                 datasets only, as firefighting-open
 custom          any     any      a user `.npz` MDP (DESIGN.md "Custom tabular MDPs"; `custom.py`)
 ==============  ======  =======  =====================================================
 
@@ -109,6 +112,8 @@ DOMAINS: dict[str, DomainEntry] = {
                                      "one agent's local state in the open firefighting team (thesis 7.3.1)"),
     "assembly-open": DomainEntry("hrcdata.irl.domains.assembly_open",
                                  "one agent's local state in the open table-assembly team (thesis 7.3.2)"),
+    "sorting-typed": DomainEntry("hrcdata.irl.domains.sorting_typed",
+                                 "the sorting team with types, gestures and two robot modes (thesis ch. 8)"),
     "custom": DomainEntry("hrcdata.irl.domains.custom", "your own MDP from an .npz (--mdp FILE.npz)"),
 }
 ALIASES = {"sorting": "sorting-single"}
