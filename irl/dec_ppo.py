@@ -33,7 +33,10 @@ The conditioning mechanism (open teams, thesis 7.2; ``odec_airl``): ``DecPPO(...
 codes=, n_cond=k)`` takes another team's input codes (``StateCodes``' members) and
 appends a conditioning code of k numbers (the team id) to every actor's and the
 critic's input; a ``Rollout`` then carries ``cond`` / ``next_cond``, the agent-present
-mask ``present`` and ``terminated``. An absent agent's rows are left out of its
+mask ``present`` and ``terminated``. A team whose actors each read only their own part of
+the conditioning (TB-Dec-AIRL, ``tb_dec_airl``: actor i its belief b_i, the critic the
+joint belief) gives its codes ``actor_cond(cond, agent)`` and ``actor_cond_width``; without
+them every actor reads the whole code. An absent agent's rows are left out of its
 surrogate and entropy (means over the rows where it is present), an agent absent from a
 whole minibatch adds no term (its actor gets no gradient), and a terminal successor
 is not bootstrapped (δ_t = r_t − V(s_t), and Â stops there). Without them (the sorting
@@ -197,7 +200,7 @@ class DecPPO:
         self.config, self.actor_input, self.device = config, actor_input, torch.device(device)
         self.codes = StateCodes(self.device) if codes is None else codes
         self.n_cond = int(n_cond)  # width of the conditioning input appended to actors' and critic's inputs
-        n_in = self.codes.input_width(actor_input) + self.n_cond
+        n_in = self.codes.input_width(actor_input) + getattr(self.codes, "actor_cond_width", self.n_cond)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             self.actors = nn.ModuleList([mlp(n_in, config.actor_hidden, self.codes.n_actions, out_gain=0.01)
@@ -215,6 +218,8 @@ class DecPPO:
 
     def logits(self, joint: torch.Tensor, agent: int, cond: torch.Tensor | None = None) -> torch.Tensor:
         """Action logits [n, 6] of ``agent`` for joint states [n, 2] (and conditioning [n, k])."""
+        if cond is not None and hasattr(self.codes, "actor_cond"):
+            cond = self.codes.actor_cond(cond, agent)  # the agent's own part of the conditioning
         return self.actors[agent](self._with(self.codes.actor_input(joint, agent, self.actor_input), cond))
 
     def log_probs(self, joint: torch.Tensor, agent: int, cond: torch.Tensor | None = None) -> torch.Tensor:

@@ -80,19 +80,25 @@ def _train_group() -> click.Group:
     """train.py's `hrcdata train` group with the open-team learners added as subcommands."""
     from hrcdata.cli.train import TrainGroup, train
 
+    from hrcdata.cli import experiment_typed as typed
+
     class OpenTeamTrainGroup(TrainGroup):
         def list_commands(self, ctx):
-            return [*super().list_commands(ctx), *OPEN_TEAM_LEARNERS]
+            return [*super().list_commands(ctx), *OPEN_TEAM_LEARNERS, *typed.TYPED_COMMANDS]
 
         def get_command(self, ctx, name):
             if name in OPEN_TEAM_LEARNERS:
                 return make_team_command(name)
+            if name in typed.TYPED_COMMANDS:  # the typed team's (sorting-typed): hrcdata/cli/experiment_typed.py
+                return {"belief": typed.train_belief, "tb-dec-airl": typed.train_tb_dec_airl}[name]
             return super().get_command(ctx, name)
 
         def format_commands(self, ctx, formatter):
             super().format_commands(ctx, formatter)
             with formatter.section("Open-team learners (firefighting-open, assembly-open joint trajectories, format 2)"):
                 formatter.write_dl(list(OPEN_TEAM_LEARNERS.items()))
+            with formatter.section("Typed team (sorting-typed joint trajectories with types, format 3)"):
+                formatter.write_dl(list(typed.TYPED_COMMANDS.items()))
 
     return OpenTeamTrainGroup(name=train.name, callback=train.callback, params=train.params, help=train.help,
                               short_help=train.short_help, context_settings=train.context_settings)
