@@ -83,3 +83,4 @@ from hrcdata.cli.experiment_team import dec_airl  # noqa: E402
 experiment.add_command(dec_airl)
 from hrcdata.cli.experiment_open import odec_airl as _odec_airl; experiment.add_command(_odec_airl)  # noqa: E402,E702
 from hrcdata.cli.experiment_pixels import occlusion_from_pixels as _pixels; experiment.add_command(_pixels)  # noqa: E402,E702
+from hrcdata.cli.experiment_typed import experiment_tb_dec_airl as _typed; experiment.add_command(_typed)  # noqa: E402,E702
