@@ -11,14 +11,14 @@ is read for that only: it never shapes a label.
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from hrcdata.config import Range, check_knobs, knob
 from hrcdata.errors import BadInputError
-from hrcdata.labelers.steps import UNKNOWN, FrameLabel, collapse
+from hrcdata.labelers.steps import ABSENT, UNKNOWN, FrameLabel, collapse
 from hrcdata.tasks import task_spec
 
 # How the agents' rows line up: each agent's t counts its own decisions (the cell's
@@ -107,7 +107,8 @@ def steps_of_labels(path, sha256: str, stamps: list[int], labels: dict[str, list
     `hrcdata.extraction.pipeline`'s docstring); `truth`: /groundtruth/agents by stamp ({} without)."""
     out = EpisodeSteps(str(path), sha256, len(stamps), has_groundtruth=bool(truth), task=task)
     for agent in task_spec(task).agents:
-        frame_labels = [l if l.confidence >= config.min_confidence else FrameLabel(l.stamp_ns, UNKNOWN, UNKNOWN, 0.0)
+        frame_labels = [l if l.confidence >= config.min_confidence else replace(l, state=UNKNOWN, action=UNKNOWN,
+                                                                                confidence=0.0)
                         for l in labels[agent]]
         steps = collapse(frame_labels, config.min_frames, config.state_frames)
         gt_state, gt_action = [], []
@@ -115,14 +116,21 @@ def steps_of_labels(path, sha256: str, stamps: list[int], labels: dict[str, list
             t = truth.get(stamps[(step.first + step.last) // 2], {}).get(agent)
             gt_state.append(t["state_index"] if t else UNKNOWN)
             gt_action.append(t["action_index"] if t else UNKNOWN)
+        absent = np.array([s.action == ABSENT for s in steps], bool)
         out.columns[agent] = {
-            "obs_state": np.array([s.state for s in steps], np.int64),
-            "obs_action": np.array([s.action for s in steps], np.int64),
+            "obs_state": np.array([UNKNOWN if a else s.state for s, a in zip(steps, absent)], np.int64),
+            "obs_action": np.array([UNKNOWN if a else s.action for s, a in zip(steps, absent)], np.int64),
             "gt_state": np.array(gt_state, np.int64), "gt_action": np.array(gt_action, np.int64),
             "stamp_ns": np.array([s.stamp_ns for s in steps], np.int64),
             "confidence": np.array([s.confidence for s in steps], np.float64),
             **_spans(steps, stamps),
         }
+        if any(l.team >= 0 for l in labels[agent]):  # an open team: the team id and absent rows (format 2)
+            middle = [(s.first + s.last) // 2 for s in steps]
+            out.columns[agent]["team"] = np.array([labels[agent][m].team for m in middle], np.int64)
+            out.columns[agent]["absent"] = absent
+            gt_in = [truth.get(stamps[m], {}).get(agent, {}).get("in_team") for m in middle]
+            out.columns[agent]["gt_absent"] = np.array([-1 if g is None else int(not g) for g in gt_in], np.int64)
     return out
 
 
@@ -224,12 +232,15 @@ def to_dataset(episodes: list[EpisodeSteps], provenance: dict):
             if n == 0:
                 continue
             gt_s, gt_a = cols["gt_state"], cols["gt_action"]
+            absent = cols["absent"] if "absent" in cols else np.zeros(n, bool)
             frames.append(pd.DataFrame({
                 "episode": np.full(n, k, np.int64), "t": np.arange(n, dtype=np.int64), "agent": agent,
-                "obs_state": cols["obs_state"], "obs_action": cols["obs_action"], "occluded": cols["obs_state"] < 0,
+                "obs_state": cols["obs_state"], "obs_action": cols["obs_action"],
+                "occluded": (cols["obs_state"] < 0) & ~absent,
                 "gt_state": pd.array(np.where(gt_s < 0, None, gt_s), dtype="Int64"),
                 "gt_action": pd.array(np.where(gt_a < 0, None, gt_a), dtype="Int64"),
                 "stamp_ns": cols["stamp_ns"], "confidence": cols["confidence"],
+                **({"team": cols["team"], "absent": absent} if "team" in cols else {}),
             }))
     if not frames:
         raise BadInputError("no step was extracted from any recording: nothing to write")

@@ -110,16 +110,19 @@ class Pipeline:
     options: PipelineOptions = field(default_factory=PipelineOptions)
     rig: RigChoice = field(default_factory=RigChoice)   # which rig each recording is read with
 
-    def build(self) -> tuple[Perception, Labeler]:
-        """The perception and the labeler, the latter (and the oracle) from the task's
-        labelling package (`hrcdata.labelers.task_labelling`)."""
+    def build(self, task: str | None = None) -> tuple[Perception, Labeler]:
+        """The perception and the labeler of `task` (default the rig choice's), the latter
+        (and the oracle, or a perception of the task's own) from the task's labelling
+        package (`hrcdata.labelers.task_labelling`)."""
         from hrcdata.labelers import task_labelling
         from hrcdata.tasks import task_spec
 
-        task = task_spec(self.rig.task)
+        task = task_spec(task or self.rig.task)
         options, labelling = self.options, task_labelling(task)
         if self.perception == "oracle":
             perception = labelling.oracle_perception(task)
+        elif hasattr(labelling, "make_perception"):  # a task whose labelling reads a perception of its own
+            perception = labelling.make_perception(task, options)
         else:
             from hrcdata.labelers.tracked_scene import make_perception
             perception = make_perception(options.detector_weights, options.calibration, options.detector,
@@ -155,6 +158,15 @@ class Pipeline:
         return hashlib.sha256(described.encode()).hexdigest()[:16]
 
 
+def recording_task(path, rig: RigChoice = RigChoice()) -> str:
+    """The task a recording is of: its rig's (`resolve_rig`: a --rig file, the recording's
+    own record, the task named), so each recording gets its task's labelling."""
+    from hrcdata.recording import Recording
+
+    with Recording(path) as recording:
+        return resolve_rig(recording, rig).spec.task
+
+
 @dataclass(frozen=True)
 class _Job:
     path: str
@@ -167,7 +179,7 @@ def _run(job: _Job) -> EpisodeSteps | str:
     from hrcdata.errors import HrcdataError
 
     try:
-        perception, labeler = job.pipeline.build()
+        perception, labeler = job.pipeline.build(recording_task(job.path, job.pipeline.rig))
         return extract_episode(job.path, perception, labeler, job.pipeline.config, sha256=job.sha256,
                                rig=job.pipeline.rig, recover=job.pipeline.options.recover)
     except HrcdataError as err:

@@ -14,6 +14,14 @@ decision. `collapse` turns one agent's per-frame labels into steps:
    duration (at least one), because an annotator who cannot see the agent still knows
    roughly how long an action takes. Shorter unknown stretches are split between
    their neighbours.
+Open teams and known decisions (both optional, for labelers that know them):
+- a frame labelled `ABSENT` (state and action) has its agent outside the team: absent
+  runs are steps of their own, never occluded ones and never absorbed into an action;
+- where frames carry a `decision` (>= 0: the labeler segmented them into decisions,
+  e.g. by a rig's motion timing), each decision's frames are one step as they are (rules
+  1 and 2 do not apply: two decisions of one action in a row stay two steps); an unseen
+  decision is an occluded step.
+
 3. A step's state is the decision state: the most frequent known state label among
    its first `state_frames` frames (-1 when none is known there); its stamp is the
    stamp of its middle frame (the frame the step's ground truth is read at); its
@@ -29,6 +37,7 @@ from typing import Sequence
 import numpy as np
 
 UNKNOWN = -1
+ABSENT = -2   # the agent is outside the team (open teams): not occluded, not a decision
 
 
 @dataclass(frozen=True)
@@ -39,6 +48,8 @@ class FrameLabel:
     state: int
     action: int
     confidence: float = 1.0
+    decision: int = -1   # the decision the frame belongs to (-1: not known, runs cut where the action changes)
+    team: int = -1       # the team id at the frame (open teams; -1: not known)
 
 
 @dataclass(frozen=True)
@@ -55,11 +66,11 @@ class Step:
         return self.state < 0
 
 
-def _runs(actions: np.ndarray) -> list[list[int]]:
-    """[action, first, last] of each maximal run of equal labels."""
+def _runs(actions: np.ndarray, decisions: np.ndarray | None = None) -> list[list[int]]:
+    """[action, first, last] of each maximal run of equal labels (and, given, equal decisions)."""
     runs = []
     for i, a in enumerate(actions):
-        if runs and runs[-1][0] == a:
+        if runs and runs[-1][0] == a and (decisions is None or decisions[i] == decisions[i - 1]):
             runs[-1][2] = i
         else:
             runs.append([int(a), i, i])
@@ -97,6 +108,11 @@ def collapse(labels: Sequence[FrameLabel], min_frames: int = 3, state_frames: in
     if not labels:
         return []
     actions = np.array([f.action for f in labels], dtype=np.int64)
+    decisions = np.array([f.decision for f in labels], dtype=np.int64)
+    if (decisions >= 0).any():  # the labeler's own decisions: each is a run, however short
+        return [_step(labels, first, last, action, state_frames) if action != ABSENT else
+                Step(first, last, labels[(first + last) // 2].stamp_ns, ABSENT, ABSENT, 1.0)
+                for action, first, last in _runs(actions, decisions)]
     merged = _absorb_short(_runs(actions), min_frames, len(labels))
     # 2. Unknown stretches: inside one action, between actions, or occluded steps.
     visible = [r[2] - r[1] + 1 for r in merged if r[0] != UNKNOWN]
