@@ -8,7 +8,8 @@ Generic, for every task:
 
 Per task, a labelling package written in the task's vocabulary (`labelers/<task>/`,
 found by `task_labelling(name)`): `sorting` (the rules, the grammar decoder, the SA-Net
-labeler, the oracle perception, the closed loop's robot senses).
+labeler, the oracle perception, the closed loop's robot senses), `assembly` (the rules on
+the parts' tag poses, the robot's hand and gripper and the glove, with its own perception).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from __future__ import annotations
 import importlib
 
 # task name -> its labelling package (LABELERS, make_labeler, labeler_weight_files, oracle_perception)
-TASK_LABELLING = {"sorting": "hrcdata.labelers.sorting"}
+TASK_LABELLING = {"sorting": "hrcdata.labelers.sorting", "assembly": "hrcdata.labelers.assembly"}
 
 
 def task_labelling(task):
