@@ -72,8 +72,9 @@ def extract(recordings, out, overwrite, resume, calibration, detector, detector_
             no_blemish, labeler_weights, rig_file, task, workspace, cameras, verdict_cameras, gripper_joints, recover,
             jobs, executor, scheduler, quiet, **values):
     """Turn RECORDINGS (files, rosbag2 folders, folders of recordings) into a
-    sorting-team trajectory DATASET: one row per decision of each agent, occluded
-    steps marked, ground truth alongside where the recordings have it.
+    trajectory DATASET of their task (sorting-team; assembly-open for the assembly
+    cell's, with the team id and absent rows): one row per decision of each agent,
+    occluded steps marked, ground truth alongside where the recordings have it.
 
     A bad recording is reported and skipped (exit 1 at the end); the dataset is written
     atomically. Next: `hrcdata obs-model DATASET`, `hrcdata info DATASET`,
