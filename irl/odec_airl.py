@@ -342,6 +342,48 @@ def dataset_triples(ds) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- the learner
+@torch.no_grad()
+def actor_tables(ppo: DecPPO, team: OpenTeam, max_agents: int) -> np.ndarray:
+    """[N, 2^N, S, A] the actors' action probabilities over every (team id, local state)
+    (NaN where the agent is not in the team or the team cannot occur)."""
+    N, S = max_agents, team.n_states
+    tables = np.full((N, 1 << N, S, team.n_actions), np.nan)
+    states = torch.arange(S, device=ppo.device)
+    joint = states[:, None].expand(S, N)
+    for c_id in feasible_teams(N):
+        c = torch.as_tensor(team_code(np.full(S, c_id), N), device=ppo.device)
+        for i in team_members(c_id, N):
+            tables[i, c_id] = torch.softmax(ppo.logits(joint, i, c).double(), -1).cpu().numpy()
+    return tables
+
+
+def model_policy_tables(model_dir, doc: dict) -> np.ndarray:
+    """The full policy [N, 2^N, S, A] of an open-team model folder (``team_model.
+    write_open_team_model``) from its checkpoint's actors: every (team id, local state),
+    those the demonstrations never visited too. ``doc``: its model.json. Bad folders are
+    one line."""
+    from pathlib import Path
+
+    path = Path(model_dir) / str(doc.get("checkpoint") or "checkpoint.pt")
+    team = open_team(str(doc.get("domain")))
+    try:
+        config = AIRLConfig(**doc["config"])
+        N = len(doc["agents"])
+    except (KeyError, TypeError, ValueError) as err:
+        raise BadInputError(f"{Path(model_dir) / 'model.json'}: no usable config and agents ({err})") from None
+    if not path.is_file():
+        raise BadInputError(f"{path}: missing; the full policy comes from the checkpoint's actors (train again)")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)["state"]["ppo"]
+        ppo = DecPPO(config.ppo, "local", device="cpu", codes=OpenTeamCodes(N, torch.device("cpu"), team),
+                     n_cond=1 << N)
+        ppo.load_state_dict(state)
+    except Exception as err:  # a damaged zip, another learner's state: several exception types
+        raise BadInputError(f"{path}: unreadable actors ({type(err).__name__}: "
+                            f"{str(err).splitlines()[0] if str(err) else ''})") from None
+    return actor_tables(ppo, team, N)
+
+
 class ODecAIRL(DecAIRL):
     """oDec-AIRL (module docstring). ``fit(OpenTeamDemonstrations)``; then ``policies_``
     [N, 2^N, 7560, 6] (NaN where the agent is not in the team or the team cannot occur),
@@ -456,17 +498,8 @@ class ODecAIRL(DecAIRL):
                 "finished": float(rollout.terminated.sum() / ends)}
 
     # ------------------------------------------------------------------ policies and scores
-    @torch.no_grad()
     def policy_tables(self) -> np.ndarray:
-        N, S = self.max_agents_, self.team_.n_states
-        tables = np.full((N, 1 << N, S, self.team_.n_actions), np.nan)
-        states = torch.arange(S, device=self.device)
-        joint = states[:, None].expand(S, N)
-        for team in feasible_teams(N):
-            c = torch.as_tensor(team_code(np.full(S, team), N), device=self.device)
-            for i in team_members(team, N):
-                tables[i, team] = torch.softmax(self.ppo_.logits(joint, i, c).double(), -1).cpu().numpy()
-        return tables
+        return actor_tables(self.ppo_, self.team_, self.max_agents_)
 
     def score(self, tables: np.ndarray) -> dict:
         return open_team_lba(tables, self.max_agents_, domain=self.team_.name)

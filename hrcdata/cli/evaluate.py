@@ -6,6 +6,14 @@ the cell's own scripted robot on the same seeds. `--robot-view perception` has t
 robot (learned and scripted alike) choose onions, judge blemishes and watch the human
 through its own camera and the perception pipeline (`hrcdata.perception.robot_senses`)
 instead of reading them off the simulator.
+
+A model of the `assembly-open` domain (`hrcdata train odec-airl`) runs in the assembly
+cell instead (`hrcdata.irl.assembly_closed_loop`, the episodes in
+`hrcdata.sim.cells.assembly.closed_loop`): `--episodes N [--seed S] [--order
+random|task1|task2] [--baseline OTHER_MODEL_DIR]`, the learned robot beside the scripted
+human, against the scripted expert and, with `--baseline`, the other of oDec-AIRL /
+Dec-AIRL (the human always present) on the same seeds, and the share of the human's time
+the open policy saves.
 """
 
 from __future__ import annotations
@@ -68,18 +76,41 @@ def total_line(name: str, t: dict) -> str:
                    "[default: the camera pose on /tf_static].")
 @click.option("--width", type=int, default=320, show_default=True, help="With perception: image width.")
 @click.option("--height", type=int, default=240, show_default=True, help="With perception: image height.")
+@click.option("--baseline", type=click.Path(path_type=Path), default=None,
+              help="assembly-open only: the other model (Dec-AIRL with the human always present for an oDec-AIRL "
+                   "MODEL_DIR, or the reverse), run on the same seeds.")
+@click.option("--order", type=click.Choice(["random", "task1", "task2"]), default="random", show_default=True,
+              help="assembly-open only: the subtasks' order (random: drawn from each episode's seed).")
 @jobs_option
 @click.option("--json", "as_json", is_flag=True, help="Print the full result as JSON on stdout.")
 @quiet_option
-def closed_loop(model_dir, episodes, seconds, seed, noise, interaction, robot_view, detector, detector_weights,
-                classical, no_blemish, blemish_weights, calibration, width, height, jobs, as_json, quiet):
-    """Run MODEL_DIR's robot policy in the sorting cell; report the sort per episode and in total.
+@click.pass_context
+def closed_loop(ctx, model_dir, episodes, seconds, seed, noise, interaction, robot_view, detector, detector_weights,
+                classical, no_blemish, blemish_weights, calibration, width, height, baseline, order, jobs, as_json,
+                quiet):
+    """Run MODEL_DIR's robot policy in its cell; report per episode and in total.
 
-    Precision = TP / (TP + FP), recall = TP / (TP + FN) (thesis Table 6.3): TP a
-    blemished onion in a bin, FP a good one in a bin, FN a blemished onion that went
+    Sorting: precision = TP / (TP + FP), recall = TP / (TP + FN) (thesis Table 6.3): TP
+    a blemished onion in a bin, FP a good one in a bin, FN a blemished onion that went
     past the agents on the belt. Adverse: the human's hand and the robot's gripper
     in the belt region at once. The baseline is the cell's scripted robot.
+
+    Assembly (an assembly-open model): steps and seconds to assemble, the human's steps
+    and seconds in the cell, adverse interactions (actions the task's preconditions
+    refuse; both agents on the same part outside the screwing), for the model, the
+    --baseline model and the scripted expert on the same seeds.
     """
+    from hrcdata.irl.assembly_closed_loop import DOMAIN as ASSEMBLY, model_domain
+
+    domain = model_domain(model_dir)
+    if domain == ASSEMBLY:
+        return _assembly_closed_loop(ctx, model_dir, episodes, seed, order, baseline, jobs, as_json, quiet)
+    if domain not in (None, "sorting-team"):
+        raise BadInputError(f"{model_dir}: a model of domain {domain!r}; closed loops run sorting-team models in the "
+                            f"sorting cell and {ASSEMBLY} models in the assembly cell")
+    if baseline is not None or order != "random":
+        raise BadInputError(f"--baseline and --order are for assembly-open models; {model_dir} is a sorting-team "
+                            f"model (its baseline is the cell's scripted robot)")
     from hrcdata.irl.closed_loop import ClosedLoopSettings, evaluate as run_closed_loop
 
     jobs = resolve_jobs_for_cli(jobs, 2 * episodes)
@@ -122,4 +153,68 @@ def closed_loop(model_dir, episodes, seconds, seed, noise, interaction, robot_vi
 
         for name in ("learned", "expert"):
             click.echo(f"{name:>7} perception: {stats_text(result[name]['total'])}")
+    return 0
+
+
+SORTING_ONLY = ("seconds", "noise", "interaction", "robot_view", "detector", "detector_weights", "classical",
+                "no_blemish", "blemish_weights", "calibration", "width", "height")
+
+
+def _assembly_fmt(value, digits: int = 1) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def assembly_episode_line(row: dict) -> str:
+    return (f"{row['policy']:>18} seed {row['seed']:>3}: "
+            + (f"assembled in {row['steps']} steps, {row['seconds']:.1f} s" if row["finished"]
+               else f"not assembled after {row['steps_run']} steps, {row['seconds_run']:.1f} s")
+            + f" | human {row['human_steps']} steps, {row['human_seconds']:.1f} s in the cell | adverse "
+              f"{row['adverse']} (refused actions {row['refused_actions']}, same part {row['same_part']}) | "
+              f"calls {row['calls']}")
+
+
+def assembly_total_line(name: str, t: dict) -> str:
+    return (f"{name:>18} ({t['finished']}/{t['episodes']} assembled): {_assembly_fmt(t['steps_per_episode'], 2)} "
+            f"steps, {_assembly_fmt(t['seconds_per_episode'])} s to assemble | human "
+            f"{_assembly_fmt(t['human_steps_per_episode'], 2)} steps, {_assembly_fmt(t['human_seconds_per_episode'])} s "
+            f"| adverse {_assembly_fmt(t['adverse_per_episode'], 2)} / episode (refused "
+            f"{int(t['refused_actions'])}, same part {int(t['same_part'])})")
+
+
+def _assembly_closed_loop(ctx, model_dir, episodes, seed, order, baseline, jobs, as_json, quiet) -> int:
+    from click.core import ParameterSource
+
+    from hrcdata.irl.assembly_closed_loop import AssemblyClosedLoopSettings, evaluate as run_assembly
+    from hrcdata.sim.cells.assembly.closed_loop import run_episode
+
+    given = [f"--{name.replace('_', '-')}" for name in SORTING_ONLY
+             if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None)]
+    if given:
+        raise BadInputError(f"{', '.join(given)}: sorting-cell options; {model_dir} is an assembly-open model")
+    settings = AssemblyClosedLoopSettings(episodes=episodes, seed=seed, order=order)
+    n = (3 if baseline is not None else 2) * episodes
+    jobs = resolve_jobs_for_cli(jobs, n)
+    done = [0]
+
+    def report(row):
+        done[0] += 1
+        if not quiet:
+            click.echo(f"closed loop: {done[0]}/{n} episodes ({row['policy']} seed {row['seed']} done)", err=True)
+
+    result = run_assembly(model_dir, settings, run_episode, baseline_dir=baseline, jobs=jobs, on_episode=report)
+    if as_json:
+        click.echo(json.dumps(result, indent=2))
+        return 0
+    click.echo(f"assembly cell: {model_dir}" + (f" against {baseline}" if baseline else "")
+               + "; expert: the task's scripted team; the human: the scripted expert")
+    for policy in result["policies"].values():
+        for row in policy["episodes"]:
+            click.echo(assembly_episode_line(row))
+    for name, policy in result["policies"].items():
+        click.echo(assembly_total_line(name, policy["total"]))
+    saved = result["human_time_saved"]
+    if saved is not None:
+        share = "-" if saved["share"] is None else f"{100 * saved['share']:.2f} %"
+        click.echo(f"human's time saved by {saved['open']} against {saved['closed']}: {share} over "
+                   f"{len(saved['seeds'])} seeds both assembled (thesis's physical study: 18.39 %)")
     return 0

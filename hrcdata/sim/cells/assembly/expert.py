@@ -71,9 +71,11 @@ class TaskDriver:
     """Drives an `AssemblyCell` by the task's team (module docstring); the cell calls it
     at the start of every tick (`AssemblyCell.run`)."""
 
-    def __init__(self, cell, order=None, rng: np.random.Generator | None = None, policy: Policy = A.expert_actions):
+    def __init__(self, cell, order=None, rng: np.random.Generator | None = None, policy: Policy = A.expert_actions,
+                 closed: bool = False):
         self.cell = cell
-        self.state = A.start_state(order=order, rng=rng)
+        # closed: the closed team (Dec-AIRL's): the human is called in before the first step and never leaves
+        self.state = A.start_state(order=order, rng=rng, closed=closed)
         self.policy = policy
         self.motions = AssemblyMotions(cell)
         self.actions: tuple[int, int] | None = None
@@ -88,6 +90,12 @@ class TaskDriver:
     # -- the cell's per-tick callback
     def __call__(self, cell) -> None:
         self.decided = {"robot": False, "human": False}
+        if self.state.closed and self.steps == 0 and self.actions is None and cell.presence != "present":
+            if cell.presence == "outside":
+                cell.call_human()  # the closed team's human walks in before the first step
+            return
+        if self.state.closed and self.steps == 0 and self.actions is None and cell.lamp_on:
+            cell.answer_call()
         if self.actions is not None and self._step_over():
             self._commit()
         if self.actions is None:
