@@ -75,6 +75,20 @@ def test_closed_loop_reports_the_three_policies(models):
     assert expert["adverse"] == 0 and 0 < expert["human_seconds"] < expert["seconds"]
     dec = policies["dec-airl (closed)"]["episodes"][0]
     assert dec["closed"] and dec["human_steps"] == dec["steps_run"]  # the human in the team every step
+    # each policy's cell episode is the task's own rollout of that policy, step for step
+    from hrcdata.irl.assembly_closed_loop import AssemblyModel
+    from hrcdata.sim.cells.assembly.closed_loop import table_policy
+
+    for name, key in (("odec-airl", "odec"), ("dec-airl (closed)", "dec")):
+        model = AssemblyModel.load(models[key])
+        roll = A.rollout(A.start_state(order=A.STUDY_ORDERS["task1"], closed=model.closed),
+                         policy=table_policy(model.table), max_steps=settings.max_steps)
+        row = policies[name]["episodes"][0]
+        assert row["steps_run"] == len(roll) and row["finished"] == roll[-1][2].state.finished
+        assert row["human_steps"] == sum(state.human is not None for state, _, _ in roll)
+        assert row["refused_actions"] == sum(
+            int(a[i] != A.Action.NoOp and not A.is_valid_action(state.local(i), a[i], i))
+            for state, a, _ in roll for i in range(2) if state.local(i) is not None)
     saved = result["human_time_saved"]
     assert saved["open"] == "odec-airl" and saved["closed"] == "dec-airl (closed)"
     if saved["seeds"]:
