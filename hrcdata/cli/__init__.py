@@ -35,7 +35,7 @@ VERBS = {
     "labeler": ("hrcdata.cli.labeler:labeler", "Train and evaluate the SA-Net-style state-action labeler."),
     "calibrate": ("hrcdata.cli.calibrate:calibrate", "Hand-eye calibration from pose pairs or a calibration recording (YAML out)."),
     "experiment": ("hrcdata.cli.experiment:experiment", "Reproduce the thesis's experiments (CSV + PNG)."),
-    "evaluate": ("hrcdata.cli.evaluate:evaluate", "Evaluate a learned model where it acts (closed loop in the sorting cell)."),
+    "evaluate": ("hrcdata.cli.evaluate:evaluate", "Evaluate a learned model where it acts (closed loop in the sorting or the assembly cell)."),
 }
 
 
