@@ -7,9 +7,10 @@ episodes; a worker records its episode (`hrcdata.recording.batch`, the same file
 builds its ground-truth trajectories, runs the `scorers` on it while the file is at
 hand (each `scorer(recording_path, steps) -> dict`), and deletes the file unless the
 episode is one to keep (with `keep_tracks`, a kept episode's perception tracks, those
-its steps were labelled from, are written beside it: no second perception pass). Kept episodes are written to `keep_dir` in the batch's image
-transport; the others go raw (nothing to encode or decode) to `scratch_dir` and live
-there only while their worker reads them. Nothing is read twice: the extraction reads
+its steps were labelled from, are written beside it: no second perception pass). Kept
+episodes are written to `keep_dir` in the batch's image transport; the others go raw
+(nothing to encode or decode) to `scratch_dir` and live there only while their worker
+reads them. Nothing is read twice: the extraction reads
 each recording once (`extract_episode`).
 
 The cell comes in as a picklable factory (`hrcdata.sim.cells.CellFactory`: this module
