@@ -77,7 +77,9 @@ def extract_episode(path, perception: Perception, labeler: Labeler, config: Extr
     out = steps_of_labels(path, sha256 or sha256_file(Path(path)), [f.stamp_ns for f in scene], labels, truth,
                           config, task=resolved.spec.task)
     recovered = f"--recover dropped {len(dropped)}: " + " | ".join(dropped) if dropped else None
-    out.rig, out.note = resolved.provenance(), "; ".join(n for n in (resolved.note, recovered) if n) or None
+    # A labeler standing in for the one asked for says so (e.g. the assembly rules for extract's default sanet).
+    substituted = getattr(labeler, "note", None)
+    out.rig, out.note = resolved.provenance(), "; ".join(n for n in (resolved.note, recovered, substituted) if n) or None
     return out
 
 

@@ -43,6 +43,8 @@ def test_the_dataset_is_assembly_open_with_team_ids_and_absent_rows(extracted):
     path, out = extracted
     doc = json.loads((out / "dataset.json").read_text())
     assert doc["domain"] == "assembly-open" and doc["format"] == "hrcdata.trajectories/2"
+    # extract's default labeler (sanet, the sorting task's) is not the assembly task's: its rules, said so.
+    assert "labelled by its rules" in doc["provenance"]["recordings"][0]["note"]
     steps = pd.read_parquet(out / "steps.parquet")
     robot, human = steps[steps.agent == "robot"], steps[steps.agent == "human"]
     assert len(robot) == len(human) >= 8          # one row per joint step for each agent

@@ -30,7 +30,10 @@ def make_labeler(name: str, task="assembly", *, weights=None, decoder: str = "gr
     check_task(task)
     if name in ("rules", "sanet"):
         from hrcdata.labelers.assembly.rules import AssemblyRuleLabeler
-        return AssemblyRuleLabeler()
+        labeler = AssemblyRuleLabeler()
+        if name != "rules":
+            labeler.note = f"the assembly task has no {name} labeler: labelled by its rules"
+        return labeler
     raise BadInputError(f"the assembly task has no labeler {name!r}; labelers: {', '.join(LABELERS)}")
 
 

@@ -15,8 +15,9 @@ the robot's hand and gripper, the human's glove). Nothing here reads
    frames; otherwise it is out (absent, not occluded). The team id is the bitmask of the
    agents present (robot bit 0, human bit 1: the task's `team_id`).
 3. Each agent's action in each step, from what moved (`RuleConfig` has the thresholds):
-   the robot's from its gripper and hand: the open hand ending above a placed part not yet
-   screwed (where it waits for the called human) is CallAgent; the gripper closing
+   the robot's from its gripper and hand: the open hand ending over a placed part not yet
+   screwed (where it waits for the called human; where a part lies is where the hand set
+   it down) is CallAgent; the gripper closing
    with the hand lifting after it is Pick (of the part nearest the fingers when they
    close), closing on a part that stays is HoldInPlace, staying closed is HoldInPlace
    (a screwing's second screw), opening with a part in hand is Place, or ResetTask when
@@ -63,9 +64,8 @@ class RuleConfig:
                               Range(0.0, 2.0), unit="m")
     screw_reach_m: float = knob(0.2, "ScrewIn: the glove this near the part the robot holds", Range(0.0, 2.0),
                                 unit="m")
-    call_above_m: float = knob(0.05, "CallAgent: the open hand ends this far above a placed part", Range(0.0, 1.0),
-                               unit="m")
-    call_xy_m: float = knob(0.06, "... and this near it in the floor plane", Range(0.0, 1.0), unit="m")
+    call_xy_m: float = knob(0.06, "CallAgent: the open hand ends over a placed part, this near (floor plane)",
+                            Range(0.0, 1.0), unit="m")
     pick_reach_m: float = knob(0.08, "the human's Pick: its glove this near a part in stock (floor plane)",
                                Range(0.0, 1.0), unit="m")
     glove_excursion_m: float = knob(0.05, "the human's look (ChooseTask): its glove this far off its line",
@@ -95,6 +95,13 @@ def _off_line(points: np.ndarray) -> float:
     return float(np.max(np.linalg.norm(points - (a + w[:, None] * d), axis=1)))
 
 
+def _lowest(path: np.ndarray) -> np.ndarray:
+    """A place's lowest hand point: where it set the part down (in the step's later half,
+    after the carry from where it was picked)."""
+    late = path[len(path) // 2:]
+    return late[int(np.argmin(late[:, 2]))]
+
+
 @dataclass(frozen=True)
 class JointStep:
     first: int
@@ -107,6 +114,7 @@ class AssemblyRuleLabeler:
     """The rules (module docstring); `label(recording, scene, rig)` -> agent -> frame labels."""
 
     name = "rules"
+    note: str | None = None   # set where it stands in for another labeler asked for (the provenance says so)
 
     def __init__(self, config: RuleConfig = RuleConfig()):
         self.config = config
@@ -164,6 +172,7 @@ class AssemblyRuleLabeler:
             after = [v for v in seen[p][max(0, b - 1):b + 9] if v is not None]
             return np.median(np.array(after), axis=0) if after else None
         placed: set[str] = set()
+        rest_at: dict[str, np.ndarray] = {}   # where each placed part lies
         screwed: set[str] = set()
         holds = 0
         out = []
@@ -173,9 +182,8 @@ class AssemblyRuleLabeler:
             g0, g1 = grip[a], grip[b]
             a_r, part_r = int(A.NoOp), None
             end = hand[b]
-            called = [p for p in parts if p in placed and p not in screwed and where[p][b] is not None and
-                      end is not None and np.linalg.norm((where[p][b] - end)[:2]) < cfg.call_xy_m and
-                      end[2] - where[p][b][2] > cfg.call_above_m]
+            called = [p for p in parts if p in rest_at and p not in screwed and end is not None and
+                      np.linalg.norm((rest_at[p] - end)[:2]) < cfg.call_xy_m]
             if robot_carries is None and g1 is not True and called:
                 a_r, part_r = int(A.CallAgent), called[0]
                 robot_holds = None
@@ -188,10 +196,14 @@ class AssemblyRuleLabeler:
                     a_r = int(A.ResetTask if back else A.Place)
                     if not back:
                         placed.add(part_r)
+                        # Where it lies: where the fingers let it go, the place's lowest point (a
+                        # placed part's own tags are partly hidden on the base, its pose least sure there).
+                        rest_at[part_r] = _lowest(path) if len(path) else final
                     robot_carries = None
                 else:
                     a_r = int(A.Place)
                     placed.add(part_r)
+                    rest_at[part_r] = _lowest(path) if len(path) else where[part_r][b]
                     robot_carries = None
             elif g1 is True and g0 is not True:
                 closed = next((k for k in range(a, b + 1) if grip[k] is True), b)
@@ -231,6 +243,7 @@ class AssemblyRuleLabeler:
                     a_h, part_h = int(A.ResetTask if back else A.Place), human_carries
                     if not back:
                         placed.add(human_carries)
+                        rest_at[human_carries] = final if final is not None else gloves[-1][1]
                     human_carries = None
                 elif moved:
                     a_h, part_h = int(A.Pick), moved[0]
