@@ -29,9 +29,9 @@ the robot's hand and gripper, the human's glove). Nothing here reads
    excursion of the glove ChooseTask, else NoOp; a step in which the glove is never seen
    is unseen (-1), and so is the last step where the recording ends before it would.
 4. Local states: the task's own rules replayed on those joint actions (the vocabulary's
-   `team_step`) from the task's start state, the subtasks' order being the order in which
-   the steps showed them started (a part picked: its placing; a call for a part: its
-   screwing), completed into a valid order. So TaskStatus and Collab follow the rules:
+   `team_step`) from the task's start state, under the valid order of the subtasks whose
+   replayed ChooseTask outcomes agree most with what each agent then started (a part
+   picked: its placing; a call for a part: its screwing; `order_shown`). So TaskStatus and Collab follow the rules:
    Called by a call, HalfScrewed and Screwed by the screwing steps (a screw turning in is
    not visible; the hold and the screw are), Interrupted by a call while the human has a
    placing under way.
@@ -264,29 +264,41 @@ class AssemblyRuleLabeler:
     # -- 4: states by the task's rules
     @staticmethod
     def order_shown(acts) -> tuple[int, ...]:
-        """The subtasks in the order the steps showed them started, completed into a valid order."""
+        """The subtasks' order the steps show: of the task's valid orders, the one under
+        which the replayed ChooseTask outcomes agree with what each agent then started
+        most often (a part picked: its placing; a call for a part: its screwing), ties
+        going to the one that lists the subtasks in the order they were first started.
+        (The first-started order alone is not it: a placing the human chose first because
+        the other was not yet free can come after it in the episode's order.)"""
         A, part_of = mdp.Action, TASK.vocabulary.SUBTASK_PART
         started: list[int] = []
         for a_r, a_h, part_r, part_h in acts:
             for action, part in ((a_r, part_r), (a_h, part_h)):
-                if part is None:
+                if part is None or action not in (A.Pick, A.CallAgent):
                     continue
-                if action == A.Pick:
-                    k = next(k for k in range(4) if part_of[k] == part)
-                elif action == A.CallAgent:
-                    k = next(k for k in range(4, mdp.N_SUBTASKS) if part_of[k] == part)
-                else:
-                    continue
+                span = range(4) if action == A.Pick else range(4, mdp.N_SUBTASKS)
+                k = next(k for k in span if part_of[k] == part)
                 if k not in started:
                     started.append(k)
-        orders = mdp.valid_orders()
 
-        def agreed(order):
+        def agreed(order) -> int:
             n = 0
             while n < min(len(order), len(started)) and order[n] == started[n]:
                 n += 1
             return n
-        return max(orders, key=agreed)
+
+        def consistent(order) -> int:
+            state, hits = mdp.start_state(order=order), 0
+            for a_r, a_h, part_r, part_h in acts:
+                if a_r < 0:
+                    break
+                for agent, action, part in ((mdp.ROBOT, a_r, part_r), (mdp.HUMAN, a_h, part_h)):
+                    local = state.local(agent)
+                    if local is not None and part is not None and action in (A.Pick, A.CallAgent):
+                        hits += int(local.subtask >= 0 and part_of[local.subtask] == part)
+                state = mdp.team_step(state, (a_r, a_h if a_h >= 0 else int(A.NoOp))).state
+            return hits
+        return max(mdp.valid_orders(), key=lambda order: (consistent(order), agreed(order)))
 
     def label(self, recording, scene, rig, frames=None) -> dict[str, list[FrameLabel]]:
         check_task(rig.task)
