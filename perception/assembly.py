@@ -12,7 +12,8 @@ neither the simulator nor a task's module:
   takes that out, so it stays on: at 320x240, 2.6 % of part positions off by more than
   5 cm with it, 24 % without);
 - the completion tag: its id detected in any camera (the thesis's rig signalled a
-  finished step with a tag just outside the workspace, 7.3.2);
+  finished step with a tag just outside the workspace, 7.3.2; the simulated cell's 6 cm
+  tag is not found at 320x240);
 - not the call lamp: in the simulated cell's rig no camera has it in view (its post
   stands on the bench's corner behind them), so a call is read from the robot's motion;
 - the robot's hand: its `hand_frame` from /tf in the base frame, its gripper from

@@ -7,7 +7,7 @@ Written in the assembly task's vocabulary, which it takes from the assembly `Tas
 
 - `rules`: the rule-based labeler (`AssemblyRuleLabeler`): the recording cut into the
   team's joint steps, each agent's action in each step recognised from the parts, the
-  hands, the lamp and the completion tag, the local states replayed under the task's
+  hands (the robot's /tf and gripper, the human's glove), the local states replayed under the task's
   rules, the team from the human seen inside the cell;
 - `hrcdata.perception.assembly`: the perception pass it reads (`make_perception`).
 

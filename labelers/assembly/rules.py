@@ -1,8 +1,8 @@
 """The assembly task's rule-based labeler: per frame each agent's local state (TaskName,
 TaskStatus, Collab) and action, and the team id, from the cell's perception
-(`hrcdata.perception.assembly.AssemblyFrame`: the parts' tag poses, the completion tag,
-the robot's hand and gripper, the human's glove). Nothing here reads
-/groundtruth.
+(`hrcdata.perception.assembly.AssemblyFrame`: the parts' tag poses, the robot's hand
+and gripper, the human's glove; not its completion tag, which this rig's cameras do not
+resolve at 320x240). Nothing here reads /groundtruth.
 
 1. Joint steps. The team decides together, and one joint step lasts one of the robot's
    decisions (the rig's `task_parameters`: `robot_step_s`, `human_step_s` when the human
