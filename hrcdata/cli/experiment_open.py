@@ -72,9 +72,7 @@ def _sizes(text: str) -> tuple[int, ...]:
 @click.option("--quiet", is_flag=True, help="No progress on stderr.")
 def odec_airl(domain, out, max_agents, seeds, seed, iterations, episodes, jobs, overwrite, quiet):
     """oDec-AIRL vs Dec-AIRL (all agents present): steps each agent is active and episode reward."""
-    from hrcdata.cli.options import resolve_jobs_for_cli
     from hrcdata.irl import odec_experiments as X
-    from hrcdata.outputs import claim_output
 
     if domain == "assembly-open":
         return _assembly(out, seeds, seed, iterations, episodes, jobs, overwrite, quiet)
@@ -82,34 +80,35 @@ def odec_airl(domain, out, max_agents, seeds, seed, iterations, episodes, jobs, 
     exp = X.OpenTeamExperiment(max_agents=_sizes(max_agents), seeds=seeds, seed=seed,
                                iterations=X.DEFAULT_ITERATIONS if iterations is None else iterations,
                                episodes=X.DEFAULT_EPISODES if episodes is None else episodes)
-    jobs = resolve_jobs_for_cli(jobs, len(exp.tasks()))
-    with claim_output(out, kind="files", names=(X.CSV_NAME, X.PNG_NAME), overwrite=overwrite) as path:
-        result = X.run_and_write(exp, path, jobs=jobs, progress=not quiet)
-    click.echo(f"{domain}: greedy rollouts from the 9 start cells; mean ± std over {seeds} seed(s), "
-               f"{exp.iterations} iterations, {exp.episodes} expert episodes per dataset")
-    for line in X.table(result["summary"]):
-        click.echo(line)
-    click.echo(f"wall {result['wall_s']:.0f}s")
-    for f in result["files"]:
-        click.echo(f"wrote {f}")
-    return 0
+    return run_table_experiment(X, exp, out, jobs, overwrite, quiet, lambda e: (
+        f"{domain}: greedy rollouts from the 9 start cells; mean ± std over {seeds} seed(s), "
+        f"{e.iterations} iterations, {e.episodes} expert episodes per dataset"))
 
 
 def _assembly(out, seeds, seed, iterations, episodes, jobs, overwrite, quiet) -> int:
     """Table 7.2 (the module docstring)."""
-    from hrcdata.cli.options import resolve_jobs_for_cli
     from hrcdata.irl import assembly_open_experiments as X
-    from hrcdata.outputs import claim_output
 
     exp = X.AssemblyExperiment(seeds=seeds, seed=seed,
                                iterations=X.DEFAULT_ITERATIONS if iterations is None else iterations,
                                episodes=X.DEFAULT_EPISODES if episodes is None else episodes)
+    return run_table_experiment(X, exp, out, jobs, overwrite, quiet, lambda e: (
+        f"assembly-open: greedy rollouts from the 70 valid orders; mean ± std over {seeds} seed(s), "
+        f"{e.iterations} iterations, {e.episodes} expert episodes per dataset"))
+
+
+def run_table_experiment(module, exp, out, jobs, overwrite, quiet, describe) -> int:
+    """Run a thesis-table experiment (`module`: its CSV_NAME, PNG_NAME, run_and_write and
+    table; `exp`: its experiment with `tasks()`) into `out`, print `describe(exp)`, the
+    table, the wall time and the files written."""
+    from hrcdata.cli.options import resolve_jobs_for_cli
+    from hrcdata.outputs import claim_output
+
     jobs = resolve_jobs_for_cli(jobs, len(exp.tasks()))
-    with claim_output(out, kind="files", names=(X.CSV_NAME, X.PNG_NAME), overwrite=overwrite) as path:
-        result = X.run_and_write(exp, path, jobs=jobs, progress=not quiet)
-    click.echo(f"assembly-open: greedy rollouts from the 70 valid orders; mean ± std over {seeds} seed(s), "
-               f"{exp.iterations} iterations, {exp.episodes} expert episodes per dataset")
-    for line in X.table(result["summary"]):
+    with claim_output(out, kind="files", names=(module.CSV_NAME, module.PNG_NAME), overwrite=overwrite) as path:
+        result = module.run_and_write(exp, path, jobs=jobs, progress=not quiet)
+    click.echo(describe(exp))
+    for line in module.table(result["summary"]):
         click.echo(line)
     click.echo(f"wall {result['wall_s']:.0f}s")
     for f in result["files"]:

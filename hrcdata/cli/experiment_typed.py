@@ -127,21 +127,12 @@ def train_tb_dec_airl(dataset, belief_path, out, overwrite, seed, iterations, de
 @click.option("--quiet", is_flag=True, help="No progress on stderr.")
 def experiment_tb_dec_airl(out, seeds, seed, iterations, episodes, eval_episodes, jobs, overwrite, quiet):
     """Table 8.1: onions sorted and episode reward of the expert, TB-Dec-AIRL and Dec-AIRL (no belief)."""
-    from hrcdata.cli.options import resolve_jobs_for_cli
+    from hrcdata.cli.experiment_open import run_table_experiment
     from hrcdata.irl import tb_dec_airl_experiments as X
-    from hrcdata.outputs import claim_output
 
     exp = X.TypedExperiment(seeds=seeds, seed=seed, eval_episodes=eval_episodes,
                             iterations=X.DEFAULT_ITERATIONS if iterations is None else iterations,
                             episodes=X.DEFAULT_EPISODES if episodes is None else episodes)
-    jobs = resolve_jobs_for_cli(jobs, len(exp.tasks()))
-    with claim_output(out, kind="files", names=(X.CSV_NAME, X.PNG_NAME), overwrite=overwrite) as path:
-        result = X.run_and_write(exp, path, jobs=jobs, progress=not quiet)
-    click.echo(f"sorting-typed: {eval_episodes} episodes per policy (greedy, both agents learned), mean ± std over "
-               f"the episodes of {seeds} seed(s); {exp.iterations} iterations, {exp.episodes} expert episodes each")
-    for line in X.table(result["summary"]):
-        click.echo(line)
-    click.echo(f"wall {result['wall_s']:.0f}s")
-    for f in result["files"]:
-        click.echo(f"wrote {f}")
-    return 0
+    return run_table_experiment(X, exp, out, jobs, overwrite, quiet, lambda e: (
+        f"sorting-typed: {eval_episodes} episodes per policy (greedy, both agents learned), mean ± std over "
+        f"the episodes of {seeds} seed(s); {e.iterations} iterations, {e.episodes} expert episodes each"))
