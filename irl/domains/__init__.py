@@ -89,6 +89,44 @@ class Domain:
                            mdp_path=self.mdp_path)
 
 
+@dataclass(frozen=True)
+class TablelessView:
+    """One agent's view of a team domain whose local view is no Markov chain (open teams,
+    typed teams): what datasets read of its MDP (sizes, action names, discount); asking
+    it for the transition model, the reward features or the start distribution ends in
+    one line naming the domain and saying why (`reason`: what to learn it with)."""
+
+    name: str
+    domain: str
+    n_states: int
+    n_actions: int
+    action_names: tuple[str, ...]
+    gamma: float
+    reason: str
+    true_weights: None = None
+    state_names: None = None
+    feature_names: None = None
+
+    def _refuse(self, what: str):
+        raise BadInputError(f"domain {self.domain!r} has no tabular {what}: {self.reason}")
+
+    @property
+    def n_features(self) -> int:
+        self._refuse("reward features")
+
+    @property
+    def T(self) -> np.ndarray:
+        self._refuse("transition model T")
+
+    @property
+    def features(self) -> np.ndarray:
+        self._refuse("reward features")
+
+    @property
+    def start(self) -> np.ndarray:
+        self._refuse("start distribution")
+
+
 def state_names(factors: tuple[StateFactor, ...]) -> tuple[str, ...]:
     """Flat state names in the dataset convention (first factor fastest)."""
     meta = DatasetMeta(domain="names", agents=("x",), state_factors=factors, action_names=("a",))

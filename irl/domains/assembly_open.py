@@ -10,7 +10,7 @@ absent, which is not occluded).
 
 As for ``firefighting-open`` (its module says it at length), there is no tabular MDP of
 one agent's view: the other agent and the episode's order move what it sees, so a local
-T is not a Markov chain. ``Domain.mdp`` is a ``LocalView`` (names, sizes, discount), and
+T is not a Markov chain. ``Domain.mdp`` is a ``TablelessView`` (``hrcdata.irl.domains``) (names, sizes, discount), and
 a tabular learner that asks it for T, features or a start distribution is refused in one
 line; the team learners step ``hrcdata.irl.assembly_open_env``. No true weights on local
 features (the reward is the team's, on (c, s, a): ``hrcdata.tasks.assembly.
@@ -20,13 +20,12 @@ occluded with ``--occlusion``, or come with their own model).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import numpy as np
 
 from hrcdata.datasets.trajectories import StateFactor
 from hrcdata.errors import BadInputError
-from hrcdata.irl.domains import Domain
+from hrcdata.irl.domains import Domain, TablelessView
 from hrcdata.tasks import assembly as A
 
 NAME = "assembly-open"
@@ -37,41 +36,10 @@ def state_factors() -> tuple[StateFactor, ...]:
     return tuple(StateFactor(name, values) for name, values in A.STATE_FACTORS)
 
 
-def _no_table(what: str):
-    raise BadInputError(f"domain {NAME!r} has no tabular {what}: one agent's view of the open team is not a "
-                        f"Markov chain; learn it with `hrcdata train odec-airl` (hrcdata.irl.assembly_open_env)")
-
-
-@dataclass(frozen=True)
-class LocalView:
-    """What datasets read of the domain's MDP (sizes, names, discount); T, features and
-    start refuse (module docstring)."""
-
-    name: str
-    gamma: float = GAMMA
-    true_weights: None = None
-    state_names: None = None
-    action_names: tuple[str, ...] = A.ACTIONS
-    feature_names: None = None
-
-    n_states = A.N_LOCAL_STATES
-    n_actions = A.N_ACTIONS
-
-    @property
-    def n_features(self) -> int:
-        _no_table("reward features")
-
-    @property
-    def T(self) -> np.ndarray:
-        _no_table("transition model T")
-
-    @property
-    def features(self) -> np.ndarray:
-        _no_table("reward features")
-
-    @property
-    def start(self) -> np.ndarray:
-        _no_table("start distribution")
+def _view(agent: str) -> TablelessView:
+    return TablelessView(f"{NAME}:{agent}", NAME, A.N_LOCAL_STATES, A.N_ACTIONS, A.ACTIONS, GAMMA,
+                         "one agent's view of the open team is not a Markov chain; learn it with `hrcdata train "
+                         "odec-airl` (hrcdata.irl.assembly_open_env)")
 
 
 def observation_model(noise: float) -> np.ndarray:
@@ -82,5 +50,5 @@ def observation_model(noise: float) -> np.ndarray:
 def make(agent: str = "robot") -> Domain:
     if agent not in A.AGENTS:
         raise BadInputError(f"domain {NAME!r} has agents {', '.join(A.AGENTS)}, not {agent!r}")
-    return Domain(NAME, LocalView(f"{NAME}:{agent}"), state_factors(), observation_model, 0.0,
+    return Domain(NAME, _view(agent), state_factors(), observation_model, 0.0,
                   agents=A.AGENTS, agent=agent, make_for_agent=make)

@@ -11,7 +11,7 @@ every row carries the team id (bit i = ``agents[i]``) and whether the agent is a
 What a tabular domain has and this one has not, and why:
 - No tabular MDP. One agent's local view is not a Markov chain (the other agents put
   out the fires it sees), and a dense T over 7560 local states would hold 7560·6·7560
-  (343 million) entries. ``Domain.mdp`` is a ``LocalView``: names and sizes, which is what
+  (343 million) entries. ``Domain.mdp`` is a ``TablelessView`` (``hrcdata.irl.domains``): names and sizes, which is what
   datasets need; a tabular learner that asks it for T, features or a start distribution
   is refused with one line. The team learners step ``firefighting_open_env`` instead.
 - No true weights on local (s, a) features: the reward is the team's, on (c, s, a)
@@ -23,14 +23,13 @@ What a tabular domain has and this one has not, and why:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import numpy as np
 
 from hrcdata.datasets.trajectories import StateFactor
 from hrcdata.errors import BadInputError
 from hrcdata.irl import firefighting_open as F
-from hrcdata.irl.domains import Domain
+from hrcdata.irl.domains import Domain, TablelessView
 
 NAME = F.NAME
 DEFAULT_AGENT = F.ALL_AGENTS[0]
@@ -41,42 +40,11 @@ def state_factors() -> tuple[StateFactor, ...]:
     return tuple(StateFactor(name, values) for name, values in F.FACTORS)
 
 
-def _no_table(what: str):
-    raise BadInputError(f"domain {NAME!r} has no tabular {what}: one agent's view of the open team is not a "
-                        f"Markov chain and a dense one would be {F.N_STATES}×{F.N_ACTIONS}×{F.N_STATES}; "
-                        f"learn it with a team learner on hrcdata.irl.firefighting_open_env")
-
-
-@dataclass(frozen=True)
-class LocalView:
-    """What datasets read of a domain's MDP (sizes, names, discount) for an open team
-    that has no tabular model (module docstring); T, features, start refuse."""
-
-    name: str
-    gamma: float = GAMMA
-    true_weights: None = None
-    state_names: None = None  # 7560 names: DatasetMeta.state_name(s) gives any one
-    action_names: tuple[str, ...] = F.ACTIONS
-    feature_names: None = None
-
-    n_states = F.N_STATES
-    n_actions = F.N_ACTIONS
-
-    @property
-    def n_features(self) -> int:
-        _no_table("reward features")
-
-    @property
-    def T(self) -> np.ndarray:
-        _no_table("transition model T")
-
-    @property
-    def features(self) -> np.ndarray:
-        _no_table("reward features")
-
-    @property
-    def start(self) -> np.ndarray:
-        _no_table("start distribution")
+def _view(agent: str) -> TablelessView:
+    return TablelessView(f"{NAME}:{agent}", NAME, F.N_STATES, F.N_ACTIONS, F.ACTIONS, GAMMA,
+                         f"one agent's view of the open team is not a Markov chain and a dense one would be "
+                         f"{F.N_STATES}×{F.N_ACTIONS}×{F.N_STATES}; learn it with a team learner on "
+                         f"hrcdata.irl.firefighting_open_env")
 
 
 def observation_model(noise: float) -> np.ndarray:
@@ -88,5 +56,5 @@ def observation_model(noise: float) -> np.ndarray:
 def make(agent: str = DEFAULT_AGENT) -> Domain:
     if agent not in F.ALL_AGENTS:
         raise BadInputError(f"domain {NAME!r} has agents {', '.join(F.ALL_AGENTS)}, not {agent!r}")
-    return Domain(NAME, LocalView(f"{NAME}:{agent}"), state_factors(), observation_model, 0.0,
+    return Domain(NAME, _view(agent), state_factors(), observation_model, 0.0,
                   agents=F.ALL_AGENTS, agent=agent, make_for_agent=make)

@@ -10,7 +10,7 @@ ThumbsDown, SpeedUp, SlowDown; each agent has eight of them). Datasets are forma
 ``Collaborative`` / ``SuperCollaborative``) and its gesture (``ThumbsUp``, ...; ``none``).
 
 As for the open teams, there is no tabular MDP of one agent's view (the other agent's type
-and belief move what it sees): ``Domain.mdp`` is a ``LocalView`` (names, sizes, discount),
+and belief move what it sees): ``Domain.mdp`` is a ``TablelessView`` (``hrcdata.irl.domains``) (names, sizes, discount),
 and a tabular learner that asks it for T, features or a start distribution is refused in
 one line; the team learners step ``hrcdata.irl.sorting_typed.SortingTypedBatchEnv``. No
 observation model at a noise level: datasets are exact or occluded.
@@ -18,41 +18,24 @@ observation model at a noise level: datasets are exact or occluded.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 from hrcdata.datasets.trajectories import StateFactor
 from hrcdata.errors import BadInputError
 from hrcdata.irl import sorting_typed as T
-from hrcdata.irl.domains import Domain
+from hrcdata.irl.domains import Domain, TablelessView
 
 NAME = T.NAME
 GAMMA = 0.95  # the team Dec-MDP's (thesis 6.2.1)
-_TABLES = ("T", "features", "start", "n_features")
 
 
 def state_factors() -> tuple[StateFactor, ...]:
     return tuple(StateFactor(name, values) for name, values in T.STATE_FACTORS)
 
 
-@dataclass(frozen=True)
-class LocalView:
-    """Sizes, names and discount of one agent's view; asking it for a table is refused."""
-
-    name: str
-    gamma: float = GAMMA
-    true_weights: None = None
-    state_names: None = None
-    action_names: tuple[str, ...] = T.ACTIONS
-    feature_names: None = None
-
-    n_states = T.N_STATES
-    n_actions = T.N_ACTIONS
-
-    def __getattr__(self, what: str):
-        if what in _TABLES:
-            raise BadInputError(f"domain {NAME!r} has no tabular {what}: one agent's view of the typed team is not a "
-                                f"Markov chain; learn it with `hrcdata train tb-dec-airl` (hrcdata.irl.sorting_typed)")
-        raise AttributeError(what)
+def _view(agent: str) -> TablelessView:
+    return TablelessView(f"{NAME}:{agent}", NAME, T.N_STATES, T.N_ACTIONS, T.ACTIONS, GAMMA,
+                         "one agent's view of the typed team is not a Markov chain; learn it with `hrcdata train "
+                         "tb-dec-airl` (hrcdata.irl.sorting_typed)")
 
 
 def observation_model(noise: float):
@@ -63,5 +46,5 @@ def observation_model(noise: float):
 def make(agent: str = "robot") -> Domain:
     if agent not in T.AGENTS:
         raise BadInputError(f"domain {NAME!r} has agents {', '.join(T.AGENTS)}, not {agent!r}")
-    return Domain(NAME, LocalView(f"{NAME}:{agent}"), state_factors(), observation_model, 0.0,
+    return Domain(NAME, _view(agent), state_factors(), observation_model, 0.0,
                   agents=T.AGENTS, agent=agent, make_for_agent=make)
