@@ -23,7 +23,6 @@ leaves: Dec-AIRL's data in Table 7.2). Random draws come from two streams spawne
 from __future__ import annotations
 
 import numpy as np
-import pandas as pd
 
 from hrcdata.datasets.trajectories import TrajectoryDataset
 from hrcdata.errors import BadInputError
@@ -50,7 +49,7 @@ def expert_assembly_dataset(episodes: int, seed: int = 0, occlusion: float = 0.0
                             max_steps: int = A.MAX_STEPS, closed: bool = False, order=None) -> TrajectoryDataset:
     """Expert joint trajectories of the open (or ``closed``) assembly team (module docstring)."""
     from hrcdata import __version__
-    from hrcdata.datasets.degrade import occlusion_mask
+    from hrcdata.irl.team_data import open_team_steps
     from hrcdata.irl.domains import get_domain
 
     if episodes < 1 or max_steps < 1:
@@ -72,27 +71,7 @@ def expert_assembly_dataset(episodes: int, seed: int = 0, occlusion: float = 0.0
     if unfinished.size:
         raise BadInputError(f"{unfinished.size} expert episodes did not assemble the table in {max_steps} steps "
                             f"(first: episode {int(unfinished[0])}); give more steps")
-    frames = []
-    for k in range(episodes):
-        n = int(roll["length"][k])
-        for i, agent in enumerate(A.AGENTS):
-            s, a = roll["local"][k, :n, i], roll["action"][k, :n, i]
-            absent = s < 0
-            obs_s, obs_a = s.copy(), a.copy()
-            present = np.flatnonzero(~absent)
-            if occlusion > 0 and present.size:
-                hidden = present[occlusion_mask(1, present.size, occlusion, occlusion_mode, occlusion_rng)[0]]
-                obs_s[hidden], obs_a[hidden] = -1, -1
-            occluded = (obs_s < 0) & ~absent
-            frames.append(pd.DataFrame({
-                "episode": np.full(n, k, dtype=np.int64), "t": np.arange(n, dtype=np.int64), "agent": agent,
-                "obs_state": obs_s, "obs_action": obs_a, "occluded": occluded,
-                "gt_state": pd.array(np.where(absent, None, s), dtype="Int64"),
-                "gt_action": pd.array(np.where(absent, None, a), dtype="Int64"),
-                "stamp_ns": np.full(n, -1, dtype=np.int64), "confidence": np.where(occluded, 0.0, 1.0),
-                "team": roll["team"][k, :n].astype(np.int64), "absent": absent}))
-    steps = pd.concat(frames, ignore_index=True).sort_values(["episode", "t", "agent"], kind="stable")
-    steps = steps.reset_index(drop=True)
+    steps = open_team_steps(roll, A.AGENTS, occlusion, occlusion_mode, occlusion_rng)
     lengths = roll["length"]
     human_steps = (roll["local"][:, :, 1] >= 0).sum(axis=1)
     provenance = {"generator": "hrcdata.irl.assembly_open_data.expert_assembly_dataset",

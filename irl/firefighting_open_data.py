@@ -24,7 +24,6 @@ occlusion, so datasets that differ only in occlusion share the same expert episo
 from __future__ import annotations
 
 import numpy as np
-import pandas as pd
 
 from hrcdata.datasets.trajectories import TrajectoryDataset
 from hrcdata.errors import BadInputError
@@ -49,7 +48,7 @@ def expert_open_team_dataset(episodes: int, max_agents: int = 3, seed: int = 0, 
                              occlusion_mode: str = "random", max_steps: int = F.MAX_STEPS) -> TrajectoryDataset:
     """Expert joint trajectories of the open firefighting team (module docstring)."""
     from hrcdata import __version__
-    from hrcdata.datasets.degrade import occlusion_mask
+    from hrcdata.irl.team_data import open_team_steps
     from hrcdata.irl.domains import get_domain
 
     names = F.agents(max_agents)
@@ -67,29 +66,7 @@ def expert_open_team_dataset(episodes: int, max_agents: int = 3, seed: int = 0, 
     if unfinished.size:
         raise BadInputError(f"{unfinished.size} expert episodes did not put every fire out in {max_steps} steps "
                             f"(first: episode {int(unfinished[0])}); give more steps")
-    frames = []
-    for k in range(episodes):
-        n = int(roll["length"][k])
-        team = roll["team"][k, :n]
-        for i, agent in enumerate(names):
-            s, a = roll["local"][k, :n, i], roll["action"][k, :n, i]
-            absent = s < 0
-            obs_s, obs_a = s.copy(), a.copy()
-            present = np.flatnonzero(~absent)
-            if occlusion > 0 and present.size:
-                hidden = present[occlusion_mask(1, present.size, occlusion, occlusion_mode, occlusion_rng)[0]]
-                obs_s[hidden], obs_a[hidden] = -1, -1
-            occluded = (obs_s < 0) & ~absent
-            frames.append(pd.DataFrame({
-                "episode": np.full(n, k, dtype=np.int64), "t": np.arange(n, dtype=np.int64), "agent": agent,
-                "obs_state": obs_s, "obs_action": obs_a, "occluded": occluded,
-                "gt_state": pd.array(np.where(absent, None, s), dtype="Int64"),
-                "gt_action": pd.array(np.where(absent, None, a), dtype="Int64"),
-                "stamp_ns": np.full(n, -1, dtype=np.int64),
-                "confidence": np.where(occluded, 0.0, 1.0),
-                "team": team.astype(np.int64), "absent": absent}))
-    steps = pd.concat(frames, ignore_index=True)
-    steps = steps.sort_values(["episode", "t", "agent"], kind="stable").reset_index(drop=True)
+    steps = open_team_steps(roll, names, occlusion, occlusion_mode, occlusion_rng)
     present_rows = ~steps["absent"]
     provenance = {"generator": "hrcdata.irl.firefighting_open_data.expert_open_team_dataset",
                   "package_version": __version__, "domain": DOMAIN,

@@ -209,3 +209,34 @@ def joint_steps_by_stamp(per_agent: dict, where: str = "dataset") -> dict:
             out[agent].append(joined)
     return {agent: pd.concat(frames, ignore_index=True) if frames else per_agent[agent].iloc[:0]
             for agent, frames in out.items()}
+
+
+def open_team_steps(roll: dict, agents, occlusion: float, occlusion_mode: str, rng) -> pd.DataFrame:
+    """The steps table of an open team's expert rollouts (`roll`: per episode k its
+    `length`, `team` [k, t] and per agent i `local` / `action` [k, t, i], a local state
+    -1 where the agent is outside the team): an absent agent's rows are absent (state and
+    action -1, truth null, not occluded), and `occlusion` of each agent's present steps
+    is hidden (`datasets.degrade.occlusion_mask`, `occlusion_mode`, drawn from `rng`)."""
+    from hrcdata.datasets.degrade import occlusion_mask
+
+    frames = []
+    for k in range(len(roll["length"])):
+        n = int(roll["length"][k])
+        for i, agent in enumerate(agents):
+            s, a = roll["local"][k, :n, i], roll["action"][k, :n, i]
+            absent = s < 0
+            obs_s, obs_a = s.copy(), a.copy()
+            present = np.flatnonzero(~absent)
+            if occlusion > 0 and present.size:
+                hidden = present[occlusion_mask(1, present.size, occlusion, occlusion_mode, rng)[0]]
+                obs_s[hidden], obs_a[hidden] = -1, -1
+            occluded = (obs_s < 0) & ~absent
+            frames.append(pd.DataFrame({
+                "episode": np.full(n, k, dtype=np.int64), "t": np.arange(n, dtype=np.int64), "agent": agent,
+                "obs_state": obs_s, "obs_action": obs_a, "occluded": occluded,
+                "gt_state": pd.array(np.where(absent, None, s), dtype="Int64"),
+                "gt_action": pd.array(np.where(absent, None, a), dtype="Int64"),
+                "stamp_ns": np.full(n, -1, dtype=np.int64), "confidence": np.where(occluded, 0.0, 1.0),
+                "team": roll["team"][k, :n].astype(np.int64), "absent": absent}))
+    steps = pd.concat(frames, ignore_index=True)
+    return steps.sort_values(["episode", "t", "agent"], kind="stable").reset_index(drop=True)
