@@ -20,7 +20,7 @@ from hrcdata.cli.options import (build_config, executor_options, jobs_option, kn
 from hrcdata.cli.record_info import info
 from hrcdata.errors import EXIT_PARTIAL_FAILURE, BadInputError
 from hrcdata.sim.cells.assembly.config import AssemblyCellConfig
-from hrcdata.sim.cells.calibration.config import CalibrationCellConfig
+from hrcdata.sim.cells.calibration.config import RIG_CELLS, CalibrationCellConfig
 from hrcdata.sim.cells.sorting.config import SortingCellConfig
 from hrcdata.sim.color import ColorSensorModel
 from hrcdata.sim.depth import DepthSensorModel
@@ -234,6 +234,8 @@ CALIBRATION_KNOBS = ("setup", "poses", "hold_frames", "move_seconds", "width", "
 
 
 @record.command("calibration")
+@click.option("--rig", "rig", type=click.Choice(tuple(RIG_CELLS)), default="sorting-cell", show_default=True,
+              help="The rig calibrated: the sorting cell's cameras in its room, or the assembly cell's over its bench.")
 @knob_options(CalibrationCellConfig, CALIBRATION_KNOBS)
 @sensor_options
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the poses and the sensor noise.")
@@ -246,21 +248,24 @@ CALIBRATION_KNOBS = ("setup", "poses", "hold_frames", "move_seconds", "width", "
               help="MCAP chunk compression.")
 @image_transport_options(CALIBRATION_IMAGE_TRANSPORT, CALIBRATION_IMAGE_TRANSPORT_WHY)
 @quiet_option
-def calibration(seed, out_dir, overwrite, start_time, compression, image_transport, jpeg_quality, quiet, **knobs):
-    """Record a hand-eye calibration run in the sorting cell's rig.
+def calibration(rig, seed, out_dir, overwrite, start_time, compression, image_transport, jpeg_quality, quiet, **knobs):
+    """Record a hand-eye calibration run in the sorting (default) or the assembly cell's rig.
 
     eye-to-hand (default): a ChArUco board on the Panda's flange is shown to each of the
-    sorting cell's three cameras in turn, --poses poses each, every pose held still for
+    rig's three cameras in turn, --poses poses each, every pose held still for
     --hold-frames frames; eye-in-hand: a wrist camera (cam_wrist) looks at a board on the
-    belt from --poses viewpoints. The cameras, their lenses and mount errors are those of
-    `record sorting` with the same --rig-seed. Writes OUT/calibration_<seed>_000.mcap
-    (camera topics, /tf, /tf_static, /joint_states, /groundtruth/cameras with the true
-    camera poses); next: `hrcdata calibrate hand-eye OUT/calibration_<seed>_000.mcap`.
+    belt (or bench) from --poses viewpoints. The cameras, their lenses and mount errors
+    are those of `record sorting` (--rig assembly-cell: `record assembly`) with the same
+    --rig-seed. Writes OUT/calibration_<seed>_000.mcap (--rig assembly-cell:
+    OUT/assembly-calibration_<seed>_000.mcap) with the camera topics, /tf, /tf_static,
+    /joint_states and /groundtruth/cameras (the true camera poses); next: `hrcdata
+    calibrate hand-eye` on that file.
     """
-    from hrcdata.sim.cells import CellFactory
+    from hrcdata.sim.cells import CellFactory, config_class
 
-    config = cell_config(CalibrationCellConfig, knobs)
-    return _record_batch(CellFactory("calibration", config), out_dir, episodes=1, seconds=config.seconds, seed=seed,
+    cell = RIG_CELLS[rig]
+    config = cell_config(config_class(cell), knobs)
+    return _record_batch(CellFactory(cell, config), out_dir, episodes=1, seconds=config.seconds, seed=seed,
                          overwrite=overwrite, append=False, start_time=start_time, jobs=1, executor="process",
                          scheduler=None, compression=compression, image_transport=image_transport,
                          jpeg_quality=jpeg_quality, quiet=quiet)

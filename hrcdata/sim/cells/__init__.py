@@ -52,6 +52,10 @@ CELLS: dict[str, CellEntry] = {
                              "hrcdata.sim.cells.calibration.config:CalibrationCellConfig",
                              "a hand-eye calibration run in the sorting cell's rig: a ChArUco board on the gripper "
                              "(eye-to-hand) or a wrist camera over a board on the belt (eye-in-hand)"),
+    "assembly-calibration": CellEntry("hrcdata.sim.cells.calibration.cell:CalibrationCell",
+                                      "hrcdata.sim.cells.calibration.config:AssemblyCalibrationCellConfig",
+                                      "the hand-eye calibration run in the assembly cell's rig: its three cameras and "
+                                      "bench, the board on the gripper (eye-to-hand) or on the bench (eye-in-hand)"),
     "assembly": CellEntry("hrcdata.sim.cells.assembly.cell:AssemblyCell",
                           "hrcdata.sim.cells.assembly.config:AssemblyCellConfig",
                           "human-robot table assembly on a bench: AprilTag-marked parts, the human called in "

@@ -1,19 +1,22 @@
-"""`CalibrationCell`: a hand-eye calibration run in the sorting cell's room and rig.
+"""`CalibrationCell`: a hand-eye calibration run in a cell's room and rig (the sorting
+cell's, or the assembly cell's: `config.CalibrationRig`, picked by the config class).
 
 The Panda moves through a planned spread of poses, each held still for
 `hold_frames` frames, and the cameras record it:
 
 - eye-to-hand: a ChArUco board on a plate at the flange (`BOARD_MOUNT`, its printed
   face along the hand's approach axis) is turned towards each static camera of the
-  sorting rig in turn (`poses` poses per camera, tilted 12-35° off the line of sight
+  rig in turn (`poses` poses per camera, tilted 12-35° off the line of sight
   about random axes and rolled in plane), so every camera sees it in its own poses;
 - eye-in-hand: a camera on the wrist (`cam_wrist`, D435-like, `WRIST_CAMERA_MOUNT` on
-  panda_hand) looks at a board lying on the belt from a cap of viewpoints 0.33-0.55 m
-  away, up to 35° off vertical.
+  panda_hand) looks at a board lying on the work surface (the sorting belt, the
+  assembly bench) from a cap of viewpoints 0.33-0.55 m away, up to 35° off vertical.
 
-The static cameras are the sorting cell's (`sorting.config.CAMERA_SPECS`) with the
-same lenses and mount errors for the same `rig_seed` (`hrcdata.sim.rig.draw_rig_errors`;
-the wrist camera's are drawn after them). Every pose is planned before the first
+The static cameras are the rig's cell's (`CalibrationRig.camera_specs`, e.g.
+`sorting.config.CAMERA_SPECS`) with the same lenses and mount errors for the same
+`rig_seed` (`hrcdata.sim.rig.draw_rig_errors`; the wrist camera's are drawn after
+them), in that cell's static scene (`CalibrationRig.scene`) with the Panda where it
+stands there. Every pose is planned before the first
 frame: a candidate is kept only where the IK reaches it exactly (1 mm, 0.2°), the move
 from the previous pose keeps within the Panda's joint velocity limits (a smoothstep in
 joint space over `move_seconds`), the whole board lies in the camera's image with a
@@ -24,7 +27,7 @@ OpenCV's `CharucoBoard.generateImage`, with a white margin, in OpenCV's board fr
 (origin at the printed top-left corner, x along the columns, y along the rows, z into
 the board; its face is seen from -z).
 
-Frames and topics are those of the sorting cell: /tf_static world -> panda_link0 and
+Frames and topics are those of the rig's cell: /tf_static world -> panda_link0 and
 world -> <cam>_color_optical_frame for a static camera (its published, nominal pose),
 panda_hand -> cam_wrist_color_optical_frame for the wrist camera (nominal mount);
 /tf panda_link0 -> each Panda link; /joint_states. Ground truth: "cameras" (the rig's
@@ -37,6 +40,7 @@ is held at it). A calibration reads none of /groundtruth.
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import os
 from dataclasses import dataclass
 from typing import Iterator
@@ -49,18 +53,15 @@ from hrcdata.errors import BadInputError
 from hrcdata.frames import WORLD_FRAME, optical_frame
 from hrcdata.geometry import OPENGL_TO_OPENCV, invert_transform, make_transform, matrix_to_quat, transform_from_pose
 from hrcdata.sim.agents import PandaArm
-from hrcdata.sim.cells.calibration.config import (BOARD_MARGIN_M, BOARDS, CANDIDATES_PER_POSE, GRIPPER_FRAME,
-                                                  IK_ANGLE_TOLERANCE_DEG, IK_POSITION_TOLERANCE_M, IMAGE_MARGIN,
-                                                  MAX_VIEW_ANGLE_DEG, OFF_AXIS_DEG, TABLE_BOARD_CENTRE, VELOCITY_SHARE,
-                                                  VIEW_DISTANCE_M, WRIST_CAMERA, WRIST_CAMERA_MOUNT, WRIST_CAMERA_SPEC,
-                                                  BoardSpec, CalibrationCellConfig, board_mount)
-from hrcdata.sim.cells.sorting.config import CAMERA_NAMES, CAMERA_SPECS, ROBOT_BASE
-from hrcdata.sim.cells.sorting.room import DROPOUT, build_room
+from hrcdata.sim.cells.calibration.config import (BOARD_CLEARANCE_M, BOARD_MARGIN_M, BOARDS, CANDIDATES_PER_POSE,
+                                                  GRIPPER_FRAME, IK_ANGLE_TOLERANCE_DEG, IK_POSITION_TOLERANCE_M,
+                                                  IMAGE_MARGIN, MAX_VIEW_ANGLE_DEG, OFF_AXIS_DEG, VELOCITY_SHARE,
+                                                  WRIST_CAMERA, WRIST_CAMERA_MOUNT, WRIST_CAMERA_SPEC, BoardSpec,
+                                                  CalibrationCellConfig, CalibrationRig, board_mount)
 from hrcdata.sim.lens import project_points
 from hrcdata.sim.lighting import NEUTRAL_LIGHTING
-from hrcdata.sim.rig import Rig, WatchedAgent, draw_rig_errors
+from hrcdata.sim.rig import Rig, WatchedAgent, draw_rig_errors, register_panda
 from hrcdata.sim.scene import Scene, SceneOwner
-from hrcdata.tasks.sorting.regions import BELT_TOP
 from hrcdata.types import SimTick, Transform
 
 
@@ -124,6 +125,13 @@ class PlannedPose:
     T_world_board: np.ndarray
 
 
+def build_static_scene(rig: CalibrationRig, scene: Scene):
+    """(the rig's cell's static scene built on `scene`, its materials' depth dropout)."""
+    module, function = rig.scene.split(":")
+    module = importlib.import_module(module)
+    return getattr(module, function)(scene), module.DROPOUT
+
+
 class CalibrationCell(SceneOwner):
     """A calibration run (module docstring) on its own PyBullet DIRECT client.
 
@@ -138,22 +146,22 @@ class CalibrationCell(SceneOwner):
         if not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed must be a non-negative int, got {seed!r}")
         self.seed = int(seed)
-        streams = np.random.SeedSequence(self.seed).spawn(2 + len(CAMERA_NAMES) + 1)
+        self.calibration_rig = rig = config.calibration_rig
+        streams = np.random.SeedSequence(self.seed).spawn(2 + len(rig.camera_names) + 1)
         self._rng_plan = np.random.default_rng(streams[0])
         self.camera_names = config.camera_names
         self.scene = Scene(prefix="hrcdata_calibration_cell_")
         self.pb, self.client = self.scene.pb, self.scene.client
         try:
-            self.room = build_room(self.scene)
-            base_yaw = np.pi / 2
-            self.arm = PandaArm(self.pb, self.client, ROBOT_BASE, base_yaw=base_yaw, workdir=self.scene.tmpdir,
+            self.room, self._dropout = build_static_scene(rig, self.scene)
+            self.arm = PandaArm(self.pb, self.client, rig.robot_base, base_yaw=rig.base_yaw, workdir=self.scene.tmpdir,
                                 dt=1.0 / config.fps)
             self.board_spec = config.board
             self.board_uid = write_board_body(self.pb, self.client, self.board_spec, self.scene.tmpdir)
-            names = (*CAMERA_NAMES, WRIST_CAMERA)
+            names = (*rig.camera_names, WRIST_CAMERA)
             distortions, errors = draw_rig_errors(config.rig_seed, names, config.lens_distortion, config.mount_error_m,
                                                   config.mount_error_deg)
-            specs = CAMERA_SPECS if config.setup == "eye-to-hand" else (WRIST_CAMERA_SPEC,)
+            specs = rig.camera_specs if config.setup == "eye-to-hand" else (WRIST_CAMERA_SPEC,)
             seeds = dict(zip(names, streams[2:]))
             self.rig = Rig(self.pb, specs, config.width, config.height, depth=config.depth, color=config.color,
                            fps=config.fps, seeds={s.name: seeds[s.name] for s in specs},
@@ -177,23 +185,19 @@ class CalibrationCell(SceneOwner):
 
     # -- scene
     def _register_bodies(self):
-        rig, arm = self.rig, self.arm
-        # As in the sorting cell: moving links blur with their own motion.
-        rig.register("robot", arm.uid, links=[-1])
-        for link in range(arm.HAND_LINK):
-            rig.register("robot", arm.uid, links=[link], mover=True, motion_link=link)
-        rig.register("gripper", arm.uid, links=[arm.HAND_LINK, *arm.FINGER_LINKS, arm.TCP_LINK], mover=True,
-                     motion_link=arm.HAND_LINK)
+        rig = self.rig
+        # As in the rig's cell: moving links blur with their own motion.
+        register_panda(rig, self.arm)
         rig.register("board", self.board_uid, mover=self.config.setup == "eye-to-hand")
         for material, uids in self.room.surfaces.items():
             for uid in uids:
-                rig.register("static", uid, dropout=DROPOUT[material])
+                rig.register("static", uid, dropout=self._dropout.get(material, 0.0))
 
     def _table_board_pose(self) -> np.ndarray:
-        """The eye-in-hand board: flat on the belt, face up (board z down), x along the belt."""
+        """The eye-in-hand board: flat on the work surface, face up (board z down), x along world x."""
         w, h = BOARDS["eye-in-hand"].size_m
         R = np.diag([1.0, -1.0, -1.0])
-        return make_transform(R, np.asarray(TABLE_BOARD_CENTRE) - R @ np.array([w / 2, h / 2, 0.0]))
+        return make_transform(R, np.asarray(self.calibration_rig.table_board_centre) - R @ np.array([w / 2, h / 2, 0.0]))
 
     def _place_board(self, T_world_board: np.ndarray) -> None:
         self.pb.resetBasePositionAndOrientation(self.board_uid, T_world_board[:3, 3].tolist(),
@@ -259,7 +263,8 @@ class CalibrationCell(SceneOwner):
         # The face is seen from -z: the line of sight runs along +z of the board.
         if np.degrees(np.arccos(np.clip(sight @ T_world_board[:3, 2], -1, 1))) > MAX_VIEW_ANGLE_DEG:
             return False
-        if (world[:, 2] < BELT_TOP + 0.03).any() and self.config.setup == "eye-to-hand":
+        if (world[:, 2] < self.calibration_rig.work_surface_z + BOARD_CLEARANCE_M).any() \
+                and self.config.setup == "eye-to-hand":
             return False
         # Rays stop short of the board: anything they hit on the way hides part of it.
         ends = eye + (world - eye) * 0.995
@@ -281,7 +286,7 @@ class CalibrationCell(SceneOwner):
         T_world_camera = self.rig.cameras[camera].T_world_camera
         eye = T_world_camera[:3, 3]
         ray = _tilted(rng, T_world_camera[:3, 2], 0.0, OFF_AXIS_DEG)
-        centre = eye + rng.uniform(*VIEW_DISTANCE_M[camera]) * ray
+        centre = eye + rng.uniform(*self.calibration_rig.view_distance_m[camera]) * ray
         facing = _tilted(rng, (eye - centre) / np.linalg.norm(eye - centre), 12.0, 35.0)
         # Board z (into it) points away from the face, i.e. against `facing`.
         R = _look_from(centre + facing, centre, rng.uniform(-45, 45))
@@ -299,7 +304,7 @@ class CalibrationCell(SceneOwner):
 
     def _plan(self) -> tuple[PlannedPose, ...]:
         cfg, rng, arm = self.config, self._rng_plan, self.arm
-        targets = [name for name in CAMERA_NAMES for _ in range(cfg.poses)] if cfg.setup == "eye-to-hand" \
+        targets = [name for name in self.calibration_rig.camera_names for _ in range(cfg.poses)] if cfg.setup == "eye-to-hand" \
             else [WRIST_CAMERA] * cfg.poses
         max_step = VELOCITY_SHARE * np.asarray(arm.VELOCITY_LIMITS[:7]) * cfg.move_seconds / 1.5
         q_prev = np.asarray(arm.REST, float)

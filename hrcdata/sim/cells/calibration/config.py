@@ -1,11 +1,21 @@
-"""The calibration cell's settings: set-ups, boards, mounts and the run's knobs
-(`hrcdata.sim.cells.calibration.cell` has the cell). Importing it loads no simulator.
+"""The calibration cell's settings: set-ups, boards, mounts, the rigs it can calibrate
+and the run's knobs (`hrcdata.sim.cells.calibration.cell` has the cell). Importing it
+loads no simulator.
+
+A rig is data (`CalibrationRig`, in `CALIBRATION_RIGS`), read off that rig's own cell
+config: its static cameras, where the Panda stands, the cell's static scene, and where
+the board is held or laid for its cameras. `CalibrationCellConfig` runs in the sorting
+cell's rig (`record calibration`'s default); `AssemblyCalibrationCellConfig`, the same
+knobs, in the assembly cell's (`record calibration --rig assembly-cell`). Each is a
+registered cell of its own (`RIG_CELLS`), so the sorting run's config, and with it its
+recordings' bytes, are those it always had.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -13,7 +23,9 @@ from scipy.spatial.transform import Rotation
 from hrcdata.config import Range, knob
 from hrcdata.geometry import make_transform
 from hrcdata.sim.camera import CameraSpec
-from hrcdata.sim.cells.sorting.config import CAMERA_NAMES, RigConfig
+from hrcdata.sim.cells.assembly import config as assembly
+from hrcdata.sim.cells.sorting import config as sorting
+from hrcdata.sim.rig_config import RigConfig
 from hrcdata.tasks.sorting.regions import BELT_TOP
 
 SETUPS = ("eye-to-hand", "eye-in-hand")
@@ -60,9 +72,6 @@ BOARD_MOUNT_OFFSET_M = 0.13
 WRIST_CAMERA_MOUNT = make_transform(Rotation.from_euler("zx", [90, -8], degrees=True).as_matrix(), [0.07, 0.0, 0.03])
 WRIST_CAMERA_SPEC = CameraSpec(WRIST_CAMERA, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0),
                                vertical_fov_deg=42.0, near=0.07, far=8.0)
-# Where the board lies in eye-in-hand: flat on the belt in front of the robot, long side along x.
-TABLE_BOARD_CENTRE = (0.0, -0.08, BELT_TOP + 0.002)
-
 # Planning limits (module docstring).
 IK_POSITION_TOLERANCE_M = 1e-3
 IK_ANGLE_TOLERANCE_DEG = 0.2
@@ -71,11 +80,62 @@ MAX_VIEW_ANGLE_DEG = 55.0      # between the board's normal and the line of sigh
 VELOCITY_SHARE = 0.9           # of each joint's limit, at a smoothstep's peak (1.5 x the mean)
 CANDIDATES_PER_POSE = 600
 TRANSIT_MOVES = 3              # the move to the first pose for a camera takes this many moves' time
-# Eye-to-hand: how far along each static camera's view the board is held (m), within
-# OFF_AXIS_DEG of its optical axis (cam_robot looks over the robot's shoulder: the arm
-# turns round to show it the board between the base and the camera).
-VIEW_DISTANCE_M = {"cam_robot": (0.75, 1.25), "cam_human": (1.2, 1.75), "cam_overhead": (1.25, 1.7)}
-OFF_AXIS_DEG = 12.0
+OFF_AXIS_DEG = 12.0            # eye-to-hand: the board's centre within this of the camera's optical axis
+BOARD_CLEARANCE_M = 0.03       # eye-to-hand: the board stays this far above the work surface
+
+
+@dataclass(frozen=True)
+class CalibrationRig:
+    """What the calibration cell needs of a rig, read off the rig's own cell config.
+
+    camera_specs: the static cameras (their lenses and mount errors are drawn from the
+    rig seed in this order, as the rig's cell draws them); robot_base / base_yaw: where
+    the Panda stands; scene: "module:function" building the cell's static scene on a
+    `Scene` (an object whose `surfaces` maps a material to body ids; the module's
+    `DROPOUT` gives each material's depth dropout); work_surface_z: the belt or bench
+    top; view_distance_m: eye-to-hand, how far along each camera's view the board is held
+    (m, within OFF_AXIS_DEG of its optical axis); table_board_centre: eye-in-hand, where
+    the board lies, face up, on the work surface.
+    """
+
+    name: str
+    camera_specs: tuple[CameraSpec, ...]
+    robot_base: tuple[float, float, float]
+    scene: str
+    work_surface_z: float
+    view_distance_m: dict[str, tuple[float, float]]
+    table_board_centre: tuple[float, float, float]
+    base_yaw: float = np.pi / 2
+
+    def __post_init__(self):
+        missing = set(self.camera_names) - set(self.view_distance_m)
+        if missing:
+            raise ValueError(f"calibration rig {self.name}: no view distance for {', '.join(sorted(missing))}")
+
+    @property
+    def camera_names(self) -> tuple[str, ...]:
+        return tuple(spec.name for spec in self.camera_specs)
+
+
+CALIBRATION_RIGS = {
+    # cam_robot looks over the robot's shoulder: the arm turns round to show it the board
+    # between the base and the camera. The eye-in-hand board lies flat on the belt in
+    # front of the robot, long side along x.
+    "sorting-cell": CalibrationRig(
+        "sorting-cell", sorting.CAMERA_SPECS, sorting.ROBOT_BASE, "hrcdata.sim.cells.sorting.room:build_room", BELT_TOP,
+        {"cam_robot": (0.75, 1.25), "cam_human": (1.2, 1.75), "cam_overhead": (1.25, 1.7)},
+        (0.0, -0.08, BELT_TOP + 0.002)),
+    # The assembly cameras are ~1.2-1.3 m from the Panda's base on the bench: the board
+    # is held where the arm reaches along each view, above the bench; the eye-in-hand
+    # board lies on the bench's assembly area.
+    "assembly-cell": CalibrationRig(
+        "assembly-cell", assembly.CAMERA_SPECS, assembly.ROBOT_BASE, "hrcdata.sim.cells.assembly.bench:build_bench",
+        assembly.BENCH_TOP,
+        {"cam_front": (0.75, 1.1), "cam_side": (0.5, 0.9), "cam_overhead": (0.6, 1.0)},
+        (0.05, 0.04, assembly.BENCH_TOP + 0.002)),
+}
+# The registered calibration cell of each rig (`hrcdata.sim.cells.CELLS`).
+RIG_CELLS = {"sorting-cell": "calibration", "assembly-cell": "assembly-calibration"}
 
 
 def board_mount() -> np.ndarray:
@@ -89,9 +149,10 @@ def board_mount() -> np.ndarray:
 
 @dataclass(frozen=True)
 class CalibrationCellConfig(RigConfig):
-    """A calibration run: the set-up, how many poses, how long each is held and how fast
-    the arm moves between them, and the rig (`RigConfig`, as `record sorting` has it:
-    size, rate, lenses, mount errors, sensor models)."""
+    """A calibration run in the sorting cell's rig: the set-up, how many poses, how long
+    each is held and how fast the arm moves between them, and the rig's knobs
+    (`RigConfig`, as `record sorting` has them: size, rate, lenses, mount errors, sensor
+    models)."""
 
     setup: str = knob("eye-to-hand", "board on the gripper seen by the static cameras, or a wrist camera "
                                      "looking at a board on the belt", choices=SETUPS)
@@ -99,9 +160,15 @@ class CalibrationCellConfig(RigConfig):
     hold_frames: int = knob(3, "frames the arm is held still at each pose", Range(1, 100, integer=True))
     move_seconds: float = knob(1.0, "time of each move between poses", Range(0.2, 10.0), unit="s")
 
+    RIG: ClassVar[str] = "sorting-cell"   # the rig it runs in (CALIBRATION_RIGS)
+
+    @property
+    def calibration_rig(self) -> CalibrationRig:
+        return CALIBRATION_RIGS[self.RIG]
+
     @property
     def camera_names(self) -> tuple[str, ...]:
-        return CAMERA_NAMES if self.setup == "eye-to-hand" else (WRIST_CAMERA,)
+        return self.calibration_rig.camera_names if self.setup == "eye-to-hand" else (WRIST_CAMERA,)
 
     @property
     def n_cameras(self) -> int:
@@ -113,7 +180,7 @@ class CalibrationCellConfig(RigConfig):
 
     @property
     def n_poses(self) -> int:
-        return self.poses * (len(CAMERA_NAMES) if self.setup == "eye-to-hand" else 1)
+        return self.poses * len(self.camera_names)
 
     @property
     def move_ticks(self) -> int:
@@ -132,3 +199,12 @@ class CalibrationCellConfig(RigConfig):
     def seconds(self) -> float:
         """The run's length: every pose reached and held."""
         return self.n_ticks / self.fps
+
+
+@dataclass(frozen=True)
+class AssemblyCalibrationCellConfig(CalibrationCellConfig):
+    """A calibration run in the assembly cell's rig (its cameras with the lenses and mount
+    errors `record assembly` gives for the same `rig_seed`, the bench as the scene); the
+    knobs of `CalibrationCellConfig`."""
+
+    RIG: ClassVar[str] = "assembly-cell"
