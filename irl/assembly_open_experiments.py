@@ -76,8 +76,9 @@ class ClosedAssemblyDecAIRL(ODecAIRL):
 
     def _setup(self, demos: OpenTeamDemonstrations) -> None:
         if isinstance(demos, OpenTeamDemonstrations) and not demos.present.all():
-            raise BadInputError("the closed-team baseline trains on closed-team pairs (the human present "
-                                "throughout: `hrcdata expert assembly-open --closed`); these have absent agents")
+            raise BadInputError("the closed-team Dec-AIRL baseline trains on closed-team pairs (the human present "
+                                "throughout: `hrcdata expert assembly-open --closed`); these have absent agents "
+                                "(train odec-airl on an open team's data)")
         super()._setup(demos)
 
     def _make_env(self, n_envs: int, max_agents: int, seed):

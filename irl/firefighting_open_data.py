@@ -34,19 +34,23 @@ DOMAIN = F.NAME
 
 
 def expert_rollouts(episodes: int, max_agents: int, seed: int | np.random.SeedSequence = 0,
-                    max_steps: int = F.MAX_STEPS, call_rule: str = "pays") -> dict:
+                    max_steps: int = F.MAX_STEPS, call_rule: str = "pays", closed: bool = False) -> dict:
     """The first episode of each of ``episodes`` teams under the scripted expert: arrays
     [episodes, max_steps] ``team``, ``reward``, ``length`` [episodes] (its steps), ``done``
     [episodes] (every fire out), and [episodes, max_steps, N] ``local`` (-1 absent) and
-    ``action`` (-1 absent); entries past an episode's length are -1 (team 0)."""
-    env = FE.FirefightingOpenBatchEnv(episodes, max_agents, seed=seed, max_steps=max_steps)
+    ``action`` (-1 absent); entries past an episode's length are -1 (team 0). ``closed``:
+    the closed team's episodes (every agent present from t = 0), from the same start cells."""
+    env = FE.FirefightingOpenBatchEnv(episodes, max_agents, seed=seed, max_steps=max_steps, closed=closed)
     env.reset()
     return FE.first_episodes(env, lambda local, team: FE.expert_actions(local, team, max_agents, call_rule), max_steps)
 
 
 def expert_open_team_dataset(episodes: int, max_agents: int = 3, seed: int = 0, occlusion: float = 0.0,
-                             occlusion_mode: str = "random", max_steps: int = F.MAX_STEPS) -> TrajectoryDataset:
-    """Expert joint trajectories of the open firefighting team (module docstring)."""
+                             occlusion_mode: str = "random", max_steps: int = F.MAX_STEPS,
+                             closed: bool = False) -> TrajectoryDataset:
+    """Expert joint trajectories of the open firefighting team (module docstring); with
+    ``closed``, of the closed team (every agent present throughout: what `hrcdata train
+    dec-airl` trains the Table 7.1 baseline on), from the same start cells."""
     from hrcdata import __version__
     from hrcdata.irl.team_data import open_team_steps
     from hrcdata.irl.domains import get_domain
@@ -61,7 +65,7 @@ def expert_open_team_dataset(episodes: int, max_agents: int = 3, seed: int = 0, 
         raise BadInputError(f"occlusion must be in [0, 1), got {occlusion}")
     trajectory_seed, occlusion_seed = np.random.SeedSequence(seed).spawn(2)
     occlusion_rng = np.random.default_rng(occlusion_seed)
-    roll = expert_rollouts(episodes, max_agents, trajectory_seed, max_steps)
+    roll = expert_rollouts(episodes, max_agents, trajectory_seed, max_steps, closed=closed)
     unfinished = np.flatnonzero(~roll["done"])
     if unfinished.size:
         raise BadInputError(f"{unfinished.size} expert episodes did not put every fire out in {max_steps} steps "
@@ -71,7 +75,7 @@ def expert_open_team_dataset(episodes: int, max_agents: int = 3, seed: int = 0, 
     provenance = {"generator": "hrcdata.irl.firefighting_open_data.expert_open_team_dataset",
                   "package_version": __version__, "domain": DOMAIN,
                   "expert": "hrcdata.irl.firefighting_open.expert_action", "episodes": episodes,
-                  "max_agents": max_agents, "max_steps": max_steps, "occlusion": occlusion,
+                  "max_agents": max_agents, "closed": closed, "max_steps": max_steps, "occlusion": occlusion,
                   "occlusion_mode": occlusion_mode, "seed": seed,
                   "occluded_share": float(steps.loc[present_rows, "occluded"].mean()),
                   "absent_share": float(steps["absent"].mean()),

@@ -71,20 +71,23 @@ class FirefightingOpenBatchEnv:
     int per team) team k's start cell is drawn as ``FirefightingOpenParallelEnv.reset(seed=
     seeds[k])`` draws it, so the two forms can be compared episode for episode. Later
     resets draw from the batch's own generator (``seed``). ``start_cell`` fixes the start.
+    ``closed``: the closed team (the Dec-AIRL baseline's, thesis Table 7.1): every possible
+    agent present from t = 0, all at the start cell; the rules, reward and start draw are
+    the open team's (a CallAgent then changes nothing).
     ``step(actions [n, N])`` (absent agents' entries ignored) returns a dict with
     ``local`` and ``team`` (after any reset), ``next_local`` / ``next_team`` / ``next_levels``
     (the true successor, also at an episode's end), ``reward``, ``removed``, ``called``,
     ``terminated`` and ``truncated`` (each [n])."""
 
     def __init__(self, n_envs: int, max_agents: int = 3, seed: int | np.random.SeedSequence = 0,
-                 max_steps: int = F.MAX_STEPS, start_cell: int | None = None):
+                 max_steps: int = F.MAX_STEPS, start_cell: int | None = None, closed: bool = False):
         F.agents(max_agents)
         if n_envs < 1 or max_steps < 1:
             raise ValueError("need at least one environment and one step per episode")
         if start_cell is not None and not 0 <= start_cell < F.N_CELLS:
             raise ValueError(f"start cell must be in [0, {F.N_CELLS})")
         self.n_envs, self.max_agents, self.max_steps = int(n_envs), int(max_agents), int(max_steps)
-        self.start_cell = start_cell
+        self.start_cell, self.closed = start_cell, bool(closed)
         self.rng = np.random.default_rng(seed)
         self.cells = np.full((self.n_envs, self.max_agents), -1, dtype=np.int64)
         self.levels = np.tile(np.array(F.START_LEVELS, dtype=np.int64), (self.n_envs, 1))
@@ -99,8 +102,11 @@ class FirefightingOpenBatchEnv:
         return local_states(self.cells, self.levels)
 
     def _start(self, rows: np.ndarray, cells: np.ndarray) -> None:
-        self.cells[rows] = -1
-        self.cells[rows, 0] = cells
+        if self.closed:
+            self.cells[rows] = np.asarray(cells, dtype=np.int64).reshape(-1, 1)
+        else:
+            self.cells[rows] = -1
+            self.cells[rows, 0] = cells
         self.levels[rows] = F.START_LEVELS
         self.t[rows] = 0
 

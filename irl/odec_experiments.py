@@ -8,7 +8,7 @@ For each team size (at most 2, at most 3 agents) and seed:
   the others in when the call pays);
 - **Dec-AIRL**, the closed baseline (``ClosedTeamDecAIRL``): the same learner, the
   same networks and hyperparameters, with the team fixed to everyone from the first
-  step, in training (its rollouts run in ``ClosedTeamBatchEnv``) and in its expert data
+  step, in training (its rollouts run in ``FirefightingOpenBatchEnv(closed=True)``) and in its expert data
   (``closed_expert_rollouts``). Its team id input is then the same in every row, so the
   conditioning carries nothing: it is Dec-AIRL (``odec_airl``'s docstring: Dec-AIRL is
   the case with every agent present).
@@ -88,19 +88,8 @@ DEFAULT_EPISODES = 30  # expert episodes per dataset (tools/bench_odec_airl.py's
 
 
 # ----------------------------------------------------------------------- the closed team
-class ClosedTeamBatchEnv(FE.FirefightingOpenBatchEnv):
-    """The firefighting env with every possible agent present from t = 0, all at the
-    start cell (module docstring). The rules, reward and start draw are the open env's."""
-
-    def _start(self, rows: np.ndarray, cells: np.ndarray) -> None:
-        self.cells[rows] = np.asarray(cells, dtype=np.int64).reshape(-1, 1)
-        self.levels[rows] = F.START_LEVELS
-        self.t[rows] = 0
-
-
 def make_env(n_envs: int, max_agents: int, closed: bool, seed=0, max_steps: int = F.MAX_STEPS):
-    cls = ClosedTeamBatchEnv if closed else FE.FirefightingOpenBatchEnv
-    return cls(n_envs, max_agents, seed=seed, max_steps=max_steps)
+    return FE.FirefightingOpenBatchEnv(n_envs, max_agents, seed=seed, max_steps=max_steps, closed=closed)
 
 
 def rollouts(act, max_agents: int, closed: bool, start_cells=None, episodes: int | None = None, seed=0,
@@ -189,19 +178,20 @@ def closed_expert_support(max_agents: int) -> tuple[np.ndarray, np.ndarray]:
 
 class ClosedTeamDecAIRL(ODecAIRL):
     """Dec-AIRL on the closed firefighting team: ``ODecAIRL`` whose rollouts run in
-    ``ClosedTeamBatchEnv`` (every agent present from the first step), trained on closed
+    ``FirefightingOpenBatchEnv(closed=True)`` (every agent present from the first step), trained on closed
     expert pairs; LBA on the closed expert's support (module docstring)."""
 
     name = "dec-airl"
 
     def _setup(self, demos: OpenTeamDemonstrations) -> None:
         if isinstance(demos, OpenTeamDemonstrations) and not demos.present.all():
-            raise BadInputError("the closed-team baseline trains on closed-team pairs (every agent present); "
-                                "these have absent agents")
+            raise BadInputError("the closed-team Dec-AIRL baseline trains on closed-team pairs (every agent "
+                                "present throughout: `hrcdata expert firefighting-open --closed`); these have "
+                                "absent agents (train odec-airl on an open team's data)")
         super()._setup(demos)
-        _, env_seed, _ = np.random.SeedSequence(self.config.seed).spawn(3)  # the open learner's env stream
-        self.env_ = ClosedTeamBatchEnv(self.config.ppo.n_envs, self.max_agents_, seed=env_seed)
-        self.env_.reset()
+
+    def _make_env(self, n_envs: int, max_agents: int, seed):
+        return make_env(n_envs, max_agents, closed=True, seed=seed)
 
     def score(self, tables: np.ndarray) -> dict:
         triples, weights = closed_expert_support(self.max_agents_)

@@ -3,6 +3,8 @@ the closed team and its expert, the rollout metrics, and the verb end to end."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -41,7 +43,7 @@ def test_closed_expert_keeps_everyone_present_and_finishes(max_agents):
 
 
 def test_closed_env_starts_everyone_at_the_start_cell_and_a_call_changes_nothing():
-    env = X.ClosedTeamBatchEnv(4, 3, seed=0)
+    env = X.make_env(4, 3, closed=True, seed=0)
     env.reset()
     assert (env.cells >= 0).all() and (env.cells == env.cells[:, :1]).all() and (env.team == 7).all()
     before = env.cells.copy()
@@ -115,6 +117,35 @@ def test_rollout_pairs_equal_the_dataset_path(max_agents):
     b = X.demonstrations_from_rollouts(roll, max_agents)
     assert a.fingerprint() == b.fingerprint()
     assert X._start_cells(a) == len(np.unique(roll["start"]))
+
+
+@pytest.mark.parametrize("max_agents", [2, 3])
+def test_closed_expert_dataset_equals_the_closed_rollouts(max_agents):
+    """`hrcdata expert firefighting-open --closed`'s dataset holds the closed expert's pairs
+    (what Table 7.1's Dec-AIRL trains on), from the open dataset's start cells."""
+    ds = expert_open_team_dataset(12, max_agents, seed=5, closed=True)
+    assert not ds.steps["absent"].any() and ds.meta.provenance["closed"] is True
+    a = OpenTeamDemonstrations.from_dataset(ds)
+    b = X.demonstrations_from_rollouts(X.closed_expert_rollouts(12, max_agents, seed=5), max_agents)
+    assert a.fingerprint() == b.fingerprint()
+
+
+def test_train_dec_airl_on_closed_open_team_data_is_the_closed_baseline(tmp_path, capsys):
+    """`hrcdata train dec-airl` on an open-team domain's dataset trains the closed team's
+    Dec-AIRL (its rollouts in the closed env); open data with absent agents is refused in
+    one line that names the flag, and nothing is written."""
+    for domain, extra in (("firefighting-open", ["--max-agents", "2"]), ("assembly-open", [])):
+        closed, opened = tmp_path / f"{domain}_closed", tmp_path / f"{domain}_open"
+        assert main(["expert", domain, "--episodes", "3", "--closed", *extra, "--out", str(closed)]) == 0
+        assert main(["expert", domain, "--episodes", "3", *extra, "--out", str(opened)]) == 0
+        capsys.readouterr()
+        model = tmp_path / f"{domain}_model"
+        assert main(["train", "dec-airl", str(opened), "--out", str(model), "--iterations", "1", "--quiet"]) == 2
+        assert "--closed" in _error_line(capsys) and not model.exists()
+        assert main(["train", "dec-airl", str(closed), "--out", str(model), "--iterations", "1", "--quiet"]) == 0
+        doc = json.loads((model / "model.json").read_text())
+        assert doc["learner"] == "dec-airl" and doc["domain"] == domain and doc["actor_input"] == "local+team"
+        assert doc["demonstrations"]["absent_agent_steps"] == 0
 
 
 def test_closed_learner_trains_in_the_closed_env_and_refuses_open_pairs():

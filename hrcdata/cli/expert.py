@@ -69,6 +69,8 @@ def sorting_team(episodes, seed, noise, occlusion, occlusion_mode, start, steps,
 @click.option("--max-agents", "max_agents", type=int, default=3, show_default=True,
               help="Most agents the team may call in: 2 or 3 (the thesis's two tables).")
 @click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--closed", is_flag=True,
+              help="The closed team: every agent present from the start (the data of `train dec-airl`'s baseline).")
 @click.option("--occlusion", type=float, default=0.0, show_default=True,
               help="Share of each present agent's steps hidden from the camera, in [0, 1).")
 @click.option("--occlusion-mode", type=click.Choice(["random", "block"]), default="random", show_default=True,
@@ -77,7 +79,7 @@ def sorting_team(episodes, seed, noise, occlusion, occlusion_mode, start, steps,
               help="Step limit per episode (the expert finishes in 10-30).")
 @click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Dataset folder to write.")
 @click.option("--overwrite", is_flag=True, help="Replace an existing dataset folder.")
-def firefighting_open(episodes, max_agents, seed, occlusion, occlusion_mode, steps, out, overwrite):
+def firefighting_open(episodes, max_agents, seed, closed, occlusion, occlusion_mode, steps, out, overwrite):
     """Expert joint trajectories of the open urban-firefighting team (agents called in as it pays)."""
     from hrcdata.errors import BadInputError
     from hrcdata.irl.firefighting_open import MAX_AGENTS_CHOICES
@@ -92,11 +94,12 @@ def firefighting_open(episodes, max_agents, seed, occlusion, occlusion_mode, ste
         raise BadInputError(f"--occlusion must be in [0, 1), got {occlusion}")
     with claim_output(out, kind="dir", overwrite=overwrite):
         ds = expert_open_team_dataset(episodes, max_agents=max_agents, seed=seed, occlusion=occlusion,
-                                      occlusion_mode=occlusion_mode, max_steps=steps)
+                                      occlusion_mode=occlusion_mode, max_steps=steps, closed=closed)
         ds.write(out)
     counts, prov = ds.counts(), ds.meta.provenance
-    click.echo(f"firefighting-open: {episodes} episodes, {counts['steps'] // max_agents} joint steps "
-               f"(mean {prov['mean_length']:.1f} per episode, return {prov['mean_return']:.2f}), "
+    click.echo(f"firefighting-open{' (closed team)' if closed else ''}: {episodes} episodes, "
+               f"{counts['steps'] // max_agents} joint steps (mean {prov['mean_length']:.1f} per episode, "
+               f"return {prov['mean_return']:.2f}), "
                f"{counts['absent_steps']} absent and {counts['occluded_steps']} occluded agent steps -> {out}")
     return 0
 

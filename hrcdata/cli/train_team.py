@@ -2,7 +2,11 @@
 
 dec-airl, central-airl and bc train on a sorting-team dataset; odec-airl on an open
 team's, firefighting-open or assembly-open (format version 2, `hrcdata expert
-firefighting-open` / `hrcdata expert assembly-open`), and its model
+firefighting-open` / `hrcdata expert assembly-open`). dec-airl on an open team's dataset
+with every agent present throughout (`hrcdata expert ... --closed`) trains the closed
+team's Dec-AIRL, the baseline of the thesis's Tables 7.1 and 7.2 (its rollouts in the
+closed team's env; `hrcdata.irl.team_learners.CLOSED_TEAM_BASELINES`). An open-team
+learner's model
 folder holds policy_agent_<i>.csv with the team id as a column, for the (team, state)
 pairs the demonstrations visit (`hrcdata.irl.team_model.write_open_team_model`).
 
@@ -24,7 +28,8 @@ import click
 
 # name -> summary (the learners themselves: hrcdata.irl.team_learners).
 TEAM_LEARNERS = {
-    "dec-airl": "decentralised adversarial IRL: AIRL discriminator, Dec-PPO generator (thesis ch. 6)",
+    "dec-airl": "decentralised adversarial IRL: AIRL discriminator, Dec-PPO generator (thesis ch. 6); on a "
+                "closed firefighting-open / assembly-open team's data, the baseline of Tables 7.1 / 7.2",
     "central-airl": "AIRL on the joint state and action (the MA-AIRL / MMDP baseline)",
     "bc": "behaviour cloning, one classifier per agent on its local state (baseline)",
 }
@@ -153,16 +158,17 @@ def _train_team(learner, dataset, out, seed, device, iterations, checkpoint_ever
 
     from hrcdata.datasets.trajectories import TrajectoryDataset
     from hrcdata.irl.team_data import TeamDemonstrations
-    from hrcdata.irl.team_learners import make_team_learner
+    from hrcdata.irl.team_learners import CLOSED_TEAM_BASELINES, make_team_learner
     from hrcdata.irl.team_model import write_team_model
 
     # Small networks: one thread is fastest, and it keeps a resumed run bit-identical.
     torch.set_num_threads(1)
     overrides = {"seed": seed} if iterations is None else {"seed": seed, "iterations": iterations}
-    model = make_team_learner(learner, device=device, **overrides)
-    if learner in TEAM_DOMAINS:
+    ds = TrajectoryDataset.read(dataset)
+    model = make_team_learner(learner, device=device, domain=ds.meta.domain, **overrides)
+    if learner in TEAM_DOMAINS or (learner == "dec-airl" and ds.meta.domain in CLOSED_TEAM_BASELINES):
         return _train_open_team(learner, model, dataset, out, checkpoint, checkpoint_every, resume, quiet)
-    demos = TeamDemonstrations.from_dataset(TrajectoryDataset.read(dataset), where=str(dataset))
+    demos = TeamDemonstrations.from_dataset(ds, where=str(dataset))
     doc = _fit_and_write(learner, model, demos, write_team_model, out, dataset, checkpoint, checkpoint_every, resume,
                          quiet)
     lba = doc["metrics"]["lba"]
