@@ -1,6 +1,7 @@
 """Benchmark: part poses from AprilTags in the assembly cell against the ground truth.
 
     .venv/bin/python tools/bench_assembly_poses.py [--seeds 7300-7319] [--width 640 --height 480]
+        [--rig-seed 0] [--calibration CALIB.yaml]
 
 For every seed, an assembly cell (`hrcdata.sim.cells.assembly`, its default D435-grade
 rig: noise, blur, lens distortion, mount errors) is set to a stage of the assembly the
@@ -13,10 +14,15 @@ depth, camera_info and the tag layout.
 
 Errors against /groundtruth's part poses: in each camera's frame (the true camera
 pose), and in the robot base frame through (a) the true camera poses (a perfect
-calibration: what perception adds) and (b) the rig's published /tf_static (its mount
-errors of 4 mm and 1°, uncalibrated). Prints one JSON line: medians and 90th
-percentiles of position (mm) and rotation (°) per camera and overall, with and without
-the depth refinement, and the share of parts a camera shows (>= 200 px) that get a pose.
+calibration: what perception adds), (b) the rig's published /tf_static (its mount
+errors of 4 mm and 1°, uncalibrated) and, with --calibration, (c) that calibration
+YAML's T_base_camera (what `hrcdata calibrate hand-eye` made of `hrcdata record
+calibration --rig assembly-cell` with the same --rig-seed; each entry is checked to be
+that camera's, as perception checks it, and its intrinsics, the calibration
+recording's camera_info, are the ones the poses are estimated with). Prints one JSON
+line: medians and 90th percentiles of position (mm) and rotation (°) per camera and
+overall, with and without the depth refinement, and the share of parts a camera shows
+(>= 200 px) that get a pose.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import time
 
 import numpy as np
 
+from hrcdata.calibration.files import read_calibration
 from hrcdata.geometry import invert_transform
 from hrcdata.perception.apriltags import (PartPoseConfig, TagDetector, TagLayout, estimate_part_poses,
                                           rotation_error_deg)
@@ -52,17 +59,30 @@ def stats(values) -> dict:
     return {"n": int(len(v)), "median": round(float(np.median(v)), 2), "p90": round(float(np.percentile(v, 90)), 2)}
 
 
+def per_camera_stats(errors: dict) -> dict:
+    """{camera: {"position_mm": [...], "rotation_deg": [...]}} -> the stats of all cameras
+    together ("all") and of each."""
+    cameras = {c: {k: stats(v[k]) for k in ("position_mm", "rotation_deg")} for c, v in errors.items()}
+    together = {k: stats([x for v in errors.values() for x in v[k]]) for k in ("position_mm", "rotation_deg")}
+    return {"all": together, **cameras}
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="7300-7319")
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
+    ap.add_argument("--rig-seed", type=int, default=0, help="the rig's lenses and mount errors (as record assembly)")
+    ap.add_argument("--calibration", default=None, metavar="CALIB.yaml",
+                    help="also into the base frame through this calibration (of the same rig seed and image size)")
     args = ap.parse_args(argv)
     seeds = seeds_arg(args.seeds)
-    config = AssemblyCellConfig(width=args.width, height=args.height)
+    config = AssemblyCellConfig(width=args.width, height=args.height, rig_seed=args.rig_seed)
+    calibration = read_calibration(args.calibration) if args.calibration else None
     detector = TagDetector()
     variants = {"depth": PartPoseConfig(), "no_depth": PartPoseConfig(depth=False)}
-    err = {v: {"camera": {}, "base_true": [], "base_published": []} for v in variants}
+    bases = ("true_camera_poses", "published_tf_static") + (("calibration",) if calibration else ())
+    err = {v: {"camera": {}, "base": {b: {} for b in bases}} for v in variants}
     shown, posed = {}, {}
     t0 = time.perf_counter()
     for seed in seeds:
@@ -79,35 +99,38 @@ def main(argv=None) -> dict:
                 cam_truth = tick.groundtruth["cameras"][name]
                 T_world_cam = np.asarray(cam_truth["T_world_camera"])
                 T_world_cam_pub = np.asarray(cam_truth["T_world_camera_published"])
+                intrinsics = frame.intrinsics
+                T_world_cam_by = {"true_camera_poses": T_world_cam, "published_tf_static": T_world_cam_pub}
+                if calibration is not None:
+                    entry = calibration.camera(name, frame.intrinsics)  # refused if another camera's
+                    if entry.setup != "eye-to-hand":
+                        raise SystemExit(f"{args.calibration}: camera {name!r} is not calibrated eye-to-hand")
+                    intrinsics = entry.intrinsics or intrinsics
+                    T_world_cam_by["calibration"] = invert_transform(T_base_world) @ entry.transform
                 visible = {o["id"] for o in cam_truth["objects"] if o["pixels"] >= MIN_PIXELS}
                 detections = detector.detect(frame.color)
                 depth_m = frame.depth_mm.astype(float) / 1000.0
                 for variant, pose_config in variants.items():
-                    poses = estimate_part_poses(detections, layout, frame.intrinsics, depth_m, pose_config)
+                    poses = estimate_part_poses(detections, layout, intrinsics, depth_m, pose_config)
                     per_cam = err[variant]["camera"].setdefault(name, {"position_mm": [], "rotation_deg": []})
                     for part, pose in poses.items():
                         T_true_cam = invert_transform(T_world_cam) @ truth[part]
                         per_cam["position_mm"].append(1000 * np.linalg.norm(pose.T_camera_part[:3, 3] - T_true_cam[:3, 3]))
                         per_cam["rotation_deg"].append(rotation_error_deg(pose.T_camera_part, T_true_cam))
                         T_true_base = T_base_world @ truth[part]
-                        for key, T_wc in (("base_true", T_world_cam), ("base_published", T_world_cam_pub)):
+                        for key, T_wc in T_world_cam_by.items():
                             T_est_base = T_base_world @ T_wc @ pose.T_camera_part
-                            err[variant][key].append(1000 * np.linalg.norm(T_est_base[:3, 3] - T_true_base[:3, 3]))
+                            per_base = err[variant]["base"][key].setdefault(name, {"position_mm": [], "rotation_deg": []})
+                            per_base["position_mm"].append(1000 * np.linalg.norm(T_est_base[:3, 3] - T_true_base[:3, 3]))
+                            per_base["rotation_deg"].append(rotation_error_deg(T_est_base, T_true_base))
                     if variant == "depth":
                         shown[name] = shown.get(name, 0) + len(visible)
                         posed[name] = posed.get(name, 0) + len(visible & set(poses))
     out = {"bench": "assembly_poses", "seeds": args.seeds, "size": f"{args.width}x{args.height}",
-           "seconds": round(time.perf_counter() - t0, 1)}
+           "rig_seed": args.rig_seed, "calibration": args.calibration, "seconds": round(time.perf_counter() - t0, 1)}
     for variant, e in err.items():
-        all_pos = [x for c in e["camera"].values() for x in c["position_mm"]]
-        all_rot = [x for c in e["camera"].values() for x in c["rotation_deg"]]
-        out[variant] = {
-            "camera_frame": {"all": {"position_mm": stats(all_pos), "rotation_deg": stats(all_rot)},
-                             **{c: {"position_mm": stats(v["position_mm"]), "rotation_deg": stats(v["rotation_deg"])}
-                                for c, v in e["camera"].items()}},
-            "base_frame_true_calibration_mm": stats(e["base_true"]),
-            "base_frame_published_tf_static_mm": stats(e["base_published"]),
-        }
+        out[variant] = {"camera_frame": per_camera_stats(e["camera"]),
+                        "base_frame": {b: per_camera_stats(by_camera) for b, by_camera in e["base"].items()}}
     out["posed_share"] = {c: round(posed[c] / shown[c], 3) if shown[c] else None for c in shown}
     print(json.dumps(out))
     return out

@@ -24,7 +24,14 @@ the sorting cell's rig with its lens distortion and mount errors, the sensor mod
 on), then what `hrcdata calibrate hand-eye RECORDING` does (board detection in the
 still frames, PnP with camera_info, /tf, every method), each camera's every method
 against its true pose from /groundtruth/cameras: rotation (deg) and translation (mm)
-error, and which method the left-out ranking keeps.
+error, and which method the left-out ranking keeps. --rig assembly-cell records the
+assembly cell's rig instead (`record calibration --rig assembly-cell`).
+
+    .venv/bin/python tools/bench_handeye.py --recorded --recording REC.mcap [--calibration CALIB.yaml]
+
+scores a recording `hrcdata record calibration` wrote (its set-up and knobs from its
+metadata) the same way and, with --calibration, each camera of the YAML `hrcdata
+calibrate hand-eye REC.mcap` wrote against the same truth.
 """
 
 from __future__ import annotations
@@ -70,51 +77,90 @@ def recorded(args) -> dict:
     import time
     from pathlib import Path
 
+    from hrcdata.recording.batch import record_episode
+    from hrcdata.sim.cells import CellFactory, config_class
+    from hrcdata.sim.cells.calibration.config import RIG_CELLS, SETUPS as CELL_SETUPS
+
+    if args.recording:  # score a recording made by `hrcdata record calibration` (and the YAML made of it)
+        import json as json_
+
+        from hrcdata.recording.reader import Recording
+
+        with Recording(args.recording) as recording:
+            meta = recording.metadata.get("hrcdata", {})
+        described = json_.loads(meta.get("config", "{}"))
+        setup = described.get("setup", "eye-to-hand")
+        rig = next((r for r, c in RIG_CELLS.items() if c == meta.get("cell")), None)
+        return {"bench": "handeye_recorded", "recording": args.recording, "calibration": args.calibration, "rig": rig,
+                "episode_seed": meta.get("seed"), **{k: described.get(k) for k in (
+                    "poses", "width", "height", "fps", "move_seconds", "hold_frames", "rig_seed")},
+                "setups": {setup: score_recording(Path(args.recording), setup, args.calibration)}}
+    out = {"bench": "handeye_recorded", "rig": args.rig, "poses_per_camera": args.poses, "width": args.width,
+           "height": args.height, "fps": args.fps, "move_seconds": args.move_seconds, "hold_frames": args.hold_frames,
+           "rig_seed": args.rig_seed, "seed": args.seed, "image_transport": args.image_transport,
+           "jpeg_quality": args.jpeg_quality, "setups": {}}
+    cell = RIG_CELLS[args.rig]
+    with tempfile.TemporaryDirectory(prefix="bench_handeye_") as tmp:
+        for setup in args.setups or CELL_SETUPS:
+            config = config_class(cell)(setup=setup, poses=args.poses, width=args.width, height=args.height,
+                                        fps=args.fps, move_seconds=args.move_seconds, hold_frames=args.hold_frames,
+                                        rig_seed=args.rig_seed)
+            path = Path(tmp) / f"{setup}.mcap"
+            t0 = time.perf_counter()
+            stats = record_episode(CellFactory(cell, config), args.seed, config.seconds, path,
+                                   image_transport=args.image_transport, jpeg_quality=args.jpeg_quality)
+            t_record = time.perf_counter() - t0
+            out["setups"][setup] = {"ticks": stats.ticks, "record_s": round(t_record, 1),
+                                    **score_recording(path, setup)}
+    return out
+
+
+def score_recording(path, setup: str, calibration_yaml: str | None = None) -> dict:
+    """What `hrcdata calibrate hand-eye` does on a calibration recording, every method of
+    every camera against its true pose from /groundtruth/cameras; with `calibration_yaml`
+    (a file `calibrate hand-eye` wrote of this recording) also each of its cameras."""
+    import time
+
     from hrcdata.calibration.handeye import calibrate_hand_eye
     from hrcdata.calibration.recorded import hand_eye_data_from_recording, true_camera_extrinsic
     from hrcdata.cli.calibrate import board_target
-    from hrcdata.recording.batch import record_episode
-    from hrcdata.sim.cells import CellFactory
-    from hrcdata.sim.cells.calibration.config import SETUPS as CELL_SETUPS, CalibrationCellConfig
 
-    out = {"bench": "handeye_recorded", "poses_per_camera": args.poses, "width": args.width, "height": args.height,
-           "fps": args.fps, "move_seconds": args.move_seconds, "hold_frames": args.hold_frames, "rig_seed": args.rig_seed,
-           "seed": args.seed, "image_transport": args.image_transport, "jpeg_quality": args.jpeg_quality, "setups": {}}
-    with tempfile.TemporaryDirectory(prefix="bench_handeye_") as tmp:
-        for setup in args.setups or CELL_SETUPS:
-            config = CalibrationCellConfig(setup=setup, poses=args.poses, width=args.width, height=args.height,
-                                           fps=args.fps, move_seconds=args.move_seconds, hold_frames=args.hold_frames,
-                                           rig_seed=args.rig_seed)
-            path = Path(tmp) / f"{setup}.mcap"
-            t0 = time.perf_counter()
-            stats = record_episode(CellFactory("calibration", config), args.seed, config.seconds, path,
-                                   image_transport=args.image_transport, jpeg_quality=args.jpeg_quality)
-            t_record = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            found = hand_eye_data_from_recording(path, board_target(setup, None, None, None, None))
-            cameras = {}
-            for name, cam in found.cameras.items():
-                if cam.data is None:
-                    cameras[name] = {"note": cam.note}
-                    continue
-                solution = calibrate_hand_eye(cam.data)
-                _, truth = true_camera_extrinsic(path, name)
-                table = {}
-                for r in solution.results:
-                    rot, trans = pose_error(r.T_camera, truth)
-                    table[r.method] = {"rotation_deg": round(rot, 4), "translation_mm": round(trans * 1e3, 3),
-                                       "loo_reprojection_mrad": round(r.residuals.loo_reprojection_rms_mrad, 4)}
-                best = solution.best.method
-                cameras[name] = {"poses_with_board": cam.stations_seen, "rejected": cam.rejected, "methods": table,
-                                 "skipped": solution.skipped, "selected": best,
-                                 "selected_rotation_deg": table[best]["rotation_deg"],
-                                 "selected_translation_mm": table[best]["translation_mm"],
-                                 "ratio_selected_to_tsai_rotation": round(
-                                     table[best]["rotation_deg"] / table["tsai"]["rotation_deg"], 4)
-                                 if "tsai" in table else None}
-            out["setups"][setup] = {"ticks": stats.ticks, "record_s": round(t_record, 1),
-                                    "calibrate_s": round(time.perf_counter() - t0, 1), "still_poses": found.stations,
-                                    "cameras": cameras}
+    t0 = time.perf_counter()
+    found = hand_eye_data_from_recording(path, board_target(setup, None, None, None, None))
+    cameras = {}
+    for name, cam in found.cameras.items():
+        if cam.data is None:
+            cameras[name] = {"note": cam.note}
+            continue
+        solution = calibrate_hand_eye(cam.data)
+        _, truth = true_camera_extrinsic(path, name)
+        table = {}
+        for r in solution.results:
+            rot, trans = pose_error(r.T_camera, truth)
+            table[r.method] = {"rotation_deg": round(rot, 4), "translation_mm": round(trans * 1e3, 3),
+                               "loo_reprojection_mrad": round(r.residuals.loo_reprojection_rms_mrad, 4)}
+        best = solution.best.method
+        cameras[name] = {"poses_with_board": cam.stations_seen, "rejected": cam.rejected, "methods": table,
+                         "skipped": solution.skipped, "selected": best,
+                         "selected_rotation_deg": table[best]["rotation_deg"],
+                         "selected_translation_mm": table[best]["translation_mm"],
+                         "ratio_selected_to_tsai_rotation": round(
+                             table[best]["rotation_deg"] / table["tsai"]["rotation_deg"], 4)
+                         if "tsai" in table else None}
+    out = {"calibrate_s": round(time.perf_counter() - t0, 1), "still_poses": found.stations, "cameras": cameras}
+    if calibration_yaml:
+        from hrcdata.calibration.files import read_calibration
+        from hrcdata.recording.reader import Recording
+
+        calibration = read_calibration(calibration_yaml)
+        with Recording(path) as recording:
+            intrinsics = recording.intrinsics
+        for name in sorted(calibration.cameras):
+            entry = calibration.camera(name, intrinsics.get(name))
+            _, truth = true_camera_extrinsic(path, name)
+            rot, trans = pose_error(entry.transform, truth)
+            cameras.setdefault(name, {})["yaml"] = {"method": entry.method, "rotation_deg": round(rot, 4),
+                                                    "translation_mm": round(trans * 1e3, 3)}
     return out
 
 
@@ -128,6 +174,12 @@ def main():
     parser.add_argument("--hold-frames", type=int, default=3, help="recorded: frames held at each pose")
     parser.add_argument("--rig-seed", type=int, default=0, help="recorded: the rig (lenses, mount errors)")
     parser.add_argument("--setups", nargs="+", choices=SETUPS, help="recorded: only these set-ups [default: both]")
+    parser.add_argument("--rig", choices=("sorting-cell", "assembly-cell"), default="sorting-cell",
+                        help="recorded: the rig calibrated (as `record calibration --rig`)")
+    parser.add_argument("--recording", default=None, metavar="MCAP",
+                        help="recorded: score this `record calibration` recording instead of recording one")
+    parser.add_argument("--calibration", default=None, metavar="CALIB.yaml",
+                        help="with --recording: also score this calibration YAML made of it (`calibrate hand-eye`)")
     parser.add_argument("--image-transport", choices=("compressed", "raw"), default="compressed",
                         help="recorded: how the images are written (as `record calibration --image-transport`)")
     parser.add_argument("--jpeg-quality", type=int, default=90, help="recorded: JPEG quality of compressed colour")
