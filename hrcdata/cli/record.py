@@ -124,9 +124,13 @@ def batch_run_options(command):
 @batch_run_options
 @image_transport_options("compressed", "Compressed files hold 0.27-0.29 of raw ones' bytes, colour within "
                          "about 2 grey levels, depth exact (BENCHMARKS.md, \"Compressed recording\").")
+@click.option("--typed", is_flag=True,
+              help="The typed cell (sorting-typed domain, thesis ch. 8): the human tires and rests and shows "
+                   "thumbs gestures, the Panda switches between its two speeds; files sorting-typed_<seed>_<k>.mcap "
+                   "with the types, gestures and modes in /groundtruth/agents.")
 @quiet_option
 def sorting(episodes, seconds, seed, out_dir, overwrite, append, start_time, jobs, executor, scheduler, compression,
-            image_transport, jpeg_quality, quiet, **knobs):
+            image_transport, jpeg_quality, typed, quiet, **knobs):
     """Record onion-sorting episodes (three RGB-D cameras).
 
     Writes OUT/sorting_<seed>_<k>.mcap for k = 0..episodes-1; episode k is simulated
@@ -142,8 +146,12 @@ def sorting(episodes, seconds, seed, out_dir, overwrite, append, start_time, job
 
     if overwrite and append:
         raise BadInputError("--overwrite replaces OUT and --append adds to it: pass one of them")
-    config = sorting_config(knobs)
-    return _record_batch(CellFactory("sorting", config), out_dir, episodes=episodes, seconds=seconds, seed=seed,
+    if typed:
+        from hrcdata.sim.cells.sorting.typed import TypedSortingCellConfig
+        cell, config = "sorting-typed", cell_config(TypedSortingCellConfig, knobs)
+    else:
+        cell, config = "sorting", sorting_config(knobs)
+    return _record_batch(CellFactory(cell, config), out_dir, episodes=episodes, seconds=seconds, seed=seed,
                          overwrite=overwrite, append=append, start_time=start_time, jobs=jobs, executor=executor,
                          scheduler=scheduler, compression=compression, image_transport=image_transport,
                          jpeg_quality=jpeg_quality, quiet=quiet)

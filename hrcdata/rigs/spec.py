@@ -30,6 +30,10 @@ RIG_RECORD = "hrcdata.rig"
 # The MCAP metadata record the markers on a task's objects travel in (key "layout": the
 # JSON of a tag layout, `hrcdata.perception.apriltags.TagLayout`; the assembly cell's parts).
 TAGS_RECORD = "hrcdata.tags"
+# The MCAP metadata record of a recording of a typed team (the sorting-typed domain): its
+# domain, type names, signals and where the human shows its gestures ("gesture_region": JSON
+# {"frame", "centre", "radius_m"}); written by the typed sorting cell, read by extract --typed.
+TYPED_RECORD = "hrcdata.typed"
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,12 @@ CELLS: dict[str, CellEntry] = {
     "sorting": CellEntry("hrcdata.sim.cells.sorting.cell:SortingCell", "hrcdata.sim.cells.sorting.config:SortingCellConfig",
                          "human-robot onion sorting on a conveyor, three RGB-D cameras (thesis 6.2.2)",
                          rig="hrcdata.sim.cells.sorting.config:sorting_rig"),
+    "sorting-typed": CellEntry("hrcdata.sim.cells.sorting.typed:TypedSortingCell",
+                               "hrcdata.sim.cells.sorting.typed:TypedSortingCellConfig",
+                               "the sorting cell with the human's fatigue and thumbs gestures and the Panda's two "
+                               "speeds (the sorting-typed domain's rules, thesis ch. 8)",
+                               rig="hrcdata.sim.cells.sorting.config:sorting_rig",
+                               records="hrcdata.sim.cells.sorting.typed:typed_records"),
     "calibration": CellEntry("hrcdata.sim.cells.calibration.cell:CalibrationCell",
                              "hrcdata.sim.cells.calibration.config:CalibrationCellConfig",
                              "a hand-eye calibration run in the sorting cell's rig: a ChArUco board on the gripper "

@@ -370,10 +370,14 @@ class SortingCell(SceneOwner, SortingActions):
                 state, sorter.action_under_way(), decided_in_interaction=bool(sorter.decision_state.interaction))
             sorter.interrupted_this_tick = bool(preempt)
             if current is None or current.done or preempt:
-                action = self._robot_decision(state) if sorter is self.robot else expert_policy(state, sorter.name)
+                action = self._decision(sorter, state)
                 sorter.decision_state = state
                 sorter.primitive = self._make_primitive(sorter, action)
                 sorter.decided_this_tick = True
+
+    def _decision(self, sorter: Sorter, state: LocalState) -> int:
+        """The action `sorter` starts in `state` (the typed cell adds its signals here)."""
+        return self._robot_decision(state) if sorter is self.robot else expert_policy(state, sorter.name)
 
     def _robot_decision(self, state: LocalState) -> int:
         if self.robot_policy is None:
