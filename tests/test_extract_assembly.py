@@ -140,3 +140,18 @@ def test_another_tasks_rig_is_refused_in_one_line(extracted):
         assert "\n" not in str(err.value)
         with pytest.raises(BadInputError, match="cannot label the sorting task"):
             assembly.make_labeler("rules").label(rec, [object()], sorting_rig)
+
+
+def test_odec_airl_trains_on_the_extracted_dataset(extracted, tmp_path):
+    """The dataset extract writes is what `train odec-airl` takes (issue 31 s. 2): its
+    model folder's policy rows are the (team, state) pairs the extracted steps visit."""
+    _, out = extracted
+    model = tmp_path / "odec"
+    assert main(["train", "odec-airl", str(out), "--out", str(model), "--iterations", "1", "--quiet"]) == 0
+    doc = json.loads((model / "model.json").read_text())
+    assert doc["domain"] == "assembly-open" and doc["demonstrations"]["absent_agent_steps"] > 0
+    steps = pd.read_parquet(out / "steps.parquet")
+    for agent in ("robot", "human"):
+        seen = steps[(steps.agent == agent) & ~steps["absent"] & (steps.obs_state >= 0)]
+        table = pd.read_csv(model / f"policy_{agent}.csv")
+        assert set(zip(table.team, table.state)) == set(zip(seen.team, seen.obs_state))
