@@ -100,8 +100,11 @@ def synthetic_hand_eye_scene(setup: str, n_poses: int, seed: int, board_size_m=(
 
 
 def pose_error(T_estimate: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
-    """(rotation error in degrees, translation error in metres) between two transforms."""
-    from hrcdata.calibration.handeye import rotation_angle_deg
+    """(rotation error in degrees, translation error in metres) between two transforms.
 
+    The angle is that of the nearest rotation to the relative one: a true pose from a
+    renderer's float32 view matrix is orthonormal only to ~1e-7, which through the
+    trace (arccos near 1) blurs angles below ~0.02 degrees (a 0.0095 degree error read 0)."""
     D = invert_transform(T_true) @ np.asarray(T_estimate)
-    return rotation_angle_deg(D[:3, :3]), float(np.linalg.norm(np.asarray(T_estimate)[:3, 3] - T_true[:3, 3]))
+    angle = float(np.degrees(Rotation.from_matrix(D[:3, :3]).magnitude()))
+    return angle, float(np.linalg.norm(np.asarray(T_estimate)[:3, 3] - T_true[:3, 3]))
