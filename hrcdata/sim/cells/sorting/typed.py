@@ -18,11 +18,13 @@ Each agent's decisions are its steps in the domain's sense:
   `COLLABORATIVE_COMPLETION` (0.5) of a collaborative one's (the domain's collaborative
   robot completes a task action in a step with that probability, a super one every
   step: twice as fast); its joints stay within their velocity limits, so the fastest
-  segments are capped (`PandaArm`). A signal (SpeedUp / SlowDown) is a hold of the
-  arm for the Noop time; the mode changes when it ends.
-- A fatigued human moves `fatigued_slowdown` times slower (its gestures and rests; its
-  task actions take no effect in the domain, and its expert takes none). Rule 5: the
-  agents interact only while the human is unfatigued.
+  segments are capped (`PandaArm`). A signal (SpeedUp / SlowDown) is the arm held
+  still for `signal_hold_s` (a real cell would light a lamp meanwhile); the mode
+  changes when it ends.
+- A fatigued human moves `fatigued_slowdown` times slower (its gestures; its task
+  actions take no effect in the domain, and its expert takes none) and each of its rest
+  steps (Noop) lasts `rest_step_s`. Rule 5: the agents interact only while the human is
+  unfatigued.
 - A gesture: the gloved right hand rises to `GESTURE_PALM` (in front of the right
   shoulder, away from every named region, so the end-effector location it keeps is the
   one it had: a gesture is a Noop for the sorting task), curls into a fist with the
@@ -86,6 +88,10 @@ class TypedSortingCellConfig(SortingCellConfig):
     gesture_hold_s: float = knob(1.2, "how long the human holds a thumbs gesture", Range(0.2, 5.0), unit="s")
     gesture_move_s: float = knob(0.8, "how long the human's hand takes to the gesture pose and back (each way)",
                                  Range(0.1, 5.0), unit="s")
+    rest_step_s: float = knob(1.0, "how long each of a fatigued human's rest steps (Noop) lasts", Range(0.1, 10.0),
+                              unit="s")
+    signal_hold_s: float = knob(0.8, "how long the Panda holds still while it signals its new mode (SpeedUp / "
+                                     "SlowDown)", Range(0.1, 5.0), unit="s")
 
 
 def typed_records(config: TypedSortingCellConfig) -> dict[str, dict[str, str]]:
@@ -161,6 +167,14 @@ class TypedSortingCell(SortingCell):
         bases[i] = state.index
         joint = domain.encode(np.array([bases]), np.array([self.types]), np.array([self.indication]))
         typed = int(domain.expert_actions(joint, np.array([self.belief_fatigued()]))[0, i])
+        if i == ROBOT and hasattr(self.robot_policy, "typed_action"):
+            # A learned typed robot (`hrcdata.irl.typed_closed_loop`) picks from its typed
+            # state and the belief the scripted robot acts on; the human's signals are not
+            # its own: invalid, run as Noop.
+            typed = int(self.robot_policy.typed_action(int(joint[0, ROBOT]), self.belief_fatigued()))
+            if typed in domain.SIGNALS[self.human.name]:
+                self.robot.invalid_actions += 1
+                typed = int(Action.Noop)
         self.decision_typed[i] = (self.types[i], self.indication[i])
         if typed >= domain.N_TASK_ACTIONS or (i == HUMAN and self.types[HUMAN] == 1):
             self.typed_action[i] = typed       # a signal, or the fatigued human's rest (Noop)
@@ -174,20 +188,29 @@ class TypedSortingCell(SortingCell):
         typed = self.typed_action[i]
         if typed in GESTURE_TWIST:
             return self._gesture_primitive(s, typed)
+        hold = {domain.SPEED_UP: self.config.signal_hold_s, domain.SLOW_DOWN: self.config.signal_hold_s}.get(typed)
+        if i == HUMAN and self.types[HUMAN] == 1 and typed == Action.Noop:
+            hold = self.config.rest_step_s
+        if hold is not None:  # a signal or a rest: the hand holds where it is
+            s.decisions += 1
+            return Primitive(int(Action.Noop), [Segment(self._hold_ticks(s, hold), s.pose.copy())], s.decisions)
         return super()._make_primitive(s, action)
+
+    def _hold_ticks(self, s: Sorter, seconds: float) -> int:
+        j = self.config.timing_jitter
+        factor = s.rng.uniform(1.0 - j, 1.0 + j) if j > 0 else 1.0
+        return max(1, int(round(seconds * factor * self.config.fps)))
 
     def _gesture_primitive(self, s: Sorter, gesture: int) -> Primitive:
         """Raise the gloved hand to the gesture pose, fist and thumb out, rolled thumb up
         or down; hold; go back to where it was (module docstring)."""
-        fps, j = self.config.fps, self.config.timing_jitter
         slow = self.config.fatigued_slowdown if self.types[HUMAN] == 1 else 1.0
         hand = s.body.hand
         here, before = s.pose.copy(), hand.target.copy()
         pose = np.array([*GESTURE_PALM, GESTURE_TWIST[gesture], GESTURE_TILT[gesture], 0.0])
 
         def ticks(seconds):
-            factor = s.rng.uniform(1.0 - j, 1.0 + j) if j > 0 else 1.0
-            return max(1, int(round(seconds * slow * factor * fps)))
+            return self._hold_ticks(s, seconds * slow)
 
         def shown(value):
             def apply():
