@@ -147,6 +147,11 @@ class ClassicalDetector:
         glove = cv2.morphologyEx(glove.astype(np.uint8), cv2.MORPH_CLOSE, self._glove_kernel)
         return onion, glove
 
+    def glove_mask(self, color: np.ndarray) -> np.ndarray:
+        """The glove's colour mask (uint8, 1 inside) of an RGB frame, closed as `detect` closes it:
+        what a rule on the glove's shape reads (`hrcdata.labelers.sorting.typed`)."""
+        return self._masks(cv2.cvtColor(color, cv2.COLOR_RGB2HSV))[1]
+
     def _blobs(self, mask: np.ndarray, depth_m, size_m: tuple[float, float], area_px: tuple,
                split: bool = False) -> list[_Blob]:
         """The components of `mask` that fit the object (module docstring, step 3); with

@@ -54,28 +54,39 @@ class Labeler(Protocol):
 
 def extract_episode(path, perception: Perception, labeler: Labeler, config: ExtractConfig = ExtractConfig(),
                     sha256: str | None = None, rig: RigChoice = RigChoice(), recover: bool = False,
-                    on_perceived=None) -> EpisodeSteps:
+                    on_perceived=None, typed: bool = False) -> EpisodeSteps:
     """Steps of one recording (module docstring), read with the rig `rig` picks
     (`hrcdata.rigs.resolve_rig`: a --rig file, the recording's own, the task's default).
     With `recover`, frames whose images do not decode are dropped and listed in the
     episode's note (which the dataset's provenance keeps). `on_perceived` (a perception
     that tracks, e.g. `DetectorPerception`, only) sees the perception pass's
-    `PerceivedRecording`: the tracks the steps were labelled from, without a second pass."""
+    `PerceivedRecording`: the tracks the steps were labelled from, without a second pass.
+    `typed`: the typed labels too (`hrcdata.extraction.typed`; a typed recording only)."""
     from hrcdata.recording import Recording
 
     with Recording(path, recover=recover) as recording:
         resolved = resolve_rig(recording, rig)
         # A labeler that reads camera frames gathers them in perception's pass: one read.
         collector = labeler.frame_collector(resolved.spec) if hasattr(labeler, "frame_collector") else None
+        typing = None
+        if typed:
+            from hrcdata.extraction.typed import TypedLabelling
+            typing = TypedLabelling(recording, resolved.spec, path)
         extra = {} if on_perceived is None else {"on_perceived": on_perceived}
-        scene = perception.scene_frames(recording, resolved.spec, on_synced=collector, **extra)
+        scene = perception.scene_frames(recording, resolved.spec,
+                                        on_synced=typing.chain(collector) if typing else collector, **extra)
         if not scene:
             raise BadInputError(f"{path}: no synchronised frames to extract (an empty episode)")
         labels = labeler.label(recording, scene, resolved.spec, frames=collector)
+        if typing:
+            labels = typing.relabel(labels, scene)
+            typing.read_speeds(recording, [f.stamp_ns for f in scene], resolved.spec)
         truth = _truth_by_stamp(recording)
         dropped = list(dict.fromkeys(recording.dropped))
     out = steps_of_labels(path, sha256 or sha256_file(Path(path)), [f.stamp_ns for f in scene], labels, truth,
                           config, task=resolved.spec.task)
+    if typing:
+        typing.apply(out, [f.stamp_ns for f in scene], truth)
     recovered = f"--recover dropped {len(dropped)}: " + " | ".join(dropped) if dropped else None
     # A labeler standing in for the one asked for says so (e.g. the assembly rules for extract's default sanet).
     substituted = getattr(labeler, "note", None)
@@ -111,6 +122,7 @@ class Pipeline:
     config: ExtractConfig = field(default_factory=ExtractConfig)
     options: PipelineOptions = field(default_factory=PipelineOptions)
     rig: RigChoice = field(default_factory=RigChoice)   # which rig each recording is read with
+    typed: bool = False                                 # the typed labels too (extract --typed)
 
     def build(self, task: str | None = None) -> tuple[Perception, Labeler]:
         """The perception and the labeler of `task` (default the rig choice's), the latter
@@ -135,7 +147,8 @@ class Pipeline:
 
     def describe(self) -> dict:
         return {"perception": self.perception, "labeler": self.labeler, "extract": asdict(self.config),
-                "options": self.options.given(), "rig_choice": self.rig.describe()}
+                "options": self.options.given(), "rig_choice": self.rig.describe(),
+                **({"typed": True} if self.typed else {})}
 
     def weight_files(self) -> list[Path]:
         """The network weights this pipeline loads (the shipped ones where none are given)."""
@@ -183,7 +196,7 @@ def _run(job: _Job) -> EpisodeSteps | str:
     try:
         perception, labeler = job.pipeline.build(recording_task(job.path, job.pipeline.rig))
         return extract_episode(job.path, perception, labeler, job.pipeline.config, sha256=job.sha256,
-                               rig=job.pipeline.rig, recover=job.pipeline.options.recover)
+                               rig=job.pipeline.rig, recover=job.pipeline.options.recover, typed=job.pipeline.typed)
     except HrcdataError as err:
         return str(err)
 

@@ -63,14 +63,18 @@ def recordings_in(paths) -> list[Path]:
               help="The robot's gripper joints on /joint_states, whose opening tells the labelers when it "
                    "holds an onion; 'none' ignores the gripper [default: the rig's; the sorting cell's are "
                    "panda_finger_joint1,panda_finger_joint2; a recording without them gets no gripper evidence].")
+@click.option("--typed", is_flag=True,
+              help="Also label the typed team (recordings of `record sorting --typed`): the human's thumbs gestures "
+                   "from the glove in the camera facing it, the robot's mode from its joint speeds, into a "
+                   "sorting-typed dataset (format 3, type and gesture columns).")
 @knob_options(ExtractConfig, [f.name for f in fields(ExtractConfig)])
 @recover_option
 @jobs_option
 @executor_options
 @quiet_option
 def extract(recordings, out, overwrite, resume, calibration, detector, detector_weights, classical, blemish_weights,
-            no_blemish, labeler_weights, rig_file, task, workspace, cameras, verdict_cameras, gripper_joints, recover,
-            jobs, executor, scheduler, quiet, **values):
+            no_blemish, labeler_weights, rig_file, task, workspace, cameras, verdict_cameras, gripper_joints, typed,
+            recover, jobs, executor, scheduler, quiet, **values):
     """Turn RECORDINGS (files, rosbag2 folders, folders of recordings) into a
     trajectory DATASET of their task (sorting-team; assembly-open for the assembly
     cell's, with the team id and absent rows): one row per decision of each agent,
@@ -94,7 +98,11 @@ def extract(recordings, out, overwrite, resume, calibration, detector, detector_
                                                                               labeler_weights)), blemish, recover)
     rig = rig_choice(rig_file, task, workspace, agent_cameras(cameras, "--camera"),
                      agent_cameras(verdict_cameras, "--verdict-camera"), gripper_joints)
-    pipeline = Pipeline(perception="detector", labeler=config.labeler, config=config, options=options, rig=rig)
+    if typed:
+        from hrcdata.extraction.typed import check_typed
+        check_typed(paths)
+    pipeline = Pipeline(perception="detector", labeler=config.labeler, config=config, options=options, rig=rig,
+                        typed=typed)
     inputs = [*paths, *(p for p in (calibration, detector_weights, labeler_weights, blemish_weights, rig_file)
                         if p is not None)]
     with claim_output(out, kind="dir", inputs=inputs, overwrite=overwrite or resume) as target:
@@ -110,7 +118,10 @@ def extract(recordings, out, overwrite, resume, calibration, detector, detector_
         if not batch.episodes:
             raise BadInputError(f"no recording could be extracted ({len(batch.failures)} failed); nothing written")
         provenance = {"generator": "hrcdata extract", "package_version": __version__, **pipeline.describe()}
-        dataset = to_dataset(batch.episodes, provenance)
+        make_dataset = to_dataset
+        if typed:
+            from hrcdata.extraction.typed import to_typed_dataset as make_dataset
+        dataset = make_dataset(batch.episodes, provenance)
         dataset.write(target)
         import shutil
         shutil.rmtree(cache, ignore_errors=True)  # the dataset holds it all now

@@ -1,0 +1,82 @@
+"""Benchmark: `hrcdata extract --typed` on typed sorting recordings (issue 32 s. 3): the
+human's gesture labels (from the glove in cam_robot) and the robot's mode labels (from
+its /joint_states speeds) against the ground truth.
+
+    nice .venv/bin/hrcdata record sorting --typed --episodes 4 --seconds 90 --seed 9900 \\
+        --width 320 --height 240 --passerby-stop 0 --cameras cam_robot,cam_human --jobs 2 \\
+        --out /tmp/typed/bench
+    nice .venv/bin/python tools/bench_typed_labels.py /tmp/typed/bench --jobs 2
+
+Each recording goes through the pipeline `hrcdata extract --typed` runs
+(`hrcdata.extraction.Pipeline(typed=True)`, its default labeler); nothing of /groundtruth
+reaches a label. Scores (`hrcdata.extraction.typed.typed_accuracy`): per agent, on the
+extracted steps (truth of the middle frame) and on the truth's own steps (the extracted
+step holding each true step's middle frame): the type (the robot's mode, the human's
+fatigue) and the gesture / signal (or none), the recall of the true signals and the
+precision of the labelled ones. The reference measured on the same steps: the majority
+labels (always collaborative / unfatigued, never a signal), what a labeler that reads
+nothing gets. Prints one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def majority(episodes, truths) -> dict:
+    """`typed_accuracy` of labels that say the first type and no signal everywhere."""
+    from hrcdata.extraction.typed import typed_accuracy
+
+    blank = []
+    for ep in episodes:
+        cols = {agent: {**c, "type_index": np.where(c["type_index"] >= 0, 0, -1),
+                        "gesture_action": np.where(c["gesture_action"] >= 0, 0, -1)} for agent, c in ep.columns.items()}
+        blank.append(type(ep)(ep.path, ep.sha256, ep.frames, cols, ep.has_groundtruth, ep.rig, ep.task, ep.note))
+    return typed_accuracy(blank, truths)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("recordings", nargs="+", type=Path, help="typed recordings or folders of them")
+    parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--labeler", default=None, help="the sorting labeler [default: extract's]")
+    args = parser.parse_args(argv)
+
+    from hrcdata.cli.extract import recordings_in
+    from hrcdata.extraction import ExtractConfig, Pipeline, extract_batch
+    from hrcdata.extraction.episodes import _truth_by_stamp
+    from hrcdata.extraction.typed import check_typed, typed_accuracy
+    from hrcdata.recording import Recording
+
+    paths = recordings_in(args.recordings)
+    check_typed(paths)
+    config = ExtractConfig(**({"labeler": args.labeler} if args.labeler else {}))
+    t0 = time.perf_counter()
+    batch = extract_batch(paths, Pipeline(labeler=config.labeler, config=config, typed=True), jobs=args.jobs)
+    wall = time.perf_counter() - t0
+    if batch.failures:
+        for path, error in batch.failures:
+            print(f"bench_typed_labels: {path}: {error}", file=sys.stderr)
+        return 1
+    truths = []
+    for ep in batch.episodes:
+        with Recording(ep.path) as recording:
+            truths.append(_truth_by_stamp(recording))
+    rounded = lambda d: {a: {k: round(v, 4) if isinstance(v, float) else v for k, v in e.items()}  # noqa: E731
+                         for a, e in d.items()}
+    print(json.dumps({"bench": "typed_labels", "recordings": [str(p) for p in paths], "labeler": config.labeler,
+                      "frames": int(sum(e.frames for e in batch.episodes)),
+                      "labels": rounded(typed_accuracy(batch.episodes, truths)),
+                      "reference_majority": rounded(majority(batch.episodes, truths)),
+                      "extract_wall_s": round(wall, 1)}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
