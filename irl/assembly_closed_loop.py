@@ -133,7 +133,7 @@ def evaluate(model_dir: str | Path, settings: AssemblyClosedLoopSettings, run_ep
     other of oDec-AIRL / Dec-AIRL) and of the scripted expert; ``run_episode`` the cell's
     (`hrcdata.sim.cells.assembly.closed_loop.run_episode`). Both folders are read before
     any episode starts, so a bad one is one line."""
-    from hrcdata.parallel import WorkerDied, run_pool
+    from hrcdata.irl.closed_loop import run_episodes
 
     models = [AssemblyModel.load(model_dir)]
     if baseline_dir is not None:
@@ -151,21 +151,11 @@ def evaluate(model_dir: str | Path, settings: AssemblyClosedLoopSettings, run_ep
     tasks = [{"policy": name, "seed": settings.seed + k, "robot_table": table, "closed": closed,
               "cell": settings.cell(), "max_steps": settings.max_steps}
              for name, table, closed in policies for k in range(settings.episodes)]
-    rows: dict[tuple[str, int], dict] = {}
-
-    def collect(task, row):
-        if isinstance(row, WorkerDied):
-            raise RuntimeError(f"assembly closed-loop episode {task['policy']} seed {task['seed']}: {row}")
-        rows[task["policy"], task["seed"]] = row
-        if on_episode is not None:
-            on_episode(row)
-
-    run_pool(run_episode, tasks, jobs, collect)
+    rows = run_episodes(run_episode, tasks, jobs, "policy", "assembly closed-loop", on_episode)
     out = {"model_dir": str(model_dir), "baseline_dir": None if baseline_dir is None else str(baseline_dir),
            "domain": DOMAIN, "settings": dataclasses.asdict(settings), "policies": {}}
     for name, _, closed in policies:
-        episode_rows = [rows[name, t["seed"]] for t in tasks if t["policy"] == name]
-        out["policies"][name] = {"closed": closed, "episodes": episode_rows, "total": summarise(episode_rows)}
+        out["policies"][name] = {"closed": closed, "episodes": rows[name], "total": summarise(rows[name])}
     saved = None
     if len(models) == 2:
         open_name = next(names[m.model_dir] for m in models if not m.closed)

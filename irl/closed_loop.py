@@ -202,6 +202,30 @@ def run_episode(task: dict) -> dict:
     return {"robot": task["robot"], "seed": task["seed"], **counts, **sort_scores(counts)}
 
 
+def run_episodes(run_episode, tasks: list[dict], jobs: int, key: str, what: str, on_episode=None
+                 ) -> dict[str, list[dict]]:
+    """Run closed-loop episode ``tasks`` (dicts with ``key`` naming the policy and
+    ``seed``) through ``run_episode`` in ``jobs`` worker processes; each policy's rows in
+    the tasks' order. A worker that died is one error naming ``what`` episode it ran.
+    The sorting, typed-sorting and assembly closed loops share it."""
+    from hrcdata.parallel import WorkerDied, run_pool
+
+    rows: dict[tuple[str, int], dict] = {}
+
+    def collect(task, row):
+        if isinstance(row, WorkerDied):
+            raise RuntimeError(f"{what} episode {task[key]} seed {task['seed']}: {row}")
+        rows[task[key], task["seed"]] = row
+        if on_episode is not None:
+            on_episode(row)
+
+    run_pool(run_episode, tasks, jobs, collect)
+    out: dict[str, list[dict]] = {}
+    for t in tasks:
+        out.setdefault(t[key], []).append(rows[t[key], t["seed"]])
+    return out
+
+
 def summarise(rows: list[dict]) -> dict:
     """Totals of the counts over episodes (the senses' too, where there are any), pooled
     precision and recall, and per-episode means of the counts."""
@@ -209,6 +233,16 @@ def summarise(rows: list[dict]) -> dict:
     total = {k: int(sum(r[k] for r in rows)) for k in keys}
     return {"episodes": len(rows), **total, **sort_scores(total),
             **{f"{k}_per_episode": total[k] / len(rows) for k in ("adverse", "correct", "wrong", "invalid_actions")}}
+
+
+def check_episodes(episodes: int, seconds: float, seed: int) -> None:
+    """The run settings every cell's closed loop takes, or one line naming the option."""
+    if episodes < 1:
+        raise BadInputError(f"--episodes must be positive, got {episodes}")
+    if not seconds > 0:
+        raise BadInputError(f"--seconds must be positive, got {seconds}")
+    if seed < 0:
+        raise BadInputError(f"--seed must be non-negative, got {seed}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -231,12 +265,7 @@ class ClosedLoopSettings:
         return "simulator" if self.senses is None else "perception"
 
     def __post_init__(self):
-        if self.episodes < 1:
-            raise BadInputError(f"--episodes must be positive, got {self.episodes}")
-        if not self.seconds > 0:
-            raise BadInputError(f"--seconds must be positive, got {self.seconds}")
-        if self.seed < 0:
-            raise BadInputError(f"--seed must be non-negative, got {self.seed}")
+        check_episodes(self.episodes, self.seconds, self.seed)
         if not 0.0 <= self.noise <= 1.0:
             raise BadInputError(f"--noise must be a flip rate in [0, 1], got {self.noise}")
         if self.interaction not in INTERACTION_SOURCES:
@@ -259,7 +288,6 @@ def evaluate(model_dir: str | Path, settings: ClosedLoopSettings, jobs: int = 1,
     "cell", robot: {"episodes": [rows], "total": summary}}. The model folder is checked once,
     here, so a bad one is one line before any episode starts."""
     from hrcdata.irl.team_model import TeamPolicy
-    from hrcdata.parallel import WorkerDied, run_pool
 
     model_dir = Path(model_dir)
     learner = TeamPolicy.load(model_dir).learner if "learned" in robots else None
@@ -267,20 +295,10 @@ def evaluate(model_dir: str | Path, settings: ClosedLoopSettings, jobs: int = 1,
     tasks = [{"robot": robot, "model_dir": str(model_dir), "seed": settings.seed + k, "seconds": settings.seconds,
               "noise": settings.noise, "interaction": settings.interaction, "cell": cell, "senses": settings.senses}
              for robot in robots for k in range(settings.episodes)]
-    rows: dict[tuple[str, int], dict] = {}
-
-    def collect(task, row):
-        if isinstance(row, WorkerDied):
-            raise RuntimeError(f"closed-loop episode {task['robot']} seed {task['seed']}: {row}")
-        rows[task["robot"], task["seed"]] = row
-        if on_episode is not None:
-            on_episode(row)
-
-    run_pool(run_episode, tasks, jobs, collect)
+    rows = run_episodes(run_episode, tasks, jobs, "robot", "closed-loop", on_episode)
     described = {f.name: getattr(settings, f.name) for f in dataclasses.fields(settings) if f.name != "senses"}
     described.update(robot_view=settings.robot_view, senses=None if settings.senses is None else repr(settings.senses))
     out = {"model_dir": str(model_dir), "learner": learner, "settings": described, "cell": cell}
     for robot in robots:
-        episode_rows = [rows[robot, t["seed"]] for t in tasks if t["robot"] == robot]
-        out[robot] = {"episodes": episode_rows, "total": summarise(episode_rows)}
+        out[robot] = {"episodes": rows[robot], "total": summarise(rows[robot])}
     return out

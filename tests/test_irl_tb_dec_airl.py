@@ -92,6 +92,11 @@ def test_cli_trains_and_refuses_bad_input_in_one_line(data, tmp_path, capsys):
     doc = json.loads((out / "model.json").read_text())
     assert doc["actor_input"] == "local+belief" and doc["domain"] == "sorting-typed"
     assert len(open(out / "policy_robot.csv").readlines()) == 1 + T.N_STATES * 11
+    # --without-belief: Table 8.1's Dec-AIRL, one policy row per state.
+    assert train(root / "ds", root / "belief", tmp_path / "dec", "--iterations", "1", "--without-belief") == 0
+    doc = json.loads((tmp_path / "dec" / "model.json").read_text())
+    assert doc["learner"] == "typed-dec-airl" and doc["actor_input"] == "local" and doc["belief_bins"] is None
+    assert len(open(tmp_path / "dec" / "policy_robot.csv").readlines()) == 1 + T.N_STATES
     capsys.readouterr()
     # A dataset without types: one line, non-zero exit, nothing written.
     from hrcdata.datasets.trajectories import TrajectoryDataset

@@ -7,6 +7,11 @@ robot (learned and scripted alike) choose onions, judge blemishes and watch the 
 through its own camera and the perception pipeline (`hrcdata.perception.robot_senses`)
 instead of reading them off the simulator.
 
+A model of the `sorting-typed` domain (`hrcdata train tb-dec-airl`) runs in the typed
+sorting cell (`hrcdata.cli.evaluate_typed`, `hrcdata.irl.typed_closed_loop`):
+`--episodes N [--seconds T] [--seed S] [--baseline OTHER_MODEL_DIR]`, onions sorted and
+the reward per episode against the cell's scripted typed robot (Table 8.1 in the cell).
+
 A model of the `assembly-open` domain (`hrcdata train odec-airl`) runs in the assembly
 cell instead (`hrcdata.irl.assembly_closed_loop`, the episodes in
 `hrcdata.sim.cells.assembly.closed_loop`): `--episodes N [--seed S] [--order
@@ -77,8 +82,9 @@ def total_line(name: str, t: dict) -> str:
 @click.option("--width", type=int, default=320, show_default=True, help="With perception: image width.")
 @click.option("--height", type=int, default=240, show_default=True, help="With perception: image height.")
 @click.option("--baseline", type=click.Path(path_type=Path), default=None,
-              help="assembly-open only: the other model (Dec-AIRL with the human always present for an oDec-AIRL "
-                   "MODEL_DIR, or the reverse), run on the same seeds.")
+              help="assembly-open and sorting-typed only: the other model (Dec-AIRL with the human always present "
+                   "for an oDec-AIRL MODEL_DIR, or the reverse; Dec-AIRL without the belief for a TB-Dec-AIRL one), "
+                   "run on the same seeds.")
 @click.option("--order", type=click.Choice(["random", "task1", "task2"]), default="random", show_default=True,
               help="assembly-open only: the subtasks' order (random: drawn from each episode's seed).")
 @jobs_option
@@ -105,11 +111,17 @@ def closed_loop(ctx, model_dir, episodes, seconds, seed, noise, interaction, rob
     domain = model_domain(model_dir)
     if domain == ASSEMBLY:
         return _assembly_closed_loop(ctx, model_dir, episodes, seed, order, baseline, jobs, as_json, quiet)
+    if domain == "sorting-typed":
+        from hrcdata.cli.evaluate_typed import typed_closed_loop
+
+        return typed_closed_loop(ctx, model_dir, episodes, seconds, seed, baseline, jobs, as_json, quiet)
     if domain not in (None, "sorting-team"):
         raise BadInputError(f"{model_dir}: a model of domain {domain!r}; closed loops run sorting-team models in the "
-                            f"sorting cell and {ASSEMBLY} models in the assembly cell")
+                            f"sorting cell, sorting-typed models in the typed sorting cell and {ASSEMBLY} models "
+                            f"in the assembly cell")
     if baseline is not None or order != "random":
-        raise BadInputError(f"--baseline and --order are for assembly-open models; {model_dir} is a sorting-team "
+        raise BadInputError(f"--baseline and --order are for assembly-open (and --baseline for sorting-typed) "
+                            f"models; {model_dir} is a sorting-team "
                             f"model (its baseline is the cell's scripted robot)")
     from hrcdata.irl.closed_loop import ClosedLoopSettings, evaluate as run_closed_loop
 
@@ -181,6 +193,32 @@ def assembly_total_line(name: str, t: dict) -> str:
             f"{int(t['refused_actions'])}, same part {int(t['same_part'])})")
 
 
+def progress_reporter(n: int, quiet: bool):
+    """on_episode for a closed loop of n episodes: one progress line each on stderr."""
+    done = [0]
+
+    def report(row):
+        done[0] += 1
+        if not quiet:
+            click.echo(f"closed loop: {done[0]}/{n} episodes ({row['policy']} seed {row['seed']} done)", err=True)
+    return report
+
+
+def print_policies(result: dict, as_json: bool, header: str, episode_line, total_line) -> bool:
+    """A closed loop's result: JSON on stdout, or the header, each policy's episode lines
+    and each total line; True when printed as JSON."""
+    if as_json:
+        click.echo(json.dumps(result, indent=2))
+        return True
+    click.echo(header)
+    for policy in result["policies"].values():
+        for row in policy["episodes"]:
+            click.echo(episode_line(row))
+    for name, policy in result["policies"].items():
+        click.echo(total_line(name, policy["total"]))
+    return False
+
+
 def _assembly_closed_loop(ctx, model_dir, episodes, seed, order, baseline, jobs, as_json, quiet) -> int:
     from click.core import ParameterSource
 
@@ -194,24 +232,12 @@ def _assembly_closed_loop(ctx, model_dir, episodes, seed, order, baseline, jobs,
     settings = AssemblyClosedLoopSettings(episodes=episodes, seed=seed, order=order)
     n = (3 if baseline is not None else 2) * episodes
     jobs = resolve_jobs_for_cli(jobs, n)
-    done = [0]
-
-    def report(row):
-        done[0] += 1
-        if not quiet:
-            click.echo(f"closed loop: {done[0]}/{n} episodes ({row['policy']} seed {row['seed']} done)", err=True)
-
-    result = run_assembly(model_dir, settings, run_episode, baseline_dir=baseline, jobs=jobs, on_episode=report)
-    if as_json:
-        click.echo(json.dumps(result, indent=2))
+    result = run_assembly(model_dir, settings, run_episode, baseline_dir=baseline, jobs=jobs,
+                          on_episode=progress_reporter(n, quiet))
+    header = (f"assembly cell: {model_dir}" + (f" against {baseline}" if baseline else "")
+              + "; expert: the task's scripted team; the human: the scripted expert")
+    if print_policies(result, as_json, header, assembly_episode_line, assembly_total_line):
         return 0
-    click.echo(f"assembly cell: {model_dir}" + (f" against {baseline}" if baseline else "")
-               + "; expert: the task's scripted team; the human: the scripted expert")
-    for policy in result["policies"].values():
-        for row in policy["episodes"]:
-            click.echo(assembly_episode_line(row))
-    for name, policy in result["policies"].items():
-        click.echo(assembly_total_line(name, policy["total"]))
     saved = result["human_time_saved"]
     if saved is not None:
         share = "-" if saved["share"] is None else f"{100 * saved['share']:.2f} %"

@@ -71,12 +71,17 @@ def train_belief(dataset, out, overwrite, seed, epochs, hidden, holdout):
 @click.option("--device", default="cpu", show_default=True, help="torch device (cpu, cuda, cuda:1).")
 @click.option("--checkpoint-every", type=int, default=10, show_default=True, help="Iterations between checkpoints.")
 @click.option("--resume", is_flag=True, help="Continue an interrupted run from its checkpoint, bit-identically.")
+@click.option("--without-belief", is_flag=True,
+              help="Train Table 8.1's baseline, Dec-AIRL with no belief input (the belief model still gives "
+                   "the LBA's belief bins).")
 @click.option("--quiet", is_flag=True, help="No progress on stderr.")
-def train_tb_dec_airl(dataset, belief_path, out, overwrite, seed, iterations, device, checkpoint_every, resume, quiet):
+def train_tb_dec_airl(dataset, belief_path, out, overwrite, seed, iterations, device, checkpoint_every, resume,
+                      without_belief, quiet):
     """Train TB-Dec-AIRL on a sorting-typed DATASET (format 3, types and gestures) with a belief model.
 
     LBA = per agent, the share of the (local state, belief bin) pairs of held-out expert
-    episodes where the learned policy's action is the expert's."""
+    episodes where the learned policy's action is the expert's. --without-belief: the
+    same learner with no belief input (typed-dec-airl, Table 8.1's Dec-AIRL)."""
     from hrcdata.cli.train_team import _fit_and_write, side_checkpoint
     from hrcdata.errors import BadInputError
     from hrcdata.outputs import claim_output
@@ -95,19 +100,19 @@ def train_tb_dec_airl(dataset, belief_path, out, overwrite, seed, iterations, de
         from hrcdata.irl.belief import BeliefModule
         from hrcdata.irl.dec_airl import AIRLConfig
         from hrcdata.irl.sorting_typed_data import TypedEpisodes
-        from hrcdata.irl.tb_dec_airl import TBDecAIRL, TypedDemonstrations, write_typed_model
+        from hrcdata.irl.tb_dec_airl import TBDecAIRL, TypedDecAIRL, TypedDemonstrations, write_typed_model
 
         torch.set_num_threads(1)
         episodes = TypedEpisodes.read(dataset)
         belief = BeliefModule.load(belief_path)
         config = AIRLConfig(seed=seed) if iterations is None else AIRLConfig(seed=seed, iterations=iterations)
-        model = TBDecAIRL(config, device=device)
+        model = (TypedDecAIRL if without_belief else TBDecAIRL)(config, device=device)
         write = functools.partial(write_typed_model, belief_path=belief_path)
-        doc = _fit_and_write("tb-dec-airl", model, TypedDemonstrations(episodes, belief), write, out, dataset,
+        doc = _fit_and_write(model.name, model, TypedDemonstrations(episodes, belief), write, out, dataset,
                              checkpoint, checkpoint_every, resume, quiet)
     lba = doc["metrics"]["lba"]
     c = doc["demonstrations"]
-    click.echo(f"tb-dec-airl: {doc['iterations']} iterations, {doc['fit_time_s']:.1f}s, LBA robot "
+    click.echo(f"{model.name}: {doc['iterations']} iterations, {doc['fit_time_s']:.1f}s, LBA robot "
                f"{lba['robot']['lba']:.3f} human {lba['human']['lba']:.3f} -> {out}")
     click.echo(f"trained on {c['pairs_with_successor']} joint pairs with a seen successor from {c['episodes']} "
                f"episodes; {c['occluded_pairs']} joint steps with an occluded agent left out")

@@ -203,6 +203,8 @@ class SortingActions:
 
     def _grasp(self, s: Sorter):
         onion = s.focus
+        if onion is None:  # the belt carried it under the exit hood while the hand followed: closes on nothing
+            return
         s.held = True
         onion.status = f"held_by_{s.name}"
         inv_position, inv_orientation = self.pb.invertTransform(*s.body.hand_pose())
