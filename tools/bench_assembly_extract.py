@@ -19,6 +19,11 @@ Throughput: the extraction's wall time per frame against a bare render of the sa
 frames (`AssemblyCell.render_reference`: every camera once with a bare getCameraImage,
 same size), timed in alternating blocks so a shared machine's load hits both; the ratio
 is t_render / t_extract (above 1: extraction keeps up with rendering). Prints one JSON line.
+
+`--untracked-reference`: each recording is extracted a second time, right after the
+first, with the glove taken from the detector per frame instead of through the tracker
+(`AssemblyPerception(glove_tracking=False)`), its scores and throughput under
+`untracked_reference`, and the frames with a glove in each.
 """
 
 from __future__ import annotations
@@ -71,6 +76,8 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("recordings", type=Path, help="a folder of assembly recordings (hrcdata record assembly)")
     ap.add_argument("--render-repeats", type=int, default=1, help="bare renders of each episode's frames")
+    ap.add_argument("--untracked-reference", action="store_true",
+                    help="also extract each recording with the glove per frame, not through the tracker")
     args = ap.parse_args(argv)
 
     from hrcdata.extraction import extract_episode
@@ -85,16 +92,28 @@ def main(argv=None) -> dict:
         sys.exit(f"{args.recordings}: no .mcap recordings")
     load_before = os.getloadavg()
     episodes, t_extract, t_render, frames, true_steps = [], 0.0, 0.0, 0, 0
+    reference, t_reference, glove_frames = [], 0.0, {"tracked": 0, "untracked": 0}
     for path in paths:
         with Recording(path) as rec:
             ids = {g.data["robot"]["decision_id"] for g in rec.groundtruth(["agents"])}
             width, height = next(iter(rec.frames())).frames["cam_front"].color.shape[1::-1]
         true_steps += len(ids)
         perception, labeler = _build()
+        perception = GloveCounting(perception)
         t0 = time.perf_counter()
         ep = extract_episode(path, perception, labeler)
         t_extract += time.perf_counter() - t0
         episodes.append(ep)
+        glove_frames["tracked"] += perception.glove_frames
+        if args.untracked_reference:
+            from hrcdata.perception.assembly import AssemblyPerception
+
+            untracked = GloveCounting(AssemblyPerception(task, calibration=perception.inner.calibration,
+                                                         glove_tracking=False))
+            t0 = time.perf_counter()
+            reference.append(extract_episode(path, untracked, labeler))
+            t_reference += time.perf_counter() - t0
+            glove_frames["untracked"] += untracked.glove_frames
         frames += ep.frames
         with AssemblyCell(AssemblyCellConfig(width=width, height=height), seed=0) as cell:
             t0 = time.perf_counter()
@@ -108,9 +127,30 @@ def main(argv=None) -> dict:
               "true_joint_steps": true_steps,
               "ms_per_frame": {"extract": round(1e3 * t_extract / frames, 1), "render": round(1e3 * t_render / frames, 1)},
               "throughput_ratio": round(t_render / t_extract, 3),
+              "glove_frames": glove_frames["tracked"],
               "load": [round(x, 1) for x in (*load_before[:1], *os.getloadavg()[:1])]}
+    if args.untracked_reference:
+        result["untracked_reference"] = {
+            **score(reference, task), "glove_frames": glove_frames["untracked"],
+            "ms_per_frame_extract": round(1e3 * t_reference / frames, 1),
+            "throughput_ratio": round(t_render / t_reference, 3)}
     print(json.dumps(result))
     return result
+
+
+class GloveCounting:
+    """A perception as it is, counting the frames in which it saw the glove."""
+
+    def __init__(self, inner):
+        self.inner, self.glove_frames = inner, 0
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def scene_frames(self, recording, rig, *args, **kwargs):
+        frames = self.inner.scene_frames(recording, rig, *args, **kwargs)
+        self.glove_frames += sum(f.glove is not None for f in frames)
+        return frames
 
 
 def _build():
