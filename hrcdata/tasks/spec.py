@@ -61,6 +61,7 @@ class TaskSpec:
     protocol: Any = None                            # the rules both agents follow (a module)
     vocabulary: Any = None                          # the MDP's state type, factor values and actions (a module)
     geometry: Any = None                            # the regions' tests and dimensions (a module)
+    typed: Any = None                               # the typed variant's rules (types, signals, Eq. 8.1), a module
 
     @property
     def n_states(self) -> int:

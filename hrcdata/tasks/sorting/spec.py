@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
-from hrcdata.tasks.sorting import mdp, protocol, regions
+from hrcdata.tasks.sorting import mdp, protocol, regions, typed
 from hrcdata.tasks.sorting.mdp import ACTIONS, AGENTS, N_ACTIONS, N_LOCAL_STATES, STATE_FACTORS, Action, decode_state
 from hrcdata.tasks.sorting.regions import REGIONS
 from hrcdata.tasks.spec import Grammar, TaskSpec
@@ -88,4 +88,5 @@ SORTING = TaskSpec(
     protocol=protocol,
     vocabulary=mdp,
     geometry=regions,
+    typed=typed,
 )
