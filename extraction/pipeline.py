@@ -79,8 +79,8 @@ def extract_episode(path, perception: Perception, labeler: Labeler, config: Extr
             raise BadInputError(f"{path}: no synchronised frames to extract (an empty episode)")
         labels = labeler.label(recording, scene, resolved.spec, frames=collector)
         if typing:
+            typing.read_joints(recording, [f.stamp_ns for f in scene], resolved.spec)
             labels = typing.relabel(labels, scene)
-            typing.read_speeds(recording, [f.stamp_ns for f in scene], resolved.spec)
         truth = _truth_by_stamp(recording)
         dropped = list(dict.fromkeys(recording.dropped))
     out = steps_of_labels(path, sha256 or sha256_file(Path(path)), [f.stamp_ns for f in scene], labels, truth,

@@ -8,11 +8,10 @@ Per recording, beside the sorting pipeline (`extraction.pipeline`):
 2. the human's frames in a gesture (`gesture_frames`) are relabelled ThumbsUp /
    ThumbsDown, their state the one labelled before the gesture (a gesture changes no
    task factor), so the step rule makes them steps of their own;
-3. after the step rule: the robot's mode per step from /joint_states (`step_modes`);
-   at each change of mode, the robot's Noop step just before it (the arm holds still
-   while it signals) is the signal, SpeedUp or SlowDown (when the step before the
-   change is not a Noop, no signal step is labelled and the change is still in the
-   types); the human's type and indication flag from its gestures, as the domain's
+   the robot's frames in a signal (`signal_frames`, its wrist's turn in /joint_states)
+   SpeedUp / SlowDown the same way;
+3. after the step rule: the robot's mode per step from its signals and its joint speeds
+   (`step_modes`); the human's type and indication flag from its gestures, as the domain's
    expert gives them (a ThumbsDown step is (Fatigued, 0), the steps after it until
    ThumbsUp (Fatigued, 1), a ThumbsUp step (Unfatigued, 0), the rest (Unfatigued, 1):
    the expert signals its new type at its first step in it);
@@ -38,9 +37,10 @@ import numpy as np
 
 from hrcdata.irl import sorting_typed as domain
 from hrcdata.labelers.sorting import typed as rules
-from hrcdata.labelers.steps import UNKNOWN, FrameLabel
+from hrcdata.labelers.steps import UNKNOWN, FrameLabel, _runs
 
 GESTURE_OF = {rules.UP: domain.THUMBS_UP, rules.DOWN: domain.THUMBS_DOWN}
+SIGNAL_OF = {rules.UP: domain.SPEED_UP, rules.DOWN: domain.SLOW_DOWN}
 TYPED_COLUMNS = ("type_index", "gesture_action", "gt_type_index", "gt_gesture_action")
 
 
@@ -57,7 +57,7 @@ class TypedLabelling:
             raise BadInputError(f"{where}: the rig names no camera facing the human, which the gestures are read "
                                 f"from; pass --camera human=NAME")
         self.shapes = rules.GloveShapes(facing)
-        self.speeds = None
+        self.velocities = self.speeds = None
 
     def chain(self, collector):
         """Perception's per-frame hook: the labeler's collector (if any) and the glove's shapes."""
@@ -69,31 +69,24 @@ class TypedLabelling:
             self.shapes(synced)
         return both
 
-    def relabel(self, labels: dict[str, list[FrameLabel]], scene) -> dict[str, list[FrameLabel]]:
-        """Step 2: the human's gesture frames."""
-        stamps = [f.stamp_ns for f in scene]
-        seen = rules.gesture_frames(stamps, [f.hands.get("human") for f in scene], self.shapes.direction, self.region)
-        human = list(labels["human"])
-        fresh = max((l.decision for l in human), default=-1) + 1
-        k = 0
-        while k < len(human):
-            if seen[k] == rules.NONE:
-                k += 1
-                continue
-            end = k
-            while end + 1 < len(human) and seen[end + 1] == seen[k]:
-                end += 1
-            before = next((human[j].state for j in range(k - 1, -1, -1) if human[j].state >= 0), UNKNOWN)
-            decision = fresh if fresh > 0 else -1  # the labeler's own decisions: the gesture is one more
-            for j in range(k, end + 1):
-                human[j] = replace(human[j], state=before, action=GESTURE_OF[int(seen[k])], confidence=1.0,
-                                   decision=decision)
-            fresh += fresh > 0
-            k = end + 1
-        return {**labels, "human": human}
+    def read_joints(self, recording, stamps, rig) -> None:
+        """The robot's arm joint velocities at the scene's stamps (before `relabel`)."""
+        self.velocities = rules.robot_velocities(recording, stamps, rig)
+        if self.velocities is None:
+            from hrcdata.errors import BadInputError
+            raise BadInputError(f"{self.where}: no /joint_states velocities, which the robot's signals and mode are "
+                                f"read from")
+        self.speeds = rules.speeds(self.velocities)
 
-    def read_speeds(self, recording, stamps, rig) -> None:
-        self.speeds = rules.robot_speeds(recording, stamps, rig)
+    def relabel(self, labels: dict[str, list[FrameLabel]], scene) -> dict[str, list[FrameLabel]]:
+        """Step 2: the human's gesture frames and the robot's signal frames."""
+        stamps = np.array([f.stamp_ns for f in scene], np.int64)
+        fps = 1e9 / float(np.median(np.diff(stamps))) if len(stamps) > 1 else 10.0
+        gestures = rules.gesture_frames(stamps, [f.hands.get("human") for f in scene], self.shapes.direction,
+                                        self.region)
+        signals = rules.signal_frames(self.velocities, fps)
+        return {**labels, "human": _relabel_runs(labels["human"], gestures, GESTURE_OF),
+                "robot": _relabel_runs(labels["robot"], signals, SIGNAL_OF)}
 
     def apply(self, episode, stamps, truth) -> None:
         """Steps 3 and 4 on one recording's `EpisodeSteps` (in place)."""
@@ -104,9 +97,6 @@ class TypedLabelling:
             obs_a = cols["obs_action"].copy()
             if agent == "robot":
                 types = self._robot_modes(cols, index)
-                for k in range(1, n):
-                    if types[k] != types[k - 1] and obs_a[k - 1] == 0:
-                        obs_a[k - 1] = domain.SPEED_UP if types[k] == 1 else domain.SLOW_DOWN
                 indication = np.ones(n, np.int64)
             else:
                 types, indication = self._human_types(obs_a)
@@ -130,13 +120,10 @@ class TypedLabelling:
                                                  np.where(cols["gt_action"] >= 0, 0, UNKNOWN)).astype(np.int64)
 
     def _robot_modes(self, cols, index) -> np.ndarray:
-        n = len(cols["obs_state"])
-        if self.speeds is None:
-            from hrcdata.errors import BadInputError
-            raise BadInputError(f"{self.where}: no /joint_states velocities, which the robot's mode is read from")
         spans = [(index[int(f)], index[int(l)]) for f, l in zip(cols["first_ns"], cols["last_ns"])]
-        evidence = rules.step_evidence(self.speeds, spans)
-        return rules.step_modes(evidence) if n else np.zeros(0, np.int64)
+        signals = np.select([cols["obs_action"] == domain.SPEED_UP, cols["obs_action"] == domain.SLOW_DOWN],
+                            [rules.UP, rules.DOWN], rules.NONE)
+        return rules.step_modes(rules.step_evidence(self.speeds, spans), signals)
 
     @staticmethod
     def _human_types(actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -154,6 +141,22 @@ class TypedLabelling:
             else:
                 types[k] = int(tired)
         return types, indication
+
+
+def _relabel_runs(labels: list[FrameLabel], seen: np.ndarray, action_of: dict) -> list[FrameLabel]:
+    """Frames of each run of one signal relabelled with its action; their state the one
+    labelled before the run (a signal changes no task factor)."""
+    out = list(labels)
+    fresh = max((l.decision for l in out), default=-1) + 1
+    for signal, k, end in _runs(np.asarray(seen, np.int64)):
+        if signal == rules.NONE:
+            continue
+        before = next((out[j].state for j in range(k - 1, -1, -1) if out[j].state >= 0), UNKNOWN)
+        decision = fresh if fresh > 0 else -1  # the labeler's own decisions: the signal is one more
+        for j in range(k, end + 1):
+            out[j] = replace(out[j], state=before, action=action_of[signal], confidence=1.0, decision=decision)
+        fresh += fresh > 0
+    return out
 
 
 def to_typed_dataset(episodes, provenance: dict):

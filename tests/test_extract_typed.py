@@ -1,6 +1,6 @@
-"""`hrcdata record sorting --typed` -> `hrcdata extract --typed` end to end: a 10 s typed
+"""`hrcdata record sorting --typed` -> `hrcdata extract --typed` end to end: an 8.5 s typed
 episode (320x240, the two cameras extraction reads) in which the human tires at once,
-signals ThumbsDown, rests, recovers and signals ThumbsUp while the Panda speeds up; the
+signals ThumbsDown, rests, recovers and signals ThumbsUp while the Panda signals SpeedUp; the
 gestures (from the glove in cam_robot) and the robot's mode (from /joint_states) against
 the recording's truth, the sorting-typed format-3 dataset. Bad input: --typed on an
 untyped recording is one line and a non-zero exit, nothing written."""
@@ -18,7 +18,7 @@ pytest.importorskip("pybullet")
 
 # Batch seed 11: episode 0's human tires at its first step and shows both gestures by 7.7 s
 # (found with run_task, the same episode without rendering).
-TYPED = ["record", "sorting", "--typed", "--seconds", "10", "--seed", "11", "--width", "320", "--height", "240",
+TYPED = ["record", "sorting", "--typed", "--seconds", "8.5", "--seed", "11", "--width", "320", "--height", "240",
          "--cameras", "cam_robot,cam_human", "--passerby-stop", "0", "--passerby-crossings", "0",
          "--passerby-rate", "0", "--quiet"]
 
@@ -28,7 +28,8 @@ def extracted(tmp_path_factory):
     root = tmp_path_factory.mktemp("typed_extract")
     assert main([*TYPED, "--out", str(root / "rec")]) == 0
     path = root / "rec" / "sorting-typed_11_000.mcap"
-    assert main(["extract", str(path), "--typed", "--out", str(root / "ds"), "--quiet"]) == 0
+    # The rules (faster here than SA-Net): the typed labels do not depend on the sorting labeler.
+    assert main(["extract", str(path), "--typed", "--labeler", "rules", "--out", str(root / "ds"), "--quiet"]) == 0
     return path, root / "ds"
 
 
@@ -64,7 +65,10 @@ def test_gestures_and_modes_match_the_truth(extracted):
     types = human.type.to_numpy(str)
     down = int(np.flatnonzero(human.gesture.to_numpy(str) == "ThumbsDown")[0])
     assert types[down] == "Fatigued" and types[0] in ("Unfatigued", "Fatigued")
-    # The robot's mode from its joint speeds against the truth of its steps (a loose bound on a tiny run).
+    # The Panda's SpeedUp (its wrist's turn in /joint_states) is labelled where the truth has it.
+    speed_up = robot[robot.gesture == "SpeedUp"]
+    assert len(speed_up) == 1 and D.ACTIONS[int(speed_up.gt_action.iloc[0])] == "SpeedUp"
+    # The robot's mode from its signals and joint speeds against the truth of its steps (a loose bound).
     seen = robot[robot.type.notna() & robot.gt_state.notna()]
     true_mode = np.array([D.TYPES["robot"][int(D.decode(int(s))[1])] for s in seen.gt_state])
     assert np.mean(seen.type.to_numpy(str) == true_mode) >= 0.6

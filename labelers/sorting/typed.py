@@ -9,24 +9,37 @@ rows, those at most `THUMB_WIDTH_SHARE` of the fist's width (its 80th-percentile
 are the thumb's, and a thumb is a run of at least `THUMB_ROWS` such rows at the top of
 the blob (up) or at its bottom (down) and a shorter one at the other end (at 320x240 in
 the sorting cell the thumb is 2-3 px wide and 4-6 rows long, the fist 14-15 px wide, its
-edge rows 5-8: development recording 9800). A frame shows a
-gesture when that shape is seen and the glove (perception's hand position, the scene
-frame's) lies in the gesture region the recording names (its `hrcdata.typed` record:
-where the protocol has the human show it); a gesture is a run of at least `min_frames`
-such frames, its direction the majority of theirs (short breaks of up to `max_gap`
-frames, a frame the fist's shape was not resolved in, are bridged).
+edge rows 5-8: development recording 9800). A gesture is a stay of the glove
+(perception's hand position, the scene frame's) in the gesture region the recording names
+(its `hrcdata.typed` record: where the protocol has the human show it, away from every
+work pose) of at least `DWELL_FRAMES` frames; its direction is the thumb's majority where
+the thumb is seen in at least `min_frames` of its frames, else the one that says
+something new, the opposite of the gesture before (the domain's expert signals each
+change of its type once, and its types alternate): a hand that gestures round a held
+onion keeps its fingers round it, which hide the thumb from the camera (held-out seeds
+9910: 5 of the 6 gestures made holding an onion had no thumb seen; all 8 made with an
+empty hand did).
 
-The robot's mode (`robot_speeds`, `step_modes`). A super-collaborative Panda's
-motions take half as long as a collaborative one's; at its joint velocity limits the
-fast segments are capped, so it spends much of its motion there. Per robot step, its
-moving frames (arm joint speed norm over `MOVING_RAD_S`) are scored by the share whose
-fastest joint is at `FAST_RAD_S` or more; a step with at least `min_moving` moving
-frames is fast evidence when that share is at least `FAST_SHARE` (development run_task
-episodes, seeds 20-31, 499 moving steps with the truth's segmentation: 0.968 of steps
-right by this alone). The mode of every step is the most probable sequence of a two-state
-chain (Viterbi) with switch probability `SWITCH` a step and evidence error `EVIDENCE_ERROR`
-(a mode changes only by the robot's signal, so one step's evidence rarely overturns its
-neighbours'); a step without motion takes its neighbours' mode.
+The robot's signals and mode (`robot_velocities`, `signal_frames`, `step_modes`). The
+robot signals SpeedUp / SlowDown with a gesture of its own: the arm still, the gripper
+turned about its own axis and back, one way or the other (the typed cell's). In the arm's
+/joint_states velocities a signal is a motion between still frames (every joint under
+`STILL_RAD_S`) of `SIGNAL_FRAMES` frames in which the last arm joint (the wrist's turn)
+is `WRIST_DOMINANCE` times faster than any other on most frames and turns out by
+`SIGNAL_TURN_RAD` and back; its direction says which (development run_task episodes,
+seeds 40-51: 57 of 62 signals found, none in the wrong direction, none where there was
+none; an Inspect also turns the wrist, but further and with the arm). A
+super-collaborative Panda's motions take half as long as a collaborative one's; at its
+joint velocity limits the fast segments are capped, so it spends much of its motion
+there. Per robot step, its moving frames (speed norm over `MOVING_RAD_S`) are scored by
+the share whose fastest joint is at `FAST_RAD_S` or more; a step with at least
+`min_moving` moving frames is fast evidence when that share is at least `FAST_SHARE`
+(development run_task episodes, seeds 20-31, 499 moving steps with the truth's
+segmentation: 0.968 of steps right by this alone). The mode of every step is the most
+probable sequence of a two-state chain (Viterbi): a signal step is taken in the mode it
+leaves and switches it; without one the mode changes with probability `SWITCH` a step (a
+signal missed), and the speed evidence errs with `EVIDENCE_ERROR`; a step without motion
+takes its neighbours' mode.
 
 Written against the rig and the recording only (no simulator, no ground truth): the
 labels are 0/1 and ±1, the domain's names are the extraction's (`hrcdata.extraction.typed`).
@@ -40,6 +53,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hrcdata.errors import BadInputError
+from hrcdata.labelers.steps import _runs
 from hrcdata.rigs.spec import TYPED_RECORD
 
 THUMB_WIDTH_SHARE = 0.3
@@ -47,9 +61,14 @@ THUMB_ROWS = 3
 MOVING_RAD_S = 0.1
 FAST_RAD_S = 2.1        # the Panda's slowest joint limit is 2.175 rad/s (panda.urdf)
 FAST_SHARE = 0.3
-SWITCH = 0.05
+SWITCH = 0.01         # a change of mode without a signal seen (a missed one)
 EVIDENCE_ERROR = 0.05
 UP, DOWN, NONE = 1, -1, 0
+STILL_RAD_S = 0.15            # every arm joint slower than this: the arm holds still
+SIGNAL_FRAMES = (3, 12)       # a signal's motion, still frame to still frame
+WRIST_DOMINANCE = 1.5         # the wrist's turn this many times any other joint's speed
+SIGNAL_TURN_RAD = (0.25, 1.0)  # how far the gripper turns out before it turns back
+DWELL_FRAMES = 5              # a stay in the gesture region this long is a gesture (a hold lasts 10-19)
 
 
 @dataclass(frozen=True)
@@ -140,54 +159,85 @@ class GloveShapes:
 
 
 def gesture_frames(stamps, hands, directions: dict, region: GestureRegion, min_frames: int = 3,
-                   max_gap: int = 2) -> np.ndarray:
-    """[len(stamps)] UP / DOWN / NONE per frame: runs of frames whose glove is in the
-    region with a thumb seen (module docstring). `hands`: the human's hand per frame
-    (world frame, None unseen)."""
+                   max_gap: int = 2, dwell_frames: int = DWELL_FRAMES) -> np.ndarray:
+    """[len(stamps)] UP / DOWN / NONE per frame (module docstring): each stay of the
+    glove in the gesture region of at least `dwell_frames` frames (breaks of up to
+    `max_gap` frames, the glove unseen or localised outside, bridged) is a gesture, its
+    direction the thumb's where at least `min_frames` of its frames show one (their
+    majority), else the opposite of the gesture before it (the first: DOWN). `hands`: the
+    human's hand per frame (world frame, None unseen)."""
     n = len(stamps)
     inside = np.array([region.contains(h) for h in hands], bool)
-    seen = np.array([directions.get(int(s), NONE) for s in stamps], np.int64) * inside
+    thumb = np.array([directions.get(int(s), NONE) for s in stamps], np.int64) * inside
     out = np.zeros(n, np.int64)
+    previous = UP  # the human starts unfatigued: its first gesture says it has tired
     k = 0
     while k < n:
-        if seen[k] == NONE:
+        if not inside[k]:
             k += 1
             continue
-        end, gap = k, 0
-        j = k + 1
-        while j < n and inside[j] and (seen[j] != NONE or gap < max_gap):
-            gap = gap + 1 if seen[j] == NONE else 0
-            if seen[j] != NONE:
-                end = j
+        end, gap, j = k, 0, k + 1
+        while j < n and (inside[j] or gap < max_gap):
+            gap = 0 if inside[j] else gap + 1
+            end = j if inside[j] else end
             j += 1
-        votes = seen[k:end + 1]
-        if end - k + 1 >= min_frames:
-            out[k:end + 1] = UP if (votes == UP).sum() >= (votes == DOWN).sum() else DOWN
+        if end - k + 1 >= dwell_frames:
+            ups, downs = int((thumb[k:end + 1] == UP).sum()), int((thumb[k:end + 1] == DOWN).sum())
+            if max(ups, downs) >= min_frames:
+                previous = UP if ups >= downs else DOWN
+            else:  # the thumb not resolved (fingers round a held onion hide it): what says something new
+                previous = -previous
+            out[k:end + 1] = previous
         k = end + 1
     return out
 
 
-def robot_speeds(recording, stamps, rig) -> np.ndarray | None:
-    """[len(stamps), 2] (speed norm, fastest joint speed) of the robot's arm joints (its
-    /joint_states velocities without the gripper's) nearest each stamp; None without
-    joint states."""
+def robot_velocities(recording, stamps, rig) -> np.ndarray | None:
+    """[len(stamps), J] the robot's arm joint velocities (its /joint_states velocities
+    without the gripper's, in their order there, the last the wrist's turn) nearest each
+    stamp; None without joint states."""
     gripper = set(rig.gripper_joints("robot"))
     times, rows = [], []
     for message in recording.joint_states():
         if not message.velocities:
             continue
-        v = np.abs([vel for name, vel in zip(message.names, message.velocities) if name not in gripper])
         times.append(message.stamp_ns)
-        rows.append((float(np.linalg.norm(v)), float(v.max()) if len(v) else 0.0))
-    if not rows:
+        rows.append([vel for name, vel in zip(message.names, message.velocities) if name not in gripper])
+    if not rows or len({len(r) for r in rows}) != 1:
         return None
     times, rows = np.asarray(times, np.int64), np.asarray(rows, float)
     order = np.argsort(times)
     times, rows = times[order], rows[order]
-    idx = np.clip(np.searchsorted(times, np.asarray(stamps, np.int64)), 0, len(times) - 1)
+    stamps = np.asarray(stamps, np.int64)
+    idx = np.clip(np.searchsorted(times, stamps), 0, len(times) - 1)
     prev = np.clip(idx - 1, 0, len(times) - 1)
     nearer = np.abs(times[prev] - stamps) < np.abs(times[idx] - stamps)
     return rows[np.where(nearer, prev, idx)]
+
+
+def speeds(velocities: np.ndarray) -> np.ndarray:
+    """[n, 2] (speed norm, fastest joint speed) of arm joint velocities [n, J]."""
+    v = np.abs(velocities)
+    return np.stack([np.linalg.norm(v, axis=1), v.max(axis=1)], axis=1)
+
+
+def signal_frames(velocities: np.ndarray, fps: float) -> np.ndarray:
+    """[n] UP (SpeedUp), DOWN (SlowDown) or NONE per frame: the robot's signals in its
+    arm joint velocities [n, J] (module docstring)."""
+    n = len(velocities)
+    out = np.zeros(n, np.int64)
+    moving = np.abs(velocities).max(axis=1) >= STILL_RAD_S
+    wrist, others = np.abs(velocities[:, -1]), np.abs(velocities[:, :-1]).max(axis=1)
+    for is_moving, k, end in _runs(moving.astype(np.int64)):
+        if not is_moving:
+            continue
+        turned = np.cumsum(velocities[k:end + 1, -1]) / fps
+        peak = turned[int(np.argmax(np.abs(turned)))]
+        if (SIGNAL_FRAMES[0] <= end - k + 1 <= SIGNAL_FRAMES[1]
+                and np.mean(wrist[k:end + 1] >= WRIST_DOMINANCE * others[k:end + 1]) >= 0.7
+                and SIGNAL_TURN_RAD[0] <= abs(peak) <= SIGNAL_TURN_RAD[1] and abs(turned[-1]) <= 0.3 * abs(peak)):
+            out[k:end + 1] = UP if peak > 0 else DOWN
+    return out
 
 
 def step_evidence(speeds: np.ndarray, spans, min_moving: int = 3) -> np.ndarray:
@@ -201,22 +251,33 @@ def step_evidence(speeds: np.ndarray, spans, min_moving: int = 3) -> np.ndarray:
     return out
 
 
-def step_modes(evidence: np.ndarray, start_mode: int = 0) -> np.ndarray:
-    """Viterbi over the two modes (module docstring): [len(evidence)] 0 / 1."""
+def step_modes(evidence: np.ndarray, signals: np.ndarray | None = None, start_mode: int = 0) -> np.ndarray:
+    """[len(evidence)] 0 / 1: the most probable mode per step (Viterbi, module docstring)
+    from each step's speed evidence (1 fast, 0 not, -1 none) and its signal (UP: a
+    SpeedUp, taken in mode 0, after which the mode is 1; DOWN: a SlowDown; NONE)."""
     n = len(evidence)
     if n == 0:
         return np.zeros(0, np.int64)
-    log_t = np.log(np.array([[1 - SWITCH, SWITCH], [SWITCH, 1 - SWITCH]]))
-    def emit(e):
-        if e < 0:
-            return np.zeros(2)
-        return np.log(np.where(np.arange(2) == e, 1 - EVIDENCE_ERROR, EVIDENCE_ERROR))
-    score = np.log(np.where(np.arange(2) == start_mode, 1 - SWITCH, SWITCH)) + emit(evidence[0])
+    signals = np.zeros(n, np.int64) if signals is None else np.asarray(signals, np.int64)
+    never = -1e9
+    sticky = np.log(np.array([[1 - SWITCH, SWITCH], [SWITCH, 1 - SWITCH]]))
+    forced = {UP: np.array([[never, 0.0], [never, 0.0]]), DOWN: np.array([[0.0, never], [0.0, never]])}
+
+    def emit(t):
+        e = evidence[t]
+        out = np.zeros(2) if e < 0 else np.log(np.where(np.arange(2) == e, 1 - EVIDENCE_ERROR, EVIDENCE_ERROR))
+        if signals[t] == UP:
+            out[1] = never
+        elif signals[t] == DOWN:
+            out[0] = never
+        return out
+
+    score = np.log(np.where(np.arange(2) == start_mode, 1 - SWITCH, SWITCH)) + emit(0)
     back = np.zeros((n, 2), np.int64)
     for t in range(1, n):
-        cand = score[:, None] + log_t
+        cand = score[:, None] + forced.get(int(signals[t - 1]), sticky)
         back[t] = np.argmax(cand, axis=0)
-        score = cand[back[t], np.arange(2)] + emit(evidence[t])
+        score = cand[back[t], np.arange(2)] + emit(t)
     path = np.zeros(n, np.int64)
     path[-1] = int(np.argmax(score))
     for t in range(n - 1, 0, -1):

@@ -1,6 +1,6 @@
 """The typed sorting cell (`hrcdata record sorting --typed`): the sorting cell with the
 human's fatigue, its thumbs gestures and the Panda's two speeds, under the rules of the
-`sorting-typed` domain (`hrcdata.irl.sorting_typed`, thesis ch. 8), which this module
+`sorting-typed` task (`hrcdata.tasks.sorting.typed`, thesis ch. 8), which this module
 reads, never copies.
 
 Each agent's decisions are its steps in the domain's sense:
@@ -18,9 +18,10 @@ Each agent's decisions are its steps in the domain's sense:
   `COLLABORATIVE_COMPLETION` (0.5) of a collaborative one's (the domain's collaborative
   robot completes a task action in a step with that probability, a super one every
   step: twice as fast); its joints stay within their velocity limits, so the fastest
-  segments are capped (`PandaArm`). A signal (SpeedUp / SlowDown) is the arm held
-  still for `signal_hold_s` (a real cell would light a lamp meanwhile); the mode
-  changes when it ends.
+  segments are capped (`PandaArm`). A signal (SpeedUp / SlowDown) lasts
+  `signal_hold_s`: the arm holds its place while the gripper turns about its own axis
+  by `SIGNAL_TWIST` (+0.5 rad for SpeedUp, -0.5 for SlowDown) and back between two still
+  ticks, a gesture of the robot's own that its joints show; the mode changes when it ends.
 - A fatigued human moves `fatigued_slowdown` times slower (its gestures; its task
   actions take no effect in the domain, and its expert takes none) and each of its rest
   steps (Noop) lasts `rest_step_s`. Rule 5: the agents interact only while the human is
@@ -53,7 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hrcdata.config import Range, knob
-from hrcdata.irl import sorting_typed as domain
+from hrcdata.tasks.sorting import typed as domain
 from hrcdata.rigs.spec import TYPED_RECORD
 from hrcdata.sim.cells.sorting.cell import SortingCell
 from hrcdata.sim.cells.sorting.config import SortingCellConfig
@@ -75,6 +76,9 @@ GESTURE_TWIST = {domain.THUMBS_UP: np.pi, domain.THUMBS_DOWN: 0.0}  # palm up: t
 # down and forward, clear of the fist as a camera in front and above sees it (level, the
 # fist hides it).
 GESTURE_TILT = {domain.THUMBS_UP: 0.0, domain.THUMBS_DOWN: 0.7}
+# The Panda's signal: its gripper turned about its own axis (panda_joint7 alone, the TCP on
+# the axis stays put) and back: one way for SpeedUp, the other for SlowDown.
+SIGNAL_TWIST = {domain.SPEED_UP: 0.5, domain.SLOW_DOWN: -0.5}
 # The fist: four fingers folded flat under the palm, the thumb straight out of it (hand.py's curls).
 FIST_CURLS = (2.8, 2.8, 2.8, 2.8, 1.45)
 
@@ -191,10 +195,18 @@ class TypedSortingCell(SortingCell):
         hold = {domain.SPEED_UP: self.config.signal_hold_s, domain.SLOW_DOWN: self.config.signal_hold_s}.get(typed)
         if i == HUMAN and self.types[HUMAN] == 1 and typed == Action.Noop:
             hold = self.config.rest_step_s
-        if hold is not None:  # a signal or a rest: the hand holds where it is
-            s.decisions += 1
-            return Primitive(int(Action.Noop), [Segment(self._hold_ticks(s, hold), s.pose.copy())], s.decisions)
-        return super()._make_primitive(s, action)
+        if hold is None:
+            return super()._make_primitive(s, action)
+        s.decisions += 1
+        n, here = self._hold_ticks(s, hold), s.pose.copy()
+        if typed not in SIGNAL_TWIST:  # a rest: the hand holds where it is
+            return Primitive(int(Action.Noop), [Segment(n, here)], s.decisions)
+        # A signal: a still tick, the gripper turned about its axis and back (the TCP where it
+        # is), a still tick: apart from the motions before and after it in the joint speeds.
+        turned = here + np.array([0.0, 0.0, 0.0, SIGNAL_TWIST[typed], 0.0, 0.0])
+        turn = max(1, (n - 2) // 2)
+        return Primitive(int(Action.Noop), [Segment(1, here), Segment(turn, turned), Segment(turn, here),
+                                            Segment(max(1, n - 2 - 2 * turn), here)], s.decisions)
 
     def _hold_ticks(self, s: Sorter, seconds: float) -> int:
         j = self.config.timing_jitter
