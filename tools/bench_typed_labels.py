@@ -2,10 +2,10 @@
 human's gesture labels (from the glove in cam_robot) and the robot's mode labels (from
 its /joint_states speeds) against the ground truth.
 
-    nice .venv/bin/hrcdata record sorting --typed --episodes 4 --seconds 90 --seed 9900 \\
+    nice .venv/bin/hrcdata record sorting --typed --episodes 4 --seconds 90 --seed 9920 \\
         --width 320 --height 240 --passerby-stop 0 --cameras cam_robot,cam_human --jobs 2 \\
-        --out /tmp/typed/bench
-    nice .venv/bin/python tools/bench_typed_labels.py /tmp/typed/bench --jobs 2
+        --out /tmp/typed/bench3
+    nice .venv/bin/python tools/bench_typed_labels.py /tmp/typed/bench3 --jobs 2
 
 Each recording goes through the pipeline `hrcdata extract --typed` runs
 (`hrcdata.extraction.Pipeline(typed=True)`, its default labeler); nothing of /groundtruth
