@@ -35,10 +35,12 @@ from dataclasses import replace
 
 import numpy as np
 
-from hrcdata.irl import sorting_typed as domain
 from hrcdata.labelers.sorting import typed as rules
 from hrcdata.labelers.steps import UNKNOWN, FrameLabel, _runs
+from hrcdata.tasks import task_spec
 
+# The typed task's rules, from the sorting TaskSpec (`hrcdata.tasks.sorting.typed`).
+domain = task_spec("sorting").typed
 GESTURE_OF = {rules.UP: domain.THUMBS_UP, rules.DOWN: domain.THUMBS_DOWN}
 SIGNAL_OF = {rules.UP: domain.SPEED_UP, rules.DOWN: domain.SLOW_DOWN}
 TYPED_COLUMNS = ("type_index", "gesture_action", "gt_type_index", "gt_gesture_action")
@@ -165,9 +167,8 @@ def to_typed_dataset(episodes, provenance: dict):
     by the domain's names (null where the step is occluded)."""
     import pandas as pd
 
-    from hrcdata.datasets.trajectories import TrajectoryDataset
+    from hrcdata.datasets.trajectories import DatasetMeta, StateFactor, TrajectoryDataset
     from hrcdata.extraction.episodes import to_dataset
-    from hrcdata.irl.domains import get_domain
 
     # The sorting rows (the task's domain checks them in its base states and actions), then the typed values.
     untyped = []
@@ -198,7 +199,10 @@ def to_typed_dataset(episodes, provenance: dict):
         steps[k] = v if k.startswith("obs") else pd.array(np.where(v < 0, None, v), dtype="Int64")
     steps["type"] = pd.array(np.concatenate(types), dtype="string")
     steps["gesture"] = pd.array(np.concatenate(gestures), dtype="string")
-    meta = get_domain(domain.NAME).dataset_meta({**base.meta.provenance, "typed": "hrcdata.extraction.typed"})
+    meta = DatasetMeta(domain=domain.NAME, agents=domain.AGENTS,
+                       state_factors=tuple(StateFactor(n, v) for n, v in domain.STATE_FACTORS),
+                       action_names=domain.ACTIONS,
+                       provenance={**base.meta.provenance, "typed": "hrcdata.extraction.typed"})
     return TrajectoryDataset(meta, steps)
 
 

@@ -54,12 +54,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from hrcdata.config import Range, knob
-from hrcdata.tasks.sorting import typed as domain
 from hrcdata.rigs.spec import TYPED_RECORD
 from hrcdata.sim.cells.sorting.cell import SortingCell
 from hrcdata.sim.cells.sorting.config import SortingCellConfig
 from hrcdata.sim.cells.sorting.sorter import Sorter
 from hrcdata.sim.primitives import Primitive, Segment
+from hrcdata.tasks.sorting import typed as domain
 from hrcdata.tasks.sorting.mdp import Action, LocalState
 
 TYPED_FIELDS = ("type", "type_index", "indication", "typed_action", "typed_action_index", "typed_state_index",
