@@ -2,7 +2,6 @@
 sorting-typed domain's rules (type dynamics, the expert's gestures and signals, the
 robot's belief and speeds), and the sorting task's truth stays valid."""
 
-import numpy as np
 import pytest
 
 from hrcdata.irl import sorting_typed as D
