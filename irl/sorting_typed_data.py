@@ -14,7 +14,13 @@ from ``seed``.
 TB-Dec-AIRL train on: per episode and agent, the observed states and actions ([E, T, 2],
 −1 where unseen) and the type index (−1 where unknown). A dataset of another domain, of
 format version 1 or 2 (no type and gesture columns), with type names that are not the
-domain's, or whose episodes differ in length, is refused in one line.
+domain's, or whose agents' episodes differ in length, is refused in one line. A dataset
+extracted from typed recordings (``hrcdata extract --typed``: provenance
+``step_alignment`` "per-agent", each agent counting its own decisions) is joined in time
+first, as the team learners join one (``team_data.joint_steps_by_stamp``: every step
+stamp of either agent starts a joint step, each agent in its latest step); its episodes
+then differ in length, and the shorter ones are padded with unseen steps (−1: no state,
+action or type) to the longest.
 """
 
 from __future__ import annotations
@@ -123,16 +129,29 @@ class TypedEpisodes:
         if not ds.has_types:
             raise BadInputError(f"{where}: no type and gesture columns (a format version 1 or 2 dataset); the "
                                 f"typed learners need {FORMAT_TYPED!r}: write it with `hrcdata expert sorting-typed`")
-        steps = ds.steps.sort_values(["episode", "t", "agent"], kind="stable")
-        lengths = steps.groupby(["episode", "agent"])["t"].count()
-        if lengths.nunique() != 1 or len(lengths) != 2 * steps["episode"].nunique():
+        steps = ds.steps
+        per_agent = meta.provenance.get("step_alignment") == "per-agent"
+        if per_agent:  # extracted: join the agents' own decisions in time (module docstring)
+            from hrcdata.irl.team_data import joint_steps_by_stamp
+
+            joined = joint_steps_by_stamp({a: steps[steps["agent"] == a] for a in T.AGENTS}, where)
+            steps = pd.concat([joined[a].assign(agent=a) for a in T.AGENTS], ignore_index=True)
+        steps = steps.sort_values(["episode", "t", "agent"], kind="stable")
+        lengths = steps.groupby(["episode", "agent"])["t"].count().unstack("agent")
+        if list(lengths.columns) != sorted(T.AGENTS) or lengths.isna().any().any() or \
+                (lengths[T.AGENTS[0]] != lengths[T.AGENTS[1]]).any() or \
+                (not per_agent and lengths.stack().nunique() != 1):
             raise BadInputError(f"{where}: every episode needs both agents for the same number of steps")
-        E, L = steps["episode"].nunique(), int(lengths.iloc[0])
+        E, L = len(lengths), int(lengths.to_numpy().max())
+        n = lengths[T.AGENTS[0]].to_numpy(np.int64)
+        # Row k of an agent's rows, in (episode, t) order, lands at (its episode, its t-th step).
+        row_ep = np.repeat(np.arange(E), n)
+        row_t = np.concatenate([np.arange(k) for k in n])
         out = {k: np.full((E, L, 2), -1, dtype=np.int64) for k in ("states", "actions", "types")}
         for i, agent in enumerate(T.AGENTS):
             rows = steps[steps["agent"] == agent]
-            out["states"][:, :, i] = rows["obs_state"].to_numpy(np.int64).reshape(E, L)
-            out["actions"][:, :, i] = rows["obs_action"].to_numpy(np.int64).reshape(E, L)
+            out["states"][row_ep, row_t, i] = rows["obs_state"].to_numpy(np.int64)
+            out["actions"][row_ep, row_t, i] = rows["obs_action"].to_numpy(np.int64)
             names = rows["type"].astype(object).where(rows["type"].notna(), None).to_numpy()
             known = np.array([n is not None for n in names])
             unknown = sorted({str(n) for n in names[known]} - set(T.TYPES[agent]))
@@ -140,14 +159,14 @@ class TypedEpisodes:
                 raise BadInputError(f"{where}: agent {agent!r} has type names {unknown}; {DOMAIN}'s are "
                                     f"{', '.join(T.TYPES[agent])}")
             index = {name: k for k, name in enumerate(T.TYPES[agent])}
-            out["types"][:, :, i] = np.array([index[n] if n is not None else -1 for n in names]).reshape(E, L)
+            out["types"][row_ep, row_t, i] = np.array([index[v] if v is not None else -1 for v in names], np.int64)
             gestures = rows["gesture"]
             if need_types and (gestures.isna() & (rows["obs_action"] >= 0)).any():
                 raise BadInputError(f"{where}: agent {agent!r} has seen steps without a gesture; the typed learners "
                                     f"need the gesture column filled where the action was seen")
         if need_types and (out["types"] < 0).all():
             raise BadInputError(f"{where}: no step has a known type; the belief module trains on the true types")
-        counts = {"episodes": E, "steps": L, "seen_joint_steps": int(((out["states"] >= 0) & (out["actions"] >= 0))
+        counts = {"episodes": E, "steps": L, "joined_by_stamp": per_agent, "seen_joint_steps": int(((out["states"] >= 0) & (out["actions"] >= 0))
                                                                      .all(axis=2).sum()),
                   "known_types": int((out["types"] >= 0).sum())}
         return cls(out["states"], out["actions"], out["types"], counts)

@@ -164,3 +164,30 @@ def test_typed_dataset_is_format_3_and_older_datasets_still_read(tmp_path):
     renamed = back.steps.assign(type=back.steps["type"].replace({"Fatigued": "Tired"}))
     with pytest.raises(BadInputError, match="type names"):
         TypedEpisodes.from_dataset(TrajectoryDataset(back.meta, renamed))
+
+
+def test_an_extracted_per_agent_dataset_is_joined_in_time_and_padded():
+    """What `extract --typed` writes (each agent counting its own decisions, provenance
+    step_alignment per-agent) reads as joint episodes: every stamp of either agent is a
+    joint step with the other in its latest step, and a shorter episode is padded with
+    unseen steps. Built from an expert dataset whose human decides every other step."""
+    import dataclasses
+
+    ds = expert_typed_dataset(2, seed=3, max_steps=40)
+    steps = ds.steps.copy()
+    steps["stamp_ns"] = steps["t"].to_numpy() * 1_000
+    keep = (steps.agent == "robot") | (steps.t % 2 == 0)          # the human decides at even t only
+    keep &= ~((steps.episode == 1) & (steps.t >= 20))             # episode 1 is 20 steps long
+    steps = steps[keep].copy()
+    human = steps.agent == "human"
+    steps.loc[human, "t"] = steps.loc[human, "t"] // 2            # its own decision count
+    meta = dataclasses.replace(ds.meta, provenance={**ds.meta.provenance, "step_alignment": "per-agent"})
+    ep = TypedEpisodes.from_dataset(TrajectoryDataset(meta, steps.reset_index(drop=True)))
+    full = TypedEpisodes.from_dataset(ds)
+    assert ep.states.shape == (2, 40, 2) and ep.counts["joined_by_stamp"]
+    np.testing.assert_array_equal(ep.states[0, :, 0], full.states[0, :, 0])
+    np.testing.assert_array_equal(ep.states[0, :, 1], full.states[0, np.arange(40) // 2 * 2, 1])
+    np.testing.assert_array_equal(ep.actions[0, :, 1], full.actions[0, np.arange(40) // 2 * 2, 1])
+    np.testing.assert_array_equal(ep.states[1, :20, 0], full.states[1, :20, 0])
+    assert (ep.states[1, 20:] == -1).all() and (ep.actions[1, 20:] == -1).all() and (ep.types[1, 20:] == -1).all()
+    assert not ep.seen[1, 20:].any()

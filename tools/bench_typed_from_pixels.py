@@ -6,10 +6,10 @@ TB-Dec-AIRL / Dec-AIRL (no belief) -> the rollout in the sorting-typed env.
     nice .venv/bin/python tools/bench_typed_from_pixels.py /tmp/typed/ds3 --iterations 50
 
 The extracted rows are per agent (each agent's t counts its own decisions); the typed
-learners read joint steps, so each episode's rows are joined as the untyped team learners
-join them (`irl.team_data.joint_steps_by_stamp`: every step stamp of either agent starts a
-joint step, each agent in its latest step) and every episode is cut to the shortest one's
-length (`TypedEpisodes` holds episodes of one length). The types the belief trains on are
+learners read joint steps, so `TypedEpisodes.read` joins each episode's rows as the
+untyped team learners join them (`irl.team_data.joint_steps_by_stamp`: every step stamp of
+either agent starts a joint step, each agent in its latest step) and pads the shorter
+episodes with unseen steps (what `hrcdata train belief` / `train tb-dec-airl` read). The types the belief trains on are
 the extracted `type` column (the robot's mode from its joints, the human's fatigue from its
 gestures), not the truth. Then as one seed of `hrcdata experiment tb-dec-airl`
 (`irl.tb_dec_airl_experiments.run_task`, from the extracted episodes instead of the expert
@@ -25,30 +25,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
-
-def joint_episodes(ds):
-    """`TypedEpisodes` of an extracted (per-agent) typed dataset (module docstring)."""
-    from hrcdata.irl import sorting_typed as T
-    from hrcdata.irl.sorting_typed_data import TypedEpisodes
-    from hrcdata.irl.team_data import joint_steps_by_stamp
-
-    steps = ds.steps
-    joined = joint_steps_by_stamp({a: steps[steps.agent == a] for a in T.AGENTS}, where="dataset")
-    episodes = sorted(set(joined["robot"]["episode"]) & set(joined["human"]["episode"]))
-    length = min(int((joined[a]["episode"] == e).sum()) for a in T.AGENTS for e in episodes)
-    out = {k: np.full((len(episodes), length, 2), -1, np.int64) for k in ("states", "actions", "types")}
-    for i, agent in enumerate(T.AGENTS):
-        index = {name: k for k, name in enumerate(T.TYPES[agent])}
-        for j, e in enumerate(episodes):
-            rows = joined[agent][joined[agent]["episode"] == e].sort_values("t").iloc[:length]
-            out["states"][j, :, i] = rows["obs_state"].to_numpy(np.int64)
-            out["actions"][j, :, i] = rows["obs_action"].to_numpy(np.int64)
-            names = rows["type"].astype("string").fillna("")
-            out["types"][j, :, i] = [index.get(n, -1) for n in names]
-    counts = {"episodes": len(episodes), "steps": length}
-    return TypedEpisodes(out["states"], out["actions"], out["types"], counts)
 
 
 def main(argv=None) -> int:
@@ -61,15 +37,14 @@ def main(argv=None) -> int:
 
     import torch
 
-    from hrcdata.datasets.trajectories import TrajectoryDataset
+    from hrcdata.irl.sorting_typed_data import TypedEpisodes
     from hrcdata.irl.belief import BeliefConfig, BeliefModule
     from hrcdata.irl.dec_airl import AIRLConfig
     from hrcdata.irl.tb_dec_airl import TBDecAIRL, TypedDecAIRL, TypedDemonstrations, execute
     from hrcdata.irl.tb_dec_airl_experiments import EVAL_SEED, LEARNERS, _row, expert_row
 
     torch.set_num_threads(1)
-    ds = TrajectoryDataset.read(args.dataset)
-    episodes = joint_episodes(ds)
+    episodes = TypedEpisodes.read(args.dataset)
     # Few episodes: train the belief on all of them (its held-out comparison needs more).
     belief = BeliefModule(BeliefConfig(seed=args.seed, holdout=0.0)).fit(episodes)
     demos = TypedDemonstrations(episodes, belief)
