@@ -58,6 +58,9 @@ class TypedExperiment:
     iterations: int = DEFAULT_ITERATIONS
     episodes: int = DEFAULT_EPISODES
     eval_episodes: int = 1000
+    # A sorting-typed dataset to train on instead of each seed's expert data (`hrcdata
+    # extract --typed`'s, or `expert sorting-typed`'s): every seed trains on it.
+    dataset: str | None = None
 
     def __post_init__(self):
         if min(self.seeds, self.iterations, self.episodes, self.eval_episodes) < 1:
@@ -65,7 +68,7 @@ class TypedExperiment:
 
     def tasks(self) -> list[dict]:
         return [dict(seed=self.seed + k, iterations=self.iterations, episodes=self.episodes,
-                     eval_episodes=self.eval_episodes) for k in range(self.seeds)]
+                     eval_episodes=self.eval_episodes, dataset=self.dataset) for k in range(self.seeds)]
 
 
 def _row(learner, seed, execution, result, **extra) -> dict:
@@ -86,11 +89,15 @@ def run_task(task: dict) -> list[dict]:
 
     torch.set_num_threads(1)
     seed = task["seed"]
-    episodes = TypedEpisodes.from_dataset(expert_typed_dataset(task["episodes"], seed=seed))
+    if task.get("dataset"):
+        episodes = TypedEpisodes.read(task["dataset"])
+    else:
+        episodes = TypedEpisodes.from_dataset(expert_typed_dataset(task["episodes"], seed=seed))
     t0 = time.perf_counter()
-    belief = BeliefModule(BeliefConfig(seed=seed)).fit(episodes)
+    # Too few episodes to hold any out (a few extracted ones): the belief trains on all.
+    belief = BeliefModule(BeliefConfig(seed=seed, holdout=0.2 if len(episodes) >= 10 else 0.0)).fit(episodes)
     belief_time = time.perf_counter() - t0
-    held = belief.metrics_["heldout"]
+    held = belief.metrics_["heldout"] or {}
     mae = {f"belief_mae_{a}": held[a]["mean_abs_error"] for a in held}
     demos = TypedDemonstrations(episodes, belief)
     rows = []

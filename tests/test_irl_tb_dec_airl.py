@@ -118,3 +118,25 @@ def test_cli_trains_and_refuses_bad_input_in_one_line(data, tmp_path, capsys):
         TypedEpisodes.read(root / "ds"), BeliefModule.load(root / "belief")), checkpoint=tmp_path / ".m4.checkpoint.pt")
     assert train(root / "ds", root / "belief", tmp_path / "m4", "--resume", "--iterations", "2") != 0
     assert "other hyperparameters" in _error_line(capsys) and not (tmp_path / "m4").exists()
+
+
+def test_table_8_1_command_trains_on_a_given_dataset_and_refuses_another_domains(data, tmp_path, capsys):
+    """`hrcdata experiment tb-dec-airl --dataset DS` (e.g. `extract --typed`'s): every seed
+    trains on DS; the CSV holds the expert's row and both learners' with DS's episode count;
+    a dataset of another domain is one line before any work, nothing written."""
+    import pandas as pd
+
+    from hrcdata.irl.team_data import expert_team_dataset
+
+    root, _ = data
+    out = tmp_path / "t81"
+    assert main(["experiment", "tb-dec-airl", "--dataset", str(root / "ds"), "--seeds", "1", "--iterations", "1",
+                 "--eval-episodes", "10", "--jobs", "1", "--quiet", "--out", str(out)]) == 0
+    assert f"trained on {root / 'ds'}" in capsys.readouterr().out
+    table = pd.read_csv(out / "tb_dec_airl.csv")
+    assert set(table["learner"]) == {"expert", "tb-dec-airl", "dec-airl"}
+    assert (table.loc[table.learner != "expert", "train_episodes"] == 8).all() and (out / "tb_dec_airl.png").is_file()
+    expert_team_dataset(2, seed=0, max_steps=10).write(tmp_path / "untyped")
+    assert main(["experiment", "tb-dec-airl", "--dataset", str(tmp_path / "untyped"), "--out",
+                 str(tmp_path / "t2"), "--quiet"]) == 2
+    assert "domain 'sorting-team'" in _error_line(capsys) and not (tmp_path / "t2").exists()

@@ -127,17 +127,26 @@ def train_tb_dec_airl(dataset, belief_path, out, overwrite, seed, iterations, de
 @click.option("--iterations", type=int, default=None, help="Training iterations per fit [default: 50].")
 @click.option("--episodes", type=int, default=None, help="Expert episodes per training dataset [default: 60].")
 @click.option("--eval-episodes", type=int, default=1000, show_default=True, help="Episodes per evaluation.")
+@click.option("--dataset", type=click.Path(path_type=Path), default=None,
+              help="Train every seed on this sorting-typed dataset (e.g. `hrcdata extract --typed`'s) instead of "
+                   "its own expert data; --episodes is then not used.")
 @click.option("--jobs", type=int, default=None, help="Worker processes [default: the available cores].")
 @click.option("--overwrite", is_flag=True, help="Replace this run's existing files in --out.")
 @click.option("--quiet", is_flag=True, help="No progress on stderr.")
-def experiment_tb_dec_airl(out, seeds, seed, iterations, episodes, eval_episodes, jobs, overwrite, quiet):
+def experiment_tb_dec_airl(out, seeds, seed, iterations, episodes, eval_episodes, dataset, jobs, overwrite, quiet):
     """Table 8.1: onions sorted and episode reward of the expert, TB-Dec-AIRL and Dec-AIRL (no belief)."""
     from hrcdata.cli.experiment_open import run_table_experiment
     from hrcdata.irl import tb_dec_airl_experiments as X
 
+    if dataset is not None:
+        from hrcdata.irl.sorting_typed_data import TypedEpisodes
+
+        TypedEpisodes.read(dataset)  # a dataset it cannot train on is one line before any work
     exp = X.TypedExperiment(seeds=seeds, seed=seed, eval_episodes=eval_episodes,
                             iterations=X.DEFAULT_ITERATIONS if iterations is None else iterations,
-                            episodes=X.DEFAULT_EPISODES if episodes is None else episodes)
+                            episodes=X.DEFAULT_EPISODES if episodes is None else episodes,
+                            dataset=None if dataset is None else str(dataset))
+    source = f"{exp.episodes} expert episodes each" if dataset is None else f"trained on {dataset}"
     return run_table_experiment(X, exp, out, jobs, overwrite, quiet, lambda e: (
         f"sorting-typed: {eval_episodes} episodes per policy (greedy, both agents learned), mean ± std over "
-        f"the episodes of {seeds} seed(s); {e.iterations} iterations, {e.episodes} expert episodes each"))
+        f"the episodes of {seeds} seed(s); {e.iterations} iterations, {source}"))
