@@ -166,7 +166,7 @@ class TypedEpisodes:
                                     f"need the gesture column filled where the action was seen")
         if need_types and (out["types"] < 0).all():
             raise BadInputError(f"{where}: no step has a known type; the belief module trains on the true types")
-        counts = {"episodes": E, "steps": L, "joined_by_stamp": per_agent, "seen_joint_steps": int(((out["states"] >= 0) & (out["actions"] >= 0))
-                                                                     .all(axis=2).sum()),
+        seen = ((out["states"] >= 0) & (out["actions"] >= 0)).all(axis=2)
+        counts = {"episodes": E, "steps": L, "joined_by_stamp": per_agent, "seen_joint_steps": int(seen.sum()),
                   "known_types": int((out["types"] >= 0).sum())}
         return cls(out["states"], out["actions"], out["types"], counts)
