@@ -176,6 +176,38 @@ def run_pool(fn: Callable[[Any], Any], items: Iterable, jobs: int, on_result: Ca
     _flush(progress_queue, on_progress)
 
 
+def run_in_order(fn: Callable[[Any], Any], tasks: list, jobs: int, name: Callable[[int, Any], str],
+                 on_row: Callable[[int, Any], None] | None = None, rows: list | None = None,
+                 executor: Executor | None = None) -> list:
+    """`fn(task)` for every task on `jobs` processes (`run_pool`, each worker on one thread,
+    and this process too when it runs them itself), the results in task order: a batch of
+    fits, the experiments' shape. A worker that died is one RuntimeError naming
+    `name(index, task)`; `on_row(done, result)` after each result; `rows` (a list of
+    len(tasks) Nones) receives each result as it comes, so an interrupted run keeps the
+    finished ones."""
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    rows = [None] * len(tasks) if rows is None else rows
+    done = [0]
+
+    def keep(item, result):
+        index, _, task = item
+        if isinstance(result, WorkerDied):
+            raise RuntimeError(f"{name(index, task)}: {result.error}")
+        rows[index] = result
+        done[0] += 1
+        if on_row is not None:
+            on_row(done[0], result)
+
+    run_pool(_call_task, [(k, fn, task) for k, task in enumerate(tasks)], jobs, on_result=keep, executor=executor)
+    return rows
+
+
+def _call_task(item):
+    _, fn, task = item
+    return fn(task)
+
+
 class _Pools:
     """The process pool, made anew when a dying worker breaks it."""
 

@@ -37,7 +37,6 @@ human steps and episode reward per learner, mean ± std over seeds).
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -54,7 +53,7 @@ from hrcdata.irl.firefighting_open_env import first_episodes
 from hrcdata.irl.odec_airl import ODecAIRL, OpenTeamDemonstrations, open_team_lba
 from hrcdata.irl.odec_experiments import EXPERTS, LEARNERS, greedy_act
 from hrcdata.irl.odec_experiments import run_and_write as odec_run_and_write
-from hrcdata.parallel import WorkerDied, run_pool
+from hrcdata.parallel import run_in_order
 from hrcdata.tasks import assembly as A
 
 DOMAIN = AE.NAME
@@ -155,31 +154,20 @@ def run_task(task: dict) -> dict:
             "time_s": time.perf_counter() - t0}
 
 
-def _run_indexed(item):
-    return run_task(item[1])
-
-
 def run(experiment: AssemblyExperiment, jobs: int, progress: bool = True) -> list[dict]:
     """Every fit on ``jobs`` processes (one torch thread each), then the experts' rows."""
     tasks = experiment.tasks()
-    rows: list[dict | None] = [None] * len(tasks)
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    t0, done = time.perf_counter(), [0]
+    t0 = time.perf_counter()
 
-    def keep(item, row):
-        if isinstance(row, WorkerDied):
-            raise RuntimeError(f"fit {item[0]} ({item[1]['learner']}, seed {item[1]['seed']}): {row.error}")
-        rows[item[0]] = row
-        done[0] += 1
-        if progress:
-            print(f"[{done[0]}/{len(tasks)}] {row['learner']} seed {row['seed']}: robot {row['robot_steps']:.2f} "
-                  f"human {row['human_steps']:.2f} steps, reward {row['reward']:.2f}, finished "
-                  f"{row['finished']:.2f}, LBA min {row['lba_min']:.3f}, {row['time_s']:.0f}s "
-                  f"({time.perf_counter() - t0:.0f}s elapsed)", file=sys.stderr, flush=True)
+    def report(done, row):
+        print(f"[{done}/{len(tasks)}] {row['learner']} seed {row['seed']}: robot {row['robot_steps']:.2f} "
+              f"human {row['human_steps']:.2f} steps, reward {row['reward']:.2f}, finished "
+              f"{row['finished']:.2f}, LBA min {row['lba_min']:.3f}, {row['time_s']:.0f}s "
+              f"({time.perf_counter() - t0:.0f}s elapsed)", file=sys.stderr, flush=True)
 
-    run_pool(_run_indexed, list(enumerate(tasks)), jobs, on_result=keep)
-    return rows + expert_rows()  # type: ignore[operator]
+    rows = run_in_order(run_task, tasks, jobs, lambda i, t: f"fit {i} ({t['learner']}, seed {t['seed']})",
+                        report if progress else None)
+    return rows + expert_rows()
 
 
 def table(summary: list[dict]) -> list[str]:

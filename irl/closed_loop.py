@@ -208,21 +208,13 @@ def run_episodes(run_episode, tasks: list[dict], jobs: int, key: str, what: str,
     ``seed``) through ``run_episode`` in ``jobs`` worker processes; each policy's rows in
     the tasks' order. A worker that died is one error naming ``what`` episode it ran.
     The sorting, typed-sorting and assembly closed loops share it."""
-    from hrcdata.parallel import WorkerDied, run_pool
+    from hrcdata.parallel import run_in_order
 
-    rows: dict[tuple[str, int], dict] = {}
-
-    def collect(task, row):
-        if isinstance(row, WorkerDied):
-            raise RuntimeError(f"{what} episode {task[key]} seed {task['seed']}: {row}")
-        rows[task[key], task["seed"]] = row
-        if on_episode is not None:
-            on_episode(row)
-
-    run_pool(run_episode, tasks, jobs, collect)
+    rows = run_in_order(run_episode, tasks, jobs, lambda i, t: f"{what} episode {t[key]} seed {t['seed']}",
+                        None if on_episode is None else lambda done, row: on_episode(row))
     out: dict[str, list[dict]] = {}
-    for t in tasks:
-        out.setdefault(t[key], []).append(rows[t[key], t["seed"]])
+    for t, row in zip(tasks, rows):
+        out.setdefault(t[key], []).append(row)
     return out
 
 

@@ -23,8 +23,6 @@ summary CSV with mean and standard deviation, and PNG plots.
 
 from __future__ import annotations
 
-import csv
-import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -36,7 +34,7 @@ from hrcdata.errors import BadInputError, Interrupted
 from hrcdata.interrupts import EXIT_SIGTERM
 from hrcdata.fileio import atomic_output_file, write_csv_rows
 from hrcdata.irl.learners import TABULAR_LEARNERS
-from hrcdata.parallel import WorkerDied, run_pool
+from hrcdata.parallel import run_in_order
 
 METHODS = TABULAR_LEARNERS
 # The thesis's sizes (trajectories, steps) per domain; the names (and their aliases)
@@ -166,30 +164,16 @@ def run(experiment: OcclusionExperiment, jobs: int = 2, progress: bool = True,
     ``len(tasks)`` Nones) receives each row as its fit finishes, so an interrupted run
     keeps the finished ones (``hrcdata.parallel.run_pool`` stops the workers)."""
     tasks = experiment.tasks()
-    rows = [None] * len(tasks) if rows is None else rows
     t0 = time.perf_counter()
-    done = [0]
 
-    def keep(i: int, row) -> None:
-        if isinstance(row, WorkerDied):
-            raise RuntimeError(f"fit {i} ({tasks[i]['method']}): {row.error}")
-        rows[i] = row
-        done[0] += 1
-        if progress:
-            print(f"[{done[0]}/{len(tasks)}] {row['domain']} {row['method']} {row['occlusion_mode']} occlusion "
-                  f"{row['occlusion']:.2f} noise {row['noise']:.2f} batch {row['batch']}: ILE {row['ile']:.3f}, "
-                  f"{row['time_s']:.2f}s ({time.perf_counter() - t0:.0f}s elapsed)", file=sys.stderr, flush=True)
+    def report(done, row):
+        print(f"[{done}/{len(tasks)}] {row['domain']} {row['method']} {row['occlusion_mode']} occlusion "
+              f"{row['occlusion']:.2f} noise {row['noise']:.2f} batch {row['batch']}: ILE {row['ile']:.3f}, "
+              f"{row['time_s']:.2f}s ({time.perf_counter() - t0:.0f}s elapsed)", file=sys.stderr, flush=True)
 
-    # Each worker is single-threaded numpy work; keep BLAS from oversubscribing the cores.
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    run_pool(_run_indexed, list(enumerate(tasks)), jobs, on_result=lambda item, row: keep(item[0], row),
-             executor=executor)
-    return rows  # type: ignore[return-value]
-
-
-def _run_indexed(item: tuple[int, dict]) -> dict:
-    return run_task(item[1])
+    # Each worker is single-threaded numpy work (run_in_order keeps BLAS to one thread).
+    return run_in_order(run_task, tasks, jobs, lambda i, t: f"fit {i} ({t['method']})", report if progress else None,
+                        rows=rows, executor=executor)
 
 
 def summarise(rows: list[dict]) -> list[dict]:

@@ -60,7 +60,6 @@ learner, seed; the experts' rows have an empty seed) and ``odec_airl_firefightin
 from __future__ import annotations
 
 import csv
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -73,7 +72,7 @@ from hrcdata.fileio import atomic_output_file
 from hrcdata.irl import firefighting_open as F
 from hrcdata.irl import firefighting_open_env as FE
 from hrcdata.irl.odec_airl import ODecAIRL, OpenTeamDemonstrations, open_team_lba
-from hrcdata.parallel import WorkerDied, run_pool
+from hrcdata.parallel import run_in_order
 
 DOMAIN = F.NAME
 LEARNERS = ("odec-airl", "dec-airl")
@@ -290,31 +289,19 @@ def run(experiment: OpenTeamExperiment, jobs: int, progress: bool = True) -> lis
     """Every task on ``jobs`` processes (one torch thread each), then the experts' rows;
     rows in task order."""
     tasks = experiment.tasks()
-    rows: list[dict | None] = [None] * len(tasks)
     t0 = time.perf_counter()
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    done = [0]
 
-    def keep(item, row):
-        if isinstance(row, WorkerDied):
-            raise RuntimeError(f"fit {item[0]} ({item[1]['learner']}, {item[1]['max_agents']} agents): {row.error}")
-        rows[item[0]] = row
-        done[0] += 1
-        if progress:
-            active = " / ".join(f"{row[f'active_agent_{i}']:.2f}" for i in range(row["max_agents"]))
-            print(f"[{done[0]}/{len(tasks)}] {row['learner']} ≤{row['max_agents']} agents seed {row['seed']}: active "
-                  f"{active}, reward {row['reward']:.2f}, finished {row['finished']:.2f}, LBA min "
-                  f"{row['lba_min']:.3f}, {row['time_s']:.0f}s ({time.perf_counter() - t0:.0f}s elapsed)",
-                  file=sys.stderr, flush=True)
+    def report(done, row):
+        active = " / ".join(f"{row[f'active_agent_{i}']:.2f}" for i in range(row["max_agents"]))
+        print(f"[{done}/{len(tasks)}] {row['learner']} ≤{row['max_agents']} agents seed {row['seed']}: active "
+              f"{active}, reward {row['reward']:.2f}, finished {row['finished']:.2f}, LBA min "
+              f"{row['lba_min']:.3f}, {row['time_s']:.0f}s ({time.perf_counter() - t0:.0f}s elapsed)",
+              file=sys.stderr, flush=True)
 
-    run_pool(_run_indexed, list(enumerate(tasks)), jobs, on_result=keep)
+    rows = run_in_order(run_task, tasks, jobs, lambda i, t: f"fit {i} ({t['learner']}, {t['max_agents']} agents)",
+                        report if progress else None)
     experts = [r for n in sorted(experiment.max_agents) for r in expert_rows(n)]
-    return rows + experts  # type: ignore[operator]
-
-
-def _run_indexed(item):
-    return run_task(item[1])
+    return rows + experts
 
 
 def summarise(rows: list[dict], metrics: tuple[str, ...] = METRICS) -> list[dict]:

@@ -27,7 +27,6 @@ per learner, mean ± std over the pooled episodes, greedy execution).
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -37,7 +36,7 @@ import numpy as np
 
 from hrcdata.errors import BadInputError
 from hrcdata.fileio import atomic_output_file, write_csv_rows
-from hrcdata.parallel import WorkerDied, run_pool
+from hrcdata.parallel import run_in_order
 
 CSV_NAME, PNG_NAME = "tb_dec_airl.csv", "tb_dec_airl.png"
 LEARNERS = ("tb-dec-airl", "dec-airl")
@@ -122,29 +121,17 @@ def expert_row(eval_episodes: int) -> dict:
 
 def run(experiment: TypedExperiment, jobs: int, progress: bool = True) -> list[dict]:
     tasks = experiment.tasks()
-    rows: list = [None] * len(tasks)
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    t0, done = time.perf_counter(), [0]
+    t0 = time.perf_counter()
 
-    def keep(item, result):
-        if isinstance(result, WorkerDied):
-            raise RuntimeError(f"seed {item[1]['seed']}: {result.error}")
-        rows[item[0]] = result
-        done[0] += 1
-        if progress:
-            for r in result:
-                if r["execution"] == "greedy":
-                    print(f"[{done[0]}/{len(tasks)}] {r['learner']} seed {r['seed']}: {r['sorted_mean']:.2f} onions, "
-                          f"reward {r['reward_mean']:.2f}, LBA robot {r['lba_robot']:.3f} human {r['lba_human']:.3f}, "
-                          f"{r['time_s']:.0f}s ({time.perf_counter() - t0:.0f}s elapsed)", file=sys.stderr, flush=True)
+    def report(done, result):
+        for r in result:
+            if r["execution"] == "greedy":
+                print(f"[{done}/{len(tasks)}] {r['learner']} seed {r['seed']}: {r['sorted_mean']:.2f} onions, "
+                      f"reward {r['reward_mean']:.2f}, LBA robot {r['lba_robot']:.3f} human {r['lba_human']:.3f}, "
+                      f"{r['time_s']:.0f}s ({time.perf_counter() - t0:.0f}s elapsed)", file=sys.stderr, flush=True)
 
-    run_pool(_run_indexed, list(enumerate(tasks)), jobs, on_result=keep)
+    rows = run_in_order(run_task, tasks, jobs, lambda i, t: f"seed {t['seed']}", report if progress else None)
     return [expert_row(experiment.eval_episodes)] + [r for task_rows in rows for r in task_rows]
-
-
-def _run_indexed(item):
-    return run_task(item[1])
 
 
 def summarise(rows: list[dict], execution: str = "greedy") -> list[dict]:

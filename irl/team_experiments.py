@@ -33,7 +33,7 @@ import numpy as np
 
 from hrcdata.errors import BadInputError
 from hrcdata.fileio import atomic_output_file, write_csv_rows
-from hrcdata.parallel import WorkerDied, run_pool
+from hrcdata.parallel import run_in_order
 
 LEARNERS = ("dec-airl", "central-airl", "bc")
 SIZES = (1000, 5000, 10000, 25000)
@@ -123,34 +123,16 @@ def run_task(task: dict) -> dict:
 def run(experiment: TeamExperiment, jobs: int, progress: bool = True) -> list[dict]:
     """All tasks in ``jobs`` processes (one torch thread each); rows in task order."""
     tasks = experiment.tasks()
-    rows: list[dict | None] = [None] * len(tasks)
     t0 = time.perf_counter()
 
-    def report(row, done):
-        if progress:
-            print(f"[{done}/{len(tasks)}] {row['learner']} {row['pairs']} pairs seed {row['seed']}: LBA robot "
-                  f"{row['lba_robot']:.3f} human {row['lba_human']:.3f}, adverse (noisy view) "
-                  f"{row['adverse_noisy']:.2f}, {row['time_s']:.0f}s ({time.perf_counter() - t0:.0f}s elapsed)",
-                  file=sys.stderr, flush=True)
-
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    done = [0]
-
-    def keep(item, row):
-        if isinstance(row, WorkerDied):
-            raise RuntimeError(f"fit {item[0]} ({item[1]['learner']}): {row.error}")
-        rows[item[0]] = row
-        done[0] += 1
-        report(row, done[0])
+    def report(done, row):
+        print(f"[{done}/{len(tasks)}] {row['learner']} {row['pairs']} pairs seed {row['seed']}: LBA robot "
+              f"{row['lba_robot']:.3f} human {row['lba_human']:.3f}, adverse (noisy view) "
+              f"{row['adverse_noisy']:.2f}, {row['time_s']:.0f}s ({time.perf_counter() - t0:.0f}s elapsed)",
+              file=sys.stderr, flush=True)
 
     # hrcdata.parallel: an interrupt stops every worker at once.
-    run_pool(_run_indexed, list(enumerate(tasks)), jobs, on_result=keep)
-    return rows  # type: ignore[return-value]
-
-
-def _run_indexed(item):
-    return run_task(item[1])
+    return run_in_order(run_task, tasks, jobs, lambda i, t: f"fit {i} ({t['learner']})", report if progress else None)
 
 
 def summarise(rows: list[dict]) -> list[dict]:
