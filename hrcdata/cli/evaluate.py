@@ -193,6 +193,14 @@ def assembly_total_line(name: str, t: dict) -> str:
             f"{int(t['refused_actions'])}, same part {int(t['same_part'])})")
 
 
+def given_options(ctx, names) -> list[str]:
+    """The flags among the options ``names`` that the user set (not left at their default)."""
+    from click.core import ParameterSource
+
+    return [f"--{name.replace('_', '-')}" for name in names
+            if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None)]
+
+
 def progress_reporter(n: int, quiet: bool):
     """on_episode for a closed loop of n episodes: one progress line each on stderr."""
     done = [0]
@@ -220,13 +228,10 @@ def print_policies(result: dict, as_json: bool, header: str, episode_line, total
 
 
 def _assembly_closed_loop(ctx, model_dir, episodes, seed, order, baseline, jobs, as_json, quiet) -> int:
-    from click.core import ParameterSource
-
     from hrcdata.irl.assembly_closed_loop import AssemblyClosedLoopSettings, evaluate as run_assembly
     from hrcdata.sim.cells.assembly.closed_loop import run_episode
 
-    given = [f"--{name.replace('_', '-')}" for name in SORTING_ONLY
-             if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None)]
+    given = given_options(ctx, SORTING_ONLY)
     if given:
         raise BadInputError(f"{', '.join(given)}: sorting-cell options; {model_dir} is an assembly-open model")
     settings = AssemblyClosedLoopSettings(episodes=episodes, seed=seed, order=order)

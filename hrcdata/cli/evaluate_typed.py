@@ -30,16 +30,12 @@ def typed_total_line(name: str, t: dict) -> str:
 
 
 def typed_closed_loop(ctx, model_dir, episodes, seconds, seed, baseline, jobs, as_json, quiet) -> int:
-    from click.core import ParameterSource
-
-    from hrcdata.cli.evaluate import print_policies, progress_reporter
+    from hrcdata.cli.evaluate import given_options, print_policies, progress_reporter
     from hrcdata.cli.options import resolve_jobs_for_cli
     from hrcdata.irl.typed_closed_loop import TypedClosedLoopSettings, evaluate
     from hrcdata.sim.cells.sorting.typed import TypedSortingCell, TypedSortingCellConfig
 
-    given = [f"--{name.replace('_', '-')}" for name, value in ctx.params.items()
-             if name not in TYPED_OPTIONS and name != "model_dir"
-             and ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None)]
+    given = given_options(ctx, [n for n in ctx.params if n not in TYPED_OPTIONS and n != "model_dir"])
     if given:
         raise BadInputError(f"{', '.join(given)}: not for a sorting-typed model ({model_dir}); it takes --episodes, "
                             f"--seconds, --seed, --baseline, --jobs, --json")
