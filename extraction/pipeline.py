@@ -54,14 +54,16 @@ class Labeler(Protocol):
 
 def extract_episode(path, perception: Perception, labeler: Labeler, config: ExtractConfig = ExtractConfig(),
                     sha256: str | None = None, rig: RigChoice = RigChoice(), recover: bool = False,
-                    on_perceived=None, typed: bool = False) -> EpisodeSteps:
+                    on_perceived=None, typed: bool = False, typed_labeler: str = "nets",
+                    typed_weights: str | None = None) -> EpisodeSteps:
     """Steps of one recording (module docstring), read with the rig `rig` picks
     (`hrcdata.rigs.resolve_rig`: a --rig file, the recording's own, the task's default).
     With `recover`, frames whose images do not decode are dropped and listed in the
     episode's note (which the dataset's provenance keeps). `on_perceived` (a perception
     that tracks, e.g. `DetectorPerception`, only) sees the perception pass's
     `PerceivedRecording`: the tracks the steps were labelled from, without a second pass.
-    `typed`: the typed labels too (`hrcdata.extraction.typed`; a typed recording only)."""
+    `typed`: the typed labels too (`hrcdata.extraction.typed`; a typed recording only),
+    by `typed_labeler` ("nets", with `typed_weights`, None the shipped ones; or "rules")."""
     from hrcdata.recording import Recording
 
     with Recording(path, recover=recover) as recording:
@@ -71,7 +73,7 @@ def extract_episode(path, perception: Perception, labeler: Labeler, config: Extr
         typing = None
         if typed:
             from hrcdata.extraction.typed import TypedLabelling
-            typing = TypedLabelling(recording, resolved.spec, path)
+            typing = TypedLabelling(recording, resolved.spec, path, typed_labeler, typed_weights)
         extra = {} if on_perceived is None else {"on_perceived": on_perceived}
         scene = perception.scene_frames(recording, resolved.spec,
                                         on_synced=typing.chain(collector) if typing else collector, **extra)
@@ -106,6 +108,7 @@ class PipelineOptions:
     labeler_weights: str | None = None   # SA-Net weights
     blemish: bool | str = True           # the blemish classifier: True the shipped one, a path, False none
     recover: bool = False                # --recover: drop the frames that do not decode, listed in the provenance
+    typed_weights: str | None = None     # the typed labeler's weights (labeler train-typed); None: the shipped ones
 
     def given(self) -> dict[str, str]:
         """The options that differ from the defaults, as text (the provenance's)."""
@@ -123,6 +126,7 @@ class Pipeline:
     options: PipelineOptions = field(default_factory=PipelineOptions)
     rig: RigChoice = field(default_factory=RigChoice)   # which rig each recording is read with
     typed: bool = False                                 # the typed labels too (extract --typed)
+    typed_labeler: str = "nets"                         # how: the learned classifiers or the rules
 
     def build(self, task: str | None = None) -> tuple[Perception, Labeler]:
         """The perception and the labeler of `task` (default the rig choice's), the latter
@@ -148,7 +152,7 @@ class Pipeline:
     def describe(self) -> dict:
         return {"perception": self.perception, "labeler": self.labeler, "extract": asdict(self.config),
                 "options": self.options.given(), "rig_choice": self.rig.describe(),
-                **({"typed": True} if self.typed else {})}
+                **({"typed": True, "typed_labeler": self.typed_labeler} if self.typed else {})}
 
     def weight_files(self) -> list[Path]:
         """The network weights this pipeline loads (the shipped ones where none are given)."""
@@ -160,6 +164,9 @@ class Pipeline:
             files += weight_files(resolve_kind(options.detector, weights), weights, options.blemish)
         from hrcdata.labelers import task_labelling
         files += task_labelling(self.rig.task).labeler_weight_files(self.labeler, options.labeler_weights)
+        if self.typed and self.typed_labeler == "nets":
+            from hrcdata.labelers.sorting.typed_nets import SHIPPED_WEIGHTS
+            files.append(Path(options.typed_weights) if options.typed_weights else SHIPPED_WEIGHTS)
         return files
 
     def key(self) -> str:
@@ -196,7 +203,8 @@ def _run(job: _Job) -> EpisodeSteps | str:
     try:
         perception, labeler = job.pipeline.build(recording_task(job.path, job.pipeline.rig))
         return extract_episode(job.path, perception, labeler, job.pipeline.config, sha256=job.sha256,
-                               rig=job.pipeline.rig, recover=job.pipeline.options.recover, typed=job.pipeline.typed)
+                               rig=job.pipeline.rig, recover=job.pipeline.options.recover, typed=job.pipeline.typed,
+                               typed_labeler=job.pipeline.typed_labeler, typed_weights=job.pipeline.options.typed_weights)
     except HrcdataError as err:
         return str(err)
 

@@ -3,13 +3,15 @@ dataset (format version 3, thesis ch. 8), the sorting labels with the typed ones
 
 Per recording, beside the sorting pipeline (`extraction.pipeline`):
 1. during perception's pass, the glove's shape in the camera facing the human
-   (`labelers.sorting.typed.GloveShapes`); the recording must be typed (its
+   (`labelers.sorting.typed.GloveShapes`: the learned gesture classifier's class of its
+   crop, or with `--typed-labeler rules` the thumb rule's); the recording must be typed (its
    `hrcdata.typed` record, which names where gestures are shown), else one line;
 2. the human's frames in a gesture (`gesture_frames`) are relabelled ThumbsUp /
    ThumbsDown, their state the one labelled before the gesture (a gesture changes no
    task factor), so the step rule makes them steps of their own;
-   the robot's frames in a signal (`signal_frames`, its wrist's turn in /joint_states)
-   SpeedUp / SlowDown the same way;
+   the robot's frames in a signal (its wrist's turn in /joint_states: the learned signal
+   classifier, `TypedNets.signal_frames`, or the rule, `signal_frames`) SpeedUp /
+   SlowDown the same way;
 3. after the step rule: the robot's mode per step from its signals and its joint speeds
    (`step_modes`); the human's type and indication flag from its gestures, as the domain's
    expert gives them (a ThumbsDown step is (Fatigued, 0), the steps after it until
@@ -46,19 +48,31 @@ SIGNAL_OF = {rules.UP: domain.SPEED_UP, rules.DOWN: domain.SLOW_DOWN}
 TYPED_COLUMNS = ("type_index", "gesture_action", "gt_type_index", "gt_gesture_action")
 
 
-class TypedLabelling:
-    """One recording's typed labelling (module docstring), made inside its `with Recording`."""
+TYPED_LABELERS = ("nets", "rules")
 
-    def __init__(self, recording, rig, where):
+
+class TypedLabelling:
+    """One recording's typed labelling (module docstring), made inside its `with Recording`:
+    its frame classes from the learned classifiers (`labeler` "nets": `weights`, None the
+    shipped ones, `labelers.sorting.typed_nets`) or from the rules ("rules")."""
+
+    def __init__(self, recording, rig, where, labeler: str = "nets", weights=None):
+        from hrcdata.errors import BadInputError
+
+        if labeler not in TYPED_LABELERS:
+            raise BadInputError(f"no typed labeler {labeler!r}; choices: {', '.join(TYPED_LABELERS)}")
         self.where = str(where)
+        self.nets = None
+        if labeler == "nets":
+            from hrcdata.labelers.sorting.typed_nets import load_typed_nets
+            self.nets = load_typed_nets(weights)
         record = rules.typed_record(recording, where)
         self.region = rules.gesture_region(record, where)
         facing = rig.facing().get(record.get("gesture_camera_faces", "human"))
         if facing is None:
-            from hrcdata.errors import BadInputError
             raise BadInputError(f"{where}: the rig names no camera facing the human, which the gestures are read "
                                 f"from; pass --camera human=NAME")
-        self.shapes = rules.GloveShapes(facing)
+        self.shapes = rules.GloveShapes(facing, nets=self.nets)
         self.velocities = self.speeds = None
 
     def chain(self, collector):
@@ -84,9 +98,10 @@ class TypedLabelling:
         """Step 2: the human's gesture frames and the robot's signal frames."""
         stamps = np.array([f.stamp_ns for f in scene], np.int64)
         fps = 1e9 / float(np.median(np.diff(stamps))) if len(stamps) > 1 else 10.0
-        gestures = rules.gesture_frames(stamps, [f.hands.get("human") for f in scene], self.shapes.direction,
+        gestures = rules.gesture_frames(stamps, [f.hands.get("human") for f in scene], self.shapes.directions(),
                                         self.region)
-        signals = rules.signal_frames(self.velocities, fps)
+        signals = (rules.signal_frames(self.velocities, fps) if self.nets is None else
+                   self.nets.signal_frames(self.velocities, fps, self.where))
         return {**labels, "human": _relabel_runs(labels["human"], gestures, GESTURE_OF),
                 "robot": _relabel_runs(labels["robot"], signals, SIGNAL_OF)}
 

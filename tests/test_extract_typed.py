@@ -89,3 +89,53 @@ def test_typed_labels_on_an_untyped_recording_are_one_line(tmp_path, capsys):
     assert code != 0 and len(err) == 1
     assert "not a typed recording" in err[0] and "record sorting --typed" in err[0]
     assert not (tmp_path / "ds").exists()
+
+
+def test_the_shipped_classifiers_on_an_unseen_recordings_frames(extracted):
+    """The shipped typed labeler (trained on other seeds) against the truth frame by frame."""
+    from hrcdata.labelers.sorting import typed_training as T
+    from hrcdata.labelers.sorting.typed_nets import CLASSES, load_typed_nets
+
+    path, _ = extracted
+    nets = load_typed_nets()
+    from pathlib import Path
+    assert path.name not in {Path(p).name for p in nets.metrics["training_recordings"]}
+    gestures, signals, fps = T.read_examples(path)
+    g = T.class_metrics(np.asarray([CLASSES.index(v) for v in nets.gestures(gestures.inputs)]), gestures.classes)
+    assert g["up"]["frames"] > 0 and g["down"]["frames"] > 0
+    assert g["accuracy"] >= 0.95 and g["up"]["recall"] >= 0.9 and g["down"]["recall"] >= 0.9
+    velocities = signals.inputs[:, :, signals.inputs.shape[2] // 2]  # each window's own frame
+    s = T.class_metrics(np.asarray([CLASSES.index(v) for v in nets.signal_frames(velocities, fps)]), signals.classes)
+    assert s["up"]["frames"] > 0 and s["up"]["recall"] >= 0.8 and s["up"]["precision"] >= 0.8
+
+
+def test_the_rules_label_the_same_gestures(extracted, tmp_path):
+    from hrcdata.datasets.trajectories import TrajectoryDataset
+
+    path, out = extracted
+    assert main(["extract", str(path), "--typed", "--typed-labeler", "rules", "--labeler", "rules",
+                 "--out", str(tmp_path / "ds"), "--quiet"]) == 0
+    doc = json.loads((tmp_path / "ds" / "dataset.json").read_text())
+    assert doc["provenance"]["typed_labeler"] == "rules"
+    nets, rules = (TrajectoryDataset.read(p).steps for p in (out, tmp_path / "ds"))
+    signals = ["ThumbsUp", "ThumbsDown", "SpeedUp"]
+    assert sorted(nets[nets.gesture.isin(signals)].gesture) == sorted(rules[rules.gesture.isin(signals)].gesture)
+
+
+def test_typed_labeler_bad_input_is_one_line(extracted, tmp_path, capsys):
+    path, _ = extracted
+    capsys.readouterr()
+    # One recording whose Panda never slows down: no SlowDown frame to learn from.
+    code = main(["labeler", "train-typed", str(path), "--out", str(tmp_path / "w.pt"), "--epochs", "1", "--quiet"])
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert code != 0 and len(err) == 1 and "no frame of class -1" in err[0]
+    assert not (tmp_path / "w.pt").exists()
+    code = main(["extract", str(path), "--typed-weights", str(tmp_path / "w.pt"), "--out", str(tmp_path / "ds"),
+                 "--quiet"])
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert code != 0 and len(err) == 1 and "give --typed too" in err[0]
+    code = main(["extract", str(path), "--typed", "--typed-weights", str(tmp_path / "none.pt"), "--out",
+                 str(tmp_path / "ds"), "--quiet"])
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert code != 0 and len(err) == 1 and "no such typed labeler weights" in err[0]
+    assert not (tmp_path / "ds").exists()

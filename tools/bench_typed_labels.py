@@ -5,7 +5,7 @@ its /joint_states speeds) against the ground truth.
     nice .venv/bin/hrcdata record sorting --typed --episodes 4 --seconds 90 --seed 9920 \\
         --width 320 --height 240 --passerby-stop 0 --cameras cam_robot,cam_human --jobs 2 \\
         --out /tmp/typed/bench3
-    nice .venv/bin/python tools/bench_typed_labels.py /tmp/typed/bench3 --jobs 2
+    nice .venv/bin/python tools/bench_typed_labels.py /tmp/typed/bench3 --jobs 2 [--typed-labeler rules]
 
 Each recording goes through the pipeline `hrcdata extract --typed` runs
 (`hrcdata.extraction.Pipeline(typed=True)`, its default labeler); nothing of /groundtruth
@@ -46,6 +46,9 @@ def main(argv=None) -> int:
     parser.add_argument("recordings", nargs="+", type=Path, help="typed recordings or folders of them")
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--labeler", default=None, help="the sorting labeler [default: extract's]")
+    parser.add_argument("--typed-labeler", default="nets", choices=["nets", "rules"],
+                        help="the gestures' and signals' frame classes: the learned classifiers or the rules")
+    parser.add_argument("--typed-weights", default=None, help="the typed labeler's weights [default: the shipped]")
     args = parser.parse_args(argv)
 
     from hrcdata.cli.extract import recordings_in
@@ -58,7 +61,10 @@ def main(argv=None) -> int:
     check_typed(paths)
     config = ExtractConfig(**({"labeler": args.labeler} if args.labeler else {}))
     t0 = time.perf_counter()
-    batch = extract_batch(paths, Pipeline(labeler=config.labeler, config=config, typed=True), jobs=args.jobs)
+    from hrcdata.extraction import PipelineOptions
+    pipeline = Pipeline(labeler=config.labeler, config=config, typed=True, typed_labeler=args.typed_labeler,
+                        options=PipelineOptions(typed_weights=args.typed_weights))
+    batch = extract_batch(paths, pipeline, jobs=args.jobs)
     wall = time.perf_counter() - t0
     if batch.failures:
         for path, error in batch.failures:
@@ -71,6 +77,7 @@ def main(argv=None) -> int:
     rounded = lambda d: {a: {k: round(v, 4) if isinstance(v, float) else v for k, v in e.items()}  # noqa: E731
                          for a, e in d.items()}
     print(json.dumps({"bench": "typed_labels", "recordings": [str(p) for p in paths], "labeler": config.labeler,
+                      "typed_labeler": args.typed_labeler, "typed_weights": args.typed_weights,
                       "frames": int(sum(e.frames for e in batch.episodes)),
                       "labels": rounded(typed_accuracy(batch.episodes, truths)),
                       "reference_majority": rounded(majority(batch.episodes, truths)),

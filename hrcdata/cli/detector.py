@@ -11,7 +11,8 @@ from pathlib import Path
 
 import click
 
-from hrcdata.cli.options import blemish_choice, blemish_options, build_config, knob_options, overwrite_option, quiet_option
+from hrcdata.cli.options import (blemish_choice, blemish_options, build_config, knob_options, overwrite_option,
+                                 quiet_option, weights_training_options)
 from hrcdata.config import cli_flag
 from hrcdata.detectors.blemish import BlemishConfig, BlemishTrainingConfig
 from hrcdata.detectors.centernet import CenterNetConfig
@@ -48,11 +49,7 @@ def detector():
 
 
 @detector.command("train")
-@click.argument("recordings", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Weights file to write (.pt).")
-@overwrite_option("an existing weights file")
-@click.option("--held-out", "held_out", multiple=True, type=click.Path(path_type=Path),
-              help="Recordings to measure AP on after training (repeatable; not trained on).")
+@weights_training_options("Recordings to measure AP on after training (repeatable; not trained on).")
 @knob_options(CenterNetConfig, MODEL_KNOBS)
 @knob_options(TrainingConfig, TRAINING_KNOBS)
 @quiet_option

@@ -67,6 +67,13 @@ def recordings_in(paths) -> list[Path]:
               help="Also label the typed team (recordings of `record sorting --typed`): the human's thumbs gestures "
                    "from the glove in the camera facing it, the robot's mode from its joint speeds, into a "
                    "sorting-typed dataset (format 3, type and gesture columns).")
+@click.option("--typed-labeler", "typed_labeler", type=click.Choice(["nets", "rules"]), default="nets",
+              show_default=True,
+              help="With --typed: how the gestures' and signals' frames are classified: the learned classifiers "
+                   "(`hrcdata labeler train-typed`) or the thumb-shape and wrist-turn rules, which need no training.")
+@click.option("--typed-weights", "typed_weights", type=click.Path(path_type=Path), default=None,
+              help="With --typed: the typed labeler's weights (`hrcdata labeler train-typed`) [default: the shipped "
+                   "ones, trained on the typed sorting cell].")
 @knob_options(ExtractConfig, [f.name for f in fields(ExtractConfig)])
 @recover_option
 @jobs_option
@@ -74,7 +81,7 @@ def recordings_in(paths) -> list[Path]:
 @quiet_option
 def extract(recordings, out, overwrite, resume, calibration, detector, detector_weights, classical, blemish_weights,
             no_blemish, labeler_weights, rig_file, task, workspace, cameras, verdict_cameras, gripper_joints, typed,
-            recover, jobs, executor, scheduler, quiet, **values):
+            typed_labeler, typed_weights, recover, jobs, executor, scheduler, quiet, **values):
     """Turn RECORDINGS (files, rosbag2 folders, folders of recordings) into a
     trajectory DATASET of their task (sorting-team; assembly-open for the assembly
     cell's, with the team id and absent rows): one row per decision of each agent,
@@ -95,16 +102,22 @@ def extract(recordings, out, overwrite, resume, calibration, detector, detector_
     kind = detector_choice(detector, detector_weights, classical)
     blemish = blemish_choice(no_blemish, blemish_weights)
     options = PipelineOptions(kind, *(None if p is None else str(p) for p in (detector_weights, calibration,
-                                                                              labeler_weights)), blemish, recover)
+                                                                              labeler_weights)), blemish, recover,
+                              typed_weights=None if typed_weights is None else str(typed_weights))
     rig = rig_choice(rig_file, task, workspace, agent_cameras(cameras, "--camera"),
                      agent_cameras(verdict_cameras, "--verdict-camera"), gripper_joints)
     if typed:
         from hrcdata.extraction.typed import check_typed
         check_typed(paths)
+        if typed_labeler == "nets":
+            from hrcdata.labelers.sorting.typed_nets import load_typed_nets
+            load_typed_nets(typed_weights)  # unusable weights: one line before any recording is read
+    elif typed_weights is not None or typed_labeler != "nets":
+        raise BadInputError("--typed-labeler and --typed-weights label the typed team: give --typed too")
     pipeline = Pipeline(perception="detector", labeler=config.labeler, config=config, options=options, rig=rig,
-                        typed=typed)
-    inputs = [*paths, *(p for p in (calibration, detector_weights, labeler_weights, blemish_weights, rig_file)
-                        if p is not None)]
+                        typed=typed, typed_labeler=typed_labeler)
+    inputs = [*paths, *(p for p in (calibration, detector_weights, labeler_weights, blemish_weights, rig_file,
+                                    typed_weights) if p is not None)]
     with claim_output(out, kind="dir", inputs=inputs, overwrite=overwrite or resume) as target:
         cache = target.parent / f".{target.name}.parts"
         bar = Progress(len(paths), quiet)

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import click
 
-from hrcdata.cli.options import agent_cameras, build_config, knob_options, overwrite_option, quiet_option
+from hrcdata.cli.options import (agent_cameras, build_config, knob_options, overwrite_option, quiet_option,
+                                 weights_training_options)
 from hrcdata.errors import BadInputError
 from hrcdata.labelers.sorting.sanet import SANetConfig
 from hrcdata.tasks.sorting.mdp import AGENTS
@@ -27,11 +28,7 @@ def labeler():
 
 
 @labeler.command("train")
-@click.argument("recordings", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Weights file to write (.pt).")
-@overwrite_option("an existing weights file")
-@click.option("--held-out", "held_out", multiple=True, type=click.Path(path_type=Path),
-              help="Recordings to measure on (repeatable) [default: the last of RECORDINGS].")
+@weights_training_options("Recordings to measure on (repeatable) [default: the last of RECORDINGS].")
 @click.option("--camera", "camera_pairs", multiple=True, metavar="AGENT=CAMERA",
               help="The camera facing an agent [default: robot=cam_human, human=cam_robot].")
 @knob_options(SANetConfig, [f.name for f in fields(SANetConfig)])
@@ -113,4 +110,40 @@ def evaluate(weights, recordings, as_json):
     else:
         for agent, acc in out.items():
             click.echo(f"{agent}: " + ", ".join(f"{k} {v:.3f}" for k, v in acc.items()))
+    return 0
+
+
+@labeler.command("train-typed")
+@weights_training_options("Typed recordings to measure on (repeatable) [default: none].")
+@click.option("--epochs", type=click.IntRange(1, 1000), default=15, show_default=True,
+              help="Passes over each network's (class-balanced) training frames.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
+@quiet_option
+def train_typed(recordings, out, overwrite, held_out, epochs, seed, quiet):
+    """Train the typed labeler's classifiers (the human's thumbs gestures from the glove's
+    crop, the robot's SpeedUp / SlowDown from its joint velocities) on typed RECORDINGS
+    with /groundtruth (`record sorting --typed`), write WEIGHTS for `extract --typed
+    --typed-weights`."""
+    from hrcdata.cli.extract import recordings_in
+    from hrcdata.labelers.sorting.typed_nets import save_typed_nets
+    from hrcdata.labelers.sorting.typed_training import train_typed_nets
+    from hrcdata.outputs import claim_output
+
+    training = recordings_in(recordings)
+    held = recordings_in(held_out) if held_out else []
+    if set(map(str, training)) & set(map(str, held)):
+        raise BadInputError("a recording is both trained on and held out: give --held-out recordings apart")
+    with claim_output(out, kind="file", inputs=[*training, *held], overwrite=overwrite):
+        nets = train_typed_nets(training, held, epochs=epochs, seed=seed, progress=not quiet)
+        save_typed_nets(out, nets)
+    scores = nets.metrics.get("held_out")
+    if scores:
+        for what in ("gesture", "signal"):
+            net, rule = scores[what], scores[f"{what}_rule"]
+            click.echo(f"{what}: held-out frame accuracy {net['accuracy']:.3f} (the rule's {rule['accuracy']:.3f}); "
+                       f"recall up {net['up']['recall']:.3f} down {net['down']['recall']:.3f} (the rule's "
+                       f"{rule['up']['recall']:.3f} / {rule['down']['recall']:.3f}) on {net['frames']} frames")
+    else:
+        click.echo("no held-out recording: give --held-out to measure the classifiers")
+    click.echo(f"wrote {out} ({nets.metrics['train_seconds']:.0f} s)")
     return 0

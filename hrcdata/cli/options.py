@@ -91,6 +91,22 @@ def overwrite_option(what: str = "an existing --out"):
                         help=f"Replace {what} (the new output takes its place only once complete).")
 
 
+def weights_training_options(held_out_help: str):
+    """RECORDINGS, `--out` WEIGHTS, `--overwrite` and `--held-out` (repeatable): what every
+    command that trains a network's weights on recordings takes."""
+    decorators = [
+        click.argument("recordings", nargs=-1, required=True, type=click.Path(path_type=Path)),
+        click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Weights file to write (.pt)."),
+        overwrite_option("an existing weights file"),
+        click.option("--held-out", "held_out", multiple=True, type=click.Path(path_type=Path), help=held_out_help)]
+
+    def wrap(command):
+        for decorator in reversed(decorators):
+            command = decorator(command)
+        return command
+    return wrap
+
+
 def jobs_option(command):
     """`--jobs`: worker processes (hrcdata.parallel.resolve_jobs: default = available cores)."""
     return click.option("--jobs", type=int, default=None,

@@ -1,6 +1,12 @@
 """Typed labels of a sorting recording from its pixels and joints: the human's thumbs
 gestures from the glove in the camera facing it, the robot's mode from its joint speeds.
 
+The frame classes (a thumb up or down, a wrist signal) come from the learned classifiers
+of `labelers.sorting.typed_nets` (extract's default) or from the rules below
+(`thumb_direction`, `signal_frames`; `extract --typed-labeler rules`), which need no
+training and are the networks' reference; the rest (a gesture's stay, the modes) is the
+same for both.
+
 The gestures (`GloveShapes`, `gesture_frames`). In each frame of the camera facing the
 human (the rig's `faces: human`, the sorting cell's cam_robot) the glove's colour mask
 (the classical detector's, `ClassicalDetector.glove_mask`) gives its largest blob; a
@@ -130,14 +136,19 @@ def thumb_direction(blob: np.ndarray) -> int:
 
 class GloveShapes:
     """Perception's per-frame hook: the thumb direction of the glove's largest blob in the
-    camera facing the human, per synchronised frame (`direction`, by stamp)."""
+    camera facing the human, per synchronised frame (`directions()`, by stamp), from the
+    learned gesture classifier `nets` (`labelers.sorting.typed_nets.TypedNets`: its crop
+    of the blob, classified in batches) or, without one, from the shape rule
+    (`thumb_direction`)."""
 
-    def __init__(self, camera: str, min_area_px: int = 12):
+    def __init__(self, camera: str, min_area_px: int = 12, nets=None):
         from hrcdata.detectors.classical import ClassicalDetector
 
-        self.camera, self.min_area_px = camera, min_area_px
+        self.camera, self.min_area_px, self.nets = camera, min_area_px, nets
         self._detector = ClassicalDetector()
-        self.direction: dict[int, int] = {}
+        self._direction: dict[int, int] = {}
+        self._crops: list[np.ndarray] = []
+        self._crop_stamps: list[int] = []
 
     def __call__(self, synced) -> None:
         import cv2
@@ -148,14 +159,25 @@ class GloveShapes:
         mask = self._detector.glove_mask(frame.color)
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         if n < 2:
-            self.direction[synced.stamp_ns] = NONE
+            self._direction[synced.stamp_ns] = NONE
             return
         k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
         x, y, w, h, area = stats[k]
         if area < self.min_area_px:
-            self.direction[synced.stamp_ns] = NONE
-            return
-        self.direction[synced.stamp_ns] = thumb_direction(labels[y:y + h, x:x + w] == k)
+            self._direction[synced.stamp_ns] = NONE
+        elif self.nets is None:
+            self._direction[synced.stamp_ns] = thumb_direction(labels[y:y + h, x:x + w] == k)
+        else:
+            from hrcdata.labelers.sorting.typed_nets import glove_crop
+            self._crops.append(glove_crop(frame.color, labels == k, (x, y, w, h)))
+            self._crop_stamps.append(synced.stamp_ns)
+
+    def directions(self) -> dict[int, int]:
+        """UP / DOWN / NONE by stamp of every frame seen so far."""
+        if self._crops:
+            self._direction.update(zip(self._crop_stamps, (int(v) for v in self.nets.gestures(np.stack(self._crops)))))
+            self._crops, self._crop_stamps = [], []
+        return self._direction
 
 
 def gesture_frames(stamps, hands, directions: dict, region: GestureRegion, min_frames: int = 3,
