@@ -73,6 +73,11 @@ class TypedLabelling:
             raise BadInputError(f"{where}: the rig names no camera facing the human, which the gestures are read "
                                 f"from; pass --camera human=NAME")
         self.shapes = rules.GloveShapes(facing, nets=self.nets)
+        if self.nets is not None:  # an arm the signal network was not trained on: one line before perception
+            gripper = set(rig.gripper_joints("robot"))
+            first = next((m for m in recording.joint_states() if m.velocities), None)
+            if first is not None:
+                self.nets.check_joints(sum(name not in gripper for name in first.names), where)
         self.velocities = self.speeds = None
 
     def chain(self, collector):

@@ -128,12 +128,16 @@ def test_typed_labeler_bad_input_is_one_line(extracted, tmp_path, capsys):
     # One recording whose Panda never slows down: no SlowDown frame to learn from.
     code = main(["labeler", "train-typed", str(path), "--out", str(tmp_path / "w.pt"), "--epochs", "1", "--quiet"])
     err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
-    assert code != 0 and len(err) == 1 and "no frame of class -1" in err[0]
+    assert code != 0 and len(err) == 1 and "no frame of SlowDown for the signal network" in err[0]
     assert not (tmp_path / "w.pt").exists()
     code = main(["extract", str(path), "--typed-weights", str(tmp_path / "w.pt"), "--out", str(tmp_path / "ds"),
                  "--quiet"])
     err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert code != 0 and len(err) == 1 and "give --typed too" in err[0]
+    code = main(["extract", str(path), "--typed", "--typed-labeler", "rules", "--typed-weights", str(path),
+                 "--out", str(tmp_path / "ds"), "--quiet"])
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert code != 0 and len(err) == 1 and "the rules read none" in err[0]
     code = main(["extract", str(path), "--typed", "--typed-weights", str(tmp_path / "none.pt"), "--out",
                  str(tmp_path / "ds"), "--quiet"])
     err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]

@@ -117,8 +117,8 @@ def test_a_class_missing_from_the_training_frames_is_one_line():
     rng = np.random.default_rng(1)
     data = _synthetic_signals(30, rng)
     data.classes[data.classes == N.CLASSES.index(DOWN)] = T.IGNORED
-    with pytest.raises(BadInputError, match="no frame of class -1"):
-        T._fit(N.SignalNet(7), data, T._augment_windows, epochs=1, seed=0)
+    with pytest.raises(BadInputError, match="no frame of SlowDown for the signal network"):
+        T._fit(N.SignalNet(7), data, T._augment_windows, epochs=1, seed=0, network="signal", names=T.SIGNAL_NAMES)
 
 
 def test_the_shipped_weights_load_and_say_what_they_were_trained_on():
@@ -147,3 +147,27 @@ def test_weights_of_another_kind_are_one_line(tmp_path):
         N.load_typed_nets(bad)
     with pytest.raises(BadInputError, match="no such"):
         N.load_typed_nets(tmp_path / "none.pt")
+
+
+def test_weights_round_trip_and_the_resume_key_follows_them(tmp_path):
+    from hrcdata.extraction import Pipeline, PipelineOptions
+
+    torch.manual_seed(3)
+    nets = N.TypedNets(N.GestureNet(), N.SignalNet(7), 7, 10.0, {"held_out": {}})
+    path = tmp_path / "typed.pt"
+    N.save_typed_nets(path, nets)
+    back = N.load_typed_nets(path)
+    crops = _synthetic_gloves(12, np.random.default_rng(2)).inputs
+    windows = _synthetic_signals(12, np.random.default_rng(2)).inputs
+    with torch.no_grad():
+        assert torch.equal(nets.gesture(torch.from_numpy(crops)), back.gesture(torch.from_numpy(crops)))
+        assert torch.equal(nets.signal(torch.from_numpy(windows)), back.signal(torch.from_numpy(windows)))
+    assert (back.joints, back.fps) == (7, 10.0)
+    # A done recording is redone when the typed labeler or its weights' content change.
+    mine = Pipeline(typed=True, options=PipelineOptions(typed_weights=str(path)))
+    keys = {Pipeline().key(), Pipeline(typed=True).key(), Pipeline(typed=True, typed_labeler="rules").key(), mine.key()}
+    assert len(keys) == 4
+    before = mine.key()
+    torch.manual_seed(4)
+    N.save_typed_nets(path, N.TypedNets(N.GestureNet(), N.SignalNet(7), 7, 10.0))
+    assert mine.key() != before

@@ -112,6 +112,9 @@ def extract(recordings, out, overwrite, resume, calibration, detector, detector_
         if typed_labeler == "nets":
             from hrcdata.labelers.sorting.typed_nets import load_typed_nets
             load_typed_nets(typed_weights)  # unusable weights: one line before any recording is read
+        elif typed_weights is not None:
+            raise BadInputError("--typed-weights are the learned classifiers' (--typed-labeler nets); the rules "
+                                "read none")
     elif typed_weights is not None or typed_labeler != "nets":
         raise BadInputError("--typed-labeler and --typed-weights label the typed team: give --typed too")
     pipeline = Pipeline(perception="detector", labeler=config.labeler, config=config, options=options, rig=rig,

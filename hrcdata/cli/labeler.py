@@ -131,18 +131,21 @@ def train_typed(recordings, out, overwrite, held_out, epochs, seed, quiet):
 
     training = recordings_in(recordings)
     held = recordings_in(held_out) if held_out else []
-    if set(map(str, training)) & set(map(str, held)):
+    if {Path(p).resolve() for p in training} & {Path(p).resolve() for p in held}:
         raise BadInputError("a recording is both trained on and held out: give --held-out recordings apart")
     with claim_output(out, kind="file", inputs=[*training, *held], overwrite=overwrite):
         nets = train_typed_nets(training, held, epochs=epochs, seed=seed, progress=not quiet)
         save_typed_nets(out, nets)
     scores = nets.metrics.get("held_out")
     if scores:
+        def num(v):
+            return "n/a" if v is None else f"{v:.3f}"
+
         for what in ("gesture", "signal"):
             net, rule = scores[what], scores[f"{what}_rule"]
-            click.echo(f"{what}: held-out frame accuracy {net['accuracy']:.3f} (the rule's {rule['accuracy']:.3f}); "
-                       f"recall up {net['up']['recall']:.3f} down {net['down']['recall']:.3f} (the rule's "
-                       f"{rule['up']['recall']:.3f} / {rule['down']['recall']:.3f}) on {net['frames']} frames")
+            click.echo(f"{what}: held-out frame accuracy {num(net['accuracy'])} (the rule's {num(rule['accuracy'])}); "
+                       f"recall up {num(net['up']['recall'])} down {num(net['down']['recall'])} (the rule's "
+                       f"{num(rule['up']['recall'])} / {num(rule['down']['recall'])}) on {net['frames']} frames")
     else:
         click.echo("no held-out recording: give --held-out to measure the classifiers")
     click.echo(f"wrote {out} ({nets.metrics['train_seconds']:.0f} s)")

@@ -141,6 +141,8 @@ class GloveShapes:
     of the blob, classified in batches) or, without one, from the shape rule
     (`thumb_direction`)."""
 
+    BATCH = 256  # crops classified together (a long recording's crops are not all kept)
+
     def __init__(self, camera: str, min_area_px: int = 12, nets=None):
         from hrcdata.detectors.classical import ClassicalDetector
 
@@ -171,13 +173,18 @@ class GloveShapes:
             from hrcdata.labelers.sorting.typed_nets import glove_crop
             self._crops.append(glove_crop(frame.color, labels == k, (x, y, w, h)))
             self._crop_stamps.append(synced.stamp_ns)
+            if len(self._crops) >= self.BATCH:
+                self._classify()
 
     def directions(self) -> dict[int, int]:
         """UP / DOWN / NONE by stamp of every frame seen so far."""
+        self._classify()
+        return self._direction
+
+    def _classify(self) -> None:
         if self._crops:
             self._direction.update(zip(self._crop_stamps, (int(v) for v in self.nets.gestures(np.stack(self._crops)))))
             self._crops, self._crop_stamps = [], []
-        return self._direction
 
 
 def gesture_frames(stamps, hands, directions: dict, region: GestureRegion, min_frames: int = 3,

@@ -15,10 +15,12 @@ the fingers round a held onion hide the thumb.
 
 `SignalNet`: per frame, the arm's joint velocities over `SIGNAL_WINDOW` frames centred
 on it (zeros past the ends), two 1-D convolutions and a linear head: NONE, UP (SpeedUp:
-the gripper turned out one way and back, the arm still) or DOWN (SlowDown). A signal is a
-The window is in frames, so the
-weights know the frame rate they were trained at and refuse a recording at another
-(`check_rate`), and the number of arm joints (`check_joints`).
+the gripper turned out one way and back, the arm still) or DOWN (SlowDown). The frames'
+classes become events (`signal_events`): a run of signal frames, gaps of a frame bridged,
+of at least `MIN_SIGNAL_FRAMES` frames, in its majority direction. The window is in
+frames, so the weights know the frame rate they were trained at and refuse a recording
+whose rate differs by more than `RATE_TOLERANCE` (`check_rate`), and the number of arm
+joints (`check_joints`).
 
 Both give the labels of `labelers.sorting.typed` (UP, DOWN, NONE), which the rest of the
 typed labelling (the gesture stays, the robot's modes) reads unchanged.
@@ -192,7 +194,8 @@ def load_typed_nets(path=None) -> TypedNets:
         if doc["crop_px"] != CROP_PX or doc["window"] != SIGNAL_WINDOW:
             raise ValueError(f"crop {doc['crop_px']} px and window {doc['window']} frames, this version reads "
                              f"{CROP_PX} and {SIGNAL_WINDOW}")
-        gesture, signal = GestureNet(), SignalNet(int(doc["joints"]), SIGNAL_WINDOW)
+        joints, fps = int(doc["joints"]), float(doc["fps"])
+        gesture, signal = GestureNet(), SignalNet(joints, SIGNAL_WINDOW)
         gesture.load_state_dict(doc["gesture"])
         signal.load_state_dict(doc["signal"])
     except (KeyError, TypeError, ValueError, RuntimeError) as err:
@@ -200,4 +203,4 @@ def load_typed_nets(path=None) -> TypedNets:
                             f"({' '.join(str(err).split())[:200]})") from None
     gesture.eval()
     signal.eval()
-    return TypedNets(gesture, signal, int(doc["joints"]), float(doc["fps"]), doc.get("metrics", {}), str(path))
+    return TypedNets(gesture, signal, joints, fps, doc.get("metrics", {}), str(path))

@@ -11,10 +11,13 @@ own (its `hrcdata.typed` record's "signals", up first). Beside each example, the
 label of the same input (`labelers.sorting.typed`: `thumb_direction`, `signal_frames`),
 so the held-out metrics hold the rules' figures on the same frames.
 
-`train_typed_nets(training, held_out)`: both networks, class-balanced sampling (the
-gestures are a few percent of the frames), light augmentation (gain, noise, a shift of
-the crop by up to 2 px; a gain on the velocities), Adam; the metrics per class on the
-held-out recordings, the networks' and the rules'.
+`train_typed_nets(training, held_out)`: both sets read and checked first (every class
+present, one frame rate, one arm), then both networks, class-balanced sampling (the
+gestures are a few percent of the frames), light augmentation (gain and noise on the
+crops, which are rolled by up to 2 px; gain and noise on the velocities), AdamW; the
+metrics per class on the held-out recordings, the networks' and the rules' on the same
+frames, the signal network's as extract uses it (its frames' classes made events per
+recording, `typed_nets.signal_events`, as the rule's are).
 """
 
 from __future__ import annotations
@@ -30,10 +33,13 @@ from torch import nn
 
 from hrcdata.errors import BadInputError
 from hrcdata.labelers.sorting import typed as rules
-from hrcdata.labelers.sorting.typed_nets import (CLASSES, GestureNet, SignalNet, TypedNets, glove_crop,
-                                                 signal_windows)
+from hrcdata.labelers.sorting.typed_nets import (CLASSES, CROP_PX, GestureNet, SignalNet, TypedNets, glove_crop,
+                                                 signal_events, signal_windows)
 
 IGNORED = -1
+NAMES = {rules.UP: "up", rules.DOWN: "down", rules.NONE: "none"}
+GESTURE_NAMES = {rules.UP: "ThumbsUp", rules.DOWN: "ThumbsDown", rules.NONE: "no gesture"}
+SIGNAL_NAMES = {rules.UP: "SpeedUp", rules.DOWN: "SlowDown", rules.NONE: "no signal"}
 
 
 @dataclass
@@ -79,7 +85,8 @@ def read_examples(path, episode: int = 0, min_area_px: int = 12) -> tuple[Exampl
         if camera not in rec.camera_names:
             raise BadInputError(f"{path}: no camera facing the human ({camera!r}; cameras: "
                                 f"{', '.join(rec.camera_names)})")
-        truth = {m.stamp_ns: m.data for m in rec.groundtruth(["agents"])}
+        truth = {m.stamp_ns: m.data for m in rec.groundtruth(["agents"])
+                 if isinstance(m.data.get("human"), dict) and isinstance(m.data.get("robot"), dict)}
         crops, g_classes, g_rule, stamps, s_classes = [], [], [], [], []
         for synced in rec.frames():
             frame = synced[camera]
@@ -115,7 +122,8 @@ def read_examples(path, episode: int = 0, min_area_px: int = 12) -> tuple[Exampl
         raise BadInputError(f"{path}: no /joint_states velocities to train the signal classifier on")
     fps = 1e9 / float(np.median(np.diff(stamps))) if len(stamps) > 1 else 10.0
     s_rule = np.array([_class_index(v) for v in rules.signal_frames(velocities, fps)], np.int64)
-    gestures = Examples(np.asarray(crops, np.float32).reshape(-1, 4, *(crops[0].shape[1:] if crops else (0, 0))),
+    shape = (0, 4, CROP_PX, CROP_PX)  # a recording where the glove never shows has no crops
+    gestures = Examples(np.stack(crops) if crops else np.zeros(shape, np.float32),
                         np.asarray(g_classes, np.int64), np.asarray(g_rule, np.int64),
                         np.full(len(crops), episode, np.int64))
     signals = Examples(signal_windows(velocities), np.asarray(s_classes, np.int64), s_rule,
@@ -125,12 +133,15 @@ def read_examples(path, episode: int = 0, min_area_px: int = 12) -> tuple[Exampl
 
 def collect(recordings, progress: bool = False) -> tuple[Examples, Examples, float]:
     """Both example sets of `recordings`, and their common frame rate (one line where the
-    recordings' rates differ: the signal windows are in frames)."""
+    recordings' rates or arms differ: the signal windows are in frames of one arm's joints)."""
     gestures, signals, rates = [], [], []
     for k, path in enumerate(recordings):
         if progress:
             print(f"typed labeler: reading {path} ...", file=sys.stderr)
         g, s, fps = read_examples(path, k)
+        if signals and s.inputs.shape[1] != signals[0].inputs.shape[1]:
+            raise BadInputError(f"{path}: its arm has {s.inputs.shape[1]} joints in /joint_states, "
+                                f"{recordings[0]}'s {signals[0].inputs.shape[1]}: train on recordings of one arm")
         gestures.append(g)
         signals.append(s)
         rates.append(fps)
@@ -138,6 +149,15 @@ def collect(recordings, progress: bool = False) -> tuple[Examples, Examples, flo
         raise BadInputError(f"the recordings' frame rates differ ({min(rates):.1f}-{max(rates):.1f} Hz); the "
                             f"signal windows are in frames: train on recordings of one rate")
     return Examples.join(gestures), Examples.join(signals), float(np.median(rates))
+
+
+def check_classes(data: Examples, network: str, names: dict[int, str]) -> None:
+    """One line where the training frames lack a class of `network`."""
+    counts = np.bincount(data.classes[data.classes != IGNORED], minlength=len(CLASSES))
+    missing = [names[CLASSES[c]] for c in np.flatnonzero(counts == 0)]
+    if missing:
+        raise BadInputError(f"the training recordings hold no frame of {' or '.join(missing)} for the {network} "
+                            f"network: record more typed episodes")
 
 
 def _augment_crops(x: torch.Tensor, g: torch.Generator) -> torch.Tensor:
@@ -155,16 +175,13 @@ def _augment_windows(x: torch.Tensor, g: torch.Generator) -> torch.Tensor:
 
 
 def _fit(model: nn.Module, data: Examples, augment, epochs: int, seed: int, batch: int = 64,
-         lr: float = 3e-3) -> None:
+         lr: float = 3e-3, network: str = "typed labeler's", names: dict[int, str] = NAMES) -> None:
     keep = np.flatnonzero(data.classes != IGNORED)
     if len(keep) == 0:
         raise BadInputError("no labelled frames to train on")
     y = data.classes[keep]
     counts = np.bincount(y, minlength=len(CLASSES)).astype(float)
-    if (counts == 0).any():
-        missing = [str(CLASSES[c]) for c in np.flatnonzero(counts == 0)]
-        raise BadInputError(f"the training recordings hold no frame of class {', '.join(missing)} "
-                            f"(1 up, -1 down, 0 none): record more typed episodes")
+    check_classes(data, network, names)
     p = (1.0 / counts)[y]
     p /= p.sum()
     rng = np.random.default_rng(seed)
@@ -191,7 +208,7 @@ def class_metrics(predicted: np.ndarray, classes: np.ndarray) -> dict:
     pred, true = predicted[keep], classes[keep]
     out = {"frames": int(keep.sum()), "accuracy": round(float(np.mean(pred == true)), 4) if keep.any() else None}
     for c, label in enumerate(CLASSES):
-        name = {rules.UP: "up", rules.DOWN: "down", rules.NONE: "none"}[label]
+        name = NAMES[label]
         tp = int(np.sum((pred == c) & (true == c)))
         out[name] = {"frames": int(np.sum(true == c)),
                      "recall": round(tp / max(int(np.sum(true == c)), 1), 4),
@@ -205,26 +222,46 @@ def _predict_indices(model: nn.Module, inputs: np.ndarray) -> np.ndarray:
                                for k in range(0, len(inputs), 512)]) if len(inputs) else np.zeros(0, np.int64)
 
 
+def signal_event_indices(model: nn.Module, data: Examples) -> np.ndarray:
+    """[N] class indices of the signal network as extract uses it: each recording's frame
+    classes made events (`signal_events`)."""
+    labels = np.asarray(CLASSES, np.int64)[_predict_indices(model, data.inputs)]
+    for episode in np.unique(data.episode):
+        rows = data.episode == episode
+        labels[rows] = signal_events(labels[rows])
+    return np.array([CLASSES.index(int(v)) for v in labels], np.int64)
+
+
 def train_typed_nets(training, held_out=(), epochs: int = 15, seed: int = 0, progress: bool = False) -> TypedNets:
     """Both classifiers trained on the typed recordings `training`, measured on `held_out`
-    (module docstring); the metrics say on which."""
+    (module docstring); the metrics say on which. Both sets are read and checked before
+    any training."""
     t0 = time.perf_counter()
     torch.manual_seed(seed)
     gestures, signals, fps = collect(training, progress)
+    check_classes(gestures, "gesture", GESTURE_NAMES)
+    check_classes(signals, "signal", SIGNAL_NAMES)
     joints = signals.inputs.shape[1]
+    held = None
+    if held_out:
+        held = collect(held_out, progress)
+        if abs(held[2] - fps) > 0.05 * fps:
+            raise BadInputError(f"the held-out recordings run at {held[2]:.1f} Hz, the training ones at {fps:.1f}")
+        if held[1].inputs.shape[1] != joints:
+            raise BadInputError(f"the held-out recordings' arm has {held[1].inputs.shape[1]} joints, the training "
+                                f"ones' {joints}")
     gesture, signal = GestureNet(), SignalNet(joints)
-    _fit(gesture, gestures, _augment_crops, epochs, seed)
-    _fit(signal, signals, _augment_windows, epochs, seed + 1)
+    _fit(gesture, gestures, _augment_crops, epochs, seed, network="gesture", names=GESTURE_NAMES)
+    _fit(signal, signals, _augment_windows, epochs, seed + 1, network="signal", names=SIGNAL_NAMES)
     metrics = {"training_recordings": [str(p) for p in training], "held_out_recordings": [str(p) for p in held_out],
                "training_frames": {"gesture": int(np.sum(gestures.classes != IGNORED)), "signal": len(signals.classes)},
                "epochs": epochs, "seed": seed}
-    if held_out:
-        g, s, held_fps = collect(held_out, progress)
-        if abs(held_fps - fps) > 0.05 * fps:
-            raise BadInputError(f"the held-out recordings run at {held_fps:.1f} Hz, the training ones at {fps:.1f}")
+    if held is not None:
+        g, s, _ = held
         metrics["held_out"] = {"gesture": class_metrics(_predict_indices(gesture, g.inputs), g.classes),
                                "gesture_rule": class_metrics(g.rule, g.classes),
-                               "signal": class_metrics(_predict_indices(signal, s.inputs), s.classes),
+                               "signal": class_metrics(signal_event_indices(signal, s), s.classes),
+                               "signal_frames": class_metrics(_predict_indices(signal, s.inputs), s.classes),
                                "signal_rule": class_metrics(s.rule, s.classes)}
     metrics["train_seconds"] = round(time.perf_counter() - t0, 1)
     return TypedNets(gesture, signal, int(joints), fps, metrics)
