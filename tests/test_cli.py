@@ -70,3 +70,13 @@ def test_detector_choice_defaults_to_classical_and_weights_choose_the_learned_on
                        ((("centernet", None, True)), "exclude each other")):
         with pytest.raises(BadInputError, match=says):
             detector_choice(*args)
+
+
+@pytest.mark.parametrize("verb", [["detector", "train"], ["labeler", "train"], ["labeler", "train-typed"]])
+def test_weight_training_takes_folders_of_recordings(verb, tmp_path, capsys):
+    """RECORDINGS and --held-out name folders as extract's do; an empty one is one line."""
+    (tmp_path / "empty").mkdir()
+    code = main([*verb, str(tmp_path / "empty"), "--out", str(tmp_path / "w.pt")])
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert code != 0 and len(err) == 1 and "a folder without recordings" in err[0]
+    assert not (tmp_path / "w.pt").exists()

@@ -124,13 +124,11 @@ def train_typed(recordings, out, overwrite, held_out, epochs, seed, quiet):
     crop, the robot's SpeedUp / SlowDown from its joint velocities) on typed RECORDINGS
     with /groundtruth (`record sorting --typed`), write WEIGHTS for `extract --typed
     --typed-weights`."""
-    from hrcdata.cli.extract import recordings_in
     from hrcdata.labelers.sorting.typed_nets import save_typed_nets
     from hrcdata.labelers.sorting.typed_training import train_typed_nets
     from hrcdata.outputs import claim_output
 
-    training = recordings_in(recordings)
-    held = recordings_in(held_out) if held_out else []
+    training, held = list(recordings), list(held_out)
     if {Path(p).resolve() for p in training} & {Path(p).resolve() for p in held}:
         raise BadInputError("a recording is both trained on and held out: give --held-out recordings apart")
     with claim_output(out, kind="file", inputs=[*training, *held], overwrite=overwrite):

@@ -91,14 +91,23 @@ def overwrite_option(what: str = "an existing --out"):
                         help=f"Replace {what} (the new output takes its place only once complete).")
 
 
+def _recordings_named(ctx, param, value):
+    """Files, rosbag2 folders and folders of recordings, as `extract` takes them."""
+    from hrcdata.cli.extract import recordings_in
+    return tuple(recordings_in(value)) if value else value
+
+
 def weights_training_options(held_out_help: str):
     """RECORDINGS, `--out` WEIGHTS, `--overwrite` and `--held-out` (repeatable): what every
-    command that trains a network's weights on recordings takes."""
+    command that trains a network's weights on recordings takes (RECORDINGS and --held-out
+    may name folders of recordings)."""
     decorators = [
-        click.argument("recordings", nargs=-1, required=True, type=click.Path(path_type=Path)),
+        click.argument("recordings", nargs=-1, required=True, type=click.Path(path_type=Path),
+                       callback=_recordings_named),
         click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Weights file to write (.pt)."),
         overwrite_option("an existing weights file"),
-        click.option("--held-out", "held_out", multiple=True, type=click.Path(path_type=Path), help=held_out_help)]
+        click.option("--held-out", "held_out", multiple=True, type=click.Path(path_type=Path), help=held_out_help,
+                     callback=_recordings_named)]
 
     def wrap(command):
         for decorator in reversed(decorators):
