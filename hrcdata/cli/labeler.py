@@ -117,7 +117,8 @@ def evaluate(weights, recordings, as_json):
 @weights_training_options("Typed recordings to measure on (repeatable) [default: none].")
 @click.option("--epochs", type=click.IntRange(1, 1000), default=15, show_default=True,
               help="Passes over each network's (class-balanced) training frames.")
-@click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True,
+              help="Seed of the networks' initialisation, sampling and augmentation.")
 @quiet_option
 def train_typed(recordings, out, overwrite, held_out, epochs, seed, quiet):
     """Train the typed labeler's classifiers (the human's thumbs gestures from the glove's
