@@ -15,7 +15,9 @@ step holding each true step's middle frame): the type (the robot's mode, the hum
 fatigue) and the gesture / signal (or none), the recall of the true signals and the
 precision of the labelled ones. The reference measured on the same steps: the majority
 labels (always collaborative / unfatigued, never a signal), what a labeler that reads
-nothing gets. Prints one JSON line.
+nothing gets. Beside them, the sorting labels of the same steps by each agent's true type
+(`sorting_errors_by_type`: the base state, its factors and the action seen wrong).
+Prints one JSON line.
 """
 
 from __future__ import annotations
@@ -39,6 +41,33 @@ def majority(episodes, truths) -> dict:
                         "gesture_action": np.where(c["gesture_action"] >= 0, 0, -1)} for agent, c in ep.columns.items()}
         blank.append(type(ep)(ep.path, ep.sha256, ep.frames, cols, ep.has_groundtruth, ep.rig, ep.task, ep.note))
     return typed_accuracy(blank, truths)
+
+
+def sorting_errors_by_type(episodes) -> dict:
+    """Per agent and true type (of the decision state at each extracted step's middle
+    frame): steps, and the share whose sorting state (the base state: onion, eef,
+    prediction, interaction) and whose action are seen wrong, and of each base factor."""
+    from hrcdata.extraction.typed import domain
+    from hrcdata.labelers.sorting.task import mdp
+
+    out = {}
+    for agent in domain.AGENTS:
+        cols = {c: np.concatenate([e.columns[agent][c] for e in episodes])
+                for c in ("obs_state", "gt_state", "obs_action", "gt_action")}
+        ok = (cols["obs_state"] >= 0) & (cols["gt_state"] >= 0)
+        gb, gt_type, _ = domain.decode(cols["gt_state"][ok])
+        ob, _, _ = domain.decode(cols["obs_state"][ok])
+        for t, name in enumerate(domain.TYPES[agent]):
+            m = gt_type == t
+            if not m.any():
+                continue
+            pairs = [(mdp.decode_state(int(g)), mdp.decode_state(int(o))) for g, o in zip(gb[m], ob[m])]
+            out[f"{agent}/{name}"] = {
+                "steps": int(m.sum()), "state_wrong": round(float(np.mean(gb[m] != ob[m])), 4),
+                "action_wrong": round(float(np.mean(cols["gt_action"][ok][m] != cols["obs_action"][ok][m])), 4),
+                **{f"{f}_wrong": round(float(np.mean([getattr(g, f) != getattr(o, f) for g, o in pairs])), 4)
+                   for f in ("onion", "eef", "prediction", "interaction")}}
+    return out
 
 
 def main(argv=None) -> int:
@@ -81,6 +110,7 @@ def main(argv=None) -> int:
                       "frames": int(sum(e.frames for e in batch.episodes)),
                       "labels": rounded(typed_accuracy(batch.episodes, truths)),
                       "reference_majority": rounded(majority(batch.episodes, truths)),
+                      "sorting_errors_by_type": sorting_errors_by_type(batch.episodes),
                       "extract_wall_s": round(wall, 1)}))
     return 0
 
