@@ -74,10 +74,9 @@ class TypedLabelling:
                                 f"from; pass --camera human=NAME")
         self.shapes = rules.GloveShapes(facing, nets=self.nets)
         if self.nets is not None:  # an arm the signal network was not trained on: one line before perception
-            gripper = set(rig.gripper_joints("robot"))
             first = next((m for m in recording.joint_states() if m.velocities), None)
             if first is not None:
-                self.nets.check_joints(sum(name not in gripper for name in first.names), where)
+                self.nets.check_joints(len(rules.arm_velocities(first, set(rig.gripper_joints("robot")))), where)
         self.velocities = self.speeds = None
 
     def chain(self, collector):

@@ -39,6 +39,15 @@ class GripperJoints:
             raise ValueError(f"closed_margin_m must be positive, got {self.closed_margin_m}")
 
 
+def nearest_indices(times: np.ndarray, stamps) -> np.ndarray:
+    """[len(stamps)] the index of the time in `times` (sorted) nearest each stamp (the
+    earlier of two as near)."""
+    stamps = np.asarray(stamps, np.int64)
+    right = np.clip(np.searchsorted(times, stamps), 0, len(times) - 1)
+    left = np.clip(right - 1, 0, len(times) - 1)
+    return np.where(np.abs(times[left] - stamps) <= np.abs(times[right] - stamps), left, right)
+
+
 def robot_gripping(recording, stamps_ns, gripper: GripperJoints = GripperJoints()) -> np.ndarray | None:
     """[len(stamps_ns)] 1 where the gripper is closed, 0 open, -1 no joint state near
     that time; None when the recording has no /joint_states with the gripper's joints."""
@@ -55,9 +64,7 @@ def robot_gripping(recording, stamps_ns, gripper: GripperJoints = GripperJoints(
     order = np.argsort(times, kind="stable")
     times, widths = np.asarray(times, np.int64)[order], np.asarray(widths, float)[order]
     stamps = np.asarray(stamps_ns, np.int64)
-    right = np.clip(np.searchsorted(times, stamps), 0, len(times) - 1)
-    left = np.clip(right - 1, 0, len(times) - 1)
-    nearest = np.where(np.abs(times[left] - stamps) <= np.abs(times[right] - stamps), left, right)
+    nearest = nearest_indices(times, stamps)
     near = np.abs(times[nearest] - stamps) <= gripper.max_gap_s * 1e9
     closed = widths[nearest] < widths.max() - gripper.closed_margin_m
     return np.where(near, closed.astype(np.int64), -1)

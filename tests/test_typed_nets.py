@@ -106,9 +106,9 @@ def test_training_learns_synthetic_classes(kind):
     else:
         train, test, model, augment = (_synthetic_signals(300, rng), _synthetic_signals(90, rng), N.SignalNet(7),
                                        T._augment_windows)
-    before = T.class_metrics(T._predict_indices(model, test.inputs), test.classes)["accuracy"]
+    before = T.class_metrics(N.predict_indices(model, test.inputs), test.classes)["accuracy"]
     T._fit(model, train, augment, epochs=12, seed=0)
-    after = T.class_metrics(T._predict_indices(model, test.inputs), test.classes)
+    after = T.class_metrics(N.predict_indices(model, test.inputs), test.classes)
     assert after["accuracy"] >= 0.95 > before
     assert min(after[c]["recall"] for c in ("up", "down", "none")) >= 0.9
 

@@ -134,6 +134,19 @@ def thumb_direction(blob: np.ndarray) -> int:
     return NONE
 
 
+def largest_blob(mask: np.ndarray, min_area_px: int) -> tuple[np.ndarray, tuple[int, int, int, int]] | None:
+    """(bool mask of the largest 8-connected component of `mask`, its box (x, y, w, h)),
+    or None where it has none of at least `min_area_px` pixels: the glove's blob."""
+    import cv2
+
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    if n < 2:
+        return None
+    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    x, y, w, h, area = (int(v) for v in stats[k])
+    return (labels == k, (x, y, w, h)) if area >= min_area_px else None
+
+
 class GloveShapes:
     """Perception's per-frame hook: the thumb direction of the glove's largest blob in the
     camera facing the human, per synchronised frame (`directions()`, by stamp), from the
@@ -153,25 +166,18 @@ class GloveShapes:
         self._crop_stamps: list[int] = []
 
     def __call__(self, synced) -> None:
-        import cv2
-
         frame = synced.frames.get(self.camera)
         if frame is None:
             return
-        mask = self._detector.glove_mask(frame.color)
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        if n < 2:
-            self._direction[synced.stamp_ns] = NONE
-            return
-        k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-        x, y, w, h, area = stats[k]
-        if area < self.min_area_px:
+        found = largest_blob(self._detector.glove_mask(frame.color), self.min_area_px)
+        if found is None:
             self._direction[synced.stamp_ns] = NONE
         elif self.nets is None:
-            self._direction[synced.stamp_ns] = thumb_direction(labels[y:y + h, x:x + w] == k)
+            blob, (x, y, w, h) = found
+            self._direction[synced.stamp_ns] = thumb_direction(blob[y:y + h, x:x + w])
         else:
             from hrcdata.labelers.sorting.typed_nets import glove_crop
-            self._crops.append(glove_crop(frame.color, labels == k, (x, y, w, h)))
+            self._crops.append(glove_crop(frame.color, *found))
             self._crop_stamps.append(synced.stamp_ns)
             if len(self._crops) >= self.BATCH:
                 self._classify()
@@ -221,27 +227,29 @@ def gesture_frames(stamps, hands, directions: dict, region: GestureRegion, min_f
     return out
 
 
+def arm_velocities(message, gripper: set) -> list[float]:
+    """One /joint_states message's arm joint velocities: the gripper's joints left out, in
+    their order there (the last the wrist's turn)."""
+    return [vel for name, vel in zip(message.names, message.velocities) if name not in gripper]
+
+
 def robot_velocities(recording, stamps, rig) -> np.ndarray | None:
-    """[len(stamps), J] the robot's arm joint velocities (its /joint_states velocities
-    without the gripper's, in their order there, the last the wrist's turn) nearest each
+    """[len(stamps), J] the robot's arm joint velocities (`arm_velocities`) nearest each
     stamp; None without joint states."""
+    from hrcdata.perception.proprioception import nearest_indices
+
     gripper = set(rig.gripper_joints("robot"))
     times, rows = [], []
     for message in recording.joint_states():
         if not message.velocities:
             continue
         times.append(message.stamp_ns)
-        rows.append([vel for name, vel in zip(message.names, message.velocities) if name not in gripper])
+        rows.append(arm_velocities(message, gripper))
     if not rows or len({len(r) for r in rows}) != 1:
         return None
     times, rows = np.asarray(times, np.int64), np.asarray(rows, float)
     order = np.argsort(times)
-    times, rows = times[order], rows[order]
-    stamps = np.asarray(stamps, np.int64)
-    idx = np.clip(np.searchsorted(times, stamps), 0, len(times) - 1)
-    prev = np.clip(idx - 1, 0, len(times) - 1)
-    nearer = np.abs(times[prev] - stamps) < np.abs(times[idx] - stamps)
-    return rows[np.where(nearer, prev, idx)]
+    return rows[order][nearest_indices(times[order], stamps)]
 
 
 def speeds(velocities: np.ndarray) -> np.ndarray:

@@ -110,15 +110,20 @@ class SignalNet(nn.Module):
         return self.net(x)
 
 
-def _classes(model: nn.Module, inputs: np.ndarray, batch: int = 512) -> np.ndarray:
-    """[N] the typed labels (UP / DOWN / NONE) the model gives `inputs`."""
+def predict_indices(model: nn.Module, inputs: np.ndarray, batch: int = 512) -> np.ndarray:
+    """[N] the model's most probable class (an index into CLASSES) of each input."""
     if len(inputs) == 0:
         return np.zeros(0, np.int64)
     out = []
     with torch.no_grad():
         for k in range(0, len(inputs), batch):
             out.append(model(torch.from_numpy(np.ascontiguousarray(inputs[k:k + batch]))).argmax(1).numpy())
-    return np.asarray(CLASSES, np.int64)[np.concatenate(out)]
+    return np.concatenate(out)
+
+
+def _classes(model: nn.Module, inputs: np.ndarray) -> np.ndarray:
+    """[N] the typed labels (UP / DOWN / NONE) the model gives `inputs`."""
+    return np.asarray(CLASSES, np.int64)[predict_indices(model, inputs)]
 
 
 @dataclass

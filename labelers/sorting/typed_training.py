@@ -34,7 +34,7 @@ from torch import nn
 from hrcdata.errors import BadInputError
 from hrcdata.labelers.sorting import typed as rules
 from hrcdata.labelers.sorting.typed_nets import (CLASSES, CROP_PX, GestureNet, SignalNet, TypedNets, glove_crop,
-                                                 signal_events, signal_windows)
+                                                 predict_indices, signal_events, signal_windows)
 
 IGNORED = -1
 NAMES = {rules.UP: "up", rules.DOWN: "down", rules.NONE: "none"}
@@ -51,6 +51,12 @@ class Examples:
     rule: np.ndarray
     episode: np.ndarray
 
+    def split(self, episodes: int) -> tuple["Examples", "Examples"]:
+        """(the examples of the first `episodes` episodes, the rest's)."""
+        first = self.episode < episodes
+        return tuple(Examples(*(getattr(self, k)[m] for k in ("inputs", "classes", "rule", "episode")))
+                     for m in (first, ~first))
+
     @staticmethod
     def join(parts: list["Examples"]) -> "Examples":
         return Examples(*(np.concatenate([getattr(p, k) for p in parts]) for k in ("inputs", "classes", "rule",
@@ -64,8 +70,6 @@ def _class_index(label: int) -> int:
 def read_examples(path, episode: int = 0, min_area_px: int = 12) -> tuple[Examples, Examples, float]:
     """(gesture examples, signal examples, frame rate) of one typed recording with ground
     truth (module docstring)."""
-    import cv2
-
     from hrcdata.detectors.classical import ClassicalDetector
     from hrcdata.recording import Recording
     from hrcdata.rigs.resolve import resolve_rig
@@ -103,18 +107,13 @@ def read_examples(path, episode: int = 0, min_area_px: int = 12) -> tuple[Exampl
                 label = _class_index(gesture)
             else:
                 label = IGNORED
-            mask = detector.glove_mask(frame.color)
-            n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-            if n < 2:
+            found = rules.largest_blob(detector.glove_mask(frame.color), min_area_px)
+            if found is None:
                 continue
-            k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-            x, y, w, h, area = stats[k]
-            if area < min_area_px:
-                continue
-            blob = (labels == k).astype(np.uint8)
+            blob, (x, y, w, h) = found
             crops.append(glove_crop(frame.color, blob, (x, y, w, h)))
             g_classes.append(label)
-            g_rule.append(_class_index(rules.thumb_direction(blob[y:y + h, x:x + w] > 0)))
+            g_rule.append(_class_index(rules.thumb_direction(blob[y:y + h, x:x + w])))
         if not stamps:
             raise BadInputError(f"{path}: its ground truth does not meet the camera frames' stamps")
         velocities = rules.robot_velocities(rec, stamps, rig)
@@ -216,16 +215,10 @@ def class_metrics(predicted: np.ndarray, classes: np.ndarray) -> dict:
     return out
 
 
-def _predict_indices(model: nn.Module, inputs: np.ndarray) -> np.ndarray:
-    with torch.no_grad():
-        return np.concatenate([model(torch.from_numpy(inputs[k:k + 512])).argmax(1).numpy()
-                               for k in range(0, len(inputs), 512)]) if len(inputs) else np.zeros(0, np.int64)
-
-
 def signal_event_indices(model: nn.Module, data: Examples) -> np.ndarray:
     """[N] class indices of the signal network as extract uses it: each recording's frame
     classes made events (`signal_events`)."""
-    labels = np.asarray(CLASSES, np.int64)[_predict_indices(model, data.inputs)]
+    labels = np.asarray(CLASSES, np.int64)[predict_indices(model, data.inputs)]
     for episode in np.unique(data.episode):
         rows = data.episode == episode
         labels[rows] = signal_events(labels[rows])
@@ -238,30 +231,23 @@ def train_typed_nets(training, held_out=(), epochs: int = 15, seed: int = 0, pro
     any training."""
     t0 = time.perf_counter()
     torch.manual_seed(seed)
-    gestures, signals, fps = collect(training, progress)
+    # One read, one check of rate and arm for both sets; episodes past the training ones are held out.
+    every_gesture, every_signal, fps = collect([*training, *held_out], progress)
+    (gestures, g), (signals, s) = (data.split(len(training)) for data in (every_gesture, every_signal))
     check_classes(gestures, "gesture", GESTURE_NAMES)
     check_classes(signals, "signal", SIGNAL_NAMES)
     joints = signals.inputs.shape[1]
-    held = None
-    if held_out:
-        held = collect(held_out, progress)
-        if abs(held[2] - fps) > 0.05 * fps:
-            raise BadInputError(f"the held-out recordings run at {held[2]:.1f} Hz, the training ones at {fps:.1f}")
-        if held[1].inputs.shape[1] != joints:
-            raise BadInputError(f"the held-out recordings' arm has {held[1].inputs.shape[1]} joints, the training "
-                                f"ones' {joints}")
     gesture, signal = GestureNet(), SignalNet(joints)
     _fit(gesture, gestures, _augment_crops, epochs, seed, network="gesture", names=GESTURE_NAMES)
     _fit(signal, signals, _augment_windows, epochs, seed + 1, network="signal", names=SIGNAL_NAMES)
     metrics = {"training_recordings": [str(p) for p in training], "held_out_recordings": [str(p) for p in held_out],
                "training_frames": {"gesture": int(np.sum(gestures.classes != IGNORED)), "signal": len(signals.classes)},
                "epochs": epochs, "seed": seed}
-    if held is not None:
-        g, s, _ = held
-        metrics["held_out"] = {"gesture": class_metrics(_predict_indices(gesture, g.inputs), g.classes),
+    if held_out:
+        metrics["held_out"] = {"gesture": class_metrics(predict_indices(gesture, g.inputs), g.classes),
                                "gesture_rule": class_metrics(g.rule, g.classes),
                                "signal": class_metrics(signal_event_indices(signal, s), s.classes),
-                               "signal_frames": class_metrics(_predict_indices(signal, s.inputs), s.classes),
+                               "signal_frames": class_metrics(predict_indices(signal, s.inputs), s.classes),
                                "signal_rule": class_metrics(s.rule, s.classes)}
     metrics["train_seconds"] = round(time.perf_counter() - t0, 1)
     return TypedNets(gesture, signal, int(joints), fps, metrics)
