@@ -1,9 +1,9 @@
 """The open assembly team (``hrcdata.tasks.assembly``, thesis 7.3.2) as oDec-AIRL sees it:
-the ``OpenTeam`` entry ``ASSEMBLY_TEAM`` (``odec_airl.OPEN_TEAMS["assembly-open"]``) and
+the ``OpenTeam`` entry ``ASSEMBLY_TEAM`` (``open_teams.OPEN_TEAMS["assembly-open"]``) and
 the expert's support for LBA.
 
 - Agents ``robot`` (bit 0 of the team id) and ``human`` (bit 1); datasets always list
-  both (the team size is 2); team ids 1 and 3 occur (``odec_airl.feasible_teams(2)``).
+  both (the team size is 2); team ids 1 and 3 occur (``open_teams.feasible_teams(2)``).
 - Local states: the task's 231 (TaskName, TaskStatus, Collab), one-hot per factor (21
   numbers); actions: its eight.
 - Terminal pairs: a dataset holds no row for the assembled table, so an episode's last
@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from hrcdata.irl import assembly_open_env as AE
-from hrcdata.irl.odec_airl import OpenTeam
+from hrcdata.irl.open_teams import OpenTeam
 from hrcdata.tasks import assembly as A
 
 

@@ -50,7 +50,8 @@ from hrcdata.irl import assembly_open_env as AE
 from hrcdata.irl.assembly_open import expert_support
 from hrcdata.irl.assembly_open_data import expert_assembly_dataset
 from hrcdata.irl.firefighting_open_env import first_episodes
-from hrcdata.irl.odec_airl import ODecAIRL, OpenTeamDemonstrations, open_team_lba
+from hrcdata.irl.odec_airl import ODecAIRL
+from hrcdata.irl.open_teams import OpenTeamDemonstrations, open_team_lba
 from hrcdata.irl.odec_experiments import EXPERTS, LEARNERS, greedy_act
 from hrcdata.irl.odec_experiments import run_and_write as odec_run_and_write
 from hrcdata.parallel import run_in_order

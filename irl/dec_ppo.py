@@ -108,7 +108,7 @@ def mlp(n_in: int, hidden: tuple[int, ...], n_out: int, activation=nn.Tanh, out_
 
 class StateCodes:
     """One-hot factor codes of local and global states as torch tensors on a device: the
-    sorting team's. Another team (``odec_airl.OpenTeamCodes``) supplies an object with the
+    sorting team's. Another team (``open_teams.OpenTeamCodes``) supplies an object with the
     same members (``agents``, ``n_actions``, ``critic_width``, ``input_width``,
     ``actor_input``, ``joint``, ``joint_action``)."""
 

@@ -71,7 +71,8 @@ from hrcdata.errors import BadInputError
 from hrcdata.fileio import atomic_output_file
 from hrcdata.irl import firefighting_open as F
 from hrcdata.irl import firefighting_open_env as FE
-from hrcdata.irl.odec_airl import ODecAIRL, OpenTeamDemonstrations, open_team_lba
+from hrcdata.irl.odec_airl import ODecAIRL
+from hrcdata.irl.open_teams import OpenTeamDemonstrations, open_team_lba
 from hrcdata.parallel import run_in_order
 
 DOMAIN = F.NAME
@@ -163,7 +164,7 @@ def demonstrations_from_rollouts(roll: dict, max_agents: int) -> OpenTeamDemonst
 
 def closed_expert_support(max_agents: int) -> tuple[np.ndarray, np.ndarray]:
     """(team, agent, local state) triples the closed expert reaches from the nine start
-    cells, and how often (``odec_airl.expert_support`` for the closed team)."""
+    cells, and how often (``open_teams.expert_support`` for the closed team)."""
     roll = rollouts(expert_act(max_agents), max_agents, closed=True, start_cells=np.arange(F.N_CELLS))
     counts: dict[tuple[int, int, int], int] = {}
     for k in range(F.N_CELLS):

@@ -25,7 +25,8 @@ def models(tmp_path_factory):
     from hrcdata.irl.assembly_open_experiments import ClosedAssemblyDecAIRL
     from hrcdata.irl.dec_airl import AIRLConfig
     from hrcdata.irl.dec_ppo import DecPPOConfig
-    from hrcdata.irl.odec_airl import ODecAIRL, OpenTeamDemonstrations
+    from hrcdata.irl.odec_airl import ODecAIRL
+    from hrcdata.irl.open_teams import OpenTeamDemonstrations
     from hrcdata.irl.team_model import write_open_team_model
 
     torch.set_num_threads(1)

@@ -21,7 +21,8 @@ from hrcdata.irl import assembly_open_env as AE
 from hrcdata.irl.assembly_open import expert_support, terminal_pairs
 from hrcdata.irl.assembly_open_data import expert_assembly_dataset
 from hrcdata.irl.assembly_open_pettingzoo import AssemblyOpenParallelEnv
-from hrcdata.irl.odec_airl import ODecAIRL, OpenTeamDemonstrations, dataset_triples
+from hrcdata.irl.odec_airl import ODecAIRL
+from hrcdata.irl.open_teams import OpenTeamDemonstrations, dataset_triples
 from hrcdata.irl.team_model import OpenTeamPolicy
 from hrcdata.tasks import assembly as A
 
@@ -169,7 +170,7 @@ def test_a_short_fit_learns_the_expert_on_held_out_episodes():
     to LBA 1)."""
     torch.set_num_threads(1)
     from hrcdata.irl.dec_airl import AIRLConfig
-    from hrcdata.irl.odec_airl import open_team_lba
+    from hrcdata.irl.open_teams import open_team_lba
 
     demos = OpenTeamDemonstrations.from_dataset(expert_assembly_dataset(20, seed=0))
     learner = ODecAIRL(AIRLConfig(iterations=20, seed=0)).fit(demos, log_every=20)

@@ -18,7 +18,8 @@ from hrcdata.irl import firefighting_open as F
 from hrcdata.irl.dec_airl import AIRLConfig, AIRLDiscriminator, DecAIRL
 from hrcdata.irl.dec_ppo import DecPPO, DecPPOConfig
 from hrcdata.irl.firefighting_open_data import expert_open_team_dataset
-from hrcdata.irl.odec_airl import ODecAIRL, OpenTeamDemonstrations, expert_support, open_team_lba
+from hrcdata.irl.odec_airl import ODecAIRL
+from hrcdata.irl.open_teams import OpenTeamDemonstrations, expert_support, open_team_lba
 from hrcdata.irl.team_data import TeamDemonstrations, expert_team_dataset
 from hrcdata.irl.team_model import OpenTeamPolicy
 

@@ -16,7 +16,7 @@ from hrcdata.irl import odec_experiments as X
 from hrcdata.irl.dec_airl import AIRLConfig
 from hrcdata.irl.dec_ppo import DecPPOConfig
 from hrcdata.irl.firefighting_open_data import expert_open_team_dataset
-from hrcdata.irl.odec_airl import OpenTeamDemonstrations
+from hrcdata.irl.open_teams import OpenTeamDemonstrations
 
 
 def _error_line(capsys) -> str:

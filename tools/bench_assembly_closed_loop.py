@@ -27,7 +27,8 @@ def train(work: Path, seed: int, iterations: int, episodes: int) -> None:
     from hrcdata.irl.assembly_open_data import expert_assembly_dataset
     from hrcdata.irl.assembly_open_experiments import ClosedAssemblyDecAIRL
     from hrcdata.irl.dec_airl import AIRLConfig
-    from hrcdata.irl.odec_airl import ODecAIRL, OpenTeamDemonstrations
+    from hrcdata.irl.odec_airl import ODecAIRL
+    from hrcdata.irl.open_teams import OpenTeamDemonstrations
     from hrcdata.irl.team_model import write_open_team_model
 
     torch.set_num_threads(1)

@@ -8,8 +8,8 @@ Training data: ``--episodes`` expert episodes of dataset seed 0 (each its own or
 from the 70 valid ones); held-out: as many episodes of dataset seed 1000 (other orders
 drawn). LBA on held-out episodes = per agent, the share of the distinct (team id, local
 state) pairs of the held-out episodes with the agent present where the learned policy's
-first most probable action is the expert's (``odec_airl.open_team_lba`` on
-``odec_airl.dataset_triples``); ``lba_support`` is the same on every state the expert
+first most probable action is the expert's (``open_teams.open_team_lba`` on
+``open_teams.dataset_triples``); ``lba_support`` is the same on every state the expert
 team reaches from the 70 orders. Time to target: the elapsed fit time at the first
 iteration (checked every iteration) where every agent's held-out LBA is >= 0.9 (null: not
 reached). One thread (as ``hrcdata train`` runs), one process.
@@ -37,7 +37,8 @@ def main() -> None:
 
     from hrcdata.irl.assembly_open_data import expert_assembly_dataset
     from hrcdata.irl.dec_airl import AIRLConfig
-    from hrcdata.irl.odec_airl import ODecAIRL, OpenTeamDemonstrations, dataset_triples, open_team_lba
+    from hrcdata.irl.odec_airl import ODecAIRL
+    from hrcdata.irl.open_teams import OpenTeamDemonstrations, dataset_triples, open_team_lba
 
     torch.set_num_threads(1)
     train = expert_assembly_dataset(args.episodes, seed=0)

@@ -8,7 +8,7 @@ Training data: ``--episodes`` expert episodes (dataset seed 0); held-out: as man
 episodes of dataset seed 1000 (other start cells drawn). LBA on held-out episodes = per
 agent, the share of the distinct (team id, local state) pairs of the held-out episodes
 with the agent present where the learned policy's first most probable action is the
-expert's (``odec_airl.open_team_lba`` on ``odec_airl.dataset_triples``); ``lba_support``
+expert's (``open_teams.open_team_lba`` on ``open_teams.dataset_triples``); ``lba_support``
 is the same on every state the expert team reaches from the nine start cells. Time to
 target: the elapsed fit time at the first iteration where every agent's held-out LBA is
 >= 0.9 (null: not reached). One thread (as ``hrcdata train`` runs), one process.
@@ -37,7 +37,8 @@ def main() -> None:
 
     from hrcdata.irl.dec_airl import AIRLConfig
     from hrcdata.irl.firefighting_open_data import expert_open_team_dataset
-    from hrcdata.irl.odec_airl import ODecAIRL, OpenTeamDemonstrations, dataset_triples, open_team_lba
+    from hrcdata.irl.odec_airl import ODecAIRL
+    from hrcdata.irl.open_teams import OpenTeamDemonstrations, dataset_triples, open_team_lba
 
     torch.set_num_threads(1)
     train = expert_open_team_dataset(args.episodes, args.max_agents, seed=0)
