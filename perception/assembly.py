@@ -78,8 +78,8 @@ class AssemblyPerception:
     def scene_frames(self, recording, rig, on_synced=None) -> list[AssemblyFrame]:
         from hrcdata.detectors.loading import load_detector
         from hrcdata.detectors.tracking import MultiObjectTracker
-        from hrcdata.perception.apriltags import (PartPoseConfig, TagDetector, estimate_part_poses, parts_in_base,
-                                                  tag_layout_from_metadata)
+        from hrcdata.perception.apriltags import PartPoseConfig, TagDetector, estimate_part_poses, parts_in_base
+        from hrcdata.perception.tag_layout import tag_layout_from_metadata
         from hrcdata.perception.camera_poses import CameraPoses, T_from_base, base_frame_of, read_calibration_arg
         from hrcdata.perception.pipeline import localise_labelled
         from hrcdata.perception.proprioception import GripperJoints, robot_gripping

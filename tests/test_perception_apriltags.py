@@ -10,8 +10,9 @@ import pytest
 
 from hrcdata.errors import BadInputError
 from hrcdata.geometry import CameraIntrinsics, invert_transform
-from hrcdata.perception.apriltags import (PartPoseConfig, TagDetections, TagDetector, TagLayout, estimate_part_poses,
-                                          perceive_parts, require_parts, rotation_error_deg)
+from hrcdata.perception.apriltags import (PartPoseConfig, TagDetections, TagDetector, estimate_part_poses, perceive_parts,
+                                          require_parts, rotation_error_deg)
+from hrcdata.perception.tag_layout import TagLayout
 
 CAMERA = "cam_front"
 

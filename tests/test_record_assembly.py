@@ -35,7 +35,7 @@ def recorded(tmp_path_factory):
 
 
 def test_the_file_carries_the_rig_and_the_tag_layout(recorded):
-    from hrcdata.perception.apriltags import tag_layout_from_metadata
+    from hrcdata.perception.tag_layout import tag_layout_from_metadata
     from hrcdata.rigs.spec import RIG_RECORD, rig_from_json
     from hrcdata.sim.cells.assembly.config import tag_layout
 

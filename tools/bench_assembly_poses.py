@@ -35,8 +35,8 @@ import numpy as np
 
 from hrcdata.calibration.files import read_calibration
 from hrcdata.geometry import invert_transform
-from hrcdata.perception.apriltags import (PartPoseConfig, TagDetector, TagLayout, estimate_part_poses,
-                                          rotation_error_deg)
+from hrcdata.perception.apriltags import PartPoseConfig, TagDetector, estimate_part_poses, rotation_error_deg
+from hrcdata.perception.tag_layout import TagLayout
 from hrcdata.sim.cells.assembly.cell import AssemblyCell
 from hrcdata.sim.cells.assembly.config import GOAL_POSES, AssemblyCellConfig
 

@@ -28,7 +28,7 @@ from hrcdata.geometry import transform_points
 # The MCAP metadata record a recording's rig travels in (keys: "task", "spec").
 RIG_RECORD = "hrcdata.rig"
 # The MCAP metadata record the markers on a task's objects travel in (key "layout": the
-# JSON of a tag layout, `hrcdata.perception.apriltags.TagLayout`; the assembly cell's parts).
+# JSON of a tag layout, `hrcdata.perception.tag_layout.TagLayout`; the assembly cell's parts).
 TAGS_RECORD = "hrcdata.tags"
 # The MCAP metadata record of a recording of a typed team (the sorting-typed domain): its
 # domain, type names, signals and where the human shows its gestures ("gesture_region": JSON

@@ -131,7 +131,7 @@ def tag_corners(part: PartSpec, tag: TagPlacement) -> np.ndarray:
 
 def tag_layout() -> dict:
     """The tags as a rig measures them when it sticks them on: per part, per tag id, the
-    four corners in the part frame (the JSON `hrcdata.perception.apriltags.TagLayout`
+    four corners in the part frame (the JSON `hrcdata.perception.tag_layout.TagLayout`
     reads), plus the completion tag's id."""
     ids = tag_ids()
     parts = {}
@@ -291,7 +291,7 @@ def human_walk_seconds(config: AssemblyCellConfig) -> float:
 def recording_records(config: AssemblyCellConfig) -> dict[str, dict[str, str]]:
     """The MCAP metadata records an assembly recording carries besides the rig: the tag
     layout (`hrcdata.rigs.spec.TAGS_RECORD`, read back by
-    `hrcdata.perception.apriltags.tag_layout_from_metadata`)."""
+    `hrcdata.perception.tag_layout.tag_layout_from_metadata`)."""
     import json
 
     from hrcdata.rigs.spec import TAGS_RECORD
