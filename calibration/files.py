@@ -38,7 +38,7 @@ import yaml
 
 from hrcdata.calibration.handeye import HandEyeData, PosePair, check_rigid_transform, check_setup
 from hrcdata.errors import BadInputError
-from hrcdata.fileio import write_text_atomically
+from hrcdata.fileio import read_yaml_document, write_text_atomically
 from hrcdata.geometry import CameraIntrinsics
 
 # A calibration whose focal length or principal point is this far (relative / pixels)
@@ -202,12 +202,7 @@ def _intrinsics(entry: dict, where: str) -> CameraIntrinsics | None:
 def read_calibration(path: str | os.PathLike) -> Calibration:
     """A calibration file, checked; one BadInputError line for anything unusable."""
     where = str(path)
-    try:
-        doc = yaml.safe_load(Path(path).read_text())
-    except FileNotFoundError:
-        raise BadInputError(f"{where}: no such calibration file") from None
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
-        raise BadInputError(f"{where}: not a readable YAML calibration file ({' '.join(str(err).split())[:120]})") from None
+    doc = read_yaml_document(path, "no such calibration file", "not a readable YAML calibration file")
     if not isinstance(doc, dict) or not isinstance(doc.get("base_frame"), str) or not isinstance(doc.get("cameras"), dict):
         raise BadInputError(f"{where}: a calibration file has base_frame (a frame name) and cameras: {{NAME: ...}}")
     cameras = {}

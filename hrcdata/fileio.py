@@ -124,6 +124,22 @@ def read_json_document(path: str | os.PathLike, fmt: str, what: str) -> dict:
     return doc
 
 
+def read_yaml_document(path: str | os.PathLike, missing: str, unreadable: str):
+    """The YAML (or JSON) document in `path` (data only: `yaml.safe_load`), or one line of
+    BadInputError: "PATH: `missing`" where there is no such file, "PATH: `unreadable`
+    (the parser's reason)" where it does not read."""
+    import yaml
+
+    from hrcdata.errors import BadInputError
+
+    try:
+        return yaml.safe_load(Path(path).read_text())
+    except FileNotFoundError:
+        raise BadInputError(f"{path}: {missing}") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise BadInputError(f"{path}: {unreadable} ({' '.join(str(err).split())[:120]})") from None
+
+
 def write_weights_document(path: str | os.PathLike, doc: dict) -> None:
     """A network's weights and configs (`doc`, with its "format"), written atomically;
     `read_weights_document` reads it back."""

@@ -100,14 +100,9 @@ class TagLayout:
 
 def load_tag_layout(path: str | Path) -> TagLayout:
     """A tag layout file (YAML or JSON, `TagLayout.to_dict`'s shape)."""
-    import yaml
+    from hrcdata.fileio import read_yaml_document
 
-    try:
-        doc = yaml.safe_load(Path(path).read_text())
-    except FileNotFoundError:
-        raise BadInputError(f"{path}: no such tag layout file") from None
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
-        raise BadInputError(f"{path}: not a readable tag layout ({' '.join(str(err).split())[:120]})") from None
+    doc = read_yaml_document(path, "no such tag layout file", "not a readable tag layout")
     return TagLayout.from_dict(doc, str(path))
 
 
