@@ -513,3 +513,30 @@ def test_the_decoder_follows_the_taskspec_grammar_and_refuses_another_task():
     with pytest.raises(BadInputError, match="cannot label"):
         oracle_perception("assembly")
     assert make_labeler("rules", spec).name
+
+
+def test_a_robot_inspection_far_over_its_fixed_time_before_a_belt_placement_holds_a_wait():
+    """The robot inspects for its fixed time, then waits in front holding the onion until
+    the human has cleared the belt, then places it there: the long Inspect the network
+    sees becomes the Inspect and a Noop in the placement's state (an interaction); an
+    Inspect of about the usual time, or one before a bin placement, stays as it is."""
+    from hrcdata.labelers.sorting.decoding import Decision, split_front_waits
+    from hrcdata.tasks.sorting.mdp import Eef, Onion, Prediction
+
+    model = StepModel(np.full((len(DECISIONS), 4), .25), np.full((len(DECISIONS), 4), .25),
+                      np.array([4.0, 30.0, 30.0, 32.0, 19.0, 19.0]), {})
+    config = DecoderConfig()
+    home = LocalState(Onion.AtHome, Eef.AtHome, Prediction.Unknown, 0)
+    front = LocalState(Onion.InFront, Eef.InFront, Prediction.Good, 0)
+
+    def run(inspect_frames, then):
+        ds = [Decision(0, 29, home, int(Action.Pick)), Decision(30, 29 + inspect_frames, home, int(Action.Inspect)),
+              Decision(30 + inspect_frames, 49 + inspect_frames, front, then)]
+        return split_front_waits(ds, model, config)
+
+    waited = run(70, int(Action.PlaceOnConveyor))
+    assert [(Action(d.action).name, d.first, d.last, d.yielded) for d in waited] == [
+        ("Pick", 0, 29, False), ("Inspect", 30, 61, False), ("Noop", 62, 99, True), ("PlaceOnConveyor", 100, 119, False)]
+    assert waited[2].state == front
+    assert len(run(38, int(Action.PlaceOnConveyor))) == 3  # within 1.25 x 32 frames: an inspection
+    assert len(run(70, int(Action.PlaceInBin))) == 3        # a bin placement never waits for the belt

@@ -45,7 +45,10 @@ in s), decoded with Viterbi.
   inside a Pick or a PlaceOnConveyor (`rules.held_still`), it yielded to the
   human and waits there; the stretch becomes a Noop in the same state, between the
   action and the action again (the network, trained on few such waits, reads the
-  still arm as the action going on).
+  still arm as the action going on). Then `split_front_waits`: a robot's Inspect
+  that lasts well over the inspection's fixed time and is followed by a
+  PlaceOnConveyor waited in front, holding the onion, for the human to clear the belt
+  (the expert's Noop, in an interaction); the rest of it becomes that Noop.
 
 The interaction factor is left to the caller (it needs both agents); `decode` returns
 the decisions with interaction 0.
@@ -230,6 +233,11 @@ class DecoderConfig:
     gripper_scale: float = 1.0     # weight of a frame's gripper state (where the agent has one)
     reach_scale: float = 0.6       # weight of whether an onion is in the agent's reach in a frame
     yield_probability: float = 0.05
+    # A robot's Inspect longer than this times its mean (`StepModel.duration`) before a
+    # PlaceOnConveyor holds a wait in front (`split_front_waits`): the cell's inspection
+    # takes a fixed time, 28-39 frames of 10 Hz over 22 true Inspects (mean 33; the
+    # step model's 32.4), so 1.25 leaves the slack of a decoded boundary.
+    front_wait_share: float = 1.25
 
 
 @dataclass(frozen=True)
@@ -238,7 +246,9 @@ class Decision:
     last: int
     state: LocalState      # interaction 0
     action: int
-    yielded: bool = False  # a Noop the robot waits in after it cut its action short (`split_waits`)
+    # a Noop the robot waits in, in an interaction: after it cut its action short
+    # (`split_waits`), or in front before placing on the belt (`split_front_waits`)
+    yielded: bool = False
 
 
 def _successors(model: StepModel, config: DecoderConfig) -> list[list[tuple[int, float]]]:
@@ -395,6 +405,27 @@ def split_waits(decisions: list[Decision], waits: list[tuple[int, int]],
             if start <= d.last:
                 pieces.append(Decision(start, d.last, d.state, d.action))
         out.extend(pieces)
+    return out
+
+
+def split_front_waits(decisions: list[Decision], model: StepModel, config: DecoderConfig) -> list[Decision]:
+    """Each Inspect followed by a PlaceOnConveyor that lasts over `front_wait_share` of
+    the Inspect's mean duration (`model.duration`) becomes an Inspect of that mean and a
+    Noop through the rest, in the state the PlaceOnConveyor starts from: the robot
+    inspected, then waited in front holding the onion for the human to clear the belt
+    (placing on it contends, `protocol.contends`, and the expert waits), and the
+    network reads the arm held still in front as the inspection going on. The
+    inspection takes the robot a fixed time, so the excess is the wait."""
+    typical = max(1, int(round(model.duration[Action.Inspect])))
+    longest = int(np.ceil(config.front_wait_share * model.duration[Action.Inspect]))
+    out = []
+    for d, nxt in zip(decisions, [*decisions[1:], None]):
+        if (d.action == Action.Inspect and nxt is not None and nxt.action == Action.PlaceOnConveyor
+                and d.last - d.first + 1 > longest):
+            out.append(Decision(d.first, d.first + typical - 1, d.state, d.action))
+            out.append(Decision(d.first + typical, d.last, nxt.state, int(Action.Noop), yielded=True))
+        else:
+            out.append(d)
     return out
 
 

@@ -16,7 +16,8 @@ network does not learn comes from the scene, through the rule pass (`labelers.so
   looking, not waiting on the human; the onions put back on the belt do not count,
   `rules.returned_onions`); where its hand (its own /tf) is held still in mid-air
   inside a pick or placement, it waits for the human (`decoding.split_waits`: a Noop,
-  in an interaction);
+  in an interaction), and so it does where its Inspect before a placement on the belt
+  lasts well over the inspection's fixed time (`decoding.split_front_waits`);
 - a frame where perception does not see the agent's hand carries no evidence; a
   decision seen in too few frames, and a long unseen stretch, are unknown (-1):
   occlusion is marked, not guessed. A frame's confidence is the smallest of the three
@@ -186,7 +187,7 @@ class SANetLabeler:
         are unseen stretches of `fill_frames` or more inside a decision (the decoder
         bridges them with the cheapest guess; `steps.collapse` then makes them
         occluded steps, or part of the action where it is the same on both sides)."""
-        from hrcdata.labelers.sorting.decoding import decode, split_waits
+        from hrcdata.labelers.sorting.decoding import decode, split_front_waits, split_waits
 
         decisions, seen = {}, {}
         for agent, rules in passes.items():
@@ -197,6 +198,8 @@ class SANetLabeler:
             # An agent with a gripper: its hand is its own /tf (`perception.scene_from_tracks`).
             if self.step_models[agent].yields and agent in gripping:
                 decisions[agent] = split_waits(decisions[agent], held_still(rules.track, stamps))
+            if self.step_models[agent].yields:
+                decisions[agent] = split_front_waits(decisions[agent], self.step_models[agent], self.decoder_config)
         flags = decision_interactions(decisions, passes)
         out = {}
         for agent in passes:
