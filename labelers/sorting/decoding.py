@@ -48,7 +48,9 @@ in s), decoded with Viterbi.
   still arm as the action going on). Then `split_front_waits`: a robot's Inspect
   that lasts well over the inspection's fixed time and is followed by a
   PlaceOnConveyor waited in front, holding the onion, for the human to clear the belt
-  (the expert's Noop, in an interaction); the rest of it becomes that Noop.
+  (the human has priority at the belt: `hrcdata.tasks.sorting.protocol`); the rest becomes a
+  Noop in an interaction, as the ground truth has that wait. The rule reads a duration,
+  not what an expert would do.
 
 The interaction factor is left to the caller (it needs both agents); `decode` returns
 the decisions with interaction 0.
@@ -413,7 +415,7 @@ def split_front_waits(decisions: list[Decision], model: StepModel, config: Decod
     the Inspect's mean duration (`model.duration`) becomes an Inspect of that mean and a
     Noop through the rest, in the state the PlaceOnConveyor starts from: the robot
     inspected, then waited in front holding the onion for the human to clear the belt
-    (placing on it contends, `protocol.contends`, and the expert waits), and the
+    (placing on it contends, `protocol.contends`, and the human has priority), and the
     network reads the arm held still in front as the inspection going on. The
     inspection takes the robot a fixed time, so the excess is the wait."""
     typical = max(1, int(round(model.duration[Action.Inspect])))
