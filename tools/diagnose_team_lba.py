@@ -22,11 +22,13 @@ states are not part of.
 from __future__ import annotations
 
 import argparse
+import sys
 from collections import Counter
 
 import numpy as np
 
 from hrcdata.datasets.trajectories import TrajectoryDataset
+from hrcdata.errors import BadInputError
 from hrcdata.irl import sorting_team_env as E
 from hrcdata.irl import team_metrics
 from hrcdata.irl.team_data import TeamDemonstrations
@@ -87,19 +89,24 @@ def agent_report(i: int, tables: np.ndarray, ds: TrajectoryDataset, demos: TeamD
     return lines
 
 
-def main(argv=None) -> None:
+def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("dataset")
     parser.add_argument("model_dir")
     parser.add_argument("--truth", help="the dataset's ground-truth twin (e.g. DEMO/dataset_groundtruth)")
     args = parser.parse_args(argv)
-    ds = TrajectoryDataset.read(args.dataset)
-    demos = TeamDemonstrations.from_dataset(ds, args.dataset)
-    tables = TeamPolicy.load(args.model_dir).tables
-    truth = TrajectoryDataset.read(args.truth) if args.truth else None
+    try:
+        ds = TrajectoryDataset.read(args.dataset)
+        demos = TeamDemonstrations.from_dataset(ds, args.dataset)
+        tables = TeamPolicy.load(args.model_dir).tables
+        truth = TrajectoryDataset.read(args.truth) if args.truth else None
+    except BadInputError as err:
+        print(f"diagnose_team_lba: {err}", file=sys.stderr)
+        return 1
     for i in range(len(E.AGENTS)):
         print("\n".join(agent_report(i, tables, ds, demos, truth)))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
